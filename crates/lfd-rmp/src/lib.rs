@@ -1,0 +1,38 @@
+//! The Segway RMP (classic CAN models 50/100/200/400) wire protocol, pure.
+//!
+//! In: CAN frames ([`CanFrame`]) with the receive time as a number; out:
+//! typed status messages in SI units ([`decode`]), assembled status cycles
+//! with drop counts ([`CycleAssembler`]), odometry ([`Odometry`]), and encoded
+//! 0x413 motion and configuration commands and the 0x412 shutdown
+//! ([`encode_motion`], [`encode_config`], [`encode_shutdown`]). Model
+//! constants and calibratable scales live in a [`RobotProfile`] loaded from
+//! TOML. Called by the recorder, the runtime, the simulator, the log tools and
+//! the dataset converter alike, so every raw count becomes an SI value at
+//! exactly one place: here.
+//!
+//! This crate never touches sockets, files or clocks, and never panics on
+//! input: a short frame is a [`DecodeError`], an unknown identifier is a
+//! [`RmpMessage::Unknown`] value.
+//!
+//! The protocol facts come from `shared/RMP-PROTOCOL.md`, itself compiled
+//! from public open-source RMP drivers.
+
+mod command;
+mod cycle;
+mod frame;
+mod odometry;
+mod profile;
+mod status;
+
+pub use command::{
+    ConfigCommand, IntegratorMask, MotionCommand, MotionCounts, TURN_COMMAND_LIMIT_COUNTS,
+    VELOCITY_COMMAND_LIMIT_COUNTS, encode_config, encode_motion, encode_shutdown, motion_counts,
+};
+pub use cycle::{CycleAssembler, CycleEvent, CycleStats, StatusCycle};
+pub use frame::{CanFrame, FrameError, MAX_STANDARD_ID, id, put_integrator_i32};
+pub use odometry::{Odometry, Pose2};
+pub use profile::{ProfileError, RmpModel, RobotProfile};
+pub use status::{
+    Attitude, BatteryAndMode, CommandEcho, CuStatus, DecodeError, Displacement, GainSchedule,
+    MotorTorque, OperationalMode, RmpMessage, StatusWord1, WheelDisplacement, WheelSpeeds, decode,
+};
