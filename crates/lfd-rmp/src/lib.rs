@@ -23,6 +23,7 @@ mod frame;
 mod odometry;
 mod profile;
 mod status;
+mod teleop;
 
 pub use command::{
     ConfigCommand, IntegratorMask, MotionCommand, MotionCounts, TURN_COMMAND_LIMIT_COUNTS,
@@ -35,4 +36,8 @@ pub use profile::{ProfileError, RmpModel, RobotProfile};
 pub use status::{
     Attitude, BatteryAndMode, CommandEcho, CuStatus, DecodeError, Displacement, GainSchedule,
     MotorTorque, OperationalMode, RmpMessage, StatusWord1, WheelDisplacement, WheelSpeeds, decode,
+};
+pub use teleop::{
+    IncrementalTeleop, ScriptEvent, TeleopError, TeleopIncrements, TeleopInput, TeleopKey,
+    TeleopLimits, TeleopScript,
 };
