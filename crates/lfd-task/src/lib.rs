@@ -1,1 +1,176 @@
-//! lfd-task
+//! Tasks: what the robot is asked to do, as pure functions.
+//!
+//! A [`Task`] turns a robot state and a task context (goal, reference path,
+//! sensor readings) into the observation vector `z` that a policy is fitted
+//! on and queried with; it names every observation dimension
+//! ([`ObservationSpec`]), describes the action space with its speed limits
+//! and the standard and maximum accelerations that advice-operators use
+//! ([`ActionSpec`]), and scores an execution ([`Task::metrics`]). The dataset
+//! converter, the runtime on the robot and the simulator all call the same
+//! observation function, found by name and version through [`task_by_name`],
+//! and a policy bundle records that name and version so a policy is never run
+//! with a different observation than it was fitted on.
+//!
+//! Implemented: spatial positioning (thesis 5.3), with and without the
+//! current-action augmentation of thesis 4.2.3, and trajectory following
+//! (thesis 5.2). Ball interception and the racetracks fit the same interface:
+//! their inputs travel in [`RobotState::sensors`] and [`RobotState::previous`].
+//!
+//! This crate does no I/O, reads no clock, starts no thread and never panics
+//! on input: a non-finite state or a missing goal is an [`Error`].
+
+#![forbid(unsafe_code)]
+
+mod angle;
+mod positioning;
+mod spec;
+mod state;
+mod trajectory;
+
+pub use angle::{angle_difference, wrap_angle};
+pub use positioning::{
+    POSITIONING_HEADING_TOLERANCE_RAD, POSITIONING_POSITION_TOLERANCE_M, Positioning,
+};
+pub use spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationDim, ObservationSpec};
+pub use state::{Metric, RobotState, Sensors, TaskContext, TaskMetrics, TraceStep};
+pub use trajectory::{Trajectory, TrajectoryFollowing};
+
+/// Everything that can go wrong computing an observation or a metric.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    /// No task has this name.
+    #[error("unknown task `{name}` (known: {known})")]
+    UnknownTask {
+        /// The name asked for.
+        name: String,
+        /// The names this build knows, comma separated.
+        known: String,
+    },
+    /// The task needs a piece of context the caller did not give.
+    #[error("task `{task}` needs `{field}` in its task context")]
+    MissingContext {
+        /// Task name.
+        task: &'static str,
+        /// The missing context field.
+        field: &'static str,
+    },
+    /// A state or context value is NaN or infinite.
+    #[error("task `{task}`: `{field}` is not finite ({value})")]
+    NonFinite {
+        /// Task name.
+        task: &'static str,
+        /// Which value.
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// A metric was asked of an empty trace.
+    #[error("task `{task}`: the trace is empty")]
+    EmptyTrace {
+        /// Task name.
+        task: &'static str,
+    },
+    /// A reference trajectory needs at least two waypoints.
+    #[error("trajectory has {found} waypoints; at least 2 are needed")]
+    TrajectoryTooShort {
+        /// How many waypoints were given.
+        found: usize,
+    },
+}
+
+/// A task: observation function, action space and success metrics.
+///
+/// Implementations are pure and deterministic: the same state and context
+/// always give the same observation, bit for bit, on every machine that runs
+/// the same software version.
+pub trait Task: std::fmt::Debug + Send + Sync {
+    /// Stable name, recorded in bundles and logs (`positioning`, ...).
+    fn name(&self) -> &'static str;
+
+    /// Version of the observation function and action spec. Bumped whenever
+    /// either changes, so an old bundle is refused rather than misread.
+    fn version(&self) -> u32;
+
+    /// Names and units of the observation dimensions, in order.
+    fn observation_spec(&self) -> ObservationSpec;
+
+    /// Number of observation dimensions.
+    fn obs_dim(&self) -> usize {
+        self.observation_spec().dims.len()
+    }
+
+    /// Action dimensions, limits and accelerations.
+    fn action_spec(&self) -> ActionSpec;
+
+    /// The observation vector `z` (length [`Task::obs_dim`]) for this state in
+    /// this context. Angles are wrapped to (-pi, pi].
+    fn observation(&self, state: &RobotState, context: &TaskContext) -> Result<Vec<f64>, Error>;
+
+    /// Whether the task's success criterion holds at this state (the runtime
+    /// uses it to end an episode; [`Task::metrics`] applies it to the final
+    /// state of a trace).
+    fn is_success(&self, state: &RobotState, context: &TaskContext) -> Result<bool, Error>;
+
+    /// Success and task metrics of a finished execution.
+    fn metrics(&self, trace: &[TraceStep], context: &TaskContext) -> Result<TaskMetrics, Error>;
+}
+
+/// Names accepted by [`task_by_name`].
+pub const TASK_NAMES: [&str; 3] = [
+    Positioning::NAME,
+    Positioning::NAME_WITH_ACTION,
+    TrajectoryFollowing::NAME,
+];
+
+/// The task with this name, at the version this build implements.
+pub fn task_by_name(name: &str) -> Result<Box<dyn Task>, Error> {
+    match name {
+        Positioning::NAME => Ok(Box::new(Positioning::new())),
+        Positioning::NAME_WITH_ACTION => Ok(Box::new(Positioning::with_current_action())),
+        TrajectoryFollowing::NAME => Ok(Box::new(TrajectoryFollowing::new())),
+        _ => Err(Error::UnknownTask {
+            name: name.to_owned(),
+            known: TASK_NAMES.join(", "),
+        }),
+    }
+}
+
+pub(crate) fn check_finite(
+    task: &'static str,
+    field: &'static str,
+    value: f64,
+) -> Result<f64, Error> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(Error::NonFinite { task, field, value })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_listed_name_resolves_and_reports_itself() {
+        for name in TASK_NAMES {
+            let task = task_by_name(name).expect("listed task resolves");
+            assert_eq!(task.name(), name);
+            assert_eq!(task.obs_dim(), task.observation_spec().dims.len());
+            assert!(task.version() >= 1);
+            task.action_spec()
+                .validate()
+                .expect("shipped action spec is valid");
+        }
+    }
+
+    #[test]
+    fn unknown_name_is_an_error_listing_the_known_ones() {
+        let err = task_by_name("ball").expect_err("no such task yet");
+        let text = err.to_string();
+        assert!(
+            text.contains("ball") && text.contains("positioning"),
+            "{text}"
+        );
+    }
+}

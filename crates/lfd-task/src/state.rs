@@ -1,0 +1,168 @@
+//! What a task is computed from: robot state, sensors, context, traces.
+
+use nalgebra::{Isometry2, Point2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::trajectory::Trajectory;
+
+/// The robot as the observation function sees it at one control step.
+///
+/// `v_mps` and `omega_radps` are the robot's *current* velocities as measured
+/// (from the status cycle, or the simulated plant), not the last command: the
+/// dataset converter, the runtime and the simulator all fill them the same
+/// way, which is what keeps the current-action augmentation consistent.
+///
+/// The struct is `#[non_exhaustive]`: build it with [`RobotState::new`] and
+/// set optional fields afterwards, so that new sensors can be added without
+/// changing callers.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub struct RobotState {
+    /// Pose of the robot frame in the world frame.
+    pub world_from_robot: Isometry2<f64>,
+    /// Translational speed, m/s, forward positive.
+    pub v_mps: f64,
+    /// Rotational speed, rad/s, counter-clockwise positive.
+    pub omega_radps: f64,
+    /// The state one control step earlier, for tasks that observe changes
+    /// since the last step (ball interception) or a recent past (racetrack).
+    /// Callers keep as many levels as the task needs; tasks of this version
+    /// need none.
+    pub previous: Option<Box<RobotState>>,
+    /// Simulated or real sensor readings beyond odometry.
+    pub sensors: Sensors,
+}
+
+impl RobotState {
+    /// A state with no history and no extra sensors.
+    pub fn new(world_from_robot: Isometry2<f64>, v_mps: f64, omega_radps: f64) -> Self {
+        Self {
+            world_from_robot,
+            v_mps,
+            omega_radps,
+            previous: None,
+            sensors: Sensors::default(),
+        }
+    }
+
+    /// A state from a planar pose `(x_m, y_m, theta_rad)` in the world frame.
+    pub fn from_pose(x_m: f64, y_m: f64, theta_rad: f64, v_mps: f64, omega_radps: f64) -> Self {
+        Self::new(
+            Isometry2::new(Vector2::new(x_m, y_m), theta_rad),
+            v_mps,
+            omega_radps,
+        )
+    }
+
+    /// Position in the world frame, m.
+    pub fn position_world(&self) -> Point2<f64> {
+        Point2::from(self.world_from_robot.translation.vector)
+    }
+
+    /// Heading in the world frame, rad, in (-pi, pi].
+    pub fn heading_rad(&self) -> f64 {
+        self.world_from_robot.rotation.angle()
+    }
+}
+
+/// Sensor readings beyond odometry. Empty by default; `#[non_exhaustive]` so
+/// that sensors can be added (camera border points, range finders) without
+/// changing callers that do not use them.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[non_exhaustive]
+pub struct Sensors {
+    /// Ball position in the world frame, m (ball interception).
+    pub ball_world: Option<Point2<f64>>,
+    /// Track border points seen, in the robot frame, m (racetrack camera).
+    pub border_points_robot: Vec<Point2<f64>>,
+    /// Range-finder readings, m, in the order the task documents
+    /// (simplified racetrack: left, centre, right).
+    pub ranges_m: Vec<f64>,
+}
+
+/// What the task is about in this episode: goal, reference path, track.
+/// `#[non_exhaustive]`: build it with the constructors.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[non_exhaustive]
+pub struct TaskContext {
+    /// Goal pose in the world frame (positioning).
+    pub world_from_goal: Option<Isometry2<f64>>,
+    /// Reference path in the world frame (trajectory following).
+    pub trajectory: Option<Trajectory>,
+}
+
+impl TaskContext {
+    /// No context (tasks whose observation needs none).
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// A positioning goal.
+    pub fn goal(world_from_goal: Isometry2<f64>) -> Self {
+        Self {
+            world_from_goal: Some(world_from_goal),
+            ..Self::default()
+        }
+    }
+
+    /// A positioning goal from `(x_m, y_m, theta_rad)` in the world frame.
+    pub fn goal_pose(x_m: f64, y_m: f64, theta_rad: f64) -> Self {
+        Self::goal(Isometry2::new(Vector2::new(x_m, y_m), theta_rad))
+    }
+
+    /// A reference trajectory.
+    pub fn trajectory(trajectory: Trajectory) -> Self {
+        Self {
+            trajectory: Some(trajectory),
+            ..Self::default()
+        }
+    }
+}
+
+/// One step of an executed trace, as metrics need it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceStep {
+    /// Time since the episode started, s.
+    pub time_s: f64,
+    /// Pose of the robot in the world frame.
+    pub world_from_robot: Isometry2<f64>,
+    /// Translational speed, m/s.
+    pub v_mps: f64,
+    /// Rotational speed, rad/s.
+    pub omega_radps: f64,
+}
+
+/// One named metric value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metric {
+    /// Name (`position_error_m`).
+    pub name: String,
+    /// Value in the unit the name carries.
+    pub value: f64,
+}
+
+/// The outcome of one execution by the task's own criterion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskMetrics {
+    /// Whether the task's success criterion held at the end.
+    pub success: bool,
+    /// Metrics in a fixed, documented order.
+    pub metrics: Vec<Metric>,
+}
+
+impl TaskMetrics {
+    /// The value of the metric with this name.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.metrics
+            .iter()
+            .find(|m| m.name == name)
+            .map(|m| m.value)
+    }
+
+    pub(crate) fn push(&mut self, name: &str, value: f64) {
+        self.metrics.push(Metric {
+            name: name.to_owned(),
+            value,
+        });
+    }
+}
