@@ -1,0 +1,692 @@
+//! The conversion: logs in, one steps file and a report out.
+
+use std::fs::File;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use lfd_log::{Direction, LogError, LogMetadata, LogReader, LogRecord};
+use lfd_rmp::{
+    CycleAssembler, CycleEvent, CycleStats, Odometry, Pose2, RobotProfile, StatusCycle, id,
+};
+use lfd_task::{RobotState, Task, TaskContext, task_by_name};
+use sha2::{Digest, Sha256};
+
+use crate::manifest::{Dim, InputLog, Manifest, Resampling, Software, TaskInfo};
+use crate::parquet_io::StepsWriter;
+use crate::report::{
+    BadMessage, ConversionReport, EpisodeReport, InputReport, SkippedEpisode, Truncation,
+};
+use crate::resample::{
+    DEFAULT_MAX_GAP_CYCLES, DEFAULT_RATE_HZ, EpisodeEnd, EpisodeInfo, EpisodeKind, PolicyStep,
+    ResampleConfig, Resampler, STATUS_PERIOD_NS, StatusSample, Step, StepSink,
+};
+use crate::{Error, SCHEMA_VERSION, TABLE_KIND};
+
+/// Topic of the runtime's per-step records.
+pub const POLICY_STEP_TOPIC: &str = "/policy/step";
+
+/// How to treat inputs that do not agree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Reconcile {
+    /// Allow logs recorded with different robot profiles: each is decoded
+    /// with its own, and the manifest lists each (its `robot_profile` is
+    /// then null).
+    pub profiles: bool,
+    /// Leave out episodes of other tasks (listed in the report).
+    pub skip_other_tasks: bool,
+    /// Convert episodes of other tasks with the requested task's
+    /// observation function (their goal is kept).
+    pub relabel_tasks: bool,
+}
+
+impl Reconcile {
+    fn names(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.profiles {
+            v.push("profiles".to_string());
+        }
+        if self.skip_other_tasks {
+            v.push("skip-other-tasks".to_string());
+        }
+        if self.relabel_tasks {
+            v.push("relabel-tasks".to_string());
+        }
+        v
+    }
+}
+
+/// What to convert and how.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvertOptions {
+    /// The logs, in `log_index` order.
+    pub logs: Vec<PathBuf>,
+    /// Task whose observation function computes `z`.
+    pub task: String,
+    /// The dataset to write.
+    pub out: PathBuf,
+    /// Steps per second.
+    pub rate_hz: f64,
+    /// Gap rule parameter.
+    pub max_gap_cycles: u32,
+    /// Convert the readable part of truncated or corrupt logs instead of
+    /// failing (the report says what was lost).
+    pub allow_truncated: bool,
+    /// How to treat disagreeing inputs.
+    pub reconcile: Reconcile,
+}
+
+impl ConvertOptions {
+    /// Defaults: 30 Hz, gaps over 10 cycles, strict.
+    pub fn new(logs: Vec<PathBuf>, task: &str, out: &Path) -> Self {
+        Self {
+            logs,
+            task: task.to_string(),
+            out: out.to_path_buf(),
+            rate_hz: DEFAULT_RATE_HZ,
+            max_gap_cycles: DEFAULT_MAX_GAP_CYCLES,
+            allow_truncated: false,
+            reconcile: Reconcile::default(),
+        }
+    }
+}
+
+/// SHA-256 of a file, lowercase hex, and its size.
+pub fn sha256_file(path: &Path) -> Result<(String, u64), Error> {
+    let mut file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut total = 0u64;
+    loop {
+        let n = match file.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(Error::io(path, "read", e)),
+        };
+        hasher.update(&buf[..n]);
+        total += n as u64;
+    }
+    let digest = hasher.finalize();
+    Ok((digest.iter().map(|b| format!("{b:02x}")).collect(), total))
+}
+
+/// Reads a log's `lfd` metadata record (the first record a writer puts in).
+fn read_metadata(path: &Path) -> Result<LogMetadata, Error> {
+    let reader = LogReader::open(path).map_err(|source| Error::Log {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    for rec in reader {
+        match rec {
+            Ok(LogRecord::Metadata { name, map }) if name == lfd_log::LFD_METADATA_NAME => {
+                return LogMetadata::from_map(&map, path).map_err(|source| Error::Log {
+                    path: path.to_path_buf(),
+                    source,
+                });
+            }
+            Ok(LogRecord::Can { .. }) => break,
+            Ok(_) | Err(LogError::BadMessage { .. }) => {}
+            Err(source) => {
+                return Err(Error::Log {
+                    path: path.to_path_buf(),
+                    source,
+                });
+            }
+        }
+    }
+    Err(Error::NoProfile {
+        path: path.to_path_buf(),
+    })
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+/// Computes `z` and appends rows.
+struct RowSink<'a> {
+    writer: &'a mut StepsWriter,
+    task: &'a dyn Task,
+    log_index: i32,
+    path: &'a Path,
+    context: Option<(u32, TaskContext)>,
+}
+
+impl StepSink for RowSink<'_> {
+    fn step(&mut self, episode: &EpisodeInfo, step: &Step) -> Result<(), Error> {
+        let ctx = match &self.context {
+            Some((id, ctx)) if *id == episode.episode_id => ctx,
+            _ => {
+                let ctx = match episode.goal {
+                    Some([x, y, th]) => TaskContext::goal_pose(x, y, th),
+                    None => TaskContext::none(),
+                };
+                &self.context.insert((episode.episode_id, ctx)).1
+            }
+        };
+        let s = &step.status;
+        let state = RobotState::from_pose(s.x_m, s.y_m, s.theta_rad, s.v_mps, s.omega_radps);
+        let z = self
+            .task
+            .observation(&state, ctx)
+            .map_err(|source| Error::Observation {
+                path: self.path.to_path_buf(),
+                episode_id: episode.episode_id,
+                source,
+            })?;
+        self.writer.push(self.log_index, episode, step, &z)
+    }
+}
+
+/// The state of reading one log.
+struct LogPass<'a> {
+    path: &'a Path,
+    opts: &'a ConvertOptions,
+    task_name: &'a str,
+    profile: RobotProfile,
+    asm: CycleAssembler,
+    odo: Odometry,
+    v_mps: f64,
+    omega_radps: f64,
+    resampler: Resampler,
+    report: InputReport,
+    /// Counters at the open episode's start: frames, cycle stats.
+    episode_base: Option<(u64, CycleStats)>,
+    /// An episode being skipped (other task): its id.
+    skipping: Option<u32>,
+    last_time_ns: Option<u64>,
+}
+
+impl LogPass<'_> {
+    fn on_cycle(
+        &mut self,
+        cycle: &StatusCycle,
+        close_ns: u64,
+        sink: &mut RowSink<'_>,
+    ) -> Result<(), Error> {
+        if let Some(d) = cycle.displacement {
+            self.odo.update(&d, &self.profile);
+        }
+        if let Some(w) = cycle.wheel_speeds {
+            self.v_mps = 0.5 * (w.left_wheel_mps + w.right_wheel_mps);
+            self.omega_radps = w.yaw_rate_radps;
+        }
+        if cycle.displacement.is_some() && cycle.wheel_speeds.is_some() {
+            self.report.cycles_refreshing_state += 1;
+            let p: Pose2 = self.odo.pose();
+            let sample = StatusSample {
+                time_ns: close_ns,
+                x_m: p.x_m,
+                y_m: p.y_m,
+                theta_rad: p.theta_rad,
+                v_mps: self.v_mps,
+                omega_radps: self.omega_radps,
+            };
+            self.resampler.status(sample, sink)?;
+        }
+        Ok(())
+    }
+
+    fn end_episode(
+        &mut self,
+        time_ns: u64,
+        why: EpisodeEnd,
+        sink: &mut RowSink<'_>,
+    ) -> Result<(), Error> {
+        if !self.resampler.in_episode() {
+            return Ok(());
+        }
+        self.resampler.end(time_ns, why, sink)?;
+        let (frames0, stats0) = self.episode_base.take().unwrap_or_default();
+        let stats = self.asm.stats();
+        for counts in self.resampler.take_finished() {
+            self.report.episodes.push(EpisodeReport {
+                counts,
+                can_frames: self.report.can_rx_frames - frames0,
+                cycles_dropped: stats.dropped_cycles - stats0.dropped_cycles,
+                incomplete_cycles: stats.incomplete_cycles - stats0.incomplete_cycles,
+            });
+        }
+        Ok(())
+    }
+
+    fn on_record(&mut self, rec: LogRecord, sink: &mut RowSink<'_>) -> Result<(), Error> {
+        match rec {
+            LogRecord::Can {
+                dir: Direction::Rx,
+                iface,
+                time_ns,
+                frame,
+            } => {
+                self.report.can_rx_frames += 1;
+                self.last_time_ns = Some(time_ns);
+                let is_status = (id::CYCLE_START..=id::COMMAND_ECHO).contains(&frame.id)
+                    || frame.id == id::CU_STATUS;
+                match self.report.status_interface {
+                    Some(i) if i != iface => {
+                        self.report.other_interface_status_frames += u64::from(is_status);
+                        return Ok(());
+                    }
+                    None if is_status => self.report.status_interface = Some(iface),
+                    _ => {}
+                }
+                match self.asm.push_frame(time_ns, &frame, &self.profile) {
+                    CycleEvent::Pending => {}
+                    CycleEvent::Cycle(c) | CycleEvent::CycleAndOpened(c) => {
+                        self.on_cycle(&c, time_ns, sink)?
+                    }
+                }
+            }
+            LogRecord::Can { time_ns, .. } => {
+                self.report.can_tx_frames += 1;
+                self.last_time_ns = Some(time_ns);
+            }
+            LogRecord::Status { time_ns, .. } => {
+                self.report.status_records += 1;
+                self.last_time_ns = Some(time_ns);
+            }
+            LogRecord::Teleop { time_ns, cmd } => {
+                self.report.teleop_commands += 1;
+                self.last_time_ns = Some(time_ns);
+                self.resampler
+                    .teleop(time_ns, [cmd.velocity_mps, cmd.turn_radps]);
+            }
+            LogRecord::Json {
+                channel,
+                time_ns,
+                value,
+            } if channel == POLICY_STEP_TOPIC => {
+                self.report.policy_steps += 1;
+                self.last_time_ns = Some(time_ns);
+                self.resampler.policy(policy_step(time_ns, &value));
+            }
+            LogRecord::Episode { time_ns, ev } => {
+                self.last_time_ns = Some(time_ns);
+                self.on_episode(time_ns, ev, sink)?;
+            }
+            LogRecord::Json { time_ns, .. } => {
+                self.report.other_records += 1;
+                self.last_time_ns = Some(time_ns);
+            }
+            LogRecord::Metadata { .. } | LogRecord::Attachment { .. } => {
+                self.report.other_records += 1
+            }
+        }
+        Ok(())
+    }
+
+    fn on_episode(
+        &mut self,
+        time_ns: u64,
+        ev: lfd_log::EpisodeEvent,
+        sink: &mut RowSink<'_>,
+    ) -> Result<(), Error> {
+        match ev.event {
+            lfd_log::EpisodeEventKind::Start => {
+                self.end_episode(time_ns, EpisodeEnd::NextStart, sink)?;
+                self.skipping = None;
+                if ev.task != self.task_name {
+                    let r = self.opts.reconcile;
+                    if r.skip_other_tasks {
+                        self.skipping = Some(ev.episode_id);
+                        self.report.skipped_episodes.push(SkippedEpisode {
+                            episode_id: ev.episode_id,
+                            task: ev.task.clone(),
+                            reason: format!(
+                                "task `{}` is not `{}` (--reconcile skip-other-tasks)",
+                                ev.task, self.task_name
+                            ),
+                        });
+                        return Ok(());
+                    }
+                    if !r.relabel_tasks {
+                        return Err(Error::OtherTask {
+                            path: self.path.to_path_buf(),
+                            episode_id: ev.episode_id,
+                            found: ev.task,
+                            expected: self.task_name.to_string(),
+                        });
+                    }
+                }
+                let info = EpisodeInfo {
+                    episode_id: ev.episode_id,
+                    kind: match ev.kind {
+                        lfd_log::EpisodeKind::Demonstration => EpisodeKind::Demonstration,
+                        lfd_log::EpisodeKind::Execution => EpisodeKind::Execution,
+                    },
+                    task: ev.task,
+                    goal: ev.goal.map(|g| [g.x_m, g.y_m, g.theta_rad]),
+                    teacher: ev.teacher,
+                    primitive: ev.primitive,
+                    start_ns: time_ns,
+                };
+                self.episode_base = Some((self.report.can_rx_frames, self.asm.stats()));
+                self.resampler.start(info, sink)?;
+            }
+            lfd_log::EpisodeEventKind::Stop => {
+                if self.skipping.take().is_some() {
+                    return Ok(());
+                }
+                // A stop for another episode than the open one still ends it.
+                self.end_episode(time_ns, EpisodeEnd::Stop, sink)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, why: EpisodeEnd, sink: &mut RowSink<'_>) -> Result<(), Error> {
+        let last = self.last_time_ns.unwrap_or(0);
+        if let Some(c) = self.asm.finish() {
+            self.on_cycle(&c, last, sink)?;
+        }
+        self.report.cycles = self.asm.stats();
+        self.end_episode(last, why, sink)
+    }
+}
+
+/// The fields of a `/policy/step` record the dataset keeps. Missing or
+/// ill-typed fields become nulls: the runtime's schema owns the record.
+pub fn policy_step(time_ns: u64, v: &serde_json::Value) -> PolicyStep {
+    let a = v.get("a").and_then(|a| a.as_array()).and_then(|a| {
+        let x = a.first()?.as_f64()?;
+        let y = a.get(1)?.as_f64()?;
+        Some([x, y])
+    });
+    PolicyStep {
+        time_ns,
+        a,
+        support_distance: v
+            .get("support_distance")
+            .and_then(serde_json::Value::as_f64),
+        predicting_point_id: v
+            .get("predicting_point_id")
+            .and_then(serde_json::Value::as_i64),
+        sub_policy: v
+            .get("sub_policy")
+            .and_then(serde_json::Value::as_str)
+            .map(str::to_string),
+    }
+}
+
+/// Converts the logs into one steps file. On error nothing is written (an
+/// existing file at `out` is left as it was).
+pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
+    if opts.logs.is_empty() {
+        return Err(Error::NoInput);
+    }
+    let task = task_by_name(&opts.task).map_err(Error::Task)?;
+    let action = task.action_spec();
+    if action.dims.len() != 2
+        || action.index_of("v") != Some(0)
+        || action.index_of("omega") != Some(1)
+    {
+        return Err(Error::ActionSpace {
+            task: opts.task.clone(),
+            found: action
+                .dims
+                .iter()
+                .map(|d| d.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        });
+    }
+
+    // Hash and check every input before writing anything.
+    let mut hashes: Vec<(String, u64)> = Vec::with_capacity(opts.logs.len());
+    let mut metas: Vec<LogMetadata> = Vec::with_capacity(opts.logs.len());
+    for path in &opts.logs {
+        let (sha, bytes) = sha256_file(path)?;
+        if let Some(j) = hashes.iter().position(|(s, _)| *s == sha) {
+            return Err(Error::DuplicateInput {
+                first: opts.logs[j].clone(),
+                second: path.clone(),
+                sha256: sha,
+            });
+        }
+        let meta = read_metadata(path)?;
+        if let Some(first) = metas.first() {
+            if first.profile != meta.profile && !opts.reconcile.profiles {
+                let same_name = first.profile.name == meta.profile.name;
+                return Err(Error::MixedProfiles {
+                    path: path.clone(),
+                    found: if same_name {
+                        format!("{} (same name, other values)", meta.profile.name)
+                    } else {
+                        meta.profile.name.clone()
+                    },
+                    first_path: opts.logs[0].clone(),
+                    expected: first.profile.name.clone(),
+                });
+            }
+        }
+        hashes.push((sha, bytes));
+        metas.push(meta);
+    }
+
+    let mut writer = StepsWriter::create(&opts.out, task.obs_dim(), 2)?;
+    let mut report = ConversionReport {
+        output: opts.out.display().to_string(),
+        task: task.name().to_string(),
+        task_version: task.version(),
+        rows: 0,
+        row_groups: 0,
+        complete: true,
+        totals: Default::default(),
+        inputs: Vec::new(),
+    };
+    let mut inputs = Vec::with_capacity(opts.logs.len());
+    for (i, path) in opts.logs.iter().enumerate() {
+        let log_index = i32::try_from(i).unwrap_or(i32::MAX);
+        let (sha, bytes) = hashes[i].clone();
+        let meta = &metas[i];
+        let cfg = ResampleConfig {
+            rate_hz: opts.rate_hz,
+            max_gap_cycles: opts.max_gap_cycles,
+            action_timeout_ns: (meta.profile.command_timeout_s * 1e9).round() as u64,
+        };
+        cfg.validate()?;
+        let input = convert_one(
+            path,
+            log_index,
+            &sha,
+            bytes,
+            meta,
+            cfg,
+            opts,
+            task.as_ref(),
+            &mut writer,
+        )?;
+        inputs.push(InputLog {
+            name: file_name(path),
+            sha256: sha,
+            bytes,
+            robot_profile: meta.profile.name.clone(),
+            recorded_software_version: meta.software_version.clone(),
+            recorded_git_hash: meta.git_hash.clone(),
+            complete: input.complete(),
+            records_read: input.records_read,
+        });
+        report.inputs.push(input);
+    }
+    report.summarize();
+
+    let first_profile = &metas[0].profile;
+    let common = metas.iter().all(|m| m.profile == *first_profile);
+    let cfg0 = ResampleConfig {
+        rate_hz: opts.rate_hz,
+        max_gap_cycles: opts.max_gap_cycles,
+        action_timeout_ns: (first_profile.command_timeout_s * 1e9).round() as u64,
+    };
+    let manifest = Manifest {
+        table_kind: TABLE_KIND.to_string(),
+        schema_version: SCHEMA_VERSION,
+        software: Software::this_build(),
+        task: TaskInfo {
+            name: task.name().to_string(),
+            version: task.version(),
+            observation: task
+                .observation_spec()
+                .dims
+                .iter()
+                .map(|d| Dim {
+                    name: d.name.clone(),
+                    unit: d.unit.clone(),
+                })
+                .collect(),
+            action: action
+                .dims
+                .iter()
+                .map(|d| Dim {
+                    name: d.name.clone(),
+                    unit: d.unit.clone(),
+                })
+                .collect(),
+        },
+        resampling: Resampling {
+            rate_hz: opts.rate_hz,
+            max_gap_cycles: opts.max_gap_cycles,
+            status_period_ns: STATUS_PERIOD_NS,
+            gap_threshold_ns: cfg0.gap_threshold_ns(),
+            action_timeout_ns: cfg0.action_timeout_ns,
+        },
+        robot_profile: common.then(|| first_profile.clone()),
+        reconcile: opts.reconcile.names(),
+        inputs,
+        rows: writer.rows(),
+        episodes: report
+            .inputs
+            .iter()
+            .flat_map(|i| &i.episodes)
+            .filter(|e| e.counts.steps_written > 0)
+            .count() as u64,
+    };
+    let summary = writer.finish(&manifest)?;
+    report.rows = summary.rows;
+    report.row_groups = summary.row_groups;
+    Ok(report)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn convert_one(
+    path: &Path,
+    log_index: i32,
+    sha: &str,
+    bytes: u64,
+    meta: &LogMetadata,
+    cfg: ResampleConfig,
+    opts: &ConvertOptions,
+    task: &dyn Task,
+    writer: &mut StepsWriter,
+) -> Result<InputReport, Error> {
+    let mut reader = LogReader::open(path).map_err(|source| Error::Log {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut pass = LogPass {
+        path,
+        opts,
+        task_name: task.name(),
+        profile: meta.profile.clone(),
+        asm: CycleAssembler::new(),
+        odo: Odometry::new(Pose2::default()),
+        v_mps: 0.0,
+        omega_radps: 0.0,
+        resampler: Resampler::new(cfg),
+        report: InputReport {
+            log_index,
+            path: path.display().to_string(),
+            sha256: sha.to_string(),
+            bytes,
+            robot_profile: meta.profile.name.clone(),
+            records_read: 0,
+            can_rx_frames: 0,
+            can_tx_frames: 0,
+            status_interface: None,
+            other_interface_status_frames: 0,
+            cycles: CycleStats::default(),
+            cycles_refreshing_state: 0,
+            status_records: 0,
+            teleop_commands: 0,
+            policy_steps: 0,
+            other_records: 0,
+            bad_messages: Vec::new(),
+            truncation: None,
+            episodes: Vec::new(),
+            skipped_episodes: Vec::new(),
+        },
+        episode_base: None,
+        skipping: None,
+        last_time_ns: None,
+    };
+    let mut sink = RowSink {
+        writer,
+        task,
+        log_index,
+        path,
+        context: None,
+    };
+    let mut end = EpisodeEnd::EndOfLog;
+    for rec in reader.by_ref() {
+        match rec {
+            Ok(rec) => {
+                pass.report.records_read += 1;
+                if let Some(t) = record_time(&rec) {
+                    if i64::try_from(t).is_err() {
+                        return Err(Error::TimeRange {
+                            path: path.to_path_buf(),
+                            time_ns: t,
+                        });
+                    }
+                }
+                pass.on_record(rec, &mut sink)?;
+            }
+            Err(e @ LogError::BadMessage { .. }) => {
+                if !opts.allow_truncated {
+                    return Err(Error::Log {
+                        path: path.to_path_buf(),
+                        source: e,
+                    });
+                }
+                pass.report.bad_messages.push(BadMessage {
+                    error: e.to_string(),
+                });
+            }
+            Err(e) => {
+                if !opts.allow_truncated {
+                    return Err(Error::Log {
+                        path: path.to_path_buf(),
+                        source: e,
+                    });
+                }
+                pass.report.truncation = Some(Truncation {
+                    error: e.to_string(),
+                    bytes_read: 0,
+                    bytes_total: bytes,
+                    last_record_time_ns: pass.last_time_ns,
+                    episode_cut: pass.resampler.open_episode().map(|e| e.episode_id),
+                });
+                end = EpisodeEnd::Truncated;
+                break;
+            }
+        }
+    }
+    if let Some(t) = pass.report.truncation.as_mut() {
+        t.bytes_read = reader.bytes_read();
+    }
+    pass.finish(end, &mut sink)?;
+    Ok(pass.report)
+}
+
+fn record_time(rec: &LogRecord) -> Option<u64> {
+    match rec {
+        LogRecord::Can { time_ns, .. }
+        | LogRecord::Status { time_ns, .. }
+        | LogRecord::Teleop { time_ns, .. }
+        | LogRecord::Episode { time_ns, .. }
+        | LogRecord::Json { time_ns, .. } => Some(*time_ns),
+        LogRecord::Metadata { .. } | LogRecord::Attachment { .. } => None,
+    }
+}

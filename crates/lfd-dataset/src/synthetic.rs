@@ -1,0 +1,344 @@
+//! Synthetic logs for benchmarks and tests, written the way the recorder
+//! writes real ones.
+//!
+//! [`LogRecorder`] wraps `lfd-log`'s writer and does what `lfd-record` does
+//! with what it sees: every received frame goes to `/can/rx`, status frames
+//! are assembled into cycles and each closed cycle (with the odometry pose
+//! after it) goes to `/rmp/status`, teacher commands to `/teleop/command`,
+//! episode events to `/episode`, runtime steps to `/policy/step`. The fixture
+//! generator drives it from the simulated RMP (`lfd-sim`); the benchmark
+//! drives it from [`KinematicRobot`], a plain unicycle that emits the status
+//! frames of an RMP 200 in the order seen on a real bus. It is not a
+//! simulator: no dynamics, no noise, no command handling.
+
+use std::path::{Path, PathBuf};
+
+use lfd_log::{
+    Direction, EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter,
+    StatusRecord, TeleopCommand, WriterOptions,
+};
+use lfd_rmp::{CanFrame, CycleAssembler, Odometry, Pose2, RobotProfile, id, put_integrator_i32};
+
+use crate::Error;
+
+/// JSON Schema of the `/policy/step` records the synthetic and fixture
+/// executions carry (the fields the converter reads).
+pub const POLICY_STEP_SCHEMA_JSON: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "lfd.PolicyStep",
+  "type": "object",
+  "properties": {
+    "step": { "type": "integer" },
+    "z": { "type": "array", "items": { "type": "number" } },
+    "a": { "type": "array", "items": { "type": "number" }, "minItems": 2, "maxItems": 2 },
+    "support_distance": { "type": "number" },
+    "predicting_point_id": { "type": "integer" },
+    "sub_policy": { "type": ["string", "null"] },
+    "critique_scale": { "type": "number" }
+  },
+  "required": ["a"]
+}
+"#;
+
+/// Schema name of `/policy/step`.
+pub const POLICY_STEP_SCHEMA_NAME: &str = "lfd.PolicyStep";
+
+fn log_err(path: &Path, source: lfd_log::LogError) -> Error {
+    Error::Log {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Records a log as `lfd-record` would. See the module documentation.
+#[derive(Debug)]
+pub struct LogRecorder {
+    writer: LogWriter,
+    path: PathBuf,
+    profile: RobotProfile,
+    iface: u8,
+    asm: CycleAssembler,
+    odo: Odometry,
+    frames: u64,
+    cycles: u64,
+}
+
+impl LogRecorder {
+    /// Starts a log at `path` with this metadata (fixed software version and
+    /// git hash make the bytes reproducible).
+    pub fn create(path: &Path, meta: &LogMetadata) -> Result<Self, Error> {
+        let mut writer = LogWriter::create(path, meta, WriterOptions::default())
+            .map_err(|e| log_err(path, e))?;
+        let iface = writer.add_interface("can0");
+        Ok(Self {
+            writer,
+            path: path.to_path_buf(),
+            profile: meta.profile.clone(),
+            iface,
+            asm: CycleAssembler::new(),
+            odo: Odometry::new(Pose2::default()),
+            frames: 0,
+            cycles: 0,
+        })
+    }
+
+    /// Metadata for a reproducible log: the given profile, and `software`
+    /// as both version and git hash.
+    pub fn metadata(profile: RobotProfile, software: &str) -> LogMetadata {
+        let mut meta = LogMetadata::for_this_build(profile);
+        meta.software_version = software.to_string();
+        meta.git_hash = software.to_string();
+        meta
+    }
+
+    /// A frame received from the bus at `time_ns`.
+    pub fn frame_rx(&mut self, time_ns: u64, frame: &CanFrame) -> Result<(), Error> {
+        self.writer
+            .write_can(Direction::Rx, self.iface, time_ns, frame)
+            .map_err(|e| log_err(&self.path, e))?;
+        self.frames += 1;
+        if let Some(cycle) = self.asm.push_frame(time_ns, frame, &self.profile).cycle() {
+            if let Some(d) = cycle.displacement {
+                self.odo.update(&d, &self.profile);
+            }
+            let rec = StatusRecord {
+                iface: self.iface,
+                cycle,
+                odom_pose: self.odo.pose(),
+            };
+            self.writer
+                .write_status(time_ns, &rec)
+                .map_err(|e| log_err(&self.path, e))?;
+            self.cycles += 1;
+        }
+        self.writer
+            .tick(time_ns)
+            .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// A frame this host sent at `time_ns` (`/can/tx`).
+    pub fn frame_tx(&mut self, time_ns: u64, frame: &CanFrame) -> Result<(), Error> {
+        self.writer
+            .write_can(Direction::Tx, self.iface, time_ns, frame)
+            .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// A teacher command.
+    pub fn teleop(&mut self, time_ns: u64, cmd: &TeleopCommand) -> Result<(), Error> {
+        self.writer
+            .write_teleop(time_ns, cmd)
+            .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// An episode event.
+    pub fn episode(&mut self, time_ns: u64, ev: &EpisodeEvent) -> Result<(), Error> {
+        self.writer
+            .write_episode(time_ns, ev)
+            .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// A runtime step record on `/policy/step`.
+    pub fn policy_step(&mut self, time_ns: u64, value: &serde_json::Value) -> Result<(), Error> {
+        self.writer
+            .write_json(
+                crate::POLICY_STEP_TOPIC,
+                POLICY_STEP_SCHEMA_NAME,
+                POLICY_STEP_SCHEMA_JSON,
+                time_ns,
+                value,
+            )
+            .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// Frames and status cycles recorded so far.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.frames, self.cycles)
+    }
+
+    /// Ends the log and renames it into place.
+    pub fn finish(self) -> Result<PathBuf, Error> {
+        let path = self.path.clone();
+        self.writer.finish().map_err(|e| log_err(&path, e))
+    }
+}
+
+fn slots(s: [i16; 4]) -> [u8; 8] {
+    let mut d = [0u8; 8];
+    for (i, v) in s.iter().enumerate() {
+        d[2 * i..2 * i + 2].copy_from_slice(&v.to_be_bytes());
+    }
+    d
+}
+
+fn sat_i16(v: f64) -> i16 {
+    v.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
+}
+
+/// A unicycle emitting RMP 200 status frames (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct KinematicRobot {
+    profile: RobotProfile,
+    fore_aft_m: f64,
+    yaw_rad: f64,
+    left_m: f64,
+    right_m: f64,
+    servo: u16,
+}
+
+/// Frames of one status cycle in real-bus order (12 frames).
+pub type CycleFrames = [CanFrame; 12];
+
+impl KinematicRobot {
+    /// At rest at the origin.
+    pub fn new(profile: RobotProfile) -> Self {
+        Self {
+            profile,
+            fore_aft_m: 0.0,
+            yaw_rad: 0.0,
+            left_m: 0.0,
+            right_m: 0.0,
+            servo: 0,
+        }
+    }
+
+    /// Moves for `dt_s` at `v_mps`, `omega_radps` and returns the cycle's
+    /// frames: 0x400, 0x401, 0x688, 0x680, 0x402, 0x403, 0x404, 0x414,
+    /// 0x405, 0x406, 0x688, 0x407.
+    pub fn step(&mut self, v_mps: f64, omega_radps: f64, dt_s: f64) -> CycleFrames {
+        let p = &self.profile;
+        let half = 0.5 * p.track_width_m * omega_radps;
+        self.fore_aft_m += v_mps * dt_s;
+        self.yaw_rad += omega_radps * dt_s;
+        self.left_m += (v_mps - half) * dt_s;
+        self.right_m += (v_mps + half) * dt_s;
+        self.servo = self.servo.wrapping_add(1);
+        let counts = |m: f64| (m * p.displacement_counts_per_m).round() as i64 as i32;
+        let yaw_counts = (p.yaw_sign * self.yaw_rad / std::f64::consts::TAU * p.yaw_counts_per_rev)
+            .round() as i64 as i32;
+        let mut wheel_disp = [0u8; 8];
+        put_integrator_i32(&mut wheel_disp[0..4], counts(self.left_m));
+        put_integrator_i32(&mut wheel_disp[4..8], counts(self.right_m));
+        let mut disp = [0u8; 8];
+        put_integrator_i32(&mut disp[0..4], counts(self.fore_aft_m));
+        put_integrator_i32(&mut disp[4..8], yaw_counts);
+        let deg = 180.0 / std::f64::consts::PI;
+        let speeds = slots([
+            sat_i16((v_mps - half) * p.wheel_speed_counts_per_mps),
+            sat_i16((v_mps + half) * p.wheel_speed_counts_per_mps),
+            sat_i16(p.yaw_sign * omega_radps * deg * p.rate_counts_per_degps),
+            self.servo as i16,
+        ]);
+        let echo = slots([
+            sat_i16(v_mps * p.velocity_command_counts_per_mps),
+            sat_i16(omega_radps * p.turn_command_counts_per_radps),
+            0,
+            0,
+        ]);
+        [
+            CanFrame::with_data(id::CYCLE_START, [0; 8]),
+            CanFrame::with_data(id::ATTITUDE, [0; 8]),
+            CanFrame::with_data(id::UI_HEARTBEAT, [0; 8]),
+            CanFrame::with_data(id::CU_STATUS, [0, 0, 0, 0x80, 0, 0, 0, 0]),
+            CanFrame::with_data(id::WHEEL_SPEEDS, speeds),
+            CanFrame::with_data(id::WHEEL_DISPLACEMENT, wheel_disp),
+            CanFrame::with_data(id::DISPLACEMENT, disp),
+            CanFrame::with_data(id::UNKNOWN_414, [0; 8]),
+            CanFrame::with_data(id::MOTOR_TORQUE, [0; 8]),
+            CanFrame::with_data(id::BATTERY_AND_MODE, [0, 1, 0, 0, 0x02, 0x7A, 0x01, 0x38]),
+            CanFrame::with_data(id::UI_HEARTBEAT, [0; 8]),
+            CanFrame::with_data(id::COMMAND_ECHO, echo),
+        ]
+    }
+}
+
+/// What [`write_synthetic_log`] makes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SyntheticSpec {
+    /// Length of the log (s).
+    pub duration_s: f64,
+    /// Length of each demonstration episode (s); episodes follow each other
+    /// with 1 s between them.
+    pub episode_s: f64,
+    /// Teleop command rate (Hz).
+    pub teleop_hz: f64,
+    /// Log time of the first frame (ns).
+    pub start_ns: u64,
+}
+
+impl Default for SyntheticSpec {
+    fn default() -> Self {
+        Self {
+            duration_s: 60.0,
+            episode_s: 20.0,
+            teleop_hz: 20.0,
+            start_ns: 1_700_000_000_000_000_000,
+        }
+    }
+}
+
+/// Writes a demonstration log of task `positioning` driven along smooth
+/// curves; returns (frames, cycles) recorded.
+pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u64), Error> {
+    let profile = RobotProfile::rmp200();
+    let mut rec = LogRecorder::create(path, &LogRecorder::metadata(profile.clone(), "synthetic"))?;
+    let mut robot = KinematicRobot::new(profile.clone());
+    let cycles = (spec.duration_s * 100.0).round() as u64;
+    let teleop_every = ((100.0 / spec.teleop_hz).round() as u64).max(1);
+    let episode_cycles = ((spec.episode_s + 1.0) * 100.0).round() as u64;
+    let active_cycles = (spec.episode_s * 100.0).round() as u64;
+    let mut episode_id = 0u32;
+    for c in 0..cycles {
+        let t0 = spec.start_ns + c * 10_000_000;
+        let ts = c as f64 * 0.01;
+        let v = 0.5 + 0.3 * (0.2 * ts).sin();
+        let w = 0.4 * (0.13 * ts).sin();
+        let in_ep = c % episode_cycles;
+        if in_ep == 0 && c + active_cycles <= cycles {
+            let ev = EpisodeEvent {
+                event: EpisodeEventKind::Start,
+                episode_id,
+                kind: EpisodeKind::Demonstration,
+                task: "positioning".into(),
+                goal: Some(Goal {
+                    x_m: 2.0 + f64::from(episode_id % 5),
+                    y_m: 1.0,
+                    theta_rad: 0.5,
+                }),
+                teacher: Some("synthetic".into()),
+                primitive: None,
+                reason: None,
+            };
+            rec.episode(t0, &ev)?;
+        }
+        if in_ep == active_cycles && c >= active_cycles {
+            let ev = EpisodeEvent {
+                event: EpisodeEventKind::Stop,
+                episode_id,
+                kind: EpisodeKind::Demonstration,
+                task: "positioning".into(),
+                goal: None,
+                teacher: None,
+                primitive: None,
+                reason: Some("done".into()),
+            };
+            rec.episode(t0, &ev)?;
+            episode_id += 1;
+        }
+        if c % teleop_every == 0 {
+            let cmd = TeleopCommand {
+                velocity_mps: v,
+                turn_radps: w,
+                velocity_counts: sat_i16(v * profile.velocity_command_counts_per_mps),
+                turn_counts: sat_i16(w * profile.turn_command_counts_per_radps),
+                source: "script:synthetic".into(),
+            };
+            rec.teleop(t0 + 1_000, &cmd)?;
+        }
+        for (i, f) in robot.step(v, w, 0.01).iter().enumerate() {
+            rec.frame_rx(t0 + 2_000 + i as u64 * 50_000, f)?;
+        }
+    }
+    let counts = rec.counts();
+    rec.finish()?;
+    Ok(counts)
+}
