@@ -908,3 +908,37 @@ fn node_is_deterministic() {
     };
     assert_eq!(run(), run());
 }
+
+// ---------------------------------------------------------------- invariants
+
+#[test]
+fn library_is_sans_io() {
+    // The library reads no clock, opens no file or socket, starts no thread:
+    // only the binary (src/bin) may. Checked on the sources themselves.
+    let sources = [
+        ("lib.rs", include_str!("lib.rs")),
+        ("noise.rs", include_str!("noise.rs")),
+        ("node.rs", include_str!("node.rs")),
+        ("plant.rs", include_str!("plant.rs")),
+    ];
+    let banned = [
+        "std::time",
+        "std::fs",
+        "std::net",
+        "std::thread",
+        "std::io",
+        "std::process",
+        "std::env",
+        "lfd_can",
+        "libc",
+        "Instant",
+        "SystemTime",
+        "from_entropy",
+        "thread_rng",
+    ];
+    for (name, src) in sources {
+        for word in banned {
+            assert!(!src.contains(word), "{name} mentions `{word}`");
+        }
+    }
+}
