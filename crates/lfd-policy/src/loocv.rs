@@ -1,0 +1,221 @@
+//! Bandwidth search by leave-one-out cross-validation (thesis 5.1.1, 7.1.2.1).
+//!
+//! The score of a bandwidth is the mean, over points, of the squared error of
+//! predicting each point's action from all the others, each action dimension
+//! divided by its range in the data so that m/s and rad/s weigh alike.
+//!
+//! The tree-based search makes one radius query per point, at the largest
+//! candidate's truncation radius, and scores every candidate from that one
+//! neighbour list; each candidate uses only the neighbours inside its own
+//! truncation radius, so every score carries the truncation bound of
+//! [`crate::LwrPolicy`] (epsilon of the action range per prediction).
+
+use serde::{Deserialize, Serialize};
+
+use crate::index::PointIndex;
+use crate::lwr::{DEFAULT_TRUNCATION_TOLERANCE, check_bandwidth, truncation_exponent};
+use crate::scaling::sq_dist;
+use crate::support::SupportStats;
+use crate::{Dataset, Error, KernelScales};
+
+/// One candidate bandwidth and its LOOCV score.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoocvPoint {
+    /// Bandwidth `h`, scaled units.
+    pub bandwidth: f64,
+    /// Mean range-normalized squared error.
+    pub mse: f64,
+}
+
+/// The outcome of a bandwidth search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoocvReport {
+    /// Every candidate in the order given, with its score.
+    pub candidates: Vec<LoocvPoint>,
+    /// The candidate with the lowest score (the smaller bandwidth on a tie).
+    pub best_bandwidth: f64,
+    /// Its score.
+    pub best_mse: f64,
+    /// Points cross-validated.
+    pub points: usize,
+}
+
+/// `count` bandwidths spaced evenly in log scale from `lo` to `hi`.
+pub fn log_spaced(lo: f64, hi: f64, count: usize) -> Vec<f64> {
+    if count <= 1 {
+        return vec![lo];
+    }
+    let (a, b) = (lo.ln(), hi.ln());
+    (0..count)
+        .map(|i| (a + (b - a) * i as f64 / (count - 1) as f64).exp())
+        .collect()
+}
+
+/// The default grid: 16 bandwidths, log-spaced from half the mean 1-NN
+/// distance to 0.3 of the unit range, with floors so the grid is never
+/// degenerate. Narrower kernels than half the mean 1-NN distance make LWR
+/// a 1-NN policy; wider than a third of the range, a global average.
+pub fn default_bandwidth_grid(support: &SupportStats) -> Vec<f64> {
+    let hi = 0.3;
+    let lo = (0.5 * support.lambda).clamp(1e-4, hi / 16.0);
+    log_spaced(lo, hi, 16)
+}
+
+fn check_inputs(dataset: &Dataset, candidates: &[f64]) -> Result<(), Error> {
+    if dataset.len() < 2 {
+        return Err(Error::TooFewPoints {
+            what: "LOOCV",
+            needed: 2,
+            found: dataset.len(),
+        });
+    }
+    if candidates.is_empty() {
+        return Err(Error::InvalidParameter {
+            name: "candidates",
+            value: 0.0,
+            reason: "at least one bandwidth is needed",
+        });
+    }
+    candidates.iter().try_for_each(|h| check_bandwidth(*h))
+}
+
+fn report(candidates: &[f64], sums: &[f64], n: usize) -> LoocvReport {
+    let points: Vec<LoocvPoint> = candidates
+        .iter()
+        .zip(sums)
+        .map(|(h, s)| LoocvPoint {
+            bandwidth: *h,
+            mse: s / n as f64,
+        })
+        .collect();
+    let mut best = points[0];
+    for p in &points[1..] {
+        if p.mse < best.mse || (p.mse == best.mse && p.bandwidth < best.bandwidth) {
+            best = *p;
+        }
+    }
+    LoocvReport {
+        candidates: points,
+        best_bandwidth: best.bandwidth,
+        best_mse: best.mse,
+        points: n,
+    }
+}
+
+/// Adds the squared, range-normalized error of the weighted average in
+/// `sum_wa / sum_w` against `target`.
+#[inline]
+fn add_error(sum_w: f64, sum_wa: &[f64], target: &[f64], inv_range: &[f64]) -> f64 {
+    let mut e = 0.0;
+    for ((s, t), r) in sum_wa.iter().zip(target).zip(inv_range) {
+        let d = (s / sum_w - t) * r;
+        e += d * d;
+    }
+    e
+}
+
+/// LOOCV over `candidates` using the KD-tree.
+pub fn loocv(
+    dataset: &Dataset,
+    scales: &KernelScales,
+    candidates: &[f64],
+) -> Result<LoocvReport, Error> {
+    check_inputs(dataset, candidates)?;
+    let index = PointIndex::new(dataset.clone(), scales.clone())?;
+    let n = index.len();
+    let ad = dataset.action_dim();
+    let inv_range: Vec<f64> = dataset.action_ranges().iter().map(|r| 1.0 / r).collect();
+    let actions = dataset.actions();
+    // The truncation uses n - 1 points (one is left out).
+    let exponent = truncation_exponent(n - 1, DEFAULT_TRUNCATION_TOLERANCE);
+    // Work on the candidates in ascending order; truncation radii grow with
+    // the bandwidth, so a neighbour inside candidate c's radius is inside
+    // every larger one's.
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by(|&a, &b| candidates[a].total_cmp(&candidates[b]));
+    let sorted: Vec<f64> = order.iter().map(|&c| candidates[c]).collect();
+    let count = sorted.len();
+    let cut: Vec<f64> = sorted.iter().map(|h| exponent * h * h).collect();
+    let inv_h2: Vec<f64> = sorted.iter().map(|h| 1.0 / (h * h)).collect();
+    let mut sums_sorted = vec![0.0; count];
+    let mut neighbours: Vec<(f64, usize)> = Vec::new();
+    let mut found = Vec::with_capacity(2);
+    let mut scratch = Vec::with_capacity(2);
+    let mut sum_w = vec![0.0; count];
+    let mut sum_wa = vec![0.0; count * ad];
+    for i in 0..n {
+        let u = index.point(i);
+        index.nearest_n(u, 2, &mut found, &mut scratch);
+        let d1 = found.iter().find(|(j, _)| *j != i).map_or(0.0, |(_, d)| *d);
+        neighbours.clear();
+        index.visit_within(u, d1 + cut[count - 1], |j, d| {
+            if j != i {
+                neighbours.push((d - d1, j));
+            }
+        });
+        sum_w.iter_mut().for_each(|s| *s = 0.0);
+        sum_wa.iter_mut().for_each(|s| *s = 0.0);
+        for &(excess, j) in &neighbours {
+            let a = &actions[j * ad..(j + 1) * ad];
+            let first = cut.partition_point(|c| *c < excess);
+            for c in first..count {
+                let w = (-excess * inv_h2[c]).exp();
+                sum_w[c] += w;
+                for (s, v) in sum_wa[c * ad..(c + 1) * ad].iter_mut().zip(a) {
+                    *s += w * v;
+                }
+            }
+        }
+        let target = &actions[i * ad..(i + 1) * ad];
+        for c in 0..count {
+            // The nearest other point is always inside, so sum_w >= 1.
+            sums_sorted[c] +=
+                add_error(sum_w[c], &sum_wa[c * ad..(c + 1) * ad], target, &inv_range);
+        }
+    }
+    let mut sums = vec![0.0; count];
+    for (k, &c) in order.iter().enumerate() {
+        sums[c] = sums_sorted[k];
+    }
+    Ok(report(candidates, &sums, n))
+}
+
+/// LOOCV by brute force, O(n^2) per bandwidth, exact (no truncation): the
+/// reference for tests and benches.
+pub fn loocv_naive(
+    dataset: &Dataset,
+    scales: &KernelScales,
+    candidates: &[f64],
+) -> Result<LoocvReport, Error> {
+    check_inputs(dataset, candidates)?;
+    let n = dataset.len();
+    let dim = dataset.obs_dim();
+    let ad = dataset.action_dim();
+    let scaled = scales.scale_all(dataset.observations());
+    let point = |i: usize| &scaled[i * dim..(i + 1) * dim];
+    let inv_range: Vec<f64> = dataset.action_ranges().iter().map(|r| 1.0 / r).collect();
+    let actions = dataset.actions();
+    let mut sums = vec![0.0; candidates.len()];
+    let mut sum_wa = vec![0.0; ad];
+    for (c, h) in candidates.iter().enumerate() {
+        let inv_h2 = 1.0 / (h * h);
+        for i in 0..n {
+            let u = point(i);
+            let d1 = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| sq_dist(u, point(j)))
+                .fold(f64::INFINITY, f64::min);
+            let mut sum_w = 0.0;
+            sum_wa.iter_mut().for_each(|s| *s = 0.0);
+            for j in (0..n).filter(|&j| j != i) {
+                let w = (-(sq_dist(u, point(j)) - d1) * inv_h2).exp();
+                sum_w += w;
+                for (s, v) in sum_wa.iter_mut().zip(&actions[j * ad..(j + 1) * ad]) {
+                    *s += w * v;
+                }
+            }
+            sums[c] += add_error(sum_w, &sum_wa, &actions[i * ad..(i + 1) * ad], &inv_range);
+        }
+    }
+    Ok(report(candidates, &sums, n))
+}

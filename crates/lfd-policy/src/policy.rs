@@ -1,0 +1,352 @@
+//! The composite policy: sub-policies, a selector, and one prediction type.
+
+use lfd_task::{ActionSpec, ObservationSpec, Task};
+use serde::{Deserialize, Serialize};
+
+use crate::index::PointIndex;
+use crate::support::SupportStats;
+use crate::{
+    BcPolicy, Dataset, DwlSelector, Error, FpsSelector, KernelScales, LwrPolicy, SubPolicyRole,
+    check_query,
+};
+
+/// What a prediction returns, whatever produced it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// The action, one value per action dimension; always finite.
+    pub action: Vec<f64>,
+    /// Scaled Euclidean distance from the query to the nearest point of the
+    /// predicting sub-policy's dataset (the support of thesis 2.3.2.1).
+    pub support_distance: f64,
+    /// Id of that nearest point.
+    pub nearest_point_id: u64,
+    /// Id of the predicting point: the nearest for LWR, the critique-scaled
+    /// nearest for BC.
+    pub predicting_point_id: u64,
+    /// `l_t`: squared scaled distance to the predicting point, unscaled by
+    /// its critique scale (the input of a BC critique).
+    pub predicting_sq_distance: f64,
+    /// Critique scale of the predicting point.
+    pub predicting_critique_scale: f64,
+    /// Index of the sub-policy that predicted (in a [`Policy`]).
+    pub sub_policy: Option<usize>,
+    /// Probability with which that sub-policy was selected (DWL only).
+    pub selection_probability: Option<f64>,
+}
+
+/// The regression method of a sub-policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Locally weighted regression.
+    Lwr,
+    /// Critique-scaled 1-NN (Binary Critiquing).
+    BcNearest,
+}
+
+#[derive(Debug)]
+pub(crate) enum Model {
+    Lwr(LwrPolicy),
+    Bc(BcPolicy),
+}
+
+/// One sub-policy: a name, a role and a fitted model.
+#[derive(Debug)]
+pub struct SubPolicy {
+    name: String,
+    role: SubPolicyRole,
+    model: Model,
+}
+
+impl SubPolicy {
+    /// An LWR sub-policy.
+    pub fn lwr(name: &str, role: SubPolicyRole, policy: LwrPolicy) -> Self {
+        Self {
+            name: name.to_owned(),
+            role,
+            model: Model::Lwr(policy),
+        }
+    }
+
+    /// A BC sub-policy.
+    pub fn bc(name: &str, role: SubPolicyRole, policy: BcPolicy) -> Self {
+        Self {
+            name: name.to_owned(),
+            role,
+            model: Model::Bc(policy),
+        }
+    }
+
+    /// Name (`turn_left`, `demo`, `feedback_c`).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Role.
+    pub fn role(&self) -> SubPolicyRole {
+        self.role
+    }
+
+    /// Method.
+    pub fn method(&self) -> Method {
+        match self.model {
+            Model::Lwr(_) => Method::Lwr,
+            Model::Bc(_) => Method::BcNearest,
+        }
+    }
+
+    pub(crate) fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub(crate) fn index(&self) -> &PointIndex {
+        match &self.model {
+            Model::Lwr(p) => p.index(),
+            Model::Bc(p) => p.index(),
+        }
+    }
+
+    /// The dataset.
+    pub fn dataset(&self) -> &Dataset {
+        &self.index().dataset
+    }
+
+    /// Kernel scales.
+    pub fn scales(&self) -> &KernelScales {
+        &self.index().scales
+    }
+
+    /// Support statistics of the dataset.
+    pub fn support(&self) -> &SupportStats {
+        match &self.model {
+            Model::Lwr(p) => p.support(),
+            Model::Bc(p) => p.support(),
+        }
+    }
+
+    /// LWR bandwidth (none for BC).
+    pub fn bandwidth(&self) -> Option<f64> {
+        match &self.model {
+            Model::Lwr(p) => Some(p.bandwidth()),
+            Model::Bc(_) => None,
+        }
+    }
+
+    /// Predicts with this sub-policy alone.
+    pub fn predict(&self, z: &[f64]) -> Result<Prediction, Error> {
+        match &self.model {
+            Model::Lwr(p) => p.predict(z),
+            Model::Bc(p) => p.predict(z),
+        }
+    }
+}
+
+/// How a policy chooses the sub-policy that predicts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Selector {
+    /// One sub-policy, always.
+    Single,
+    /// FPS: largest summed kernel values.
+    Fps(FpsSelector),
+    /// DWL: sampled by weight and kernelized distance.
+    Dwl(DwlSelector),
+}
+
+/// A policy for one task: sub-policies sharing one kernel scaling, and a
+/// selector. This is what a bundle holds.
+#[derive(Debug)]
+pub struct Policy {
+    task_name: String,
+    task_version: u32,
+    observation_spec: ObservationSpec,
+    action_spec: ActionSpec,
+    scales: KernelScales,
+    sub_policies: Vec<SubPolicy>,
+    selector: Selector,
+}
+
+impl Policy {
+    /// A policy for `task`. Checks that there is at least one sub-policy,
+    /// that every sub-policy's dimensions match the task, that they share
+    /// the same kernel scales, and that the selector fits them (a single
+    /// selector needs exactly one sub-policy, DWL one weight per source).
+    pub fn new(
+        task: &dyn Task,
+        sub_policies: Vec<SubPolicy>,
+        selector: Selector,
+    ) -> Result<Self, Error> {
+        Self::from_parts(
+            task.name().to_owned(),
+            task.version(),
+            task.observation_spec(),
+            task.action_spec(),
+            sub_policies,
+            selector,
+        )
+    }
+
+    pub(crate) fn from_parts(
+        task_name: String,
+        task_version: u32,
+        observation_spec: ObservationSpec,
+        action_spec: ActionSpec,
+        sub_policies: Vec<SubPolicy>,
+        selector: Selector,
+    ) -> Result<Self, Error> {
+        let inconsistent = |reason: String| Err(Error::Manifest { reason });
+        let Some(first) = sub_policies.first() else {
+            return inconsistent("a policy needs at least one sub-policy".into());
+        };
+        let scales = first.scales().clone();
+        for (i, s) in sub_policies.iter().enumerate() {
+            if s.dataset().obs_dim() != observation_spec.len() {
+                return Err(Error::DimensionMismatch {
+                    what: "sub-policy observation length vs task",
+                    expected: observation_spec.len(),
+                    found: s.dataset().obs_dim(),
+                });
+            }
+            if s.dataset().action_dim() != action_spec.len() {
+                return Err(Error::DimensionMismatch {
+                    what: "sub-policy action length vs task",
+                    expected: action_spec.len(),
+                    found: s.dataset().action_dim(),
+                });
+            }
+            if *s.scales() != scales {
+                return inconsistent(format!(
+                    "sub-policy {i} (`{}`) has different kernel scales",
+                    s.name
+                ));
+            }
+            let count = sub_policies.len();
+            let target = match s.role {
+                SubPolicyRole::Primitive { feedback: Some(f) } => Some(f),
+                SubPolicyRole::Feedback { primitive } => Some(primitive),
+                _ => None,
+            };
+            if let Some(t) = target.filter(|t| *t >= count) {
+                return Err(Error::UnknownSubPolicy { index: t, count });
+            }
+        }
+        match &selector {
+            Selector::Single if sub_policies.len() != 1 => {
+                return inconsistent(format!(
+                    "a single selector needs 1 sub-policy, found {}",
+                    sub_policies.len()
+                ));
+            }
+            Selector::Fps(f) => f.validate()?,
+            Selector::Dwl(d) => {
+                d.validate()?;
+                if d.log_weights.len() != sub_policies.len() {
+                    return inconsistent(format!(
+                        "DWL has {} weights for {} sources",
+                        d.log_weights.len(),
+                        sub_policies.len()
+                    ));
+                }
+            }
+            Selector::Single => {}
+        }
+        Ok(Self {
+            task_name,
+            task_version,
+            observation_spec,
+            action_spec,
+            scales,
+            sub_policies,
+            selector,
+        })
+    }
+
+    /// Task name.
+    pub fn task_name(&self) -> &str {
+        &self.task_name
+    }
+
+    /// Task version.
+    pub fn task_version(&self) -> u32 {
+        self.task_version
+    }
+
+    /// Observation spec the policy was fitted with.
+    pub fn observation_spec(&self) -> &ObservationSpec {
+        &self.observation_spec
+    }
+
+    /// Action spec and limits.
+    pub fn action_spec(&self) -> &ActionSpec {
+        &self.action_spec
+    }
+
+    /// Shared kernel scales.
+    pub fn scales(&self) -> &KernelScales {
+        &self.scales
+    }
+
+    /// Sub-policies, in order.
+    pub fn sub_policies(&self) -> &[SubPolicy] {
+        &self.sub_policies
+    }
+
+    /// The selector.
+    pub fn selector(&self) -> &Selector {
+        &self.selector
+    }
+
+    /// Replaces the DWL selector state (after a weight update).
+    pub fn set_dwl(&mut self, dwl: DwlSelector) -> Result<(), Error> {
+        dwl.validate()?;
+        if dwl.log_weights.len() != self.sub_policies.len() {
+            return Err(Error::DimensionMismatch {
+                what: "DWL weights",
+                expected: self.sub_policies.len(),
+                found: dwl.log_weights.len(),
+            });
+        }
+        self.selector = Selector::Dwl(dwl);
+        Ok(())
+    }
+
+    /// Predicts deterministically: a DWL policy uses its most probable source.
+    pub fn predict(&self, z: &[f64]) -> Result<Prediction, Error> {
+        self.predict_inner(z, None)
+    }
+
+    /// Predicts; a DWL policy samples its source with the uniform `draw` in
+    /// [0, 1) (the caller owns the random stream, so runs can be replayed).
+    /// Other selectors ignore `draw`.
+    pub fn predict_sampled(&self, z: &[f64], draw: f64) -> Result<Prediction, Error> {
+        self.predict_inner(z, Some(draw))
+    }
+
+    /// The sub-policy the selector picks at `z`, and its selection
+    /// probability for DWL.
+    pub fn select(&self, z: &[f64], draw: Option<f64>) -> Result<(usize, Option<f64>), Error> {
+        check_query(z, self.observation_spec.len())?;
+        let mut u = vec![0.0; z.len()];
+        self.scales.scale_into(z, &mut u);
+        let indices: Vec<&PointIndex> = self.sub_policies.iter().map(|s| s.index()).collect();
+        match &self.selector {
+            Selector::Single => Ok((0, None)),
+            Selector::Fps(f) => Ok((f.select(&indices, &u)?.0, None)),
+            Selector::Dwl(d) => {
+                let p = d.probabilities_at(&indices, &u)?;
+                let i = match draw {
+                    Some(draw) => DwlSelector::sample(&p, draw),
+                    None => DwlSelector::most_probable(&p),
+                };
+                Ok((i, Some(p[i])))
+            }
+        }
+    }
+
+    fn predict_inner(&self, z: &[f64], draw: Option<f64>) -> Result<Prediction, Error> {
+        let (i, probability) = self.select(z, draw)?;
+        let mut p = self.sub_policies[i].predict(z)?;
+        p.sub_policy = Some(i);
+        p.selection_probability = probability;
+        Ok(p)
+    }
+}
