@@ -1,1 +1,80 @@
-//! lfd-log
+//! MCAP logs of a Segway RMP on CAN: the conventions, a crash-safe writer, a
+//! streaming reader, recovery of truncated logs, and can-utils candump
+//! import/export.
+//!
+//! In: raw CAN frames with their receive times, decoded status cycles,
+//! teacher commands, episode events and any other JSON channel, from the
+//! recorder (`lfd-record`), the runtime (`lfd-run`) and the log tools. Out:
+//! `.mcap` files readable by any MCAP tool (Foxglove, the `mcap` CLI, the
+//! Python `mcap` package), and the same records back as [`LogRecord`]s for
+//! the dataset converter and `lfd log`.
+//!
+//! Conventions (see `schemas/`): raw frames on `/can/rx` and `/can/tx` as a
+//! 16-byte binary record (`schemas/can-frame.md`); `/rmp/status`,
+//! `/teleop/command` and `/episode` as JSON with JSON Schemas; Metadata
+//! record `lfd` (robot model, profile as TOML, software version, git hash)
+//! and `lfd.interfaces` (interface index to name). Log time is the frame's
+//! receive time, ns since the Unix epoch.
+//!
+//! Guarantees: [`LogWriter`] writes `<path>.partial` and renames it on
+//! [`LogWriter::finish`]; chunks end at least every `chunk_interval_ns` of
+//! log time (default 1 s) when the caller ticks, so a `kill -9` loses at most
+//! that much, and [`recover`] salvages the rest. [`LogWriter::write_can`]
+//! does no heap allocation. The readers never load a whole file: memory is
+//! bounded by the largest chunk. Nothing here panics on input: truncated,
+//! corrupt or garbage files, bad candump lines and undecodable messages are
+//! errors or counted in reports. This crate reads no clock: every time is
+//! an argument.
+
+mod can_record;
+mod candump;
+mod error;
+mod info;
+mod metadata;
+mod reader;
+mod records;
+mod recover;
+mod writer;
+
+#[doc(hidden)]
+pub mod fuzzing;
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+
+pub use can_record::{
+    CAN_ENCODING, CAN_RECORD_LEN, CAN_SCHEMA_NAME, CAN_SCHEMA_TEXT, CanRecordError,
+    decode_can_record, encode_can_record,
+};
+pub use candump::{
+    CandumpError, CandumpLine, ExportReport, GarbageLine, ImportReport, MAX_LINE_BYTES,
+    export_candump, format_candump_line, import_candump, parse_candump_line, write_candump_line,
+};
+pub use error::LogError;
+pub use info::{
+    AttachmentSummary, ChannelSummary, EpisodeSummary, LogInfo, RECORDER_STATS_METADATA_NAME, info,
+};
+pub use metadata::{
+    GIT_HASH, INTERFACES_METADATA_NAME, LFD_METADATA_NAME, LogMetadata, SOFTWARE_VERSION,
+};
+pub use reader::{LogReader, LogRecord, RECORD_LENGTH_LIMIT};
+pub use records::{
+    CAN_RX_TOPIC, CAN_TX_TOPIC, Direction, EPISODE_SCHEMA_JSON, EPISODE_SCHEMA_NAME, EPISODE_TOPIC,
+    EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, JSON_ENCODING, JSON_SCHEMA_ENCODING,
+    RECORDER_STATS_TOPIC, STATUS_SCHEMA_JSON, STATUS_SCHEMA_NAME, STATUS_TOPIC, StatusRecord,
+    TELEOP_SCHEMA_JSON, TELEOP_SCHEMA_NAME, TELEOP_TOPIC, TeleopCommand,
+};
+pub use recover::{LostSpan, RecoverReport, recover, recover_stream};
+pub use writer::{LogWriter, WriterOptions};
+
+/// `path` with `suffix` appended to its file name (`a.mcap` -> `a.mcap.tmp`).
+pub(crate) fn sibling_with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut name: OsString = path.file_name().map(OsString::from).unwrap_or_default();
+    name.push(suffix);
+    path.with_file_name(name)
+}
+
+/// Where [`LogWriter::create`] writes until `finish`: `<path>.partial`.
+pub fn partial_path(path: &Path) -> PathBuf {
+    sibling_with_suffix(path, ".partial")
+}

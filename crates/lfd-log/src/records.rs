@@ -1,0 +1,139 @@
+//! The typed records of the JSON channels, their channel names and their
+//! JSON Schemas (the files under `schemas/`, embedded).
+
+use lfd_rmp::{Pose2, StatusCycle};
+use serde::{Deserialize, Serialize};
+
+/// Channel of frames received.
+pub const CAN_RX_TOPIC: &str = "/can/rx";
+/// Channel of frames this host sent.
+pub const CAN_TX_TOPIC: &str = "/can/tx";
+/// Channel of decoded status cycles.
+pub const STATUS_TOPIC: &str = "/rmp/status";
+/// Channel of teacher commands.
+pub const TELEOP_TOPIC: &str = "/teleop/command";
+/// Channel of episode start/stop events.
+pub const EPISODE_TOPIC: &str = "/episode";
+/// Channel the recorder writes its counters to (free-form JSON); `info`
+/// reads drop counters from it.
+pub const RECORDER_STATS_TOPIC: &str = "/recorder/stats";
+
+/// Message encoding of JSON channels.
+pub const JSON_ENCODING: &str = "json";
+/// Schema encoding of JSON channels.
+pub const JSON_SCHEMA_ENCODING: &str = "jsonschema";
+
+/// `/rmp/status` schema name and text.
+pub const STATUS_SCHEMA_NAME: &str = "lfd.RmpStatus";
+/// JSON Schema of [`StatusRecord`] (`schemas/rmp-status.schema.json`).
+pub const STATUS_SCHEMA_JSON: &str = include_str!("../../../schemas/rmp-status.schema.json");
+/// `/teleop/command` schema name.
+pub const TELEOP_SCHEMA_NAME: &str = "lfd.TeleopCommand";
+/// JSON Schema of [`TeleopCommand`] (`schemas/teleop-command.schema.json`).
+pub const TELEOP_SCHEMA_JSON: &str = include_str!("../../../schemas/teleop-command.schema.json");
+/// `/episode` schema name.
+pub const EPISODE_SCHEMA_NAME: &str = "lfd.Episode";
+/// JSON Schema of [`EpisodeEvent`] (`schemas/episode.schema.json`).
+pub const EPISODE_SCHEMA_JSON: &str = include_str!("../../../schemas/episode.schema.json");
+
+/// Which way a frame went: the channel it is logged on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Received from the bus: `/can/rx`.
+    Rx,
+    /// Sent by this host: `/can/tx`.
+    Tx,
+}
+
+impl Direction {
+    /// The channel topic.
+    pub fn topic(self) -> &'static str {
+        match self {
+            Self::Rx => CAN_RX_TOPIC,
+            Self::Tx => CAN_TX_TOPIC,
+        }
+    }
+}
+
+/// One decoded status cycle and the odometry pose after it (`/rmp/status`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatusRecord {
+    /// Interface index the frames came in on.
+    pub iface: u8,
+    /// The assembled cycle, SI values.
+    pub cycle: StatusCycle,
+    /// Odometry pose after integrating this cycle's 0x404.
+    pub odom_pose: Pose2,
+}
+
+/// What the teacher commanded (`/teleop/command`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeleopCommand {
+    /// Translational speed (m/s).
+    pub velocity_mps: f64,
+    /// Rotational speed (rad/s), counter-clockwise positive.
+    pub turn_radps: f64,
+    /// The 0x413 velocity field as sent.
+    pub velocity_counts: i16,
+    /// The 0x413 turn field as sent.
+    pub turn_counts: i16,
+    /// Origin: `bus:0x413` (derived from the bus), `keyboard`, `script:NAME`...
+    pub source: String,
+}
+
+/// Start or stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeEventKind {
+    /// The episode begins.
+    Start,
+    /// The episode ends.
+    Stop,
+}
+
+/// Who drove during the episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeKind {
+    /// A teacher drove (teleoperation or a programmed teacher).
+    Demonstration,
+    /// A learned policy drove.
+    Execution,
+}
+
+/// A goal pose in the odometry frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    /// x (m).
+    pub x_m: f64,
+    /// y (m).
+    pub y_m: f64,
+    /// Heading (rad).
+    pub theta_rad: f64,
+}
+
+/// An episode boundary (`/episode`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeEvent {
+    /// Start or stop.
+    pub event: EpisodeEventKind,
+    /// Episode number within the log.
+    pub episode_id: u32,
+    /// Demonstration or execution.
+    pub kind: EpisodeKind,
+    /// Task name.
+    pub task: String,
+    /// Goal, if the task has one.
+    pub goal: Option<Goal>,
+    /// Teacher id (demonstrations).
+    pub teacher: Option<String>,
+    /// Primitive label.
+    pub primitive: Option<String>,
+    /// Why it stopped (stop events).
+    pub reason: Option<String>,
+}
