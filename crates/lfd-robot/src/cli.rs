@@ -1,0 +1,480 @@
+//! Command lines of the binaries and the glue from arguments to the loops:
+//! parse, open the sockets (before any file is created), install the stop
+//! flag, run, print. The `main` functions only call these.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, ValueEnum};
+use lfd_log::{EpisodeKind, Goal, WriterOptions};
+use lfd_rmp::{IncrementalTeleop, MotionCommand, RobotProfile, TeleopIncrements, TeleopScript};
+
+use crate::Error;
+use crate::bus::SocketBus;
+use crate::record::{EpisodeInfo, LiveStatus, RecordConfig, RecordEnd, RecordSummary};
+use crate::teleop::{InputSource, KeyboardSource, ScriptSource, TeleopConfig, TeleopSummary};
+
+/// Loads `rmp200`, `rmp100` or a TOML file (a value ending in `.toml` or
+/// containing a `/`).
+pub fn load_profile(spec: &str) -> Result<RobotProfile, Error> {
+    if spec.ends_with(".toml") || spec.contains('/') {
+        let path = Path::new(spec);
+        let text = std::fs::read_to_string(path).map_err(|source| Error::File {
+            path: path.to_path_buf(),
+            what: "reading the robot profile",
+            source,
+        })?;
+        Ok(RobotProfile::from_toml(&text, spec)?)
+    } else {
+        Ok(RobotProfile::builtin(spec)?)
+    }
+}
+
+/// Parses `x,y,theta` (m, m, rad).
+pub fn parse_goal(s: &str) -> Result<Goal, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [x, y, t] = parts.as_slice() else {
+        return Err(format!("`{s}`: expected x_m,y_m,theta_rad (three numbers)"));
+    };
+    let num = |w: &str| -> Result<f64, String> {
+        match w.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(format!("`{w}` in `{s}` is not a finite number")),
+        }
+    };
+    Ok(Goal {
+        x_m: num(x)?,
+        y_m: num(y)?,
+        theta_rad: num(t)?,
+    })
+}
+
+fn parse_duration_s(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1.0e7 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of seconds")),
+    }
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number")),
+    }
+}
+
+/// Demonstration or execution, as typed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KindArg {
+    /// A teacher drives.
+    Demonstration,
+    /// A learned policy drives.
+    Execution,
+}
+
+/// `lfd-record`: record CAN interfaces to an MCAP log.
+#[derive(Debug, Parser)]
+#[command(
+    name = "lfd-record",
+    version,
+    about = "Record one or two SocketCAN interfaces of a Segway RMP to an MCAP log",
+    after_help = "Example:\n  lfd-record --iface can0 --out logs/demo-001.mcap --kind demonstration \\\n      --task reach --teacher alice --goal 2.0,0.5,0 --duration-s 60\n\n\
+The log is written as FILE.partial and renamed to FILE when the recording \
+ends (SIGINT, SIGTERM or --duration-s). Exit status: 0 recorded, 1 error \
+(a log is still finished if the bus failed mid-recording), 2 bad arguments."
+)]
+pub struct RecordArgs {
+    /// CAN interface to record (give twice for the two CU channels).
+    #[arg(long = "iface", required = true, num_args = 1)]
+    pub ifaces: Vec<String>,
+    /// The log to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace `--out` if it exists (otherwise refused).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Who drives.
+    #[arg(long, value_enum)]
+    pub kind: KindArg,
+    /// Task name.
+    #[arg(long)]
+    pub task: String,
+    /// Teacher id.
+    #[arg(long)]
+    pub teacher: Option<String>,
+    /// Goal pose x_m,y_m,theta_rad.
+    #[arg(long, value_parser = parse_goal, allow_hyphen_values = true)]
+    pub goal: Option<Goal>,
+    /// Primitive label.
+    #[arg(long)]
+    pub primitive: Option<String>,
+    /// Episode number within the log.
+    #[arg(long, default_value_t = 0)]
+    pub episode_id: u32,
+    /// Robot profile: rmp200, rmp100 or a TOML file.
+    #[arg(long, default_value = "rmp200")]
+    pub profile: String,
+    /// Stop after this many seconds.
+    #[arg(long, value_parser = parse_duration_s)]
+    pub duration_s: Option<f64>,
+    /// No live status line and no summary (errors are still printed).
+    #[arg(long)]
+    pub quiet: bool,
+    /// Also write the final summary as JSON to this file.
+    #[arg(long)]
+    pub summary_out: Option<PathBuf>,
+}
+
+/// Runs `lfd-record`. Opens every interface before creating the log, so a
+/// missing interface leaves no file behind.
+pub fn run_record(args: &RecordArgs) -> Result<RecordSummary, Error> {
+    if args.ifaces.len() > 2 {
+        return Err(Error::InvalidArgument {
+            arg: "--iface",
+            value: args.ifaces.join(","),
+            reason: "at most two interfaces (the RMP's two CU channels)",
+        });
+    }
+    if args.out.exists() && !args.overwrite {
+        return Err(Error::File {
+            path: args.out.clone(),
+            what: "refusing to replace an existing log (use --overwrite)",
+            source: std::io::Error::from(std::io::ErrorKind::AlreadyExists),
+        });
+    }
+    let profile = load_profile(&args.profile)?;
+    let mut bus = SocketBus::open(&args.ifaces)?;
+    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Terminal {
+        what: "installing the SIGINT/SIGTERM handlers",
+        source,
+    })?;
+    let cfg = RecordConfig {
+        out: args.out.clone(),
+        episode: EpisodeInfo {
+            episode_id: args.episode_id,
+            kind: match args.kind {
+                KindArg::Demonstration => EpisodeKind::Demonstration,
+                KindArg::Execution => EpisodeKind::Execution,
+            },
+            task: args.task.clone(),
+            teacher: args.teacher.clone(),
+            goal: args.goal,
+            primitive: args.primitive.clone(),
+        },
+        profile,
+        duration_ns: args.duration_s.map(|s| (s * 1e9) as u64),
+        writer: WriterOptions::default(),
+    };
+    let live_line = !args.quiet && std::io::stderr().is_terminal();
+    let mut on_live = |s: &LiveStatus| {
+        if live_line {
+            let mut err = std::io::stderr().lock();
+            let _ = write!(err, "\r{}\x1b[K", s.line());
+            let _ = err.flush();
+        }
+    };
+    let summary = crate::record::record(&mut bus, &cfg, &|| stop.is_set(), &mut on_live)?;
+    if live_line {
+        eprintln!();
+    }
+    if !args.quiet {
+        print!("{}", summary.text());
+    }
+    if let Some(p) = &args.summary_out {
+        write_json(p, &summary)?;
+    }
+    if let RecordEnd::BusError(e) = &summary.end {
+        return Err(Error::BusFailed {
+            log: summary.path.clone(),
+            message: e.clone(),
+        });
+    }
+    Ok(summary)
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Error> {
+    let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        what: "serialising the summary",
+        source: std::io::Error::other(e),
+    })?;
+    bytes.push(b'\n');
+    crate::write_file_atomically(path, &bytes)
+}
+
+/// `lfd-teleop`: drive the robot from the keyboard or a script.
+#[derive(Debug, Parser)]
+#[command(
+    name = "lfd-teleop",
+    version,
+    about = "Teleoperate a Segway RMP over CAN: keyboard increments or a script of timed inputs",
+    after_help = "Examples:\n  lfd-teleop --iface can0 --keyboard\n  lfd-teleop --iface vcan0 --script drive.txt --summary-out sent.json\n\n\
+Keyboard: up/down arrows raise/lower the speed by --dv-mps, left/right the \
+turn rate by --domega-radps, space stops, q quits. Script lines: `t_s key \
+up|down|left|right|space`, `t_s set v_mps omega_radps`, `t_s end`; # comments. \
+Every exit (end, q, --duration-s, SIGINT, SIGTERM) sends a zero command last."
+)]
+pub struct TeleopArgs {
+    /// CAN interface to send on.
+    #[arg(long)]
+    pub iface: String,
+    /// 0x413 send rate, 20-50 Hz.
+    #[arg(long, default_value_t = 30.0)]
+    pub rate_hz: f64,
+    /// Read the arrow keys from the terminal.
+    #[arg(long, conflicts_with = "script", required_unless_present = "script")]
+    pub keyboard: bool,
+    /// Play a script of timed inputs.
+    #[arg(long)]
+    pub script: Option<PathBuf>,
+    /// Robot profile: rmp200, rmp100 or a TOML file (scales and limits).
+    #[arg(long, default_value = "rmp200")]
+    pub profile: String,
+    /// Stop after this many seconds.
+    #[arg(long, value_parser = parse_duration_s)]
+    pub duration_s: Option<f64>,
+    /// Speed step of up/down (m/s).
+    #[arg(long, default_value_t = 0.05, value_parser = parse_positive)]
+    pub dv_mps: f64,
+    /// Turn-rate step of left/right (rad/s).
+    #[arg(long, default_value_t = 0.1, value_parser = parse_positive)]
+    pub domega_radps: f64,
+    /// Also write the summary (frames sent...) as JSON to this file.
+    #[arg(long)]
+    pub summary_out: Option<PathBuf>,
+    /// No summary on standard output.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The setpoint line of the keyboard display.
+pub fn setpoint_line(cmd: MotionCommand) -> String {
+    format!(
+        "v {:+.2} m/s  omega {:+.2} rad/s   (arrows change, space stops, q quits)",
+        cmd.velocity_mps, cmd.turn_radps
+    )
+}
+
+/// Runs `lfd-teleop`. Reads and checks the script and profile before the
+/// interface is opened, so nothing is sent when they are wrong.
+pub fn run_teleop(args: &TeleopArgs) -> Result<TeleopSummary, Error> {
+    crate::teleop::validate_rate_hz(args.rate_hz)?;
+    let profile = load_profile(&args.profile)?;
+    let mut teleop = IncrementalTeleop::for_profile(
+        &profile,
+        TeleopIncrements {
+            dv_mps: args.dv_mps,
+            domega_radps: args.domega_radps,
+        },
+    )?;
+    let script = match &args.script {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| Error::File {
+                path: path.clone(),
+                what: "reading the teleop script",
+                source,
+            })?;
+            Some(TeleopScript::parse(&text, &path.display().to_string())?)
+        }
+        None => None,
+    };
+    let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
+    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Terminal {
+        what: "installing the SIGINT/SIGTERM handlers",
+        source,
+    })?;
+    let cfg = TeleopConfig {
+        iface: 0,
+        rate_hz: args.rate_hz,
+        duration_ns: args.duration_s.map(|s| (s * 1e9) as u64),
+        profile,
+    };
+    let mut source: Box<dyn InputSource> = match script {
+        Some(s) => Box::new(ScriptSource::new(s)),
+        None => Box::new(KeyboardSource::stdin()?),
+    };
+    let show = args.keyboard;
+    let mut on_setpoint = |cmd: MotionCommand| {
+        if show {
+            let mut err = std::io::stderr().lock();
+            let _ = write!(err, "\r{}\x1b[K", setpoint_line(cmd));
+            let _ = err.flush();
+        }
+    };
+    let result = crate::teleop::drive(
+        &mut bus,
+        source.as_mut(),
+        &mut teleop,
+        &cfg,
+        &|| stop.is_set(),
+        &mut on_setpoint,
+    );
+    // Restore the terminal before printing anything else.
+    drop(source);
+    if show {
+        eprintln!();
+    }
+    let summary = result?;
+    if !args.quiet {
+        println!(
+            "{}: sent {} 0x413 frames ({} moving) in {:.1} s at {:.1} Hz; longest gap {:.1} ms, {} late; ended by {:?}",
+            summary.iface,
+            summary.frames_sent,
+            summary.moving_frames,
+            summary.duration_s,
+            summary.achieved_rate_hz,
+            summary.max_gap_ms,
+            summary.late_sends,
+            summary.end
+        );
+    }
+    if let Some(p) = &args.summary_out {
+        write_json(p, &summary)?;
+    }
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn command_lines_are_consistent() {
+        RecordArgs::command().debug_assert();
+        TeleopArgs::command().debug_assert();
+    }
+
+    #[test]
+    fn record_args_parse() {
+        let a = RecordArgs::try_parse_from([
+            "lfd-record",
+            "--iface",
+            "vcan0",
+            "--iface",
+            "vcan1",
+            "--out",
+            "x.mcap",
+            "--kind",
+            "execution",
+            "--task",
+            "reach",
+            "--goal",
+            "-1.5,2,0.25",
+            "--duration-s",
+            "3",
+        ])
+        .expect("parses");
+        assert_eq!(a.ifaces, vec!["vcan0", "vcan1"]);
+        assert_eq!(a.kind, KindArg::Execution);
+        assert_eq!(
+            a.goal,
+            Some(Goal {
+                x_m: -1.5,
+                y_m: 2.0,
+                theta_rad: 0.25
+            })
+        );
+        assert_eq!(a.profile, "rmp200");
+        let e = RecordArgs::try_parse_from([
+            "lfd-record",
+            "--iface",
+            "vcan0",
+            "--out",
+            "x",
+            "--kind",
+            "demonstration",
+            "--task",
+            "t",
+            "--goal",
+            "1,2",
+        ])
+        .expect_err("bad goal");
+        assert!(e.to_string().contains("x_m,y_m,theta_rad"), "{e}");
+    }
+
+    #[test]
+    fn teleop_args_need_exactly_one_source() {
+        assert!(TeleopArgs::try_parse_from(["lfd-teleop", "--iface", "vcan0"]).is_err());
+        assert!(
+            TeleopArgs::try_parse_from([
+                "lfd-teleop",
+                "--iface",
+                "v",
+                "--keyboard",
+                "--script",
+                "s"
+            ])
+            .is_err()
+        );
+        let a = TeleopArgs::try_parse_from(["lfd-teleop", "--iface", "v", "--script", "s"])
+            .expect("parses");
+        assert_eq!((a.rate_hz, a.dv_mps, a.domega_radps), (30.0, 0.05, 0.1));
+        assert!(
+            TeleopArgs::try_parse_from([
+                "lfd-teleop",
+                "--iface",
+                "v",
+                "--keyboard",
+                "--dv-mps",
+                "0"
+            ])
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn goals_and_profiles() {
+        assert!(parse_goal("1,2,nan").is_err());
+        assert!(parse_goal("1,2,3,4").is_err());
+        assert_eq!(load_profile("rmp100").expect("builtin").name, "rmp100");
+        let e = load_profile("rmp9").expect_err("unknown");
+        assert!(e.to_string().contains("rmp9"), "{e}");
+        let e = load_profile("/no/such/profile.toml").expect_err("missing");
+        assert!(e.to_string().contains("/no/such/profile.toml"), "{e}");
+    }
+
+    #[test]
+    fn missing_interface_fails_before_any_file_exists() {
+        let dir = std::env::temp_dir().join(format!("lfd-robot-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let out = dir.join("never.mcap");
+        let args = RecordArgs::try_parse_from([
+            "lfd-record",
+            "--iface",
+            "nosuchcan3",
+            "--out",
+            out.to_str().expect("utf-8 path"),
+            "--kind",
+            "demonstration",
+            "--task",
+            "t",
+            "--quiet",
+        ])
+        .expect("parses");
+        let e = run_record(&args).expect_err("no interface");
+        assert!(e.to_string().contains("nosuchcan3"), "{e}");
+        let left: Vec<_> = std::fs::read_dir(&dir).expect("list").collect();
+        assert!(left.is_empty(), "files left behind: {left:?}");
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn teleop_checks_script_before_touching_the_bus() {
+        let dir = std::env::temp_dir().join(format!("lfd-robot-tcli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let script = dir.join("bad.txt");
+        std::fs::write(&script, "0 key up\n1 key warp\n").expect("write");
+        let args = TeleopArgs::try_parse_from([
+            "lfd-teleop",
+            "--iface",
+            "nosuchcan4",
+            "--script",
+            script.to_str().expect("utf-8 path"),
+        ])
+        .expect("parses");
+        let e = run_teleop(&args).expect_err("bad script").to_string();
+        assert!(e.contains("bad.txt:2:") && e.contains("warp"), "{e}");
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+}

@@ -1,0 +1,188 @@
+//! The keyboard of `lfd-teleop --keyboard`: a terminal in non-canonical,
+//! no-echo mode (termios through libc) and a pure decoder from the bytes a
+//! terminal sends to teleoperation inputs.
+//!
+//! Keys: the arrow keys (or w/s/a/d) raise and lower the speeds, space
+//! stops, `q` (or Ctrl-C, Ctrl-D, Esc-free `Q`) quits. Signals stay enabled
+//! (ISIG is kept), so Ctrl-C also arrives as SIGINT and is handled by the
+//! stop flag like anywhere else.
+
+use std::io;
+use std::os::fd::RawFd;
+
+use lfd_rmp::{TeleopInput, TeleopKey};
+
+use crate::Error;
+
+/// Decodes terminal bytes into inputs, keeping an escape sequence split
+/// across two reads.
+#[derive(Debug, Clone, Default)]
+pub struct KeyDecoder {
+    pending: [u8; 2],
+    pending_len: usize,
+}
+
+impl KeyDecoder {
+    /// A decoder with nothing pending.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Feeds bytes; appends the inputs they complete to `out`. Unknown bytes
+    /// and sequences are ignored.
+    pub fn feed(&mut self, bytes: &[u8], out: &mut Vec<TeleopInput>) {
+        for &b in bytes {
+            match (self.pending_len, b) {
+                (0, 0x1B) => {
+                    self.pending[0] = b;
+                    self.pending_len = 1;
+                }
+                (0, _) => {
+                    if let Some(input) = plain_key(b) {
+                        out.push(input);
+                    }
+                }
+                // CSI (ESC [) and SS3 (ESC O, application cursor mode).
+                (1, b'[' | b'O') => {
+                    self.pending[1] = b;
+                    self.pending_len = 2;
+                }
+                (1, 0x1B) => {} // a lone Esc followed by another: keep waiting
+                (1, _) => {
+                    self.pending_len = 0;
+                    if let Some(input) = plain_key(b) {
+                        out.push(input);
+                    }
+                }
+                (_, _) => {
+                    self.pending_len = 0;
+                    let key = match b {
+                        b'A' => Some(TeleopKey::Up),
+                        b'B' => Some(TeleopKey::Down),
+                        b'C' => Some(TeleopKey::Right),
+                        b'D' => Some(TeleopKey::Left),
+                        _ => None,
+                    };
+                    out.extend(key.map(TeleopInput::Key));
+                }
+            }
+        }
+    }
+}
+
+fn plain_key(b: u8) -> Option<TeleopInput> {
+    Some(match b {
+        b' ' => TeleopInput::Key(TeleopKey::Space),
+        b'w' | b'W' => TeleopInput::Key(TeleopKey::Up),
+        b's' | b'S' => TeleopInput::Key(TeleopKey::Down),
+        b'a' | b'A' => TeleopInput::Key(TeleopKey::Left),
+        b'd' | b'D' => TeleopInput::Key(TeleopKey::Right),
+        b'q' | b'Q' | 0x03 | 0x04 => TeleopInput::End,
+        _ => return None,
+    })
+}
+
+/// A terminal switched to non-canonical, no-echo input; restored on drop
+/// (also when the program leaves through an error).
+#[derive(Debug)]
+pub struct RawTerminal {
+    fd: RawFd,
+    saved: libc::termios,
+}
+
+impl RawTerminal {
+    /// Switches standard input. Fails when it is not a terminal.
+    pub fn stdin() -> Result<Self, Error> {
+        let fd = libc::STDIN_FILENO;
+        // SAFETY: all-zero is a valid termios; tcgetattr fills it.
+        let mut saved: libc::termios = unsafe { std::mem::zeroed() };
+        // SAFETY: valid fd number and pointer.
+        if unsafe { libc::tcgetattr(fd, &mut saved) } != 0 {
+            return Err(Error::Terminal {
+                what: "--keyboard needs a terminal on standard input (tcgetattr)",
+                source: io::Error::last_os_error(),
+            });
+        }
+        let mut raw = saved;
+        raw.c_lflag &= !(libc::ICANON | libc::ECHO);
+        raw.c_cc[libc::VMIN] = 0;
+        raw.c_cc[libc::VTIME] = 0;
+        // SAFETY: valid fd and termios.
+        if unsafe { libc::tcsetattr(fd, libc::TCSANOW, &raw) } != 0 {
+            return Err(Error::Terminal {
+                what: "cannot switch the terminal to key-by-key input (tcsetattr)",
+                source: io::Error::last_os_error(),
+            });
+        }
+        Ok(Self { fd, saved })
+    }
+
+    /// Reads what is available without waiting into `buf`; returns the
+    /// number of bytes (0 when nothing was typed).
+    pub fn read_available(&self, buf: &mut [u8]) -> Result<usize, Error> {
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, zero timeout.
+        let rc = unsafe { libc::poll(&mut pfd, 1, 0) };
+        if rc <= 0 {
+            return Ok(0);
+        }
+        // SAFETY: `buf` is valid for `buf.len()` bytes.
+        let n = unsafe { libc::read(self.fd, buf.as_mut_ptr().cast(), buf.len()) };
+        if n < 0 {
+            let e = io::Error::last_os_error();
+            return match e.raw_os_error() {
+                Some(libc::EINTR) | Some(libc::EAGAIN) => Ok(0),
+                _ => Err(Error::Terminal {
+                    what: "reading the keyboard",
+                    source: e,
+                }),
+            };
+        }
+        Ok(n as usize)
+    }
+}
+
+impl Drop for RawTerminal {
+    fn drop(&mut self) {
+        // SAFETY: restoring the attributes read at construction.
+        unsafe { libc::tcsetattr(self.fd, libc::TCSANOW, &self.saved) };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use TeleopKey::{Down, Left, Right, Space, Up};
+
+    fn check(chunks: &[&[u8]], expected: &[TeleopInput]) {
+        let mut d = KeyDecoder::new();
+        let mut out = Vec::new();
+        for c in chunks {
+            d.feed(c, &mut out);
+        }
+        assert_eq!(out, expected, "{chunks:?}");
+    }
+
+    #[test]
+    fn decodes_arrows_space_and_quit() {
+        use TeleopInput::{End, Key};
+        check(
+            &[b"\x1b[A\x1b[B\x1b[C\x1b[D"],
+            &[Key(Up), Key(Down), Key(Right), Key(Left)],
+        );
+        check(&[b"\x1bOA"], &[Key(Up)]);
+        check(&[b" q"], &[Key(Space), End]);
+        check(&[b"\x03"], &[End]);
+        check(&[b"wasd"], &[Key(Up), Key(Left), Key(Down), Key(Right)]);
+        // Split across reads.
+        check(&[b"\x1b", b"[", b"A"], &[Key(Up)]);
+        check(&[b"\x1b[", b"D "], &[Key(Left), Key(Space)]);
+        // Unknown sequences and bytes are ignored; a lone Esc then a key.
+        check(&[b"\x1b[Zx\x1b\x1b[A"], &[Key(Up)]);
+        check(&[b"\x1b "], &[Key(Space)]);
+    }
+}
