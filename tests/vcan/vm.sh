@@ -95,7 +95,7 @@ kernel="$vmlinuz"
 if grep -qx 'CONFIG_PVH=y' "$kroot/boot/config-$kver" 2>/dev/null; then
     elf="$cache/vmlinux-$kver"
     if [ ! -f "$elf" ]; then
-        off="$(LC_ALL=C grep -obUaP '\xfd7zXZ\x00' "$vmlinuz" | sed -n 1p | cut -d: -f1)"
+        off="$(LC_ALL=C grep -obUaP '\xfd7zXZ\x00' "$vmlinuz" | sed -n 1p | cut -d: -f1 || true)"
         if [ -n "$off" ]; then
             tail -c +"$((off + 1))" "$vmlinuz" | xz -dc >"$elf.tmp.$$" 2>/dev/null || true
             if [ "$(head -c 4 "$elf.tmp.$$" | od -An -c | tr -d ' ')" = '177ELF' ]; then
