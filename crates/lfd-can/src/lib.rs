@@ -29,14 +29,14 @@ use lfd_rmp::CanFrame;
 pub enum CanError {
     /// The kernel has no SocketCAN (`socket(AF_CAN)` fails).
     #[error(
-        "cannot open CAN interface `{iface}`: this kernel has no SocketCAN support ({source}); \
+        "cannot open CAN interface `{iface}`: this kernel has no SocketCAN support ({os_error}); \
          on a machine without CAN run the vcan suite in its VM (tests/vcan/run.sh)"
     )]
     NoSocketCan {
         /// Interface.
         iface: String,
         /// The OS error.
-        source: io::Error,
+        os_error: io::Error,
     },
     /// No interface of that name.
     #[error("CAN interface `{iface}` does not exist (see `ip link show`)")]
@@ -45,14 +45,14 @@ pub enum CanError {
         iface: String,
     },
     /// Any other failure of a socket call.
-    #[error("CAN interface `{iface}`: {op} failed: {source}")]
+    #[error("CAN interface `{iface}`: {op} failed: {os_error}")]
     Io {
         /// Interface.
         iface: String,
         /// The call that failed.
         op: &'static str,
         /// The OS error.
-        source: io::Error,
+        os_error: io::Error,
     },
 }
 
@@ -110,7 +110,7 @@ impl CanSocket {
         let io_err = |op: &'static str| CanError::Io {
             iface: iface.to_string(),
             op,
-            source: io::Error::last_os_error(),
+            os_error: io::Error::last_os_error(),
         };
         // SAFETY: plain socket call.
         let raw = unsafe {
@@ -125,12 +125,12 @@ impl CanSocket {
             return Err(match source.raw_os_error() {
                 Some(libc::EAFNOSUPPORT) | Some(libc::EPROTONOSUPPORT) => CanError::NoSocketCan {
                     iface: iface.to_string(),
-                    source,
+                    os_error: source,
                 },
                 _ => CanError::Io {
                     iface: iface.to_string(),
                     op: "socket(AF_CAN)",
-                    source,
+                    os_error: source,
                 },
             });
         }
@@ -166,14 +166,14 @@ impl CanSocket {
             CanError::Io {
                 iface: iface.to_string(),
                 op: "setsockopt(SO_TIMESTAMPNS)",
-                source,
+                os_error: source,
             }
         })?;
         set_int_opt(raw, libc::SOL_SOCKET, libc::SO_RXQ_OVFL, 1).map_err(|source| {
             CanError::Io {
                 iface: iface.to_string(),
                 op: "setsockopt(SO_RXQ_OVFL)",
-                source,
+                os_error: source,
             }
         })?;
         // A deep receive queue rides out scheduling hiccups; the kernel caps
@@ -215,14 +215,14 @@ impl CanSocket {
             CAN_RAW_RECV_OWN_MSGS,
             i32::from(on),
         )
-        .map_err(|source| self.err("setsockopt(CAN_RAW_RECV_OWN_MSGS)", source))
+        .map_err(|e| self.err("setsockopt(CAN_RAW_RECV_OWN_MSGS)", e))
     }
 
     fn err(&self, op: &'static str, source: io::Error) -> CanError {
         CanError::Io {
             iface: self.iface.clone(),
             op,
-            source,
+            os_error: source,
         }
     }
 
@@ -292,10 +292,10 @@ impl CanSocket {
                 }
                 return Err(self.err("poll", e));
             }
-            if rc > 0 {
-                if let Some(rx) = self.recv_nonblocking()? {
-                    return Ok(Some(rx));
-                }
+            if rc > 0
+                && let Some(rx) = self.recv_nonblocking()?
+            {
+                return Ok(Some(rx));
             }
         }
     }
