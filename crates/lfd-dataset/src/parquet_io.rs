@@ -9,7 +9,7 @@
 //! the old dataset (or none), never half of one.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -332,13 +332,15 @@ impl StepsWriter {
         ));
         let meta = w.finish().map_err(|e| Error::parquet(&self.path, e))?;
         let row_groups = meta.num_row_groups();
-        let buf = w.into_inner().map_err(|e| Error::parquet(&self.path, e))?;
-        let file = buf
-            .into_inner()
-            .map_err(|e| Error::io(&self.tmp, "write", e.into_error()))?;
-        file.sync_all()
+        // `finish` wrote the footer; push the buffer out and sync.
+        w.inner_mut()
+            .flush()
+            .map_err(|e| Error::io(&self.tmp, "write", e))?;
+        w.inner()
+            .get_ref()
+            .sync_all()
             .map_err(|e| Error::io(&self.tmp, "sync", e))?;
-        drop(file);
+        drop(w);
         std::fs::rename(&self.tmp, &self.path).map_err(|e| {
             Error::io(
                 &self.path,

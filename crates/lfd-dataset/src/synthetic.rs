@@ -252,17 +252,26 @@ impl KinematicRobot {
 }
 
 /// What [`write_synthetic_log`] makes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SyntheticSpec {
     /// Length of the log (s).
     pub duration_s: f64,
-    /// Length of each demonstration episode (s); episodes follow each other
-    /// with 1 s between them.
+    /// Length of each episode (s). Episode `k` starts at `k * (episode_s +
+    /// 1) + 0.1` s, if it can stop before the log ends.
     pub episode_s: f64,
     /// Teleop command rate (Hz).
     pub teleop_hz: f64,
     /// Log time of the first frame (ns).
     pub start_ns: u64,
+    /// Robot profile recorded in the metadata and used for the frames.
+    pub profile: RobotProfile,
+    /// Task named in the episode events.
+    pub task: String,
+    /// Executions (a runtime at 30 Hz writing `/policy/step`) instead of
+    /// demonstrations.
+    pub execution: bool,
+    /// No frames at all in this interval (s from the start): a bus outage.
+    pub outage_s: Option<(f64, f64)>,
 }
 
 impl Default for SyntheticSpec {
@@ -272,50 +281,71 @@ impl Default for SyntheticSpec {
             episode_s: 20.0,
             teleop_hz: 20.0,
             start_ns: 1_700_000_000_000_000_000,
+            profile: RobotProfile::rmp200(),
+            task: "positioning".into(),
+            execution: false,
+            outage_s: None,
         }
     }
 }
 
-/// Writes a demonstration log of task `positioning` driven along smooth
-/// curves; returns (frames, cycles) recorded.
+/// The goal of synthetic episode `episode_id`.
+pub fn synthetic_goal(episode_id: u32) -> Goal {
+    Goal {
+        x_m: 2.0 + f64::from(episode_id % 5),
+        y_m: 1.0,
+        theta_rad: 0.5,
+    }
+}
+
+/// The command of the synthetic teacher (or runtime) at `t_s` from the
+/// start: smooth curves within the rmp200 limits.
+pub fn synthetic_command(t_s: f64) -> [f64; 2] {
+    [0.5 + 0.3 * (0.2 * t_s).sin(), 0.4 * (0.13 * t_s).sin()]
+}
+
+/// Writes a log along `spec`; returns (frames, cycles) recorded.
 pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u64), Error> {
-    let profile = RobotProfile::rmp200();
+    let profile = spec.profile.clone();
     let mut rec = LogRecorder::create(path, &LogRecorder::metadata(profile.clone(), "synthetic"))?;
     let mut robot = KinematicRobot::new(profile.clone());
     let cycles = (spec.duration_s * 100.0).round() as u64;
     let teleop_every = ((100.0 / spec.teleop_hz).round() as u64).max(1);
     let episode_cycles = ((spec.episode_s + 1.0) * 100.0).round() as u64;
     let active_cycles = (spec.episode_s * 100.0).round() as u64;
+    let kind = if spec.execution {
+        EpisodeKind::Execution
+    } else {
+        EpisodeKind::Demonstration
+    };
     let mut episode_id = 0u32;
+    let mut runtime_step = 0u64;
     for c in 0..cycles {
         let t0 = spec.start_ns + c * 10_000_000;
         let ts = c as f64 * 0.01;
-        let v = 0.5 + 0.3 * (0.2 * ts).sin();
-        let w = 0.4 * (0.13 * ts).sin();
-        let in_ep = c % episode_cycles;
-        if in_ep == 0 && c + active_cycles <= cycles {
+        let [v, w] = synthetic_command(ts);
+        // Each episode starts 100 ms into its slot, so a status cycle is
+        // always known at its first step.
+        let in_ep = (c % episode_cycles).wrapping_sub(10);
+        if in_ep == 0 && c + active_cycles < cycles {
             let ev = EpisodeEvent {
                 event: EpisodeEventKind::Start,
                 episode_id,
-                kind: EpisodeKind::Demonstration,
-                task: "positioning".into(),
-                goal: Some(Goal {
-                    x_m: 2.0 + f64::from(episode_id % 5),
-                    y_m: 1.0,
-                    theta_rad: 0.5,
-                }),
-                teacher: Some("synthetic".into()),
+                kind,
+                task: spec.task.clone(),
+                goal: Some(synthetic_goal(episode_id)),
+                teacher: (!spec.execution).then(|| "synthetic".to_string()),
                 primitive: None,
                 reason: None,
             };
             rec.episode(t0, &ev)?;
         }
-        if in_ep == active_cycles && c >= active_cycles {
+        if in_ep == active_cycles {
             let ev = EpisodeEvent {
                 event: EpisodeEventKind::Stop,
                 episode_id,
-                kind: EpisodeKind::Demonstration,
-                task: "positioning".into(),
+                kind,
+                task: spec.task.clone(),
                 goal: None,
                 teacher: None,
                 primitive: None,
@@ -324,7 +354,23 @@ pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u6
             rec.episode(t0, &ev)?;
             episode_id += 1;
         }
-        if c % teleop_every == 0 {
+        if spec.execution {
+            // A 30 Hz runtime: one step whenever its period has come round.
+            let due = (ts * 30.0).floor() as u64;
+            if due >= runtime_step {
+                runtime_step = due + 1;
+                let value = serde_json::json!({
+                    "step": due,
+                    "z": [0.0, 0.0, 0.0],
+                    "a": [v, w],
+                    "support_distance": 0.01 * (due % 50) as f64,
+                    "predicting_point_id": (due * 7) % 900,
+                    "sub_policy": if w >= 0.0 { "left" } else { "right" },
+                    "critique_scale": 1.0,
+                });
+                rec.policy_step(t0 + 1_000, &value)?;
+            }
+        } else if c % teleop_every == 0 {
             let cmd = TeleopCommand {
                 velocity_mps: v,
                 turn_radps: w,
@@ -334,7 +380,11 @@ pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u6
             };
             rec.teleop(t0 + 1_000, &cmd)?;
         }
-        for (i, f) in robot.step(v, w, 0.01).iter().enumerate() {
+        let frames = robot.step(v, w, 0.01);
+        if spec.outage_s.is_some_and(|(a, b)| ts >= a && ts < b) {
+            continue;
+        }
+        for (i, f) in frames.iter().enumerate() {
             rec.frame_rx(t0 + 2_000 + i as u64 * 50_000, f)?;
         }
     }
