@@ -1,0 +1,351 @@
+//! The JSON Schemas under `schemas/` describe exactly what the code writes:
+//! sample values of every record (all optional parts present, all absent,
+//! every enum form) are serialized and checked against the schema files
+//! with a small validator for the subset of JSON Schema they use (type,
+//! properties, required, additionalProperties, items, enum, oneOf,
+//! minimum/maximum, minItems/maxItems). A field added to or removed from a
+//! struct (here or in lfd-rmp) fails this test until the schema follows.
+
+use std::path::PathBuf;
+
+use lfd_log::{
+    EPISODE_SCHEMA_JSON, EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, STATUS_SCHEMA_JSON,
+    StatusRecord, TELEOP_SCHEMA_JSON, TeleopCommand,
+};
+use lfd_rmp::{
+    Attitude, BatteryAndMode, CommandEcho, CuStatus, Displacement, GainSchedule, MotorTorque,
+    OperationalMode, Pose2, StatusCycle, StatusWord1, WheelDisplacement, WheelSpeeds,
+};
+use serde_json::Value;
+
+fn schema_file(name: &str) -> String {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../schemas")
+        .join(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn type_ok(t: &str, v: &Value) -> bool {
+    match t {
+        "object" => v.is_object(),
+        "array" => v.is_array(),
+        "string" => v.is_string(),
+        "integer" => v.is_i64() || v.is_u64(),
+        "number" => v.is_number(),
+        "boolean" => v.is_boolean(),
+        "null" => v.is_null(),
+        other => panic!("schema uses type {other}, unknown to this validator"),
+    }
+}
+
+/// Errors of `v` against `schema`, with JSON paths.
+fn validate(schema: &Value, v: &Value, path: &str, errors: &mut Vec<String>) {
+    let s = schema.as_object().expect("schema is an object");
+    for key in s.keys() {
+        let known = [
+            "$schema",
+            "$id",
+            "title",
+            "description",
+            "type",
+            "properties",
+            "required",
+            "additionalProperties",
+            "items",
+            "enum",
+            "oneOf",
+            "minimum",
+            "maximum",
+            "minItems",
+            "maxItems",
+        ];
+        assert!(
+            known.contains(&key.as_str()),
+            "{path}: schema keyword {key} not supported here"
+        );
+    }
+    if let Some(one_of) = s.get("oneOf").and_then(Value::as_array) {
+        let passing = one_of
+            .iter()
+            .filter(|alt| {
+                let mut e = Vec::new();
+                validate(alt, v, path, &mut e);
+                e.is_empty()
+            })
+            .count();
+        if passing != 1 {
+            errors.push(format!(
+                "{path}: {v} matches {passing} of the oneOf alternatives"
+            ));
+        }
+    }
+    if let Some(t) = s.get("type") {
+        let ok = match t {
+            Value::String(t) => type_ok(t, v),
+            Value::Array(ts) => ts
+                .iter()
+                .any(|t| type_ok(t.as_str().expect("type name"), v)),
+            _ => panic!("{path}: bad type keyword"),
+        };
+        if !ok {
+            errors.push(format!("{path}: {v} is not of type {t}"));
+            return;
+        }
+    }
+    if let Some(e) = s.get("enum").and_then(Value::as_array) {
+        if !e.contains(v) {
+            errors.push(format!("{path}: {v} not in {e:?}"));
+        }
+    }
+    if let (Some(min), Some(x)) = (s.get("minimum").and_then(Value::as_f64), v.as_f64()) {
+        if x < min {
+            errors.push(format!("{path}: {x} < minimum {min}"));
+        }
+    }
+    if let (Some(max), Some(x)) = (s.get("maximum").and_then(Value::as_f64), v.as_f64()) {
+        if x > max {
+            errors.push(format!("{path}: {x} > maximum {max}"));
+        }
+    }
+    if let Value::Array(items) = v {
+        if let Some(n) = s.get("minItems").and_then(Value::as_u64) {
+            if (items.len() as u64) < n {
+                errors.push(format!("{path}: fewer than {n} items"));
+            }
+        }
+        if let Some(n) = s.get("maxItems").and_then(Value::as_u64) {
+            if items.len() as u64 > n {
+                errors.push(format!("{path}: more than {n} items"));
+            }
+        }
+        if let Some(item_schema) = s.get("items") {
+            for (i, item) in items.iter().enumerate() {
+                validate(item_schema, item, &format!("{path}[{i}]"), errors);
+            }
+        }
+    }
+    if let Value::Object(fields) = v {
+        let props = s.get("properties").and_then(Value::as_object);
+        if let Some(required) = s.get("required").and_then(Value::as_array) {
+            for r in required {
+                let r = r.as_str().expect("required name");
+                if !fields.contains_key(r) {
+                    errors.push(format!("{path}: required field {r} missing"));
+                }
+            }
+        }
+        for (k, fv) in fields {
+            match props.and_then(|p| p.get(k)) {
+                Some(ps) => validate(ps, fv, &format!("{path}.{k}"), errors),
+                None => {
+                    if s.get("additionalProperties") == Some(&Value::Bool(false)) {
+                        errors.push(format!("{path}: field {k} is not in the schema"));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Our convention: every object schema lists all its properties as required
+/// (serde always writes every field, null when absent) and forbids others.
+fn check_conventions(schema: &Value, path: &str) {
+    let Some(s) = schema.as_object() else { return };
+    if let Some(props) = s.get("properties").and_then(Value::as_object) {
+        let mut required: Vec<&str> = s["required"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{path}: no required list"))
+            .iter()
+            .filter_map(Value::as_str)
+            .collect();
+        let mut names: Vec<&str> = props.keys().map(String::as_str).collect();
+        required.sort_unstable();
+        names.sort_unstable();
+        assert_eq!(required, names, "{path}: required != properties");
+        assert_eq!(
+            s.get("additionalProperties"),
+            Some(&Value::Bool(false)),
+            "{path}"
+        );
+        for (k, p) in props {
+            check_conventions(p, &format!("{path}.{k}"));
+        }
+    }
+    for key in ["items"] {
+        if let Some(sub) = s.get(key) {
+            check_conventions(sub, path);
+        }
+    }
+    if let Some(alts) = s.get("oneOf").and_then(Value::as_array) {
+        for a in alts {
+            check_conventions(a, path);
+        }
+    }
+}
+
+fn check<T: serde::Serialize>(schema_text: &str, samples: &[T]) {
+    let schema: Value = serde_json::from_str(schema_text).expect("schema parses");
+    check_conventions(&schema, "$");
+    for s in samples {
+        let v = serde_json::to_value(s).expect("serializes");
+        let mut errors = Vec::new();
+        validate(&schema, &v, "$", &mut errors);
+        assert!(
+            errors.is_empty(),
+            "value {v}\nviolates the schema:\n{}",
+            errors.join("\n")
+        );
+    }
+}
+
+fn full_cycle(mode: OperationalMode, gain: GainSchedule) -> StatusCycle {
+    StatusCycle {
+        start_time_ns: 1,
+        end_time_ns: u64::MAX,
+        cycle_start: Some([0, 1, 2, 65535]),
+        attitude: Some(Attitude {
+            pitch_rad: 0.1,
+            pitch_rate_radps: -0.2,
+            roll_rad: 0.0,
+            roll_rate_radps: 1.0,
+        }),
+        wheel_speeds: Some(WheelSpeeds {
+            left_wheel_mps: 0.5,
+            right_wheel_mps: -0.5,
+            yaw_rate_radps: 1.0,
+            servo_frames: 65535,
+        }),
+        wheel_displacement: Some(WheelDisplacement {
+            left_counts: i32::MIN,
+            right_counts: i32::MAX,
+            left_m: -1.0,
+            right_m: 1.0,
+        }),
+        displacement: Some(Displacement {
+            fore_aft_counts: -1,
+            yaw_counts: 1,
+            fore_aft_m: 0.0,
+            yaw_rad: 0.0,
+        }),
+        motor_torque: Some(MotorTorque {
+            left_nm: 1.0,
+            right_nm: -1.0,
+        }),
+        battery_and_mode: Some(BatteryAndMode {
+            operational_mode: mode,
+            gain_schedule: gain,
+            ui_battery_v: 9.3,
+            powerbase_battery_v: 78.0,
+        }),
+        command_echo: Some(CommandEcho {
+            velocity_counts: i16::MIN,
+            turn_counts: i16::MAX,
+            velocity_mps: 1.0,
+            turn_radps: 1.0,
+        }),
+        cu_status: Some(CuStatus {
+            cu_mode: 0,
+            status_word_1: StatusWord1(0xFFFF),
+            status_word_2: 7,
+        }),
+    }
+}
+
+#[test]
+fn status_schema_matches_the_code() {
+    assert_eq!(STATUS_SCHEMA_JSON, schema_file("rmp-status.schema.json"));
+    let pose = Pose2 {
+        x_m: 1.0,
+        y_m: -2.0,
+        theta_rad: 12.0,
+    };
+    let mut samples = vec![StatusRecord {
+        iface: 255,
+        cycle: StatusCycle::default(),
+        odom_pose: pose,
+    }];
+    for (mode, gain) in [
+        (OperationalMode::Disabled, GainSchedule::Light),
+        (OperationalMode::Tractor, GainSchedule::Tall),
+        (OperationalMode::Balance, GainSchedule::Heavy),
+        (OperationalMode::PowerDown, GainSchedule::Other(9)),
+        (OperationalMode::Other(65535), GainSchedule::Light),
+    ] {
+        samples.push(StatusRecord {
+            iface: 0,
+            cycle: full_cycle(mode, gain),
+            odom_pose: pose,
+        });
+    }
+    check(STATUS_SCHEMA_JSON, &samples);
+}
+
+#[test]
+fn teleop_schema_matches_the_code() {
+    assert_eq!(
+        TELEOP_SCHEMA_JSON,
+        schema_file("teleop-command.schema.json")
+    );
+    check(
+        TELEOP_SCHEMA_JSON,
+        &[TeleopCommand {
+            velocity_mps: -0.3,
+            turn_radps: 0.0,
+            velocity_counts: -99,
+            turn_counts: i16::MIN,
+            source: "keyboard".into(),
+        }],
+    );
+}
+
+#[test]
+fn episode_schema_matches_the_code() {
+    assert_eq!(EPISODE_SCHEMA_JSON, schema_file("episode.schema.json"));
+    let full = EpisodeEvent {
+        event: EpisodeEventKind::Start,
+        episode_id: u32::MAX,
+        kind: EpisodeKind::Execution,
+        task: "reach".into(),
+        goal: Some(Goal {
+            x_m: 1.0,
+            y_m: 2.0,
+            theta_rad: 3.0,
+        }),
+        teacher: Some("t".into()),
+        primitive: Some("p".into()),
+        reason: Some("r".into()),
+    };
+    let empty = EpisodeEvent {
+        event: EpisodeEventKind::Stop,
+        kind: EpisodeKind::Demonstration,
+        goal: None,
+        teacher: None,
+        primitive: None,
+        reason: None,
+        ..full.clone()
+    };
+    check(EPISODE_SCHEMA_JSON, &[full, empty]);
+}
+
+#[test]
+fn the_validator_catches_drift() {
+    // A field the schema does not know, a missing field, a wrong type.
+    let schema: Value = serde_json::from_str(TELEOP_SCHEMA_JSON).expect("parses");
+    for bad in [
+        serde_json::json!({"velocity_mps": 0.0, "turn_radps": 0.0, "velocity_counts": 0, "turn_counts": 0, "source": "x", "extra": 1}),
+        serde_json::json!({"velocity_mps": 0.0, "turn_radps": 0.0, "velocity_counts": 0, "turn_counts": 0}),
+        serde_json::json!({"velocity_mps": "fast", "turn_radps": 0.0, "velocity_counts": 0, "turn_counts": 0, "source": "x"}),
+        serde_json::json!({"velocity_mps": 0.0, "turn_radps": 0.0, "velocity_counts": 40000, "turn_counts": 0, "source": "x"}),
+    ] {
+        let mut errors = Vec::new();
+        validate(&schema, &bad, "$", &mut errors);
+        assert!(!errors.is_empty(), "{bad} passed");
+    }
+}
+
+#[test]
+fn can_frame_spec_is_embedded() {
+    assert_eq!(lfd_log::CAN_SCHEMA_TEXT, schema_file("can-frame.md"));
+    assert!(lfd_log::CAN_SCHEMA_TEXT.contains(lfd_log::CAN_ENCODING));
+    assert_eq!(lfd_log::CAN_RECORD_LEN, 16);
+}
