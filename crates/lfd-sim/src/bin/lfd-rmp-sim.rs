@@ -283,7 +283,7 @@ impl SimBus for SocketBus {
                         .map(|s| s.iface().to_string())
                         .unwrap_or_default(),
                     op: "ppoll",
-                    source: e,
+                    os_error: e,
                 });
             }
             if rc == 0 {
