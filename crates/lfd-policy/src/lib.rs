@@ -44,7 +44,10 @@ pub use bundle::{
 pub use dataset::{CritiqueParams, CritiqueReport, CritiqueStep, Dataset, PointMeta, SourceKind};
 pub use dwl::{DwlParams, DwlSelector, DwlStep, DwlUpdate, RewardBaseline};
 pub use fps::{FPS_K, FpsSelector, FpsTuning, SubPolicyRole, fps_route, tune_fps_bandwidth};
-pub use loocv::{LoocvPoint, LoocvReport, default_bandwidth_grid, log_spaced, loocv, loocv_naive};
+pub use loocv::{
+    LOOCV_TRUNCATION_TOLERANCE, LoocvPoint, LoocvReport, default_bandwidth_grid, log_spaced, loocv,
+    loocv_naive,
+};
 pub use lwr::{DEFAULT_TRUNCATION_TOLERANCE, LwrPolicy};
 pub use policy::{Method, Policy, Prediction, Selector, SubPolicy};
 pub use scaling::KernelScales;

@@ -8,12 +8,18 @@
 //! candidate's truncation radius, and scores every candidate from that one
 //! neighbour list; each candidate uses only the neighbours inside its own
 //! truncation radius, so every score carries the truncation bound of
-//! [`crate::LwrPolicy`] (epsilon of the action range per prediction).
+//! [`crate::LwrPolicy`], with epsilon = [`LOOCV_TRUNCATION_TOLERANCE`].
 
 use serde::{Deserialize, Serialize};
 
 use crate::index::PointIndex;
-use crate::lwr::{DEFAULT_TRUNCATION_TOLERANCE, check_bandwidth, truncation_exponent};
+use crate::lwr::{check_bandwidth, truncation_exponent};
+
+/// Truncation tolerance of the tree-based LOOCV: each left-out prediction
+/// is within 1e-6 of the action range of the exact one, so each point's
+/// normalized squared error moves by at most `2e-6 |e| + 1e-12` (with `|e|`
+/// its normalized error): far below the differences between candidates.
+pub const LOOCV_TRUNCATION_TOLERANCE: f64 = 1e-6;
 use crate::scaling::sq_dist;
 use crate::support::SupportStats;
 use crate::{Dataset, Error, KernelScales};
@@ -51,14 +57,26 @@ pub fn log_spaced(lo: f64, hi: f64, count: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The default grid: 16 bandwidths, log-spaced from half the mean 1-NN
-/// distance to 0.3 of the unit range, with floors so the grid is never
-/// degenerate. Narrower kernels than half the mean 1-NN distance make LWR
-/// a 1-NN policy; wider than a third of the range, a global average.
+/// The default grid: 16 bandwidths, log-spaced from a quarter of the mean
+/// 1-NN distance to 0.1 of the unit range (with floors so the grid is never
+/// degenerate). Narrower kernels than that make LWR a 1-NN policy; wider
+/// ones average over a third of the range and cost O(n^2) to cross-validate.
+/// If the best bandwidth is the grid's widest ([`LoocvReport::best_at_upper_edge`]),
+/// search again on a wider grid.
 pub fn default_bandwidth_grid(support: &SupportStats) -> Vec<f64> {
-    let hi = 0.3;
-    let lo = (0.5 * support.lambda).clamp(1e-4, hi / 16.0);
+    let hi = 0.1;
+    let lo = (0.25 * support.lambda).clamp(1e-4, hi / 16.0);
     log_spaced(lo, hi, 16)
+}
+
+impl LoocvReport {
+    /// Whether the best bandwidth is the widest candidate, so a wider one
+    /// might score better still.
+    pub fn best_at_upper_edge(&self) -> bool {
+        self.candidates
+            .iter()
+            .all(|c| c.bandwidth <= self.best_bandwidth)
+    }
 }
 
 fn check_inputs(dataset: &Dataset, candidates: &[f64]) -> Result<(), Error> {
@@ -127,7 +145,7 @@ pub fn loocv(
     let inv_range: Vec<f64> = dataset.action_ranges().iter().map(|r| 1.0 / r).collect();
     let actions = dataset.actions();
     // The truncation uses n - 1 points (one is left out).
-    let exponent = truncation_exponent(n - 1, DEFAULT_TRUNCATION_TOLERANCE);
+    let exponent = truncation_exponent(n - 1, LOOCV_TRUNCATION_TOLERANCE);
     // Work on the candidates in ascending order; truncation radii grow with
     // the bandwidth, so a neighbour inside candidate c's radius is inside
     // every larger one's.
