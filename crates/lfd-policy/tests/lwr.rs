@@ -158,7 +158,7 @@ fn support_by_tree_equals_brute_force() {
     let d = trajectory_dataset(300, 3, 5).expect("dataset");
     let s = SupportReport::compute(&d, &KernelScales::from_datasets(&[&d]).expect("scales"))
         .expect("ok");
-    assert!(s.nn_distances.iter().any(|x| *x == 0.0));
+    assert!(s.nn_distances.contains(&0.0));
 }
 
 #[test]

@@ -80,8 +80,8 @@ proptest! {
         more.push(PointMeta::new(1, SourceKind::Correction, "p"), &q, &[a_new.0, a_new.1]).expect("new id");
         let after = LwrPolicy::fit_with_scales(more, scales, h).expect("fit").predict(&q).expect("ok");
         let target = [a_new.0, a_new.1];
-        for j in 0..2 {
-            let (b, a, t) = (before.action[j], after.action[j], target[j]);
+        for (j, ((b, a), t)) in before.action.iter().zip(&after.action).zip(target).enumerate() {
+            let (b, a) = (*b, *a);
             prop_assert!((a - t).abs() <= (b - t).abs() + 1e-8, "dim {}: before {}, after {}, target {}", j, b, a, t);
         }
         prop_assert_eq!(after.predicting_point_id, 1);
