@@ -142,12 +142,16 @@ pub fn run_record(args: &RecordArgs) -> Result<RecordSummary, Error> {
             source: std::io::Error::from(std::io::ErrorKind::AlreadyExists),
         });
     }
+    if args.ifaces.len() == 2 && args.ifaces[0] == args.ifaces[1] {
+        return Err(Error::InvalidArgument {
+            arg: "--iface",
+            value: args.ifaces.join(","),
+            reason: "the same interface twice would record every frame twice",
+        });
+    }
     let profile = load_profile(&args.profile)?;
     let mut bus = SocketBus::open(&args.ifaces)?;
-    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Terminal {
-        what: "installing the SIGINT/SIGTERM handlers",
-        source,
-    })?;
+    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
     let cfg = RecordConfig {
         out: args.out.clone(),
         episode: EpisodeInfo {
@@ -255,8 +259,9 @@ pub fn setpoint_line(cmd: MotionCommand) -> String {
     )
 }
 
-/// Runs `lfd-teleop`. Reads and checks the script and profile before the
-/// interface is opened, so nothing is sent when they are wrong.
+/// Runs `lfd-teleop`. Reads and checks the script, the profile and the
+/// terminal before the interface is opened, so nothing is sent when they are
+/// wrong.
 pub fn run_teleop(args: &TeleopArgs) -> Result<TeleopSummary, Error> {
     crate::teleop::validate_rate_hz(args.rate_hz)?;
     let profile = load_profile(&args.profile)?;
@@ -278,20 +283,17 @@ pub fn run_teleop(args: &TeleopArgs) -> Result<TeleopSummary, Error> {
         }
         None => None,
     };
+    let mut source: Box<dyn InputSource> = match script {
+        Some(s) => Box::new(ScriptSource::new(s)),
+        None => Box::new(KeyboardSource::stdin()?),
+    };
     let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
-    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Terminal {
-        what: "installing the SIGINT/SIGTERM handlers",
-        source,
-    })?;
+    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
     let cfg = TeleopConfig {
         iface: 0,
         rate_hz: args.rate_hz,
         duration_ns: args.duration_s.map(|s| (s * 1e9) as u64),
         profile,
-    };
-    let mut source: Box<dyn InputSource> = match script {
-        Some(s) => Box::new(ScriptSource::new(s)),
-        None => Box::new(KeyboardSource::stdin()?),
     };
     let show = args.keyboard;
     let mut on_setpoint = |cmd: MotionCommand| {
@@ -457,6 +459,14 @@ mod tests {
         let left: Vec<_> = std::fs::read_dir(&dir).expect("list").collect();
         assert!(left.is_empty(), "files left behind: {left:?}");
         std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn shipped_demo_script_parses_and_ends() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/demo-drive.txt");
+        let text = std::fs::read_to_string(path).expect("shipped script");
+        let s = TeleopScript::parse(&text, path).expect("parses");
+        assert_eq!(s.end_offset_ns(), Some(12_000_000_000));
     }
 
     #[test]

@@ -3,9 +3,9 @@
 //! terminal sends to teleoperation inputs.
 //!
 //! Keys: the arrow keys (or w/s/a/d) raise and lower the speeds, space
-//! stops, `q` (or Ctrl-C, Ctrl-D, Esc-free `Q`) quits. Signals stay enabled
-//! (ISIG is kept), so Ctrl-C also arrives as SIGINT and is handled by the
-//! stop flag like anywhere else.
+//! stops, `q`, `Q` or Ctrl-D quits. Signals stay enabled (ISIG is kept), so
+//! Ctrl-C arrives as SIGINT and is handled by the stop flag like anywhere
+//! else (a 0x03 byte, should one arrive, also quits).
 
 use std::io;
 use std::os::fd::RawFd;
@@ -93,7 +93,12 @@ pub struct RawTerminal {
 impl RawTerminal {
     /// Switches standard input. Fails when it is not a terminal.
     pub fn stdin() -> Result<Self, Error> {
-        let fd = libc::STDIN_FILENO;
+        Self::new(libc::STDIN_FILENO)
+    }
+
+    /// Switches the terminal open on `fd` (which must stay open while this
+    /// lives). Fails when it is not a terminal.
+    pub fn new(fd: RawFd) -> Result<Self, Error> {
         // SAFETY: all-zero is a valid termios; tcgetattr fills it.
         let mut saved: libc::termios = unsafe { std::mem::zeroed() };
         // SAFETY: valid fd number and pointer.
@@ -165,6 +170,78 @@ mod tests {
             d.feed(c, &mut out);
         }
         assert_eq!(out, expected, "{chunks:?}");
+    }
+
+    /// Opens a pseudo-terminal pair: (controller, terminal).
+    fn pty() -> (std::fs::File, std::fs::File) {
+        use std::os::fd::FromRawFd;
+        // SAFETY: plain libc calls on descriptors we own; ptsname's buffer
+        // is copied before any other call.
+        unsafe {
+            let m = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
+            assert!(m >= 0, "posix_openpt: {}", io::Error::last_os_error());
+            assert_eq!(libc::grantpt(m), 0);
+            assert_eq!(libc::unlockpt(m), 0);
+            let name = std::ffi::CStr::from_ptr(libc::ptsname(m)).to_owned();
+            let s = libc::open(name.as_ptr(), libc::O_RDWR | libc::O_NOCTTY);
+            assert!(s >= 0, "open pty: {}", io::Error::last_os_error());
+            (std::fs::File::from_raw_fd(m), std::fs::File::from_raw_fd(s))
+        }
+    }
+
+    fn lflag(fd: RawFd) -> libc::tcflag_t {
+        // SAFETY: valid fd and termios.
+        unsafe {
+            let mut t: libc::termios = std::mem::zeroed();
+            assert_eq!(libc::tcgetattr(fd, &mut t), 0);
+            t.c_lflag
+        }
+    }
+
+    #[test]
+    fn raw_terminal_reads_keys_without_enter_and_restores() {
+        use std::io::Write;
+        use std::os::fd::AsRawFd;
+        let (mut controller, terminal) = pty();
+        let fd = terminal.as_raw_fd();
+        let before = lflag(fd);
+        assert_ne!(before & libc::ICANON, 0, "a fresh pty is canonical");
+        {
+            let raw = RawTerminal::new(fd).expect("raw mode");
+            assert_eq!(lflag(fd) & (libc::ICANON | libc::ECHO), 0);
+            assert_ne!(lflag(fd) & libc::ISIG, 0, "signals stay on");
+            let mut buf = [0u8; 16];
+            assert_eq!(raw.read_available(&mut buf).expect("read"), 0);
+            controller.write_all(b"\x1b[A ").expect("type");
+            let mut got = Vec::new();
+            for _ in 0..100 {
+                let n = raw.read_available(&mut buf).expect("read");
+                got.extend_from_slice(&buf[..n]);
+                if got.len() >= 4 {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            let mut out = Vec::new();
+            KeyDecoder::new().feed(&got, &mut out);
+            assert_eq!(out, [TeleopInput::Key(Up), TeleopInput::Key(Space)]);
+        }
+        assert_eq!(lflag(fd), before, "restored on drop");
+        let (r, _w) = {
+            let mut fds = [0; 2];
+            // SAFETY: valid array of two ints.
+            assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+            use std::os::fd::FromRawFd;
+            // SAFETY: fresh descriptors we own.
+            unsafe {
+                (
+                    std::fs::File::from_raw_fd(fds[0]),
+                    std::fs::File::from_raw_fd(fds[1]),
+                )
+            }
+        };
+        let e = RawTerminal::new(r.as_raw_fd()).expect_err("a pipe is no terminal");
+        assert!(e.to_string().contains("terminal"), "{e}");
     }
 
     #[test]

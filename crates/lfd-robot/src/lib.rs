@@ -98,6 +98,12 @@ pub enum Error {
         /// The bus error.
         message: String,
     },
+    /// The SIGINT/SIGTERM handlers could not be installed.
+    #[error("installing the SIGINT/SIGTERM handlers failed: {source}")]
+    Signals {
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// The terminal could not be used for keyboard input.
     #[error("{what}: {source}")]
     Terminal {

@@ -126,6 +126,9 @@ pub enum TeleopEnd {
     Duration,
     /// SIGINT or SIGTERM.
     Signal,
+    /// Reading the inputs or sending failed (returned as an error after
+    /// the zero command was attempted).
+    Error,
 }
 
 /// What the loop did: printed at exit and written by `--summary-out`, so a
@@ -229,6 +232,9 @@ pub fn drive<B: Bus, S: InputSource + ?Sized>(
     let mut next_ns = start_ns;
     let mut inputs = Vec::with_capacity(16);
     let mut shown = None;
+    // An input or send failure still ends with the zero command (best
+    // effort), then is returned.
+    let mut failure: Option<Error> = None;
     let end = loop {
         if stop() {
             break TeleopEnd::Signal;
@@ -239,7 +245,10 @@ pub fn drive<B: Bus, S: InputSource + ?Sized>(
             break TeleopEnd::Duration;
         }
         inputs.clear();
-        source.poll(elapsed_ns, &mut inputs)?;
+        if let Err(e) = source.poll(elapsed_ns, &mut inputs) {
+            failure = Some(e);
+            break TeleopEnd::Error;
+        }
         let mut ended = false;
         for &input in &inputs {
             if !teleop.apply(input) {
@@ -259,7 +268,10 @@ pub fn drive<B: Bus, S: InputSource + ?Sized>(
             on_setpoint(cmd);
             shown = Some(cmd);
         }
-        bus.send(cfg.iface, &encode_motion(cmd, &cfg.profile))?;
+        if let Err(e) = bus.send(cfg.iface, &encode_motion(cmd, &cfg.profile)) {
+            failure = Some(e);
+            break TeleopEnd::Error;
+        }
         stats.record(now_ns, cmd, &cfg.profile);
         next_ns += period_ns;
         if next_ns < now_ns + MIN_COMMAND_GAP_NS {
@@ -282,7 +294,11 @@ pub fn drive<B: Bus, S: InputSource + ?Sized>(
         on_setpoint(cmd);
     }
     let now_ns = bus.now_ns();
-    bus.send(cfg.iface, &encode_motion(cmd, &cfg.profile))?;
+    let zero_sent = bus.send(cfg.iface, &encode_motion(cmd, &cfg.profile));
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    zero_sent?;
     stats.record(now_ns, cmd, &cfg.profile);
 
     let span_ns = match (stats.first_ns, stats.last_ns) {
@@ -466,6 +482,40 @@ mod tests {
 
     fn period_of(rate_hz: f64) -> u64 {
         (1e9 / rate_hz).round() as u64
+    }
+
+    /// A source that fails on its third poll, as a keyboard read error would.
+    struct FailingSource(u32);
+
+    impl InputSource for FailingSource {
+        fn poll(&mut self, _: u64, out: &mut Vec<TeleopInput>) -> Result<(), Error> {
+            self.0 += 1;
+            if self.0 == 3 {
+                return Err(Error::Terminal {
+                    what: "reading the keyboard",
+                    source: std::io::Error::from_raw_os_error(libc::EIO),
+                });
+            }
+            out.push(TeleopInput::Key(lfd_rmp::TeleopKey::Up));
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn input_failure_still_sends_zero_then_reports() {
+        let mut bus = MemoryBus::new(&["vcan0"], T0_NS);
+        let r = drive(
+            &mut bus,
+            &mut FailingSource(0),
+            &mut teleop(),
+            &cfg(30.0, None),
+            &|| false,
+            &mut |_| {},
+        );
+        assert!(matches!(r, Err(Error::Terminal { .. })), "{r:?}");
+        assert_eq!(bus.sent.len(), 3);
+        assert_eq!(counts(&bus.sent[1].2).velocity_counts, 33);
+        assert_eq!(counts(&bus.sent[2].2), MotionCounts::default());
     }
 
     #[test]

@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match lfd_robot::cli::run_record(&args) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("lfd-record: {:#}", anyhow::Error::from(e));
+            eprintln!("lfd-record: {e}");
             ExitCode::FAILURE
         }
     }

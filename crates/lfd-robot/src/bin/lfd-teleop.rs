@@ -10,7 +10,7 @@ fn main() -> ExitCode {
     match lfd_robot::cli::run_teleop(&args) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("lfd-teleop: {:#}", anyhow::Error::from(e));
+            eprintln!("lfd-teleop: {e}");
             ExitCode::FAILURE
         }
     }
