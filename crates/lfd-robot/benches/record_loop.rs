@@ -51,7 +51,7 @@ fn rmp_frames(n: u64) -> Vec<(u64, CanFrame)> {
         .to_vec();
         frames.insert(2, CanFrame::with_data(0x688, [0; 8]));
         frames.insert(3, CanFrame::with_data(0x680, [0, 0, 0, 0x80, 0, 0, 0, 0]));
-        if cycle % 3 == 0 {
+        if cycle.is_multiple_of(3) {
             frames.push(
                 MotionCounts {
                     velocity_counts: 160,

@@ -67,7 +67,7 @@ fn bus(n: u64, rmp: bool) -> MemoryBus {
                 k += 1;
             }
         } else {
-            let f = CanFrame::with_data(0x123, (k as u64).to_be_bytes());
+            let f = CanFrame::with_data(0x123, k.to_be_bytes());
             bus.push_rx(0, T0_NS + k * dt, f, 0);
             k += 1;
         }
