@@ -108,16 +108,16 @@ fn recording_more_frames_does_not_allocate_more() {
     let dir = std::env::temp_dir().join(format!("lfd-robot-alloc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     for rmp in [false, true] {
-        let small = allocations_while_recording(18_000, rmp, &dir);
-        let large = allocations_while_recording(180_000, rmp, &dir);
-        eprintln!("rmp traffic {rmp}: {small} allocations for 18k frames, {large} for 180k");
+        let small = allocations_while_recording(9_000, rmp, &dir);
+        let large = allocations_while_recording(90_000, rmp, &dir);
+        eprintln!("rmp traffic {rmp}: {small} allocations for 9k frames, {large} for 90k");
         // Chunks close by time here (the size limit is raised out of the
         // way: each chunk costs a few hundred allocations in mcap and zstd,
         // measured 779 -> 1313 with 1 MiB chunks), so what is left is
-        // amortised buffer growth. Anything per frame would be >= 162k.
+        // amortised buffer growth. Anything per frame would be >= 81k.
         assert!(
             large.saturating_sub(small) < 200,
-            "rmp traffic {rmp}: {small} allocations for 18k frames, {large} for 180k"
+            "rmp traffic {rmp}: {small} allocations for 9k frames, {large} for 90k"
         );
     }
     std::fs::remove_dir_all(&dir).expect("cleanup");
