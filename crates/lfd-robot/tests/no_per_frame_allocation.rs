@@ -113,7 +113,7 @@ fn recording_more_frames_does_not_allocate_more() {
         eprintln!("rmp traffic {rmp}: {small} allocations for 9k frames, {large} for 90k");
         // Chunks close by time here (the size limit is raised out of the
         // way: each chunk costs a few hundred allocations in mcap and zstd,
-        // measured 779 -> 1313 with 1 MiB chunks), so what is left is
+        // 779 -> 1313 for 18k -> 180k raw frames with 1 MiB chunks), so what is left is
         // amortised buffer growth. Anything per frame would be >= 81k.
         assert!(
             large.saturating_sub(small) < 200,
