@@ -22,7 +22,10 @@ pub fn bin_dir() -> PathBuf {
     }
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> -> target/<profile>
-    exe.parent().and_then(Path::parent).expect("target dir").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .to_path_buf()
 }
 
 /// Path of a workspace binary, failing loudly if it was not built.
@@ -64,7 +67,10 @@ pub fn spawn(dir: &Path, name: &str, args: &[&str]) -> Result<Child> {
 /// Runs a binary to completion and returns its stdout, failing with its
 /// stderr when it exits non-zero.
 pub fn run_ok(name: &str, args: &[&str]) -> Result<String> {
-    let out = Command::new(bin(name)).args(args).stdin(Stdio::null()).output()?;
+    let out = Command::new(bin(name))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()?;
     if !out.status.success() {
         bail!(
             "{name} {args:?} failed ({}):\n{}",
@@ -73,6 +79,19 @@ pub fn run_ok(name: &str, args: &[&str]) -> Result<String> {
         );
     }
     Ok(String::from_utf8(out.stdout)?)
+}
+
+/// Runs a binary to completion: (exit code, stdout, stderr).
+pub fn run_status(name: &str, args: &[&str]) -> Result<(i32, String, String)> {
+    let out = Command::new(bin(name))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()?;
+    Ok((
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    ))
 }
 
 /// Sends a signal to a child.
@@ -111,8 +130,7 @@ pub fn wait_for_file(path: &Path, timeout: Duration) -> Result<()> {
 
 /// Reads a JSON file.
 pub fn read_json(path: &Path) -> Result<serde_json::Value> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parse {}", path.display()))
 }
 

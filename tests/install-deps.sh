@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# tests/install-deps.sh: installs what the test suite needs on a fresh Debian
+# 12 machine (as root), and does nothing when it is all there: the VM pieces
+# for the vcan suite (tests/vcan/setup.sh: qemu, busybox, can-utils, a Debian
+# kernel unpacked into a cache, never installed) and the Python clients the
+# interop tests read our files with (pip, pinned below).
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+"$repo/tests/vcan/setup.sh"
+
+# Python clients no one here wrote, used by the interop tests.
+py_pkgs=(mcap==1.6.0 pyarrow polars duckdb numpy scikit-learn)
+missing=0
+python3 - <<'PY' || missing=1
+import importlib.util, sys
+mods = ["mcap", "pyarrow", "polars", "duckdb", "numpy", "sklearn"]
+sys.exit(0 if all(importlib.util.find_spec(m) for m in mods) else 1)
+PY
+if [ "$missing" = 1 ]; then
+    python3 -m pip install --quiet --disable-pip-version-check "${py_pkgs[@]}"
+fi
+echo "install-deps: python interop clients present"

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# tests/run-all.sh: the project's one test command. Everything CI runs, in
+# order: install what the tests need (idempotent), formatting, the unit and
+# workspace tests, then the vcan suite on real SocketCAN (natively where the
+# kernel has vcan, else in the suite's VM; see tests/vcan/).
+#
+# Usage: tests/run-all.sh            (from anywhere in the repository)
+# Environment:
+#   LFD_SKIP_INSTALL=1   do not apt-get/pip install (you have everything)
+#   LFD_SKIP_VCAN=1      skip the vcan suite (says so loudly)
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$repo"
+
+step() { printf '\n==> %s\n' "$*"; }
+
+if [ "${LFD_SKIP_INSTALL:-0}" != 1 ]; then
+    step "install test dependencies"
+    tests/install-deps.sh
+fi
+
+step "format"
+cargo fmt --all -- --check
+
+step "build (debug, every binary: the workspace tests spawn them)"
+cargo build --workspace --bins --locked
+
+step "unit, property, corpus and workspace tests"
+cargo test --workspace --locked
+
+if [ "${LFD_SKIP_VCAN:-0}" = 1 ]; then
+    step "vcan suite SKIPPED (LFD_SKIP_VCAN=1)"
+    exit 0
+fi
+
+step "vcan suite (release binaries on vcan0/vcan1)"
+cargo build --release --workspace --bins --locked
+LFD_BIN_DIR="$repo/target/release" \
+    tests/vcan/cargo-test.sh --release --locked -p lfd-system-tests --test vcan \
+    -- --ignored --test-threads=1 --nocapture

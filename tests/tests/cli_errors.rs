@@ -1,0 +1,54 @@
+//! Errors a user meets before any bus traffic: these run everywhere, with or
+//! without SocketCAN in the kernel.
+
+use std::process::Command;
+
+use lfd_system_tests::{bin, scratch};
+
+#[test]
+fn recorder_names_a_missing_interface_and_leaves_no_log() {
+    let dir = scratch("noiface");
+    let log = dir.join("x.mcap");
+    let out = Command::new(bin("lfd-record"))
+        .args([
+            "--iface",
+            "nosuchcan7",
+            "--out",
+            log.to_str().unwrap(),
+            "--kind",
+            "demonstration",
+            "--task",
+            "positioning",
+        ])
+        .output()
+        .expect("run lfd-record");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("nosuchcan7"),
+        "error does not name the interface: {stderr}"
+    );
+    assert!(!log.exists() && !lfd_log::partial_path(&log).exists());
+}
+
+#[test]
+fn teleop_and_simulator_name_a_missing_interface() {
+    for (name, args) in [
+        ("lfd-teleop", vec!["--iface", "nosuchcan8", "--keyboard"]),
+        (
+            "lfd-rmp-sim",
+            vec!["--iface", "nosuchcan9", "--duration-s", "1"],
+        ),
+    ] {
+        let out = Command::new(bin(name)).args(&args).output().expect("run");
+        assert!(
+            !out.status.success(),
+            "{name} succeeded on a missing interface"
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(args[1]),
+            "{name}: error does not name the interface: {stderr}"
+        );
+    }
+}
