@@ -1,8 +1,10 @@
 //! The conversion: logs in, one steps file and a report out.
 
+use std::cell::RefCell;
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 use lfd_log::{Direction, LogError, LogMetadata, LogReader, LogRecord};
 use lfd_rmp::{
@@ -90,6 +92,59 @@ impl ConvertOptions {
     }
 }
 
+/// What a [`HashingReader`] has seen so far.
+#[derive(Default)]
+struct HashState {
+    hasher: Sha256,
+    bytes: u64,
+}
+
+/// A file reader that hashes every byte it hands to the log reader, so the
+/// conversion pass itself yields the input's SHA-256 (no second read of the
+/// file). The state is shared because the log reader owns its source.
+struct HashingReader {
+    file: File,
+    state: Rc<RefCell<HashState>>,
+}
+
+impl Read for HashingReader {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.file.read(buf)?;
+        let mut st = self.state.borrow_mut();
+        st.hasher.update(&buf[..n]);
+        st.bytes += n as u64;
+        Ok(n)
+    }
+}
+
+/// Hashes what the log reader left unread (after a truncation, or past the
+/// footer) and returns the digest and the file size.
+fn finish_hash(state: &Rc<RefCell<HashState>>, path: &Path) -> Result<(String, u64), Error> {
+    let bytes_seen = state.borrow().bytes;
+    let mut file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(bytes_seen))
+        .map_err(|e| Error::io(path, "seek", e))?;
+    let mut rest = HashingReader {
+        file,
+        state: state.clone(),
+    };
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        match rest.read(&mut buf) {
+            Ok(0) => break,
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(Error::io(path, "read", e)),
+        }
+    }
+    let st = std::mem::take(&mut *state.borrow_mut());
+    Ok((hex(&st.hasher.finalize()), st.bytes))
+}
+
+fn hex(digest: &[u8]) -> String {
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// SHA-256 of a file, lowercase hex, and its size.
 pub fn sha256_file(path: &Path) -> Result<(String, u64), Error> {
     let mut file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
@@ -106,8 +161,7 @@ pub fn sha256_file(path: &Path) -> Result<(String, u64), Error> {
         hasher.update(&buf[..n]);
         total += n as u64;
     }
-    let digest = hasher.finalize();
-    Ok((digest.iter().map(|b| format!("{b:02x}")).collect(), total))
+    Ok((hex(&hasher.finalize()), total))
 }
 
 /// Reads a log's `lfd` metadata record (the first record a writer puts in).
@@ -434,18 +488,9 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
         });
     }
 
-    // Hash and check every input before writing anything.
-    let mut hashes: Vec<(String, u64)> = Vec::with_capacity(opts.logs.len());
+    // Check every input's metadata before writing anything.
     let mut metas: Vec<LogMetadata> = Vec::with_capacity(opts.logs.len());
     for path in &opts.logs {
-        let (sha, bytes) = sha256_file(path)?;
-        if let Some(j) = hashes.iter().position(|(s, _)| *s == sha) {
-            return Err(Error::DuplicateInput {
-                first: opts.logs[j].clone(),
-                second: path.clone(),
-                sha256: sha,
-            });
-        }
         let meta = read_metadata(path)?;
         if let Some(first) = metas.first() {
             if first.profile != meta.profile && !opts.reconcile.profiles {
@@ -462,7 +507,6 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
                 });
             }
         }
-        hashes.push((sha, bytes));
         metas.push(meta);
     }
 
@@ -480,7 +524,6 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
     let mut inputs = Vec::with_capacity(opts.logs.len());
     for (i, path) in opts.logs.iter().enumerate() {
         let log_index = i32::try_from(i).unwrap_or(i32::MAX);
-        let (sha, bytes) = hashes[i].clone();
         let meta = &metas[i];
         let cfg = ResampleConfig {
             rate_hz: opts.rate_hz,
@@ -488,17 +531,17 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             action_timeout_ns: (meta.profile.command_timeout_s * 1e9).round() as u64,
         };
         cfg.validate()?;
-        let input = convert_one(
-            path,
-            log_index,
-            &sha,
-            bytes,
-            meta,
-            cfg,
-            opts,
-            task.as_ref(),
-            &mut writer,
-        )?;
+        let input = convert_one(path, log_index, meta, cfg, opts, task.as_ref(), &mut writer)?;
+        let (sha, bytes) = (input.sha256.clone(), input.bytes);
+        // The same file twice would duplicate its episodes: refuse (the
+        // unfinished dataset is discarded).
+        if let Some(j) = inputs.iter().position(|l: &InputLog| l.sha256 == sha) {
+            return Err(Error::DuplicateInput {
+                first: opts.logs[j].clone(),
+                second: path.clone(),
+                sha256: sha,
+            });
+        }
         inputs.push(InputLog {
             name: file_name(path),
             sha256: sha,
@@ -573,18 +616,25 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
 fn convert_one(
     path: &Path,
     log_index: i32,
-    sha: &str,
-    bytes: u64,
     meta: &LogMetadata,
     cfg: ResampleConfig,
     opts: &ConvertOptions,
     task: &dyn Task,
     writer: &mut StepsWriter,
 ) -> Result<InputReport, Error> {
-    let mut reader = LogReader::open(path).map_err(|source| Error::Log {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let bytes_total = file
+        .metadata()
+        .map_err(|e| Error::io(path, "stat", e))?
+        .len();
+    let hash = Rc::new(RefCell::new(HashState::default()));
+    let mut reader = LogReader::from_reader(
+        HashingReader {
+            file,
+            state: hash.clone(),
+        },
+        path,
+    );
     let mut pass = LogPass {
         path,
         opts,
@@ -598,8 +648,8 @@ fn convert_one(
         report: InputReport {
             log_index,
             path: path.display().to_string(),
-            sha256: sha.to_string(),
-            bytes,
+            sha256: String::new(),
+            bytes: bytes_total,
             robot_profile: meta.profile.name.clone(),
             records_read: 0,
             can_rx_frames: 0,
@@ -664,7 +714,7 @@ fn convert_one(
                 pass.report.truncation = Some(Truncation {
                     error: e.to_string(),
                     bytes_read: 0,
-                    bytes_total: bytes,
+                    bytes_total,
                     last_record_time_ns: pass.last_time_ns,
                     episode_cut: pass.resampler.open_episode().map(|e| e.episode_id),
                 });
@@ -677,6 +727,10 @@ fn convert_one(
         t.bytes_read = reader.bytes_read();
     }
     pass.finish(end, &mut sink)?;
+    drop(reader);
+    let (sha, bytes) = finish_hash(&hash, path)?;
+    pass.report.sha256 = sha;
+    pass.report.bytes = bytes;
     Ok(pass.report)
 }
 

@@ -26,6 +26,7 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
 
 use crate::Error;
 use crate::manifest::Manifest;
@@ -33,6 +34,11 @@ use crate::resample::{EpisodeInfo, Step};
 use crate::schema::{
     MANIFEST_KEY, ROW_GROUP_ROWS, SCHEMA_VERSION, SCHEMA_VERSION_KEY, ZSTD_LEVEL, arrow_schema,
 };
+
+/// Target size of a data page before compression: small enough that the
+/// pages being filled (one per column) stay a few MiB in all, large enough
+/// that page headers cost nothing (8,192 doubles).
+pub const DATA_PAGE_BYTES: usize = 64 * 1024;
 
 /// Rows per record batch handed to the Parquet writer.
 pub const BATCH_ROWS: usize = 8_192;
@@ -194,11 +200,19 @@ impl StepsWriter {
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
         let schema = Arc::new(arrow_schema(obs_dim, action_dim));
         let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(|e| Error::parquet(path, e))?;
-        let props = WriterProperties::builder()
+        // Dictionary encoding only where values repeat (labels, ids): for
+        // measured floats it never pays, and each dictionary is a buffer of
+        // up to a page that a long conversion would fill.
+        let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(level))
             .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
             .set_statistics_enabled(EnabledStatistics::Chunk)
-            .build();
+            .set_dictionary_enabled(false)
+            .set_data_page_size_limit(DATA_PAGE_BYTES);
+        for c in crate::COLUMNS.iter().filter(|c| c.dictionary) {
+            props = props.set_column_dictionary_enabled(ColumnPath::from(c.name), true);
+        }
+        let props = props.build();
         let writer = ArrowWriter::try_new(
             BufWriter::with_capacity(1 << 20, file),
             schema.clone(),

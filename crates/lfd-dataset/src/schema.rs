@@ -93,6 +93,8 @@ pub struct Column {
     pub unit: &'static str,
     /// What the value is and where it comes from.
     pub doc: &'static str,
+    /// Dictionary-encoded in Parquet (columns whose values repeat).
+    pub dictionary: bool,
 }
 
 const fn col(
@@ -108,21 +110,35 @@ const fn col(
         nullable,
         unit,
         doc,
+        dictionary: matches!(ty, ColumnType::Utf8),
     }
+}
+
+/// A column whose values repeat run after run (ids): dictionary-encoded.
+const fn dcol(
+    name: &'static str,
+    ty: ColumnType,
+    nullable: bool,
+    unit: &'static str,
+    doc: &'static str,
+) -> Column {
+    let mut c = col(name, ty, nullable, unit, doc);
+    c.dictionary = true;
+    c
 }
 
 use ColumnType::{ActionVector, Float64, Int32, Int64, ObservationVector, Utf8};
 
 /// Every column, in table order.
 pub const COLUMNS: &[Column] = &[
-    col(
+    dcol(
         "log_index",
         Int32,
         false,
         "",
         "Index of the step's log in the manifest's `inputs` (0-based).",
     ),
-    col(
+    dcol(
         "episode_id",
         Int64,
         false,
@@ -136,7 +152,7 @@ pub const COLUMNS: &[Column] = &[
         "",
         "`demonstration` (a teacher drove) or `execution` (a policy drove).",
     ),
-    col(
+    dcol(
         "segment",
         Int32,
         false,
