@@ -135,9 +135,8 @@ impl ExecutionTrace {
             }
             if let Some(p) = &s.prediction {
                 let l = p.critique_sq_distance();
-                if !(p.support_distance.is_finite() && p.support_distance >= 0.0)
-                    || !(l.is_finite() && l >= 0.0)
-                {
+                let finite_non_negative = |x: f64| x.is_finite() && x >= 0.0;
+                if !(finite_non_negative(p.support_distance) && finite_non_negative(l)) {
                     return bad(format!(
                         "step {k}: support distance {} / l_t {l} must be finite and non-negative",
                         p.support_distance

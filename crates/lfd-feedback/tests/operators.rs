@@ -1,0 +1,381 @@
+//! The shipped operator sets: their mapping of the thesis tables, and the
+//! reachability and limit constraints on every synthesized action
+//! (property tests over random executions).
+
+mod support;
+
+use lfd_feedback::{
+    ALPHA, Annotation, AnnotationFile, BETA, ExecutionRef, ExecutionStep, ExecutionTrace, Feedback,
+    FeedbackSession, Item, OperatorKind, OperatorSet, PredictionInfo, SHIPPED_OPERATOR_SETS,
+    Segment, default_operator_set, shipped_operator_set,
+};
+use lfd_task::{ActionSpec, CONTROL_PERIOD_S, Positioning, Task, TaskContext, TrajectoryFollowing};
+use proptest::prelude::*;
+use support::LOG_SHA256;
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-12
+}
+
+/// Every shipped set with a task it is for.
+fn shipped() -> Vec<(Box<dyn Task>, OperatorSet)> {
+    let tasks: Vec<Box<dyn Task>> = vec![
+        Box::new(Positioning::new()),
+        Box::new(Positioning::with_current_action()),
+        Box::new(TrajectoryFollowing::new()),
+    ];
+    tasks
+        .into_iter()
+        .map(|t| {
+            let ops = default_operator_set(t.as_ref()).expect("shipped set compiles");
+            (t, ops)
+        })
+        .collect()
+}
+
+#[test]
+fn every_shipped_set_compiles_for_the_rmp_action_spec() {
+    let spec = Positioning::new().action_spec();
+    for s in SHIPPED_OPERATOR_SETS {
+        let set = shipped_operator_set(s.name, &spec).expect("compiles");
+        assert_eq!(set.name(), s.name);
+        assert!(!set.offered().is_empty());
+        assert_eq!(set.file(), s.path);
+        assert_eq!(set.file_sha256().len(), 64);
+    }
+    assert!(shipped_operator_set("racetrack-table-6-1", &spec).is_err());
+}
+
+#[test]
+fn table_5_1_operators_as_the_thesis_lists_them() {
+    let set = shipped_operator_set(
+        "trajectory-table-5-1",
+        &TrajectoryFollowing::new().action_spec(),
+    )
+    .expect("compiles");
+    let offered = set.offered();
+    let listed: Vec<(Option<u32>, &str, Vec<&str>)> = offered
+        .iter()
+        .map(|o| {
+            (
+                o.number,
+                o.name.as_str(),
+                o.params.iter().map(String::as_str).collect(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        listed,
+        vec![
+            (Some(0), "rot_static_small", vec!["cw", "ccw"]),
+            (Some(1), "rot_static_large", vec!["cw", "ccw"]),
+            (Some(2), "tr_static_small", vec!["dec", "inc"]),
+            (Some(3), "tr_static_large", vec!["dec", "inc"]),
+        ]
+    );
+    let exec = vec![vec![0.3, 0.2]; 5];
+    let delta = set.delta();
+    let apply = |op: &str, p: &str| set.correct_actions(op, Some(p), &exec).expect("ok");
+    assert!(
+        apply("rot_static_small", "ccw")
+            .iter()
+            .all(|a| close(a[1], 0.2 + delta[1]))
+    );
+    assert!(
+        apply("rot_static_small", "cw")
+            .iter()
+            .all(|a| close(a[1], 0.2 - delta[1]))
+    );
+    assert!(
+        apply("rot_static_large", "cw")
+            .iter()
+            .all(|a| close(a[1], 0.2 - 2.0 * delta[1]))
+    );
+    assert!(
+        apply("tr_static_small", "inc")
+            .iter()
+            .all(|a| close(a[0], 0.3 + delta[0]))
+    );
+    assert!(
+        apply("tr_static_large", "dec")
+            .iter()
+            .all(|a| close(a[0], 0.3 - 2.0 * delta[0]))
+    );
+}
+
+#[test]
+fn table_5_3_operators_as_the_thesis_lists_them() {
+    let set = shipped_operator_set("positioning-table-5-3", &Positioning::new().action_spec())
+        .expect("compiles");
+    let offered = set.offered();
+    let listed: Vec<(Option<u32>, &str, Vec<&str>)> = offered
+        .iter()
+        .map(|o| {
+            (
+                o.number,
+                o.name.as_str(),
+                o.params.iter().map(String::as_str).collect(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        listed,
+        vec![
+            (Some(0), "reset_goal", vec![]),
+            (Some(1), "no_turning", vec![]),
+            (Some(2), "start_turning", vec!["cw", "ccw"]),
+            (Some(3), "smooth_rotational_speed", vec!["dec", "inc"]),
+            (Some(4), "no_translation", vec![]),
+            (Some(5), "smooth_translational_speed", vec!["dec", "inc"]),
+            (Some(6), "translational_acceleration", vec!["dec", "inc"]),
+            (Some(7), "turn_tightness", vec!["less", "more"]),
+            (Some(8), "stop_all_motion", vec![]),
+        ]
+    );
+    assert_eq!(offered[0].kind, OperatorKind::ObservationModifying);
+    assert!(
+        offered[1..]
+            .iter()
+            .all(|o| o.kind == OperatorKind::ActionModifying)
+    );
+
+    // Small executed values, so that no result needs the eta clamp.
+    let exec = vec![vec![0.03, 0.06]; 4];
+    let d = set.delta();
+    let run = |op: &str, p: Option<&str>| set.correct_actions(op, p, &exec).expect("ok");
+    let all = |out: Vec<Vec<f64>>, f: &dyn Fn(usize, &[f64]) -> bool| {
+        out.iter().enumerate().all(|(i, a)| f(i, a))
+    };
+    assert!(all(run("no_turning", None), &|_, a| a == [0.03, 0.0]));
+    assert!(all(run("no_translation", None), &|_, a| a == [0.0, 0.06]));
+    assert!(all(run("stop_all_motion", None), &|_, a| a == [0.0, 0.0]));
+    assert!(all(run("start_turning", Some("ccw")), &|_, a| close(
+        a[1],
+        0.06 + d[1]
+    )));
+    assert!(all(run("start_turning", Some("cw")), &|_, a| close(
+        a[1],
+        0.06 - d[1]
+    )));
+    assert!(all(run("smooth_rotational_speed", Some("dec")), &|_, a| {
+        close(a[1], 0.06 * (1.0 - ALPHA)) && a[0] == 0.03
+    }));
+    assert!(all(
+        run("smooth_translational_speed", Some("inc")),
+        &|_, a| { close(a[0], 0.03 * (1.0 + ALPHA)) && a[1] == 0.06 }
+    ));
+    assert!(all(
+        run("translational_acceleration", Some("inc")),
+        &|i, a| { close(a[0], 0.03 * (1.0 + (i + 1) as f64 / 4.0 * BETA)) }
+    ));
+    assert!(all(run("turn_tightness", Some("more")), &|_, a| {
+        close(a[1], 0.06 * (1.0 + ALPHA)) && close(a[0], 0.03 * (1.0 - ALPHA))
+    }));
+    assert!(all(run("turn_tightness", Some("less")), &|_, a| {
+        close(a[1], 0.06 * (1.0 - ALPHA)) && close(a[0], 0.03 * (1.0 + ALPHA))
+    }));
+    assert!(set.correct_actions("reset_goal", None, &exec).is_err());
+}
+
+/// `(operator, parameter)` for every choice a set offers.
+fn choices(set: &OperatorSet) -> Vec<(String, Option<String>, OperatorKind)> {
+    let mut out = Vec::new();
+    for o in set.offered() {
+        if o.params.is_empty() {
+            out.push((o.name.clone(), None, o.kind));
+        }
+        for p in &o.params {
+            out.push((o.name.clone(), Some(p.clone()), o.kind));
+        }
+    }
+    out
+}
+
+fn within(spec: &ActionSpec, executed: &[f64], out: &[f64]) -> Result<(), TestCaseError> {
+    prop_assert_eq!(out.len(), spec.dims.len());
+    for ((v, e), d) in out.iter().zip(executed).zip(&spec.dims) {
+        let eta = d.max_accel * spec.control_period_s;
+        prop_assert!(v.is_finite());
+        prop_assert!(
+            *v >= e - eta && *v <= e + eta,
+            "{} = {} not within {} of {}",
+            d.name,
+            v,
+            eta,
+            e
+        );
+        prop_assert!(
+            *v >= d.min && *v <= d.max,
+            "{} = {} outside [{}, {}]",
+            d.name,
+            v,
+            d.min,
+            d.max
+        );
+    }
+    Ok(())
+}
+
+/// Executed actions anywhere inside the limits.
+fn arb_actions(
+    spec: &ActionSpec,
+    len: std::ops::Range<usize>,
+) -> impl Strategy<Value = Vec<Vec<f64>>> + use<> {
+    let dims: Vec<(f64, f64)> = spec.dims.iter().map(|d| (d.min, d.max)).collect();
+    let one = dims
+        .into_iter()
+        .map(|(lo, hi)| prop_oneof![3 => lo..=hi, 1 => Just(lo), 1 => Just(hi), 1 => Just(0.0)])
+        .collect::<Vec<_>>();
+    proptest::collection::vec(one, len)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn every_synthesized_action_is_reachable_and_inside_the_limits(
+        executed in arb_actions(&Positioning::new().action_spec(), 1..60),
+    ) {
+        for (_, set) in shipped() {
+            let spec = set.action_spec().clone();
+            for (op, param, kind) in choices(&set) {
+                if kind != OperatorKind::ActionModifying {
+                    continue;
+                }
+                let out = set.correct_actions(&op, param.as_deref(), &executed)
+                    .map_err(|e| TestCaseError::fail(e.to_string()))?;
+                prop_assert_eq!(out.len(), executed.len());
+                for (o, e) in out.iter().zip(&executed) {
+                    within(&spec, e, o)?;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn baseline_signs_move_the_value_the_way_they_say(
+        executed in arb_actions(&Positioning::new().action_spec(), 1..30),
+    ) {
+        let set = OperatorSet::baseline(&Positioning::new().action_spec()).expect("valid");
+        for (d, dim) in ["v", "omega"].iter().enumerate() {
+            let inc = set.correct_actions(&format!("static.{dim}"), Some("inc"), &executed).expect("ok");
+            let dec = set.correct_actions(&format!("static.{dim}"), Some("dec"), &executed).expect("ok");
+            let shrink = set.correct_actions(&format!("fractional.{dim}"), Some("dec"), &executed).expect("ok");
+            for i in 0..executed.len() {
+                let e = executed[i][d];
+                prop_assert!(inc[i][d] >= e && dec[i][d] <= e);
+                prop_assert!(shrink[i][d].abs() <= e.abs() && shrink[i][d] * e >= 0.0);
+            }
+        }
+    }
+}
+
+/// A random execution of `task`: random start, random in-limit actions.
+fn arb_trace(task_index: usize) -> impl Strategy<Value = ExecutionTrace> {
+    let spec = Positioning::new().action_spec();
+    (
+        (-3.0f64..3.0, -3.0f64..3.0, -3.0f64..3.0),
+        (-3.0f64..3.0, -3.0f64..3.0, -3.0f64..3.0),
+        arb_actions(&spec, 2..50),
+    )
+        .prop_map(move |(start, goal, actions)| {
+            let (mut x, mut y, mut th) = start;
+            let task = task_for(task_index);
+            let context = if task_index == 2 {
+                TaskContext::none()
+            } else {
+                TaskContext::goal_pose(goal.0, goal.1, goal.2)
+            };
+            let mut steps = Vec::new();
+            let mut measured = [0.0, 0.0];
+            for (i, a) in actions.iter().enumerate() {
+                let s = ExecutionStep::from_pose(
+                    i as u64,
+                    i as f64 / 30.0,
+                    [x, y, th],
+                    measured[0],
+                    measured[1],
+                    Vec::new(),
+                    a.clone(),
+                    Some(PredictionInfo {
+                        predicting_point_id: 7,
+                        support_distance: 0.1,
+                        predicting_sq_distance: None,
+                        sub_policy: None,
+                    }),
+                );
+                let z = task.observation(&s.state, &context).expect("finite state");
+                steps.push(ExecutionStep { z, ..s });
+                x += a[0] * th.cos() * CONTROL_PERIOD_S;
+                y += a[0] * th.sin() * CONTROL_PERIOD_S;
+                th += a[1] * CONTROL_PERIOD_S;
+                measured = [a[0], a[1]];
+            }
+            ExecutionTrace {
+                log_sha256: LOG_SHA256.to_owned(),
+                episode_id: 1,
+                context,
+                primitive: None,
+                steps,
+            }
+        })
+}
+
+fn task_for(index: usize) -> Box<dyn Task> {
+    match index {
+        0 => Box::new(Positioning::new()),
+        1 => Box::new(Positioning::with_current_action()),
+        _ => Box::new(TrajectoryFollowing::new()),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn corrections_applied_to_random_traces_hold_eta_and_limits(
+        (task_index, run, choice, a, b) in (0usize..3).prop_flat_map(|t| {
+            (Just(t), arb_trace(t), 0usize..64, 0.0f64..1.0, 0.0f64..1.0)
+        }),
+    ) {
+        let task = task_for(task_index);
+        let set = default_operator_set(task.as_ref()).expect("compiles");
+        let spec = set.action_spec().clone();
+        let all = choices(&set);
+        let (op, param, kind) = all[choice % all.len()].clone();
+        let n = run.steps.len();
+        let (mut lo, mut hi) = ((a * n as f64) as usize, (b * n as f64) as usize);
+        if lo > hi { std::mem::swap(&mut lo, &mut hi); }
+        let hi = hi.min(n - 1);
+        let lo = lo.min(hi);
+        let annotation = Annotation {
+            teacher: "prop".into(),
+            task: Some(task.name().into()),
+            operator_set: Some(set.name().into()),
+            allow_operator_overlap: false,
+            execution: ExecutionRef { log_sha256: LOG_SHA256.into(), episode_id: 1 },
+            items: vec![Item {
+                segment: Segment::Steps { first: lo as u64, last: hi as u64 },
+                feedback: Feedback::Operator { name: op.clone(), param: param.clone() },
+                note: None,
+            }],
+        };
+        let file = AnnotationFile::from_annotation("p.toml", &annotation)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let mut session = FeedbackSession::new(task_for(task_index), set)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let batch = session.apply(&file, &run).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert_eq!(batch.points.len(), hi - lo + 1);
+        for p in &batch.points {
+            let step = &run.steps[p.origin.step_index as usize];
+            within(&spec, &step.a, &p.action)?;
+            prop_assert!(p.observation.iter().all(|v| v.is_finite()));
+            match kind {
+                OperatorKind::ActionModifying => prop_assert_eq!(&p.observation, &step.z),
+                OperatorKind::ObservationModifying => prop_assert_eq!(&p.action, &step.a),
+            }
+        }
+        // Applying it again in the same session is an error, not a duplicate.
+        prop_assert!(session.apply(&file, &run).is_err());
+    }
+}
