@@ -126,9 +126,16 @@ fn recover_then_info() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
     assert_eq!(v["messages"].as_u64(), Some(n));
 
-    // Garbage input: exit 1, named.
+    // Garbage input: exit 1, named, for recover and info alike.
     let junk = dir.path("junk.bin");
     std::fs::write(&junk, b"junk").expect("write");
+    let out = lfd(&["log", "info", p(&junk)], None);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out.stderr).contains("junk.bin"),
+        "{}",
+        text(&out.stderr)
+    );
     let out = lfd(&["log", "recover", p(&junk), p(&dir.path("o.mcap"))], None);
     assert_eq!(out.status.code(), Some(1));
     assert!(text(&out.stderr).contains("junk.bin"));

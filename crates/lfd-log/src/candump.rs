@@ -524,27 +524,27 @@ pub fn import_candump(
                 assembler: CycleAssembler::new(),
                 odometry: Odometry::default(),
             });
-            if line.frame.id == id::COMMAND {
-                if let Ok(RmpMessage::Command(counts)) = decode(&line.frame, &meta.profile) {
-                    let motion = counts.motion(&meta.profile);
-                    writer.write_teleop(
-                        t,
-                        &TeleopCommand {
-                            velocity_mps: motion.velocity_mps,
-                            turn_radps: motion.turn_radps,
-                            velocity_counts: counts.velocity_counts,
-                            turn_counts: counts.turn_counts,
-                            source: "bus:0x413".to_string(),
-                        },
-                    )?;
-                    report.teleop_commands += 1;
-                    if matches!(
-                        counts.config(),
-                        Some(lfd_rmp::ConfigCommand::ResetIntegrators(_))
-                    ) {
-                        // The next 0x404 restarts from zero: do not count the jump.
-                        state.odometry.rebase();
-                    }
+            if line.frame.id == id::COMMAND
+                && let Ok(RmpMessage::Command(counts)) = decode(&line.frame, &meta.profile)
+            {
+                let motion = counts.motion(&meta.profile);
+                writer.write_teleop(
+                    t,
+                    &TeleopCommand {
+                        velocity_mps: motion.velocity_mps,
+                        turn_radps: motion.turn_radps,
+                        velocity_counts: counts.velocity_counts,
+                        turn_counts: counts.turn_counts,
+                        source: "bus:0x413".to_string(),
+                    },
+                )?;
+                report.teleop_commands += 1;
+                if matches!(
+                    counts.config(),
+                    Some(lfd_rmp::ConfigCommand::ResetIntegrators(_))
+                ) {
+                    // The next 0x404 restarts from zero: do not count the jump.
+                    state.odometry.rebase();
                 }
             }
             if let Some(cycle) = state

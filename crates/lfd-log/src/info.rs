@@ -147,7 +147,8 @@ fn iface_name(interfaces: &BTreeMap<u8, String>, iface: u8) -> String {
 
 /// Reads a log once and summarises it. A truncated or corrupt log still
 /// gets a summary of what is readable, with `complete: false` and the
-/// reason in `error`; only a file that cannot be opened is an `Err`.
+/// reason in `error`; a file that cannot be opened, or of which not one
+/// record is readable (not an MCAP file), is an `Err`.
 pub fn info(path: &Path) -> Result<LogInfo, LogError> {
     let file_bytes = std::fs::metadata(path)
         .map_err(|e| LogError::io(path, "stat", e))?
@@ -285,6 +286,18 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
         }
     }
 
+    if messages == 0
+        && metadata.is_empty()
+        && attachments.is_empty()
+        && let Some(reason) = error
+    {
+        // Nothing readable at all: not a log (or not one any more).
+        return Err(LogError::Corrupt {
+            path: path.to_path_buf(),
+            offset: 0,
+            reason: format!("no readable record: {reason}"),
+        });
+    }
     let mut drops = BTreeMap::new();
     if let Some(stats) = &recorder_stats {
         collect_drops("", stats, 0, &mut drops);

@@ -137,10 +137,13 @@ mod tests {
     fn reserved_and_missing_keys_are_errors() {
         let mut meta = LogMetadata::for_this_build(RobotProfile::rmp200());
         meta.extra.insert("git_hash".into(), "x".into());
-        let e = meta.to_map(Path::new("a.mcap")).unwrap_err().to_string();
+        let e = meta
+            .to_map(Path::new("a.mcap"))
+            .expect_err("must fail")
+            .to_string();
         assert!(e.contains("a.mcap") && e.contains("git_hash"), "{e}");
         let e = LogMetadata::from_map(&BTreeMap::new(), Path::new("b.mcap"))
-            .unwrap_err()
+            .expect_err("must fail")
             .to_string();
         assert!(e.contains("b.mcap") && e.contains("profile_toml"), "{e}");
     }

@@ -162,10 +162,10 @@ impl LogWriter<BufWriter<File>> {
             LogError::io(&partial, format!("rename to {}", final_path.display()), e)
         })?;
         // Make the rename itself durable; failure here loses nothing written.
-        if let Some(dir) = final_path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            if let Ok(d) = File::open(dir) {
-                let _ = d.sync_all();
-            }
+        if let Some(dir) = final_path.parent().filter(|d| !d.as_os_str().is_empty())
+            && let Ok(d) = File::open(dir)
+        {
+            let _ = d.sync_all();
         }
         Ok(final_path)
     }

@@ -155,7 +155,9 @@ fn export_names_interfaces_and_covers_both_directions() {
     let cut = dir.path("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() - 40]).expect("write");
     let out2 = dir.path("cut.log");
-    let e = export_candump(&cut, &out2).unwrap_err().to_string();
+    let e = export_candump(&cut, &out2)
+        .expect_err("must fail")
+        .to_string();
     assert!(e.contains("cut.mcap"), "{e}");
     assert!(!out2.exists());
     assert!(!dir.path("cut.log.tmp").exists());
@@ -165,7 +167,7 @@ fn export_names_interfaces_and_covers_both_directions() {
 fn import_of_a_missing_file_names_it() {
     let dir = TempDir::new("import-missing");
     let e = import_candump(&dir.path("nope.log"), &dir.path("o.mcap"), &meta())
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(e.contains("nope.log"), "{e}");
 }

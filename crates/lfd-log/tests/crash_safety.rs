@@ -245,7 +245,7 @@ fn garbage_and_empty_inputs_are_errors_or_reports() {
         let _ = lfd_log::info(&input);
     }
     let e = recover(&dir.path("missing.mcap"), &out)
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(e.contains("missing.mcap"), "{e}");
     let same = dir.path("same.mcap");

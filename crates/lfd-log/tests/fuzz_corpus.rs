@@ -13,7 +13,9 @@ use lfd_log::{
 };
 use lfd_rmp::{CanFrame, Pose2, RobotProfile, StatusCycle, put_integrator_i32};
 
-const TARGETS: [(&str, fn(&[u8])); 4] = [
+type Target = (&'static str, fn(&[u8]));
+
+const TARGETS: [Target; 4] = [
     ("rmp_decode", fuzzing::rmp_decode),
     ("candump_line", fuzzing::candump_line),
     ("mcap_read", fuzzing::mcap_read),
@@ -221,7 +223,7 @@ fn seeds_exercise_what_they_claim() {
     .expect("recover");
     assert!(report.messages_total > 0, "{report}");
     let n = lfd_log::LogReader::from_reader(Cursor::new(&log), Path::new("seed"))
-        .map(|r| r.expect("clean seed"))
+        .inspect(|r| assert!(r.is_ok(), "clean seed: {r:?}"))
         .count();
     assert!(n > 40);
 }

@@ -308,7 +308,7 @@ fn a_leftover_partial_is_not_overwritten() {
     let dir = TempDir::new("partial-exists");
     let path = dir.path("run.mcap");
     std::fs::write(partial_path(&path), b"crashed recording").expect("write");
-    let e = LogWriter::create(&path, &meta(), WriterOptions::default()).unwrap_err();
+    let e = LogWriter::create(&path, &meta(), WriterOptions::default()).expect_err("must fail");
     assert!(matches!(e, LogError::PartialExists { .. }), "{e}");
     assert!(e.to_string().contains("run.mcap.partial"), "{e}");
     assert_eq!(
@@ -324,7 +324,7 @@ fn misuse_is_an_error_naming_the_file() {
     let mut w = LogWriter::create(&path, &meta(), WriterOptions::default()).expect("create");
     let e = w
         .write_json("/can/rx", "x", "{}", 0, &1)
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(e.contains("m.mcap.partial") && e.contains("/can/rx"), "{e}");
     let bad = CanFrame {
@@ -341,7 +341,7 @@ fn misuse_is_an_error_naming_the_file() {
     assert!(w.write_can(Direction::Rx, 0, 0, &bad).is_err());
     w.finish().expect("finish");
     let e = LogReader::open(&dir.path("missing.mcap"))
-        .unwrap_err()
+        .expect_err("must fail")
         .to_string();
     assert!(e.contains("missing.mcap"), "{e}");
 }
@@ -389,7 +389,7 @@ fn undecodable_messages_are_reported_and_reading_goes_on() {
     let items: Vec<_> = reader.by_ref().collect();
     assert_eq!(items.len(), 4, "{items:?}");
     assert!(matches!(items[0], Ok(LogRecord::Can { time_ns: 1, .. })));
-    let e = items[1].as_ref().unwrap_err().to_string();
+    let e = items[1].as_ref().expect_err("must fail").to_string();
     assert!(e.contains("x.mcap") && e.contains("/rmp/status"), "{e}");
     assert!(matches!(
         items[2],

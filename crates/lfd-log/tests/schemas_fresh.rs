@@ -92,31 +92,31 @@ fn validate(schema: &Value, v: &Value, path: &str, errors: &mut Vec<String>) {
             return;
         }
     }
-    if let Some(e) = s.get("enum").and_then(Value::as_array) {
-        if !e.contains(v) {
-            errors.push(format!("{path}: {v} not in {e:?}"));
-        }
+    if let Some(e) = s.get("enum").and_then(Value::as_array)
+        && !e.contains(v)
+    {
+        errors.push(format!("{path}: {v} not in {e:?}"));
     }
-    if let (Some(min), Some(x)) = (s.get("minimum").and_then(Value::as_f64), v.as_f64()) {
-        if x < min {
-            errors.push(format!("{path}: {x} < minimum {min}"));
-        }
+    if let (Some(min), Some(x)) = (s.get("minimum").and_then(Value::as_f64), v.as_f64())
+        && x < min
+    {
+        errors.push(format!("{path}: {x} < minimum {min}"));
     }
-    if let (Some(max), Some(x)) = (s.get("maximum").and_then(Value::as_f64), v.as_f64()) {
-        if x > max {
-            errors.push(format!("{path}: {x} > maximum {max}"));
-        }
+    if let (Some(max), Some(x)) = (s.get("maximum").and_then(Value::as_f64), v.as_f64())
+        && x > max
+    {
+        errors.push(format!("{path}: {x} > maximum {max}"));
     }
     if let Value::Array(items) = v {
-        if let Some(n) = s.get("minItems").and_then(Value::as_u64) {
-            if (items.len() as u64) < n {
-                errors.push(format!("{path}: fewer than {n} items"));
-            }
+        if let Some(n) = s.get("minItems").and_then(Value::as_u64)
+            && (items.len() as u64) < n
+        {
+            errors.push(format!("{path}: fewer than {n} items"));
         }
-        if let Some(n) = s.get("maxItems").and_then(Value::as_u64) {
-            if items.len() as u64 > n {
-                errors.push(format!("{path}: more than {n} items"));
-            }
+        if let Some(n) = s.get("maxItems").and_then(Value::as_u64)
+            && items.len() as u64 > n
+        {
+            errors.push(format!("{path}: more than {n} items"));
         }
         if let Some(item_schema) = s.get("items") {
             for (i, item) in items.iter().enumerate() {
