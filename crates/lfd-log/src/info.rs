@@ -479,6 +479,6 @@ impl fmt::Display for LogInfo {
             )?;
         }
         let names: Vec<&str> = self.metadata.keys().map(String::as_str).collect();
-        writeln!(f, "metadata    {}", names.join(", "))
+        write!(f, "metadata    {}", names.join(", "))
     }
 }
