@@ -7,13 +7,12 @@ use std::path::{Path, PathBuf};
 use std::rc::Rc;
 
 use lfd_log::{Direction, LogError, LogMetadata, LogReader, LogRecord};
-use lfd_rmp::{
-    CycleAssembler, CycleEvent, CycleStats, Odometry, Pose2, RobotProfile, StatusCycle, id,
-};
+use lfd_rmp::{CycleAssembler, CycleEvent, CycleStats, Pose2, RobotProfile, StatusCycle, id};
 use lfd_task::{RobotState, Task, TaskContext, task_by_name};
 use sha2::{Digest, Sha256};
 
 use crate::manifest::{Dim, InputLog, Manifest, Resampling, Software, TaskInfo};
+use crate::odometry::LogOdometry;
 use crate::parquet_io::StepsWriter;
 use crate::report::{
     BadMessage, ConversionReport, EpisodeReport, InputReport, SkippedEpisode, Truncation,
@@ -242,7 +241,7 @@ struct LogPass<'a> {
     task_name: &'a str,
     profile: RobotProfile,
     asm: CycleAssembler,
-    odo: Odometry,
+    odo: LogOdometry,
     v_mps: f64,
     omega_radps: f64,
     resampler: Resampler,
@@ -261,9 +260,7 @@ impl LogPass<'_> {
         close_ns: u64,
         sink: &mut RowSink<'_>,
     ) -> Result<(), Error> {
-        if let Some(d) = cycle.displacement {
-            self.odo.update(&d, &self.profile);
-        }
+        self.odo.update(cycle, &self.profile);
         if let Some(w) = cycle.wheel_speeds {
             self.v_mps = 0.5 * (w.left_wheel_mps + w.right_wheel_mps);
             self.omega_radps = w.yaw_rate_radps;
@@ -317,6 +314,7 @@ impl LogPass<'_> {
             } => {
                 self.report.can_rx_frames += 1;
                 self.last_time_ns = Some(time_ns);
+                self.odo.observe_frame(&frame, &self.profile);
                 let is_status = (id::CYCLE_START..=id::COMMAND_ECHO).contains(&frame.id)
                     || frame.id == id::CU_STATUS;
                 match self.report.status_interface {
@@ -444,20 +442,27 @@ impl LogPass<'_> {
 /// The fields of a `/policy/step` record the dataset keeps. Missing or
 /// ill-typed fields become nulls: the runtime's schema owns the record.
 pub fn policy_step(time_ns: u64, v: &serde_json::Value) -> PolicyStep {
+    let num = |k: &str| {
+        v.get(k)
+            .and_then(serde_json::Value::as_f64)
+            .filter(|x| x.is_finite())
+    };
     let a = v.get("a").and_then(|a| a.as_array()).and_then(|a| {
         let x = a.first()?.as_f64()?;
         let y = a.get(1)?.as_f64()?;
-        Some([x, y])
+        (x.is_finite() && y.is_finite()).then_some([x, y])
     });
+    let id = v.get("predicting_point_id");
     PolicyStep {
         time_ns,
         a,
-        support_distance: v
-            .get("support_distance")
-            .and_then(serde_json::Value::as_f64),
-        predicting_point_id: v
-            .get("predicting_point_id")
-            .and_then(serde_json::Value::as_i64),
+        support_distance: num("support_distance"),
+        predicting_point_id: id
+            .and_then(serde_json::Value::as_u64)
+            .and_then(|id| i64::try_from(id).ok())
+            .or_else(|| id.and_then(serde_json::Value::as_i64)),
+        predicting_sq_distance: num("predicting_sq_distance"),
+        critique_scale: num("predicting_critique_scale").or_else(|| num("critique_scale")),
         sub_policy: v
             .get("sub_policy")
             .and_then(serde_json::Value::as_str)
@@ -641,7 +646,7 @@ fn convert_one(
         task_name: task.name(),
         profile: meta.profile.clone(),
         asm: CycleAssembler::new(),
-        odo: Odometry::new(Pose2::default()),
+        odo: LogOdometry::new(),
         v_mps: 0.0,
         omega_radps: 0.0,
         resampler: Resampler::new(cfg),

@@ -74,6 +74,8 @@ struct Builders {
     action_time_ns: Int64Builder,
     support_distance: Float64Builder,
     predicting_point_id: Int64Builder,
+    predicting_sq_distance: Float64Builder,
+    critique_scale: Float64Builder,
     sub_policy: StringBuilder,
     teacher: StringBuilder,
     primitive: StringBuilder,
@@ -105,6 +107,8 @@ impl Builders {
             action_time_ns: Int64Builder::new(),
             support_distance: Float64Builder::new(),
             predicting_point_id: Int64Builder::new(),
+            predicting_sq_distance: Float64Builder::new(),
+            critique_scale: Float64Builder::new(),
             sub_policy: StringBuilder::new(),
             teacher: StringBuilder::new(),
             primitive: StringBuilder::new(),
@@ -136,6 +140,8 @@ impl Builders {
             Arc::new(self.action_time_ns.finish()),
             Arc::new(self.support_distance.finish()),
             Arc::new(self.predicting_point_id.finish()),
+            Arc::new(self.predicting_sq_distance.finish()),
+            Arc::new(self.critique_scale.finish()),
             Arc::new(self.sub_policy.finish()),
             Arc::new(self.teacher.finish()),
             Arc::new(self.primitive.finish()),
@@ -307,6 +313,10 @@ impl StepsWriter {
             .append_option(policy.and_then(|p| p.support_distance));
         b.predicting_point_id
             .append_option(policy.and_then(|p| p.predicting_point_id));
+        b.predicting_sq_distance
+            .append_option(policy.and_then(|p| p.predicting_sq_distance));
+        b.critique_scale
+            .append_option(policy.and_then(|p| p.critique_scale));
         b.sub_policy
             .append_option(policy.and_then(|p| p.sub_policy.as_deref()));
         b.teacher.append_option(ep.teacher.as_deref());
@@ -419,6 +429,10 @@ pub struct StepRecord {
     pub support_distance: Option<f64>,
     /// `predicting_point_id`.
     pub predicting_point_id: Option<i64>,
+    /// `predicting_sq_distance`.
+    pub predicting_sq_distance: Option<f64>,
+    /// `critique_scale`.
+    pub critique_scale: Option<f64>,
     /// `sub_policy`.
     pub sub_policy: Option<String>,
     /// `teacher`.
@@ -546,6 +560,7 @@ pub fn read_steps(path: &Path) -> Result<(Manifest, Vec<StepRecord>), Error> {
             i64c("predicting_point_id")?,
             strc("sub_policy")?,
         );
+        let (sq, cs) = (f64c("predicting_sq_distance")?, f64c("critique_scale")?);
         let (teacher, primitive) = (strc("teacher")?, strc("primitive")?);
         for i in 0..batch.num_rows() {
             let goal = match (opt_f64(gx, i), opt_f64(gy, i), opt_f64(gt, i)) {
@@ -575,6 +590,8 @@ pub fn read_steps(path: &Path) -> Result<(Manifest, Vec<StepRecord>), Error> {
                 action_time_ns: opt_i64(at, i),
                 support_distance: opt_f64(sd, i),
                 predicting_point_id: opt_i64(pid, i),
+                predicting_sq_distance: opt_f64(sq, i),
+                critique_scale: opt_f64(cs, i),
                 sub_policy: opt_str(sp, i),
                 teacher: opt_str(teacher, i),
                 primitive: opt_str(primitive, i),

@@ -105,6 +105,10 @@ pub struct PolicyStep {
     pub support_distance: Option<f64>,
     /// The predicting point's id.
     pub predicting_point_id: Option<i64>,
+    /// Squared scaled distance to the predicting point.
+    pub predicting_sq_distance: Option<f64>,
+    /// Critique scale of the predicting point.
+    pub critique_scale: Option<f64>,
     /// The sub-policy it chose.
     pub sub_policy: Option<String>,
 }
@@ -685,6 +689,7 @@ mod tests {
                     support_distance: Some(i as f64),
                     predicting_point_id: Some(i as i64),
                     sub_policy: Some("left".into()),
+                    ..PolicyStep::default()
                 };
                 r.policy(p);
             }

@@ -291,6 +291,22 @@ pub const COLUMNS: &[Column] = &[
          demonstrations.",
     ),
     col(
+        "predicting_sq_distance",
+        Float64,
+        true,
+        "",
+        "Executions: squared scaled distance to the predicting point (l_t of binary \
+         critiquing), when the runtime recorded it. Null for demonstrations.",
+    ),
+    col(
+        "critique_scale",
+        Float64,
+        true,
+        "",
+        "Executions: critique scale m of the predicting point at run time, when \
+         recorded. Null for demonstrations.",
+    ),
+    col(
         "sub_policy",
         Utf8,
         true,

@@ -17,7 +17,9 @@ use lfd_log::{
     Direction, EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter,
     StatusRecord, TeleopCommand, WriterOptions,
 };
-use lfd_rmp::{CanFrame, CycleAssembler, Odometry, Pose2, RobotProfile, id, put_integrator_i32};
+use lfd_rmp::{CanFrame, CycleAssembler, RmpMessage, RobotProfile, decode, id, put_integrator_i32};
+
+use crate::odometry::LogOdometry;
 
 use crate::Error;
 
@@ -34,7 +36,8 @@ pub const POLICY_STEP_SCHEMA_JSON: &str = r#"{
     "support_distance": { "type": "number" },
     "predicting_point_id": { "type": "integer" },
     "sub_policy": { "type": ["string", "null"] },
-    "critique_scale": { "type": "number" }
+    "predicting_sq_distance": { "type": "number" },
+    "predicting_critique_scale": { "type": "number" }
   },
   "required": ["a"]
 }
@@ -58,7 +61,7 @@ pub struct LogRecorder {
     profile: RobotProfile,
     iface: u8,
     asm: CycleAssembler,
-    odo: Odometry,
+    odo: LogOdometry,
     frames: u64,
     cycles: u64,
 }
@@ -76,7 +79,7 @@ impl LogRecorder {
             profile: meta.profile.clone(),
             iface,
             asm: CycleAssembler::new(),
-            odo: Odometry::new(Pose2::default()),
+            odo: LogOdometry::new(),
             frames: 0,
             cycles: 0,
         })
@@ -97,17 +100,33 @@ impl LogRecorder {
             .write_can(Direction::Rx, self.iface, time_ns, frame)
             .map_err(|e| log_err(&self.path, e))?;
         self.frames += 1;
+        self.odo.observe_frame(frame, &self.profile);
+        // The teacher's 0x413 commands are on the bus: log them as
+        // `/teleop/command`, as the recorder does.
+        if frame.id == id::COMMAND
+            && let Ok(RmpMessage::Command(c)) = decode(frame, &self.profile)
+        {
+            let motion = c.motion(&self.profile);
+            let cmd = TeleopCommand {
+                velocity_mps: motion.velocity_mps,
+                turn_radps: motion.turn_radps,
+                velocity_counts: c.velocity_counts,
+                turn_counts: c.turn_counts,
+                source: "bus:0x413:can0".into(),
+            };
+            self.writer
+                .write_teleop(time_ns, &cmd)
+                .map_err(|e| log_err(&self.path, e))?;
+        }
         if let Some(cycle) = self.asm.push_frame(time_ns, frame, &self.profile).cycle() {
-            if let Some(d) = cycle.displacement {
-                self.odo.update(&d, &self.profile);
-            }
+            self.odo.update(&cycle, &self.profile);
             let rec = StatusRecord {
                 iface: self.iface,
                 cycle,
                 odom_pose: self.odo.pose(),
             };
             self.writer
-                .write_status(time_ns, &rec)
+                .write_status(cycle.end_time_ns, &rec)
                 .map_err(|e| log_err(&self.path, e))?;
             self.cycles += 1;
         }
@@ -366,7 +385,8 @@ pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u6
                     "support_distance": 0.01 * (due % 50) as f64,
                     "predicting_point_id": (due * 7) % 900,
                     "sub_policy": if w >= 0.0 { "left" } else { "right" },
-                    "critique_scale": 1.0,
+                    "predicting_sq_distance": (0.01 * (due % 50) as f64).powi(2),
+                    "predicting_critique_scale": 1.0,
                 });
                 rec.policy_step(t0 + 1_000, &value)?;
             }
