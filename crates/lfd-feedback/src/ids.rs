@@ -1,12 +1,13 @@
 //! Content hashes and stable point ids.
 //!
 //! A point id is the first 8 bytes (big-endian) of a SHA-256 over a
-//! domain-separation tag and the point's origin. Ids therefore depend only on
-//! where a point came from, never on the order or the run in which it was
-//! made, and the tags keep feedback ids and demonstration ids apart. With
-//! 64-bit ids the chance of any collision among a million points is about
-//! 3e-8; a collision is still caught, because the policy core refuses a
-//! duplicate id.
+//! domain-separation tag and the point's origin, shifted right by one so it
+//! fits a non-negative `i64` (the steps table's `predicting_point_id` column
+//! is Int64). Ids therefore depend only on where a point came from, never
+//! on the order or the run in which it was made, and the tags keep feedback
+//! ids and demonstration ids apart. With 63-bit ids the chance of any
+//! collision among a million points is about 5e-8; a collision is still
+//! caught, because the policy core refuses a duplicate id.
 
 use sha2::{Digest, Sha256};
 
@@ -41,7 +42,7 @@ fn id_from(tag: &[u8], parts: &[&[u8]]) -> u64 {
     let digest = h.finalize();
     let mut first = [0u8; 8];
     first.copy_from_slice(&digest[..8]);
-    u64::from_be_bytes(first)
+    u64::from_be_bytes(first) >> 1
 }
 
 /// Id of the point that item `item_index` of the annotation with content hash
@@ -96,6 +97,7 @@ mod tests {
         assert_ne!(base, feedback_point_id(&h, 0, 11));
         assert_ne!(base, feedback_point_id(&sha256_hex(b"other"), 0, 10));
         assert_ne!(base, demonstration_point_id(&h, 0, 10), "domains differ");
+        assert!(i64::try_from(base).is_ok(), "fits the Int64 column");
         assert_eq!(
             demonstration_point_id(&h.to_ascii_uppercase(), 2, 3),
             demonstration_point_id(&h, 2, 3)
