@@ -11,6 +11,10 @@
 //! arm in [`run`]. This crate never panics on input and holds no logic that
 //! a library crate should own: it parses, calls, prints.
 
+pub mod apply;
+pub mod convert;
+pub mod export;
+pub mod fit;
 pub mod log;
 pub mod profile;
 
@@ -60,11 +64,23 @@ pub struct Cli {
 pub enum Command {
     /// Inspect, decode, recover, import and export MCAP logs.
     Log(log::LogArgs),
+    /// Convert demonstration and execution logs into a Parquet steps dataset.
+    Convert(convert::ConvertArgs),
+    /// Apply annotation files to steps datasets: a training set.
+    Apply(apply::ApplyArgs),
+    /// Fit a policy to a training set (LOOCV bandwidth, support).
+    Fit(fit::FitArgs),
+    /// Write a policy bundle with provenance.
+    Export(export::ExportArgs),
 }
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<Exit> {
     match cli.command {
         Command::Log(args) => log::run(args),
+        Command::Convert(args) => convert::run(&args),
+        Command::Apply(args) => apply::run(args),
+        Command::Fit(args) => fit::run(args),
+        Command::Export(args) => export::run(args),
     }
 }

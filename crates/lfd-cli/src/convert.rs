@@ -1,0 +1,15 @@
+//! `lfd convert`: MCAP logs to a Parquet steps dataset. The arguments and
+//! the runner are `lfd-dataset`'s ([`lfd_dataset::cli`]); this module only
+//! maps its exit code.
+
+use crate::Exit;
+
+pub use lfd_dataset::cli::ConvertArgs;
+
+/// Runs `lfd convert`.
+pub fn run(args: &ConvertArgs) -> anyhow::Result<Exit> {
+    Ok(match lfd_dataset::cli::run_convert(args)? {
+        0 => Exit::Success,
+        _ => Exit::Incomplete,
+    })
+}

@@ -1,0 +1,480 @@
+//! `apply`: steps datasets plus annotation files to a training set.
+//!
+//! Every demonstration episode of the datasets becomes demonstration points
+//! (steps with no action are left out); every execution episode is
+//! available as an [`ExecutionTrace`] for the annotations that name its log
+//! and episode. The annotations are then applied in the order given through
+//! one [`FeedbackSession`]: critiques raise the critique scales of the
+//! points that predicted the critiqued steps, credit and operators add
+//! points. Everything is checked before anything is written: a bad
+//! annotation (unknown operator, segment outside the execution, a log no
+//! dataset holds, an operator on a dimension the task lacks, the same
+//! annotation twice) is an error naming the file and line, and no output
+//! appears. The same inputs give a byte-identical training set.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use lfd_dataset::{StepRecord, read_steps};
+use lfd_feedback::{
+    AnnotationFile, ExecutionStep, ExecutionTrace, FeedbackSession, OperatorSet, PredictionInfo,
+    SHIPPED_OPERATOR_SETS, default_operator_set, default_operator_set_name, demonstration_point_id,
+    shipped_operator_set,
+};
+use lfd_policy::{Dataset, PointMeta, SourceKind};
+use lfd_task::{Task, TaskContext, task_by_name};
+use serde::Serialize;
+
+use crate::Error;
+use crate::files::{file_name, line_of_key, read_text, sha256_bytes, sha256_file};
+use crate::trainset::{
+    AnnotationInput, AnnotationOrigin, InputFile, OperatorSetRecord, PointOrigin, TrainingSet,
+    new_manifest,
+};
+
+/// Which advice-operators annotations may name.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum OperatorChoice {
+    /// The thesis's set for the task (Table 5.3 for positioning).
+    #[default]
+    TaskDefault,
+    /// A shipped set by name.
+    Shipped(String),
+    /// An operator-set file.
+    File(PathBuf),
+}
+
+/// What to apply.
+#[derive(Debug, Clone)]
+pub struct ApplyOptions {
+    /// Steps datasets (demonstrations and executions), in order.
+    pub datasets: Vec<PathBuf>,
+    /// Annotation files, applied in this order.
+    pub annotations: Vec<PathBuf>,
+    /// Task; when `None`, the task of the first dataset.
+    pub task: Option<String>,
+    /// Operator set.
+    pub operators: OperatorChoice,
+    /// Training set to write.
+    pub out: PathBuf,
+}
+
+/// What an apply did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ApplyReport {
+    /// The training set written.
+    pub out: PathBuf,
+    /// Its SHA-256.
+    pub sha256: String,
+    /// Task.
+    pub task: String,
+    /// Rows in the training set.
+    pub rows: u64,
+    /// Rows per source kind.
+    pub sources: BTreeMap<String, u64>,
+    /// Demonstration steps left out for having no action.
+    pub steps_without_action: u64,
+    /// Execution episodes available for annotations.
+    pub executions: u64,
+    /// Per annotation: points added, critique steps.
+    pub annotations: Vec<AnnotationInput>,
+    /// Points whose critique scale is above 1.
+    pub critiqued_points: u64,
+}
+
+/// One episode of one dataset.
+struct EpisodeRows {
+    dataset: usize,
+    log_sha256: String,
+    episode_id: u64,
+    kind: String,
+    rows: Vec<StepRecord>,
+}
+
+fn u64_of(v: i64) -> u64 {
+    u64::try_from(v).unwrap_or(0)
+}
+
+/// Reads datasets and splits them into episodes, in file then row order.
+fn read_episodes(
+    paths: &[PathBuf],
+    task: &dyn Task,
+) -> Result<(Vec<EpisodeRows>, Vec<InputFile>), Error> {
+    let mut episodes: Vec<EpisodeRows> = Vec::new();
+    let mut inputs = Vec::new();
+    let mut seen: BTreeMap<(String, u64), usize> = BTreeMap::new();
+    for (di, path) in paths.iter().enumerate() {
+        let (manifest, rows) = read_steps(path)?;
+        if manifest.task.name != task.name() || manifest.task.version != task.version() {
+            return Err(Error::Mismatch {
+                path: path.clone(),
+                reason: format!(
+                    "dataset is for task `{}` v{}, this apply is for `{}` v{}",
+                    manifest.task.name,
+                    manifest.task.version,
+                    task.name(),
+                    task.version()
+                ),
+            });
+        }
+        inputs.push(InputFile {
+            name: file_name(path),
+            sha256: sha256_file(path)?,
+        });
+        let mut by_key: BTreeMap<(i32, i64), usize> = BTreeMap::new();
+        for row in rows {
+            let key = (row.log_index, row.episode_id);
+            let index = match by_key.get(&key) {
+                Some(&i) => i,
+                None => {
+                    let log = manifest
+                        .inputs
+                        .get(usize::try_from(row.log_index).unwrap_or(usize::MAX))
+                        .ok_or_else(|| {
+                            Error::bad(
+                                path,
+                                format!(
+                                    "row names log_index {} not in the manifest",
+                                    row.log_index
+                                ),
+                            )
+                        })?;
+                    let sha = log.sha256.to_ascii_lowercase();
+                    let episode_id = u64_of(row.episode_id);
+                    if let Some(&other) = seen.get(&(sha.clone(), episode_id)) {
+                        return Err(Error::Mismatch {
+                            path: path.clone(),
+                            reason: format!(
+                                "episode {episode_id} of log {sha} is also in {}: give each dataset once",
+                                paths[other].display()
+                            ),
+                        });
+                    }
+                    seen.insert((sha.clone(), episode_id), di);
+                    episodes.push(EpisodeRows {
+                        dataset: di,
+                        log_sha256: sha,
+                        episode_id,
+                        kind: row.episode_kind.clone(),
+                        rows: Vec::new(),
+                    });
+                    by_key.insert(key, episodes.len() - 1);
+                    episodes.len() - 1
+                }
+            };
+            episodes[index].rows.push(row);
+        }
+    }
+    Ok((episodes, inputs))
+}
+
+fn trace_of(e: &EpisodeRows) -> ExecutionTrace {
+    let context = e
+        .rows
+        .iter()
+        .find_map(|r| r.goal)
+        .map_or_else(TaskContext::none, |g| {
+            TaskContext::goal_pose(g[0], g[1], g[2])
+        });
+    let steps = e
+        .rows
+        .iter()
+        .filter_map(|r| {
+            let a = r.a.clone()?;
+            let prediction = match (r.predicting_point_id, r.support_distance) {
+                (Some(id), Some(d)) => Some(PredictionInfo {
+                    predicting_point_id: u64_of(id),
+                    support_distance: d,
+                    predicting_sq_distance: r.predicting_sq_distance,
+                    sub_policy: r.sub_policy.clone(),
+                }),
+                _ => None,
+            };
+            Some(ExecutionStep::from_pose(
+                u64_of(r.step_index),
+                r.t_s,
+                r.pose,
+                r.v_mps,
+                r.omega_radps,
+                r.z.clone(),
+                a,
+                prediction,
+            ))
+        })
+        .collect();
+    ExecutionTrace {
+        log_sha256: e.log_sha256.clone(),
+        episode_id: e.episode_id,
+        context,
+        primitive: e.rows.first().and_then(|r| r.primitive.clone()),
+        steps,
+    }
+}
+
+/// The operator set chosen, and its record.
+pub fn operator_set(
+    choice: &OperatorChoice,
+    task: &dyn Task,
+) -> Result<(OperatorSet, Option<OperatorSetRecord>), Error> {
+    let spec = task.action_spec();
+    let shipped_record = |name: &str| {
+        SHIPPED_OPERATOR_SETS
+            .iter()
+            .find(|s| s.name == name)
+            .map(|s| OperatorSetRecord {
+                name: s.name.to_owned(),
+                file: s.path.to_owned(),
+                sha256: sha256_bytes(s.text.as_bytes()),
+            })
+    };
+    match choice {
+        OperatorChoice::TaskDefault => {
+            let set = default_operator_set(task)?;
+            let record = default_operator_set_name(task.name()).and_then(shipped_record);
+            Ok((set, record))
+        }
+        OperatorChoice::Shipped(name) => {
+            let set = shipped_operator_set(name, &spec)?;
+            Ok((set, shipped_record(name)))
+        }
+        OperatorChoice::File(path) => {
+            let text = read_text(path)?;
+            let set = OperatorSet::parse(&path.display().to_string(), &text, &spec)?;
+            let record = OperatorSetRecord {
+                name: set.name().to_owned(),
+                file: file_name(path),
+                sha256: sha256_bytes(text.as_bytes()),
+            };
+            Ok((set, Some(record)))
+        }
+    }
+}
+
+/// Builds the training set in memory (no file is written).
+pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyReport), Error> {
+    let first = opts
+        .datasets
+        .first()
+        .ok_or_else(|| Error::bad(&opts.out, "no dataset given"))?;
+    let task_name = match &opts.task {
+        Some(t) => t.clone(),
+        None => lfd_dataset::read_manifest(first)?.task.name,
+    };
+    let task = task_by_name(&task_name).map_err(|source| Error::Task {
+        path: first.clone(),
+        source,
+    })?;
+    let (episodes, dataset_inputs) = read_episodes(&opts.datasets, task.as_ref())?;
+    let (operators, operator_record) = operator_set(&opts.operators, task.as_ref())?;
+
+    // Demonstration points first, in dataset and row order.
+    let mut dataset = Dataset::new(task.obs_dim(), task.action_spec().len())
+        .map_err(|e| Error::policy(first, "dataset", e))?;
+    let mut origins = Vec::new();
+    let mut without_action = 0u64;
+    let mut traces: BTreeMap<(String, u64), usize> = BTreeMap::new();
+    let mut trace_list = Vec::new();
+    for e in &episodes {
+        if e.kind == "demonstration" {
+            for r in &e.rows {
+                let Some(a) = &r.a else {
+                    without_action += 1;
+                    continue;
+                };
+                let step = u64_of(r.step_index);
+                let id = demonstration_point_id(&e.log_sha256, e.episode_id, step);
+                let mut meta = PointMeta::new(
+                    id,
+                    SourceKind::Demonstration,
+                    r.teacher.as_deref().unwrap_or("unknown"),
+                );
+                meta.primitive = r.primitive.clone();
+                dataset.push(meta, &r.z, a).map_err(|err| {
+                    Error::policy(&opts.datasets[e.dataset], "demonstration point", err)
+                })?;
+                origins.push(PointOrigin {
+                    log_sha256: e.log_sha256.clone(),
+                    episode_id: e.episode_id,
+                    step_index: step,
+                    annotation: None,
+                });
+            }
+        } else {
+            traces.insert((e.log_sha256.clone(), e.episode_id), trace_list.len());
+            trace_list.push(trace_of(e));
+        }
+    }
+
+    // Parse every annotation and find its execution before applying any.
+    let mut files = Vec::with_capacity(opts.annotations.len());
+    for path in &opts.annotations {
+        let text = read_text(path)?;
+        let shown = path.display().to_string();
+        let file = AnnotationFile::parse(&shown, &text)?;
+        let exec = &file.annotation().execution;
+        let key = (exec.log_sha256.to_ascii_lowercase(), exec.episode_id);
+        let index = match traces.get(&key) {
+            Some(&i) => i,
+            None => {
+                let same_log: Vec<String> = traces
+                    .keys()
+                    .filter(|(s, _)| *s == key.0)
+                    .map(|(_, e)| e.to_string())
+                    .collect();
+                let (line, reason) = if same_log.is_empty() {
+                    let known: Vec<String> = traces.keys().map(|(s, _)| s.clone()).collect();
+                    (
+                        line_of_key(&text, "log_sha256"),
+                        format!(
+                            "annotation is for log sha256 {}, but no execution in the datasets \
+                             given is from that log (their logs: {})",
+                            key.0,
+                            if known.is_empty() {
+                                "none".into()
+                            } else {
+                                known.join(", ")
+                            }
+                        ),
+                    )
+                } else {
+                    (
+                        line_of_key(&text, "episode"),
+                        format!(
+                            "annotation is for episode {} of log {}, but the datasets hold \
+                             executions {} of it",
+                            key.1,
+                            key.0,
+                            same_log.join(", ")
+                        ),
+                    )
+                };
+                return Err(Error::AnnotationTarget {
+                    at: format!("{shown}:{line}"),
+                    reason,
+                });
+            }
+        };
+        files.push((file, index));
+    }
+    let mut session = FeedbackSession::new(
+        task_by_name(&task_name).map_err(|source| Error::Task {
+            path: first.clone(),
+            source,
+        })?,
+        operators,
+    )?;
+    let inputs: Vec<(&AnnotationFile, &ExecutionTrace)> =
+        files.iter().map(|(f, i)| (f, &trace_list[*i])).collect();
+    let batches = session.apply_all(&inputs)?;
+
+    let mut manifest = new_manifest(task.as_ref());
+    manifest.operator_set = operator_record;
+    manifest.datasets = dataset_inputs;
+    for (batch, path) in batches.iter().zip(&opts.annotations) {
+        batch.apply_to(&mut dataset).map_err(|e| Error::Mismatch {
+            path: path.clone(),
+            reason: format!("{e} (was the execution run by a policy fitted on these datasets?)"),
+        })?;
+        for p in &batch.points {
+            origins.push(PointOrigin {
+                log_sha256: batch.log_sha256.clone(),
+                episode_id: batch.episode_id,
+                step_index: p.origin.step_index,
+                annotation: Some(AnnotationOrigin {
+                    file: file_name(path),
+                    content_sha256: p.origin.annotation_sha256.clone(),
+                    item_index: u32::try_from(p.origin.item_index).unwrap_or(u32::MAX),
+                    item_line: u32::try_from(p.origin.item_line).unwrap_or(u32::MAX),
+                    operator: p.origin.operator.clone(),
+                    param: p.origin.param.clone(),
+                }),
+            });
+        }
+        manifest.annotations.push(AnnotationInput {
+            name: file_name(path),
+            sha256: batch.annotation_file_sha256.clone(),
+            content_sha256: batch.annotation_sha256.clone(),
+            log_sha256: batch.log_sha256.clone(),
+            episode_id: batch.episode_id,
+            points: batch.points.len() as u64,
+            critique_steps: batch.critiques.len() as u64,
+        });
+        manifest.critique = batch.critique_params;
+    }
+    let mut set = TrainingSet {
+        dataset,
+        origins,
+        manifest,
+    };
+    set.refresh_counts();
+    let report = ApplyReport {
+        out: opts.out.clone(),
+        sha256: String::new(),
+        task: task_name,
+        rows: set.manifest.rows,
+        sources: set.manifest.sources.clone(),
+        steps_without_action: without_action,
+        executions: trace_list.len() as u64,
+        annotations: set.manifest.annotations.clone(),
+        critiqued_points: set.manifest.critiqued_points,
+    };
+    Ok((set, report))
+}
+
+/// Runs `apply`: builds the training set and writes it (temporary name,
+/// then rename). On any error nothing is written.
+pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport, Error> {
+    let (set, mut report) = build_training_set(opts)?;
+    if set.dataset.is_empty() {
+        return Err(Error::bad(
+            &opts.out,
+            "the training set would be empty: no demonstration step with an action, and no \
+             feedback point",
+        ));
+    }
+    let bytes = set.to_parquet_bytes(&opts.out)?;
+    report.sha256 = sha256_bytes(&bytes);
+    crate::files::write_atomically(&opts.out, &bytes)?;
+    Ok(report)
+}
+
+impl std::fmt::Display for ApplyReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "training set {} ({} rows, task {})",
+            self.out.display(),
+            self.rows,
+            self.task
+        )?;
+        for (k, v) in &self.sources {
+            writeln!(f, "  {k}: {v}")?;
+        }
+        if self.steps_without_action > 0 {
+            writeln!(
+                f,
+                "  demonstration steps without an action, left out: {}",
+                self.steps_without_action
+            )?;
+        }
+        for a in &self.annotations {
+            writeln!(
+                f,
+                "  {}: {} points, {} critique steps (log {}, episode {})",
+                a.name,
+                a.points,
+                a.critique_steps,
+                &a.log_sha256[..a.log_sha256.len().min(12)],
+                a.episode_id
+            )?;
+        }
+        if self.critiqued_points > 0 {
+            writeln!(
+                f,
+                "  points with a raised critique scale: {}",
+                self.critiqued_points
+            )?;
+        }
+        writeln!(f, "  sha256 {}", self.sha256)
+    }
+}

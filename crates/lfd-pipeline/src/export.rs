@@ -1,0 +1,197 @@
+//! `export`: a training set and its fit to a policy bundle (`.lfdb`).
+//!
+//! The bundle's provenance lists the training set, the fit report, every
+//! steps dataset and every annotation the training set was made from, each
+//! with its SHA-256, and the software version; the bundle format itself
+//! (magic, format version, manifest, arrays, checksum) is the policy core's.
+
+use std::path::{Path, PathBuf};
+
+use lfd_policy::{
+    BundleInfo, Policy, PolicyBundle, ProvenanceEntry, Selector, SubPolicy, SubPolicyRole,
+};
+use lfd_task::task_by_name;
+use serde::Serialize;
+
+use crate::files::{file_name, read_bytes, sha256_bytes, sha256_file, write_atomically};
+use crate::fit::{lwr_from_fit, read_fit};
+use crate::trainset::TrainingSet;
+use crate::{Error, SOFTWARE_VERSION};
+
+/// Name of the one sub-policy of an exported LWR policy.
+pub const SINGLE_SUB_POLICY: &str = "lwr";
+
+/// What an export wrote.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportReport {
+    /// The bundle.
+    pub out: PathBuf,
+    /// Its checksum (the bundle's own SHA-256).
+    pub sha256: String,
+    /// Bytes.
+    pub bytes: u64,
+    /// Points.
+    pub points: u64,
+    /// Bandwidth.
+    pub bandwidth: f64,
+    /// Provenance recorded.
+    pub provenance: Vec<ProvenanceEntry>,
+}
+
+/// The provenance of a bundle made from this training set and fit.
+pub fn provenance(
+    set: &TrainingSet,
+    train: &Path,
+    train_sha256: &str,
+    fit: &Path,
+) -> Result<Vec<ProvenanceEntry>, Error> {
+    let mut out = vec![
+        ProvenanceEntry {
+            name: format!("training_set:{}", file_name(train)),
+            sha256: train_sha256.to_owned(),
+        },
+        ProvenanceEntry {
+            name: format!("fit:{}", file_name(fit)),
+            sha256: sha256_file(fit)?,
+        },
+    ];
+    for d in &set.manifest.datasets {
+        out.push(ProvenanceEntry {
+            name: format!("dataset:{}", d.name),
+            sha256: d.sha256.clone(),
+        });
+    }
+    for a in &set.manifest.annotations {
+        out.push(ProvenanceEntry {
+            name: format!("annotation:{}", a.name),
+            sha256: a.sha256.clone(),
+        });
+    }
+    if let Some(ops) = &set.manifest.operator_set {
+        out.push(ProvenanceEntry {
+            name: format!("operator_set:{}", ops.name),
+            sha256: ops.sha256.clone(),
+        });
+    }
+    Ok(out)
+}
+
+/// Runs `export`. `robot_profile` is recorded when given (the runtime then
+/// refuses the bundle on another profile).
+pub fn export(
+    train: &Path,
+    fit_path: &Path,
+    out: &Path,
+    robot_profile: Option<&str>,
+) -> Result<ExportReport, Error> {
+    let train_bytes = read_bytes(train)?;
+    let train_sha = sha256_bytes(&train_bytes);
+    let fit = read_fit(fit_path)?;
+    if fit.training_set.sha256 != train_sha {
+        return Err(Error::Mismatch {
+            path: fit_path.to_path_buf(),
+            reason: format!(
+                "this fit is of training set {} (sha256 {}), but {} hashes to {}: run `lfd fit` on it again",
+                fit.training_set.name,
+                fit.training_set.sha256,
+                train.display(),
+                train_sha
+            ),
+        });
+    }
+    let set = TrainingSet::read(train)?;
+    let task = task_by_name(&set.manifest.task.name).map_err(|source| Error::Task {
+        path: train.to_path_buf(),
+        source,
+    })?;
+    if task.version() != set.manifest.task.version {
+        return Err(Error::Mismatch {
+            path: train.to_path_buf(),
+            reason: format!(
+                "training set is for task `{}` v{}, this build has v{}",
+                set.manifest.task.name,
+                set.manifest.task.version,
+                task.version()
+            ),
+        });
+    }
+    let lwr = lwr_from_fit(&set, &fit, fit_path)?;
+    let policy = Policy::new(
+        task.as_ref(),
+        vec![SubPolicy::lwr(
+            SINGLE_SUB_POLICY,
+            SubPolicyRole::Single,
+            lwr,
+        )],
+        Selector::Single,
+    )
+    .map_err(|e| Error::policy(train, "building the policy", e))?;
+    let info = BundleInfo {
+        software_version: SOFTWARE_VERSION.to_owned(),
+        robot_profile: robot_profile.map(str::to_owned),
+        provenance: provenance(&set, train, &train_sha, fit_path)?,
+    };
+    let bytes = policy
+        .to_bundle_bytes(&info)
+        .map_err(|e| Error::policy(out, "writing the bundle", e))?;
+    // Read it back as a runtime would before putting it in place.
+    let back = PolicyBundle::from_bytes(
+        &bytes,
+        &lfd_policy::BundleCheck {
+            task: task.as_ref(),
+            robot_profile,
+        },
+    )
+    .map_err(|e| Error::policy(out, "reading the bundle back", e))?;
+    write_atomically(out, &bytes)?;
+    Ok(ExportReport {
+        out: out.to_path_buf(),
+        sha256: back.sha256,
+        bytes: bytes.len() as u64,
+        points: set.dataset.len() as u64,
+        bandwidth: fit.bandwidth,
+        provenance: info.provenance,
+    })
+}
+
+/// Reads a bundle, checking its checksum, format version and that this
+/// build has its task at the same version and specs.
+pub fn read_bundle(path: &Path) -> Result<PolicyBundle, Error> {
+    let bytes = read_bytes(path)?;
+    let manifest = PolicyBundle::manifest_json(&bytes)
+        .map_err(|e| Error::policy(path, "reading the bundle", e))?;
+    let task_name = serde_json::from_str::<serde_json::Value>(&manifest)
+        .ok()
+        .and_then(|v| v.get("task")?.get("name")?.as_str().map(str::to_owned))
+        .ok_or_else(|| Error::bad(path, "bundle manifest names no task"))?;
+    let task = task_by_name(&task_name).map_err(|source| Error::Task {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    PolicyBundle::from_bytes(
+        &bytes,
+        &lfd_policy::BundleCheck {
+            task: task.as_ref(),
+            robot_profile: None,
+        },
+    )
+    .map_err(|e| Error::policy(path, "reading the bundle", e))
+}
+
+impl std::fmt::Display for ExportReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "bundle {} ({} bytes, {} points, bandwidth {:.5})",
+            self.out.display(),
+            self.bytes,
+            self.points,
+            self.bandwidth
+        )?;
+        writeln!(f, "  sha256 {}", self.sha256)?;
+        for p in &self.provenance {
+            writeln!(f, "  from {} {}", p.name, p.sha256)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,39 @@
+//! The offline half of the teach-review-improve loop: applying feedback,
+//! fitting, exporting, evaluating in simulation, and declarative pipeline
+//! runs that recompute only what changed and end in a report.
+//!
+//! In: steps datasets (`lfd-dataset`), annotation files and operator sets
+//! (`lfd-feedback`), training sets and fit reports (this crate), policy
+//! bundles (`lfd-policy`), pipeline files (TOML, `schemas/pipeline.schema.json`).
+//! Out: training sets (Parquet, [`trainset`]), fit reports (JSON,
+//! [`fit`]), bundles with provenance ([`export`]), evaluation reports
+//! ([`eval`]), and for a pipeline run ([`pipeline`]) every stage's outputs
+//! with a stamp of the hashes they were made from, and a Markdown report
+//! with SVG plots. Called by the `lfd` command (`lfd-cli`): `apply`, `fit`,
+//! `export`, `eval`, `pipeline run`.
+//!
+//! Every output is written to a temporary name and renamed into place; bad
+//! input is an [`Error`] naming the file (and line, for text files) and
+//! leaves no output; nothing here panics on input, reads the clock into an
+//! output, or prints: progress goes through [`pipeline::Progress`], which
+//! the command line renders. The same inputs and software version give the
+//! same bytes.
+
+#![forbid(unsafe_code)]
+
+pub mod apply;
+mod error;
+pub mod export;
+pub mod files;
+pub mod fit;
+pub mod trainset;
+
+pub use error::Error;
+
+/// The software version recorded in every output and stamp. Bump
+/// [`CACHE_EPOCH`] when a change alters what a stage computes without a
+/// version change, so that old pipeline outputs are recomputed.
+pub const SOFTWARE_VERSION: &str = concat!("lfd-pipeline ", env!("CARGO_PKG_VERSION"), "+e", "1");
+
+/// See [`SOFTWARE_VERSION`].
+pub const CACHE_EPOCH: u32 = 1;
