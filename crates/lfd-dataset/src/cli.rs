@@ -83,3 +83,73 @@ pub fn run_convert(args: &ConvertArgs) -> anyhow::Result<i32> {
     }
     Ok(if report.complete { 0 } else { EXIT_PARTIAL })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: ConvertArgs,
+    }
+
+    #[test]
+    fn parses_the_documented_command_line() {
+        let cli = Cli::try_parse_from([
+            "lfd-convert",
+            "a.mcap",
+            "b.mcap",
+            "--task",
+            "positioning",
+            "--out",
+            "d.parquet",
+            "--rate-hz",
+            "20",
+            "--max-gap-cycles",
+            "5",
+            "--allow-truncated",
+            "--reconcile",
+            "profiles,skip-other-tasks",
+            "--json",
+        ])
+        .expect("parses");
+        let o = cli.args.options();
+        assert_eq!(o.logs.len(), 2);
+        assert_eq!(
+            (o.rate_hz, o.max_gap_cycles, o.allow_truncated),
+            (20.0, 5, true)
+        );
+        assert!(o.reconcile.profiles && o.reconcile.skip_other_tasks && !o.reconcile.relabel_tasks);
+        assert!(cli.args.json);
+    }
+
+    #[test]
+    fn defaults_and_required_arguments() {
+        let cli =
+            Cli::try_parse_from(["x", "a.mcap", "--task", "positioning", "--out", "d.parquet"])
+                .expect("parses");
+        let o = cli.args.options();
+        assert_eq!(
+            (o.rate_hz, o.max_gap_cycles, o.allow_truncated),
+            (30.0, 10, false)
+        );
+        assert_eq!(o.reconcile, Reconcile::default());
+        assert!(Cli::try_parse_from(["x", "--task", "t", "--out", "d"]).is_err());
+        assert!(Cli::try_parse_from(["x", "a.mcap", "--out", "d"]).is_err());
+        assert!(
+            Cli::try_parse_from([
+                "x",
+                "a",
+                "--task",
+                "t",
+                "--out",
+                "d",
+                "--reconcile",
+                "guess"
+            ])
+            .is_err()
+        );
+    }
+}

@@ -493,6 +493,25 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
         });
     }
 
+    // Never replace an input with the dataset.
+    let out_abs = std::path::absolute(&opts.out).unwrap_or_else(|_| opts.out.clone());
+    for path in &opts.logs {
+        let same = match (
+            std::fs::canonicalize(path),
+            std::fs::canonicalize(&opts.out),
+        ) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => std::path::absolute(path).is_ok_and(|p| p == out_abs),
+        };
+        if same {
+            return Err(Error::Option {
+                option: "--out",
+                value: opts.out.display().to_string(),
+                reason: "is one of the input logs",
+            });
+        }
+    }
+
     // Check every input's metadata before writing anything.
     let mut metas: Vec<LogMetadata> = Vec::with_capacity(opts.logs.len());
     for path in &opts.logs {

@@ -21,11 +21,14 @@ pub struct BadMessage {
 pub struct Truncation {
     /// The reader's error.
     pub error: String,
-    /// Bytes the reader had taken from the file when it stopped.
+    /// Bytes the reader had taken from the file when it stopped (it reads
+    /// ahead, so the damage is at or before this offset; the error names
+    /// where it noticed it).
     pub bytes_read: u64,
     /// File size.
     pub bytes_total: u64,
-    /// Log time of the last record read (ns), if any.
+    /// Log time of the last record read (ns), if any: everything after it
+    /// is lost.
     pub last_record_time_ns: Option<u64>,
     /// The episode that was open when reading stopped (cut there).
     pub episode_cut: Option<u32>,
@@ -321,14 +324,16 @@ impl fmt::Display for ConversionReport {
             if let Some(tr) = &i.truncation {
                 writeln!(
                     f,
-                    "  LOST: reading stopped at byte {} of {} ({} bytes not read): {}",
-                    tr.bytes_read,
-                    tr.bytes_total,
-                    tr.bytes_total.saturating_sub(tr.bytes_read),
-                    tr.error
+                    "  LOST: reading stopped ({} of {} bytes taken by the reader): {}",
+                    tr.bytes_read, tr.bytes_total, tr.error
                 )?;
-                if let Some(t) = tr.last_record_time_ns {
-                    writeln!(f, "  last record read at log time {t} ns")?;
+                match tr.last_record_time_ns {
+                    Some(t) => writeln!(
+                        f,
+                        "  everything after log time {t} ns ({} records read) is lost",
+                        i.records_read
+                    )?,
+                    None => writeln!(f, "  no record was readable: the whole log is lost")?,
                 }
                 if let Some(ep) = tr.episode_cut {
                     writeln!(

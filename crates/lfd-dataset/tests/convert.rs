@@ -394,6 +394,19 @@ fn the_same_log_twice_is_refused_and_options_are_checked() {
             ..
         })
     ));
+    let err =
+        convert(&ConvertOptions::new(vec![a.clone()], "positioning", &a)).expect_err("out = input");
+    assert!(
+        matches!(
+            err,
+            Error::Option {
+                option: "--out",
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(a.exists());
     let err = convert(&ConvertOptions::new(vec![a], "juggling", &out)).expect_err("unknown task");
     assert!(err.to_string().contains("juggling"), "{err}");
     assert!(!out.exists());
@@ -410,4 +423,86 @@ fn other_rates_resample_the_same_log() {
     assert_eq!(report.rows, 2 * 41);
     let m = read_manifest(&out).expect("manifest");
     assert_eq!(m.resampling.rate_hz, 10.0);
+}
+
+#[test]
+fn a_corrupt_message_is_an_error_or_with_the_flag_skipped_and_reported() {
+    // An uncompressed log, so a message's bytes can be found and damaged.
+    let dir = scratch("badmsg");
+    let path = dir.join("bad.mcap");
+    let profile = RobotProfile::rmp200();
+    let meta = lfd_dataset::synthetic::LogRecorder::metadata(profile.clone(), "test");
+    let opts = lfd_log::WriterOptions {
+        compression: false,
+        ..lfd_log::WriterOptions::default()
+    };
+    let mut w = lfd_log::LogWriter::create(&path, &meta, opts).expect("writer");
+    let iface = w.add_interface("can0");
+    let ev = |event| lfd_log::EpisodeEvent {
+        event,
+        episode_id: 0,
+        kind: lfd_log::EpisodeKind::Demonstration,
+        task: "positioning".into(),
+        goal: Some(synthetic_goal(0)),
+        teacher: None,
+        primitive: None,
+        reason: None,
+    };
+    let mut robot = lfd_dataset::synthetic::KinematicRobot::new(profile);
+    w.write_episode(1_000, &ev(lfd_log::EpisodeEventKind::Start))
+        .expect("start");
+    for c in 0..100u64 {
+        for (i, f) in robot.step(0.3, 0.0, 0.01).iter().enumerate() {
+            w.write_can(
+                lfd_log::Direction::Rx,
+                iface,
+                2_000 + c * 10_000_000 + i as u64 * 1_000,
+                f,
+            )
+            .expect("frame");
+        }
+        let cmd = lfd_log::TeleopCommand {
+            velocity_mps: 0.3,
+            turn_radps: 0.0,
+            velocity_counts: 99,
+            turn_counts: 0,
+            source: "MARKER".into(),
+        };
+        w.write_teleop(3_000 + c * 10_000_000, &cmd)
+            .expect("teleop");
+    }
+    w.write_episode(995_000_000, &ev(lfd_log::EpisodeEventKind::Stop))
+        .expect("stop");
+    w.finish().expect("finish");
+    // Damage one teleop message's JSON (chunk CRCs are zero when uncompressed
+    // logs are written without them; if not, the reader reports corruption,
+    // which the flag also handles).
+    let mut bytes = std::fs::read(&path).expect("read");
+    let at = bytes
+        .windows(6)
+        .position(|w| w == b"MARKER")
+        .expect("marker");
+    bytes[at - 2] = b'\x01';
+    std::fs::write(&path, &bytes).expect("write");
+
+    let out = dir.join("bad.parquet");
+    let err = convert(&ConvertOptions::new(
+        vec![path.clone()],
+        "positioning",
+        &out,
+    ))
+    .expect_err("bad message");
+    assert!(err.to_string().contains("bad.mcap"), "{err}");
+    let mut o = ConvertOptions::new(vec![path], "positioning", &out);
+    o.allow_truncated = true;
+    let report = convert(&o).expect("converts what is readable");
+    assert!(!report.complete);
+    let i = &report.inputs[0];
+    assert_eq!(
+        i.bad_messages.len() + usize::from(i.truncation.is_some()),
+        1,
+        "{i:?}"
+    );
+    eprintln!("{report}");
+    assert!(report.to_string().contains("LOST"), "{report}");
 }
