@@ -1,0 +1,881 @@
+//! The control core: status frames and ticks in, commands and records out.
+
+use lfd_policy::{Policy, Prediction};
+use lfd_rmp::{
+    CanFrame, CycleAssembler, CycleStats, MotionCounts, Odometry, Pose2, RmpMessage, RobotProfile,
+    StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
+};
+use lfd_task::{ActionSpec, RobotState, Task, TaskContext};
+use serde::{Deserialize, Serialize};
+
+use crate::Error;
+use crate::limits::CommandLimits;
+use crate::record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
+
+/// Default control rate (Hz): the rate every task of this project is fitted at.
+pub const DEFAULT_RATE_HZ: f64 = 30.0;
+/// Lowest accepted control rate (Hz): 100 ms between commands, well inside
+/// the RMP's 300 ms.
+pub const MIN_RATE_HZ: f64 = 10.0;
+/// Highest accepted control rate (Hz): 20 ms between commands, twice the
+/// RMP's 10 ms minimum.
+pub const MAX_RATE_HZ: f64 = 50.0;
+/// Default status timeout: no complete status cycle for this long holds the
+/// robot (100 ms, ten status cycles).
+pub const DEFAULT_STATUS_TIMEOUT_NS: u64 = 100_000_000;
+/// Default wait for the first complete status cycle before the episode ends
+/// with [`EndReason::NoStatus`].
+pub const DEFAULT_FIRST_STATUS_TIMEOUT_NS: u64 = 3_000_000_000;
+/// Default burst: a gap of this many missing cycles or more holds the robot.
+pub const DEFAULT_DROPPED_CYCLES_BURST: u64 = 5;
+/// Default number of consecutive complete cycles after which a hold ends.
+pub const DEFAULT_RESUME_AFTER_CYCLES: u32 = 3;
+/// Default number of consecutive deadline overruns that stop the episode.
+pub const DEFAULT_MAX_CONSECUTIVE_OVERRUNS: u32 = 3;
+/// The RMP's status period (10 ms per servo frame).
+const SERVO_FRAME_NS: u64 = 10_000_000;
+
+/// What the core predicts with: the bundle's [`Policy`], or anything a test
+/// injects.
+pub trait Predictor {
+    /// The action at observation `z` (one value per action dimension).
+    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error>;
+
+    /// Name of sub-policy `index`, for the step record.
+    fn sub_policy_name(&self, index: usize) -> Option<&str> {
+        let _ = index;
+        None
+    }
+}
+
+/// The bundle's policy predicts deterministically ([`Policy::predict`]: a
+/// DWL policy uses its most probable source), so a replay reproduces it.
+impl Predictor for Policy {
+    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
+        Policy::predict(self, z)
+    }
+
+    fn sub_policy_name(&self, index: usize) -> Option<&str> {
+        self.sub_policies().get(index).map(|s| s.name())
+    }
+}
+
+impl<P: Predictor + ?Sized> Predictor for Box<P> {
+    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
+        (**self).predict(z)
+    }
+
+    fn sub_policy_name(&self, index: usize) -> Option<&str> {
+        (**self).sub_policy_name(index)
+    }
+}
+
+/// The core's timing and safety parameters. Recorded in execution logs, so a
+/// replay runs with the same ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Control period (ns): the runtime ticks the core this often.
+    pub control_period_ns: u64,
+    /// No complete status cycle for longer than this holds the robot (ns).
+    pub status_timeout_ns: u64,
+    /// No complete status cycle at all this long after the start ends the
+    /// episode ([`EndReason::NoStatus`]) (ns).
+    pub first_status_timeout_ns: u64,
+    /// A servo frame gap of this many missing cycles or more holds the robot.
+    pub dropped_cycles_burst: u64,
+    /// A hold ends after this many consecutive complete, gap-free cycles.
+    pub resume_after_cycles: u32,
+    /// A step whose work (observation, prediction, limits, encoding) takes
+    /// longer than this overruns (ns).
+    pub prediction_deadline_ns: u64,
+    /// This many consecutive overruns stop the episode.
+    pub max_consecutive_overruns: u32,
+    /// The episode ends after this long (ns), if set.
+    pub max_duration_ns: Option<u64>,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        let period = (1e9 / DEFAULT_RATE_HZ).round() as u64;
+        Self {
+            control_period_ns: period,
+            status_timeout_ns: DEFAULT_STATUS_TIMEOUT_NS,
+            first_status_timeout_ns: DEFAULT_FIRST_STATUS_TIMEOUT_NS,
+            dropped_cycles_burst: DEFAULT_DROPPED_CYCLES_BURST,
+            resume_after_cycles: DEFAULT_RESUME_AFTER_CYCLES,
+            prediction_deadline_ns: period / 2,
+            max_consecutive_overruns: DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
+            max_duration_ns: None,
+        }
+    }
+}
+
+impl ControlConfig {
+    /// Defaults at `rate_hz` (within [`MIN_RATE_HZ`]..=[`MAX_RATE_HZ`]); the
+    /// prediction deadline is half the period.
+    pub fn at_rate_hz(rate_hz: f64) -> Result<Self, Error> {
+        if !(rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz)) {
+            return Err(Error::InvalidConfig {
+                field: "rate_hz",
+                value: rate_hz.to_string(),
+                reason: "must be between 10 and 50 Hz (the RMP wants a command every 10-300 ms)",
+            });
+        }
+        let period = (1e9 / rate_hz).round() as u64;
+        Ok(Self {
+            control_period_ns: period,
+            prediction_deadline_ns: period / 2,
+            ..Self::default()
+        })
+    }
+
+    /// Checks the values are usable.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |field: &'static str, value: u64, reason: &'static str| {
+            Err(Error::InvalidConfig {
+                field,
+                value: value.to_string(),
+                reason,
+            })
+        };
+        let min_period = (1e9 / MAX_RATE_HZ) as u64;
+        let max_period = (1e9 / MIN_RATE_HZ) as u64;
+        if !(min_period..=max_period).contains(&self.control_period_ns) {
+            return bad(
+                "control_period_ns",
+                self.control_period_ns,
+                "must be 20-100 ms (10-50 Hz)",
+            );
+        }
+        if self.status_timeout_ns == 0 {
+            return bad("status_timeout_ns", 0, "must be positive");
+        }
+        if self.dropped_cycles_burst == 0 {
+            return bad("dropped_cycles_burst", 0, "must be at least 1");
+        }
+        if self.max_consecutive_overruns == 0 {
+            return bad("max_consecutive_overruns", 0, "must be at least 1");
+        }
+        if self.max_duration_ns == Some(0) {
+            return bad("max_duration_ns", 0, "must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// Everything the core needs except the predictor and the start time,
+/// checked: the runtime builds this before it opens the bus, so a bad
+/// combination is refused before anything is sent.
+#[derive(Debug)]
+pub struct ControlSetup {
+    task: Box<dyn Task>,
+    context: TaskContext,
+    profile: RobotProfile,
+    limits: CommandLimits,
+    config: ControlConfig,
+}
+
+impl ControlSetup {
+    /// Checks that `action_spec` (the bundle's) maps onto the RMP command
+    /// with non-empty limits under `profile`, that `config` is valid, and
+    /// that `context` gives the task what its observation needs.
+    pub fn new(
+        task: Box<dyn Task>,
+        context: TaskContext,
+        profile: RobotProfile,
+        action_spec: &ActionSpec,
+        config: ControlConfig,
+    ) -> Result<Self, Error> {
+        config.validate()?;
+        let limits = CommandLimits::new(action_spec, &profile)?;
+        // The observation at the origin tells whether the context is enough.
+        let probe = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
+        task.observation(&probe, &context)
+            .map_err(|source| Error::Context {
+                task: task.name().to_owned(),
+                source,
+            })?;
+        Ok(Self {
+            task,
+            context,
+            profile,
+            limits,
+            config,
+        })
+    }
+
+    /// The task.
+    pub fn task(&self) -> &dyn Task {
+        self.task.as_ref()
+    }
+
+    /// The robot profile.
+    pub fn profile(&self) -> &RobotProfile {
+        &self.profile
+    }
+
+    /// The command limits in force.
+    pub fn limits(&self) -> &CommandLimits {
+        &self.limits
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControlConfig {
+        &self.config
+    }
+
+    /// Starts the core at `start_time_ns` (the episode starts then; the
+    /// odometry origin is the first complete status cycle).
+    pub fn start<P: Predictor>(self, predictor: P, start_time_ns: u64) -> ControlCore<P> {
+        ControlCore {
+            setup: self,
+            predictor,
+            start_ns: start_time_ns,
+            assembler: CycleAssembler::new(),
+            odometry: Odometry::new(Pose2::default()),
+            latest: None,
+            last_servo: None,
+            last_cycle_ns: None,
+            hold: None,
+            ended: None,
+            step: 0,
+            prev_counts: (0, 0),
+            last_command_ns: None,
+            overruns: 0,
+            stats: CoreStats::default(),
+        }
+    }
+}
+
+/// Counters of one run. Partial success is data: the runtime's summary and
+/// the tests read these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct CoreStats {
+    /// Commands produced (every step).
+    pub steps: u64,
+    /// Steps that drove (policy action, limited).
+    pub drive_steps: u64,
+    /// Of those, steps whose action a limit changed.
+    pub limited_steps: u64,
+    /// Steps that held (zero) with inputs stale or not there yet.
+    pub hold_steps: u64,
+    /// Zero commands after the episode ended.
+    pub stop_steps: u64,
+    /// Status cycles closed.
+    pub cycles: u64,
+    /// Complete cycles taken as the state.
+    pub fresh_cycles: u64,
+    /// Cycles missing by the servo frame counter.
+    pub dropped_cycles: u64,
+    /// Transitions into a hold.
+    pub stale_events: u64,
+    /// Steps that overran the prediction deadline.
+    pub overruns: u64,
+    /// Longest measured step work (ns).
+    pub max_compute_ns: u64,
+    /// Status word 1 faults seen (frames).
+    pub fault_frames: u64,
+}
+
+/// A status cycle closed by a frame, with the odometry pose after it (what
+/// the runtime logs on `/rmp/status`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleReport {
+    /// The cycle.
+    pub cycle: StatusCycle,
+    /// Odometry pose after integrating it.
+    pub odom_pose: Pose2,
+}
+
+/// What one frame (or cycle) fed to the core produced.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FrameOutput {
+    /// The cycle this frame closed, if any.
+    pub cycle: Option<CycleReport>,
+    /// Safety transitions.
+    pub events: Vec<CoreEvent>,
+    /// A stop or hold began: the runtime should tick now (within the
+    /// protocol's 10 ms minimum gap) rather than wait for the next period.
+    pub urgent: bool,
+}
+
+/// One command and everything about it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    /// The time the step was taken at (the tick's time).
+    pub time_ns: u64,
+    /// The 0x413 frame to send.
+    pub frame: CanFrame,
+    /// The `/policy/step` record.
+    pub record: StepRecord,
+    /// Safety transitions of this step.
+    pub events: Vec<CoreEvent>,
+    /// Set once the episode has ended (on this step or before): the runtime
+    /// sends this stop command and finishes.
+    pub ended: Option<EndReason>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Latest {
+    time_ns: u64,
+    pose: Pose2,
+    v_mps: f64,
+    omega_radps: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Hold {
+    reason: HoldReason,
+    since_ns: u64,
+    good_run: u32,
+}
+
+/// The sans-io control core. Feed it every received frame
+/// ([`ControlCore::on_frame`]) and tick it at the control rate
+/// ([`ControlCore::tick`]); send each [`StepOutput::frame`]. Deterministic:
+/// the same inputs give the same outputs, bit for bit.
+///
+/// Rules, in the order a tick applies them:
+///
+/// 1. Deadline: the runtime hands in how long the previous step's work took.
+///    Longer than [`ControlConfig::prediction_deadline_ns`] is an overrun
+///    (an event); an overrun step's command was still sent (it is late, not
+///    wrong, and within limits). [`ControlConfig::max_consecutive_overruns`]
+///    in a row stop the episode ([`EndReason::DeadlineOverrun`]): a policy
+///    that cannot keep up drives on stale decisions.
+/// 2. Maximum duration, then status: no complete cycle yet holds the robot
+///    (and ends the episode after the first-status timeout); the last
+///    complete cycle older than the status timeout holds it (event). A hold
+///    sends zero and ends after [`ControlConfig::resume_after_cycles`]
+///    consecutive complete, gap-free cycles (event).
+/// 3. The task's success criterion ends the episode.
+/// 4. The observation (the task's own function, from odometry and the
+///    measured speeds); a non-finite one stops.
+/// 5. The prediction; an error, a non-finite action or a wrong length stops.
+/// 6. Limits (see [`CommandLimits`]); the acceleration budget is the time
+///    since the previous command, at most two control periods, from that
+///    command (zero if it is older than the robot's command timeout).
+///
+/// Frames: a status word 1 fault (in any 0x680, complete cycle or not) ends
+/// the episode at once; a servo frame gap of
+/// [`ControlConfig::dropped_cycles_burst`] or more holds the robot; the
+/// counter going backwards (a robot restart) or an odometry step faster than
+/// twice the protocol's top speed ends it. Every end and every hold sends the
+/// all-zero command, and no motion command follows an end.
+#[derive(Debug)]
+pub struct ControlCore<P> {
+    setup: ControlSetup,
+    predictor: P,
+    start_ns: u64,
+    assembler: CycleAssembler,
+    odometry: Odometry,
+    latest: Option<Latest>,
+    last_servo: Option<u16>,
+    last_cycle_ns: Option<u64>,
+    hold: Option<Hold>,
+    ended: Option<EndReason>,
+    step: u64,
+    prev_counts: (i16, i16),
+    last_command_ns: Option<u64>,
+    overruns: u32,
+    stats: CoreStats,
+}
+
+impl<P: Predictor> ControlCore<P> {
+    /// The setup it runs with.
+    pub fn setup(&self) -> &ControlSetup {
+        &self.setup
+    }
+
+    /// The predictor.
+    pub fn predictor(&self) -> &P {
+        &self.predictor
+    }
+
+    /// When the episode started (ns).
+    pub fn start_time_ns(&self) -> u64 {
+        self.start_ns
+    }
+
+    /// Why the episode ended, once it has.
+    pub fn ended(&self) -> Option<EndReason> {
+        self.ended
+    }
+
+    /// Why the robot is held, if it is (stale inputs or no status yet).
+    pub fn holding(&self) -> Option<HoldReason> {
+        match (&self.latest, &self.hold) {
+            (None, _) => Some(HoldReason::WaitingForStatus),
+            (_, Some(h)) => Some(h.reason),
+            _ => None,
+        }
+    }
+
+    /// The odometry pose (episode frame).
+    pub fn pose(&self) -> Pose2 {
+        self.odometry.pose()
+    }
+
+    /// The counters so far.
+    pub fn stats(&self) -> CoreStats {
+        self.stats
+    }
+
+    /// The cycle assembler's counters.
+    pub fn cycle_stats(&self) -> CycleStats {
+        self.assembler.stats()
+    }
+
+    /// Whether the task's success criterion holds at the latest state
+    /// (`None` before any status or when it cannot be evaluated).
+    pub fn is_success_now(&self) -> Option<bool> {
+        let l = self.latest?;
+        self.setup
+            .task
+            .is_success(&robot_state(&l), &self.setup.context)
+            .ok()
+    }
+
+    /// Feeds one received frame (its receive time). Status frames are
+    /// assembled into cycles here.
+    pub fn on_frame(&mut self, time_ns: u64, frame: &CanFrame) -> FrameOutput {
+        let mut out = FrameOutput::default();
+        if frame.id == id::CU_STATUS
+            && let Ok(RmpMessage::CuStatus(c)) = decode(frame, &self.setup.profile)
+            && c.status_word_1.is_fault()
+        {
+            self.fault(c.status_word_1.0, &mut out);
+        }
+        if let Some(cycle) = self
+            .assembler
+            .push_frame(time_ns, frame, &self.setup.profile)
+            .cycle()
+        {
+            self.cycle_closed(&cycle, &mut out);
+        }
+        out
+    }
+
+    /// Feeds a cycle assembled elsewhere (instead of its frames: use one way
+    /// or the other).
+    pub fn on_cycle(&mut self, cycle: &StatusCycle) -> FrameOutput {
+        let mut out = FrameOutput::default();
+        self.cycle_closed(cycle, &mut out);
+        out
+    }
+
+    fn fault(&mut self, status_word_1: u16, out: &mut FrameOutput) {
+        self.stats.fault_frames += 1;
+        if self.ended.is_none() {
+            out.events.push(CoreEvent::Fault { status_word_1 });
+            self.end(EndReason::Fault, self.step, &mut out.events);
+            out.urgent = true;
+        }
+    }
+
+    fn end(&mut self, reason: EndReason, step: u64, events: &mut Vec<CoreEvent>) {
+        if self.ended.is_some() {
+            return;
+        }
+        self.ended = Some(reason);
+        events.push(CoreEvent::EpisodeEnded {
+            reason,
+            step,
+            pose: self.latest.map(|l| l.pose),
+        });
+    }
+
+    fn start_hold(&mut self, reason: HoldReason, dropped: u64, events: &mut Vec<CoreEvent>) {
+        let last_status_ns = self.latest.map(|l| l.time_ns);
+        match self.hold.as_mut() {
+            Some(h) => h.good_run = 0,
+            None => {
+                self.hold = Some(Hold {
+                    reason,
+                    since_ns: last_status_ns.unwrap_or(self.start_ns),
+                    good_run: 0,
+                });
+                self.stats.stale_events += 1;
+                events.push(CoreEvent::InputsStale {
+                    reason,
+                    last_status_ns,
+                    dropped_cycles: dropped,
+                });
+            }
+        }
+    }
+
+    fn cycle_closed(&mut self, cycle: &StatusCycle, out: &mut FrameOutput) {
+        self.stats.cycles += 1;
+        if let Some(c) = cycle.cu_status
+            && c.status_word_1.is_fault()
+            && self.ended.is_none()
+        {
+            self.fault(c.status_word_1.0, out);
+        }
+        let mut gap = 0u64;
+        let mut repeated = false;
+        let mut reset = false;
+        let mut robot_dt_ns = None;
+        if let Some(servo) = cycle.servo_frames() {
+            if let Some(last) = self.last_servo {
+                match servo.wrapping_sub(last) {
+                    0 => repeated = true,
+                    d @ 1..=0x7FFF => {
+                        gap = u64::from(d - 1);
+                        robot_dt_ns = Some(u64::from(d) * SERVO_FRAME_NS);
+                    }
+                    _ => reset = true,
+                }
+            }
+            self.last_servo = Some(servo);
+        }
+        self.stats.dropped_cycles += gap;
+        if reset {
+            self.end(EndReason::RobotReset, self.step, &mut out.events);
+            out.urgent = true;
+        }
+        if let Some(d) = cycle.displacement {
+            let dt_ns = robot_dt_ns.unwrap_or_else(|| {
+                self.last_cycle_ns
+                    .map_or(0, |t| cycle.end_time_ns.saturating_sub(t))
+            });
+            let (ds_m, _) = self.odometry.update(&d, &self.setup.profile);
+            let top_mps = f64::from(VELOCITY_COMMAND_LIMIT_COUNTS)
+                / self.setup.profile.velocity_command_counts_per_mps;
+            let max_ds_m = 2.0 * top_mps * dt_ns as f64 * 1e-9 + 0.05;
+            let plausible = ds_m.abs() <= max_ds_m; // false for NaN too
+            if !plausible && self.ended.is_none() {
+                self.end(EndReason::OdometryJump, self.step, &mut out.events);
+                out.urgent = true;
+            }
+        }
+        self.last_cycle_ns = Some(cycle.end_time_ns);
+        out.cycle = Some(CycleReport {
+            cycle: *cycle,
+            odom_pose: self.odometry.pose(),
+        });
+        if !cycle.is_complete() || repeated || reset {
+            return;
+        }
+        let (Some(w), true) = (cycle.wheel_speeds, cycle.displacement.is_some()) else {
+            return;
+        };
+        self.stats.fresh_cycles += 1;
+        self.latest = Some(Latest {
+            time_ns: cycle.end_time_ns,
+            pose: self.odometry.pose(),
+            v_mps: 0.5 * (w.left_wheel_mps + w.right_wheel_mps),
+            omega_radps: w.yaw_rate_radps,
+        });
+        if gap >= self.setup.config.dropped_cycles_burst {
+            let was_holding = self.hold.is_some();
+            self.start_hold(HoldReason::DroppedCycles, gap, &mut out.events);
+            out.urgent |= !was_holding && self.ended.is_none();
+        } else if let Some(h) = self.hold.as_mut() {
+            h.good_run += 1;
+            if h.good_run >= self.setup.config.resume_after_cycles {
+                let held_ns = cycle.end_time_ns.saturating_sub(h.since_ns);
+                self.hold = None;
+                if self.ended.is_none() {
+                    out.events.push(CoreEvent::InputsFresh { held_ns });
+                }
+            }
+        }
+    }
+
+    /// One control step at `time_ns`. `last_compute_ns` is how long the
+    /// previous step's work took, as the runtime measured it (0 for the
+    /// first). Always returns a command to send.
+    pub fn tick(&mut self, time_ns: u64, last_compute_ns: u64) -> StepOutput {
+        let step = self.step;
+        self.step += 1;
+        let mut events = Vec::new();
+        let cfg = self.setup.config;
+        self.stats.max_compute_ns = self.stats.max_compute_ns.max(last_compute_ns);
+        if step > 0 && self.ended.is_none() {
+            if last_compute_ns > cfg.prediction_deadline_ns {
+                self.overruns += 1;
+                self.stats.overruns += 1;
+                events.push(CoreEvent::DeadlineOverrun {
+                    compute_ns: last_compute_ns,
+                    deadline_ns: cfg.prediction_deadline_ns,
+                    consecutive: self.overruns,
+                });
+                if self.overruns >= cfg.max_consecutive_overruns {
+                    self.end(EndReason::DeadlineOverrun, step, &mut events);
+                }
+            } else {
+                self.overruns = 0;
+            }
+        }
+        let elapsed_ns = time_ns.saturating_sub(self.start_ns);
+        if cfg.max_duration_ns.is_some_and(|d| elapsed_ns >= d) {
+            self.end(EndReason::MaxDuration, step, &mut events);
+        }
+        if self.ended.is_none() {
+            match self.latest {
+                None if elapsed_ns >= cfg.first_status_timeout_ns => {
+                    self.end(EndReason::NoStatus, step, &mut events);
+                }
+                Some(l) if time_ns.saturating_sub(l.time_ns) > cfg.status_timeout_ns => {
+                    self.start_hold(HoldReason::StatusSilent, 0, &mut events);
+                }
+                _ => {}
+            }
+        }
+        let mut draft = Draft::new(self, step, Trigger::Tick, time_ns, last_compute_ns);
+        if self.ended.is_some() {
+            return self.finish(draft, events);
+        }
+        let latest = match (self.holding(), self.latest) {
+            (None, Some(l)) => l,
+            (reason, _) => {
+                draft.mode = StepMode::Hold;
+                draft.reason = reason.map(|r| r.as_str().to_owned());
+                return self.finish(draft, events);
+            }
+        };
+        let state = robot_state(&latest);
+        let success = self.setup.task.is_success(&state, &self.setup.context);
+        match success {
+            Ok(true) => {
+                self.end(EndReason::GoalReached, step, &mut events);
+                return self.finish(draft, events);
+            }
+            Ok(false) => {}
+            Err(e) => {
+                draft.detail = Some(e.to_string());
+                self.end(EndReason::NonFiniteObservation, step, &mut events);
+                return self.finish(draft, events);
+            }
+        }
+        let observation = self.setup.task.observation(&state, &self.setup.context);
+        let z = match observation {
+            Ok(z) if z.iter().all(|v| v.is_finite()) => z,
+            Ok(z) => {
+                draft.detail = Some(format!("observation {z:?}"));
+                self.end(EndReason::NonFiniteObservation, step, &mut events);
+                return self.finish(draft, events);
+            }
+            Err(e) => {
+                draft.detail = Some(e.to_string());
+                self.end(EndReason::NonFiniteObservation, step, &mut events);
+                return self.finish(draft, events);
+            }
+        };
+        let prediction = self.predictor.predict(&z);
+        draft.z = Some(z);
+        let p = match prediction {
+            Ok(p) => p,
+            Err(e) => {
+                draft.detail = Some(e.to_string());
+                self.end(EndReason::PredictionError, step, &mut events);
+                return self.finish(draft, events);
+            }
+        };
+        let limits = self.setup.limits;
+        if p.action.len() != limits.action_len || !p.action.iter().all(|v| v.is_finite()) {
+            draft.detail = Some(format!(
+                "predicted action {:?} (expected {} finite values)",
+                p.action, limits.action_len
+            ));
+            self.end(EndReason::InvalidAction, step, &mut events);
+            return self.finish(draft, events);
+        }
+        let (prev, dt_s) = self.acceleration_budget(time_ns);
+        let (vc, lv) = limits
+            .velocity
+            .apply(p.action[limits.velocity_index], prev.0, dt_s);
+        let (tc, lt) = limits.turn.apply(p.action[limits.turn_index], prev.1, dt_s);
+        draft.mode = StepMode::Drive;
+        draft.counts = (vc, tc);
+        draft.limited = lv || lt;
+        draft.support_distance = Some(p.support_distance);
+        draft.nearest_point_id = Some(p.nearest_point_id);
+        draft.predicting_point_id = Some(p.predicting_point_id);
+        draft.predicting_sq_distance = Some(p.predicting_sq_distance);
+        draft.critique_scale = Some(p.predicting_critique_scale);
+        draft.sub_policy = p
+            .sub_policy
+            .and_then(|i| self.predictor.sub_policy_name(i))
+            .map(str::to_owned);
+        draft.sub_policy_index = p.sub_policy;
+        draft.selection_probability = p.selection_probability;
+        draft.a_policy = Some(p.action);
+        self.finish(draft, events)
+    }
+
+    /// The operator asked to stop (SIGINT/SIGTERM): ends the episode and
+    /// returns the stop command to send at once.
+    pub fn request_stop(&mut self, time_ns: u64) -> StepOutput {
+        let step = self.step;
+        self.step += 1;
+        let mut events = Vec::new();
+        self.end(EndReason::StopRequest, step, &mut events);
+        let draft = Draft::new(self, step, Trigger::StopRequest, time_ns, 0);
+        self.finish(draft, events)
+    }
+
+    /// The previous command and the acceleration budget (s) for a command
+    /// at `time_ns`.
+    fn acceleration_budget(&self, time_ns: u64) -> ((i16, i16), f64) {
+        let since_ns = self.last_command_ns.unwrap_or(self.start_ns);
+        let gap_ns = time_ns.saturating_sub(since_ns);
+        let timeout_ns = (self.setup.profile.command_timeout_s * 1e9) as u64;
+        let prev = if gap_ns > timeout_ns {
+            (0, 0)
+        } else {
+            self.prev_counts
+        };
+        let budget_ns = gap_ns.min(2 * self.setup.config.control_period_ns);
+        (prev, budget_ns as f64 * 1e-9)
+    }
+
+    fn finish(&mut self, mut draft: Draft, events: Vec<CoreEvent>) -> StepOutput {
+        if let Some(reason) = self.ended {
+            draft.mode = StepMode::Stop;
+            draft.reason = Some(reason.as_str().to_owned());
+        }
+        if draft.mode != StepMode::Drive {
+            draft.counts = (0, 0);
+            draft.limited = false;
+        }
+        match draft.mode {
+            StepMode::Drive => {
+                self.stats.drive_steps += 1;
+                self.stats.limited_steps += u64::from(draft.limited);
+            }
+            StepMode::Hold => self.stats.hold_steps += 1,
+            StepMode::Stop => self.stats.stop_steps += 1,
+        }
+        self.stats.steps += 1;
+        self.prev_counts = draft.counts;
+        self.last_command_ns = Some(draft.time_ns);
+        let limits = &self.setup.limits;
+        let counts = MotionCounts {
+            velocity_counts: draft.counts.0,
+            turn_counts: draft.counts.1,
+            config_id: 0,
+            config_param: 0,
+        };
+        let a_policy = draft.a_policy.filter(|a| a.iter().all(|v| v.is_finite()));
+        let record = StepRecord {
+            step: draft.step,
+            trigger: draft.trigger,
+            mode: draft.mode,
+            reason: draft.reason,
+            detail: draft.detail,
+            t_episode_s: draft.time_ns.saturating_sub(self.start_ns) as f64 * 1e-9,
+            last_compute_ns: draft.last_compute_ns,
+            state: draft.state,
+            z: draft.z,
+            a: [
+                limits.velocity.to_units(draft.counts.0),
+                limits.turn.to_units(draft.counts.1),
+            ],
+            velocity_counts: draft.counts.0,
+            turn_counts: draft.counts.1,
+            a_policy,
+            limited: draft.limited,
+            support_distance: draft.support_distance,
+            nearest_point_id: draft.nearest_point_id,
+            predicting_point_id: draft.predicting_point_id,
+            predicting_sq_distance: draft.predicting_sq_distance,
+            critique_scale: draft.critique_scale,
+            sub_policy: draft.sub_policy,
+            sub_policy_index: draft.sub_policy_index,
+            selection_probability: draft.selection_probability,
+        };
+        StepOutput {
+            time_ns: draft.time_ns,
+            frame: counts.to_frame(),
+            record,
+            events,
+            ended: self.ended,
+        }
+    }
+}
+
+fn robot_state(l: &Latest) -> RobotState {
+    RobotState::from_pose(
+        l.pose.x_m,
+        l.pose.y_m,
+        l.pose.theta_rad,
+        l.v_mps,
+        l.omega_radps,
+    )
+}
+
+/// A step record being filled in.
+struct Draft {
+    step: u64,
+    trigger: Trigger,
+    time_ns: u64,
+    last_compute_ns: u64,
+    mode: StepMode,
+    reason: Option<String>,
+    detail: Option<String>,
+    state: Option<StateRecord>,
+    z: Option<Vec<f64>>,
+    counts: (i16, i16),
+    a_policy: Option<Vec<f64>>,
+    limited: bool,
+    support_distance: Option<f64>,
+    nearest_point_id: Option<u64>,
+    predicting_point_id: Option<u64>,
+    predicting_sq_distance: Option<f64>,
+    critique_scale: Option<f64>,
+    sub_policy: Option<String>,
+    sub_policy_index: Option<usize>,
+    selection_probability: Option<f64>,
+}
+
+impl Draft {
+    fn new<P>(
+        core: &ControlCore<P>,
+        step: u64,
+        trigger: Trigger,
+        time_ns: u64,
+        last_compute_ns: u64,
+    ) -> Self {
+        let state = core
+            .latest
+            .filter(|l| {
+                l.pose.x_m.is_finite()
+                    && l.pose.y_m.is_finite()
+                    && l.pose.theta_rad.is_finite()
+                    && l.v_mps.is_finite()
+                    && l.omega_radps.is_finite()
+            })
+            .map(|l| StateRecord {
+                pose: l.pose,
+                v_mps: l.v_mps,
+                omega_radps: l.omega_radps,
+                status_age_ns: time_ns.saturating_sub(l.time_ns),
+            });
+        Self {
+            step,
+            trigger,
+            time_ns,
+            last_compute_ns,
+            mode: StepMode::Stop,
+            reason: None,
+            detail: None,
+            state,
+            z: None,
+            counts: (0, 0),
+            a_policy: None,
+            limited: false,
+            support_distance: None,
+            nearest_point_id: None,
+            predicting_point_id: None,
+            predicting_sq_distance: None,
+            critique_scale: None,
+            sub_policy: None,
+            sub_policy_index: None,
+            selection_probability: None,
+        }
+    }
+}

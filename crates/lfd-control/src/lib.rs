@@ -1,0 +1,93 @@
+//! The runtime's control core, sans-io: what `lfd-run` does between the bus
+//! and the policy, as a pure state machine.
+//!
+//! In: every received CAN frame with its receive time
+//! ([`ControlCore::on_frame`]), a tick at the control rate with the measured
+//! duration of the previous step ([`ControlCore::tick`]), and stop requests
+//! ([`ControlCore::request_stop`]). Out: per tick one 0x413 motion command
+//! within the speed and acceleration limits ([`CommandLimits`]: the stricter
+//! of the bundle's action spec and the robot profile), the `/policy/step`
+//! record of how it was made ([`StepRecord`]), safety events
+//! ([`CoreEvent`]) and the episode's end ([`EndReason`]). Inside: the status
+//! cycle assembler and odometry of `lfd-rmp`, the task's own observation
+//! function and success criterion (`lfd-task`, the same function the dataset
+//! converter calls), and a [`Predictor`] (the bundle's `lfd_policy::Policy`,
+//! or whatever a test injects). The safety rules are documented on
+//! [`ControlCore`].
+//!
+//! Called by `lfd-run` (crate `lfd-robot`) on the robot, by its replay of an
+//! execution log (which reproduces the logged commands bit for bit, since
+//! the core is deterministic and every input is in the log), and by tests
+//! and benchmarks.
+//!
+//! This crate does no I/O, reads no clock, starts no thread and never panics
+//! on input (a test scans its source): time is an argument, and a bad frame,
+//! a NaN or a failing predictor becomes a zero command and an event. It
+//! never produces a motion command while a fault is reported, while its
+//! inputs are stale, or after the episode ended.
+
+#![forbid(unsafe_code)]
+
+mod core;
+mod limits;
+mod record;
+
+pub use crate::core::{
+    ControlConfig, ControlCore, ControlSetup, CoreStats, CycleReport, DEFAULT_DROPPED_CYCLES_BURST,
+    DEFAULT_FIRST_STATUS_TIMEOUT_NS, DEFAULT_MAX_CONSECUTIVE_OVERRUNS, DEFAULT_RATE_HZ,
+    DEFAULT_RESUME_AFTER_CYCLES, DEFAULT_STATUS_TIMEOUT_NS, FrameOutput, MAX_RATE_HZ, MIN_RATE_HZ,
+    Predictor, StepOutput,
+};
+pub use limits::{AxisLimits, CommandLimits};
+pub use record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
+
+/// Why a core could not be set up. Each variant says what to change.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    /// The action spec is not the RMP's `(v, omega)`.
+    #[error("the action space [{found}] is not the RMP's (v, omega)")]
+    ActionSpace {
+        /// The spec's dimension names.
+        found: String,
+    },
+    /// The action spec is malformed.
+    #[error("invalid action spec: {reason}")]
+    ActionSpec {
+        /// What is wrong (dimension and rule).
+        reason: String,
+    },
+    /// The spec's range and the profile's limit leave nothing in between.
+    #[error(
+        "{what} limits are empty: the action spec allows [{spec_min}, {spec_max}], robot profile `{profile}` allows +-{profile_max}"
+    )]
+    EmptyLimits {
+        /// Which axis.
+        what: &'static str,
+        /// Spec minimum.
+        spec_min: f64,
+        /// Spec maximum.
+        spec_max: f64,
+        /// Profile name.
+        profile: String,
+        /// Profile limit.
+        profile_max: f64,
+    },
+    /// A configuration value is out of range.
+    #[error("control configuration: `{field}` = {value}: {reason}")]
+    InvalidConfig {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// The rule.
+        reason: &'static str,
+    },
+    /// The task cannot compute an observation with the given context.
+    #[error("the task context does not fit task `{task}`: {source}")]
+    Context {
+        /// Task name.
+        task: String,
+        /// Why.
+        source: lfd_task::Error,
+    },
+}

@@ -1,0 +1,421 @@
+//! The control core's rules, one case each: driving and limits, status
+//! silence, dropped-cycle bursts, faults, non-finite observations, bad
+//! predictions, deadline overruns, and every way an episode ends.
+
+mod common;
+
+use common::{
+    Constant, CycleSpec, MS, Scripted, T0_NS, cycle_frames, feed_cycle, setup, setup_with_profile,
+};
+use lfd_control::{
+    ControlConfig, ControlCore, CoreEvent, EndReason, HoldReason, Predictor, StepMode, StepOutput,
+    Trigger,
+};
+use lfd_rmp::RobotProfile;
+
+const PERIOD_NS: u64 = 33_333_333;
+
+fn far_goal() -> (f64, f64, f64) {
+    (20.0, 0.0, 0.0)
+}
+
+/// Drives a core with 100 Hz cycles of a robot at rest and 30 Hz ticks for
+/// `duration_ns`, starting at `from_ns`; returns the tick outputs.
+fn run_at_rest<P: Predictor>(
+    core: &mut ControlCore<P>,
+    from_ns: u64,
+    duration_ns: u64,
+    servo: &mut u16,
+) -> Vec<StepOutput> {
+    let mut outs = Vec::new();
+    let mut next_cycle = from_ns;
+    let mut next_tick = from_ns + PERIOD_NS;
+    let end = from_ns + duration_ns;
+    while next_cycle < end || next_tick < end {
+        if next_cycle <= next_tick {
+            feed_cycle(core, next_cycle, &CycleSpec::at_rest(*servo));
+            *servo = servo.wrapping_add(1);
+            next_cycle += 10 * MS;
+        } else {
+            outs.push(core.tick(next_tick, 0));
+            next_tick += PERIOD_NS;
+        }
+    }
+    outs
+}
+
+fn counts(o: &StepOutput) -> (i16, i16) {
+    (o.record.velocity_counts, o.record.turn_counts)
+}
+
+#[test]
+fn holds_until_status_then_drives_within_limits() {
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![5.0, -9.0]), T0_NS);
+    let first = core.tick(T0_NS + PERIOD_NS, 0);
+    assert_eq!(first.record.mode, StepMode::Hold);
+    assert_eq!(first.record.reason.as_deref(), Some("waiting_for_status"));
+    assert_eq!(first.frame.data, [0; 8]);
+    let mut servo = 100;
+    let outs = run_at_rest(&mut core, T0_NS + 2 * PERIOD_NS, 2_000 * MS, &mut servo);
+    let driving: Vec<_> = outs
+        .iter()
+        .filter(|o| o.record.mode == StepMode::Drive)
+        .collect();
+    assert!(driving.len() > 50, "{} driving steps", driving.len());
+    let limits = *core.setup().limits();
+    // Ramps at the acceleration limit up to the speed limit, never past.
+    let mut prev = (0i16, 0i16);
+    for o in &driving {
+        let c = counts(o);
+        assert!(
+            limits.admits(prev, c, 2.0 * PERIOD_NS as f64 * 1e-9),
+            "{prev:?} -> {c:?}"
+        );
+        assert!(c.0 <= limits.velocity.max_counts && c.1 >= limits.turn.min_counts);
+        prev = c;
+    }
+    let last = driving.last().expect("drove");
+    assert_eq!(
+        counts(last),
+        (limits.velocity.max_counts, limits.turn.min_counts)
+    );
+    assert!(last.record.limited);
+    assert!((last.record.a[0] - 394.0 / limits.velocity.counts_per_unit).abs() < 1e-12);
+    assert_eq!(last.record.a_policy, Some(vec![5.0, -9.0]));
+    assert_eq!(last.record.sub_policy.as_deref(), Some("main"));
+    assert_eq!(last.record.predicting_point_id, Some(7));
+    assert_eq!(last.record.critique_scale, Some(1.0));
+    let z = last.record.z.as_ref().expect("z");
+    assert_eq!(z[0], 400.0, "goal 20 m ahead of a robot at rest: d^2 = 400");
+    // The wire frame carries the record's counts.
+    let v = i16::from_be_bytes([last.frame.data[0], last.frame.data[1]]);
+    let w = i16::from_be_bytes([last.frame.data[2], last.frame.data[3]]);
+    assert_eq!((v, w), counts(last));
+    assert_eq!(last.frame.id, 0x413);
+    assert!(core.ended().is_none());
+}
+
+#[test]
+fn silence_holds_with_an_event_and_recovers_after_fresh_cycles() {
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    let outs = run_at_rest(&mut core, T0_NS, 1_000 * MS, &mut servo);
+    assert_eq!(outs.last().map(|o| o.record.mode), Some(StepMode::Drive));
+    let moving = counts(outs.last().expect("out"));
+    assert_ne!(moving, (0, 0));
+    // Status stops: the ticks within 100 ms still drive, then hold.
+    let last_cycle_ns = T0_NS + 990 * MS + 800_000;
+    let t_ok = last_cycle_ns + 90 * MS;
+    assert_eq!(core.tick(t_ok, 0).record.mode, StepMode::Drive);
+    let stale = core.tick(last_cycle_ns + 101 * MS, 0);
+    assert_eq!(stale.record.mode, StepMode::Hold);
+    assert_eq!(stale.record.reason.as_deref(), Some("status_silent"));
+    assert_eq!(stale.frame.data, [0; 8]);
+    assert!(matches!(
+        stale.events.as_slice(),
+        [CoreEvent::InputsStale {
+            reason: HoldReason::StatusSilent,
+            last_status_ns: Some(t),
+            ..
+        }] if *t == last_cycle_ns
+    ));
+    // One event per hold, not per tick.
+    let again = core.tick(last_cycle_ns + 140 * MS, 0);
+    assert!(again.events.is_empty() && again.record.mode == StepMode::Hold);
+    // Status resumes after a gap: the gap itself is a burst, so the hold
+    // continues for three clean cycles, then the policy drives from zero.
+    let resume = last_cycle_ns + 500 * MS;
+    servo = servo.wrapping_add(50);
+    let mut events = Vec::new();
+    for k in 0..4 {
+        events.extend(feed_cycle(&mut core, resume + k * 10 * MS, &CycleSpec::at_rest(servo)).1);
+        servo = servo.wrapping_add(1);
+        if k < 3 {
+            assert_eq!(core.holding(), Some(HoldReason::StatusSilent));
+        }
+    }
+    assert!(
+        matches!(events.as_slice(), [CoreEvent::InputsFresh { .. }]),
+        "{events:?}"
+    );
+    let back = core.tick(resume + 40 * MS, 0);
+    assert_eq!(back.record.mode, StepMode::Drive);
+    let step = core
+        .setup()
+        .limits()
+        .velocity
+        .step_counts(2.0 * PERIOD_NS as f64 * 1e-9);
+    assert_eq!(
+        back.record.velocity_counts, step as i16,
+        "ramps again from zero"
+    );
+}
+
+#[test]
+fn a_burst_of_dropped_cycles_holds_at_once() {
+    let cfg = ControlConfig::default();
+    let mut core = setup(far_goal(), cfg).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 10;
+    run_at_rest(&mut core, T0_NS, 500 * MS, &mut servo);
+    // Four missing cycles: below the burst, nothing happens.
+    servo = servo.wrapping_add(4);
+    let (urgent, events) = feed_cycle(&mut core, T0_NS + 550 * MS, &CycleSpec::at_rest(servo));
+    assert!(!urgent && events.is_empty());
+    servo = servo.wrapping_add(1 + 5);
+    let (urgent, events) = feed_cycle(&mut core, T0_NS + 620 * MS, &CycleSpec::at_rest(servo));
+    assert!(urgent, "a hold wants its zero command now");
+    assert!(matches!(
+        events.as_slice(),
+        [CoreEvent::InputsStale {
+            reason: HoldReason::DroppedCycles,
+            dropped_cycles: 5,
+            ..
+        }]
+    ));
+    let out = core.tick(T0_NS + 621 * MS, 0);
+    assert_eq!((out.record.mode, out.frame.data), (StepMode::Hold, [0; 8]));
+    assert_eq!(core.stats().dropped_cycles, 9);
+}
+
+#[test]
+fn a_fault_bit_stops_for_good() {
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.3]), T0_NS);
+    let mut servo = 0;
+    let outs = run_at_rest(&mut core, T0_NS, 400 * MS, &mut servo);
+    assert_eq!(outs.last().map(|o| o.record.mode), Some(StepMode::Drive));
+    // A fault in a cycle whose 0x400 and 0x401 were lost: the 0x680 arrives
+    // with no cycle open, yet it stops the robot.
+    let mut c = CycleSpec::at_rest(servo);
+    c.status_word_1 = 0x0040 | 0x0080;
+    let frames = cycle_frames(&c);
+    let mut urgent = false;
+    let mut events = Vec::new();
+    for f in &frames[2..] {
+        let o = core.on_frame(T0_NS + 410 * MS, f);
+        urgent |= o.urgent;
+        events.extend(o.events);
+    }
+    assert!(urgent);
+    assert!(matches!(
+        events.as_slice(),
+        [
+            CoreEvent::Fault {
+                status_word_1: 0x00C0
+            },
+            CoreEvent::EpisodeEnded {
+                reason: EndReason::Fault,
+                ..
+            }
+        ]
+    ));
+    // The fault clears; clean cycles come; nothing moves again.
+    servo = servo.wrapping_add(1);
+    let outs = run_at_rest(&mut core, T0_NS + 420 * MS, 500 * MS, &mut servo);
+    assert!(outs.iter().all(|o| o.frame.data == [0; 8]
+        && o.record.mode == StepMode::Stop
+        && o.ended == Some(EndReason::Fault)));
+}
+
+#[test]
+fn non_finite_observations_stop() {
+    // A profile whose yaw scale turns any yaw step into infinity.
+    let mut profile = RobotProfile::rmp200();
+    profile.yaw_counts_per_rev = 1e-308;
+    let mut core = setup_with_profile(far_goal(), ControlConfig::default(), profile)
+        .start(Constant(vec![0.3, 0.3]), T0_NS);
+    let mut servo = 0;
+    run_at_rest(&mut core, T0_NS, 200 * MS, &mut servo);
+    let mut c = CycleSpec::at_rest(servo);
+    c.yaw_counts = 12;
+    feed_cycle(&mut core, T0_NS + 205 * MS, &c);
+    let out = core.tick(T0_NS + 210 * MS, 0);
+    assert_eq!(out.ended, Some(EndReason::NonFiniteObservation));
+    assert_eq!((out.record.mode, out.frame.data), (StepMode::Stop, [0; 8]));
+    assert!(
+        out.record
+            .detail
+            .as_deref()
+            .is_some_and(|d| d.contains("not finite"))
+    );
+    assert!(
+        out.record.state.is_none(),
+        "a non-finite state is not logged as numbers"
+    );
+}
+
+#[test]
+fn bad_predictions_stop_and_say_why() {
+    for (script, reason, detail) in [
+        (
+            vec![Ok(vec![f64::NAN, 0.0])],
+            EndReason::InvalidAction,
+            "NaN",
+        ),
+        (vec![Ok(vec![0.1])], EndReason::InvalidAction, "expected 2"),
+        (
+            vec![Err(lfd_policy::Error::EmptyDataset {
+                what: "LWR prediction".into(),
+            })],
+            EndReason::PredictionError,
+            "empty",
+        ),
+    ] {
+        let mut core =
+            setup(far_goal(), ControlConfig::default()).start(Scripted::new(script), T0_NS);
+        let mut servo = 0;
+        let outs = run_at_rest(&mut core, T0_NS, 300 * MS, &mut servo);
+        let stop = outs
+            .iter()
+            .find(|o| o.record.mode == StepMode::Stop)
+            .expect("stopped");
+        assert_eq!(stop.ended, Some(reason));
+        assert!(
+            stop.record
+                .detail
+                .as_deref()
+                .is_some_and(|d| d.contains(detail)),
+            "{:?}",
+            stop.record.detail
+        );
+        assert!(outs.iter().all(|o| o.frame.data == [0; 8]));
+    }
+}
+
+#[test]
+fn deadline_overruns_stop_after_three_in_a_row() {
+    let cfg = ControlConfig::default();
+    let deadline = cfg.prediction_deadline_ns;
+    let mut core = setup(far_goal(), cfg).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    let mut t = T0_NS;
+    let mut step = |core: &mut ControlCore<Constant>, compute_ns: u64| {
+        feed_cycle(core, t, &CycleSpec::at_rest(servo));
+        servo = servo.wrapping_add(1);
+        t += PERIOD_NS;
+        core.tick(t, compute_ns)
+    };
+    step(&mut core, 0);
+    // Two overruns, then an on-time step: the count starts over.
+    for compute in [deadline + 1, deadline * 3, deadline] {
+        let o = step(&mut core, compute);
+        assert_eq!(
+            o.record.mode,
+            StepMode::Drive,
+            "an overrun step still drives"
+        );
+    }
+    let o1 = step(&mut core, deadline + 1);
+    let o2 = step(&mut core, deadline + 1);
+    assert_eq!(o2.record.mode, StepMode::Drive);
+    assert!(matches!(
+        o1.events.as_slice(),
+        [CoreEvent::DeadlineOverrun { consecutive: 1, .. }]
+    ));
+    let o3 = step(&mut core, deadline + 1);
+    assert_eq!(o3.ended, Some(EndReason::DeadlineOverrun));
+    assert_eq!(o3.frame.data, [0; 8]);
+    assert_eq!(core.stats().overruns, 5);
+}
+
+#[test]
+fn episodes_end_by_goal_duration_stop_request_or_no_status() {
+    // The goal is within the success tolerance of the start pose.
+    let mut core =
+        setup((0.5, 0.0, 0.0), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    let outs = run_at_rest(&mut core, T0_NS, 200 * MS, &mut servo);
+    assert_eq!(outs[0].ended, Some(EndReason::GoalReached));
+    assert!(outs.iter().all(|o| o.frame.data == [0; 8]));
+    assert_eq!(core.is_success_now(), Some(true));
+
+    let cfg = ControlConfig {
+        max_duration_ns: Some(300 * MS),
+        ..ControlConfig::default()
+    };
+    let mut core = setup(far_goal(), cfg).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let outs = run_at_rest(&mut core, T0_NS, 500 * MS, &mut servo);
+    let first_stop = outs.iter().position(|o| o.ended.is_some()).expect("ended");
+    assert_eq!(outs[first_stop].ended, Some(EndReason::MaxDuration));
+    assert!(outs[first_stop].record.t_episode_s >= 0.3);
+    assert!(
+        outs[..first_stop]
+            .iter()
+            .all(|o| o.record.t_episode_s < 0.3)
+    );
+
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    run_at_rest(&mut core, T0_NS, 300 * MS, &mut servo);
+    let stop = core.request_stop(T0_NS + 301 * MS);
+    assert_eq!(stop.record.trigger, Trigger::StopRequest);
+    assert_eq!(
+        (stop.ended, stop.frame.data),
+        (Some(EndReason::StopRequest), [0; 8])
+    );
+    assert!(matches!(
+        stop.events.as_slice(),
+        [CoreEvent::EpisodeEnded {
+            reason: EndReason::StopRequest,
+            pose: Some(_),
+            ..
+        }]
+    ));
+
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let o = core.tick(T0_NS + 2_999 * MS, 0);
+    assert_eq!(o.record.reason.as_deref(), Some("waiting_for_status"));
+    let o = core.tick(T0_NS + 3_000 * MS, 0);
+    assert_eq!(o.ended, Some(EndReason::NoStatus));
+}
+
+#[test]
+fn a_robot_restart_or_an_odometry_jump_stops() {
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 30_000;
+    run_at_rest(&mut core, T0_NS, 200 * MS, &mut servo);
+    let (urgent, events) = feed_cycle(&mut core, T0_NS + 205 * MS, &CycleSpec::at_rest(3));
+    assert!(urgent);
+    assert!(matches!(
+        events.as_slice(),
+        [CoreEvent::EpisodeEnded {
+            reason: EndReason::RobotReset,
+            ..
+        }]
+    ));
+
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    run_at_rest(&mut core, T0_NS, 200 * MS, &mut servo);
+    let mut c = CycleSpec::at_rest(servo);
+    c.fore_aft_counts = 33_215 * 5; // 5 m in 10 ms
+    feed_cycle(&mut core, T0_NS + 205 * MS, &c);
+    assert_eq!(core.ended(), Some(EndReason::OdometryJump));
+}
+
+#[test]
+fn setup_refuses_what_cannot_run() {
+    use lfd_control::ControlSetup;
+    use lfd_task::{Positioning, Task, TaskContext};
+    let task = Positioning::new();
+    let spec = task.action_spec();
+    let e = ControlSetup::new(
+        Box::new(task),
+        TaskContext::none(),
+        RobotProfile::rmp200(),
+        &spec,
+        ControlConfig::default(),
+    )
+    .expect_err("no goal");
+    assert!(e.to_string().contains("world_from_goal"), "{e}");
+    let e = ControlConfig::at_rate_hz(100.0).expect_err("too fast");
+    assert!(e.to_string().contains("rate_hz"), "{e}");
+    let cfg = ControlConfig::at_rate_hz(20.0).expect("ok");
+    assert_eq!(cfg.control_period_ns, 50_000_000);
+    assert_eq!(cfg.prediction_deadline_ns, 25_000_000);
+}
