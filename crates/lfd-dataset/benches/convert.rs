@@ -82,6 +82,8 @@ struct Run {
 
 fn run_child(mode: &str, log: &Path, out: &Path) -> Run {
     let exe = std::env::current_exe().expect("current exe");
+    // Reaped below with wait4 (which also gives its rusage), not `wait`.
+    #[allow(clippy::zombie_processes)]
     let child = Command::new(exe)
         .args(["--child", mode])
         .arg(log)

@@ -516,8 +516,11 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
     let mut metas: Vec<LogMetadata> = Vec::with_capacity(opts.logs.len());
     for path in &opts.logs {
         let meta = read_metadata(path)?;
-        if let Some(first) = metas.first() {
-            if first.profile != meta.profile && !opts.reconcile.profiles {
+        if let Some(first) = metas.first()
+            && first.profile != meta.profile
+            && !opts.reconcile.profiles
+        {
+            {
                 let same_name = first.profile.name == meta.profile.name;
                 return Err(Error::MixedProfiles {
                     path: path.clone(),
@@ -707,8 +710,10 @@ fn convert_one(
         match rec {
             Ok(rec) => {
                 pass.report.records_read += 1;
-                if let Some(t) = record_time(&rec) {
-                    if i64::try_from(t).is_err() {
+                if let Some(t) = record_time(&rec)
+                    && i64::try_from(t).is_err()
+                {
+                    {
                         return Err(Error::TimeRange {
                             path: path.to_path_buf(),
                             time_ns: t,
