@@ -520,19 +520,17 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             && first.profile != meta.profile
             && !opts.reconcile.profiles
         {
-            {
-                let same_name = first.profile.name == meta.profile.name;
-                return Err(Error::MixedProfiles {
-                    path: path.clone(),
-                    found: if same_name {
-                        format!("{} (same name, other values)", meta.profile.name)
-                    } else {
-                        meta.profile.name.clone()
-                    },
-                    first_path: opts.logs[0].clone(),
-                    expected: first.profile.name.clone(),
-                });
-            }
+            let same_name = first.profile.name == meta.profile.name;
+            return Err(Error::MixedProfiles {
+                path: path.clone(),
+                found: if same_name {
+                    format!("{} (same name, other values)", meta.profile.name)
+                } else {
+                    meta.profile.name.clone()
+                },
+                first_path: opts.logs[0].clone(),
+                expected: first.profile.name.clone(),
+            });
         }
         metas.push(meta);
     }
@@ -713,12 +711,10 @@ fn convert_one(
                 if let Some(t) = record_time(&rec)
                     && i64::try_from(t).is_err()
                 {
-                    {
-                        return Err(Error::TimeRange {
-                            path: path.to_path_buf(),
-                            time_ns: t,
-                        });
-                    }
+                    return Err(Error::TimeRange {
+                        path: path.to_path_buf(),
+                        time_ns: t,
+                    });
                 }
                 pass.on_record(rec, &mut sink)?;
             }
