@@ -13,7 +13,7 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 
 if [ "${1:-}" != --inner ]; then
-    cargo build --release --locked -p lfd-robot -p lfd-sim -p lfd-cli --bins
+    cargo build --release -p lfd-robot -p lfd-sim -p lfd-cli --bins
     out="${LFD_VCAN_OUT:-$repo/target/vcan-out}/main-job"
     rm -rf "$out"
     mkdir -p "$out"

@@ -23,10 +23,10 @@ step "format"
 cargo fmt --all -- --check
 
 step "build (debug, every binary: the workspace tests spawn them)"
-cargo build --workspace --bins --locked
+cargo build --workspace --bins
 
 step "unit, property, corpus and workspace tests"
-cargo test --workspace --locked
+cargo test --workspace
 
 if [ "${LFD_SKIP_VCAN:-0}" = 1 ]; then
     step "vcan suite SKIPPED (LFD_SKIP_VCAN=1)"
@@ -34,7 +34,7 @@ if [ "${LFD_SKIP_VCAN:-0}" = 1 ]; then
 fi
 
 step "vcan suite (release binaries on vcan0/vcan1)"
-cargo build --release --workspace --bins --locked
+cargo build --release --workspace --bins
 LFD_BIN_DIR="$repo/target/release" \
-    tests/vcan/cargo-test.sh --release --locked -p lfd-system-tests --test vcan \
+    tests/vcan/cargo-test.sh --release -p lfd-system-tests --test vcan \
     -- --ignored --test-threads=1 --nocapture
