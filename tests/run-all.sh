@@ -36,5 +36,5 @@ fi
 step "vcan suite (release binaries on vcan0/vcan1)"
 cargo build --release --workspace --bins
 LFD_BIN_DIR="$repo/target/release" \
-    tests/vcan/cargo-test.sh --release -p lfd-system-tests --test vcan \
+    tests/vcan/cargo-test.sh --release -p lfd-system-tests --tests \
     -- --ignored --test-threads=1 --nocapture
