@@ -914,12 +914,24 @@ fn node_is_deterministic() {
 #[test]
 fn library_is_sans_io() {
     // The library reads no clock, opens no file or socket, starts no thread:
-    // only the binary (src/bin) may. Checked on the sources themselves.
+    // only the binary (src/bin) may. Checked on the sources themselves. Two
+    // modules are left out on purpose: `simlog.rs` writes the log into an
+    // in-memory `std::io::Cursor`, and `files.rs` is the one place that
+    // writes files the caller asked for.
     let sources = [
         ("lib.rs", include_str!("lib.rs")),
         ("noise.rs", include_str!("noise.rs")),
         ("node.rs", include_str!("node.rs")),
         ("plant.rs", include_str!("plant.rs")),
+        ("world.rs", include_str!("world.rs")),
+        ("goals.rs", include_str!("goals.rs")),
+        ("records.rs", include_str!("records.rs")),
+        ("seeded.rs", include_str!("seeded.rs")),
+        ("policy_controller.rs", include_str!("policy_controller.rs")),
+        ("teachers/mod.rs", include_str!("teachers/mod.rs")),
+        ("teachers/demonstration.rs", include_str!("teachers/demonstration.rs")),
+        ("teachers/feedback.rs", include_str!("teachers/feedback.rs")),
+        ("teachers/review.rs", include_str!("teachers/review.rs")),
     ];
     let banned = [
         "std::time",

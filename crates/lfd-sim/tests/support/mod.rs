@@ -1,0 +1,79 @@
+//! Shared helpers of the integration tests: demonstrations and a policy
+//! fitted on them the way `lfd fit` does (LOOCV bandwidth on the default
+//! grid, one LWR sub-policy).
+
+#![allow(dead_code)]
+
+use lfd_feedback::demonstration_point_id;
+use lfd_log::Goal;
+use lfd_policy::{
+    Dataset, KernelScales, LwrPolicy, PointMeta, Policy, Selector, SourceKind, SubPolicy,
+    SubPolicyRole, SupportStats, default_bandwidth_grid, loocv,
+};
+use lfd_sim::{
+    DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, PositioningWorld,
+    derive_seed,
+};
+
+/// Runs one demonstration per goal with the programmed teacher.
+pub fn demonstrations(world: &PositioningWorld, goals: &[Goal], seed: u64) -> Vec<EpisodeResult> {
+    goals
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let id = i as u32;
+            let spec = EpisodeSpec::demonstration(
+                id,
+                *g,
+                derive_seed(seed, "plant", i as u64),
+                "sim-teleop",
+            );
+            let mut teacher = DemonstrationTeacher::new(
+                DemonstrationTeacherConfig::default(),
+                &world.config().profile,
+                derive_seed(seed, "teacher", i as u64),
+            )
+            .expect("teacher");
+            world
+                .run_episode(&spec, &mut teacher)
+                .expect("demonstration runs")
+        })
+        .collect()
+}
+
+/// A dataset of every step of the episodes.
+pub fn dataset(episodes: &[EpisodeResult]) -> Dataset {
+    let mut d = Dataset::new(3, 2).expect("dims");
+    for e in episodes {
+        let hash = e
+            .log
+            .as_ref()
+            .map_or_else(|| format!("{:064x}", e.episode_id), |l| l.sha256.clone());
+        for s in &e.steps {
+            let id = demonstration_point_id(&hash, u64::from(e.episode_id), s.step_index);
+            d.push(
+                PointMeta::new(id, SourceKind::Demonstration, "sim-teleop"),
+                &s.z,
+                &s.a,
+            )
+            .expect("point");
+        }
+    }
+    d
+}
+
+/// LWR fitted with the LOOCV bandwidth.
+pub fn fit(dataset: Dataset) -> Policy {
+    let scales = KernelScales::from_datasets(&[&dataset]).expect("scales");
+    let probe = LwrPolicy::fit_with_scales(dataset.clone(), scales.clone(), 0.05).expect("probe");
+    let support: SupportStats = *probe.support();
+    let report = loocv(&dataset, &scales, &default_bandwidth_grid(&support)).expect("loocv");
+    let lwr = LwrPolicy::fit_with_scales(dataset, scales, report.best_bandwidth).expect("fit");
+    let task = lfd_task::task_by_name("positioning").expect("task");
+    Policy::new(
+        task.as_ref(),
+        vec![SubPolicy::lwr("demonstration", SubPolicyRole::Single, lwr)],
+        Selector::Single,
+    )
+    .expect("policy")
+}

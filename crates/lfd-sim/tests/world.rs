@@ -1,0 +1,455 @@
+//! The positioning world: determinism, the log format, the converter's step
+//! rule, odometry-only observations, runtime limits and episode ends.
+
+mod support;
+
+use std::path::Path;
+
+use lfd_log::{Direction, EpisodeEventKind, EpisodeKind, Goal, LogReader, LogRecord};
+use lfd_rmp::{CycleAssembler, MotionCommand, Odometry, Pose2, RobotProfile, id};
+use lfd_sim::{
+    ControlError, ControlInput, ControlOutput, Controller, DEMONSTRATION_GOALS,
+    DemonstrationTeacher, DemonstrationTeacherConfig, EndReason, EpisodeResult, EpisodeSpec,
+    NoiseConfig, POLICY_STEP_TOPIC, PolicyController, PositioningWorld, WorldConfig,
+    step_offset_ns,
+};
+use lfd_task::{RobotState, Task};
+
+fn world() -> PositioningWorld {
+    PositioningWorld::positioning().expect("world")
+}
+
+fn demonstration(
+    world: &PositioningWorld,
+    goal: Goal,
+    plant_seed: u64,
+    teacher_seed: u64,
+) -> EpisodeResult {
+    let spec = EpisodeSpec::demonstration(3, goal, plant_seed, "sim-teleop");
+    let mut teacher = DemonstrationTeacher::new(
+        DemonstrationTeacherConfig::default(),
+        &world.config().profile,
+        teacher_seed,
+    )
+    .expect("teacher");
+    world.run_episode(&spec, &mut teacher).expect("runs")
+}
+
+/// Drives with a fixed function of time.
+struct Scripted<F: FnMut(f64) -> MotionCommand>(F);
+
+impl<F: FnMut(f64) -> MotionCommand> Controller for Scripted<F> {
+    fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
+        Ok(ControlOutput::command((self.0)(input.time_s)))
+    }
+}
+
+fn cmd(v: f64, w: f64) -> MotionCommand {
+    MotionCommand {
+        velocity_mps: v,
+        turn_radps: w,
+    }
+}
+
+#[test]
+fn same_seeds_same_log_bytes_and_trace() {
+    let w = world();
+    let a = demonstration(&w, DEMONSTRATION_GOALS[2], 11, 12);
+    let b = demonstration(&w, DEMONSTRATION_GOALS[2], 11, 12);
+    let (la, lb) = (a.log.as_ref().expect("log"), b.log.as_ref().expect("log"));
+    assert_eq!(la.bytes, lb.bytes, "same seeds must give the same bytes");
+    assert_eq!(la.sha256, lb.sha256);
+    assert_eq!(a, b);
+    // Another plant seed changes the noise, hence the bytes.
+    let c = demonstration(&w, DEMONSTRATION_GOALS[2], 13, 12);
+    assert_ne!(c.log.as_ref().expect("log").sha256, la.sha256);
+    // Another teacher seed changes the drive.
+    let d = demonstration(&w, DEMONSTRATION_GOALS[2], 11, 14);
+    assert_ne!(d.steps, a.steps);
+}
+
+/// Everything read back from a log.
+#[derive(Default)]
+struct Readback {
+    rx: Vec<(u64, lfd_rmp::CanFrame)>,
+    tx: usize,
+    status: Vec<(u64, lfd_log::StatusRecord)>,
+    teleop: Vec<(u64, lfd_log::TeleopCommand)>,
+    episodes: Vec<(u64, lfd_log::EpisodeEvent)>,
+    policy: Vec<(u64, serde_json::Value)>,
+    metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
+    attachments: Vec<(String, Vec<u8>)>,
+}
+
+fn read(bytes: &[u8]) -> Readback {
+    let mut r = Readback::default();
+    for rec in LogReader::from_reader(bytes, Path::new("sim.mcap")) {
+        match rec.expect("record decodes") {
+            LogRecord::Can {
+                dir: Direction::Rx,
+                time_ns,
+                frame,
+                ..
+            } => r.rx.push((time_ns, frame)),
+            LogRecord::Can { .. } => r.tx += 1,
+            LogRecord::Status { time_ns, rec } => r.status.push((time_ns, rec)),
+            LogRecord::Teleop { time_ns, cmd } => r.teleop.push((time_ns, cmd)),
+            LogRecord::Episode { time_ns, ev } => r.episodes.push((time_ns, ev)),
+            LogRecord::Json {
+                channel,
+                time_ns,
+                value,
+            } => {
+                assert_eq!(channel, POLICY_STEP_TOPIC);
+                r.policy.push((time_ns, value));
+            }
+            LogRecord::Metadata { name, map } => r.metadata.push((name, map)),
+            LogRecord::Attachment { name, data, .. } => r.attachments.push((name, data)),
+        }
+    }
+    r
+}
+
+#[test]
+fn demonstration_log_has_the_recorders_channels() {
+    let w = world();
+    let res = demonstration(&w, DEMONSTRATION_GOALS[0], 1, 2);
+    let log = res.log.as_ref().expect("log");
+    let r = read(&log.bytes);
+    assert_eq!(r.rx.len() as u64, log.frames);
+    assert_eq!(r.tx, 0);
+    // Status frames at 100 Hz, each cycle assembled and logged.
+    let status_frames =
+        r.rx.iter()
+            .filter(|(_, f)| f.id == id::COMMAND_ECHO)
+            .count();
+    assert_eq!(r.status.len(), status_frames);
+    assert!(r.status.len() as f64 >= res.duration_s() * 100.0);
+    // One 0x413 per step plus the final zero, each a /teleop/command.
+    let commands = r.rx.iter().filter(|(_, f)| f.id == id::COMMAND).count();
+    assert_eq!(commands, res.steps.len() + 1);
+    assert_eq!(r.teleop.len(), commands);
+    assert!(r.teleop.iter().all(|(_, c)| c.source == "bus:0x413:can0"));
+    assert!(r.policy.is_empty() && r.attachments.is_empty());
+    // Start and stop, in order, with the goal and the teacher.
+    let kinds: Vec<EpisodeEventKind> = r.episodes.iter().map(|(_, e)| e.event).collect();
+    assert_eq!(kinds, [EpisodeEventKind::Start, EpisodeEventKind::Stop]);
+    let (start_ns, start) = &r.episodes[0];
+    assert_eq!(*start_ns, res.start_ns);
+    assert_eq!(start.kind, EpisodeKind::Demonstration);
+    assert_eq!(start.goal, Some(DEMONSTRATION_GOALS[0]));
+    assert_eq!(start.teacher.as_deref(), Some("sim-teleop"));
+    assert_eq!(start.task, "positioning");
+    assert_eq!(r.episodes[1].1.reason.as_deref(), Some("teacher_done"));
+    // Metadata: the robot's, with the simulator named.
+    let lfd = &r
+        .metadata
+        .iter()
+        .find(|(n, _)| n == "lfd")
+        .expect("lfd metadata")
+        .1;
+    let meta = lfd_log::LogMetadata::from_map(lfd, Path::new("sim.mcap")).expect("parses");
+    assert_eq!(meta.profile, RobotProfile::rmp200());
+    assert_eq!(meta.extra["recorder"], "lfd-sim");
+    assert_eq!(meta.extra["kind"], "demonstration");
+    assert_eq!(meta.extra["task"], "positioning");
+    assert!(
+        r.metadata
+            .iter()
+            .any(|(n, _)| n == lfd_log::RECORDER_STATS_METADATA_NAME)
+    );
+    // Log time never goes backwards (the converter reads in file order).
+    let mut times: Vec<u64> = r.rx.iter().map(|(t, _)| *t).collect();
+    let sorted = {
+        let mut s = times.clone();
+        s.sort_unstable();
+        s
+    };
+    assert_eq!(times, sorted);
+    times.clear();
+    // lfd-log's own summary agrees.
+    let dir = std::env::temp_dir().join(format!("lfd-sim-world-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("demo.mcap");
+    log.write_to(&path).expect("writes");
+    let info = lfd_log::info(&path).expect("info");
+    assert_eq!(info.episodes.len(), 1);
+    std::fs::remove_dir_all(&dir).expect("cleanup");
+}
+
+/// The dataset converter's rule (`lfd-dataset`'s RESAMPLING_RULE), applied
+/// to a log independently: cycles assembled from `/can/rx`, odometry from
+/// the first 0x404, grid `t_k = start + round(k * 1e9 / 30)`, state of the
+/// latest cycle closed at or before `t_k`, action of the latest command at
+/// or before it.
+fn converter_rows(bytes: &[u8], kind: EpisodeKind) -> Vec<(Pose2, f64, f64, [f64; 2])> {
+    let p = RobotProfile::rmp200();
+    let r = read(bytes);
+    let start = r.episodes[0].0;
+    let stop = r.episodes[1].0;
+    let mut asm = CycleAssembler::new();
+    let mut odo = Odometry::new(Pose2::default());
+    let mut states: Vec<(u64, Pose2, f64, f64)> = Vec::new();
+    for (t, f) in &r.rx {
+        if let Some(c) = asm.push_frame(*t, f, &p).cycle() {
+            if let Some(d) = c.displacement {
+                odo.update(&d, &p);
+            }
+            if let (Some(_), Some(w)) = (c.displacement, c.wheel_speeds) {
+                states.push((
+                    *t,
+                    odo.pose(),
+                    0.5 * (w.left_wheel_mps + w.right_wheel_mps),
+                    w.yaw_rate_radps,
+                ));
+            }
+        }
+    }
+    let actions: Vec<(u64, [f64; 2])> = match kind {
+        EpisodeKind::Demonstration => r
+            .teleop
+            .iter()
+            .map(|(t, c)| (*t, [c.velocity_mps, c.turn_radps]))
+            .collect(),
+        EpisodeKind::Execution => r
+            .policy
+            .iter()
+            .map(|(t, v)| {
+                let a = v["a"].as_array().expect("a");
+                (*t, [a[0].as_f64().expect("v"), a[1].as_f64().expect("w")])
+            })
+            .collect(),
+    };
+    let mut rows = Vec::new();
+    for k in 0.. {
+        let t = start + step_offset_ns(k);
+        if t > stop {
+            break;
+        }
+        let s = states.iter().rev().find(|s| s.0 <= t).expect("a state");
+        let a = actions.iter().rev().find(|a| a.0 <= t).expect("an action");
+        rows.push((s.1, s.2, s.3, a.1));
+    }
+    rows
+}
+
+fn check_rows_match(res: &EpisodeResult, task: &dyn Task) {
+    let rows = converter_rows(&res.log.as_ref().expect("log").bytes, res.kind);
+    assert_eq!(rows.len(), res.steps.len(), "one row per step");
+    for (s, (pose, v, w, a)) in res.steps.iter().zip(&rows) {
+        assert_eq!(s.odom_pose, *pose, "step {}", s.step_index);
+        assert_eq!((s.v_mps, s.omega_radps), (*v, *w), "step {}", s.step_index);
+        assert_eq!(s.a, *a, "step {}", s.step_index);
+        let z = task
+            .observation(
+                &RobotState::from_pose(pose.x_m, pose.y_m, pose.theta_rad, *v, *w),
+                &res.context(),
+            )
+            .expect("z");
+        assert_eq!(s.z, z, "step {}", s.step_index);
+    }
+}
+
+#[test]
+fn steps_are_the_rows_the_converter_makes_of_the_log() {
+    let w = world();
+    let demo = demonstration(&w, DEMONSTRATION_GOALS[3], 5, 6);
+    check_rows_match(&demo, w.task());
+    // An execution, with the policy fitted on two demonstrations.
+    let demos = support::demonstrations(&w, &DEMONSTRATION_GOALS[..2], 9);
+    let policy = support::fit(support::dataset(&demos));
+    let spec = EpisodeSpec::execution(40, DEMONSTRATION_GOALS[0], 3)
+        .with_bundle("policy.lfdb", vec![1, 2, 3]);
+    let exec = w
+        .run_episode(&spec, &mut PolicyController::new(&policy))
+        .expect("runs");
+    check_rows_match(&exec, w.task());
+    let r = read(&exec.log.as_ref().expect("log").bytes);
+    assert_eq!(r.policy.len(), exec.steps.len());
+    assert!(r.teleop.is_empty());
+    assert_eq!(
+        r.attachments,
+        vec![("policy.lfdb".to_owned(), vec![1, 2, 3])]
+    );
+    for ((_, v), s) in r.policy.iter().zip(&exec.steps) {
+        let p = s.prediction.as_ref().expect("prediction");
+        assert_eq!(v["step"].as_u64(), Some(s.step_index));
+        assert_eq!(
+            v["predicting_point_id"].as_u64(),
+            Some(p.predicting_point_id)
+        );
+        assert_eq!(v["support_distance"].as_f64(), Some(p.support_distance));
+        assert_eq!(v["critique_scale"].as_f64(), Some(p.critique_scale));
+        assert_eq!(v["sub_policy"].as_str(), Some("demonstration"));
+        assert!(v["support_class"].is_string());
+    }
+}
+
+#[test]
+fn observations_come_from_odometry_not_the_true_pose() {
+    let mut cfg = WorldConfig::positioning();
+    cfg.noise = NoiseConfig::level(5.0);
+    let w = PositioningWorld::new(cfg).expect("world");
+    let spec = EpisodeSpec::execution(1, DEMONSTRATION_GOALS[0], 77).without_log();
+    let mut drive = Scripted(|t| {
+        if t < 4.0 {
+            cmd(0.6, 0.4)
+        } else {
+            cmd(0.0, 0.0)
+        }
+    });
+    let res = w.run_episode(&spec, &mut drive).expect("runs");
+    let last = res.steps.last().expect("steps");
+    let drift =
+        (last.odom_pose.x_m - last.true_pose.x_m).hypot(last.odom_pose.y_m - last.true_pose.y_m);
+    assert!(
+        drift > 0.005,
+        "slip should separate odometry and truth, drift {drift}"
+    );
+    for s in &res.steps {
+        assert_eq!(
+            s.z,
+            w.task().observation(&s.state(), &res.context()).expect("z")
+        );
+    }
+    assert!(res.log.is_none());
+    assert!(res.execution_trace().is_err(), "no log, no hash");
+    // Metrics: true pose and odometry differ by the drift.
+    assert_ne!(res.metrics, res.odometry_metrics);
+}
+
+#[test]
+fn executions_are_held_to_the_runtime_limits() {
+    let w = world();
+    let spec = EpisodeSpec::execution(2, DEMONSTRATION_GOALS[1], 1).without_log();
+    let mut wild = Scripted(|t| {
+        if (t * 3.0) as i64 % 2 == 0 {
+            cmd(9.0, -9.0)
+        } else {
+            cmd(-9.0, 9.0)
+        }
+    });
+    let res = w.run_episode(&spec, &mut wild).expect("runs");
+    let spec_a = w.task().action_spec();
+    let mut prev = [0.0, 0.0];
+    for s in &res.steps {
+        for i in 0..2 {
+            let d = &spec_a.dims[i];
+            assert!(
+                s.a[i] >= d.min && s.a[i] <= d.max,
+                "step {}: {:?}",
+                s.step_index,
+                s.a
+            );
+            let eta = d.max_accel * spec_a.control_period_s;
+            assert!(
+                (s.a[i] - prev[i]).abs() <= eta + 1e-12,
+                "step {}: {:?} after {prev:?}",
+                s.step_index,
+                s.a
+            );
+        }
+        assert!(s.a_requested[0].abs() == 9.0);
+        prev = s.a;
+    }
+    assert_eq!(res.end, EndReason::MaxDuration);
+    assert_eq!(res.steps.len(), 600, "20 s at 30 Hz");
+}
+
+#[test]
+fn episodes_end_by_their_rules() {
+    let w = world();
+    // Never moves: still from the start, so it ends 15 steps after 1 s.
+    let spec = EpisodeSpec::execution(3, DEMONSTRATION_GOALS[0], 1).without_log();
+    let res = w
+        .run_episode(&spec, &mut Scripted(|_| cmd(0.0, 0.0)))
+        .expect("runs");
+    assert_eq!(res.end, EndReason::Stopped);
+    assert_eq!(
+        res.steps.len(),
+        31,
+        "steps 0..=30: 15 still steps and t >= 1 s"
+    );
+    assert!(!res.success());
+    // Drives, stops: ends half a second after the robot came to rest.
+    let res = w
+        .run_episode(
+            &spec,
+            &mut Scripted(|t| {
+                if t < 2.0 {
+                    cmd(0.8, 0.0)
+                } else {
+                    cmd(0.0, 0.0)
+                }
+            }),
+        )
+        .expect("runs");
+    assert_eq!(res.end, EndReason::Stopped);
+    let rest_from = res
+        .steps
+        .iter()
+        .position(|s| s.time_s > 2.0 && s.v_mps.abs() < 0.02)
+        .expect("rests");
+    assert_eq!(res.steps.len() - rest_from, 15);
+    // A controller that fails is stopped, and the step records the stop.
+    struct Failing;
+    impl Controller for Failing {
+        fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
+            if input.step_index == 20 {
+                return Err(ControlError {
+                    message: "boom".into(),
+                });
+            }
+            Ok(ControlOutput::command(cmd(0.5, 0.0)))
+        }
+    }
+    let res = w.run_episode(&spec, &mut Failing).expect("runs");
+    assert_eq!(
+        res.end,
+        EndReason::ControllerFailed {
+            message: "boom".into()
+        }
+    );
+    assert_eq!(res.steps.len(), 21);
+    assert_eq!(res.steps[20].a, [0.0, 0.0]);
+    // A non-finite command too.
+    let res = w
+        .run_episode(&spec, &mut Scripted(|_| cmd(f64::NAN, 0.0)))
+        .expect("runs");
+    assert!(matches!(res.end, EndReason::ControllerFailed { .. }));
+    assert_eq!(res.steps.len(), 1);
+    // Bad specs are errors.
+    let mut bad = spec.clone();
+    bad.goal.x_m = f64::INFINITY;
+    assert!(
+        w.run_episode(&bad, &mut Scripted(|_| cmd(0.0, 0.0)))
+            .is_err()
+    );
+    let mut bad = spec;
+    bad.end.max_duration_s = -1.0;
+    let e = w
+        .run_episode(&bad, &mut Scripted(|_| cmd(0.0, 0.0)))
+        .expect_err("bad rule");
+    assert!(e.to_string().contains("max_duration_s"), "{e}");
+}
+
+#[test]
+fn worlds_refuse_tasks_they_cannot_run() {
+    let mut cfg = WorldConfig::positioning();
+    cfg.task = "no-such-task".into();
+    assert!(PositioningWorld::new(cfg).is_err());
+    let mut cfg = WorldConfig::positioning();
+    cfg.profile.track_width_m = 0.0;
+    let e = PositioningWorld::new(cfg).expect_err("bad profile");
+    assert!(e.to_string().contains("track_width_m"), "{e}");
+    let mut cfg = WorldConfig::positioning();
+    cfg.task = "positioning-with-action".into();
+    let w = PositioningWorld::new(cfg).expect("5-D variant runs too");
+    let res = w
+        .run_episode(
+            &EpisodeSpec::execution(0, DEMONSTRATION_GOALS[0], 0).without_log(),
+            &mut Scripted(|_| cmd(0.3, 0.1)),
+        )
+        .expect("runs");
+    assert_eq!(res.steps[10].z.len(), 5);
+}
