@@ -929,7 +929,10 @@ fn library_is_sans_io() {
         ("seeded.rs", include_str!("seeded.rs")),
         ("policy_controller.rs", include_str!("policy_controller.rs")),
         ("teachers/mod.rs", include_str!("teachers/mod.rs")),
-        ("teachers/demonstration.rs", include_str!("teachers/demonstration.rs")),
+        (
+            "teachers/demonstration.rs",
+            include_str!("teachers/demonstration.rs"),
+        ),
         ("teachers/feedback.rs", include_str!("teachers/feedback.rs")),
         ("teachers/review.rs", include_str!("teachers/review.rs")),
     ];

@@ -28,7 +28,7 @@ use crate::world::{ControlError, ControlInput, ControlOutput, Controller};
 /// How the teacher drives. Ranges `[lo, hi]` are drawn uniformly (per
 /// demonstration or per look, as documented).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct DemonstrationTeacherConfig {
     /// Teacher id, recorded in `/episode` and on every point.
     pub name: String,

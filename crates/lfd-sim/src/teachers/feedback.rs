@@ -17,7 +17,8 @@
 //! 2. Good (stopped within the good position and heading errors): nothing;
 //!    with [`FeedbackStyle::CorrectionsAndCredit`], credit for the runs of
 //!    weakly supported (dark or light blue) steps.
-//! 3. Overshoot (came within 0.5 m, ended more than the margin further):
+//! 3. Overshoot (came within 0.5 m, came to rest more than the margin
+//!    further):
 //!    "smooth translational speed dec" from where the goal was 1 m beyond
 //!    the closest point up to it, and "stop all motion" for the second
 //!    after it if the robot was still moving.
@@ -73,7 +74,7 @@ pub enum FeedbackStyle {
 
 /// The teacher's thresholds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct FeedbackTeacherConfig {
     /// Teacher id, recorded in annotations and on every point they make.
     pub name: String,
@@ -380,7 +381,7 @@ impl FeedbackTeacher {
         }
 
         // 3. Overshoot.
-        if d_min < 0.5 && dist[last] > d_min + c.overshoot_margin_m && i_min < last {
+        if o.at_rest && d_min < 0.5 && dist[last] > d_min + c.overshoot_margin_m && i_min < last {
             let zone = (0..=i_min)
                 .find(|&i| dist[i] <= d_min + c.slow_zone_m)
                 .unwrap_or(i_min)
