@@ -60,6 +60,18 @@ impl Predictor for Policy {
     }
 }
 
+/// A borrowed policy predicts the same way (several cores in turn, one
+/// policy: benchmarks and replays of many episodes).
+impl Predictor for &Policy {
+    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
+        Policy::predict(self, z)
+    }
+
+    fn sub_policy_name(&self, index: usize) -> Option<&str> {
+        self.sub_policies().get(index).map(|s| s.name())
+    }
+}
+
 impl<P: Predictor + ?Sized> Predictor for Box<P> {
     fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
         (**self).predict(z)
@@ -243,6 +255,7 @@ impl ControlSetup {
             prev_counts: (0, 0),
             last_command_ns: None,
             overruns: 0,
+            last_step_predicted: false,
             stats: CoreStats::default(),
         }
     }
@@ -338,8 +351,9 @@ struct Hold {
 ///
 /// Rules, in the order a tick applies them:
 ///
-/// 1. Deadline: the runtime hands in how long the previous step's work took.
-///    Longer than [`ControlConfig::prediction_deadline_ns`] is an overrun
+/// 1. Deadline: the runtime hands in how long the previous step's work took;
+///    if that step predicted, longer than
+///    [`ControlConfig::prediction_deadline_ns`] is an overrun
 ///    (an event); an overrun step's command was still sent (it is late, not
 ///    wrong, and within limits). [`ControlConfig::max_consecutive_overruns`]
 ///    in a row stop the episode ([`EndReason::DeadlineOverrun`]): a policy
@@ -379,6 +393,7 @@ pub struct ControlCore<P> {
     prev_counts: (i16, i16),
     last_command_ns: Option<u64>,
     overruns: u32,
+    last_step_predicted: bool,
     stats: CoreStats,
 }
 
@@ -594,7 +609,9 @@ impl<P: Predictor> ControlCore<P> {
         let mut events = Vec::new();
         let cfg = self.setup.config;
         self.stats.max_compute_ns = self.stats.max_compute_ns.max(last_compute_ns);
-        if step > 0 && self.ended.is_none() {
+        // The deadline is the prediction's: only a step that predicted is
+        // judged (a hold or a stop does little work and cannot overrun).
+        if self.last_step_predicted && self.ended.is_none() {
             if last_compute_ns > cfg.prediction_deadline_ns {
                 self.overruns += 1;
                 self.stats.overruns += 1;
@@ -666,6 +683,7 @@ impl<P: Predictor> ControlCore<P> {
             }
         };
         let prediction = self.predictor.predict(&z);
+        draft.predicted = true;
         draft.z = Some(z);
         let p = match prediction {
             Ok(p) => p,
@@ -734,6 +752,7 @@ impl<P: Predictor> ControlCore<P> {
     }
 
     fn finish(&mut self, mut draft: Draft, events: Vec<CoreEvent>) -> StepOutput {
+        self.last_step_predicted = draft.predicted;
         if let Some(reason) = self.ended {
             draft.mode = StepMode::Stop;
             draft.reason = Some(reason.as_str().to_owned());
@@ -810,6 +829,7 @@ fn robot_state(l: &Latest) -> RobotState {
 
 /// A step record being filled in.
 struct Draft {
+    predicted: bool,
     step: u64,
     trigger: Trigger,
     time_ns: u64,
@@ -856,6 +876,7 @@ impl Draft {
                 status_age_ns: time_ns.saturating_sub(l.time_ns),
             });
         Self {
+            predicted: false,
             step,
             trigger,
             time_ns,

@@ -289,8 +289,13 @@ fn deadline_overruns_stop_after_three_in_a_row() {
     let cfg = ControlConfig::default();
     let deadline = cfg.prediction_deadline_ns;
     let mut core = setup(far_goal(), cfg).start(Constant(vec![0.5, 0.0]), T0_NS);
+    // Steps that did not predict (waiting for status) are not judged.
+    for k in 1..=5 {
+        let o = core.tick(T0_NS + k * MS, deadline * 10);
+        assert!(o.events.is_empty() && o.ended.is_none());
+    }
     let mut servo = 0;
-    let mut t = T0_NS;
+    let mut t = T0_NS + 5 * MS;
     let mut step = |core: &mut ControlCore<Constant>, compute_ns: u64| {
         feed_cycle(core, t, &CycleSpec::at_rest(servo));
         servo = servo.wrapping_add(1);

@@ -1,11 +1,14 @@
 //! What runs on the robot: the loops behind `lfd-record` (SocketCAN to an
-//! MCAP log) and `lfd-teleop` (keyboard or scripted teleoperation onto the
-//! bus), and room for `lfd-run` (the thin runtime) next to them.
+//! MCAP log), `lfd-teleop` (keyboard or scripted teleoperation onto the
+//! bus) and `lfd-run` (the thin runtime: a policy bundle drives the robot).
 //!
 //! In: one or two CAN interfaces behind the [`bus::Bus`] trait, a robot
-//! profile, episode metadata, teacher inputs. Out: an MCAP log written with
-//! `lfd-log` ([`record::record`]), 0x413 motion commands on the bus
-//! ([`teleop::drive`]), and summaries that tests compare. The binaries in
+//! profile, episode metadata, teacher inputs, a policy bundle. Out: an MCAP
+//! log written with `lfd-log` ([`record::record`], [`run::run`]), 0x413
+//! motion commands on the bus ([`teleop::drive`], [`run::run`], whose
+//! decisions come from the sans-io `lfd-control` core), and summaries that
+//! tests compare; [`run::replay`] re-runs an execution log through the core
+//! and compares. The binaries in
 //! `src/bin/` only parse arguments, install the stop flag, open the sockets
 //! and call these; the loops themselves run unchanged on an in-memory bus in
 //! the unit tests, so they are tested on machines without CAN.
@@ -24,13 +27,15 @@
 //!
 //! This crate never links arrow, parquet or a web server (a test reads
 //! `cargo tree`), never allocates per received frame in the recorder's loop,
-//! and never leaves the robot with a non-zero command when `lfd-teleop` ends
-//! by any path it controls.
+//! and never leaves the robot with a non-zero command when `lfd-teleop` or
+//! `lfd-run` ends by any path it controls; `lfd-run` sends nothing before
+//! its bundle is verified.
 
 pub mod bus;
 pub mod cli;
 pub mod keyboard;
 pub mod record;
+pub mod run;
 pub mod teleop;
 #[doc(hidden)]
 pub mod testkit;
@@ -103,6 +108,32 @@ pub enum Error {
     Signals {
         /// The OS error.
         source: std::io::Error,
+    },
+    /// The policy bundle was refused (the source says which check failed).
+    #[error("policy bundle {path} refused, nothing was sent: {source}")]
+    BundleRefused {
+        /// The bundle file.
+        path: PathBuf,
+        /// Why.
+        source: lfd_policy::Error,
+    },
+    /// The task name is unknown.
+    #[error(transparent)]
+    Task {
+        /// The task crate's error (lists the known tasks).
+        #[from]
+        source: lfd_task::Error,
+    },
+    /// The control core cannot run with these limits, goal or settings.
+    #[error("cannot run: {0}")]
+    Control(#[from] lfd_control::Error),
+    /// An execution log cannot be replayed.
+    #[error("replaying {path}: {reason}")]
+    Replay {
+        /// The log.
+        path: PathBuf,
+        /// What is missing or wrong.
+        reason: String,
     },
     /// The terminal could not be used for keyboard input.
     #[error("{what}: {source}")]

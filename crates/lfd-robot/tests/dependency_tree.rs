@@ -61,8 +61,20 @@ fn no_arrow_parquet_or_web_server() {
         .lines()
         .filter_map(|l| l.split_whitespace().next())
         .collect();
-    // The listing is the real tree, not an empty or garbled one.
-    for expected in ["lfd-robot", "lfd-rmp", "lfd-can", "lfd-log", "mcap", "libc"] {
+    // The listing is the real tree, not an empty or garbled one, and it
+    // covers lfd-run's dependencies (the control core, the policy, kiddo).
+    for expected in [
+        "lfd-robot",
+        "lfd-rmp",
+        "lfd-can",
+        "lfd-log",
+        "mcap",
+        "libc",
+        "lfd-control",
+        "lfd-policy",
+        "lfd-task",
+        "kiddo",
+    ] {
         assert!(
             names.contains(&expected),
             "`{expected}` missing from cargo tree output:\n{stdout}"

@@ -1,0 +1,168 @@
+//! The command line of `lfd-run` and the glue from arguments to the loop:
+//! everything that can be refused is checked before the bus is opened.
+
+use std::path::PathBuf;
+
+use clap::Parser;
+use lfd_control::ControlConfig;
+use lfd_log::{Goal, WriterOptions};
+use lfd_task::{TaskContext, task_by_name};
+
+use super::{RunConfig, RunSummary, load_bundle};
+use crate::Error;
+use crate::bus::SocketBus;
+use crate::cli::{load_profile, parse_goal};
+
+fn parse_rate_hz(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    ControlConfig::at_rate_hz(v).map_err(|e| e.to_string())?;
+    Ok(v)
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1.0e7 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of seconds")),
+    }
+}
+
+fn parse_ms(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1.0e6 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of milliseconds")),
+    }
+}
+
+/// `lfd-run`: run a policy bundle on the robot.
+#[derive(Debug, Parser)]
+#[command(
+    name = "lfd-run",
+    version,
+    about = "Run a policy bundle on a Segway RMP over SocketCAN, safely, and log the run to MCAP",
+    after_help = "Example:\n  lfd-run --iface can0 --bundle policy.lfdb --task positioning --goal 2.0,0.5,0 \\\n      --out logs/run-001.mcap --max-duration-s 30\n\n\
+The bundle is checked (checksum, format version, task, robot profile) before \
+the interface is opened: a bundle for another task or robot is refused and \
+nothing is sent. The goal is in the episode's odometry frame (the robot's \
+pose at the first status cycle is the origin, facing +x). Safety: status \
+silent for more than 100 ms or a burst of dropped cycles holds the robot \
+(zero commands) until status is steady again; a fault bit in status word 1, a \
+non-finite observation, a bad prediction, three consecutive overruns of the \
+prediction deadline, a robot restart, SIGINT or SIGTERM end the episode with \
+a zero command. The log (FILE.partial until finished) holds the raw frames \
+(/can/rx, /can/tx), /rmp/status, /policy/step, /run/event, /episode and the \
+bundle.\n\n\
+Exit status: 0 the episode ended by its goal, its maximum duration or a stop \
+request; 3 it ended by a safety stop (the log says which); 1 an error (the \
+bundle was refused, the bus failed...); 2 bad arguments."
+)]
+pub struct RunArgs {
+    /// CAN interface to drive the robot on.
+    #[arg(long)]
+    pub iface: String,
+    /// The policy bundle (`lfd export`).
+    #[arg(long)]
+    pub bundle: PathBuf,
+    /// Task name; the bundle must be for this task and version.
+    #[arg(long)]
+    pub task: String,
+    /// Goal pose x_m,y_m,theta_rad in the episode's odometry frame.
+    #[arg(long, value_parser = parse_goal, allow_hyphen_values = true)]
+    pub goal: Goal,
+    /// The execution log to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace `--out` if it exists (otherwise refused).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Robot profile: rmp200, rmp100 or a TOML file; the bundle must be for it.
+    #[arg(long, default_value = "rmp200")]
+    pub profile: String,
+    /// Control rate (Hz), 10-50.
+    #[arg(long, default_value_t = lfd_control::DEFAULT_RATE_HZ, value_parser = parse_rate_hz)]
+    pub rate_hz: f64,
+    /// End the episode after this many seconds.
+    #[arg(long, value_parser = parse_seconds)]
+    pub max_duration_s: Option<f64>,
+    /// Episode number within the log.
+    #[arg(long, default_value_t = 0)]
+    pub episode_id: u32,
+    /// Prediction deadline (ms); default half the control period.
+    #[arg(long, value_parser = parse_ms)]
+    pub deadline_ms: Option<f64>,
+    /// Status timeout (ms): silence longer than this holds the robot.
+    #[arg(long, default_value_t = 100.0, value_parser = parse_ms)]
+    pub status_timeout_ms: f64,
+    /// No summary on standard output (errors are still printed).
+    #[arg(long)]
+    pub quiet: bool,
+    /// Also write the summary as JSON to this file.
+    #[arg(long)]
+    pub summary_out: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// The core's configuration from the arguments.
+    pub fn control_config(&self) -> Result<ControlConfig, Error> {
+        let mut cfg = ControlConfig::at_rate_hz(self.rate_hz)?;
+        cfg.max_duration_ns = self.max_duration_s.map(|s| (s * 1e9).round() as u64);
+        if let Some(ms) = self.deadline_ms {
+            cfg.prediction_deadline_ns = (ms * 1e6).round() as u64;
+        }
+        cfg.status_timeout_ns = (self.status_timeout_ms * 1e6).round() as u64;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+/// Runs `lfd-run`: profile, task, bundle (verified), limits and goal are
+/// checked first; then the interface is opened, then the log is created.
+pub fn run_command(args: &RunArgs) -> Result<RunSummary, Error> {
+    let profile = load_profile(&args.profile)?;
+    let task = task_by_name(&args.task).map_err(|source| Error::Task { source })?;
+    let (file, bundle) = load_bundle(&args.bundle, task.as_ref(), &profile)?;
+    let config = args.control_config()?;
+    let context = TaskContext::goal_pose(args.goal.x_m, args.goal.y_m, args.goal.theta_rad);
+    let spec = bundle.policy.action_spec().clone();
+    let setup = lfd_control::ControlSetup::new(task, context, profile, &spec, config)?;
+    if args.out.exists() && !args.overwrite {
+        return Err(Error::File {
+            path: args.out.clone(),
+            what: "refusing to replace an existing log (use --overwrite)",
+            source: std::io::Error::from(std::io::ErrorKind::AlreadyExists),
+        });
+    }
+    let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
+    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
+    let cfg = RunConfig {
+        out: args.out.clone(),
+        iface: 0,
+        episode_id: args.episode_id,
+        goal: args.goal,
+        writer: WriterOptions::default(),
+    };
+    let summary = super::run(&mut bus, setup, bundle.policy, &file, &cfg, &|| {
+        stop.is_set()
+    })?;
+    if !args.quiet {
+        print!("{}", summary.text());
+    }
+    if let Some(p) = &args.summary_out {
+        let mut bytes = serde_json::to_vec_pretty(&summary).map_err(|e| Error::File {
+            path: p.clone(),
+            what: "serialising the summary",
+            source: std::io::Error::other(e),
+        })?;
+        bytes.push(b'\n');
+        crate::write_file_atomically(p, &bytes)?;
+    }
+    Ok(summary)
+}
+
+/// The process exit code for a run's result (see `--help`).
+pub fn exit_code(result: &Result<RunSummary, Error>) -> u8 {
+    match result {
+        Ok(s) if s.end.is_safety_stop() => 3,
+        Ok(_) => 0,
+        Err(_) => 1,
+    }
+}

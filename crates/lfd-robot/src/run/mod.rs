@@ -1,0 +1,560 @@
+//! The loop of `lfd-run`: a policy bundle drives the robot over the bus
+//! through the sans-io [`lfd_control::ControlCore`], and the run is logged.
+//!
+//! Before the bus: [`load_bundle`] reads the bundle and checks its magic,
+//! format version, checksum, task (name, version, observation and action
+//! specs) and robot profile, and [`lfd_control::ControlSetup`] checks the
+//! limits and the goal; a refusal is an error that says why, and nothing has
+//! been opened or sent yet.
+//!
+//! Per received frame: the raw frame on `/can/rx` (kernel receive time), the
+//! core's [`lfd_control::ControlCore::on_frame`], the decoded cycle on
+//! `/rmp/status` when one closes, and the core's events on `/run/event`. Per
+//! control period (an absolute schedule, no catch-up bursts, at least 10 ms
+//! between commands): [`lfd_control::ControlCore::tick`] with the measured
+//! work time of the previous step, then `/policy/step`, the 0x413 frame sent
+//! and logged on `/can/tx`, and the events. A frame that begins a stop or a
+//! hold makes the next command go out at once (10 ms after the previous at
+//! the earliest). SIGINT/SIGTERM: the core's stop command is sent, then the
+//! log is finished. The bundle is attached to the log and the core's
+//! configuration written as the metadata record `lfd.run`, so the log alone
+//! is enough to replay the run ([`replay`]).
+//!
+//! Order of writes, which [`replay`] relies on: a frame's `/can/rx`, then its
+//! `/rmp/status`, then its events; a step's `/policy/step`, then its
+//! `/can/tx`, then its events.
+
+mod cli;
+mod replay;
+
+pub use cli::{RunArgs, exit_code, run_command};
+pub use replay::{ReplayReport, replay};
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+use std::path::{Path, PathBuf};
+
+use lfd_control::{
+    ControlCore, ControlSetup, CoreEvent, CoreStats, EndReason, Predictor, StepOutput,
+};
+use lfd_log::{
+    Direction, EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter,
+    StatusRecord, WriterOptions,
+};
+use lfd_policy::{BundleCheck, PolicyBundle};
+use lfd_rmp::{CycleStats, Pose2, RobotProfile};
+use lfd_task::Task;
+use serde::Serialize;
+
+use crate::Error;
+use crate::bus::Bus;
+use crate::teleop::MIN_COMMAND_GAP_NS;
+
+/// Channel of the runtime's step records.
+pub const POLICY_STEP_TOPIC: &str = "/policy/step";
+/// Schema name of `/policy/step`.
+pub const POLICY_STEP_SCHEMA_NAME: &str = "lfd.PolicyStep";
+/// JSON Schema of [`lfd_control::StepRecord`] (`schemas/policy-step.schema.json`).
+pub const POLICY_STEP_SCHEMA_JSON: &str =
+    include_str!("../../../../schemas/policy-step.schema.json");
+/// Channel of the core's safety events.
+pub const RUN_EVENT_TOPIC: &str = "/run/event";
+/// Schema name of `/run/event`.
+pub const RUN_EVENT_SCHEMA_NAME: &str = "lfd.RunEvent";
+/// JSON Schema of [`lfd_control::CoreEvent`] (`schemas/run-event.schema.json`).
+pub const RUN_EVENT_SCHEMA_JSON: &str = include_str!("../../../../schemas/run-event.schema.json");
+/// Metadata record with what a replay needs: the core's configuration, the
+/// start time, the interface, the bundle's name and checksum.
+pub const RUN_METADATA_NAME: &str = "lfd.run";
+/// Metadata record with the final counters.
+pub const RUN_SUMMARY_METADATA_NAME: &str = "run_summary";
+/// Media type of the attached bundle.
+pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
+
+/// A bundle file as the log attaches it.
+#[derive(Debug, Clone)]
+pub struct BundleFile {
+    /// The file's bytes, as they are.
+    pub bytes: Vec<u8>,
+    /// The attachment name: the file name.
+    pub name: String,
+    /// The bundle's verified checksum (hex SHA-256).
+    pub sha256: String,
+}
+
+/// Reads the bundle at `path` and verifies it for `task` and `profile`
+/// (magic, format version, checksum, task name and version, observation and
+/// action specs, robot profile). The error names the file and says which
+/// check failed.
+pub fn load_bundle(
+    path: &Path,
+    task: &dyn Task,
+    profile: &RobotProfile,
+) -> Result<(BundleFile, PolicyBundle), Error> {
+    let bytes = std::fs::read(path).map_err(|source| Error::File {
+        path: path.to_path_buf(),
+        what: "reading the policy bundle",
+        source,
+    })?;
+    let check = BundleCheck {
+        task,
+        robot_profile: Some(&profile.name),
+    };
+    let bundle =
+        PolicyBundle::from_bytes(&bytes, &check).map_err(|source| Error::BundleRefused {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let name = path.file_name().map_or_else(
+        || "bundle.lfdb".into(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let file = BundleFile {
+        bytes,
+        name,
+        sha256: bundle.sha256.clone(),
+    };
+    Ok((file, bundle))
+}
+
+/// How to run one episode.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    /// The log to write (`<out>.partial` while running).
+    pub out: PathBuf,
+    /// Index of the interface on the bus.
+    pub iface: usize,
+    /// Episode number within the log.
+    pub episode_id: u32,
+    /// The goal (odometry frame of the episode).
+    pub goal: Goal,
+    /// Log writer options.
+    pub writer: WriterOptions,
+}
+
+/// Why a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunEnd {
+    /// The episode ended (the core's reason).
+    Episode(EndReason),
+    /// The bus failed; the log was still finished (no stop command could be
+    /// confirmed sent).
+    BusError(String),
+}
+
+impl RunEnd {
+    /// The reason as written to the `/episode` stop event.
+    pub fn reason(&self) -> String {
+        match self {
+            Self::Episode(r) => r.as_str().into(),
+            Self::BusError(e) => format!("bus error: {e}"),
+        }
+    }
+
+    /// Whether the episode ended by a safety stop (or the bus failed).
+    pub fn is_safety_stop(&self) -> bool {
+        match self {
+            Self::Episode(r) => r.is_safety_stop(),
+            Self::BusError(_) => true,
+        }
+    }
+}
+
+/// What a run reports: printed at exit, written by `--summary-out`, and
+/// stored as the `run_summary` metadata record.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunSummary {
+    /// The finished log.
+    pub path: PathBuf,
+    /// Why it ended.
+    pub end: RunEnd,
+    /// The end reason as text.
+    pub end_reason: String,
+    /// Whether the task's success criterion held at the last state.
+    pub success: Option<bool>,
+    /// Episode duration (s).
+    pub duration_s: f64,
+    /// Odometry pose at the end.
+    pub final_pose: Pose2,
+    /// The goal.
+    pub goal: Goal,
+    /// Distance from the final pose to the goal position (m).
+    pub goal_distance_m: f64,
+    /// 0x413 frames sent.
+    pub frames_sent: u64,
+    /// Of those, with non-zero motion.
+    pub moving_frames: u64,
+    /// Frames received.
+    pub frames_received: u64,
+    /// The core's counters.
+    pub core: CoreStats,
+    /// The cycle assembler's counters.
+    pub cycles: CycleStats,
+    /// Longest gap between two commands (ms).
+    pub max_command_gap_ms: f64,
+}
+
+impl RunSummary {
+    /// One human-readable line per fact.
+    pub fn text(&self) -> String {
+        let c = &self.core;
+        format!(
+            "{}: episode ended by {} after {:.1} s, success {}, {:.2} m from the goal\n  \
+             {} commands ({} moving, {} driving steps, {} limited, {} held, {} stop), longest gap {:.1} ms\n  \
+             {} frames received, {} status cycles ({} dropped), {} stale events, {} deadline overruns, slowest step {:.0} us\n",
+            self.path.display(),
+            self.end_reason,
+            self.duration_s,
+            self.success
+                .map_or_else(|| "unknown".to_string(), |s| s.to_string()),
+            self.goal_distance_m,
+            self.frames_sent,
+            self.moving_frames,
+            c.drive_steps,
+            c.limited_steps,
+            c.hold_steps,
+            c.stop_steps,
+            self.max_command_gap_ms,
+            self.frames_received,
+            self.cycles.cycles,
+            c.dropped_cycles,
+            c.stale_events,
+            c.overruns,
+            c.max_compute_ns as f64 / 1e3,
+        )
+    }
+}
+
+/// The `lfd.run` metadata: everything besides the bundle and the `lfd`
+/// record that a replay needs.
+pub fn run_metadata<P: Predictor>(
+    core: &ControlCore<P>,
+    iface: &str,
+    bundle: &BundleFile,
+) -> Result<BTreeMap<String, String>, Error> {
+    let setup = core.setup();
+    let json = |what: &'static str, v: &dyn erased::Json| v.json(what);
+    let mut m = BTreeMap::new();
+    m.insert("runtime".into(), "lfd-run".into());
+    m.insert("start_time_ns".into(), core.start_time_ns().to_string());
+    m.insert("iface".into(), iface.to_string());
+    m.insert("task".into(), setup.task().name().to_string());
+    m.insert("task_version".into(), setup.task().version().to_string());
+    m.insert(
+        "control_config".into(),
+        json("control_config", setup.config())?,
+    );
+    m.insert("limits".into(), json("limits", setup.limits())?);
+    m.insert("bundle_name".into(), bundle.name.clone());
+    m.insert("bundle_sha256".into(), bundle.sha256.clone());
+    Ok(m)
+}
+
+mod erased {
+    use crate::Error;
+
+    pub(super) trait Json {
+        fn json(&self, what: &'static str) -> Result<String, Error>;
+    }
+
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self, what: &'static str) -> Result<String, Error> {
+            serde_json::to_string(self).map_err(|e| Error::InvalidArgument {
+                arg: what,
+                value: String::new(),
+                reason: if e.is_data() {
+                    "does not serialize to JSON (non-finite number)"
+                } else {
+                    "does not serialize to JSON"
+                },
+            })
+        }
+    }
+}
+
+/// The `lfd` metadata record of an execution log.
+pub fn log_metadata(
+    profile: &RobotProfile,
+    task: &dyn Task,
+    cfg: &RunConfig,
+    iface: &str,
+    bundle: &BundleFile,
+) -> LogMetadata {
+    let mut meta = LogMetadata::for_this_build(profile.clone());
+    let mut put = |k: &str, v: String| {
+        meta.extra.insert(k.to_string(), v);
+    };
+    put("recorder", "lfd-run".into());
+    put("kind", "execution".into());
+    put("task", task.name().into());
+    put("episode_id", cfg.episode_id.to_string());
+    put("interfaces", iface.to_string());
+    put(
+        "goal",
+        format!("{},{},{}", cfg.goal.x_m, cfg.goal.y_m, cfg.goal.theta_rad),
+    );
+    put("bundle", bundle.name.clone());
+    put("bundle_sha256", bundle.sha256.clone());
+    meta
+}
+
+fn episode_event(
+    task: &str,
+    cfg: &RunConfig,
+    event: EpisodeEventKind,
+    reason: Option<String>,
+) -> EpisodeEvent {
+    EpisodeEvent {
+        event,
+        episode_id: cfg.episode_id,
+        kind: EpisodeKind::Execution,
+        task: task.to_string(),
+        goal: Some(cfg.goal),
+        teacher: None,
+        primitive: None,
+        reason,
+    }
+}
+
+/// Runs one episode on `bus`: creates the log, runs [`run_into`], finishes
+/// the log. `setup` and `bundle` were checked before the bus was opened.
+pub fn run<B: Bus, P: Predictor>(
+    bus: &mut B,
+    setup: ControlSetup,
+    predictor: P,
+    bundle: &BundleFile,
+    cfg: &RunConfig,
+    stop: &dyn Fn() -> bool,
+) -> Result<RunSummary, Error> {
+    let iface = bus
+        .ifaces()
+        .get(cfg.iface)
+        .cloned()
+        .ok_or(Error::NoSuchIfaceIndex {
+            index: cfg.iface,
+            count: bus.ifaces().len(),
+        })?;
+    let meta = log_metadata(setup.profile(), setup.task(), cfg, &iface, bundle);
+    let mut log = LogWriter::create(&cfg.out, &meta, cfg.writer)?;
+    let mut summary = run_into(bus, &mut log, setup, predictor, bundle, cfg, stop)?;
+    summary.path = log.finish()?;
+    Ok(summary)
+}
+
+/// Counters of what went out.
+#[derive(Debug, Default)]
+struct Sent {
+    frames: u64,
+    moving: u64,
+    last_ns: Option<u64>,
+    max_gap_ns: u64,
+}
+
+/// Writes a step's record, sends its frame, logs it, writes its events.
+fn emit_step<B: Bus, W: Write + Seek>(
+    bus: &mut B,
+    log: &mut LogWriter<W>,
+    iface: usize,
+    log_iface: u8,
+    out: &StepOutput,
+    sent: &mut Sent,
+) -> Result<Result<(), String>, Error> {
+    log.write_json(
+        POLICY_STEP_TOPIC,
+        POLICY_STEP_SCHEMA_NAME,
+        POLICY_STEP_SCHEMA_JSON,
+        out.time_ns,
+        &out.record,
+    )?;
+    let sent_ok = match bus.send(iface, &out.frame) {
+        Ok(()) => {
+            let t = bus.now_ns();
+            log.write_can(Direction::Tx, log_iface, t, &out.frame)?;
+            if let Some(last) = sent.last_ns {
+                sent.max_gap_ns = sent.max_gap_ns.max(out.time_ns.saturating_sub(last));
+            }
+            sent.last_ns = Some(out.time_ns);
+            sent.frames += 1;
+            sent.moving += u64::from(out.frame.data[..4] != [0; 4]);
+            Ok(())
+        }
+        Err(e) => Err(e.to_string()),
+    };
+    write_events(log, out.time_ns, &out.events)?;
+    Ok(sent_ok)
+}
+
+fn write_events<W: Write + Seek>(
+    log: &mut LogWriter<W>,
+    time_ns: u64,
+    events: &[CoreEvent],
+) -> Result<(), Error> {
+    for ev in events {
+        log.write_json(
+            RUN_EVENT_TOPIC,
+            RUN_EVENT_SCHEMA_NAME,
+            RUN_EVENT_SCHEMA_JSON,
+            time_ns,
+            ev,
+        )?;
+    }
+    Ok(())
+}
+
+/// The loop of [`run`] on an open writer (any sink): attaches the bundle,
+/// writes `lfd.run`, the episode start, the run, the episode stop and the
+/// `run_summary` record, but does not finish the log.
+pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
+    bus: &mut B,
+    log: &mut LogWriter<W>,
+    setup: ControlSetup,
+    predictor: P,
+    bundle: &BundleFile,
+    cfg: &RunConfig,
+    stop: &dyn Fn() -> bool,
+) -> Result<RunSummary, Error> {
+    let iface_name = bus
+        .ifaces()
+        .get(cfg.iface)
+        .cloned()
+        .ok_or(Error::NoSuchIfaceIndex {
+            index: cfg.iface,
+            count: bus.ifaces().len(),
+        })?;
+    let log_iface = log.add_interface(&iface_name);
+    let task_name = setup.task().name().to_string();
+    let start_ns = bus.now_ns();
+    let mut core = setup.start(predictor, start_ns);
+    log.attach(&bundle.name, BUNDLE_MEDIA_TYPE, start_ns, &bundle.bytes)?;
+    log.write_metadata(RUN_METADATA_NAME, run_metadata(&core, &iface_name, bundle)?)?;
+    log.write_episode(
+        start_ns,
+        &episode_event(&task_name, cfg, EpisodeEventKind::Start, None),
+    )?;
+
+    let period_ns = core.setup().config().control_period_ns;
+    let mut next_tick_ns = start_ns + period_ns;
+    let mut urgent = false;
+    let mut last_compute_ns = 0u64;
+    let mut sent = Sent::default();
+    let mut frames_received = 0u64;
+    let mut status = StatusRecord {
+        iface: log_iface,
+        cycle: lfd_rmp::StatusCycle::default(),
+        odom_pose: Pose2::default(),
+    };
+    let end = loop {
+        if stop() {
+            let out = core.request_stop(bus.now_ns());
+            if let Err(e) = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)? {
+                break RunEnd::BusError(e);
+            }
+            break RunEnd::Episode(EndReason::StopRequest);
+        }
+        let now_ns = bus.now_ns();
+        let mut due_ns = next_tick_ns;
+        if urgent {
+            due_ns = due_ns.min(sent.last_ns.map_or(now_ns, |t| t + MIN_COMMAND_GAP_NS));
+        }
+        if now_ns >= due_ns {
+            urgent = false;
+            let out = core.tick(now_ns, last_compute_ns);
+            last_compute_ns = bus.now_ns().saturating_sub(now_ns);
+            if let Err(e) = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)? {
+                break RunEnd::BusError(e);
+            }
+            if now_ns >= next_tick_ns {
+                next_tick_ns += period_ns;
+                if next_tick_ns <= now_ns {
+                    // Fell behind: resume the schedule from now, no burst.
+                    next_tick_ns = now_ns + period_ns;
+                }
+            }
+            next_tick_ns = next_tick_ns.max(now_ns + MIN_COMMAND_GAP_NS);
+            if let Some(reason) = out.ended {
+                break RunEnd::Episode(reason);
+            }
+            continue;
+        }
+        log.tick(now_ns)?;
+        match bus.recv(due_ns - now_ns) {
+            Ok(Some(rx)) if rx.iface == cfg.iface => {
+                frames_received += 1;
+                log.write_can(Direction::Rx, log_iface, rx.time_ns, &rx.frame)?;
+                let fo = core.on_frame(rx.time_ns, &rx.frame);
+                if let Some(c) = fo.cycle {
+                    status.cycle = c.cycle;
+                    status.odom_pose = c.odom_pose;
+                    log.write_status(c.cycle.end_time_ns, &status)?;
+                }
+                write_events(log, rx.time_ns, &fo.events)?;
+                urgent |= fo.urgent;
+            }
+            Ok(_) => {}
+            Err(e) => break RunEnd::BusError(e.to_string()),
+        }
+    };
+
+    let now_ns = bus.now_ns();
+    log.write_episode(
+        now_ns,
+        &episode_event(&task_name, cfg, EpisodeEventKind::Stop, Some(end.reason())),
+    )?;
+    let pose = core.pose();
+    let summary = RunSummary {
+        path: PathBuf::new(),
+        end_reason: end.reason(),
+        end,
+        success: core.is_success_now(),
+        duration_s: now_ns.saturating_sub(start_ns) as f64 / 1e9,
+        final_pose: pose,
+        goal: cfg.goal,
+        goal_distance_m: (cfg.goal.x_m - pose.x_m).hypot(cfg.goal.y_m - pose.y_m),
+        frames_sent: sent.frames,
+        moving_frames: sent.moving,
+        frames_received,
+        core: core.stats(),
+        cycles: core.cycle_stats(),
+        max_command_gap_ms: sent.max_gap_ns as f64 / 1e6,
+    };
+    log.write_metadata(RUN_SUMMARY_METADATA_NAME, summary_metadata(&summary))?;
+    Ok(summary)
+}
+
+/// The final counters as a flat metadata map (`run_summary`).
+pub fn summary_metadata(s: &RunSummary) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    m.insert("end".into(), s.end_reason.clone());
+    m.insert(
+        "success".into(),
+        s.success
+            .map_or_else(|| "unknown".into(), |b| b.to_string()),
+    );
+    m.insert("duration_s".into(), format!("{:.3}", s.duration_s));
+    m.insert(
+        "goal_distance_m".into(),
+        format!("{:.4}", s.goal_distance_m),
+    );
+    m.insert("frames_sent".into(), s.frames_sent.to_string());
+    m.insert("moving_frames".into(), s.moving_frames.to_string());
+    m.insert("frames_received".into(), s.frames_received.to_string());
+    let c = &s.core;
+    for (k, v) in [
+        ("steps", c.steps),
+        ("drive_steps", c.drive_steps),
+        ("limited_steps", c.limited_steps),
+        ("hold_steps", c.hold_steps),
+        ("stop_steps", c.stop_steps),
+        ("cycles", c.cycles),
+        ("fresh_cycles", c.fresh_cycles),
+        ("dropped_cycles", c.dropped_cycles),
+        ("stale_events", c.stale_events),
+        ("overruns", c.overruns),
+        ("max_compute_ns", c.max_compute_ns),
+        ("fault_frames", c.fault_frames),
+    ] {
+        m.insert(k.into(), v.to_string());
+    }
+    m
+}

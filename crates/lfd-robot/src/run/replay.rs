@@ -1,0 +1,256 @@
+//! Replay of an execution log through the control core: the determinism
+//! check. The log holds every input of the core (the frames on `/can/rx`,
+//! the time, trigger and measured work time of each step on `/policy/step`)
+//! and everything needed to rebuild it (the bundle attachment, the `lfd`
+//! profile, the `lfd.run` configuration and start time, the goal), so
+//! feeding the inputs to a new core must reproduce the logged outputs (the
+//! `/can/tx` frames, the `/policy/step` records, the `/rmp/status` cycles and
+//! the `/run/event` events) exactly, in order.
+
+use std::path::Path;
+
+use lfd_control::{ControlConfig, ControlCore, ControlSetup};
+use lfd_log::{
+    Direction, EpisodeEventKind, LFD_METADATA_NAME, LogMetadata, LogReader, LogRecord, StatusRecord,
+};
+use lfd_policy::{BundleCheck, Policy, PolicyBundle};
+use lfd_rmp::CanFrame;
+use lfd_task::{TaskContext, task_by_name};
+use serde::Serialize;
+
+use super::{BUNDLE_MEDIA_TYPE, POLICY_STEP_TOPIC, RUN_EVENT_TOPIC, RUN_METADATA_NAME};
+use crate::Error;
+
+/// What a replay found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplayReport {
+    /// Frames fed to the core.
+    pub frames: u64,
+    /// Steps (ticks and stop requests) fed to the core.
+    pub steps: u64,
+    /// Logged outputs compared (commands, step records, cycles, events).
+    pub outputs_compared: u64,
+    /// Of those, 0x413 commands compared bit for bit.
+    pub commands_compared: u64,
+    /// The first difference, if any: position and both sides.
+    pub first_mismatch: Option<String>,
+    /// Outputs logged but not reproduced, or reproduced but not logged.
+    pub count_mismatch: Option<(u64, u64)>,
+    /// The end reason the log's `/episode` stop event gives.
+    pub logged_end: Option<String>,
+    /// The end reason of the replayed core.
+    pub replayed_end: Option<String>,
+}
+
+impl ReplayReport {
+    /// Whether the replay reproduced the log exactly.
+    pub fn is_exact(&self) -> bool {
+        self.first_mismatch.is_none() && self.count_mismatch.is_none() && self.logged_end.is_some()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Output {
+    Command(CanFrame),
+    Step(serde_json::Value),
+    Status(serde_json::Value),
+    Event(serde_json::Value),
+}
+
+fn to_json<T: Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+fn bad_log(path: &Path, reason: impl Into<String>) -> Error {
+    Error::Replay {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
+}
+
+/// What must be read before the first input.
+#[derive(Default)]
+struct Preamble {
+    meta: Option<LogMetadata>,
+    run: Option<std::collections::BTreeMap<String, String>>,
+    bundle: Option<Vec<u8>>,
+}
+
+fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<Policy>, Error> {
+    let meta = p
+        .meta
+        .as_ref()
+        .ok_or_else(|| bad_log(path, "no `lfd` metadata record"))?;
+    let run = p
+        .run
+        .as_ref()
+        .ok_or_else(|| bad_log(path, format!("no `{RUN_METADATA_NAME}` metadata record")))?;
+    let bytes = p
+        .bundle
+        .as_ref()
+        .ok_or_else(|| bad_log(path, "no policy bundle attached"))?;
+    let get = |k: &str| {
+        run.get(k)
+            .ok_or_else(|| bad_log(path, format!("`{RUN_METADATA_NAME}` has no `{k}`")))
+    };
+    let task_name = get("task")?;
+    let task = task_by_name(task_name).map_err(|e| bad_log(path, e.to_string()))?;
+    let config: ControlConfig = serde_json::from_str(get("control_config")?)
+        .map_err(|e| bad_log(path, format!("control_config: {e}")))?;
+    let start_ns: u64 = get("start_time_ns")?
+        .parse()
+        .map_err(|e| bad_log(path, format!("start_time_ns: {e}")))?;
+    let goal = meta
+        .extra
+        .get("goal")
+        .ok_or_else(|| bad_log(path, "the `lfd` record has no goal"))?;
+    let g = crate::cli::parse_goal(goal).map_err(|e| bad_log(path, e))?;
+    let bundle = PolicyBundle::from_bytes(
+        bytes,
+        &BundleCheck {
+            task: task.as_ref(),
+            robot_profile: Some(&meta.profile.name),
+        },
+    )
+    .map_err(|source| Error::BundleRefused {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let spec = bundle.policy.action_spec().clone();
+    let setup = ControlSetup::new(
+        task,
+        TaskContext::goal_pose(g.x_m, g.y_m, g.theta_rad),
+        meta.profile.clone(),
+        &spec,
+        config,
+    )
+    .map_err(|e| bad_log(path, e.to_string()))?;
+    Ok(setup.start(bundle.policy, start_ns))
+}
+
+/// Replays the execution log at `path` (see the module documentation).
+pub fn replay(path: &Path) -> Result<ReplayReport, Error> {
+    let mut pre = Preamble::default();
+    let mut core: Option<ControlCore<Policy>> = None;
+    // lfd-run logs one interface, index 0.
+    let log_iface = 0u8;
+    let mut logged: Vec<Output> = Vec::new();
+    let mut replayed: Vec<Output> = Vec::new();
+    let mut report = ReplayReport {
+        frames: 0,
+        steps: 0,
+        outputs_compared: 0,
+        commands_compared: 0,
+        first_mismatch: None,
+        count_mismatch: None,
+        logged_end: None,
+        replayed_end: None,
+    };
+    let reader = LogReader::open(path)?;
+    for rec in reader {
+        let rec = rec?;
+        let needs_core = matches!(
+            &rec,
+            LogRecord::Can { .. } | LogRecord::Status { .. } | LogRecord::Json { .. }
+        );
+        if needs_core && core.is_none() {
+            core = Some(build_core(path, &pre)?);
+        }
+        match rec {
+            LogRecord::Metadata { name, map } if name == LFD_METADATA_NAME => {
+                pre.meta = Some(LogMetadata::from_map(&map, path)?);
+            }
+            LogRecord::Metadata { name, map } if name == RUN_METADATA_NAME => {
+                pre.run = Some(map);
+            }
+            LogRecord::Attachment {
+                media_type, data, ..
+            } if media_type == BUNDLE_MEDIA_TYPE => pre.bundle = Some(data),
+            LogRecord::Can {
+                dir,
+                iface,
+                time_ns,
+                frame,
+            } => {
+                let Some(c) = core.as_mut() else { continue };
+                match dir {
+                    Direction::Rx if iface == log_iface => {
+                        report.frames += 1;
+                        let out = c.on_frame(time_ns, &frame);
+                        if let Some(cy) = out.cycle {
+                            replayed.push(Output::Status(to_json(&StatusRecord {
+                                iface: log_iface,
+                                cycle: cy.cycle,
+                                odom_pose: cy.odom_pose,
+                            })));
+                        }
+                        replayed.extend(out.events.iter().map(|e| Output::Event(to_json(e))));
+                    }
+                    Direction::Tx => logged.push(Output::Command(frame)),
+                    Direction::Rx => {}
+                }
+            }
+            LogRecord::Status { rec, .. } => logged.push(Output::Status(to_json(&rec))),
+            LogRecord::Json {
+                channel,
+                time_ns,
+                value,
+            } => {
+                let Some(c) = core.as_mut() else { continue };
+                if channel == POLICY_STEP_TOPIC {
+                    report.steps += 1;
+                    let out = match value.get("trigger").and_then(|t| t.as_str()) {
+                        Some("stop_request") => c.request_stop(time_ns),
+                        Some("tick") => {
+                            let compute = value
+                                .get("last_compute_ns")
+                                .and_then(serde_json::Value::as_u64)
+                                .ok_or_else(|| {
+                                    bad_log(path, "a /policy/step record has no last_compute_ns")
+                                })?;
+                            c.tick(time_ns, compute)
+                        }
+                        other => {
+                            return Err(bad_log(
+                                path,
+                                format!("a /policy/step record has trigger {other:?}"),
+                            ));
+                        }
+                    };
+                    logged.push(Output::Step(value));
+                    replayed.push(Output::Step(to_json(&out.record)));
+                    replayed.push(Output::Command(out.frame));
+                    replayed.extend(out.events.iter().map(|e| Output::Event(to_json(e))));
+                } else if channel == RUN_EVENT_TOPIC {
+                    logged.push(Output::Event(value));
+                }
+            }
+            LogRecord::Episode { ev, .. } if ev.event == EpisodeEventKind::Stop => {
+                report.logged_end = ev.reason;
+            }
+            _ => {}
+        }
+    }
+    report.replayed_end = core
+        .as_ref()
+        .and_then(|c| c.ended())
+        .map(|r| r.as_str().to_string());
+    for (i, (a, b)) in logged.iter().zip(&replayed).enumerate() {
+        report.outputs_compared += 1;
+        report.commands_compared += u64::from(matches!(a, Output::Command(_)));
+        if a != b {
+            report.first_mismatch = Some(format!("output {i}: logged {a:?}, replayed {b:?}"));
+            break;
+        }
+    }
+    if logged.len() != replayed.len() {
+        report.count_mismatch = Some((logged.len() as u64, replayed.len() as u64));
+    }
+    if report.logged_end.is_some() && report.logged_end != report.replayed_end {
+        report.first_mismatch.get_or_insert(format!(
+            "episode end: logged {:?}, replayed {:?}",
+            report.logged_end, report.replayed_end
+        ));
+    }
+    Ok(report)
+}
