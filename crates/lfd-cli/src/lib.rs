@@ -13,9 +13,11 @@
 
 pub mod apply;
 pub mod convert;
+pub mod eval;
 pub mod export;
 pub mod fit;
 pub mod log;
+pub mod pipeline;
 pub mod profile;
 
 use std::process::ExitCode;
@@ -72,6 +74,10 @@ pub enum Command {
     Fit(fit::FitArgs),
     /// Write a policy bundle with provenance.
     Export(export::ExportArgs),
+    /// Run a bundle on a seeded test set in the simulator.
+    Eval(eval::EvalArgs),
+    /// Run declarative pipelines (the simulated studies).
+    Pipeline(pipeline::PipelineArgs),
 }
 
 /// Runs a parsed command line.
@@ -82,5 +88,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Apply(args) => apply::run(args),
         Command::Fit(args) => fit::run(args),
         Command::Export(args) => export::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Pipeline(args) => pipeline::run(args),
     }
 }

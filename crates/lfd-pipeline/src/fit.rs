@@ -3,9 +3,14 @@
 //! The kernel scales come from the training set's observations (inverse
 //! range), the support statistics from its 1-NN distances, and the
 //! bandwidth from leave-one-out cross-validation over
-//! [`lfd_policy::default_bandwidth_grid`]; when the best candidate is the
-//! grid's widest, the search continues once on a wider grid
-//! ([`WIDER_GRID`]) and the report says so. The result is a [`FitReport`]
+//! [`lfd_policy::default_bandwidth_grid`], scored from the narrowest
+//! candidate up, [`LOOCV_CHUNK`] at a time, until [`LOOCV_RISE_TO_STOP`]
+//! scored candidates are wider than the best: a wide candidate costs far
+//! more than a narrow one (its truncation radius holds about `h^dim` times
+//! more neighbours), and on the unimodal score curves LOOCV gives here the
+//! result is the full grid's. The report lists every candidate scored. When
+//! the best candidate is the grid's widest, the search continues once on a
+//! wider grid ([`WIDER_GRID`]) and the report says so. The result is a [`FitReport`]
 //! (JSON), the intermediate that `export` turns into a bundle: it names the
 //! training set by hash, so a bundle can never be made from a fit of other
 //! data.
@@ -24,6 +29,13 @@ use crate::{Error, SOFTWARE_VERSION};
 
 /// Kind tag of a fit report.
 pub const FIT_KIND: &str = "lfd.fit";
+
+/// Candidates scored per LOOCV call of the ascending search.
+pub const LOOCV_CHUNK: usize = 4;
+
+/// The ascending search stops once this many scored candidates are wider
+/// than the best so far.
+pub const LOOCV_RISE_TO_STOP: usize = 3;
 
 /// The grid searched when the default grid's widest bandwidth wins:
 /// 6 bandwidths log-spaced from 0.1 to 0.4 of the unit range.
@@ -67,10 +79,29 @@ pub fn fit_training_set(
     let support = SupportReport::compute(d, &scales)
         .map_err(|e| Error::policy(path, "support", e))?
         .stats;
-    let first = loocv(d, &scales, &default_bandwidth_grid(&support))
-        .map_err(|e| Error::policy(path, "LOOCV", e))?;
-    let mut reports = vec![first];
-    if reports[0].best_at_upper_edge() {
+    let grid = default_bandwidth_grid(&support);
+    let mut reports = Vec::new();
+    let mut evaluated = 0;
+    // Ascending, a chunk at a time: the cost of a candidate grows with its
+    // truncation radius (about h^dim neighbours per point), so the wide end
+    // of the grid is scored only while the best is near the widest scored.
+    while evaluated < grid.len() {
+        let end = (evaluated + LOOCV_CHUNK).min(grid.len());
+        let r = loocv(d, &scales, &grid[evaluated..end])
+            .map_err(|e| Error::policy(path, "LOOCV", e))?;
+        reports.push(r);
+        evaluated = end;
+        let scored: Vec<f64> = reports
+            .iter()
+            .flat_map(|r| r.candidates.iter().map(|c| c.bandwidth))
+            .collect();
+        let (best, _) = best_bandwidth(&reports);
+        let rank_from_top = scored.iter().filter(|b| **b > best).count();
+        if rank_from_top >= LOOCV_RISE_TO_STOP {
+            break;
+        }
+    }
+    if evaluated == grid.len() && best_bandwidth(&reports).1 {
         let (lo, hi, n) = WIDER_GRID;
         let wider = loocv(d, &scales, &log_spaced(lo, hi, n))
             .map_err(|e| Error::policy(path, "LOOCV (wider grid)", e))?;

@@ -23,9 +23,12 @@
 
 pub mod apply;
 mod error;
+pub mod eval;
 pub mod export;
 pub mod files;
 pub mod fit;
+pub mod pipeline;
+pub mod sim;
 pub mod trainset;
 
 pub use error::Error;

@@ -1,0 +1,68 @@
+//! `lfd eval`: a bundle on a seeded test set in the in-process simulator.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use lfd_pipeline::eval::{TestSet, eval_bundle};
+use lfd_pipeline::sim::WorldSettings;
+
+use crate::Exit;
+
+/// Run a policy bundle on a seeded test set in the simulator and report the task's metrics.
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  lfd eval policy.lfdb --test-seed 502\n  lfd eval policy.lfdb --test-seed 502 --goals 25 --json --out eval.json\n\n\
+Goals are drawn from the test seed alone (a stream no practice set uses) within the positioning \
+study's bounds; each goal is one execution from the origin with its own noise seed. Nothing is \
+logged and nothing is learnt: the numbers depend only on the bundle, the seed and the world."
+)]
+pub struct EvalArgs {
+    /// The policy bundle (.lfdb).
+    #[arg(value_name = "BUNDLE")]
+    pub bundle: PathBuf,
+    /// Seed of the test goals and their noise.
+    #[arg(long, value_name = "N")]
+    pub test_seed: u64,
+    /// Number of test goals.
+    #[arg(long, value_name = "N", default_value_t = 25)]
+    pub goals: usize,
+    /// Robot profile of the simulated robot.
+    #[arg(long, value_name = "NAME", default_value = "rmp200")]
+    pub profile: String,
+    /// Plant noise level (0 off, 1 default).
+    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    pub noise_level: f64,
+    /// Threads (the result does not depend on it).
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub threads: usize,
+    /// Also write the full report (per goal, with paths) as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Print the report as JSON (without the paths).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `lfd eval`.
+pub fn run(args: EvalArgs) -> anyhow::Result<Exit> {
+    if args.goals == 0 {
+        anyhow::bail!("--goals must be at least 1");
+    }
+    let world = WorldSettings {
+        profile: args.profile,
+        noise_level: args.noise_level,
+        ..WorldSettings::default()
+    };
+    let mut test = TestSet::positioning(args.test_seed);
+    test.goals = args.goals;
+    let mut report = eval_bundle(&args.bundle, &world, &test, args.threads, args.out.as_ref())?;
+    if args.json {
+        for e in &mut report.episodes {
+            e.path.clear();
+        }
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{report}");
+    }
+    Ok(Exit::Success)
+}

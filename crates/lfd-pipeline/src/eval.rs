@@ -1,0 +1,309 @@
+//! `eval`: a bundle on a seeded test set in the in-process simulator.
+//!
+//! The test goals are drawn from the test seed alone
+//! ([`lfd_sim::GoalSetKind::Test`], a stream no practice set uses); each
+//! goal is one execution from the start pose with its own plant-noise seed
+//! derived from the test seed and the goal's index. Nothing is logged and
+//! nothing feeds back: an evaluation only reads the bundle. The metrics are
+//! the task's (positioning: success, final position and heading errors,
+//! from the true pose), per goal and summarized.
+
+use std::path::{Path, PathBuf};
+
+use lfd_log::Goal;
+use lfd_policy::Policy;
+use lfd_sim::{GoalBounds, GoalSetKind, PositioningWorld, derive_seed};
+use serde::{Deserialize, Serialize};
+
+use crate::export::read_bundle;
+use crate::files::{file_name, sha256_file, write_atomically};
+use crate::sim::{WorldSettings, execute, path_of};
+use crate::trainset::InputFile;
+use crate::{Error, SOFTWARE_VERSION};
+
+/// Kind tag of an evaluation report.
+pub const EVAL_KIND: &str = "lfd.eval";
+
+/// The test set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestSet {
+    /// Seed of the goals and of the plant noise.
+    pub seed: u64,
+    /// Number of goals.
+    pub goals: usize,
+    /// The box goals are drawn in.
+    pub bounds: GoalBounds,
+    /// Episode id of the first test execution (the rest follow).
+    pub first_episode: u32,
+}
+
+impl TestSet {
+    /// The thesis's test set size with the adopted bounds.
+    pub fn positioning(seed: u64) -> Self {
+        Self {
+            seed,
+            goals: lfd_sim::TEST_SET_SIZE,
+            bounds: GoalBounds::POSITIONING,
+            first_episode: 10_000,
+        }
+    }
+
+    /// The goals.
+    pub fn goal_list(&self) -> Vec<Goal> {
+        self.bounds.sample(GoalSetKind::Test, self.seed, self.goals)
+    }
+}
+
+/// One test execution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalEpisode {
+    /// The goal.
+    pub goal: Goal,
+    /// Task success (true pose).
+    pub success: bool,
+    /// Final position error (m).
+    pub position_error_m: f64,
+    /// Final heading error (rad, in [0, pi]).
+    pub heading_error_rad: f64,
+    /// Duration (s).
+    pub duration_s: f64,
+    /// Why it ended.
+    pub end: String,
+    /// Drawn path: `[x, y, support class code]` (see [`crate::sim::class_code`]).
+    pub path: Vec<[f64; 3]>,
+}
+
+/// Means over the test set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalSummary {
+    /// Executions.
+    pub episodes: usize,
+    /// Successful ones.
+    pub successes: usize,
+    /// `successes / episodes`, in percent.
+    pub success_percent: f64,
+    /// Mean final position error (m).
+    pub mean_position_error_m: f64,
+    /// Mean final heading error (rad).
+    pub mean_heading_error_rad: f64,
+    /// Mean duration (s).
+    pub mean_duration_s: f64,
+    /// Fraction of all steps whose support was black / dark blue / light blue.
+    pub support_fractions: [f64; 3],
+}
+
+/// An evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalReport {
+    /// Always [`EVAL_KIND`].
+    pub kind: String,
+    /// Software.
+    pub software: String,
+    /// The bundle evaluated.
+    pub bundle: InputFile,
+    /// Points in the policy.
+    pub points: u64,
+    /// The world.
+    pub world: WorldSettings,
+    /// The test set.
+    pub test: TestSet,
+    /// Summary.
+    pub summary: EvalSummary,
+    /// Per goal, in test-set order.
+    pub episodes: Vec<EvalEpisode>,
+}
+
+/// Steps between kept path points.
+pub const PATH_STRIDE: usize = 3;
+
+/// Runs `policy` on every goal of `test` in `world`, on up to `threads`
+/// threads (results do not depend on the thread count).
+pub fn evaluate_policy(
+    world: &PositioningWorld,
+    policy: &Policy,
+    test: &TestSet,
+    threads: usize,
+) -> Result<Vec<EvalEpisode>, Error> {
+    let goals = test.goal_list();
+    let run_one = |i: usize, goal: Goal| -> Result<EvalEpisode, Error> {
+        let seed = derive_seed(test.seed, "test-episode", i as u64);
+        let episode = test
+            .first_episode
+            .saturating_add(u32::try_from(i).unwrap_or(u32::MAX));
+        let r = execute(world, policy, None, episode, goal, seed)?;
+        Ok(EvalEpisode {
+            goal,
+            success: r.success(),
+            position_error_m: r.position_error_m(),
+            heading_error_rad: r.heading_error_rad(),
+            duration_s: r.duration_s(),
+            end: r.end.as_text(),
+            path: path_of(&r, PATH_STRIDE),
+        })
+    };
+    let threads = threads.clamp(1, goals.len().max(1));
+    if threads == 1 {
+        return goals
+            .iter()
+            .enumerate()
+            .map(|(i, g)| run_one(i, *g))
+            .collect();
+    }
+    let mut slots: Vec<Option<Result<EvalEpisode, Error>>> =
+        (0..goals.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let chunks: Vec<_> = slots.chunks_mut(goals.len().div_ceil(threads)).collect();
+        let mut start = 0;
+        for chunk in chunks {
+            let first = start;
+            start += chunk.len();
+            let goals = &goals;
+            let run_one = &run_one;
+            scope.spawn(move || {
+                for (k, slot) in chunk.iter_mut().enumerate() {
+                    *slot = Some(run_one(first + k, goals[first + k]));
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|s| s.unwrap_or_else(|| Err(Error::Sim("an evaluation thread stopped".into()))))
+        .collect()
+}
+
+/// Summarizes test executions.
+pub fn summarize(episodes: &[EvalEpisode]) -> EvalSummary {
+    let n = episodes.len();
+    let mean = |f: &dyn Fn(&EvalEpisode) -> f64| {
+        if n == 0 {
+            0.0
+        } else {
+            episodes.iter().map(f).sum::<f64>() / n as f64
+        }
+    };
+    let mut classes = [0u64; 3];
+    for e in episodes {
+        for p in &e.path {
+            let c = p[2] as usize;
+            if c < 3 {
+                classes[c] += 1;
+            }
+        }
+    }
+    let total = classes.iter().sum::<u64>().max(1) as f64;
+    let successes = episodes.iter().filter(|e| e.success).count();
+    EvalSummary {
+        episodes: n,
+        successes,
+        success_percent: if n == 0 {
+            0.0
+        } else {
+            100.0 * successes as f64 / n as f64
+        },
+        mean_position_error_m: mean(&|e| e.position_error_m),
+        mean_heading_error_rad: mean(&|e| e.heading_error_rad),
+        mean_duration_s: mean(&|e| e.duration_s),
+        support_fractions: classes.map(|c| c as f64 / total),
+    }
+}
+
+/// Runs `eval` on a bundle file; writes the report to `out` when given.
+pub fn eval_bundle(
+    bundle: &Path,
+    world_settings: &WorldSettings,
+    test: &TestSet,
+    threads: usize,
+    out: Option<&PathBuf>,
+) -> Result<EvalReport, Error> {
+    let b = read_bundle(bundle)?;
+    if b.policy.task_name() != world_settings.task {
+        return Err(Error::Mismatch {
+            path: bundle.to_path_buf(),
+            reason: format!(
+                "bundle is for task `{}`, the world runs `{}`",
+                b.policy.task_name(),
+                world_settings.task
+            ),
+        });
+    }
+    let world = world_settings.world()?;
+    let episodes = evaluate_policy(&world, &b.policy, test, threads)?;
+    let points = b
+        .policy
+        .sub_policies()
+        .iter()
+        .map(|s| s.dataset().len() as u64)
+        .sum();
+    let report = EvalReport {
+        kind: EVAL_KIND.to_owned(),
+        software: SOFTWARE_VERSION.to_owned(),
+        bundle: InputFile {
+            name: file_name(bundle),
+            sha256: sha256_file(bundle)?,
+        },
+        points,
+        world: world_settings.clone(),
+        test: *test,
+        summary: summarize(&episodes),
+        episodes,
+    };
+    if let Some(out) = out {
+        write_json(out, &report)?;
+    }
+    Ok(report)
+}
+
+/// Writes a value as pretty JSON (temporary name, then rename).
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Error> {
+    let mut text =
+        serde_json::to_string_pretty(value).map_err(|e| Error::bad(path, e.to_string()))?;
+    text.push('\n');
+    write_atomically(path, text.as_bytes())
+}
+
+/// Reads an evaluation report.
+pub fn read_eval(path: &Path) -> Result<EvalReport, Error> {
+    let text = crate::files::read_text(path)?;
+    let r: EvalReport = serde_json::from_str(&text)
+        .map_err(|e| Error::bad(path, format!("not an evaluation report: {e}")))?;
+    if r.kind != EVAL_KIND {
+        return Err(Error::bad(
+            path,
+            format!("not an evaluation report: kind `{}`", r.kind),
+        ));
+    }
+    Ok(r)
+}
+
+impl std::fmt::Display for EvalReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = &self.summary;
+        writeln!(
+            f,
+            "{}: {} test goals (seed {}), {} points",
+            self.bundle.name, s.episodes, self.test.seed, self.points
+        )?;
+        writeln!(
+            f,
+            "  success {:.0} % ({}/{}), mean position error {:.3} m, mean heading error {:.3} rad, mean duration {:.1} s",
+            s.success_percent,
+            s.successes,
+            s.episodes,
+            s.mean_position_error_m,
+            s.mean_heading_error_rad,
+            s.mean_duration_s
+        )?;
+        writeln!(
+            f,
+            "  support along the paths: {:.0} % black, {:.0} % dark blue, {:.0} % light blue",
+            100.0 * s.support_fractions[0],
+            100.0 * s.support_fractions[1],
+            100.0 * s.support_fractions[2]
+        )
+    }
+}

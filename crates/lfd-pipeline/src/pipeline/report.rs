@@ -1,0 +1,700 @@
+//! The run report: Markdown with hand-written SVG plots.
+//!
+//! - a table of the final policies on the test set (success, position and
+//!   heading errors, time, dataset sizes), beside the published figures;
+//! - learning curves over practice runs (success, position error, heading
+//!   error) and dataset growth;
+//! - the ground paths of the test executions of each final policy, each
+//!   step coloured by its support class (black, dark blue, light blue),
+//!   with the start and every goal marked.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::run::{EvalEntry, StageOutput};
+use super::spec::{Improvement, Pipeline, StageSpec, ThesisFigures};
+use crate::Error;
+use crate::eval::read_eval;
+use crate::files::write_atomically;
+
+/// What the report is made from.
+#[derive(Debug)]
+pub struct ReportInput<'a> {
+    /// Title.
+    pub title: &'a str,
+    /// The pipeline.
+    pub pipeline: &'a Pipeline,
+    /// Output directory (report paths are relative to `dir`).
+    pub out_dir: &'a Path,
+    /// Where the report goes.
+    pub dir: &'a Path,
+    /// Every evaluation.
+    pub evals: &'a [EvalEntry],
+    /// The evaluated stages, in order.
+    pub stages: &'a [(String, &'a StageOutput)],
+    /// Published figures.
+    pub thesis: &'a ThesisFigures,
+}
+
+/// Colours of the policies, in input order.
+const PALETTE: [&str; 6] = [
+    "#555555", "#d62728", "#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e",
+];
+/// Support class colours: black, dark blue, light blue, no prediction.
+const SUPPORT: [&str; 4] = ["#000000", "#1f3c88", "#7fb3ff", "#bbbbbb"];
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// Axis ticks: about `n` round values covering `[lo, hi]`.
+fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let span = (hi - lo).max(1e-9);
+    let raw = span / n.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    let mut v = Vec::new();
+    let mut t = (lo / step).ceil() * step;
+    while t <= hi + 1e-9 * span {
+        v.push(t);
+        t += step;
+    }
+    v
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v.abs() >= 100.0 || (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else if (v * 10.0 - (v * 10.0).round()).abs() < 1e-9 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// One line of a line chart.
+#[derive(Debug)]
+struct Series {
+    label: String,
+    colour: &'static str,
+    points: Vec<(f64, f64)>,
+}
+
+/// A line chart with axes, ticks, markers and a legend.
+fn line_chart(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    y_min_zero: bool,
+) -> String {
+    let (w, h) = (640.0, 360.0);
+    let (l, r, t, b) = (64.0, 170.0, 36.0, 48.0);
+    let all: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .collect();
+    let (mut x0, mut x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+        (a.0.min(p.0), a.1.max(p.0))
+    });
+    let (mut y0, mut y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+        (a.0.min(p.1), a.1.max(p.1))
+    });
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if y_min_zero {
+        y0 = y0.min(0.0);
+    }
+    if x1 - x0 < 1e-9 {
+        x1 = x0 + 1.0;
+    }
+    if y1 - y0 < 1e-9 {
+        y1 = y0 + 1.0;
+    }
+    y1 += 0.05 * (y1 - y0);
+    let px = |x: f64| l + (x - x0) / (x1 - x0) * (w - l - r);
+    let py = |y: f64| h - b - (y - y0) / (y1 - y0) * (h - t - b);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
+        (l + w - r) / 2.0,
+        esc(title)
+    );
+    for tx in ticks(x0, x1, 8) {
+        let x = px(tx);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#e5e5e5"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
+            t,
+            h - b,
+            h - b + 16.0,
+            fmt_tick(tx)
+        );
+    }
+    for ty in ticks(y0, y1, 6) {
+        let y = py(ty);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#e5e5e5"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
+            w - r,
+            l - 6.0,
+            y + 4.0,
+            fmt_tick(ty)
+        );
+    }
+    let _ = writeln!(
+        s,
+        r##"<rect x="{l}" y="{t}" width="{:.1}" height="{:.1}" fill="none" stroke="#333"/>"##,
+        w - l - r,
+        h - t - b
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+        (l + w - r) / 2.0,
+        h - 10.0,
+        esc(x_label)
+    );
+    let _ = writeln!(
+        s,
+        r#"<text transform="translate(16 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
+        (t + h - b) / 2.0,
+        esc(y_label)
+    );
+    for (i, se) in series.iter().enumerate() {
+        let pts: Vec<String> = se
+            .points
+            .iter()
+            .map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(*y)))
+            .collect();
+        let _ = writeln!(
+            s,
+            r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"/>"#,
+            pts.join(" "),
+            se.colour
+        );
+        for (x, y) in &se.points {
+            let _ = writeln!(
+                s,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{}"/>"#,
+                px(*x),
+                py(*y),
+                se.colour
+            );
+        }
+        let ly = t + 14.0 + 18.0 * i as f64;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{}" stroke-width="3"/><text x="{:.1}" y="{:.1}">{}</text>"#,
+            w - r + 10.0,
+            w - r + 30.0,
+            se.colour,
+            w - r + 36.0,
+            ly + 4.0,
+            esc(&se.label)
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Ground paths of test executions, coloured by support.
+fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
+    let (w, h) = (560.0, 560.0);
+    let m = 40.0;
+    let mut x0: f64 = -0.3;
+    let mut x1: f64 = 0.3;
+    let mut y0: f64 = -0.3;
+    let mut y1: f64 = 0.3;
+    for e in episodes {
+        for p in &e.path {
+            x0 = x0.min(p[0]);
+            x1 = x1.max(p[0]);
+            y0 = y0.min(p[1]);
+            y1 = y1.max(p[1]);
+        }
+        x0 = x0.min(e.goal.x_m);
+        x1 = x1.max(e.goal.x_m);
+        y0 = y0.min(e.goal.y_m);
+        y1 = y1.max(e.goal.y_m);
+    }
+    let pad = 0.3;
+    let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+    let scale = ((w - 2.0 * m) / (x1 - x0)).min((h - 2.0 * m - 20.0) / (y1 - y0));
+    let px = |x: f64| m + (x - x0) * scale;
+    let py = |y: f64| h - m - (y - y0) * scale;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
+        w / 2.0,
+        esc(title)
+    );
+    // A 1 m grid.
+    for gx in ticks(x0, x1, 8) {
+        let _ = writeln!(
+            s,
+            r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#eeeeee"/><text x="{:.1}" y="{:.1}" text-anchor="middle" fill="#888">{}</text>"##,
+            px(gx),
+            py(y0),
+            px(gx),
+            py(y1),
+            px(gx),
+            py(y0) + 14.0,
+            fmt_tick(gx)
+        );
+    }
+    for gy in ticks(y0, y1, 8) {
+        let _ = writeln!(
+            s,
+            r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#eeeeee"/><text x="{:.1}" y="{:.1}" text-anchor="end" fill="#888">{}</text>"##,
+            px(x0),
+            py(gy),
+            px(x1),
+            py(gy),
+            px(x0) - 4.0,
+            py(gy) + 4.0,
+            fmt_tick(gy)
+        );
+    }
+    for e in episodes {
+        // One segment per step, coloured by the class at its start.
+        for pair in e.path.windows(2) {
+            let c = SUPPORT[(pair[0][2] as usize).min(3)];
+            let _ = writeln!(
+                s,
+                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{c}" stroke-width="1.6"/>"#,
+                px(pair[0][0]),
+                py(pair[0][1]),
+                px(pair[1][0]),
+                py(pair[1][1])
+            );
+        }
+        if let Some(end) = e.path.last() {
+            let _ = writeln!(
+                s,
+                r##"<circle cx="{:.1}" cy="{:.1}" r="2.5" fill="#ff7f0e"/>"##,
+                px(end[0]),
+                py(end[1])
+            );
+        }
+        let (gx, gy, gt) = (e.goal.x_m, e.goal.y_m, e.goal.theta_rad);
+        let colour = if e.success { "#2ca02c" } else { "#d62728" };
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{:.1}" cy="{:.1}" r="5" fill="none" stroke="{colour}" stroke-width="1.5"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{colour}" stroke-width="1.5"/>"#,
+            px(gx),
+            py(gy),
+            px(gx),
+            py(gy),
+            px(gx + 0.25 * gt.cos()),
+            py(gy + 0.25 * gt.sin())
+        );
+    }
+    // Start: the origin, facing +x.
+    let _ = writeln!(
+        s,
+        r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#ff7f0e"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#ff7f0e" stroke-width="2"/>"##,
+        px(0.0) - 5.0,
+        py(0.0) - 5.0,
+        px(0.0),
+        py(0.0),
+        px(0.3),
+        py(0.0)
+    );
+    let legend = [
+        (SUPPORT[0], "black: l < mu + sigma"),
+        (SUPPORT[1], "dark blue: < mu + 3 sigma"),
+        (SUPPORT[2], "light blue: weakly supported"),
+        ("#2ca02c", "goal (heading tick), reached"),
+        ("#d62728", "goal, missed"),
+        ("#ff7f0e", "start square, end dots"),
+    ];
+    for (i, (c, label)) in legend.iter().enumerate() {
+        let y = 40.0 + 16.0 * i as f64;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{c}" stroke-width="3"/><text x="{:.1}" y="{:.1}">{}</text>"#,
+            w - 200.0,
+            w - 182.0,
+            w - 176.0,
+            y + 4.0,
+            esc(label)
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
+    thesis
+        .labels
+        .get(stage)
+        .cloned()
+        .unwrap_or_else(|| stage.to_owned())
+}
+
+/// Demonstrations and annotations behind a stage's final policy.
+fn counts(pipeline: &Pipeline, stage: &str, out: &StageOutput) -> (usize, usize, usize) {
+    let practice_runs = out.runs.len();
+    let demo_runs = out
+        .runs
+        .iter()
+        .filter(|r| r.improvement == Improvement::Demonstration)
+        .count();
+    // Demonstrations: the base datasets' episodes are not known here
+    // without reading them; count the base train stage's demonstrations
+    // from the pipeline file.
+    let base_demos = base_demonstrations(pipeline, stage);
+    (practice_runs, base_demos + demo_runs, out.annotations.len())
+}
+
+fn base_demonstrations(pipeline: &Pipeline, stage: &str) -> usize {
+    let find = |n: &str| pipeline.stages.iter().find(|s| s.name() == n);
+    let mut train = stage.to_owned();
+    if let Some(StageSpec::Practice { inputs, .. }) = find(stage) {
+        train = inputs.first().cloned().unwrap_or_default();
+    }
+    let mut total = 0;
+    if let Some(StageSpec::Train { inputs, .. }) = find(&train) {
+        for conv in inputs {
+            if let Some(StageSpec::Convert { inputs, .. }) = find(conv) {
+                for demo in inputs {
+                    if let Some(StageSpec::Demonstrate { goals, .. }) = find(demo) {
+                        total += Pipeline::goals(goals).len();
+                    }
+                }
+            }
+        }
+    }
+    total
+}
+
+/// Writes `report.md` and its plots into `input.dir`; returns the files.
+pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
+    let dir = input.dir;
+    let mut files = Vec::new();
+    let mut md = String::new();
+    let p = input.pipeline;
+    let _ = writeln!(md, "# {}\n", input.title);
+    let test = input
+        .evals
+        .first()
+        .and_then(|e| read_eval(&input.out_dir.join(&e.report)).ok());
+    let _ = writeln!(
+        md,
+        "Made by `lfd pipeline run` of `{}` ({}). World: `{}` task on a simulated `{}` \
+         with noise level {}; every simulated run was written as an MCAP log in the robot's \
+         format and converted by the same `convert` step as robot logs.{}\n",
+        crate::files::file_name(&p.file),
+        crate::SOFTWARE_VERSION,
+        p.world.task,
+        p.world.profile,
+        p.world.noise_level,
+        test.as_ref().map_or_else(String::new, |t| format!(
+            " Test set: {} goals from seed {} (never used for feedback).",
+            t.test.goals, t.test.seed
+        ))
+    );
+
+    // The table of final policies.
+    let finals: Vec<&EvalEntry> = input.evals.iter().filter(|e| e.final_policy).collect();
+    let _ = writeln!(md, "## Final policies on the test set\n");
+    let has_thesis = !input.thesis.success_percent.is_empty();
+    let _ = write!(
+        md,
+        "| policy | practice runs | demonstrations | annotations | points | success |"
+    );
+    if has_thesis {
+        let _ = write!(md, " thesis success |");
+    }
+    let _ = writeln!(
+        md,
+        " mean position error (m) | mean heading error (rad) | mean time (s) | support black / dark / light (%) |"
+    );
+    let _ = write!(md, "|---|---:|---:|---:|---:|---:|");
+    if has_thesis {
+        let _ = write!(md, "---:|");
+    }
+    let _ = writeln!(md, "---:|---:|---:|---|");
+    for e in &finals {
+        let out = input
+            .stages
+            .iter()
+            .find(|(n, _)| *n == e.stage)
+            .map(|(_, o)| *o);
+        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
+        let s = &e.summary;
+        let _ = write!(
+            md,
+            "| {} | {} | {} | {} | {} | {:.0} % ({}/{}) |",
+            label_of(input.thesis, &e.stage),
+            runs,
+            demos,
+            anns,
+            e.points,
+            s.success_percent,
+            s.successes,
+            s.episodes
+        );
+        if has_thesis {
+            match input.thesis.success_percent.get(&e.stage) {
+                Some(v) => {
+                    let _ = write!(md, " {v:.0} % |");
+                }
+                None => {
+                    let _ = write!(md, " |");
+                }
+            }
+        }
+        let _ = writeln!(
+            md,
+            " {:.3} | {:.3} | {:.1} | {:.0} / {:.0} / {:.0} |",
+            s.mean_position_error_m,
+            s.mean_heading_error_rad,
+            s.mean_duration_s,
+            100.0 * s.support_fractions[0],
+            100.0 * s.support_fractions[1],
+            100.0 * s.support_fractions[2]
+        );
+    }
+    if has_thesis && !input.thesis.source.is_empty() {
+        let _ = writeln!(md, "\nThesis figures: {}.", input.thesis.source);
+    }
+    let _ = writeln!(
+        md,
+        "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
+         true pose. These are the numbers this run produced; nothing was tuned against the test set.\n"
+    );
+
+    // Learning curves.
+    let mut stages: Vec<&str> = Vec::new();
+    for e in input.evals {
+        if !stages.contains(&e.stage.as_str()) {
+            stages.push(&e.stage);
+        }
+    }
+    let curve = |f: &dyn Fn(&EvalEntry) -> f64| -> Vec<Series> {
+        stages
+            .iter()
+            .enumerate()
+            .filter_map(|(i, st)| {
+                let mut pts: Vec<(f64, f64)> = input
+                    .evals
+                    .iter()
+                    .filter(|e| e.stage == *st)
+                    .map(|e| (e.run as f64, f(e)))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                (pts.len() > 1).then(|| Series {
+                    label: label_of(input.thesis, st),
+                    colour: PALETTE[i % PALETTE.len()],
+                    points: pts,
+                })
+            })
+            .collect()
+    };
+    let charts = [
+        (
+            "curve-success.svg",
+            "Test-set success over practice runs",
+            "success (%)",
+            curve(&|e| e.summary.success_percent),
+        ),
+        (
+            "curve-position-error.svg",
+            "Test-set mean position error",
+            "position error (m)",
+            curve(&|e| e.summary.mean_position_error_m),
+        ),
+        (
+            "curve-heading-error.svg",
+            "Test-set mean heading error",
+            "heading error (rad)",
+            curve(&|e| e.summary.mean_heading_error_rad),
+        ),
+        (
+            "curve-dataset-size.svg",
+            "Dataset size over practice runs",
+            "points",
+            stages
+                .iter()
+                .enumerate()
+                .filter_map(|(i, st)| {
+                    let out = input.stages.iter().find(|(n, _)| n == st)?.1;
+                    if out.runs.is_empty() {
+                        return None;
+                    }
+                    let start = out.snapshots.first().map_or(0, |s| s.points);
+                    let mut pts = vec![(0.0, start as f64)];
+                    pts.extend(out.runs.iter().map(|r| (r.run as f64, r.points as f64)));
+                    Some(Series {
+                        label: label_of(input.thesis, st),
+                        colour: PALETTE[i % PALETTE.len()],
+                        points: pts,
+                    })
+                })
+                .collect(),
+        ),
+    ];
+    let mut any_curve = false;
+    for (file, title, y, series) in charts {
+        if series.is_empty() {
+            continue;
+        }
+        if !any_curve {
+            let _ = writeln!(md, "## Learning curves\n");
+            let _ = writeln!(
+                md,
+                "Policies kept during practice, each on the whole test set; x is the number of \
+                 practice runs (execute-feedback-update or demonstrate-update cycles) behind the policy.\n"
+            );
+            any_curve = true;
+        }
+        let svg = line_chart(title, "practice runs", y, &series, true);
+        let path = dir.join(file);
+        write_atomically(&path, svg.as_bytes())?;
+        files.push(path);
+        let _ = writeln!(md, "![{title}]({file})\n");
+    }
+
+    // Practice summaries.
+    let mut practice_lines = String::new();
+    for (name, out) in input.stages {
+        if out.runs.is_empty() {
+            continue;
+        }
+        let mut verdicts: std::collections::BTreeMap<String, usize> = Default::default();
+        let mut successes = 0;
+        let mut executed = 0;
+        let mut items = 0;
+        for r in &out.runs {
+            if let Some(v) = &r.verdict {
+                *verdicts.entry(v.clone()).or_insert(0) += 1;
+            }
+            if let Some(o) = &r.outcome {
+                executed += 1;
+                successes += usize::from(o.success);
+            }
+            items += r.items;
+        }
+        let demos = out
+            .runs
+            .iter()
+            .filter(|r| r.improvement == Improvement::Demonstration)
+            .count();
+        let _ = write!(
+            practice_lines,
+            "- **{}**: {} practice runs ({} demonstrations, {} executions",
+            label_of(input.thesis, name),
+            out.runs.len(),
+            demos,
+            executed
+        );
+        if executed > 0 {
+            let v: Vec<String> = verdicts.iter().map(|(k, n)| format!("{k} {n}")).collect();
+            let _ = write!(
+                practice_lines,
+                ", {successes} of them successful; teacher's verdicts: {}; {} annotations with {items} items",
+                v.join(", "),
+                out.annotations.len()
+            );
+        }
+        let _ = writeln!(practice_lines, "); final dataset {} points.", out.points);
+    }
+    if !practice_lines.is_empty() {
+        let _ = writeln!(md, "## Practice\n\n{practice_lines}");
+    }
+
+    // Ground paths.
+    let _ = writeln!(md, "## Test executions of the final policies\n");
+    let _ = writeln!(
+        md,
+        "Odometry paths (as logged) of every test execution, each step coloured by its \
+         support class (thesis 2.3.2.1): black `l < mu + sigma`, dark blue `< mu + 3 sigma`, \
+         light blue beyond. Square: start; circles with a tick: goals and their headings \
+         (green reached, red missed); dots: where the runs ended.\n"
+    );
+    for e in &finals {
+        let report = read_eval(&input.out_dir.join(&e.report))?;
+        let file = format!("paths-{}.svg", e.stage);
+        let title = format!(
+            "{}: {:.0} % success",
+            label_of(input.thesis, &e.stage),
+            e.summary.success_percent
+        );
+        let path = dir.join(&file);
+        write_atomically(&path, paths_svg(&title, &report.episodes).as_bytes())?;
+        files.push(path);
+        let _ = writeln!(md, "![{title}]({file})\n");
+    }
+
+    let _ = writeln!(md, "## Files\n");
+    for (name, out) in input.stages {
+        if let Some(b) = &out.bundle {
+            let _ = writeln!(
+                md,
+                "- {}: bundle `{}`",
+                label_of(input.thesis, name),
+                b.strip_prefix(input.out_dir).unwrap_or(b).display()
+            );
+        }
+    }
+    let path = dir.join("report.md");
+    write_atomically(&path, md.as_bytes())?;
+    files.push(path);
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_and_cover_the_range() {
+        assert_eq!(
+            ticks(0.0, 60.0, 6),
+            vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0]
+        );
+        let t = ticks(0.13, 0.92, 4);
+        assert!(t.first().is_some_and(|v| *v >= 0.13) && t.last().is_some_and(|v| *v <= 0.92));
+        assert_eq!(fmt_tick(2.5), "2.5");
+        assert_eq!(fmt_tick(40.0), "40");
+    }
+
+    #[test]
+    fn charts_are_well_formed_svg() {
+        let svg = line_chart(
+            "t <1>",
+            "x",
+            "y",
+            &[Series {
+                label: "a & b".into(),
+                colour: PALETTE[0],
+                points: vec![(0.0, 1.0), (10.0, 3.0)],
+            }],
+            true,
+        );
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert!(svg.contains("t &lt;1&gt;") && svg.contains("a &amp; b"));
+        assert_eq!(svg.matches("<polyline").count(), 1);
+    }
+}

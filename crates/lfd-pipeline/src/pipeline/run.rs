@@ -1,0 +1,1020 @@
+//! Running a pipeline: each stage as cached steps, in file order.
+//!
+//! Simulated runs take exactly the path robot runs take: the world writes
+//! an MCAP log in the robot's format, the `convert` step turns it into a
+//! steps dataset, the feedback teacher is shown the review page's view of
+//! that dataset (odometry path, support colour of each step from the
+//! bundle's support statistics, goal, visible outcome) and answers with an
+//! annotation file, and `apply`, `fit` and `export` make the next bundle.
+//! The practice stages never see the test seed; the evaluate stage only
+//! reads bundles.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use lfd_dataset::{ConvertOptions, convert, read_steps};
+use lfd_feedback::default_operator_set;
+use lfd_log::Goal;
+use lfd_policy::PolicyBundle;
+use lfd_sim::{
+    DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
+    ReviewPoint, ReviewView, derive_seed,
+};
+use lfd_task::task_by_name;
+use serde::{Deserialize, Serialize};
+
+use super::cache::{Cache, Step};
+use super::spec::{Improvement, Pipeline, StageSpec};
+use crate::apply::{ApplyOptions, OperatorChoice, apply};
+use crate::eval::{
+    EvalReport, EvalSummary, TestSet, evaluate_policy, read_eval, summarize, write_json,
+};
+use crate::export::{export, read_bundle};
+use crate::files::{read_bytes, read_text, write_atomically};
+use crate::fit::fit;
+use crate::sim::{demonstrate, execute};
+use crate::trainset::TrainingSet;
+use crate::{Error, SOFTWARE_VERSION};
+
+/// Progress of a run, reported as it goes (the command line draws bars).
+pub trait Progress: Sync {
+    /// A stage begins; it has about `steps` steps.
+    fn stage_start(&self, name: &str, kind: &str, steps: u64);
+    /// A step of the current stage is done (`ran`: computed, not skipped).
+    fn step(&self, stage: &str, what: &str, ran: bool);
+    /// The stage is done.
+    fn stage_end(&self, name: &str, summary: &str);
+}
+
+/// Progress that reports nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn stage_start(&self, _: &str, _: &str, _: u64) {}
+    fn step(&self, _: &str, _: &str, _: bool) {}
+    fn stage_end(&self, _: &str, _: &str) {}
+}
+
+/// Outcome of a practice execution, as the teacher and the report see it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutcome {
+    /// Task success (true pose).
+    pub success: bool,
+    /// Final position error (m).
+    pub position_error_m: f64,
+    /// Final heading error (rad).
+    pub heading_error_rad: f64,
+    /// Duration (s).
+    pub duration_s: f64,
+    /// Why it ended.
+    pub end: String,
+}
+
+/// One practice run, after it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PracticeRun {
+    /// Runs completed (1-based).
+    pub run: usize,
+    /// The practice goal.
+    pub goal: Goal,
+    /// What the run added.
+    pub improvement: Improvement,
+    /// The execution's outcome (feedback runs).
+    pub outcome: Option<RunOutcome>,
+    /// The teacher's verdict (feedback runs).
+    pub verdict: Option<String>,
+    /// Items in the teacher's annotation (0: none written).
+    pub items: usize,
+    /// Training-set size after the run.
+    pub points: u64,
+    /// Datasets used after the run (a prefix of the stage's list).
+    pub datasets: usize,
+    /// Annotations used after the run (a prefix of the stage's list).
+    pub annotations: usize,
+    /// The bundle after the run (relative to the output directory).
+    pub bundle: String,
+}
+
+/// A kept policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// Practice runs completed when it was kept.
+    pub run: usize,
+    /// Bundle (relative to the output directory).
+    pub bundle: String,
+    /// Points.
+    pub points: u64,
+}
+
+/// One evaluation in an evaluate stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalEntry {
+    /// The stage whose policy it is.
+    pub stage: String,
+    /// Practice runs completed.
+    pub run: usize,
+    /// Points in the policy.
+    pub points: u64,
+    /// Whether this is the stage's final policy.
+    pub final_policy: bool,
+    /// The report (relative to the output directory).
+    pub report: String,
+    /// Its summary.
+    pub summary: EvalSummary,
+}
+
+/// What a stage produced.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StageOutput {
+    /// Logs (demonstrate).
+    pub logs: Vec<PathBuf>,
+    /// Steps datasets (convert; train and practice: those they use).
+    pub datasets: Vec<PathBuf>,
+    /// Annotation files used.
+    pub annotations: Vec<PathBuf>,
+    /// The final training set.
+    pub training_set: Option<PathBuf>,
+    /// The final bundle.
+    pub bundle: Option<PathBuf>,
+    /// Its points.
+    pub points: u64,
+    /// Practice runs.
+    pub runs: Vec<PracticeRun>,
+    /// Kept policies (run 0 is the starting policy).
+    pub snapshots: Vec<Snapshot>,
+    /// History file (practice) or summary file (evaluate).
+    pub summary_file: Option<PathBuf>,
+    /// Evaluations (evaluate).
+    pub evals: Vec<EvalEntry>,
+    /// The report (report).
+    pub report: Option<PathBuf>,
+}
+
+/// What a pipeline run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// Outputs by stage name.
+    pub outputs: BTreeMap<String, StageOutput>,
+    /// Steps computed.
+    pub steps_run: u64,
+    /// Steps skipped (up to date).
+    pub steps_skipped: u64,
+    /// Steps computed, by stage.
+    pub ran_by_stage: BTreeMap<String, u64>,
+    /// The report, if the pipeline has a report stage.
+    pub report: Option<PathBuf>,
+    /// Final bundle of each train and practice stage.
+    pub bundles: Vec<(String, PathBuf)>,
+}
+
+struct Runner<'a> {
+    pipeline: &'a Pipeline,
+    cache: Cache,
+    progress: &'a dyn Progress,
+    outputs: BTreeMap<String, StageOutput>,
+    world: lfd_sim::PositioningWorld,
+}
+
+fn rel(out_dir: &Path, p: &Path) -> String {
+    p.strip_prefix(out_dir).unwrap_or(p).display().to_string()
+}
+
+fn json<T: Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+/// Runs a pipeline file. `out_dir` overrides the file's output directory.
+pub fn run_pipeline(
+    pipeline: &Pipeline,
+    out_dir: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<RunSummary, Error> {
+    let out = out_dir.map_or_else(|| pipeline.out_dir.clone(), Path::to_path_buf);
+    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "create directory", e))?;
+    let mut runner = Runner {
+        pipeline,
+        cache: Cache::new(&out),
+        progress,
+        outputs: BTreeMap::new(),
+        world: pipeline.world.world()?,
+    };
+    let mut summary = RunSummary::default();
+    for stage in &pipeline.stages {
+        let before = runner.cache.counts().0;
+        let output = runner.stage(stage)?;
+        let ran = runner.cache.counts().0 - before;
+        summary.ran_by_stage.insert(stage.name().to_owned(), ran);
+        if let Some(r) = &output.report {
+            summary.report = Some(r.clone());
+        }
+        if matches!(stage, StageSpec::Train { .. } | StageSpec::Practice { .. })
+            && let Some(b) = &output.bundle
+        {
+            summary.bundles.push((stage.name().to_owned(), b.clone()));
+        }
+        runner.outputs.insert(stage.name().to_owned(), output);
+    }
+    let (ran, skipped) = runner.cache.counts();
+    summary.steps_run = ran;
+    summary.steps_skipped = skipped;
+    summary.outputs = runner.outputs;
+    Ok(summary)
+}
+
+impl Runner<'_> {
+    fn out(&self) -> &Path {
+        self.cache.out_dir()
+    }
+
+    fn input(&self, name: &str) -> Result<&StageOutput, Error> {
+        self.outputs.get(name).ok_or_else(|| Error::Pipeline {
+            at: self.pipeline.stage_at(name),
+            reason: format!("stage `{name}` has no output"),
+        })
+    }
+
+    fn step(
+        &self,
+        stage: &str,
+        step: &Step<'_>,
+        compute: impl FnOnce() -> Result<Vec<PathBuf>, Error>,
+    ) -> Result<Vec<PathBuf>, Error> {
+        let (outputs, ran) = self.cache.run(step, compute)?;
+        self.progress.step(stage, &step.id, ran);
+        Ok(outputs)
+    }
+
+    fn stage(&self, stage: &StageSpec) -> Result<StageOutput, Error> {
+        let name = stage.name();
+        let out = match stage {
+            StageSpec::Demonstrate {
+                goals,
+                seed,
+                first_episode,
+                teacher,
+                ..
+            } => {
+                let goals = Pipeline::goals(goals);
+                self.progress
+                    .stage_start(name, stage.kind(), goals.len() as u64);
+                let teacher = teacher.clone().unwrap_or_default();
+                let mut logs = Vec::new();
+                for (i, goal) in goals.iter().enumerate() {
+                    let episode = first_episode.saturating_add(i as u32);
+                    let path = self.out().join(name).join(format!("demo-{i:03}.mcap"));
+                    let s = derive_seed(*seed, "demonstration", i as u64);
+                    self.demo_step(
+                        name,
+                        &format!("{name}/demo-{i:03}"),
+                        &teacher,
+                        episode,
+                        *goal,
+                        s,
+                        &path,
+                    )?;
+                    logs.push(path);
+                }
+                StageOutput {
+                    logs,
+                    ..StageOutput::default()
+                }
+            }
+            StageSpec::Convert { inputs, files, .. } => {
+                self.progress.stage_start(name, stage.kind(), 1);
+                let mut logs = Vec::new();
+                for i in inputs {
+                    logs.extend(self.input(i)?.logs.iter().cloned());
+                }
+                logs.extend(files.iter().map(|f| self.pipeline.resolve(f)));
+                let path = self.out().join(name).join("steps.parquet");
+                self.convert_step(name, &format!("{name}/convert"), &logs, &path)?;
+                StageOutput {
+                    datasets: vec![path],
+                    ..StageOutput::default()
+                }
+            }
+            StageSpec::Train {
+                inputs,
+                annotations,
+                ..
+            } => {
+                self.progress.stage_start(name, stage.kind(), 3);
+                let mut datasets = Vec::new();
+                for i in inputs {
+                    datasets.extend(self.input(i)?.datasets.iter().cloned());
+                }
+                let annotations: Vec<PathBuf> = annotations
+                    .iter()
+                    .map(|a| self.pipeline.resolve(a))
+                    .collect();
+                let dir = self.out().join(name);
+                let (train, bundle, points) = self.train(
+                    name,
+                    &format!("{name}/train"),
+                    &dir,
+                    &datasets,
+                    &annotations,
+                )?;
+                StageOutput {
+                    datasets,
+                    annotations,
+                    training_set: Some(train),
+                    snapshots: vec![Snapshot {
+                        run: 0,
+                        bundle: rel(self.out(), &bundle),
+                        points,
+                    }],
+                    bundle: Some(bundle),
+                    points,
+                    ..StageOutput::default()
+                }
+            }
+            StageSpec::Practice { .. } => self.practice(stage)?,
+            StageSpec::Evaluate { .. } => self.evaluate(stage)?,
+            StageSpec::Report { .. } => self.report(stage)?,
+        };
+        let summary = match stage {
+            StageSpec::Demonstrate { .. } => format!("{} logs", out.logs.len()),
+            StageSpec::Convert { .. } => "1 dataset".to_owned(),
+            StageSpec::Train { .. } | StageSpec::Practice { .. } => {
+                format!("{} points", out.points)
+            }
+            StageSpec::Evaluate { .. } => format!("{} evaluations", out.evals.len()),
+            StageSpec::Report { .. } => out
+                .report
+                .as_ref()
+                .map_or_else(String::new, |r| r.display().to_string()),
+        };
+        self.progress.stage_end(name, &summary);
+        Ok(out)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn demo_step(
+        &self,
+        stage: &str,
+        id: &str,
+        teacher: &DemonstrationTeacherConfig,
+        episode: u32,
+        goal: Goal,
+        seed: u64,
+        path: &Path,
+    ) -> Result<(), Error> {
+        let params = serde_json::json!({
+            "world": json(&self.pipeline.world),
+            "teacher": json(teacher),
+            "episode": episode,
+            "goal": json(&goal),
+            "seed": seed,
+        });
+        self.step(
+            stage,
+            &Step {
+                id: id.to_owned(),
+                kind: "demonstrate",
+                params,
+                inputs: &[],
+            },
+            || {
+                let r = demonstrate(&self.world, teacher, episode, goal, seed)?;
+                let log = r
+                    .log
+                    .ok_or_else(|| Error::Sim("the demonstration wrote no log".into()))?;
+                write_atomically(path, &log.bytes)?;
+                Ok(vec![path.to_path_buf()])
+            },
+        )?;
+        Ok(())
+    }
+
+    fn convert_step(
+        &self,
+        stage: &str,
+        id: &str,
+        logs: &[PathBuf],
+        path: &Path,
+    ) -> Result<(), Error> {
+        let task = self.pipeline.world.task.clone();
+        self.step(
+            stage,
+            &Step {
+                id: id.to_owned(),
+                kind: "convert",
+                params: serde_json::json!({ "task": task }),
+                inputs: logs,
+            },
+            || {
+                if let Some(dir) = path.parent() {
+                    std::fs::create_dir_all(dir)
+                        .map_err(|e| Error::io(dir, "create directory", e))?;
+                }
+                convert(&ConvertOptions::new(logs.to_vec(), &task, path))?;
+                Ok(vec![path.to_path_buf()])
+            },
+        )?;
+        Ok(())
+    }
+
+    /// apply, fit, export into `dir`; returns training set, bundle, points.
+    fn train(
+        &self,
+        stage: &str,
+        id: &str,
+        dir: &Path,
+        datasets: &[PathBuf],
+        annotations: &[PathBuf],
+    ) -> Result<(PathBuf, PathBuf, u64), Error> {
+        let train = dir.join("train.parquet");
+        let fit_path = dir.join("fit.json");
+        let bundle = dir.join("policy.lfdb");
+        let task = self.pipeline.world.task.clone();
+        let mut inputs = datasets.to_vec();
+        inputs.extend(annotations.iter().cloned());
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/apply"),
+                kind: "apply",
+                params: serde_json::json!({
+                    "task": task,
+                    "datasets": datasets.len(),
+                    "operators": "task-default",
+                }),
+                inputs: &inputs,
+            },
+            || {
+                apply(&ApplyOptions {
+                    datasets: datasets.to_vec(),
+                    annotations: annotations.to_vec(),
+                    task: Some(task.clone()),
+                    operators: OperatorChoice::TaskDefault,
+                    out: train.clone(),
+                })?;
+                Ok(vec![train.clone()])
+            },
+        )?;
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/fit"),
+                kind: "fit",
+                params: serde_json::Value::Null,
+                inputs: std::slice::from_ref(&train),
+            },
+            || {
+                fit(&train, &fit_path)?;
+                Ok(vec![fit_path.clone()])
+            },
+        )?;
+        let profile = self.pipeline.world.profile.clone();
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/export"),
+                kind: "export",
+                params: serde_json::json!({ "robot_profile": profile }),
+                inputs: &[train.clone(), fit_path.clone()],
+            },
+            || {
+                export(&train, &fit_path, &bundle, Some(&profile))?;
+                Ok(vec![bundle.clone()])
+            },
+        )?;
+        let points = TrainingSet::read(&train)?.manifest.rows;
+        Ok((train, bundle, points))
+    }
+
+    fn practice(&self, stage: &StageSpec) -> Result<StageOutput, Error> {
+        let StageSpec::Practice {
+            name,
+            inputs,
+            improvement,
+            runs,
+            practice_seed,
+            first_episode,
+            snapshot_every,
+            start_from,
+            start_run,
+            teacher,
+            feedback_teacher,
+        } = stage
+        else {
+            return Err(Error::Sim("internal: not a practice stage".into()));
+        };
+        let base = self.input(&inputs[0])?;
+        let per_run = match improvement {
+            Improvement::Feedback => 6,
+            Improvement::Demonstration => 5,
+        };
+        self.progress
+            .stage_start(name, stage.kind(), (runs - start_run) as u64 * per_run);
+        let goals = GoalBounds::POSITIONING.sample(GoalSetKind::Practice, *practice_seed, *runs);
+        let teacher = teacher.clone().unwrap_or_default();
+        let feedback_config: FeedbackTeacherConfig = feedback_teacher.clone().unwrap_or_default();
+        let task = task_by_name(&self.pipeline.world.task).map_err(|source| Error::Task {
+            path: self.pipeline.file.clone(),
+            source,
+        })?;
+        let operators = default_operator_set(task.as_ref())?;
+        let advisor = FeedbackTeacher::new(
+            feedback_config.clone(),
+            &operators,
+            derive_seed(*practice_seed, "feedback-teacher", 0),
+        )
+        .map_err(|e| Error::Sim(e.to_string()))?;
+
+        let mut datasets = base.datasets.clone();
+        let mut annotations = base.annotations.clone();
+        let mut bundle = base
+            .bundle
+            .clone()
+            .ok_or_else(|| Error::Sim(format!("stage `{}` made no bundle", inputs[0])))?;
+        let mut points = base.points;
+        let mut training_set = base.training_set.clone();
+        let mut history: Vec<PracticeRun> = Vec::new();
+        let mut snapshots = vec![Snapshot {
+            run: 0,
+            bundle: rel(self.out(), &bundle),
+            points,
+        }];
+        if let Some(from) = start_from {
+            let src = self.input(from)?;
+            let taken = &src.runs[..(*start_run).min(src.runs.len())];
+            if let Some(last) = taken.last() {
+                datasets = src.datasets[..last.datasets].to_vec();
+                annotations = src.annotations[..last.annotations].to_vec();
+                bundle = self.out().join(&last.bundle);
+                points = last.points;
+                training_set = None;
+            }
+            history.extend(taken.iter().cloned());
+            snapshots.extend(
+                src.snapshots
+                    .iter()
+                    .filter(|s| s.run > 0 && s.run <= *start_run)
+                    .cloned(),
+            );
+            if *start_run % snapshot_every != 0 {
+                snapshots.push(Snapshot {
+                    run: *start_run,
+                    bundle: rel(self.out(), &bundle),
+                    points,
+                });
+            }
+        }
+        for r in *start_run..*runs {
+            let goal = goals[r];
+            let seed = derive_seed(*practice_seed, "practice-episode", r as u64);
+            let episode = first_episode.saturating_add(r as u32);
+            let dir = self.out().join(name).join(format!("run-{:03}", r + 1));
+            let id = format!("{name}/run-{:03}", r + 1);
+            let mut run = PracticeRun {
+                run: r + 1,
+                goal,
+                improvement: *improvement,
+                outcome: None,
+                verdict: None,
+                items: 0,
+                points,
+                datasets: datasets.len(),
+                annotations: annotations.len(),
+                bundle: rel(self.out(), &bundle),
+            };
+            let changed = match improvement {
+                Improvement::Demonstration => {
+                    let log = dir.join("demo.mcap");
+                    self.demo_step(
+                        name,
+                        &format!("{id}/demonstrate"),
+                        &teacher,
+                        episode,
+                        goal,
+                        seed,
+                        &log,
+                    )?;
+                    let steps = dir.join("demo.parquet");
+                    self.convert_step(name, &format!("{id}/convert"), &[log], &steps)?;
+                    datasets.push(steps);
+                    true
+                }
+                Improvement::Feedback => {
+                    let (steps, outcome) =
+                        self.execute_step(name, &id, &dir, &bundle, episode, goal, seed)?;
+                    run.outcome = Some(outcome);
+                    let (verdict, annotation, items) = self.teach_step(
+                        name,
+                        &id,
+                        &dir,
+                        &steps,
+                        &bundle,
+                        &advisor,
+                        &feedback_config,
+                    )?;
+                    run.verdict = Some(verdict);
+                    run.items = items;
+                    match annotation {
+                        Some(a) => {
+                            datasets.push(steps);
+                            annotations.push(a);
+                            true
+                        }
+                        None => {
+                            for what in ["apply", "fit", "export"] {
+                                self.progress.step(
+                                    name,
+                                    &format!("{id}/{what} (no feedback)"),
+                                    false,
+                                );
+                            }
+                            false
+                        }
+                    }
+                }
+            };
+            if changed {
+                let (t, b, p) = self.train(name, &id, &dir, &datasets, &annotations)?;
+                training_set = Some(t);
+                bundle = b;
+                points = p;
+            }
+            run.points = points;
+            run.datasets = datasets.len();
+            run.annotations = annotations.len();
+            run.bundle = rel(self.out(), &bundle);
+            if (r + 1) % snapshot_every == 0 || r + 1 == *runs {
+                snapshots.push(Snapshot {
+                    run: r + 1,
+                    bundle: run.bundle.clone(),
+                    points,
+                });
+            }
+            history.push(run);
+        }
+        let history_file = self.out().join(name).join("history.json");
+        write_json(
+            &history_file,
+            &serde_json::json!({
+                "kind": "lfd.practice_history",
+                "software": SOFTWARE_VERSION,
+                "stage": name,
+                "improvement": improvement,
+                "start_from": start_from,
+                "start_run": start_run,
+                "runs": history,
+                "snapshots": snapshots,
+            }),
+        )?;
+        Ok(StageOutput {
+            datasets,
+            annotations,
+            training_set,
+            bundle: Some(bundle),
+            points,
+            runs: history,
+            snapshots,
+            summary_file: Some(history_file),
+            ..StageOutput::default()
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn execute_step(
+        &self,
+        stage: &str,
+        id: &str,
+        dir: &Path,
+        bundle: &Path,
+        episode: u32,
+        goal: Goal,
+        seed: u64,
+    ) -> Result<(PathBuf, RunOutcome), Error> {
+        let log = dir.join("exec.mcap");
+        let outcome_file = dir.join("outcome.json");
+        let params = serde_json::json!({
+            "world": json(&self.pipeline.world),
+            "episode": episode,
+            "goal": json(&goal),
+            "seed": seed,
+        });
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/execute"),
+                kind: "execute",
+                params,
+                inputs: std::slice::from_ref(&bundle.to_path_buf()),
+            },
+            || {
+                let bytes = read_bytes(bundle)?;
+                let b = read_bundle(bundle)?;
+                let r = execute(
+                    &self.world,
+                    &b.policy,
+                    Some(("policy.lfdb", &bytes)),
+                    episode,
+                    goal,
+                    seed,
+                )?;
+                let outcome = RunOutcome {
+                    success: r.success(),
+                    position_error_m: r.position_error_m(),
+                    heading_error_rad: r.heading_error_rad(),
+                    duration_s: r.duration_s(),
+                    end: r.end.as_text(),
+                };
+                let log_bytes = r
+                    .log
+                    .ok_or_else(|| Error::Sim("the execution wrote no log".into()))?;
+                write_atomically(&log, &log_bytes.bytes)?;
+                write_json(&outcome_file, &outcome)?;
+                Ok(vec![log.clone(), outcome_file.clone()])
+            },
+        )?;
+        let outcome: RunOutcome = serde_json::from_str(&read_text(&outcome_file)?)
+            .map_err(|e| Error::bad(&outcome_file, e.to_string()))?;
+        let steps = dir.join("exec.parquet");
+        self.convert_step(stage, &format!("{id}/convert"), &[log], &steps)?;
+        Ok((steps, outcome))
+    }
+
+    /// The feedback teacher reviews the converted execution.
+    #[allow(clippy::too_many_arguments)]
+    fn teach_step(
+        &self,
+        stage: &str,
+        id: &str,
+        dir: &Path,
+        steps: &Path,
+        bundle: &Path,
+        advisor: &FeedbackTeacher,
+        config: &FeedbackTeacherConfig,
+    ) -> Result<(String, Option<PathBuf>, usize), Error> {
+        let review_file = dir.join("review.json");
+        let annotation = dir.join("annotation.toml");
+        let task_name = self.pipeline.world.task.clone();
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/review"),
+                kind: "review",
+                params: serde_json::json!({ "teacher": json(config) }),
+                inputs: &[steps.to_path_buf(), bundle.to_path_buf()],
+            },
+            || {
+                let view = review_view(steps, bundle, &task_name)?;
+                let review = advisor.review(&view);
+                let items = review.annotation.as_ref().map_or(0, |a| a.items.len());
+                let mut outputs = vec![review_file.clone()];
+                if let Some(text) = review.annotation_text() {
+                    write_atomically(&annotation, text.as_bytes())?;
+                    outputs.push(annotation.clone());
+                } else if annotation.exists() {
+                    std::fs::remove_file(&annotation)
+                        .map_err(|e| Error::io(&annotation, "remove", e))?;
+                }
+                write_json(
+                    &review_file,
+                    &serde_json::json!({
+                        "verdict": review.verdict,
+                        "items": items,
+                        "annotation": review.annotation.is_some(),
+                        "outcome_seen": view.outcome,
+                    }),
+                )?;
+                Ok(outputs)
+            },
+        )?;
+        let v: serde_json::Value = serde_json::from_str(&read_text(&review_file)?)
+            .map_err(|e| Error::bad(&review_file, e.to_string()))?;
+        let verdict = v
+            .get("verdict")
+            .and_then(|x| x.as_str())
+            .unwrap_or("unknown")
+            .to_owned();
+        let items = v
+            .get("items")
+            .and_then(serde_json::Value::as_u64)
+            .unwrap_or(0) as usize;
+        let annotated = v
+            .get("annotation")
+            .and_then(serde_json::Value::as_bool)
+            .unwrap_or(false);
+        Ok((verdict, annotated.then_some(annotation), items))
+    }
+
+    fn evaluate(&self, stage: &StageSpec) -> Result<StageOutput, Error> {
+        let StageSpec::Evaluate {
+            name,
+            inputs,
+            test_seed,
+            goals,
+            first_episode,
+            curves,
+        } = stage
+        else {
+            return Err(Error::Sim("internal: not an evaluate stage".into()));
+        };
+        let test = TestSet {
+            seed: *test_seed,
+            goals: *goals,
+            bounds: GoalBounds::POSITIONING,
+            first_episode: *first_episode,
+        };
+        let mut todo: Vec<(String, Snapshot, bool)> = Vec::new();
+        for i in inputs {
+            let out = self.input(i)?;
+            let last = out.snapshots.len().saturating_sub(1);
+            for (k, s) in out.snapshots.iter().enumerate() {
+                if *curves || k == last {
+                    todo.push((i.clone(), s.clone(), k == last));
+                }
+            }
+        }
+        self.progress
+            .stage_start(name, stage.kind(), todo.len() as u64);
+        let mut evals = Vec::new();
+        for (input, snap, final_policy) in todo {
+            let bundle = self.out().join(&snap.bundle);
+            let hash = self.cache.hash(&bundle)?;
+            let report = self
+                .out()
+                .join(name)
+                .join(format!("eval-{}.json", &hash[..16]));
+            self.step(
+                name,
+                &Step {
+                    id: format!("{name}/eval-{}", &hash[..16]),
+                    kind: "evaluate",
+                    params: serde_json::json!({ "world": json(&self.pipeline.world), "test": json(&test) }),
+                    inputs: std::slice::from_ref(&bundle),
+                },
+                || {
+                    let bytes = read_bytes(&bundle)?;
+                    let task = task_by_name(&self.pipeline.world.task).map_err(|source| Error::Task {
+                        path: bundle.clone(),
+                        source,
+                    })?;
+                    let b = PolicyBundle::from_bytes(
+                        &bytes,
+                        &lfd_policy::BundleCheck {
+                            task: task.as_ref(),
+                            robot_profile: None,
+                        },
+                    )
+                    .map_err(|e| Error::policy(&bundle, "reading the bundle", e))?;
+                    let episodes = evaluate_policy(&self.world, &b.policy, &test, self.pipeline.threads)?;
+                    let r = EvalReport {
+                        kind: crate::eval::EVAL_KIND.to_owned(),
+                        software: SOFTWARE_VERSION.to_owned(),
+                        bundle: crate::trainset::InputFile {
+                            name: crate::files::file_name(&bundle),
+                            sha256: hash.clone(),
+                        },
+                        points: snap.points,
+                        world: self.pipeline.world.clone(),
+                        test,
+                        summary: summarize(&episodes),
+                        episodes,
+                    };
+                    write_json(&report, &r)?;
+                    Ok(vec![report.clone()])
+                },
+            )?;
+            let r = read_eval(&report)?;
+            evals.push(EvalEntry {
+                stage: input,
+                run: snap.run,
+                points: snap.points,
+                final_policy,
+                report: rel(self.out(), &report),
+                summary: r.summary,
+            });
+        }
+        let summary_file = self.out().join(name).join("summary.json");
+        write_json(
+            &summary_file,
+            &serde_json::json!({
+                "kind": "lfd.evaluations",
+                "software": SOFTWARE_VERSION,
+                "test": json(&test),
+                "world": json(&self.pipeline.world),
+                "evaluations": evals,
+            }),
+        )?;
+        Ok(StageOutput {
+            evals,
+            summary_file: Some(summary_file),
+            ..StageOutput::default()
+        })
+    }
+
+    fn report(&self, stage: &StageSpec) -> Result<StageOutput, Error> {
+        let StageSpec::Report {
+            name,
+            inputs,
+            title,
+            thesis,
+        } = stage
+        else {
+            return Err(Error::Sim("internal: not a report stage".into()));
+        };
+        self.progress.stage_start(name, stage.kind(), 1);
+        let eval_stage = self.input(&inputs[0])?;
+        // Inputs: the evaluation summary (every figure of every policy), the
+        // final evaluations (their paths), and each practice history.
+        let mut files: Vec<PathBuf> = eval_stage.summary_file.iter().cloned().collect();
+        let mut practice: Vec<(String, &StageOutput)> = Vec::new();
+        for e in &eval_stage.evals {
+            if !practice.iter().any(|(n, _)| *n == e.stage) {
+                let o = self.input(&e.stage)?;
+                files.extend(o.summary_file.iter().cloned());
+                practice.push((e.stage.clone(), o));
+            }
+            if e.final_policy {
+                files.push(self.out().join(&e.report));
+            }
+        }
+        let dir = self.out().join(name);
+        let report_path = dir.join("report.md");
+        let title = title
+            .clone()
+            .or_else(|| self.pipeline.title.clone())
+            .unwrap_or_else(|| self.pipeline.name.clone());
+        let outputs = self.step(
+            name,
+            &Step {
+                id: format!("{name}/report"),
+                kind: "report",
+                params: serde_json::json!({ "title": title, "thesis": json(thesis), "pipeline": self.pipeline.name }),
+                inputs: &files,
+            },
+            || {
+                super::report::write_report(&super::report::ReportInput {
+                    title: &title,
+                    pipeline: self.pipeline,
+                    out_dir: self.out(),
+                    dir: &dir,
+                    evals: &eval_stage.evals,
+                    stages: &practice,
+                    thesis,
+                })
+            },
+        )?;
+        Ok(StageOutput {
+            report: outputs.into_iter().find(|p| p == &report_path),
+            ..StageOutput::default()
+        })
+    }
+}
+
+/// The review page's view of an execution dataset: odometry path, support
+/// colour of each step under the bundle's support statistics, goal.
+pub fn review_view(steps: &Path, bundle: &Path, task_name: &str) -> Result<ReviewView, Error> {
+    let (manifest, rows) = read_steps(steps)?;
+    let b = read_bundle(bundle)?;
+    let support = b
+        .policy
+        .sub_policies()
+        .first()
+        .map(|s| *s.support())
+        .ok_or_else(|| Error::bad(bundle, "bundle has no sub-policy"))?;
+    let first = rows.first().ok_or_else(|| Error::bad(steps, "no steps"))?;
+    let g = first
+        .goal
+        .ok_or_else(|| Error::bad(steps, "the execution has no goal"))?;
+    let log = manifest
+        .inputs
+        .first()
+        .ok_or_else(|| Error::bad(steps, "manifest lists no log"))?;
+    let path: Vec<ReviewPoint> = rows
+        .iter()
+        .filter(|r| {
+            r.a.is_some() && r.log_index == first.log_index && r.episode_id == first.episode_id
+        })
+        .map(|r| ReviewPoint {
+            step_index: u64::try_from(r.step_index).unwrap_or(0),
+            time_s: r.t_s,
+            x_m: r.pose[0],
+            y_m: r.pose[1],
+            theta_rad: r.pose[2],
+            support: r.support_distance.map(|d| support.classify(d)),
+        })
+        .collect();
+    let task = task_by_name(task_name).map_err(|source| Error::Task {
+        path: steps.to_path_buf(),
+        source,
+    })?;
+    ReviewView::new(
+        &log.sha256,
+        u64::try_from(first.episode_id).unwrap_or(0),
+        task.as_ref(),
+        Goal {
+            x_m: g[0],
+            y_m: g[1],
+            theta_rad: g[2],
+        },
+        path,
+    )
+    .map_err(|e| Error::Sim(e.to_string()))
+}

@@ -1,0 +1,186 @@
+//! The JSON Schema of pipeline files (`schemas/pipeline.schema.json`),
+//! generated from code; a test checks the committed file is fresh and that
+//! the shipped pipelines validate.
+
+use serde_json::{Value, json};
+
+use super::spec::PIPELINE_VERSION;
+
+/// Where the schema is committed, relative to the repository root.
+pub const PIPELINE_SCHEMA_PATH: &str = "schemas/pipeline.schema.json";
+
+fn name() -> Value {
+    json!({
+        "description": "Stage name: letters, digits, `-` and `_`; unique in the file.",
+        "type": "string",
+        "pattern": "^[A-Za-z0-9_-]+$"
+    })
+}
+
+fn inputs(what: &str) -> Value {
+    json!({
+        "description": format!("Names of earlier stages: {what}."),
+        "type": "array",
+        "items": { "type": "string" }
+    })
+}
+
+fn stage(kind: &str, description: &str, required: &[&str], props: Value) -> Value {
+    let mut properties = json!({
+        "name": name(),
+        "kind": { "const": kind },
+    });
+    if let (Some(p), Some(extra)) = (properties.as_object_mut(), props.as_object()) {
+        for (k, v) in extra {
+            p.insert(k.clone(), v.clone());
+        }
+    }
+    let mut req = vec!["name", "kind"];
+    req.extend_from_slice(required);
+    json!({
+        "description": description,
+        "type": "object",
+        "additionalProperties": false,
+        "required": req,
+        "properties": properties
+    })
+}
+
+fn uint(description: &str) -> Value {
+    json!({ "description": description, "type": "integer", "minimum": 0 })
+}
+
+/// The schema.
+pub fn pipeline_schema() -> Value {
+    let teacher = json!({
+        "description": "The programmed demonstration teacher's settings (lfd_sim::DemonstrationTeacherConfig, every field); default: lfd-sim's.",
+        "type": "object"
+    });
+    let feedback_teacher = json!({
+        "description": "The programmed feedback teacher's settings (lfd_sim::FeedbackTeacherConfig, every field); default: lfd-sim's.",
+        "type": "object"
+    });
+    let stages = vec![
+        stage(
+            "demonstrate",
+            "Simulated teleoperated demonstrations by the programmed teacher, one MCAP log each, in the robot's format.",
+            &["goals", "seed"],
+            json!({
+                "goals": {
+                    "description": "`baseline` (the study's nine demonstrations to five goals) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
+                    "oneOf": [
+                        { "enum": ["baseline"] },
+                        { "type": "array", "minItems": 1, "items": { "type": "array", "minItems": 3, "maxItems": 3, "items": { "type": "number" } } }
+                    ]
+                },
+                "seed": uint("Seed of the teacher's and the plant's randomness."),
+                "first_episode": uint("Episode id of the first demonstration (default 0)."),
+                "teacher": teacher
+            }),
+        ),
+        stage(
+            "convert",
+            "MCAP logs to one Parquet steps dataset (`lfd convert`).",
+            &[],
+            json!({
+                "inputs": inputs("demonstrate stages whose logs to convert"),
+                "files": { "description": "Log files, relative to the pipeline file, converted after the inputs' logs.", "type": "array", "items": { "type": "string" } }
+            }),
+        ),
+        stage(
+            "train",
+            "Datasets and annotation files to a training set, a fit and a bundle (`lfd apply`, `lfd fit`, `lfd export`).",
+            &["inputs"],
+            json!({
+                "inputs": inputs("convert stages"),
+                "annotations": { "description": "Annotation files, relative to the pipeline file, applied in order.", "type": "array", "items": { "type": "string" } }
+            }),
+        ),
+        stage(
+            "practice",
+            "Practice runs on goals drawn from the practice seed: execute, review by the feedback teacher, apply, fit, export (improvement = feedback) or demonstrate, apply, fit, export (improvement = demonstration).",
+            &["inputs", "improvement", "runs", "practice_seed"],
+            json!({
+                "inputs": inputs("exactly one train stage to start from"),
+                "improvement": { "description": "What each practice run adds.", "enum": ["feedback", "demonstration"] },
+                "runs": uint("Practice runs in all, counting those taken over by start_from."),
+                "practice_seed": uint("Seed of the practice goals and the runs' noise; never the test seed."),
+                "first_episode": uint("Episode id of the first practice run (default 0)."),
+                "snapshot_every": { "description": "Keep the policy after every this many runs, for learning curves (default 10).", "type": "integer", "minimum": 1 },
+                "start_from": { "description": "An earlier practice stage (same train stage and practice seed) whose first start_run runs are taken over.", "type": "string" },
+                "start_run": uint("Runs taken over from start_from (1..=runs)."),
+                "teacher": teacher,
+                "feedback_teacher": feedback_teacher
+            }),
+        ),
+        stage(
+            "evaluate",
+            "Final (and, with curves, every kept) policies of train and practice stages on a test set in the simulator (`lfd eval`); results only, nothing feeds back.",
+            &["inputs", "test_seed"],
+            json!({
+                "inputs": inputs("train and practice stages"),
+                "test_seed": uint("Seed of the test goals and their noise."),
+                "goals": { "description": "Test goals (default 25).", "type": "integer", "minimum": 1 },
+                "first_episode": uint("Episode id of the first test execution (default 10000)."),
+                "curves": { "description": "Evaluate the kept intermediate policies too (default true).", "type": "boolean" }
+            }),
+        ),
+        stage(
+            "report",
+            "Markdown report with SVG plots: final policies beside published figures, learning curves, ground paths coloured by support.",
+            &["inputs"],
+            json!({
+                "inputs": inputs("exactly one evaluate stage"),
+                "title": { "type": "string" },
+                "thesis": {
+                    "description": "Published figures shown beside ours.",
+                    "type": "object",
+                    "additionalProperties": false,
+                    "properties": {
+                        "source": { "type": "string" },
+                        "success_percent": { "description": "Test-set success (%) by stage name.", "type": "object", "additionalProperties": { "type": "number" } },
+                        "labels": { "description": "Display label by stage name.", "type": "object", "additionalProperties": { "type": "string" } }
+                    }
+                }
+            }),
+        ),
+    ];
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": "https://example.invalid/lfd/schemas/pipeline.schema.json",
+        "title": "lfd pipeline file",
+        "description": "A declarative pipeline (pipelines/*.toml), run by `lfd pipeline run FILE`. Stages run in file order and read earlier stages by name; every output is stamped with the hashes of its inputs, its parameters and the software version, and recomputed only when they change. Generated from crates/lfd-pipeline/src/pipeline/schema.rs; checked fresh by a test; validated with file and line by lfd_pipeline::pipeline::Pipeline::parse.",
+        "type": "object",
+        "additionalProperties": false,
+        "required": ["version", "name"],
+        "properties": {
+            "version": { "description": "Format version.", "const": PIPELINE_VERSION },
+            "name": { "description": "Pipeline name.", "type": "string" },
+            "title": { "description": "Report title.", "type": "string" },
+            "out_dir": { "description": "Output directory, relative to the pipeline file (default ../target/lfd/NAME).", "type": "string" },
+            "threads": { "description": "Threads for evaluations (default 2); results do not depend on it.", "type": "integer", "minimum": 1 },
+            "world": {
+                "description": "The simulated world.",
+                "type": "object",
+                "additionalProperties": false,
+                "properties": {
+                    "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100"] },
+                    "noise_level": { "description": "Plant noise level, 0 off, 1 default.", "type": "number", "minimum": 0 },
+                    "task": { "description": "Task (default positioning).", "enum": ["positioning", "positioning-with-action"] }
+                }
+            },
+            "stage": {
+                "description": "The stages, in order.",
+                "type": "array",
+                "items": { "oneOf": stages }
+            }
+        }
+    })
+}
+
+/// The schema as committed: pretty JSON with a final newline.
+pub fn schema_text() -> String {
+    let mut s = serde_json::to_string_pretty(&pipeline_schema()).unwrap_or_default();
+    s.push('\n');
+    s
+}

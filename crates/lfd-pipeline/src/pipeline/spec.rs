@@ -1,0 +1,521 @@
+//! Pipeline files: declarative stages with inputs and parameters (TOML;
+//! schema `schemas/pipeline.schema.json`).
+//!
+//! ```toml
+//! version = 1
+//! name = "positioning"
+//! out_dir = "../target/lfd/positioning"   # relative to this file
+//!
+//! [world]
+//! profile = "rmp200"
+//! noise_level = 1.0
+//!
+//! [[stage]]
+//! name = "demonstrations"
+//! kind = "demonstrate"
+//! goals = "baseline"
+//! seed = 11
+//!
+//! [[stage]]
+//! name = "demo-steps"
+//! kind = "convert"
+//! inputs = ["demonstrations"]
+//! ```
+//!
+//! Stages run in file order; `inputs` name earlier stages. Every stage's
+//! parameters are part of the hash its outputs are stamped with, so
+//! changing one recomputes that stage and what depends on it, and nothing
+//! else.
+
+use std::path::{Path, PathBuf};
+
+use lfd_log::Goal;
+use lfd_sim::{DemonstrationTeacherConfig, FeedbackTeacherConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::Error;
+use crate::files::read_text;
+use crate::sim::WorldSettings;
+
+/// Version of the pipeline file format.
+pub const PIPELINE_VERSION: u32 = 1;
+
+/// Which goals a demonstration stage drives to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum GoalsSpec {
+    /// A named set: `baseline` (the study's nine demonstrations to five goals).
+    Named(String),
+    /// Explicit goals `[x_m, y_m, theta_rad]`.
+    List(Vec<[f64; 3]>),
+}
+
+/// How a practice stage improves its policy after each practice run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Improvement {
+    /// The policy runs on the practice goal; the programmed feedback teacher
+    /// reviews the run and its annotation is applied (A-OPI).
+    Feedback,
+    /// The programmed demonstration teacher demonstrates the practice goal.
+    Demonstration,
+}
+
+/// Published figures to show beside ours, per policy stage name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ThesisFigures {
+    /// Where they are from (`Table 5.4, thesis line 1218`).
+    #[serde(default)]
+    pub source: String,
+    /// Test-set success in percent, by stage name.
+    #[serde(default)]
+    pub success_percent: std::collections::BTreeMap<String, f64>,
+    /// Label of each stage in the report, by stage name.
+    #[serde(default)]
+    pub labels: std::collections::BTreeMap<String, String>,
+}
+
+/// One stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum StageSpec {
+    /// Simulated teleoperated demonstrations, logged as the robot logs them.
+    Demonstrate {
+        /// Stage name.
+        name: String,
+        /// Goals.
+        goals: GoalsSpec,
+        /// Seed of the teacher's and the plant's randomness.
+        seed: u64,
+        /// Episode id of the first demonstration.
+        #[serde(default)]
+        first_episode: u32,
+        /// The teacher (default: `lfd-sim`'s defaults).
+        #[serde(default)]
+        teacher: Option<DemonstrationTeacherConfig>,
+    },
+    /// MCAP logs to one steps dataset (`lfd convert`).
+    Convert {
+        /// Stage name.
+        name: String,
+        /// Stages whose logs to convert.
+        #[serde(default)]
+        inputs: Vec<String>,
+        /// Log files (relative to the pipeline file), converted after the
+        /// inputs' logs.
+        #[serde(default)]
+        files: Vec<String>,
+    },
+    /// Datasets (and annotation files) to a training set, fit and bundle
+    /// (`lfd apply`, `lfd fit`, `lfd export`).
+    Train {
+        /// Stage name.
+        name: String,
+        /// Stages whose datasets to use.
+        inputs: Vec<String>,
+        /// Annotation files (relative to the pipeline file), in order.
+        #[serde(default)]
+        annotations: Vec<String>,
+    },
+    /// Practice runs: execute-feedback-update (or demonstrate-update) cycles
+    /// on practice goals, starting from a trained policy.
+    Practice {
+        /// Stage name.
+        name: String,
+        /// The `train` stage to start from.
+        inputs: Vec<String>,
+        /// What each practice run adds.
+        improvement: Improvement,
+        /// Practice runs in all (counting those taken over by `start_from`).
+        runs: usize,
+        /// Seed of the practice goals and the runs' noise.
+        practice_seed: u64,
+        /// Episode id of the first practice run.
+        #[serde(default)]
+        first_episode: u32,
+        /// Keep the policy after every this many runs (learning curves).
+        #[serde(default = "default_snapshot_every")]
+        snapshot_every: usize,
+        /// Take over the first `start_run` runs of this earlier practice
+        /// stage (same practice seed), then continue with `improvement`.
+        #[serde(default)]
+        start_from: Option<String>,
+        /// See `start_from`.
+        #[serde(default)]
+        start_run: usize,
+        /// Demonstration teacher (default: `lfd-sim`'s).
+        #[serde(default)]
+        teacher: Option<DemonstrationTeacherConfig>,
+        /// Feedback teacher (default: `lfd-sim`'s).
+        #[serde(default)]
+        feedback_teacher: Option<FeedbackTeacherConfig>,
+    },
+    /// Policies on a test set (`lfd eval`); with `curves`, every kept
+    /// policy of practice stages too.
+    Evaluate {
+        /// Stage name.
+        name: String,
+        /// `train` and `practice` stages whose policies to evaluate.
+        inputs: Vec<String>,
+        /// Seed of the test goals and their noise.
+        test_seed: u64,
+        /// Number of test goals.
+        #[serde(default = "default_test_goals")]
+        goals: usize,
+        /// Episode id of the first test execution.
+        #[serde(default = "default_test_episode")]
+        first_episode: u32,
+        /// Evaluate the kept intermediate policies too.
+        #[serde(default = "default_true")]
+        curves: bool,
+    },
+    /// The report: Markdown with SVG plots.
+    Report {
+        /// Stage name.
+        name: String,
+        /// The `evaluate` stage.
+        inputs: Vec<String>,
+        /// Report title.
+        #[serde(default)]
+        title: Option<String>,
+        /// Published figures shown beside ours.
+        #[serde(default)]
+        thesis: ThesisFigures,
+    },
+}
+
+fn default_snapshot_every() -> usize {
+    10
+}
+fn default_test_goals() -> usize {
+    lfd_sim::TEST_SET_SIZE
+}
+fn default_test_episode() -> u32 {
+    10_000
+}
+fn default_true() -> bool {
+    true
+}
+
+impl StageSpec {
+    /// Stage name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Demonstrate { name, .. }
+            | Self::Convert { name, .. }
+            | Self::Train { name, .. }
+            | Self::Practice { name, .. }
+            | Self::Evaluate { name, .. }
+            | Self::Report { name, .. } => name,
+        }
+    }
+
+    /// Kind name.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Demonstrate { .. } => "demonstrate",
+            Self::Convert { .. } => "convert",
+            Self::Train { .. } => "train",
+            Self::Practice { .. } => "practice",
+            Self::Evaluate { .. } => "evaluate",
+            Self::Report { .. } => "report",
+        }
+    }
+
+    /// Names of the stages it reads.
+    pub fn inputs(&self) -> Vec<&str> {
+        let mut v: Vec<&str> = match self {
+            Self::Demonstrate { .. } => Vec::new(),
+            Self::Convert { inputs, .. }
+            | Self::Train { inputs, .. }
+            | Self::Practice { inputs, .. }
+            | Self::Evaluate { inputs, .. }
+            | Self::Report { inputs, .. } => inputs.iter().map(String::as_str).collect(),
+        };
+        if let Self::Practice {
+            start_from: Some(s),
+            ..
+        } = self
+        {
+            v.push(s);
+        }
+        v
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPipeline {
+    version: u32,
+    name: String,
+    #[serde(default)]
+    title: Option<String>,
+    #[serde(default)]
+    out_dir: Option<String>,
+    #[serde(default)]
+    threads: Option<usize>,
+    #[serde(default)]
+    world: WorldSettings,
+    #[serde(default)]
+    stage: Vec<StageSpec>,
+}
+
+/// A parsed, checked pipeline.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pipeline {
+    /// The file it was read from.
+    pub file: PathBuf,
+    /// Directory relative paths in it are resolved against.
+    pub base_dir: PathBuf,
+    /// Name.
+    pub name: String,
+    /// Title.
+    pub title: Option<String>,
+    /// Output directory (resolved).
+    pub out_dir: PathBuf,
+    /// Threads for evaluations.
+    pub threads: usize,
+    /// The world.
+    pub world: WorldSettings,
+    /// Stages in order.
+    pub stages: Vec<StageSpec>,
+    text: String,
+}
+
+impl Pipeline {
+    /// Reads and checks a pipeline file.
+    pub fn read(path: &Path) -> Result<Self, Error> {
+        let text = read_text(path)?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and checks pipeline text read from `path`.
+    pub fn parse(path: &Path, text: &str) -> Result<Self, Error> {
+        let shown = path.display().to_string();
+        let raw: RawPipeline = toml::from_str(text).map_err(|e| {
+            let line = e.span().map_or(0, |s| {
+                text[..s.start.min(text.len())].matches('\n').count() + 1
+            });
+            Error::Pipeline {
+                at: format!("{shown}:{line}"),
+                reason: e.message().to_owned(),
+            }
+        })?;
+        let base_dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let out_dir = base_dir.join(
+            raw.out_dir
+                .clone()
+                .unwrap_or_else(|| format!("../target/lfd/{}", raw.name)),
+        );
+        let p = Self {
+            file: path.to_path_buf(),
+            base_dir,
+            name: raw.name,
+            title: raw.title,
+            out_dir,
+            threads: raw.threads.unwrap_or(2).max(1),
+            world: raw.world,
+            stages: raw.stage,
+            text: text.to_owned(),
+        };
+        if raw.version != PIPELINE_VERSION {
+            return Err(p.error_at(
+                "version",
+                format!(
+                    "pipeline version {} is not supported (this build reads {PIPELINE_VERSION})",
+                    raw.version
+                ),
+            ));
+        }
+        p.check()?;
+        Ok(p)
+    }
+
+    /// `file:line` of the line naming stage `name` (or the file).
+    pub fn stage_at(&self, name: &str) -> String {
+        let needle = format!("\"{name}\"");
+        let line = self
+            .text
+            .lines()
+            .position(|l| {
+                let t = l.trim_start();
+                t.starts_with("name") && t.contains(&needle)
+            })
+            .map_or(0, |i| i + 1);
+        format!("{}:{line}", self.file.display())
+    }
+
+    fn error_at(&self, key: &str, reason: String) -> Error {
+        Error::Pipeline {
+            at: format!(
+                "{}:{}",
+                self.file.display(),
+                crate::files::line_of_key(&self.text, key)
+            ),
+            reason,
+        }
+    }
+
+    /// Checks names, references and parameter ranges.
+    fn check(&self) -> Result<(), Error> {
+        let mut seen: Vec<(&str, &'static str)> = Vec::new();
+        for s in &self.stages {
+            let at = || self.stage_at(s.name());
+            let fail = |reason: String| Error::Pipeline { at: at(), reason };
+            let name = s.name();
+            if name.is_empty()
+                || !name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return Err(fail(format!(
+                    "stage name `{name}`: use letters, digits, `-` and `_` only"
+                )));
+            }
+            if seen.iter().any(|(n, _)| *n == name) {
+                return Err(fail(format!("stage `{name}` is defined twice")));
+            }
+            for input in s.inputs() {
+                let Some((_, kind)) = seen.iter().find(|(n, _)| *n == input) else {
+                    return Err(fail(format!(
+                        "stage `{name}` reads `{input}`, which is not an earlier stage"
+                    )));
+                };
+                let ok = match s {
+                    StageSpec::Convert { .. } => *kind == "demonstrate",
+                    StageSpec::Train { .. } => *kind == "convert",
+                    StageSpec::Practice { start_from, .. } => {
+                        if start_from.as_deref() == Some(input) {
+                            *kind == "practice"
+                        } else {
+                            *kind == "train"
+                        }
+                    }
+                    StageSpec::Evaluate { .. } => *kind == "train" || *kind == "practice",
+                    StageSpec::Report { .. } => *kind == "evaluate",
+                    StageSpec::Demonstrate { .. } => false,
+                };
+                if !ok {
+                    return Err(fail(format!(
+                        "a `{}` stage cannot read `{input}`, a `{kind}` stage",
+                        s.kind()
+                    )));
+                }
+            }
+            match s {
+                StageSpec::Demonstrate { goals, .. } => {
+                    if let GoalsSpec::Named(n) = goals
+                        && n != "baseline"
+                    {
+                        return Err(fail(format!(
+                            "goals = \"{n}\": the named sets are: baseline"
+                        )));
+                    }
+                    if matches!(goals, GoalsSpec::List(l) if l.is_empty()) {
+                        return Err(fail("goals: at least one goal is needed".into()));
+                    }
+                }
+                StageSpec::Convert { inputs, files, .. }
+                    if inputs.is_empty() && files.is_empty() =>
+                {
+                    return Err(fail("a convert stage needs `inputs` or `files`".into()));
+                }
+                StageSpec::Train { inputs, .. } if inputs.is_empty() => {
+                    return Err(fail("a train stage needs at least one input".into()));
+                }
+                StageSpec::Practice {
+                    inputs,
+                    runs,
+                    start_from,
+                    start_run,
+                    snapshot_every,
+                    ..
+                } => {
+                    if inputs.len() != 1 {
+                        return Err(fail(
+                            "a practice stage reads exactly one train stage".into(),
+                        ));
+                    }
+                    if *snapshot_every == 0 {
+                        return Err(fail("snapshot_every must be at least 1".into()));
+                    }
+                    if start_from.is_some() && (*start_run == 0 || *start_run > *runs) {
+                        return Err(fail(format!(
+                            "start_run = {start_run} must be in 1..={runs} with start_from"
+                        )));
+                    }
+                    if start_from.is_none() && *start_run != 0 {
+                        return Err(fail("start_run needs start_from".into()));
+                    }
+                }
+                StageSpec::Evaluate { inputs, goals, .. } => {
+                    if inputs.is_empty() || *goals == 0 {
+                        return Err(fail(
+                            "an evaluate stage needs inputs and at least one goal".into(),
+                        ));
+                    }
+                }
+                StageSpec::Report { inputs, .. } if inputs.len() != 1 => {
+                    return Err(fail(
+                        "a report stage reads exactly one evaluate stage".into(),
+                    ));
+                }
+                _ => {}
+            }
+            seen.push((name, s.kind()));
+        }
+        // A practice stage taken over must share the start stage and seed.
+        for s in &self.stages {
+            if let StageSpec::Practice {
+                name,
+                inputs,
+                practice_seed,
+                start_from: Some(from),
+                start_run,
+                ..
+            } = s
+                && let Some(StageSpec::Practice {
+                    inputs: from_inputs,
+                    practice_seed: from_seed,
+                    runs: from_runs,
+                    ..
+                }) = self.stages.iter().find(|t| t.name() == from)
+            {
+                if from_inputs != inputs || from_seed != practice_seed || start_run > from_runs {
+                    return Err(Error::Pipeline {
+                        at: self.stage_at(name),
+                        reason: format!(
+                            "start_from `{from}` must start from the same train stage, use the \
+                             same practice_seed and have at least start_run = {start_run} runs"
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The goals of a `goals` parameter.
+    pub fn goals(spec: &GoalsSpec) -> Vec<Goal> {
+        match spec {
+            GoalsSpec::Named(_) => lfd_sim::baseline_demonstration_goals(),
+            GoalsSpec::List(l) => l
+                .iter()
+                .map(|g| Goal {
+                    x_m: g[0],
+                    y_m: g[1],
+                    theta_rad: g[2],
+                })
+                .collect(),
+        }
+    }
+
+    /// A path written in the file, resolved against its directory.
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        self.base_dir.join(p)
+    }
+}

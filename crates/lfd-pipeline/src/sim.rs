@@ -1,0 +1,136 @@
+//! The simulator as the offline stages use it: the positioning world of
+//! `lfd-sim`, its programmed teachers, and policies run in it.
+
+use lfd_log::Goal;
+use lfd_policy::{Policy, SupportClass};
+use lfd_rmp::RobotProfile;
+use lfd_sim::{
+    DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, NoiseConfig,
+    PolicyController, PositioningWorld, WorldConfig,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::Error;
+
+/// The world a study runs in, as a pipeline file states it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSettings {
+    /// Built-in robot profile (`rmp200`, `rmp100`).
+    #[serde(default = "default_profile")]
+    pub profile: String,
+    /// Plant noise level (`lfd_sim::NoiseConfig::level`: 0 off, 1 the default).
+    #[serde(default = "default_noise")]
+    pub noise_level: f64,
+    /// Task (`positioning`).
+    #[serde(default = "default_task")]
+    pub task: String,
+}
+
+fn default_profile() -> String {
+    "rmp200".into()
+}
+fn default_noise() -> f64 {
+    1.0
+}
+fn default_task() -> String {
+    lfd_task::Positioning::NAME.into()
+}
+
+impl Default for WorldSettings {
+    fn default() -> Self {
+        Self {
+            profile: default_profile(),
+            noise_level: default_noise(),
+            task: default_task(),
+        }
+    }
+}
+
+impl WorldSettings {
+    /// The world.
+    pub fn world(&self) -> Result<PositioningWorld, Error> {
+        let profile = RobotProfile::builtin(&self.profile)
+            .map_err(|e| Error::Sim(format!("robot profile `{}`: {e}", self.profile)))?;
+        if !(self.noise_level.is_finite() && self.noise_level >= 0.0) {
+            return Err(Error::Sim(format!(
+                "noise_level {} must be finite and >= 0",
+                self.noise_level
+            )));
+        }
+        let mut config = WorldConfig::positioning();
+        config.profile = profile;
+        config.noise = NoiseConfig::level(self.noise_level);
+        config.task = self.task.clone();
+        PositioningWorld::new(config).map_err(|e| Error::Sim(e.to_string()))
+    }
+}
+
+/// One demonstration by the programmed teacher, logged.
+pub fn demonstrate(
+    world: &PositioningWorld,
+    teacher: &DemonstrationTeacherConfig,
+    episode_id: u32,
+    goal: Goal,
+    seed: u64,
+) -> Result<EpisodeResult, Error> {
+    let mut driver = DemonstrationTeacher::new(teacher.clone(), &world.config().profile, seed)
+        .map_err(|e| Error::Sim(e.to_string()))?;
+    let spec = EpisodeSpec::demonstration(episode_id, goal, seed, &teacher.name);
+    world
+        .run_episode(&spec, &mut driver)
+        .map_err(|e| Error::Sim(e.to_string()))
+}
+
+/// One execution of `policy`, logged with the bundle attached when
+/// `bundle` is given, without a log otherwise.
+pub fn execute(
+    world: &PositioningWorld,
+    policy: &Policy,
+    bundle: Option<(&str, &[u8])>,
+    episode_id: u32,
+    goal: Goal,
+    seed: u64,
+) -> Result<EpisodeResult, Error> {
+    let mut spec = EpisodeSpec::execution(episode_id, goal, seed);
+    spec = match bundle {
+        Some((name, bytes)) => spec.with_bundle(name, bytes.to_vec()),
+        None => spec.without_log(),
+    };
+    let mut driver = PolicyController::new(policy);
+    world
+        .run_episode(&spec, &mut driver)
+        .map_err(|e| Error::Sim(e.to_string()))
+}
+
+/// A support class as a small integer for compact paths (0 black, 1 dark
+/// blue, 2 light blue, 3 no prediction).
+pub fn class_code(class: Option<SupportClass>) -> u8 {
+    match class {
+        Some(SupportClass::Black) => 0,
+        Some(SupportClass::DarkBlue) => 1,
+        Some(SupportClass::LightBlue) => 2,
+        None => 3,
+    }
+}
+
+/// The drawn path of an episode: `[x, y, class code]` per step (odometry
+/// pose, as its log holds it), every `stride`-th step and the last.
+pub fn path_of(result: &EpisodeResult, stride: usize) -> Vec<[f64; 3]> {
+    let n = result.steps.len();
+    let stride = stride.max(1);
+    result
+        .steps
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % stride == 0 || *i + 1 == n)
+        .map(|(_, s)| {
+            let class = s.prediction.as_ref().map(|p| p.support_class);
+            [
+                s.odom_pose.x_m,
+                s.odom_pose.y_m,
+                f64::from(class_code(class)),
+            ]
+        })
+        .collect()
+}
