@@ -19,6 +19,7 @@ pub mod fit;
 pub mod log;
 pub mod pipeline;
 pub mod profile;
+pub mod review;
 
 use std::process::ExitCode;
 
@@ -78,6 +79,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Run declarative pipelines (the simulated studies).
     Pipeline(pipeline::PipelineArgs),
+    /// Serve the review page for an execution: select segments, give feedback.
+    Review(review::ReviewArgs),
 }
 
 /// Runs a parsed command line.
@@ -90,5 +93,6 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Export(args) => export::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Pipeline(args) => pipeline::run(args),
+        Command::Review(args) => review::run(args),
     }
 }

@@ -1,0 +1,694 @@
+//! Loading what a review shows: one execution episode of a log or steps
+//! dataset, its support classes, the demonstrations, and the operator set.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use lfd_dataset::{ConvertOptions, Manifest, StepRecord, convert, read_steps};
+use lfd_feedback::{
+    ExecutionStep, ExecutionTrace, OperatorSet, PredictionInfo, default_operator_set,
+    shipped_operator_set,
+};
+use lfd_log::{EpisodeEventKind, LogReader, LogRecord};
+use lfd_policy::{BundleCheck, PolicyBundle, SupportClass, SupportStats};
+use lfd_task::{Task, TaskContext, task_by_name};
+
+use crate::Error;
+
+/// Media type under which `lfd-run` attaches the bundle it ran to its log.
+pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
+
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+const PARQUET_MAGIC: &[u8] = b"PAR1";
+
+/// Which advice-operators the page offers.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum OperatorChoice {
+    /// The thesis's set for the task (Table 5.3 for positioning), or the
+    /// baseline operators of its action spec.
+    #[default]
+    TaskDefault,
+    /// A shipped set by name.
+    Shipped(String),
+    /// An operator-set file.
+    File(PathBuf),
+}
+
+/// What to review and how.
+#[derive(Debug, Clone, Default)]
+pub struct ReviewOptions {
+    /// An execution log (MCAP) or steps dataset (Parquet).
+    pub input: PathBuf,
+    /// The policy bundle that ran (its support statistics decide the
+    /// colours). Without it: the bundle attached to the log, if any, else
+    /// thresholds from the execution's own recorded support distances.
+    pub bundle: Option<PathBuf>,
+    /// The annotation file to open and save. Default:
+    /// `annotations/<input stem>-ep<episode>.toml`.
+    pub annotations: Option<PathBuf>,
+    /// Logs or datasets whose demonstrations are drawn underneath.
+    pub demos: Vec<PathBuf>,
+    /// Task (default: the dataset's, or the log's first execution's).
+    pub task: Option<String>,
+    /// Execution episode (default: the annotation file's, else the first).
+    pub episode: Option<u64>,
+    /// Operator set.
+    pub operators: OperatorChoice,
+    /// Teacher name proposed for a new file.
+    pub teacher: Option<String>,
+    /// Allow overwriting an annotation file that does not parse or is for
+    /// another execution.
+    pub force: bool,
+}
+
+/// Log or dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputKind {
+    /// An MCAP log, converted in memory (a temporary file, removed).
+    Log,
+    /// A Parquet steps dataset.
+    Dataset,
+}
+
+/// One displayed step (same order as the trace's steps).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepView {
+    /// The steps table's `step_index` (what annotation ranges name).
+    pub step_index: u64,
+    /// Seconds since the episode's start.
+    pub t_s: f64,
+    /// x m, y m, theta rad (odometry frame).
+    pub pose: [f64; 3],
+    /// Measured translational speed, m/s.
+    pub v_mps: f64,
+    /// Measured yaw rate, rad/s.
+    pub omega_radps: f64,
+    /// The executed action.
+    pub a: Vec<f64>,
+    /// Recorded support distance.
+    pub support_distance: Option<f64>,
+    /// Its display class, when thresholds apply to it.
+    pub class: Option<SupportClass>,
+    /// The sub-policy that predicted the step.
+    pub sub_policy: Option<String>,
+}
+
+/// Where the colour thresholds come from.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SupportSource {
+    /// A bundle's support statistics (given, or attached to the log).
+    Bundle,
+    /// The execution's own recorded support distances.
+    Recorded,
+    /// No support distance was recorded.
+    None,
+}
+
+/// Support thresholds of one sub-policy (or of the whole policy).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Thresholds {
+    /// Sub-policy name; `None` when they apply to every step.
+    pub sub_policy: Option<String>,
+    /// The statistics.
+    pub stats: SupportStats,
+}
+
+/// How the path is coloured, and the words the page shows about it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SupportView {
+    /// Source of the thresholds.
+    pub source: SupportSource,
+    /// One sentence a teacher reads: which thresholds, from where.
+    pub description: String,
+    /// The thresholds in force.
+    pub thresholds: Vec<Thresholds>,
+    /// Steps whose sub-policy the bundle does not know (shown grey).
+    pub unmatched_steps: usize,
+    /// Steps with no recorded support distance (shown grey).
+    pub missing_steps: usize,
+}
+
+/// A demonstration drawn underneath.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoPath {
+    /// `file ep N`.
+    pub label: String,
+    /// Positions (x m, y m).
+    pub xy: Vec<[f64; 2]>,
+}
+
+/// Everything one review shows and checks against.
+#[derive(Debug)]
+pub struct Review {
+    /// The input file.
+    pub input: PathBuf,
+    /// Log or dataset.
+    pub input_kind: InputKind,
+    /// Task name.
+    pub task_name: String,
+    /// SHA-256 of the log the execution was recorded in.
+    pub log_sha256: String,
+    /// Episode reviewed.
+    pub episode_id: u64,
+    /// Every execution of the input: (log SHA-256, episode).
+    pub executions: Vec<(String, u64)>,
+    /// The execution as feedback sees it.
+    pub trace: ExecutionTrace,
+    /// The same steps as displayed.
+    pub steps: Vec<StepView>,
+    /// Colours.
+    pub support: SupportView,
+    /// Demonstrations.
+    pub demos: Vec<DemoPath>,
+    /// The operator set offered.
+    pub operators: OperatorSet,
+    /// The control period of the task, s.
+    pub dt_s: f64,
+}
+
+impl Review {
+    /// The task (a new instance: sessions take ownership of one).
+    pub fn task(&self) -> Result<Box<dyn Task>, Error> {
+        task_by_name(&self.task_name).map_err(|source| Error::Task {
+            path: self.input.clone(),
+            source,
+        })
+    }
+}
+
+/// What a log says beyond its steps: episode tasks and an attached bundle.
+#[derive(Debug, Default)]
+struct LogExtras {
+    execution_tasks: Vec<String>,
+    bundle: Option<(String, Vec<u8>)>,
+}
+
+fn scan_log(path: &Path) -> Result<LogExtras, Error> {
+    let mut extras = LogExtras::default();
+    for record in LogReader::open(path)? {
+        match record? {
+            LogRecord::Episode { ev, .. }
+                if ev.event == EpisodeEventKind::Start
+                    && ev.kind == lfd_log::EpisodeKind::Execution =>
+            {
+                extras.execution_tasks.push(ev.task.clone());
+            }
+            LogRecord::Attachment {
+                name,
+                media_type,
+                data,
+            } if media_type == BUNDLE_MEDIA_TYPE && extras.bundle.is_none() => {
+                extras.bundle = Some((name, data));
+            }
+            _ => {}
+        }
+    }
+    Ok(extras)
+}
+
+fn kind_of(path: &Path) -> Result<InputKind, Error> {
+    let mut head = [0u8; 8];
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let mut n = 0;
+    while n < head.len() {
+        match file.read(&mut head[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(Error::io(path, "read", e)),
+        }
+    }
+    if head[..n].starts_with(MCAP_MAGIC) {
+        Ok(InputKind::Log)
+    } else if head[..n].starts_with(PARQUET_MAGIC) {
+        Ok(InputKind::Dataset)
+    } else {
+        Err(Error::not_reviewable(
+            path,
+            "neither an MCAP log nor a Parquet steps dataset (by its first bytes)",
+        ))
+    }
+}
+
+/// A directory removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new() -> Result<Self, Error> {
+        let base = std::env::temp_dir();
+        let pid = std::process::id();
+        for n in 0..1000u32 {
+            let dir = base.join(format!("lfd-review-{pid}-{n}"));
+            match std::fs::create_dir(&dir) {
+                Ok(()) => return Ok(Self(dir)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+                Err(e) => return Err(Error::io(dir, "create", e)),
+            }
+        }
+        Err(Error::io(
+            base,
+            "create a temporary directory in",
+            std::io::Error::other("1000 names taken"),
+        ))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Rows of a log (converted in a temporary file) or of a dataset.
+fn read_rows(
+    path: &Path,
+    kind: InputKind,
+    task: &str,
+) -> Result<(Manifest, Vec<StepRecord>), Error> {
+    match kind {
+        InputKind::Dataset => Ok(read_steps(path)?),
+        InputKind::Log => {
+            let dir = TempDir::new()?;
+            let out = dir.0.join("steps.parquet");
+            convert(&ConvertOptions::new(vec![path.to_path_buf()], task, &out))?;
+            Ok(read_steps(&out)?)
+        }
+    }
+}
+
+/// One episode's rows.
+struct EpisodeRows {
+    log_sha256: String,
+    episode_id: u64,
+    kind: String,
+    rows: Vec<StepRecord>,
+}
+
+fn u64_of(v: i64) -> u64 {
+    u64::try_from(v).unwrap_or(0)
+}
+
+fn episodes_of(
+    path: &Path,
+    manifest: &Manifest,
+    rows: Vec<StepRecord>,
+) -> Result<Vec<EpisodeRows>, Error> {
+    let mut out: Vec<EpisodeRows> = Vec::new();
+    let mut index: BTreeMap<(i32, i64), usize> = BTreeMap::new();
+    for row in rows {
+        let key = (row.log_index, row.episode_id);
+        let i = match index.get(&key) {
+            Some(&i) => i,
+            None => {
+                let log = usize::try_from(row.log_index)
+                    .ok()
+                    .and_then(|i| manifest.inputs.get(i))
+                    .ok_or_else(|| {
+                        Error::not_reviewable(
+                            path,
+                            format!(
+                                "a row names log_index {} not in the manifest",
+                                row.log_index
+                            ),
+                        )
+                    })?;
+                out.push(EpisodeRows {
+                    log_sha256: log.sha256.to_ascii_lowercase(),
+                    episode_id: u64_of(row.episode_id),
+                    kind: row.episode_kind.clone(),
+                    rows: Vec::new(),
+                });
+                index.insert(key, out.len() - 1);
+                out.len() - 1
+            }
+        };
+        out[i].rows.push(row);
+    }
+    Ok(out)
+}
+
+/// The trace and display steps of one episode; rows without an action are
+/// left out of both (as `lfd apply` leaves them out of the trace).
+fn trace_of(e: &EpisodeRows) -> (ExecutionTrace, Vec<StepView>) {
+    let context = e
+        .rows
+        .iter()
+        .find_map(|r| r.goal)
+        .map_or_else(TaskContext::none, |g| {
+            TaskContext::goal_pose(g[0], g[1], g[2])
+        });
+    let mut steps = Vec::with_capacity(e.rows.len());
+    let mut views = Vec::with_capacity(e.rows.len());
+    for r in &e.rows {
+        let Some(a) = r.a.clone() else { continue };
+        let prediction = match (r.predicting_point_id, r.support_distance) {
+            (Some(id), Some(d)) => Some(PredictionInfo {
+                predicting_point_id: u64_of(id),
+                support_distance: d,
+                predicting_sq_distance: r.predicting_sq_distance,
+                sub_policy: r.sub_policy.clone(),
+            }),
+            _ => None,
+        };
+        views.push(StepView {
+            step_index: u64_of(r.step_index),
+            t_s: r.t_s,
+            pose: r.pose,
+            v_mps: r.v_mps,
+            omega_radps: r.omega_radps,
+            a: a.clone(),
+            support_distance: r.support_distance,
+            class: None,
+            sub_policy: r.sub_policy.clone(),
+        });
+        steps.push(ExecutionStep::from_pose(
+            u64_of(r.step_index),
+            r.t_s,
+            r.pose,
+            r.v_mps,
+            r.omega_radps,
+            r.z.clone(),
+            a,
+            prediction,
+        ));
+    }
+    let trace = ExecutionTrace {
+        log_sha256: e.log_sha256.clone(),
+        episode_id: e.episode_id,
+        context,
+        primitive: e.rows.first().and_then(|r| r.primitive.clone()),
+        steps,
+    };
+    (trace, views)
+}
+
+fn fmt_threshold(v: f64) -> String {
+    format!("{v:.4}")
+}
+
+/// Colours the steps and says how.
+fn classify(steps: &mut [StepView], bundle: Option<(&Path, &PolicyBundle)>) -> SupportView {
+    let missing_steps = steps
+        .iter()
+        .filter(|s| s.support_distance.is_none())
+        .count();
+    let recorded: Vec<f64> = steps.iter().filter_map(|s| s.support_distance).collect();
+    match bundle {
+        Some((path, bundle)) => {
+            let subs = bundle.policy.sub_policies();
+            let thresholds: Vec<Thresholds> = subs
+                .iter()
+                .map(|s| Thresholds {
+                    sub_policy: (subs.len() > 1).then(|| s.name().to_owned()),
+                    stats: *s.support(),
+                })
+                .collect();
+            let mut unmatched_steps = 0;
+            for s in steps.iter_mut() {
+                let stats = if subs.len() == 1 {
+                    subs.first().map(|p| p.support())
+                } else {
+                    s.sub_policy
+                        .as_deref()
+                        .and_then(|n| subs.iter().find(|p| p.name() == n))
+                        .map(|p| p.support())
+                };
+                match (stats, s.support_distance) {
+                    (Some(st), Some(d)) => s.class = Some(st.classify(d)),
+                    (None, Some(_)) => unmatched_steps += 1,
+                    _ => {}
+                }
+            }
+            let name = path.file_name().map_or_else(
+                || path.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            let each: Vec<String> = thresholds
+                .iter()
+                .map(|t| {
+                    format!(
+                        "{}black < {}, light blue >= {} (lambda {}, {} points)",
+                        t.sub_policy
+                            .as_ref()
+                            .map_or_else(String::new, |n| format!("{n}: ")),
+                        fmt_threshold(t.stats.black_below),
+                        fmt_threshold(t.stats.light_blue_from),
+                        fmt_threshold(t.stats.lambda),
+                        t.stats.points
+                    )
+                })
+                .collect();
+            let mut description = format!(
+                "Support thresholds from bundle {name} (training-set 1-NN distances, Poisson \
+                 model mu = lambda, sigma = sqrt(lambda)): {}.",
+                each.join("; ")
+            );
+            if unmatched_steps > 0 {
+                description.push_str(&format!(
+                    " {unmatched_steps} steps name a sub-policy the bundle lacks: grey."
+                ));
+            }
+            SupportView {
+                source: SupportSource::Bundle,
+                description,
+                thresholds,
+                unmatched_steps,
+                missing_steps,
+            }
+        }
+        None if recorded.is_empty() => SupportView {
+            source: SupportSource::None,
+            description: "No support distance recorded for this execution: the path is grey."
+                .to_owned(),
+            thresholds: Vec::new(),
+            unmatched_steps: 0,
+            missing_steps,
+        },
+        None => {
+            let stats = SupportStats::from_distances(&recorded);
+            for s in steps.iter_mut() {
+                s.class = s.support_distance.map(|d| stats.classify(d));
+            }
+            SupportView {
+                source: SupportSource::Recorded,
+                description: format!(
+                    "No bundle: thresholds from this execution's own recorded support distances \
+                     (Poisson model, lambda = their mean = {} over {} steps): black < {}, light \
+                     blue >= {}. Give --bundle for the training set's thresholds.",
+                    fmt_threshold(stats.lambda),
+                    stats.points,
+                    fmt_threshold(stats.black_below),
+                    fmt_threshold(stats.light_blue_from)
+                ),
+                thresholds: vec![Thresholds {
+                    sub_policy: None,
+                    stats,
+                }],
+                unmatched_steps: 0,
+                missing_steps,
+            }
+        }
+    }
+}
+
+fn file_label(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+fn operator_set(choice: &OperatorChoice, task: &dyn Task) -> Result<OperatorSet, Error> {
+    Ok(match choice {
+        OperatorChoice::TaskDefault => default_operator_set(task)?,
+        OperatorChoice::Shipped(name) => shipped_operator_set(name, &task.action_spec())?,
+        OperatorChoice::File(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "read", e))?;
+            OperatorSet::parse(&path.display().to_string(), &text, &task.action_spec())?
+        }
+    })
+}
+
+/// The episode a new review opens on: the one asked for, else the one the
+/// annotation file names (when it is in the input), else the first.
+fn choose_episode(
+    input: &Path,
+    executions: &[(String, u64)],
+    asked: Option<u64>,
+    annotation: Option<&Path>,
+) -> Result<usize, Error> {
+    let known = || {
+        executions
+            .iter()
+            .map(|(_, e)| e.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let from_file = annotation
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|text| lfd_feedback::AnnotationFile::parse("annotation", &text).ok())
+        .map(|f| f.annotation().execution.clone());
+    if let Some(episode) = asked {
+        let candidates: Vec<usize> = (0..executions.len())
+            .filter(|&i| executions[i].1 == episode)
+            .collect();
+        let preferred = from_file.as_ref().and_then(|r| {
+            candidates
+                .iter()
+                .copied()
+                .find(|&i| executions[i].0.eq_ignore_ascii_case(&r.log_sha256))
+        });
+        return preferred
+            .or_else(|| candidates.first().copied())
+            .ok_or_else(|| Error::UnknownEpisode {
+                path: input.to_path_buf(),
+                episode,
+                known: known(),
+            });
+    }
+    let by_file = from_file.and_then(|r| {
+        executions
+            .iter()
+            .position(|(s, e)| s.eq_ignore_ascii_case(&r.log_sha256) && *e == r.episode_id)
+    });
+    Ok(by_file.unwrap_or(0))
+}
+
+/// Default annotation file of a review: `annotations/<stem>-ep<N>.toml`.
+pub fn default_annotation_path(input: &Path, episode_id: u64) -> PathBuf {
+    let stem = input
+        .file_stem()
+        .map_or_else(|| "review".to_owned(), |s| s.to_string_lossy().into_owned());
+    PathBuf::from("annotations").join(format!("{stem}-ep{episode_id}.toml"))
+}
+
+/// Loads a review. Reads the input (converting a log in a temporary file
+/// that is removed), the bundle, the demonstrations and the operator set;
+/// writes nothing.
+pub fn load(opts: &ReviewOptions) -> Result<Review, Error> {
+    let input = &opts.input;
+    let kind = kind_of(input)?;
+    let extras = match kind {
+        InputKind::Log => scan_log(input)?,
+        InputKind::Dataset => LogExtras::default(),
+    };
+    let task_name = match (&opts.task, kind) {
+        (Some(t), _) => t.clone(),
+        (None, InputKind::Dataset) => lfd_dataset::read_manifest(input)?.task.name,
+        (None, InputKind::Log) => extras.execution_tasks.first().cloned().ok_or_else(|| {
+            Error::not_reviewable(input, "the log holds no execution episode (no start event)")
+        })?,
+    };
+    let task = task_by_name(&task_name).map_err(|source| Error::Task {
+        path: input.clone(),
+        source,
+    })?;
+    let (manifest, rows) = read_rows(input, kind, &task_name)?;
+    if manifest.task.name != task_name {
+        return Err(Error::not_reviewable(
+            input,
+            format!(
+                "dataset is for task `{}`, not `{task_name}`",
+                manifest.task.name
+            ),
+        ));
+    }
+    let episodes = episodes_of(input, &manifest, rows)?;
+    let executions: Vec<(String, u64)> = episodes
+        .iter()
+        .filter(|e| e.kind == "execution")
+        .map(|e| (e.log_sha256.clone(), e.episode_id))
+        .collect();
+    if executions.is_empty() {
+        return Err(Error::not_reviewable(
+            input,
+            "no execution episode: a review is of a policy's run (demonstrations can be \
+             drawn underneath with --demos)",
+        ));
+    }
+    let chosen = choose_episode(
+        input,
+        &executions,
+        opts.episode,
+        opts.annotations.as_deref(),
+    )?;
+    let (log_sha256, episode_id) = executions[chosen].clone();
+    let episode = episodes
+        .iter()
+        .find(|e| e.kind == "execution" && e.log_sha256 == log_sha256 && e.episode_id == episode_id)
+        .ok_or_else(|| Error::not_reviewable(input, "execution vanished"))?;
+    let (trace, mut steps) = trace_of(episode);
+    if steps.is_empty() {
+        return Err(Error::not_reviewable(
+            input,
+            format!("execution episode {episode_id} has no step with an action"),
+        ));
+    }
+
+    let bundle = match (&opts.bundle, &extras.bundle) {
+        (Some(path), _) => {
+            let bytes = std::fs::read(path).map_err(|e| Error::io(path, "read", e))?;
+            Some((path.clone(), bytes))
+        }
+        (None, Some((name, bytes))) => {
+            Some((input.join(format!("attachment:{name}")), bytes.clone()))
+        }
+        (None, None) => None,
+    };
+    let bundle = match bundle {
+        Some((path, bytes)) => {
+            let check = BundleCheck {
+                task: task.as_ref(),
+                robot_profile: None,
+            };
+            let b = PolicyBundle::from_bytes(&bytes, &check).map_err(|source| Error::Bundle {
+                path: path.clone(),
+                source,
+            })?;
+            Some((path, b))
+        }
+        None => None,
+    };
+    let support = classify(&mut steps, bundle.as_ref().map(|(p, b)| (p.as_path(), b)));
+
+    let mut demos: Vec<DemoPath> = episodes
+        .iter()
+        .filter(|e| e.kind == "demonstration")
+        .map(|e| DemoPath {
+            label: format!("{} ep {}", file_label(input), e.episode_id),
+            xy: e.rows.iter().map(|r| [r.pose[0], r.pose[1]]).collect(),
+        })
+        .collect();
+    for path in &opts.demos {
+        let k = kind_of(path)?;
+        let (m, rows) = read_rows(path, k, &task_name)?;
+        for e in episodes_of(path, &m, rows)? {
+            if e.kind == "demonstration" {
+                demos.push(DemoPath {
+                    label: format!("{} ep {}", file_label(path), e.episode_id),
+                    xy: e.rows.iter().map(|r| [r.pose[0], r.pose[1]]).collect(),
+                });
+            }
+        }
+    }
+
+    let operators = operator_set(&opts.operators, task.as_ref())?;
+    let dt_s = task.action_spec().control_period_s;
+    Ok(Review {
+        input: input.clone(),
+        input_kind: kind,
+        task_name,
+        log_sha256,
+        episode_id,
+        executions,
+        trace,
+        steps,
+        support,
+        demos,
+        operators,
+        dt_s,
+    })
+}
