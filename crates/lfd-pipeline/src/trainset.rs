@@ -418,14 +418,17 @@ impl TrainingSet {
             .and_then(|kv| kv.iter().find(|k| k.key == TRAINING_MANIFEST_KEY))
             .and_then(|k| k.value.clone())
             .ok_or_else(|| not(format!("no `{TRAINING_MANIFEST_KEY}` footer metadata")))?;
-        let manifest: TrainingManifest = serde_json::from_str(&text)
-            .map_err(|e| not(format!("manifest does not parse: {e}")))?;
-        if manifest.table_kind != TRAINING_TABLE_KIND {
+        let kind = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("table_kind")?.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        if kind != TRAINING_TABLE_KIND {
             return Err(not(format!(
-                "table kind `{}` (a steps dataset? run `lfd apply` on it first)",
-                manifest.table_kind
+                "table kind `{kind}` (a steps dataset? `lfd apply` makes a training set of it)"
             )));
         }
+        let manifest: TrainingManifest = serde_json::from_str(&text)
+            .map_err(|e| not(format!("manifest does not parse: {e}")))?;
         if manifest.schema_version != TRAINING_SCHEMA_VERSION {
             return Err(not(format!(
                 "schema version {}, this build reads {TRAINING_SCHEMA_VERSION}",
@@ -551,5 +554,86 @@ pub fn new_manifest(task: &dyn lfd_task::Task) -> TrainingManifest {
         rows: 0,
         sources: BTreeMap::new(),
         critiqued_points: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn set_of(rows: &[(u64, u8, f64, [f64; 3], [f64; 2], Option<(u32, u32)>)]) -> TrainingSet {
+        let task = lfd_task::task_by_name("positioning").expect("task");
+        let mut dataset = Dataset::new(3, 2).expect("dims");
+        let mut origins = Vec::new();
+        for (i, (id, kind, scale, z, a, ann)) in rows.iter().enumerate() {
+            let source = [
+                SourceKind::Demonstration,
+                SourceKind::PositiveCredit,
+                SourceKind::Correction,
+            ][usize::from(*kind % 3)];
+            let mut meta = PointMeta::new(*id, source, "t");
+            meta.critique_scale = *scale;
+            if i % 2 == 0 {
+                meta.primitive = Some("left".into());
+            }
+            if dataset.push(meta, z, a).is_err() {
+                continue; // a duplicate id drawn by the strategy
+            }
+            origins.push(PointOrigin {
+                log_sha256: format!("{:064x}", id),
+                episode_id: i as u64,
+                step_index: *id % 1000,
+                annotation: ann.map(|(item, line)| AnnotationOrigin {
+                    file: "a.toml".into(),
+                    content_sha256: "ab".repeat(32),
+                    item_index: item,
+                    item_line: line,
+                    operator: (item % 2 == 0).then(|| "turn_tightness".to_owned()),
+                    param: (item % 4 == 0).then(|| "more".to_owned()),
+                }),
+            });
+        }
+        let mut set = TrainingSet {
+            dataset,
+            origins,
+            manifest: new_manifest(task.as_ref()),
+        };
+        set.refresh_counts();
+        set
+    }
+
+    proptest! {
+        #[test]
+        fn parquet_round_trip_is_exact_and_deterministic(
+            rows in proptest::collection::vec(
+                (0u64..(1 << 62), 0u8..3, 1.0f64..1e6,
+                 proptest::array::uniform3(-1e3f64..1e3), proptest::array::uniform2(-2.0f64..2.0),
+                 proptest::option::of((0u32..50, 1u32..500))),
+                1..40,
+            )
+        ) {
+            let set = set_of(&rows);
+            let dir = std::env::temp_dir().join(format!("lfd-trainset-prop-{}", std::process::id()));
+            let path = dir.join("t.parquet");
+            set.write(&path).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let back = TrainingSet::read(&path).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            prop_assert_eq!(&back, &set);
+            let again = set.to_parquet_bytes(&path).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            prop_assert_eq!(std::fs::read(&path).map_err(|e| TestCaseError::fail(e.to_string()))?, again);
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+
+    #[test]
+    fn a_steps_dataset_is_not_a_training_set() {
+        let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/datasets/demo-positioning.parquet");
+        let err = TrainingSet::read(&fixture).expect_err("a steps table");
+        let text = err.to_string();
+        assert!(
+            text.contains("demo-positioning.parquet") && text.contains("lfd apply"),
+            "{text}"
+        );
     }
 }

@@ -563,8 +563,7 @@ impl Runner<'_> {
                 });
             }
         }
-        for r in *start_run..*runs {
-            let goal = goals[r];
+        for (r, &goal) in goals.iter().enumerate().skip(*start_run) {
             let seed = derive_seed(*practice_seed, "practice-episode", r as u64);
             let episode = first_episode.saturating_add(r as u32);
             let dir = self.out().join(name).join(format!("run-{:03}", r + 1));

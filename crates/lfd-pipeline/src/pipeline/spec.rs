@@ -452,12 +452,10 @@ impl Pipeline {
                         return Err(fail("start_run needs start_from".into()));
                     }
                 }
-                StageSpec::Evaluate { inputs, goals, .. } => {
-                    if inputs.is_empty() || *goals == 0 {
-                        return Err(fail(
-                            "an evaluate stage needs inputs and at least one goal".into(),
-                        ));
-                    }
+                StageSpec::Evaluate { inputs, goals, .. } if inputs.is_empty() || *goals == 0 => {
+                    return Err(fail(
+                        "an evaluate stage needs inputs and at least one goal".into(),
+                    ));
                 }
                 StageSpec::Report { inputs, .. } if inputs.len() != 1 => {
                     return Err(fail(
@@ -484,16 +482,15 @@ impl Pipeline {
                     runs: from_runs,
                     ..
                 }) = self.stages.iter().find(|t| t.name() == from)
+                && (from_inputs != inputs || from_seed != practice_seed || start_run > from_runs)
             {
-                if from_inputs != inputs || from_seed != practice_seed || start_run > from_runs {
-                    return Err(Error::Pipeline {
-                        at: self.stage_at(name),
-                        reason: format!(
-                            "start_from `{from}` must start from the same train stage, use the \
-                             same practice_seed and have at least start_run = {start_run} runs"
-                        ),
-                    });
-                }
+                return Err(Error::Pipeline {
+                    at: self.stage_at(name),
+                    reason: format!(
+                        "start_from `{from}` must start from the same train stage, use the \
+                         same practice_seed and have at least start_run = {start_run} runs"
+                    ),
+                });
             }
         }
         Ok(())
