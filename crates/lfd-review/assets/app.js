@@ -438,7 +438,7 @@
   let previewSeq = 0;
   async function refreshPreview() {
     const c = candidate(); const box = $('preview'); $('add-error').hidden = true;
-    if (!c) { box.hidden = true; S.preview = null; S.ghost = null; S.staticTime = null; S.needs = true; return; }
+    if (!c) { box.hidden = true; box.textContent = ''; S.preview = null; S.ghost = null; S.staticTime = null; S.needs = true; return; }
     const seq = ++previewSeq;
     const r = await api('/api/preview', { item: c });
     if (seq !== previewSeq) return;

@@ -1,0 +1,323 @@
+//! The review page in a real browser (Debian's headless Chromium driven
+//! through chromedriver): load the fixture execution, select a segment by
+//! dragging on the path, choose an operator and its parameter, preview,
+//! add, tag a second segment during playback and credit it, save; the
+//! saved file validates, applies through `FeedbackSession` to exactly the
+//! expected points, and `lfd apply` (its library half) takes it. Then the
+//! file is reopened and edited, and a malformed file is shown and not
+//! overwritten. Screenshots: `target/review-artifacts/*.png`.
+//!
+//! Skips (saying so) when chromium or chromedriver is missing, unless
+//! `LFD_REQUIRE_BROWSER=1`, when that is a failure.
+
+#[path = "browser/webdriver.rs"]
+mod webdriver;
+
+use std::path::{Path, PathBuf};
+
+use lfd_feedback::{AnnotationFile, Feedback, FeedbackSession, Segment};
+use lfd_review::{OperatorChoice, ReviewOptions, Server};
+use serde_json::json;
+use webdriver::{Browser, artefact_dir, browser_available};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn options(annotations: &Path) -> ReviewOptions {
+    let r = repo();
+    ReviewOptions {
+        input: r.join("fixtures/logs/exec-positioning.mcap"),
+        bundle: Some(r.join("fixtures/bundles/positioning-small.lfdb")),
+        annotations: Some(annotations.to_path_buf()),
+        demos: vec![r.join("fixtures/datasets/demo-positioning.parquet")],
+        operators: OperatorChoice::TaskDefault,
+        teacher: Some("browser-test".to_owned()),
+        ..ReviewOptions::default()
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("review-browser-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+fn open_page(b: &Browser, server: &Server) {
+    b.goto(&server.url());
+    b.wait_for(
+        "window.lfdReview && window.lfdReview.ready",
+        "the page to load",
+    );
+}
+
+fn point(b: &Browser, i: usize) -> (f64, f64) {
+    let v = b.js(
+        "return window.lfdReview.pointToClient(arguments[0]);",
+        json!([i]),
+    );
+    (v["x"].as_f64().expect("x"), v["y"].as_f64().expect("y"))
+}
+
+#[test]
+fn select_apply_save_reopen_in_chromium() {
+    if !browser_available("select_apply_save_reopen_in_chromium") {
+        return;
+    }
+    let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
+    let dir = scratch("main");
+    let file = dir.join("exec-positioning-ep0.toml");
+    let state = lfd_review::open(&options(&file)).expect("open review");
+    let steps: Vec<u64> = state.review.steps.iter().map(|s| s.step_index).collect();
+    let server = Server::start(state, 0).expect("server");
+    let b = Browser::start(1400, 900);
+    open_page(&b, &server);
+    b.screenshot(&art.join("01-loaded.png"));
+
+    // Interactive tagging: play, tag a start and an end, pause.
+    b.click("#speed");
+    b.click("#speed option[value='2']");
+    b.js("document.activeElement.blur();", json!([]));
+    b.key(" ");
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    b.key("t");
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    b.key("t");
+    b.key(" ");
+    let tagged = b.js("return window.lfdReview.state.sel;", json!([]));
+    let (t0, t1) = (
+        tagged[0].as_u64().expect("tag start") as usize,
+        tagged[1].as_u64().expect("tag end") as usize,
+    );
+    assert!(t0 < t1 && t1 < 110, "tagged segment {t0}..{t1}");
+    b.click("input[name=choice][data-feedback=credit]");
+    b.wait_for(
+        "document.getElementById('preview-summary')",
+        "the credit preview",
+    );
+    assert!(
+        b.text("#preview-summary")
+            .contains(&format!("adds {} point(s)", t1 - t0 + 1))
+    );
+    b.click("#add");
+    b.wait_for(
+        "document.querySelectorAll('#items li').length === 1",
+        "the first item",
+    );
+
+    // Drag along the path from position 120 to 170.
+    let (a, z) = (120usize, 170usize);
+    let pts: Vec<(f64, f64)> = (a..=z).step_by(5).map(|i| point(&b, i)).collect();
+    b.drag(&pts, 15);
+    let sel = b.js("return window.lfdReview.state.sel;", json!([]));
+    assert_eq!(sel, json!([a, z]), "the drag selects the dragged stretch");
+    assert!(
+        b.text("#selection")
+            .starts_with(&format!("steps {}–{}", steps[a], steps[z])),
+        "{}",
+        b.text("#selection")
+    );
+    b.click("input[name=choice][data-operator=turn_tightness]");
+    b.click("select[data-operator=turn_tightness] option[value=more]");
+    b.wait_for(
+        "(document.getElementById('preview-summary')||{}).textContent && document.getElementById('preview-summary').textContent.includes('[more]')",
+        "the operator preview",
+    );
+    let summary = b.text("#preview-summary");
+    assert!(
+        summary.contains(&format!("adds {} corrected point(s)", z - a + 1)),
+        "{summary}"
+    );
+    b.screenshot(&art.join("02-preview-turn-tightness.png"));
+    b.type_into("#note", "too wide at the end");
+    b.click("#add");
+    b.wait_for(
+        "document.querySelectorAll('#items li').length === 2",
+        "the second item",
+    );
+    b.click("#save");
+    b.wait_for(
+        "document.getElementById('save-status').textContent.startsWith('saved')",
+        "the save",
+    );
+    b.screenshot(&art.join("03-saved.png"));
+
+    // The file validates and applies to exactly the expected points.
+    let text = std::fs::read_to_string(&file).expect("saved file");
+    let parsed = AnnotationFile::parse(&file.display().to_string(), &text).expect("valid file");
+    let ann = parsed.annotation();
+    assert_eq!(ann.teacher, "browser-test");
+    assert_eq!(ann.items.len(), 2);
+    assert_eq!(
+        ann.items[0].segment,
+        Segment::Steps {
+            first: steps[t0],
+            last: steps[t1]
+        }
+    );
+    assert_eq!(ann.items[0].feedback, Feedback::Credit);
+    assert_eq!(
+        ann.items[1].segment,
+        Segment::Steps {
+            first: steps[a],
+            last: steps[z]
+        }
+    );
+    assert_eq!(
+        ann.items[1].feedback,
+        Feedback::Operator {
+            name: "turn_tightness".into(),
+            param: Some("more".into())
+        }
+    );
+    assert_eq!(ann.items[1].note.as_deref(), Some("too wide at the end"));
+
+    let fresh = lfd_review::load(&options(&file)).expect("reload");
+    let mut session = FeedbackSession::new(fresh.task().expect("task"), fresh.operators.clone())
+        .expect("session");
+    let batch = session.apply(&parsed, &fresh.trace).expect("applies");
+    let executed: Vec<Vec<f64>> = fresh.trace.steps[a..=z]
+        .iter()
+        .map(|s| s.a.clone())
+        .collect();
+    let expected = fresh
+        .operators
+        .correct_actions("turn_tightness", Some("more"), &executed)
+        .expect("operator");
+    let credit = t1 - t0 + 1;
+    assert_eq!(batch.points.len(), credit + (z - a + 1));
+    for (k, p) in batch.points[..credit].iter().enumerate() {
+        let s = &fresh.trace.steps[t0 + k];
+        assert_eq!(
+            (p.origin.step_index, &p.action, &p.observation),
+            (s.step_index, &s.a, &s.z)
+        );
+    }
+    for (k, p) in batch.points[credit..].iter().enumerate() {
+        let s = &fresh.trace.steps[a + k];
+        assert_eq!(p.origin.step_index, s.step_index);
+        assert_eq!(p.observation, s.z, "an action operator keeps z");
+        assert_eq!(
+            p.action, expected[k],
+            "corrected action at step {}",
+            s.step_index
+        );
+        assert!(
+            p.action[0] < s.a[0] && p.action[1] >= s.a[1],
+            "more = v dec, omega inc"
+        );
+    }
+
+    // `lfd apply` takes it: demonstrations plus the two items' points.
+    let r = repo();
+    let out = dir.join("train.parquet");
+    let report = lfd_pipeline::apply::apply(&lfd_pipeline::apply::ApplyOptions {
+        datasets: vec![
+            r.join("fixtures/datasets/demo-positioning.parquet"),
+            r.join("fixtures/datasets/exec-positioning.parquet"),
+        ],
+        annotations: vec![file.clone()],
+        task: None,
+        operators: lfd_pipeline::apply::OperatorChoice::TaskDefault,
+        out: out.clone(),
+    })
+    .expect("lfd apply accepts the saved file");
+    assert_eq!(
+        report.sources.get("correction").copied(),
+        Some((z - a + 1) as u64),
+        "{report:?}"
+    );
+    assert_eq!(
+        report.sources.get("positive_credit").copied(),
+        Some(credit as u64),
+        "{report:?}"
+    );
+    assert_eq!(report.annotations[0].points, batch.points.len() as u64);
+
+    // Reopen: the items come back; delete the credit and save again.
+    drop(server);
+    let server =
+        Server::start(lfd_review::open(&options(&file)).expect("reopen"), 0).expect("server");
+    open_page(&b, &server);
+    b.wait_for(
+        "document.querySelectorAll('#items li').length === 2",
+        "the reopened items",
+    );
+    assert!(b.text("#file-banner").contains("opened 2 item(s)"));
+    b.click("#items li[data-index='0'] button.delete");
+    b.click("#save");
+    b.wait_for(
+        "document.getElementById('save-status').textContent.startsWith('saved 1 item')",
+        "the second save",
+    );
+    b.screenshot(&art.join("04-reopened-edited.png"));
+    let again =
+        AnnotationFile::parse("f", &std::fs::read_to_string(&file).expect("file")).expect("valid");
+    assert_eq!(again.annotation().items.len(), 1);
+    assert_eq!(again.annotation().items[0], ann.items[1]);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn malformed_file_is_shown_and_not_overwritten_in_chromium() {
+    if !browser_available("malformed_file_is_shown_and_not_overwritten_in_chromium") {
+        return;
+    }
+    let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
+    let dir = scratch("malformed");
+    let file = dir.join("broken.toml");
+    let garbage = "version = 1\nteacher = \"x\"\n[execution]\nlog_sha256 = \"nope\"\nepisode = 0\n";
+    std::fs::write(&file, garbage).expect("write");
+    let server =
+        Server::start(lfd_review::open(&options(&file)).expect("open"), 0).expect("server");
+    let b = Browser::start(1400, 900);
+    open_page(&b, &server);
+    let banner = b.text("#file-banner");
+    assert!(
+        banner.contains("broken.toml:4"),
+        "names the file and line: {banner}"
+    );
+    assert!(banner.contains("will not be overwritten"), "{banner}");
+    // Add an item and try to save over it.
+    let pts: Vec<(f64, f64)> = (40..=80).step_by(10).map(|i| point(&b, i)).collect();
+    b.drag(&pts, 10);
+    b.click("input[name=choice][data-feedback=credit]");
+    b.wait_for("document.getElementById('preview-summary')", "the preview");
+    b.click("#add");
+    b.wait_for(
+        "document.querySelectorAll('#items li').length === 1",
+        "the item",
+    );
+    b.click("#save");
+    b.wait_for(
+        "document.getElementById('save-status').className.includes('bad')",
+        "the refusal",
+    );
+    assert!(b.text("#save-status").contains("was not overwritten"));
+    b.screenshot(&art.join("05-malformed-refused.png"));
+    assert_eq!(
+        std::fs::read_to_string(&file).expect("file"),
+        garbage,
+        "untouched"
+    );
+    // Save as: a new file beside it, the broken one still untouched.
+    b.click("#save-as");
+    b.wait_for(
+        "document.getElementById('save-status').textContent.startsWith('saved')",
+        "the save as",
+    );
+    let new = dir.join("broken.1.toml");
+    AnnotationFile::parse("n", &std::fs::read_to_string(&new).expect("new file")).expect("valid");
+    assert_eq!(
+        std::fs::read_to_string(&file).expect("file"),
+        garbage,
+        "still untouched"
+    );
+}
