@@ -131,6 +131,10 @@ fn counts(f: &CanFrame) -> (i16, i16) {
 struct RunLog {
     rx: Vec<(u64, CanFrame)>,
     tx: Vec<(u64, CanFrame)>,
+    /// Position of each `rx` and `tx` entry in the log's record order (the
+    /// order the runtime processed and sent them in).
+    rx_pos: Vec<usize>,
+    tx_pos: Vec<usize>,
     status: usize,
     steps: Vec<(u64, serde_json::Value)>,
     events: Vec<(u64, serde_json::Value)>,
@@ -142,20 +146,26 @@ struct RunLog {
 fn read_run_log(path: &Path) -> RunLog {
     let mut c = RunLog::default();
     let reader = LogReader::open(path).unwrap_or_else(|e| panic!("open {}: {e}", path.display()));
-    for rec in reader {
+    for (pos, rec) in reader.enumerate() {
         match rec.unwrap_or_else(|e| panic!("read {}: {e}", path.display())) {
             LogRecord::Can {
                 dir: Direction::Rx,
                 time_ns,
                 frame,
                 ..
-            } => c.rx.push((time_ns, frame)),
+            } => {
+                c.rx.push((time_ns, frame));
+                c.rx_pos.push(pos);
+            }
             LogRecord::Can {
                 dir: Direction::Tx,
                 time_ns,
                 frame,
                 ..
-            } => c.tx.push((time_ns, frame)),
+            } => {
+                c.tx.push((time_ns, frame));
+                c.tx_pos.push(pos);
+            }
             LogRecord::Status { .. } => c.status += 1,
             LogRecord::Json {
                 channel,
@@ -471,39 +481,61 @@ fn a_fault_bit_stops_the_robot_and_nothing_moves_afterwards() {
         && e["status_word_1"].as_u64().is_some_and(|w| w & 0x2000 != 0)));
     let has_fault =
         |f: &CanFrame| f.id == 0x680 && u16::from_be_bytes([f.data[2], f.data[3]]) & 0x2000 != 0;
-    // In the runtime's log: moving before the first fault frame, zero after.
-    let fault_ns =
+    // In the runtime's log, in the order it processed frames and sent
+    // commands: moving before it read the first fault frame, zero after.
+    let first =
         c.rx.iter()
-            .find(|r| has_fault(&r.1))
-            .map(|r| r.0)
+            .position(|r| has_fault(&r.1))
             .expect("fault frame");
-    assert!(
+    let fault_pos = c.rx_pos[first];
+    let before_after = |after: bool| {
         c.tx.iter()
-            .any(|(t, f)| *t < fault_ns && !is_zero_command(f))
-    );
+            .zip(&c.tx_pos)
+            .filter(move |(_, p)| (**p > fault_pos) == after)
+            .map(|(t, _)| t.1)
+    };
     assert!(
-        c.tx.iter()
-            .filter(|(t, _)| *t > fault_ns)
-            .all(|(_, f)| is_zero_command(f))
+        before_after(false).any(|f| !is_zero_command(&f)),
+        "it drove"
     );
-    // On the bus, independently: no motion command after the first fault.
+    assert!(before_after(true).count() >= 1, "a stop after the fault");
+    assert!(
+        before_after(true).all(|f| is_zero_command(&f)),
+        "motion after the fault"
+    );
+    // On the bus, independently: after the first fault frame, at most the
+    // one command whose step was being computed when the frame arrived may
+    // still move; then only zero.
     let bus_fault = seen
         .iter()
         .position(|(_, f)| has_fault(f))
         .expect("fault on the bus");
-    let after: Vec<_> = seen[bus_fault..]
+    let after: Vec<&CanFrame> = seen[bus_fault..]
         .iter()
-        .filter(|(_, f)| f.id == 0x413)
+        .map(|(_, f)| f)
+        .filter(|f| f.id == 0x413)
         .collect();
-    assert!(!after.is_empty(), "a stop command after the fault");
+    let first_zero = after
+        .iter()
+        .position(|f| is_zero_command(f))
+        .expect("a stop");
     assert!(
-        after.iter().all(|(_, f)| is_zero_command(f)),
-        "motion after the fault"
+        first_zero <= 1,
+        "{first_zero} moving commands after the fault"
+    );
+    assert!(
+        after[first_zero..].iter().all(|f| is_zero_command(f)),
+        "motion after the stop"
     );
     assert!(
         seen[..bus_fault]
             .iter()
             .any(|(_, f)| f.id == 0x413 && !is_zero_command(f))
+    );
+    eprintln!(
+        "fault: {} commands in flight after the fault frame, then {} zero commands",
+        first_zero,
+        after.len() - first_zero
     );
 }
 

@@ -11,9 +11,12 @@
 //! core's [`lfd_control::ControlCore::on_frame`], the decoded cycle on
 //! `/rmp/status` when one closes, and the core's events on `/run/event`. Per
 //! control period (an absolute schedule, no catch-up bursts, at least 10 ms
-//! between commands): [`lfd_control::ControlCore::tick`] with the measured
-//! work time of the previous step, then `/policy/step`, the 0x413 frame sent
-//! and logged on `/can/tx`, and the events. A frame that begins a stop or a
+//! between commands): the frames already queued are read first (so a fault
+//! that has arrived is seen by this step: the reaction to a frame is at
+//! most the one command whose step was being computed when it arrived),
+//! then [`lfd_control::ControlCore::tick`] with the measured work time of
+//! the previous step, then `/policy/step`, the 0x413 frame sent and logged
+//! on `/can/tx`, and the events. A frame that begins a stop or a
 //! hold makes the next command go out at once (10 ms after the previous at
 //! the earliest). SIGINT/SIGTERM: the core's stop command is sent, then the
 //! log is finished. The bundle is attached to the log and the core's
@@ -47,7 +50,7 @@ use lfd_task::Task;
 use serde::Serialize;
 
 use crate::Error;
-use crate::bus::Bus;
+use crate::bus::{Bus, BusFrame};
 use crate::teleop::MIN_COMMAND_GAP_NS;
 
 /// Channel of the runtime's step records.
@@ -70,6 +73,9 @@ pub const RUN_METADATA_NAME: &str = "lfd.run";
 pub const RUN_SUMMARY_METADATA_NAME: &str = "run_summary";
 /// Media type of the attached bundle.
 pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
+/// At most this many queued frames are read before a due step (a flooded
+/// bus cannot hold commands back).
+const MAX_DRAIN_FRAMES: usize = 512;
 
 /// A bundle file as the log attaches it.
 #[derive(Debug, Clone)]
@@ -385,6 +391,35 @@ fn emit_step<B: Bus, W: Write + Seek>(
     Ok(sent_ok)
 }
 
+/// Logs a received frame, feeds it to the core, logs the cycle it closed
+/// (when its odometry pose is finite: a broken profile's infinite pose has
+/// no JSON form; the raw frames stay on `/can/rx`) and the events. Returns
+/// whether the core wants a command now.
+fn on_frame<W: Write + Seek, P: Predictor>(
+    log: &mut LogWriter<W>,
+    core: &mut ControlCore<P>,
+    status: &mut StatusRecord,
+    log_iface: u8,
+    rx: &BusFrame,
+) -> Result<bool, Error> {
+    log.write_can(Direction::Rx, log_iface, rx.time_ns, &rx.frame)?;
+    let fo = core.on_frame(rx.time_ns, &rx.frame);
+    if let Some(c) = fo.cycle
+        && pose_is_finite(&c.odom_pose)
+    {
+        status.cycle = c.cycle;
+        status.odom_pose = c.odom_pose;
+        log.write_status(c.cycle.end_time_ns, status)?;
+    }
+    write_events(log, rx.time_ns, &fo.events)?;
+    Ok(fo.urgent)
+}
+
+/// Whether a pose can be logged as JSON numbers.
+pub fn pose_is_finite(p: &Pose2) -> bool {
+    p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite()
+}
+
 fn write_events<W: Write + Seek>(
     log: &mut LogWriter<W>,
     time_ns: u64,
@@ -444,6 +479,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
         cycle: lfd_rmp::StatusCycle::default(),
         odom_pose: Pose2::default(),
     };
+    let mut bus_error: Option<String> = None;
     let end = loop {
         if stop() {
             let out = core.request_stop(bus.now_ns());
@@ -458,7 +494,30 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
             due_ns = due_ns.min(sent.last_ns.map_or(now_ns, |t| t + MIN_COMMAND_GAP_NS));
         }
         if now_ns >= due_ns {
+            // Read what is already queued first, so the step sees the
+            // freshest state (a fault that has arrived stops this step).
+            let mut drained = 0;
+            while drained < MAX_DRAIN_FRAMES {
+                match bus.recv(0) {
+                    Ok(Some(rx)) => {
+                        drained += 1;
+                        if rx.iface == cfg.iface {
+                            frames_received += 1;
+                            on_frame(log, &mut core, &mut status, log_iface, &rx)?;
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        bus_error = Some(e.to_string());
+                        break;
+                    }
+                }
+            }
+            if let Some(e) = bus_error.take() {
+                break RunEnd::BusError(e);
+            }
             urgent = false;
+            let now_ns = bus.now_ns();
             let out = core.tick(now_ns, last_compute_ns);
             last_compute_ns = bus.now_ns().saturating_sub(now_ns);
             if let Err(e) = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)? {
@@ -481,15 +540,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
         match bus.recv(due_ns - now_ns) {
             Ok(Some(rx)) if rx.iface == cfg.iface => {
                 frames_received += 1;
-                log.write_can(Direction::Rx, log_iface, rx.time_ns, &rx.frame)?;
-                let fo = core.on_frame(rx.time_ns, &rx.frame);
-                if let Some(c) = fo.cycle {
-                    status.cycle = c.cycle;
-                    status.odom_pose = c.odom_pose;
-                    log.write_status(c.cycle.end_time_ns, &status)?;
-                }
-                write_events(log, rx.time_ns, &fo.events)?;
-                urgent |= fo.urgent;
+                urgent |= on_frame(log, &mut core, &mut status, log_iface, &rx)?;
             }
             Ok(_) => {}
             Err(e) => break RunEnd::BusError(e.to_string()),

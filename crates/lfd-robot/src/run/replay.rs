@@ -177,7 +177,9 @@ pub fn replay(path: &Path) -> Result<ReplayReport, Error> {
                     Direction::Rx if iface == log_iface => {
                         report.frames += 1;
                         let out = c.on_frame(time_ns, &frame);
-                        if let Some(cy) = out.cycle {
+                        if let Some(cy) = out.cycle
+                            && super::pose_is_finite(&cy.odom_pose)
+                        {
                             replayed.push(Output::Status(to_json(&StatusRecord {
                                 iface: log_iface,
                                 cycle: cy.cycle,
