@@ -153,12 +153,34 @@ fn setup(goal: (f64, f64, f64), spec: &lfd_task::ActionSpec) -> ControlSetup {
     .expect("setup")
 }
 
-/// Closed-loop step latencies (us, sorted), the observations queried, and
-/// the episodes run.
+/// CPU time of this thread (s): excludes time the thread was preempted, so
+/// a loaded machine shows in the wall-clock figures but not in these.
+fn thread_cpu_s() -> f64 {
+    // SAFETY: all-zero is a valid timespec.
+    let mut ts: libc::timespec = unsafe { std::mem::zeroed() };
+    // SAFETY: valid pointer to a timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Step latencies of a closed loop.
+struct Latencies {
+    /// Wall clock (us, sorted).
+    wall: Vec<f64>,
+    /// Thread CPU time (us, sorted).
+    cpu: Vec<f64>,
+    /// The observations queried.
+    queries: Vec<Vec<f64>>,
+    /// Episodes run.
+    episodes: usize,
+}
+
+/// Closed-loop step latencies, the observations queried, and the episodes
+/// run.
 fn closed_loop<P: Predictor>(
     mut make: impl FnMut() -> P,
     spec: &lfd_task::ActionSpec,
-) -> (Vec<f64>, Vec<Vec<f64>>, usize) {
+) -> Latencies {
     let mut plant = RmpPlant::new(
         PlantConfig::new(RobotProfile::rmp200(), 9).with_noise(NoiseConfig::level(1.0)),
     )
@@ -166,6 +188,7 @@ fn closed_loop<P: Predictor>(
     let targets = goals(64, 5);
     let period_ns = ControlConfig::default().control_period_ns;
     let mut lat = Vec::with_capacity(STEPS + WARMUP);
+    let mut cpu = Vec::with_capacity(STEPS + WARMUP);
     let mut queries = Vec::with_capacity(STEPS + WARMUP);
     let mut frames: Vec<(u64, CanFrame)> = Vec::with_capacity(64);
     let mut t_cycle = T0_NS;
@@ -185,12 +208,14 @@ fn closed_loop<P: Predictor>(
                 }
                 t_cycle += 10_000_000;
             }
+            let c0 = thread_cpu_s();
             let t = Instant::now();
             for (ft, f) in &frames {
                 black_box(core.on_frame(*ft, f));
             }
             let out = core.tick(t_step, 0);
             let dt_us = t.elapsed().as_secs_f64() * 1e6;
+            cpu.push((thread_cpu_s() - c0) * 1e6);
             if let Some(z) = &out.record.z {
                 queries.push(z.clone());
             }
@@ -202,9 +227,16 @@ fn closed_loop<P: Predictor>(
             }
         }
     }
-    let mut v = lat.split_off(WARMUP);
-    v.sort_by(f64::total_cmp);
-    (v, queries, episodes)
+    let mut wall = lat.split_off(WARMUP);
+    wall.sort_by(f64::total_cmp);
+    let mut cpu = cpu.split_off(WARMUP);
+    cpu.sort_by(f64::total_cmp);
+    Latencies {
+        wall,
+        cpu,
+        queries,
+        episodes,
+    }
 }
 
 fn rusage_cpu_s() -> f64 {
@@ -278,8 +310,9 @@ fn child_wide(bundle_path: &Path) {
         load_bundle(bundle_path, &task, &RobotProfile::rmp200()).expect("bundle loads");
     let policy = bundle.policy;
     let spec = policy.action_spec().clone();
-    let (lat, queries, episodes) = closed_loop(|| &policy, &spec);
-    let mut predict_only: Vec<f64> = queries
+    let l = closed_loop(|| &policy, &spec);
+    let mut predict_only: Vec<f64> = l
+        .queries
         .iter()
         .skip(WARMUP)
         .take(STEPS)
@@ -292,15 +325,25 @@ fn child_wide(bundle_path: &Path) {
     predict_only.sort_by(f64::total_cmp);
     let us = |v: &[f64], p: f64| format!("{:.1} us", percentile(v, p));
     println!(
-        "| widest grid bandwidth: step p50 / p99 / max ({} episodes) | {} / {} / {} | prediction alone {} / {} | <= 200 us (p99) |",
-        episodes,
-        us(&lat, 0.5),
-        us(&lat, 0.99),
-        us(&lat, 1.0),
+        "| widest grid bandwidth: step p50 / p99 / max, wall ({} episodes) | {} / {} / {} | prediction alone {} / {} | <= 200 us (p99) |",
+        l.episodes,
+        us(&l.wall, 0.5),
+        us(&l.wall, 0.99),
+        us(&l.wall, 1.0),
         us(&predict_only, 0.5),
         us(&predict_only, 0.99)
     );
-    println!("wide target met: {}", percentile(&lat, 0.99) <= 200.0);
+    println!(
+        "| widest grid bandwidth: step p50 / p99 / max, thread CPU time | {} / {} / {} | | |",
+        us(&l.cpu, 0.5),
+        us(&l.cpu, 0.99),
+        us(&l.cpu, 1.0),
+    );
+    println!(
+        "wide target met: wall {}, CPU time {}",
+        percentile(&l.wall, 0.99) <= 200.0,
+        percentile(&l.cpu, 0.99) <= 200.0
+    );
 }
 
 fn child(bundle_path: &Path) {
@@ -314,10 +357,11 @@ fn child(bundle_path: &Path) {
     let spec = policy.action_spec().clone();
     let rss_loaded_kb = proc_status_kb("VmRSS:");
 
-    let (full, queries, episodes) = closed_loop(|| &policy, &spec);
-
-    let (core_only, _, _) = closed_loop(|| Constant, &spec);
-    let mut predict_only: Vec<f64> = queries
+    let full_l = closed_loop(|| &policy, &spec);
+    let core_l = closed_loop(|| Constant, &spec);
+    let (full, core_only, episodes) = (&full_l.wall, &core_l.wall, full_l.episodes);
+    let mut predict_only: Vec<f64> = full_l
+        .queries
         .iter()
         .skip(WARMUP)
         .take(STEPS)
@@ -348,20 +392,36 @@ fn child(bundle_path: &Path) {
     let us = |v: &[f64], p: f64| format!("{:.1} us", percentile(v, p));
     row(
         "step p50",
-        us(&full, 0.5),
-        format!("{} (constant predictor)", us(&core_only, 0.5)),
+        us(full, 0.5),
+        format!("{} (constant predictor)", us(core_only, 0.5)),
         "",
     );
     row(
         "step p99",
-        us(&full, 0.99),
-        format!("{} (constant predictor)", us(&core_only, 0.99)),
+        us(full, 0.99),
+        format!("{} (constant predictor)", us(core_only, 0.99)),
         "<= 200 us",
     );
     row(
         "step max",
-        us(&full, 1.0),
-        format!("{} (constant predictor)", us(&core_only, 1.0)),
+        us(full, 1.0),
+        format!("{} (constant predictor)", us(core_only, 1.0)),
+        "",
+    );
+    row(
+        "step p50 / p99 / max, thread CPU time",
+        format!(
+            "{} / {} / {}",
+            us(&full_l.cpu, 0.5),
+            us(&full_l.cpu, 0.99),
+            us(&full_l.cpu, 1.0)
+        ),
+        format!(
+            "{} / {} / {} (constant predictor)",
+            us(&core_l.cpu, 0.5),
+            us(&core_l.cpu, 0.99),
+            us(&core_l.cpu, 1.0)
+        ),
         "",
     );
     row(
@@ -388,7 +448,7 @@ fn child(bundle_path: &Path) {
         "<= 30 MB",
     );
     println!("\nresident at the end {:.1} MB", rss_end_kb as f64 / 1024.0);
-    let ok = percentile(&full, 0.99) <= 200.0 && hwm_kb <= 30 * 1024;
+    let ok = percentile(full, 0.99) <= 200.0 && hwm_kb <= 30 * 1024;
     println!("targets met: {ok}");
 }
 
