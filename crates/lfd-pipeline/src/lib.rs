@@ -33,10 +33,14 @@ pub mod trainset;
 
 pub use error::Error;
 
-/// The software version recorded in every output and stamp. Bump
-/// [`CACHE_EPOCH`] when a change alters what a stage computes without a
-/// version change, so that old pipeline outputs are recomputed.
-pub const SOFTWARE_VERSION: &str = concat!("lfd-pipeline ", env!("CARGO_PKG_VERSION"), "+e", "1");
-
-/// See [`SOFTWARE_VERSION`].
-pub const CACHE_EPOCH: u32 = 1;
+/// The software version recorded in every output and stamp: this crate's
+/// version and a fingerprint of the sources of every crate whose code
+/// decides what a step computes (simulator, teachers, converter, learner,
+/// this crate; see `build.rs`), so that changed code recomputes every step
+/// even when no crate version changed.
+pub const SOFTWARE_VERSION: &str = concat!(
+    "lfd-pipeline ",
+    env!("CARGO_PKG_VERSION"),
+    "+src.",
+    env!("LFD_SOURCE_FINGERPRINT")
+);

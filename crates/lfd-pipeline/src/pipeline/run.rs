@@ -517,12 +517,12 @@ impl Runner<'_> {
             source,
         })?;
         let operators = default_operator_set(task.as_ref())?;
-        let advisor = FeedbackTeacher::new(
-            feedback_config.clone(),
-            &operators,
-            derive_seed(*practice_seed, "feedback-teacher", 0),
-        )
-        .map_err(|e| Error::Sim(e.to_string()))?;
+        let advisor_seed = derive_seed(*practice_seed, "feedback-teacher", 0);
+        let advisor = (
+            FeedbackTeacher::new(feedback_config.clone(), &operators, advisor_seed)
+                .map_err(|e| Error::Sim(e.to_string()))?,
+            advisor_seed,
+        );
 
         let mut datasets = base.datasets.clone();
         let mut annotations = base.annotations.clone();
@@ -746,9 +746,10 @@ impl Runner<'_> {
         dir: &Path,
         steps: &Path,
         bundle: &Path,
-        advisor: &FeedbackTeacher,
+        advisor: &(FeedbackTeacher, u64),
         config: &FeedbackTeacherConfig,
     ) -> Result<(String, Option<PathBuf>, usize), Error> {
+        let (advisor, advisor_seed) = (&advisor.0, advisor.1);
         let review_file = dir.join("review.json");
         let annotation = dir.join("annotation.toml");
         let task_name = self.pipeline.world.task.clone();
@@ -757,7 +758,7 @@ impl Runner<'_> {
             &Step {
                 id: format!("{id}/review"),
                 kind: "review",
-                params: serde_json::json!({ "teacher": json(config) }),
+                params: serde_json::json!({ "teacher": json(config), "seed": advisor_seed }),
                 inputs: &[steps.to_path_buf(), bundle.to_path_buf()],
             },
             || {

@@ -306,10 +306,12 @@ impl Pipeline {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-        let out_dir = base_dir.join(
-            raw.out_dir
-                .clone()
-                .unwrap_or_else(|| format!("../target/lfd/{}", raw.name)),
+        let out_dir = normalize(
+            &base_dir.join(
+                raw.out_dir
+                    .clone()
+                    .unwrap_or_else(|| format!("../target/lfd/{}", raw.name)),
+            ),
         );
         let p = Self {
             file: path.to_path_buf(),
@@ -513,6 +515,45 @@ impl Pipeline {
 
     /// A path written in the file, resolved against its directory.
     pub fn resolve(&self, p: &str) -> PathBuf {
-        self.base_dir.join(p)
+        normalize(&self.base_dir.join(p))
+    }
+}
+
+/// `a/b/../c` as `a/c`, lexically (no file system access); a leading `..`
+/// that cannot be removed stays.
+pub fn normalize(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out: Vec<Component<'_>> = Vec::new();
+    for c in p.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => match out.last() {
+                Some(Component::Normal(_)) => {
+                    out.pop();
+                }
+                Some(Component::RootDir | Component::Prefix(_)) => {}
+                _ => out.push(c),
+            },
+            _ => out.push(c),
+        }
+    }
+    if out.is_empty() {
+        return PathBuf::from(".");
+    }
+    out.iter().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_are_normalized_lexically() {
+        let check = |a: &str, b: &str| assert_eq!(normalize(Path::new(a)), PathBuf::from(b), "{a}");
+        check("pipelines/../target/lfd/x", "target/lfd/x");
+        check("./pipelines/./a", "pipelines/a");
+        check("../a/../../b", "../../b");
+        check("/a/../../b", "/b");
+        check("pipelines/..", ".");
     }
 }
