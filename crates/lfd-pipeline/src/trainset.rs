@@ -562,7 +562,10 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn set_of(rows: &[(u64, u8, f64, [f64; 3], [f64; 2], Option<(u32, u32)>)]) -> TrainingSet {
+    /// id, source kind, critique scale, z, a, (item index, item line).
+    type Row = (u64, u8, f64, [f64; 3], [f64; 2], Option<(u32, u32)>);
+
+    fn set_of(rows: &[Row]) -> TrainingSet {
         let task = lfd_task::task_by_name("positioning").expect("task");
         let mut dataset = Dataset::new(3, 2).expect("dims");
         let mut origins = Vec::new();
