@@ -21,3 +21,16 @@ if [ "$missing" = 1 ]; then
     python3 -m pip install --quiet --disable-pip-version-check "${py_pkgs[@]}"
 fi
 echo "install-deps: python interop clients present"
+
+# --- lfd-review: browser tests (crates/lfd-review/tests/browser.rs, benches/frame_time.rs) ---
+# Debian's headless Chromium and its WebDriver (chromedriver); the tests drive
+# it with their own std-only WebDriver client, so nothing else is needed (no
+# npm, no pip, no browser download). With LFD_REQUIRE_BROWSER=1 (.ci/run) a
+# missing browser fails those tests instead of skipping them.
+if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+        chromium chromium-driver
+fi
+echo "install-deps: chromium $(/usr/bin/chromium --version 2>/dev/null | awk '{print $2}'), chromedriver present"
+# --- end lfd-review ---

@@ -10,7 +10,7 @@
   const NONE_COLOR = '#a3a3a3';
   const KIND_COLORS = { critique: '#dc2626', credit: '#16a34a', operator: '#9333ea' };
   const SELECT_COLOR = 'rgba(245, 158, 11, 0.55)';
-  const SUB_COLORS = ['#ea580c', '#0d9488', '#db2777', '#65a30d', '#7c3aed', '#0284c7'];
+  const SUB_COLORS = ['#0d9488', '#db2777', '#65a30d', '#7c3aed', '#0284c7', '#a16207'];
   const CHUNK = 512;
   const PICK_PX = 12;
 
@@ -38,7 +38,7 @@
     tags: [], tagStart: null,
     dirty: false,
     drag: null,
-    needs: true, staticMap: null, staticTime: null,
+    zooming: 0, needs: true, staticMap: null, staticView: null, playLayer: null, staticTime: null,
     perf: null,
   };
 
@@ -180,7 +180,24 @@
       ctx.moveTo(gx, gy); ctx.lineTo(gx + 20 * Math.cos(th), gy - 20 * Math.sin(th)); ctx.stroke();
       ctx.fillStyle = '#dc2626'; ctx.font = '11px sans-serif'; ctx.fillText('goal', gx + 11, gy + 14);
     }
-    S.staticMap = off;
+    S.staticMap = off; S.staticView = Object.assign({}, S.view); S.playLayer = null;
+  }
+
+  // The played part of the path, drawn incrementally: each frame strokes
+  // only the segments the playhead passed since the last one.
+  function updatePlayLayer(dpr) {
+    const sm = S.staticMap; let L = S.playLayer;
+    if (!L || L.upto > S.playhead) {
+      const cv = L ? L.canvas : document.createElement('canvas');
+      cv.width = sm.width; cv.height = sm.height; // also clears it
+      L = S.playLayer = { canvas: cv, upto: 0 };
+    }
+    if (S.playhead > L.upto) {
+      const ctx = L.canvas.getContext('2d'); ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+      const v = S.view; S.view = S.staticView;
+      strokeRange(ctx, L.upto, S.playhead, supportColor, 2.5, 1);
+      S.view = v; L.upto = S.playhead;
+    }
   }
 
   function marker(ctx, x, y, color, label) {
@@ -203,12 +220,19 @@
 
   function drawMap() {
     const c = $('map'); const { dpr } = canvasSize(c);
-    if (!S.staticMap || S.staticMap.width !== c.width || S.staticMap.height !== c.height) renderStaticMap();
+    if (!S.staticMap || S.staticMap.width !== c.width || S.staticMap.height !== c.height || (S.staticView.s !== S.view.s && !S.zooming)) renderStaticMap();
+    // While panning or zooming, the cached layers are moved and scaled, not
+    // redrawn; they are redrawn when the gesture ends.
+    const k = S.view.s / S.staticView.s;
+    const dx = (S.view.ox - k * S.staticView.ox) * dpr, dy = (S.view.oy - k * S.staticView.oy) * dpr;
     const ctx = c.getContext('2d');
-    ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(S.staticMap, 0, 0);
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    if (dx || dy || k !== 1) { ctx.fillStyle = '#ffffff'; ctx.fillRect(0, 0, c.width, c.height); }
+    ctx.setTransform(k, 0, 0, k, dx, dy);
+    ctx.drawImage(S.staticMap, 0, 0);
+    if (S.playhead > 0 || S.playing) { updatePlayLayer(dpr); ctx.drawImage(S.playLayer.canvas, 0, 0); }
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const st = S.data.steps;
-    if (S.playhead > 0 || S.playing) strokeRange(ctx, 0, S.playhead, supportColor, 2.5, 1);
     if (S.sel) {
       const [a, b] = S.sel;
       strokeRange(ctx, a, Math.max(b, a + 1), () => SELECT_COLOR, 9, 1);
@@ -607,18 +631,20 @@
       if (!S.drag) return;
       const [px, py] = pos(ev, map);
       if (S.drag.kind === 'select') { const hit = nearest(px, py); S.drag.moved = true; S.sel = [Math.min(S.drag.a, hit.i), Math.max(S.drag.a, hit.i)]; renderSelection(); }
-      else { S.view.ox += px - S.drag.x; S.view.oy += py - S.drag.y; S.drag.x = px; S.drag.y = py; S.drag.moved = true; S.staticMap = null; }
+      else { S.view.ox += px - S.drag.x; S.view.oy += py - S.drag.y; S.drag.x = px; S.drag.y = py; S.drag.moved = true; }
       S.needs = true;
     });
     const endMap = () => {
       const d = S.drag; S.drag = null; if (!d) return;
       if (d.kind === 'select') { if (d.moved && S.sel) setSelection(S.sel[0], S.sel[1]); else setPlayhead(d.a, true); }
+      else { S.staticMap = null; S.needs = true; } // re-render at the new offset
     };
     map.addEventListener('pointerup', endMap); map.addEventListener('pointercancel', endMap);
     map.addEventListener('wheel', (ev) => {
       ev.preventDefault(); const [px, py] = pos(ev, map);
       const f = Math.exp(-ev.deltaY * 0.0015), wx = Wx(px), wy = Wy(py);
-      S.view.s *= f; S.view.ox = px - S.view.s * wx; S.view.oy = py + S.view.s * wy; S.staticMap = null; S.needs = true;
+      S.view.s *= f; S.view.ox = px - S.view.s * wx; S.view.oy = py + S.view.s * wy; S.needs = true;
+      clearTimeout(S.zooming); S.zooming = setTimeout(() => { S.zooming = 0; S.staticMap = null; S.needs = true; }, 150);
     }, { passive: false });
     map.addEventListener('dblclick', fitView);
     tl.addEventListener('pointerdown', (ev) => {
@@ -680,6 +706,7 @@
     ready: false,
     state: S,
     pointToClient(i) { const r = $('map').getBoundingClientRect(); const st = S.data.steps; return { x: r.left + X(st.x[i]), y: r.top + Y(st.y[i]) }; },
+    pickDistance(cx, cy) { const r = $('map').getBoundingClientRect(); return nearest(cx - r.left, cy - r.top).d; },
     indexToTimelineClient(i) { const c = $('timeline'), r = c.getBoundingClientRect(); return { x: r.left + tlX(i, r.width), y: r.top + r.height / 2 }; },
     perfStart() { S.perf = { intervals: [], draws: [], last: 0 }; },
     perfStop() {

@@ -208,10 +208,8 @@ pub(crate) fn read_request(
         };
         let value = value.trim();
         match name.trim().to_ascii_lowercase().as_str() {
-            "host" => {
-                if host.replace(value.to_owned()).is_some() {
-                    return Err(refuse(400, "more than one Host header"));
-                }
+            "host" if host.replace(value.to_owned()).is_some() => {
+                return Err(refuse(400, "more than one Host header"));
             }
             "origin" => origin = Some(value.to_owned()),
             "content-length" => {

@@ -15,15 +15,20 @@ use serde_json::{Value, json};
 /// The key W3C uses for element references.
 const ELEMENT_KEY: &str = "element-6066-11e4-a52e-4f735466cecf";
 
-/// Where Debian puts the browser and its driver.
-pub const CHROMIUM: &str = "/usr/bin/chromium";
-/// See [`CHROMIUM`].
-pub const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+/// The browser: `LFD_CHROMIUM`, else where Debian puts it.
+pub fn chromium() -> String {
+    std::env::var("LFD_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".to_owned())
+}
+
+/// Its WebDriver: `LFD_CHROMEDRIVER`, else where Debian puts it.
+pub fn chromedriver() -> String {
+    std::env::var("LFD_CHROMEDRIVER").unwrap_or_else(|_| "/usr/bin/chromedriver".to_owned())
+}
 
 /// Whether the browser test may run; with `LFD_REQUIRE_BROWSER=1` a missing
 /// browser is a failure, not a skip.
 pub fn browser_available(test: &str) -> bool {
-    let missing: Vec<&str> = [CHROMIUM, CHROMEDRIVER]
+    let missing: Vec<String> = [chromium(), chromedriver()]
         .into_iter()
         .filter(|p| !Path::new(p).exists())
         .collect();
@@ -206,7 +211,7 @@ impl Browser {
     /// machine needs (no network, fresh profile), window `w` x `h`.
     pub fn start(w: u32, h: u32) -> Self {
         let port = free_port();
-        let driver = Command::new(CHROMEDRIVER)
+        let driver = Command::new(chromedriver())
             .arg(format!("--port={port}"))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -232,7 +237,7 @@ impl Browser {
             "capabilities": { "alwaysMatch": {
                 "browserName": "chrome",
                 "goog:chromeOptions": {
-                    "binary": CHROMIUM,
+                    "binary": chromium(),
                     "args": [
                         "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                         "--no-first-run", "--disable-background-networking",
