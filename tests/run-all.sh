@@ -26,7 +26,7 @@ step "build (debug, every binary: the workspace tests spawn them)"
 cargo build --workspace --bins
 
 step "unit, property, corpus and workspace tests"
-cargo test --workspace
+cargo test --workspace --no-fail-fast
 
 if [ "${LFD_SKIP_VCAN:-0}" = 1 ]; then
     step "vcan suite SKIPPED (LFD_SKIP_VCAN=1)"

@@ -33,14 +33,25 @@ fn recorder_names_a_missing_interface_and_leaves_no_log() {
 
 #[test]
 fn teleop_and_simulator_name_a_missing_interface() {
+    let dir = scratch("noiface-teleop");
+    let script = dir.join("stop.txt");
+    std::fs::write(&script, "0.0 set 0 0\n1.0 end\n").expect("write script");
+    let script = script.to_str().expect("utf-8 path").to_string();
     for (name, args) in [
-        ("lfd-teleop", vec!["--iface", "nosuchcan8", "--keyboard"]),
+        (
+            "lfd-teleop",
+            vec!["--iface", "nosuchcan8", "--script", script.as_str()],
+        ),
         (
             "lfd-rmp-sim",
             vec!["--iface", "nosuchcan9", "--duration-s", "1"],
         ),
     ] {
-        let out = Command::new(bin(name)).args(&args).output().expect("run");
+        let out = Command::new(bin(name))
+            .args(&args)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("run");
         assert!(
             !out.status.success(),
             "{name} succeeded on a missing interface"
