@@ -322,3 +322,83 @@ fn serve_connection(mut stream: TcpStream, addr: SocketAddr, state: &Arc<Mutex<R
     let _ = write_response(&mut stream, &response, head_only);
     let _ = stream.shutdown(std::net::Shutdown::Both);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ADDR: &str = "127.0.0.1:4000";
+
+    fn check(raw: &str, expected: Result<(&str, &str, &str), u16>) {
+        let addr: SocketAddr = ADDR.parse().expect("addr");
+        let got = read_request(&mut raw.as_bytes(), addr);
+        match (got, expected) {
+            (Ok((req, _)), Ok((method, path, body))) => {
+                assert_eq!(
+                    (req.method.as_str(), req.path.as_str(), req.body.as_slice()),
+                    (method, path, body.as_bytes()),
+                    "{raw:?}"
+                );
+            }
+            (Err(resp), Err(status)) => assert_eq!(resp.status, status, "{raw:?}"),
+            (Ok((req, _)), Err(status)) => panic!("{raw:?}: accepted {req:?}, wanted {status}"),
+            (Err(resp), Ok(_)) => panic!(
+                "{raw:?}: refused {} {}",
+                resp.status,
+                String::from_utf8_lossy(&resp.body)
+            ),
+        }
+    }
+
+    #[test]
+    fn requests_are_framed_and_refused_by_rule() {
+        let host = "Host: 127.0.0.1:4000\r\n";
+        check(
+            &format!("GET /app.js?v=1 HTTP/1.1\r\n{host}\r\n"),
+            Ok(("GET", "/app.js", "")),
+        );
+        check(
+            &format!("POST /api/save HTTP/1.1\r\n{host}Content-Length: 2\r\n\r\n{{}}"),
+            Ok(("POST", "/api/save", "{}")),
+        );
+        check(
+            "GET / HTTP/1.1\r\nHost: LOCALHOST:4000\r\n\r\n",
+            Ok(("GET", "/", "")),
+        );
+        check("GET / HTTP/1.1\r\n\r\n", Err(421));
+        check("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", Err(421));
+        check("GET / HTTP/1.1\r\nHost: 10.0.0.1:4000\r\n\r\n", Err(421));
+        check(
+            &format!("GET / HTTP/1.1\r\n{host}Host: 127.0.0.1:4000\r\n\r\n"),
+            Err(400),
+        );
+        check(
+            &format!("POST /api/save HTTP/1.1\r\n{host}Origin: http://a.example\r\n\r\n"),
+            Err(403),
+        );
+        check(
+            &format!(
+                "POST /api/save HTTP/1.1\r\n{host}Content-Length: 2\r\nContent-Length: 3\r\n\r\n{{}}"
+            ),
+            Err(400),
+        );
+        check(
+            &format!(
+                "POST /api/save HTTP/1.1\r\n{host}Transfer-Encoding: chunked\r\n\r\n0\r\n\r\n"
+            ),
+            Err(501),
+        );
+        check(
+            &format!("POST /api/save HTTP/1.1\r\n{host}Content-Length: 10\r\n\r\n{{}}"),
+            Err(400),
+        );
+        check(&format!("GET / HTTP/2\r\n{host}\r\n"), Err(505));
+        check("GET /\r\n\r\n", Err(400));
+        check("", Err(400));
+        let long = format!(
+            "GET / HTTP/1.1\r\n{host}X: {}\r\n\r\n",
+            "a".repeat(MAX_HEAD_BYTES)
+        );
+        check(&long, Err(431));
+    }
+}

@@ -71,7 +71,7 @@ fn select_apply_save_reopen_in_chromium() {
     let state = lfd_review::open(&options(&file)).expect("open review");
     let steps: Vec<u64> = state.review.steps.iter().map(|s| s.step_index).collect();
     let server = Server::start(state, 0).expect("server");
-    let b = Browser::start(1400, 900);
+    let b = Browser::start(1400, 1200);
     open_page(&b, &server);
     b.screenshot(&art.join("01-loaded.png"));
 
@@ -277,7 +277,7 @@ fn malformed_file_is_shown_and_not_overwritten_in_chromium() {
     std::fs::write(&file, garbage).expect("write");
     let server =
         Server::start(lfd_review::open(&options(&file)).expect("open"), 0).expect("server");
-    let b = Browser::start(1400, 900);
+    let b = Browser::start(1400, 1200);
     open_page(&b, &server);
     let banner = b.text("#file-banner");
     assert!(
