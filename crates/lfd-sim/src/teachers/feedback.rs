@@ -45,8 +45,9 @@
 //! Action corrections cover at most `max_segment_s` (3 s): a person selects
 //! the part that went wrong. A person's selections are not exact: every segment end moves by a
 //! seeded random number of steps (at most `selection_jitter_steps`). The
-//! seed is mixed with the log hash and episode, so the same execution
-//! always gets the same answer.
+//! seed is mixed with the episode number and the drawn path (its length and
+//! final pose), so the same execution always gets the same answer, whatever
+//! build wrote its log (the log hash covers the build's git hash).
 
 use lfd_feedback::{
     Annotation, AnnotationFile, ExecutionRef, Feedback, Item, OperatorSet, Segment,
@@ -275,10 +276,19 @@ impl FeedbackTeacher {
                 annotation: None,
             };
         }
-        let mut rng = SeededRng::new(
-            derive_seed(self.seed, &view.log_sha256, view.episode_id),
-            0x6665_6564,
-        );
+        // Mixed with what the page shows (episode, path length, final pose),
+        // not with the log hash: the hash covers the build recorded in the
+        // log's metadata, and the answer must not change with it.
+        let mut key = format!("review:{}", view.path.len());
+        if let Some(l) = view.path.last() {
+            key.push_str(&format!(
+                ":{:x}:{:x}:{:x}",
+                l.x_m.to_bits(),
+                l.y_m.to_bits(),
+                l.theta_rad.to_bits()
+            ));
+        }
+        let mut rng = SeededRng::new(derive_seed(self.seed, &key, view.episode_id), 0x6665_6564);
         let n = view.path.len();
         let j = i64::from(self.config.selection_jitter_steps);
         let mut items = Vec::with_capacity(drafts.len());

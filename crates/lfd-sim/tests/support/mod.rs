@@ -43,7 +43,11 @@ pub fn demonstrations(world: &PositioningWorld, goals: &[Goal], seed: u64) -> Ve
 
 /// A dataset of every step of the episodes.
 pub fn dataset(episodes: &[EpisodeResult]) -> Dataset {
-    let mut d = Dataset::new(3, 2).expect("dims");
+    let dim = episodes
+        .first()
+        .and_then(|e| e.steps.first())
+        .map_or(3, |s| s.z.len());
+    let mut d = Dataset::new(dim, 2).expect("dims");
     for e in episodes {
         let hash = e
             .log
@@ -62,14 +66,19 @@ pub fn dataset(episodes: &[EpisodeResult]) -> Dataset {
     d
 }
 
-/// LWR fitted with the LOOCV bandwidth.
+/// LWR fitted with the LOOCV bandwidth, for the 3-D positioning task.
 pub fn fit(dataset: Dataset) -> Policy {
+    fit_for("positioning", dataset)
+}
+
+/// LWR fitted with the LOOCV bandwidth, for `task`.
+pub fn fit_for(task: &str, dataset: Dataset) -> Policy {
     let scales = KernelScales::from_datasets(&[&dataset]).expect("scales");
     let probe = LwrPolicy::fit_with_scales(dataset.clone(), scales.clone(), 0.05).expect("probe");
     let support: SupportStats = *probe.support();
     let report = loocv(&dataset, &scales, &default_bandwidth_grid(&support)).expect("loocv");
     let lwr = LwrPolicy::fit_with_scales(dataset, scales, report.best_bandwidth).expect("fit");
-    let task = lfd_task::task_by_name("positioning").expect("task");
+    let task = lfd_task::task_by_name(task).expect("task");
     Policy::new(
         task.as_ref(),
         vec![SubPolicy::lwr("demonstration", SubPolicyRole::Single, lwr)],
