@@ -33,12 +33,18 @@ pub mod trainset;
 
 pub use error::Error;
 
-/// The software version recorded in every output and stamp: this crate's
+/// The software version recorded in outputs (training-set manifests, fit
+/// and evaluation reports, bundles): the crate version.
+pub const SOFTWARE_VERSION: &str = concat!("lfd-pipeline ", env!("CARGO_PKG_VERSION"));
+
+/// The software version step keys and stamps are made with: the crate
 /// version and a fingerprint of the sources of every crate whose code
 /// decides what a step computes (simulator, teachers, converter, learner,
 /// this crate; see `build.rs`), so that changed code recomputes every step
-/// even when no crate version changed.
-pub const SOFTWARE_VERSION: &str = concat!(
+/// even when no crate version changed. It is kept out of the outputs
+/// themselves: a bundle's bytes, and so the hash of a log it is attached
+/// to, do not change with code that does not change what is computed.
+pub const STAMP_VERSION: &str = concat!(
     "lfd-pipeline ",
     env!("CARGO_PKG_VERSION"),
     "+src.",

@@ -2,7 +2,7 @@
 //!
 //! A step is a unit of work with named inputs (files), parameters (JSON) and
 //! outputs (files). Its key is the SHA-256 of the software version, the
-//! step kind, the parameters and every input's SHA-256. After a step runs,
+//! step kind, the parameters and every input's SHA-256 ([`crate::STAMP_VERSION`]). After a step runs,
 //! a stamp (`<out_dir>/.stamps/<step id>.json`) records the key and every
 //! output's SHA-256. A later run skips the step when its stamp has the same
 //! key and every output is still there with the recorded hash; otherwise it
@@ -15,7 +15,7 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 use crate::files::{sha256_bytes, sha256_file, write_atomically};
-use crate::{Error, SOFTWARE_VERSION};
+use crate::{Error, STAMP_VERSION};
 
 /// What a stamp records.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -123,7 +123,7 @@ impl Cache {
             inputs.push((crate::files::file_name(p), self.hash(p)?));
         }
         let key_doc = serde_json::json!({
-            "software": SOFTWARE_VERSION,
+            "software": STAMP_VERSION,
             "kind": step.kind,
             "params": step.params,
             "inputs": inputs,
@@ -152,7 +152,7 @@ impl Cache {
             step: step.id.clone(),
             kind: step.kind.to_owned(),
             key,
-            software: SOFTWARE_VERSION.to_owned(),
+            software: STAMP_VERSION.to_owned(),
             inputs,
             outputs: recorded,
         };

@@ -69,6 +69,7 @@ fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 }
 
 fn fmt_tick(v: f64) -> String {
+    let v = if v.abs() < 1e-9 { 0.0 } else { v };
     if v.abs() >= 100.0 || (v - v.round()).abs() < 1e-9 {
         format!("{v:.0}")
     } else if (v * 10.0 - (v * 10.0).round()).abs() < 1e-9 {
@@ -213,7 +214,9 @@ fn line_chart(
 
 /// Ground paths of test executions, coloured by support.
 fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
-    let (w, h) = (560.0, 560.0);
+    // The plot is square on the left; the legend has the right margin.
+    let (plot, legend_w, h) = (560.0, 210.0, 560.0);
+    let w = plot + legend_w;
     let m = 40.0;
     let mut x0: f64 = -0.3;
     let mut x1: f64 = 0.3;
@@ -233,7 +236,7 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
     }
     let pad = 0.3;
     let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
-    let scale = ((w - 2.0 * m) / (x1 - x0)).min((h - 2.0 * m - 20.0) / (y1 - y0));
+    let scale = ((plot - 2.0 * m) / (x1 - x0)).min((h - 2.0 * m - 20.0) / (y1 - y0));
     let px = |x: f64| m + (x - x0) * scale;
     let py = |y: f64| h - m - (y - y0) * scale;
     let mut s = String::new();
@@ -245,7 +248,7 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
     let _ = writeln!(
         s,
         r#"<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
-        w / 2.0,
+        plot / 2.0,
         esc(title)
     );
     // A 1 m grid.
@@ -333,15 +336,31 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
         let _ = writeln!(
             s,
             r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{c}" stroke-width="3"/><text x="{:.1}" y="{:.1}">{}</text>"#,
-            w - 200.0,
-            w - 182.0,
-            w - 176.0,
+            plot,
+            plot + 18.0,
+            plot + 24.0,
             y + 4.0,
             esc(label)
         );
     }
     s.push_str("</svg>\n");
     s
+}
+
+/// Wilson score interval (95 %) of `k` successes in `n`, in percent.
+fn wilson_percent(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 100.0);
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.959_964);
+    let p = k / n;
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denom;
+    (
+        100.0 * (centre - half).max(0.0),
+        100.0 * (centre + half).min(1.0),
+    )
 }
 
 fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
@@ -405,7 +424,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
          with noise level {}; every simulated run was written as an MCAP log in the robot's \
          format and converted by the same `convert` step as robot logs.{}\n",
         crate::files::file_name(&p.file),
-        crate::SOFTWARE_VERSION,
+        crate::STAMP_VERSION,
         p.world.task,
         p.world.profile,
         p.world.noise_level,
@@ -421,7 +440,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     let has_thesis = !input.thesis.success_percent.is_empty();
     let _ = write!(
         md,
-        "| policy | practice runs | demonstrations | annotations | points | success |"
+        "| policy | practice runs | demonstrations | annotations | points | success | 95 % interval |"
     );
     if has_thesis {
         let _ = write!(md, " thesis success |");
@@ -430,7 +449,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         md,
         " mean position error (m) | mean heading error (rad) | mean time (s) | support black / dark / light (%) |"
     );
-    let _ = write!(md, "|---|---:|---:|---:|---:|---:|");
+    let _ = write!(md, "|---|---:|---:|---:|---:|---:|---:|");
     if has_thesis {
         let _ = write!(md, "---:|");
     }
@@ -443,9 +462,10 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             .map(|(_, o)| *o);
         let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
         let s = &e.summary;
+        let (lo, hi) = wilson_percent(s.successes, s.episodes);
         let _ = write!(
             md,
-            "| {} | {} | {} | {} | {} | {:.0} % ({}/{}) |",
+            "| {} | {} | {} | {} | {} | {:.0} % ({}/{}) | {lo:.0}-{hi:.0} % |",
             label_of(input.thesis, &e.stage),
             runs,
             demos,
@@ -482,7 +502,9 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     let _ = writeln!(
         md,
         "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
-         true pose. These are the numbers this run produced; nothing was tuned against the test set.\n"
+         true pose; the interval is the Wilson 95 % score interval of the success count (a \
+         25-goal test set cannot tell apart rates a few goals apart). These are the numbers \
+         this run produced; nothing was tuned against the test set.\n"
     );
 
     // Learning curves.
@@ -678,6 +700,18 @@ mod tests {
         assert!(t.first().is_some_and(|v| *v >= 0.13) && t.last().is_some_and(|v| *v <= 0.92));
         assert_eq!(fmt_tick(2.5), "2.5");
         assert_eq!(fmt_tick(40.0), "40");
+    }
+
+    #[test]
+    fn wilson_interval_known_values() {
+        let (lo, hi) = wilson_percent(16, 25);
+        assert!(
+            (lo - 44.5).abs() < 0.1 && (hi - 79.8).abs() < 0.1,
+            "{lo} {hi}"
+        );
+        assert_eq!(wilson_percent(0, 0), (0.0, 100.0));
+        let (lo, hi) = wilson_percent(25, 25);
+        assert!(lo > 86.0 && (hi - 100.0).abs() < 1e-9);
     }
 
     #[test]
