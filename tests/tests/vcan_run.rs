@@ -27,8 +27,10 @@ use lfd_policy::{
     BundleInfo, KernelScales, LwrPolicy, Policy, Selector, SubPolicy, SubPolicyRole, SupportReport,
     default_bandwidth_grid, loocv,
 };
-use lfd_rmp::{CanFrame, RobotProfile};
-use lfd_system_tests::{read_json, run_status, scratch, signal, spawn, vcan0, wait_timeout};
+use lfd_rmp::{CanFrame, MotionCommand, RobotProfile, encode_motion};
+use lfd_system_tests::{
+    read_json, run_ok, run_status, scratch, signal, spawn, vcan0, wait_for_file, wait_timeout,
+};
 use lfd_task::Positioning;
 
 /// Goals of the synthetic demonstrations (x m, y m, theta rad), each from
@@ -712,5 +714,297 @@ fn prediction_deadline_overruns_stop_after_three() {
     assert_eq!(
         driven, 3,
         "three late steps drove (late, not wrong), then the stop"
+    );
+}
+
+/// A scripted demonstration: drive at `v_mps`, `omega_radps` for `drive_s`,
+/// then stop.
+#[derive(Debug, Clone, Copy)]
+struct Demo {
+    v_mps: f64,
+    omega_radps: f64,
+    drive_s: f64,
+}
+
+const DEMOS: [Demo; 6] = [
+    Demo {
+        v_mps: 0.5,
+        omega_radps: 0.0,
+        drive_s: 4.0,
+    },
+    Demo {
+        v_mps: 0.5,
+        omega_radps: 0.25,
+        drive_s: 4.0,
+    },
+    Demo {
+        v_mps: 0.5,
+        omega_radps: -0.25,
+        drive_s: 4.0,
+    },
+    Demo {
+        v_mps: 0.5,
+        omega_radps: 0.45,
+        drive_s: 3.5,
+    },
+    Demo {
+        v_mps: 0.5,
+        omega_radps: -0.45,
+        drive_s: 3.5,
+    },
+    Demo {
+        v_mps: 0.6,
+        omega_radps: 0.12,
+        drive_s: 4.5,
+    },
+];
+
+impl Demo {
+    fn script(&self) -> String {
+        format!(
+            "# scripted demonstration\n0.0 set {} {}\n{} set 0 0\n{} end\n",
+            self.v_mps,
+            self.omega_radps,
+            self.drive_s,
+            self.drive_s + 1.0
+        )
+    }
+
+    /// Where the script leaves the robot (its goal), from the simulated
+    /// plant commanded at 30 Hz without noise: the pose in the frame of the
+    /// start pose.
+    fn end_pose(&self) -> (f64, f64, f64) {
+        let profile = RobotProfile::rmp200();
+        let mut plant = lfd_sim::RmpPlant::new(
+            lfd_sim::PlantConfig::new(profile.clone(), 0).with_noise(lfd_sim::NoiseConfig::OFF),
+        )
+        .expect("plant");
+        let steps = ((self.drive_s + 3.0) * 100.0) as usize;
+        for k in 0..steps {
+            let t_s = k as f64 * 0.01;
+            if k % 3 == 0 {
+                let cmd = if t_s < self.drive_s {
+                    MotionCommand {
+                        velocity_mps: self.v_mps,
+                        turn_radps: self.omega_radps,
+                    }
+                } else {
+                    MotionCommand::default()
+                };
+                plant.handle_frame(&encode_motion(cmd, &profile));
+            }
+            plant.step(0.01);
+        }
+        let p = plant.true_pose();
+        (p.x_m, p.y_m, p.theta_rad)
+    }
+}
+
+fn sha256_file(path: &Path) -> String {
+    use sha2::{Digest, Sha256};
+    let bytes = std::fs::read(path).expect("read");
+    Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Fits and exports a bundle from steps datasets (and annotations) with
+/// the offline tools, as a user would.
+fn fit_and_export(dir: &Path, name: &str, datasets: &[&Path], annotations: &[&Path]) -> PathBuf {
+    let train = dir.join(format!("{name}.train.parquet"));
+    let fit = dir.join(format!("{name}.fit.json"));
+    let bundle = dir.join(format!("{name}.lfdb"));
+    let mut args: Vec<String> = vec!["apply".into()];
+    args.extend(datasets.iter().map(|d| d.display().to_string()));
+    for a in annotations {
+        args.push("--annotation".into());
+        args.push(a.display().to_string());
+    }
+    args.extend(["--task", "positioning", "--out"].map(String::from));
+    args.push(train.display().to_string());
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    run_ok("lfd", &argv).expect("lfd apply");
+    run_ok(
+        "lfd",
+        &[
+            "fit",
+            train.to_str().expect("utf-8 path"),
+            "--out",
+            fit.to_str().expect("utf-8 path"),
+        ],
+    )
+    .expect("lfd fit");
+    run_ok(
+        "lfd",
+        &[
+            "export",
+            train.to_str().expect("utf-8 path"),
+            "--fit",
+            fit.to_str().expect("utf-8 path"),
+            "--out",
+            bundle.to_str().expect("utf-8 path"),
+            "--robot-profile",
+            "rmp200",
+        ],
+    )
+    .expect("lfd export");
+    bundle
+}
+
+/// Runs `bundle` towards `goal` until the goal is reached; returns the log
+/// and the summary.
+fn run_to_goal(
+    dir: &Path,
+    name: &str,
+    bundle: &Path,
+    goal: (f64, f64, f64),
+) -> (PathBuf, serde_json::Value) {
+    let log = dir.join(format!("{name}.mcap"));
+    let summary = dir.join(format!("{name}.summary.json"));
+    let goal_arg = format!("{},{},{}", goal.0, goal.1, goal.2);
+    let mut args = run_args(
+        bundle.to_str().expect("utf-8 path"),
+        log.to_str().expect("utf-8 path"),
+        &goal_arg,
+        summary.to_str().expect("utf-8 path"),
+    );
+    args.extend(["--max-duration-s", "40", "--episode-id", "0"]);
+    let mut run = start_run(dir, &args);
+    let code = exit_code(&mut run, "lfd-run", Duration::from_secs(120));
+    let s = read_json(&summary).expect("summary");
+    assert_eq!(code, 0, "{name}: {s}");
+    assert_eq!(s["end_reason"], "goal_reached", "{name}: {s}");
+    assert_complete_and_within_limits(&log, bundle, "goal_reached");
+    (log, s)
+}
+
+/// The whole loop on the bus: scripted teleop demonstrations of the
+/// simulated RMP recorded with `lfd-record`; `lfd convert`, `lfd apply`,
+/// `lfd fit`, `lfd export`; `lfd-run` reaches a demonstrated goal; its
+/// execution log converts, takes an annotation file written by a programmed
+/// teacher (credit for the successful execution), the policy is re-fitted
+/// on demonstrations plus feedback, and the re-fitted bundle reaches the
+/// goal again.
+#[test]
+#[ignore = "needs vcan0/vcan1: run through tests/vcan/cargo-test.sh"]
+fn the_loop_closes_demonstrations_to_bundle_to_run_to_refit() {
+    let dir = scratch("run-loop");
+    let iface = vcan0();
+    let sim = start_sim(&dir, &["--noise", "0"]);
+    let mut demo_logs = Vec::new();
+    let mut goals = Vec::new();
+    for (i, demo) in DEMOS.iter().enumerate() {
+        let goal = demo.end_pose();
+        goals.push(goal);
+        let log = dir.join(format!("demo-{i}.mcap"));
+        let script = dir.join(format!("demo-{i}.txt"));
+        std::fs::write(&script, demo.script()).expect("script");
+        let goal_arg = format!("{},{},{}", goal.0, goal.1, goal.2);
+        let episode = i.to_string();
+        let mut rec = spawn(
+            &dir,
+            "lfd-record",
+            &[
+                "--iface",
+                &iface,
+                "--out",
+                log.to_str().expect("utf-8 path"),
+                "--kind",
+                "demonstration",
+                "--task",
+                "positioning",
+                "--teacher",
+                "script",
+                "--goal",
+                &goal_arg,
+                "--episode-id",
+                &episode,
+                "--quiet",
+            ],
+        )
+        .expect("start recorder");
+        wait_for_file(&lfd_log::partial_path(&log), Duration::from_secs(60)).expect("recorder up");
+        let mut teleop = spawn(
+            &dir,
+            "lfd-teleop",
+            &[
+                "--iface",
+                &iface,
+                "--script",
+                script.to_str().expect("utf-8 path"),
+                "--quiet",
+            ],
+        )
+        .expect("start teleop");
+        let st = wait_timeout(&mut teleop, "lfd-teleop", Duration::from_secs(120)).expect("teleop");
+        assert!(st.success(), "teleop {i} failed: see {}", dir.display());
+        std::thread::sleep(Duration::from_millis(300));
+        signal(&rec, libc::SIGTERM);
+        let st = wait_timeout(&mut rec, "lfd-record", Duration::from_secs(60)).expect("recorder");
+        assert!(st.success(), "recorder {i} failed");
+        demo_logs.push(log);
+    }
+
+    // Offline: demonstrations to a bundle.
+    let demos = dir.join("demos.parquet");
+    let mut args: Vec<String> = vec!["convert".into()];
+    args.extend(demo_logs.iter().map(|p| p.display().to_string()));
+    args.extend(["--task", "positioning", "--out"].map(String::from));
+    args.push(demos.display().to_string());
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    run_ok("lfd", &argv).expect("lfd convert");
+    let bundle = fit_and_export(&dir, "policy-1", &[&demos], &[]);
+
+    // The runtime reaches a demonstrated goal.
+    let goal = goals[1];
+    let (run1, s1) = run_to_goal(&dir, "run-1", &bundle, goal);
+
+    // Feedback: the execution converts; the programmed teacher credits it
+    // (it reached the goal) in an annotation file.
+    let exec = dir.join("run-1.parquet");
+    run_ok(
+        "lfd",
+        &[
+            "convert",
+            run1.to_str().expect("utf-8 path"),
+            "--task",
+            "positioning",
+            "--out",
+            exec.to_str().expect("utf-8 path"),
+        ],
+    )
+    .expect("lfd convert execution");
+    let until_s = (s1["duration_s"].as_f64().expect("duration") - 0.2).max(0.5);
+    let annotation = dir.join("run-1.review.toml");
+    std::fs::write(
+        &annotation,
+        format!(
+            "# written by the programmed teacher of vcan_run: credit a run that reached its goal\n\
+             version = 1\nteacher = \"programmed\"\ntask = \"positioning\"\n\
+             operator_set = \"positioning-table-5-3\"\n\n[execution]\nlog_sha256 = \"{}\"\nepisode = 0\n\n\
+             [[item]]\ntime_s = [0.0, {until_s:.2}]\ncredit = true\n",
+            sha256_file(&run1)
+        ),
+    )
+    .expect("annotation");
+    let bundle2 = fit_and_export(&dir, "policy-2", &[&demos, &exec], &[&annotation]);
+    let size = |p: &Path| std::fs::metadata(p).expect("bundle").len();
+    assert!(
+        size(&bundle2) > size(&bundle),
+        "the re-fitted bundle holds the credited points"
+    );
+    assert_ne!(sha256_file(&bundle2), sha256_file(&bundle));
+
+    // The re-fitted bundle runs again.
+    let (_, s2) = run_to_goal(&dir, "run-2", &bundle2, goal);
+    stop_sim(sim);
+    eprintln!(
+        "loop: {} demonstrations; run 1 reached the goal in {:.1} s, run 2 (re-fitted, {} -> {} bytes) in {:.1} s",
+        DEMOS.len(),
+        s1["duration_s"].as_f64().unwrap_or(0.0),
+        size(&bundle),
+        size(&bundle2),
+        s2["duration_s"].as_f64().unwrap_or(0.0)
     );
 }
