@@ -420,11 +420,14 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         .and_then(|e| read_eval(&input.out_dir.join(&e.report)).ok());
     let _ = writeln!(
         md,
-        "Made by `lfd pipeline run` of `{}` ({}). World: `{}` task on a simulated `{}` \
+        "Made by `lfd pipeline run` of `{}` ({}, git {}). World: `{}` task on a simulated `{}` \
          with noise level {}; every simulated run was written as an MCAP log in the robot's \
-         format and converted by the same `convert` step as robot logs.{}\n",
+         format and converted by the same `convert` step as robot logs (their metadata names the \
+         git commit, so the logs' hashes, which seed the feedback teacher's selection jitter, \
+         differ between commits).{}\n",
         crate::files::file_name(&p.file),
         crate::STAMP_VERSION,
+        lfd_log::GIT_HASH,
         p.world.task,
         p.world.profile,
         p.world.noise_level,
