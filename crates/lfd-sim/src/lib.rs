@@ -18,9 +18,10 @@
 //!   loop that sees only the odometry a robot would compute from the
 //!   status frames, for any [`Controller`]: a fitted policy through
 //!   [`PolicyController`], or the [`DemonstrationTeacher`], which drives
-//!   only through `lfd-rmp`'s incremental teleop keys. Each episode is
-//!   written as the log `lfd-record` (demonstrations) or the runtime
-//!   (executions, with `/policy/step`, see [`PolicyStepRecord`]) would
+//!   only through `lfd-rmp`'s incremental teleop keys. Executions run
+//!   through the runtime's own control core (`lfd-control`). Each episode
+//!   is written as the log `lfd-record` (demonstrations) or `lfd-run`
+//!   (executions: `/policy/step`, `/run/event`, the bundle attached) would
 //!   write, so it flows through the same dataset converter.
 //! - [`FeedbackTeacher`] reviews an execution from a [`ReviewView`] (the
 //!   drawn path, its support colours and the visible outcome) and answers
@@ -69,8 +70,8 @@ pub use plant::{
 };
 pub use policy_controller::PolicyController;
 pub use records::{
-    POLICY_STEP_SCHEMA_JSON, POLICY_STEP_SCHEMA_NAME, POLICY_STEP_TOPIC, PolicyStepRecord,
-    PredictionRecord,
+    POLICY_STEP_SCHEMA_JSON, POLICY_STEP_SCHEMA_NAME, POLICY_STEP_TOPIC, PredictionRecord,
+    RUN_EVENT_SCHEMA_JSON, RUN_EVENT_SCHEMA_NAME, RUN_EVENT_TOPIC,
 };
 pub use seeded::{SeededRng, derive_seed};
 pub use simlog::SIM_IFACE;
@@ -116,6 +117,31 @@ pub enum Error {
         what: &'static str,
         /// The task's error.
         source: lfd_task::Error,
+    },
+    /// The runtime's control core refused its setup.
+    #[error("the runtime's control core: {source}")]
+    Control {
+        /// Its error.
+        source: lfd_control::Error,
+    },
+    /// The control core computed another observation than the world (a bug
+    /// in one of them: they run the same function on the same frames).
+    #[error("step {step}: the control core's observation {core:?} is not the world's {world:?}")]
+    CoreDisagrees {
+        /// The step.
+        step: u64,
+        /// The world's `z`.
+        world: Vec<f64>,
+        /// The core's.
+        core: Option<Vec<f64>>,
+    },
+    /// A value did not serialize to JSON.
+    #[error("{what} does not serialize to JSON: {message}")]
+    Json {
+        /// What.
+        what: &'static str,
+        /// serde_json's message.
+        message: String,
     },
     /// A teleop setting was rejected.
     #[error("teacher's teleop: {source}")]

@@ -73,9 +73,18 @@ impl Controller for PolicyController<'_> {
                 predicting_sq_distance: prediction.predicting_sq_distance,
                 critique_scale: prediction.predicting_critique_scale,
                 sub_policy: sub.map(|s| s.name().to_owned()),
+                sub_policy_index: prediction.sub_policy,
                 selection_probability: prediction.selection_probability,
             }),
             done: false,
         })
+    }
+
+    fn sub_policy_names(&self) -> Vec<String> {
+        self.policy
+            .sub_policies()
+            .iter()
+            .map(|s| s.name().to_owned())
+            .collect()
     }
 }

@@ -20,9 +20,14 @@
 //! (odometry pose; `v` the mean wheel speed and `omega` the yaw rate of
 //! 0x402, as the converter takes them), never from the true pose. Its
 //! command goes on the bus as a 0x413 at `t_k`, so the plant obeys it with
-//! its own limits and noise. Executions are limited like the runtime
-//! limits them: the action spec's speed limits, and (by default) at most
-//! `max_accel * dt` change per step. So a step of the returned trace is the
+//! its own limits and noise. An execution runs through the runtime's own
+//! control core (`lfd-control`, what `lfd-run` runs on the robot): it gets
+//! every received frame, computes `z` itself (the world checks it is the
+//! same), takes the controller's prediction, limits it exactly as on the
+//! robot and writes the `/policy/step` record; its command goes on
+//! `/can/tx`. A demonstration's command is a teleop program's: another node
+//! on the bus, so the recording host logs it on `/can/rx` with the
+//! `/teleop/command` derived from it. So a step of the returned trace is the
 //! same row the dataset converter makes of the log: same state, same `z`,
 //! same action.
 //!
@@ -42,9 +47,12 @@
 //! the task's, at the last step, from the true pose (what a person
 //! measuring the floor would find); the same from odometry are kept too.
 
+use std::cell::RefCell;
 use std::collections::{BTreeMap, VecDeque};
 
+use lfd_control::{ControlConfig, ControlCore, ControlSetup, Predictor, StepMode, StepOutput};
 use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata};
+use lfd_policy::Prediction;
 use lfd_rmp::{
     CanFrame, CycleAssembler, CycleStats, MotionCommand, Odometry, Pose2, RmpMessage, RobotProfile,
     decode, encode_motion, id,
@@ -55,7 +63,7 @@ use serde::{Deserialize, Serialize};
 use crate::Error;
 use crate::noise::NoiseConfig;
 use crate::plant::{CYCLE_NS, PlantConfig, RmpPlant};
-use crate::records::{PolicyStepRecord, PredictionRecord};
+use crate::records::PredictionRecord;
 use crate::simlog::{SIM_IFACE, SimLog};
 
 /// Time between two frames of a status cycle on the bus (ns): a classic
@@ -73,8 +81,8 @@ pub const EPISODE_TIME_SPACING_NS: u64 = 3_600_000_000_000;
 /// much (1 ms, well before the next grid step).
 pub const END_DELAY_NS: u64 = 1_000_000;
 
-/// Media type of an attached policy bundle.
-pub const BUNDLE_MEDIA_TYPE: &str = "application/vnd.lfd.bundle";
+/// Media type of an attached policy bundle (the runtime's).
+pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
 
 /// Offset of control step `k` from the episode start (ns), the dataset
 /// converter's grid at 30 Hz.
@@ -202,9 +210,6 @@ pub struct EpisodeSpec {
     pub primitive: Option<String>,
     /// When the episode ends.
     pub end: EndRule,
-    /// Executions: limit each step's change to `max_accel * dt` (the
-    /// runtime's acceleration limit). Speed limits always apply.
-    pub limit_acceleration: bool,
     /// Attached to the log (the bundle an execution ran).
     pub attachment: Option<Attachment>,
     /// Write the MCAP log (off for quick evaluations).
@@ -222,13 +227,12 @@ impl EpisodeSpec {
             teacher: Some(teacher.to_owned()),
             primitive: None,
             end: EndRule::DEMONSTRATION,
-            limit_acceleration: false,
             attachment: None,
             record_log: true,
         }
     }
 
-    /// An execution to `goal`, logged, with the runtime's limits.
+    /// An execution to `goal`, logged, run through the runtime's control core.
     pub fn execution(episode_id: u32, goal: Goal, seed: u64) -> Self {
         Self {
             episode_id,
@@ -238,7 +242,6 @@ impl EpisodeSpec {
             teacher: None,
             primitive: None,
             end: EndRule::EXECUTION,
-            limit_acceleration: true,
             attachment: None,
             record_log: true,
         }
@@ -325,6 +328,12 @@ pub struct ControlError {
 pub trait Controller {
     /// The command for this step.
     fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError>;
+
+    /// Names of the sub-policies a [`PredictionRecord::sub_policy_index`]
+    /// refers to (none for drivers that are not policies).
+    fn sub_policy_names(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// Why an episode ended.
@@ -529,6 +538,10 @@ struct Run<'a> {
     latest: Option<Observed>,
     log: Option<SimLog>,
     derive_teleop: bool,
+    /// Executions: the runtime's control core, fed every received frame.
+    core: Option<ControlCore<Mailbox>>,
+    /// Frames received before the core was started (power-up), for it.
+    preroll: Vec<(u64, CanFrame)>,
     /// The bus has run up to here (ns).
     now_ns: u64,
 }
@@ -578,6 +591,16 @@ impl Run<'_> {
                 log.teleop(t_ns, c, self.profile)?;
             }
         }
+        match self.core.as_mut() {
+            Some(core) => {
+                let out = core.on_frame(t_ns, frame);
+                if let Some(log) = self.log.as_mut() {
+                    log.run_events(t_ns, &out.events)?;
+                }
+            }
+            None if !self.derive_teleop => self.preroll.push((t_ns, *frame)),
+            None => {}
+        }
         if let Some(cycle) = self.asm.push_frame(t_ns, frame, self.profile).cycle() {
             if let Some(d) = cycle.displacement {
                 self.odo.update(&d, self.profile);
@@ -598,14 +621,124 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// Sends a 0x413 at `t_ns`: the plant takes it then, the host sees it.
+    /// Sends a 0x413 at `t_ns`: the plant takes it then. A teleop program
+    /// is another node, so the recording host receives its frames (`/can/rx`,
+    /// and the teleop command derived from them); the runtime's own frames
+    /// are logged as sent (`/can/tx`).
     fn send(&mut self, t_ns: u64, frame: &CanFrame) -> Result<(), Error> {
         self.advance_to(t_ns)?;
         let target = self.plant_ns(t_ns);
         let now = self.plant.time_ns();
         self.plant.step_ns(target.saturating_sub(now));
         self.plant.handle_frame(frame);
-        self.receive(t_ns, frame)
+        if !self.derive_teleop {
+            match self.log.as_mut() {
+                Some(log) => log.can_tx(t_ns, frame),
+                None => Ok(()),
+            }
+        } else {
+            self.receive(t_ns, frame)
+        }
+    }
+
+    /// Logs a step of the control core and sends its command.
+    fn emit(&mut self, out: &StepOutput) -> Result<(), Error> {
+        if let Some(log) = self.log.as_mut() {
+            log.policy_step(out.time_ns, &out.record)?;
+        }
+        self.send(out.time_ns, &out.frame)?;
+        if let Some(log) = self.log.as_mut() {
+            log.run_events(out.time_ns, &out.events)?;
+        }
+        Ok(())
+    }
+}
+
+/// The control core's predictor in the world: the controller has already
+/// been asked (with the same `z`, computed by the same function from the
+/// same frames), and its prediction waits here for the core's tick.
+#[derive(Debug)]
+struct Mailbox {
+    next: RefCell<Option<Prediction>>,
+    names: Vec<String>,
+}
+
+impl Predictor for Mailbox {
+    fn predict(&mut self, _z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
+        self.next
+            .get_mut()
+            .take()
+            .ok_or_else(|| lfd_policy::Error::EmptyDataset {
+                what: "the simulated controller (no prediction waiting)".into(),
+            })
+    }
+
+    fn sub_policy_name(&self, index: usize) -> Option<&str> {
+        self.names.get(index).map(String::as_str)
+    }
+}
+
+/// The task as the world hands it to the control core: the same name,
+/// specs, observation and metrics, but a success test that never ends the
+/// episode. The world decides when an episode ends (module documentation):
+/// positioning's success criterion scores the final pose, it is not a stop
+/// rule, and the core would otherwise stop the robot as soon as it holds.
+#[derive(Debug)]
+struct WorldEndsEpisodes(Box<dyn Task>);
+
+impl Task for WorldEndsEpisodes {
+    fn name(&self) -> &'static str {
+        self.0.name()
+    }
+    fn version(&self) -> u32 {
+        self.0.version()
+    }
+    fn observation_spec(&self) -> lfd_task::ObservationSpec {
+        self.0.observation_spec()
+    }
+    fn obs_dim(&self) -> usize {
+        self.0.obs_dim()
+    }
+    fn action_spec(&self) -> lfd_task::ActionSpec {
+        self.0.action_spec()
+    }
+    fn observation(
+        &self,
+        state: &RobotState,
+        context: &TaskContext,
+    ) -> Result<Vec<f64>, lfd_task::Error> {
+        self.0.observation(state, context)
+    }
+    fn is_success(
+        &self,
+        state: &RobotState,
+        context: &TaskContext,
+    ) -> Result<bool, lfd_task::Error> {
+        // Still computed, so that a state the task refuses is refused here too.
+        self.0.is_success(state, context).map(|_| false)
+    }
+    fn metrics(
+        &self,
+        trace: &[TraceStep],
+        context: &TaskContext,
+    ) -> Result<TaskMetrics, lfd_task::Error> {
+        self.0.metrics(trace, context)
+    }
+}
+
+/// The prediction the core is handed for a controller's output.
+fn prediction_of(out: &ControlOutput) -> Prediction {
+    let p = out.prediction.as_ref();
+    Prediction {
+        action: vec![out.command.velocity_mps, out.command.turn_radps],
+        // No record (a scripted driver): no support, written as null.
+        support_distance: p.map_or(f64::NAN, |p| p.support_distance),
+        nearest_point_id: p.map_or(0, |p| p.nearest_point_id),
+        predicting_point_id: p.map_or(0, |p| p.predicting_point_id),
+        predicting_sq_distance: p.map_or(f64::NAN, |p| p.predicting_sq_distance),
+        predicting_critique_scale: p.map_or(f64::NAN, |p| p.critique_scale),
+        sub_policy: p.and_then(|p| p.sub_policy_index),
+        selection_probability: p.and_then(|p| p.selection_probability),
     }
 }
 
@@ -717,6 +850,18 @@ impl PositioningWorld {
     /// Runs one episode with `controller` driving. Deterministic: the same
     /// configuration, spec and controller (same seed) give the same steps
     /// and the same log bytes.
+    ///
+    /// A demonstration's commands go on the bus as a teleop program's do
+    /// (the world only clamps them to the action spec). An execution runs
+    /// through the runtime's own control core (`lfd-control`, what
+    /// `lfd-run` runs on the robot): the core computes the observation from
+    /// the frames it receives, takes the controller's prediction, applies the
+    /// runtime's speed and acceleration limits on the wire counts (so the
+    /// first command, with no time since a previous one, is zero), and
+    /// writes the `/policy/step` record; the world checks that the core's
+    /// `z` is its own. The episode's end is the world's ([`EndRule`]), sent
+    /// to the core as a stop request; a controller error is one too, and an
+    /// invalid command is the core's own stop.
     pub fn run_episode(
         &self,
         spec: &EpisodeSpec,
@@ -737,14 +882,44 @@ impl PositioningWorld {
                 });
             }
         }
+        let execution = spec.kind == EpisodeKind::Execution;
         let profile = &self.config.profile;
+        let context = spec.context();
+        let action_spec = self.task.action_spec();
+        let setup = if execution {
+            let task = lfd_task::task_by_name(&self.config.task).map_err(|source| Error::Task {
+                what: "choosing the runtime's task",
+                source,
+            })?;
+            Some(
+                ControlSetup::new(
+                    Box::new(WorldEndsEpisodes(task)),
+                    context.clone(),
+                    profile.clone(),
+                    &action_spec,
+                    ControlConfig::default(),
+                )
+                .map_err(|source| Error::Control { source })?,
+            )
+        } else {
+            None
+        };
         let plant = RmpPlant::new(
             PlantConfig::new(profile.clone(), spec.seed).with_noise(self.config.noise),
         )?;
         let base_ns = self.episode_base_ns(spec.episode_id);
+        let bundle_sha256 = spec.attachment.as_ref().map(|a| {
+            lfd_policy::PolicyBundle::inspect(&a.bytes)
+                .map_or_else(|_| lfd_feedback::sha256_hex(&a.bytes), |b| b.sha256)
+        });
         let log = if spec.record_log {
             let label = format!("episode-{}.mcap", spec.episode_id);
-            Some(SimLog::new(&self.log_metadata(spec), &label)?)
+            let mut meta = self.log_metadata(spec);
+            if let (Some(a), Some(h)) = (&spec.attachment, &bundle_sha256) {
+                meta.extra.insert("bundle".into(), a.name.clone());
+                meta.extra.insert("bundle_sha256".into(), h.clone());
+            }
+            Some(SimLog::new(&meta, &label)?)
         } else {
             None
         };
@@ -758,7 +933,9 @@ impl PositioningWorld {
             odo: Odometry::new(Pose2::default()),
             latest: None,
             log,
-            derive_teleop: spec.kind == EpisodeKind::Demonstration,
+            derive_teleop: !execution,
+            core: None,
+            preroll: Vec::new(),
             now_ns: base_ns,
         };
         if let (Some(log), Some(att)) = (run.log.as_mut(), &spec.attachment) {
@@ -775,6 +952,25 @@ impl PositioningWorld {
         let start_ns = run.latest.map(|o| o.close_ns).ok_or(Error::NoStatus {
             episode_id: spec.episode_id,
         })?;
+        if let Some(setup) = setup {
+            let mailbox = Mailbox {
+                next: RefCell::new(None),
+                names: controller.sub_policy_names(),
+            };
+            let mut core = setup.start(mailbox, start_ns);
+            let mut events = Vec::new();
+            for (t, f) in std::mem::take(&mut run.preroll) {
+                events.extend(core.on_frame(t, &f).events);
+            }
+            if let Some(log) = run.log.as_mut() {
+                log.metadata(
+                    RUN_METADATA_NAME,
+                    run_metadata(&core, spec, bundle_sha256.as_deref())?,
+                )?;
+                log.run_events(start_ns, &events)?;
+            }
+            run.core = Some(core);
+        }
         if let Some(log) = run.log.as_mut() {
             log.episode(
                 start_ns,
@@ -782,18 +978,11 @@ impl PositioningWorld {
             )?;
         }
 
-        let context = spec.context();
-        let action_spec = self.task.action_spec();
-        let eta = [
-            action_spec.dims[0].max_accel * action_spec.control_period_s,
-            action_spec.dims[1].max_accel * action_spec.control_period_s,
-        ];
         // Steps at times before the maximum (1e-6 absorbs 1/30 rounding).
         let max_steps = (spec.end.max_duration_s / CONTROL_PERIOD_S - 1e-6)
             .ceil()
             .max(1.0) as u64;
         let mut steps: Vec<WorldStep> = Vec::with_capacity(max_steps.min(4096) as usize);
-        let mut previous = [0.0f64; 2];
         let mut still = 0u32;
         let mut k = 0u64;
         let end = loop {
@@ -820,6 +1009,10 @@ impl PositioningWorld {
             let z = match self.task.observation(&state, &context) {
                 Ok(z) => z,
                 Err(e) => {
+                    if let Some(core) = run.core.as_mut() {
+                        let out = core.request_stop(t_ns);
+                        run.emit(&out)?;
+                    }
                     break EndReason::ObservationFailed {
                         message: e.to_string(),
                     };
@@ -833,55 +1026,83 @@ impl PositioningWorld {
                 goal: spec.goal,
                 true_pose,
             };
-            // A failing controller is stopped: the step records the zero
-            // command the runtime sends, and the episode ends with it.
-            let (out, failure) = match controller.step(&input) {
-                Ok(out)
-                    if out.command.velocity_mps.is_finite()
-                        && out.command.turn_radps.is_finite() =>
-                {
-                    (out, None)
-                }
-                Ok(out) => (
-                    ControlOutput::command(MotionCommand::default()),
-                    Some(format!(
-                        "non-finite command ({}, {})",
-                        out.command.velocity_mps, out.command.turn_radps
-                    )),
-                ),
-                Err(e) => (
-                    ControlOutput::command(MotionCommand::default()),
-                    Some(e.message),
-                ),
+            let asked = controller.step(&input);
+            let requested = match &asked {
+                Ok(out) => [out.command.velocity_mps, out.command.turn_radps],
+                Err(_) => [0.0, 0.0],
             };
-            let requested = [out.command.velocity_mps, out.command.turn_radps];
-            let mut a = requested;
-            for (i, d) in action_spec.dims.iter().enumerate() {
-                if spec.kind == EpisodeKind::Execution
-                    && spec.limit_acceleration
-                    && failure.is_none()
-                {
-                    a[i] = a[i].clamp(previous[i] - eta[i], previous[i] + eta[i]);
+            let mut failure = None;
+            let (a, prediction, done) = match run.core.as_mut() {
+                Some(core) => {
+                    let out = match &asked {
+                        Ok(o) => {
+                            core.predictor().next.replace(Some(prediction_of(o)));
+                            core.tick(t_ns, 0)
+                        }
+                        // The world's driver failed: the runtime is asked to stop.
+                        Err(e) => {
+                            failure = Some(e.message.clone());
+                            core.request_stop(t_ns)
+                        }
+                    };
+                    if out.record.mode == StepMode::Drive && out.record.z.as_deref() != Some(&z[..])
+                    {
+                        return Err(Error::CoreDisagrees {
+                            step: k,
+                            world: z,
+                            core: out.record.z.clone(),
+                        });
+                    }
+                    if failure.is_none() && out.ended.is_some() {
+                        failure = Some(
+                            out.record
+                                .detail
+                                .clone()
+                                .or_else(|| out.record.reason.clone())
+                                .unwrap_or_else(|| "stopped by the control core".into()),
+                        );
+                    }
+                    run.emit(&out)?;
+                    let prediction = match (&asked, out.record.mode) {
+                        (Ok(o), StepMode::Drive) => o.prediction.clone(),
+                        _ => None,
+                    };
+                    let done = asked.as_ref().is_ok_and(|o| o.done);
+                    (out.record.a, prediction, done)
                 }
-                a[i] = a[i].clamp(d.min, d.max);
-            }
-            let cmd = MotionCommand {
-                velocity_mps: a[0],
-                turn_radps: a[1],
+                None => {
+                    let out = match asked {
+                        Ok(o) => o,
+                        Err(e) => {
+                            failure = Some(e.message);
+                            ControlOutput::command(MotionCommand::default())
+                        }
+                    };
+                    let c = out.command;
+                    let mut a = [c.velocity_mps, c.turn_radps];
+                    if !a.iter().all(|v| v.is_finite()) {
+                        failure = Some(format!("non-finite command ({}, {})", a[0], a[1]));
+                        a = [0.0, 0.0];
+                    }
+                    for (v, d) in a.iter_mut().zip(&action_spec.dims) {
+                        *v = v.clamp(d.min, d.max);
+                    }
+                    let frame = encode_motion(
+                        MotionCommand {
+                            velocity_mps: a[0],
+                            turn_radps: a[1],
+                        },
+                        profile,
+                    );
+                    // What the recorder's /teleop/command says: the 0x413 decoded.
+                    if let Ok(RmpMessage::Command(counts)) = decode(&frame, profile) {
+                        let m = counts.motion(profile);
+                        a = [m.velocity_mps, m.turn_radps];
+                    }
+                    run.send(t_ns, &frame)?;
+                    (a, None, out.done)
+                }
             };
-            let frame = encode_motion(cmd, profile);
-            if spec.kind == EpisodeKind::Demonstration {
-                // What the recorder's /teleop/command says: the 0x413 decoded.
-                if let Ok(RmpMessage::Command(c)) = decode(&frame, profile) {
-                    let m = c.motion(profile);
-                    a = [m.velocity_mps, m.turn_radps];
-                }
-            } else if let Some(log) = run.log.as_mut() {
-                let rec = PolicyStepRecord::new(k, &z, a, Some(requested), out.prediction.as_ref());
-                log.policy_step(t_ns, &rec)?;
-            }
-            run.send(t_ns, &frame)?;
-            previous = a;
             let is_still = obs.v_mps.abs() < spec.end.still_speed_mps
                 && obs.omega_radps.abs() < spec.end.still_turn_radps;
             still = if is_still { still.saturating_add(1) } else { 0 };
@@ -896,12 +1117,12 @@ impl PositioningWorld {
                 z,
                 a,
                 a_requested: requested,
-                prediction: out.prediction,
+                prediction,
             });
             if let Some(message) = failure {
                 break EndReason::ControllerFailed { message };
             }
-            if out.done {
+            if done {
                 break EndReason::ControllerDone;
             }
             if spec.end.end_on_success
@@ -928,9 +1149,19 @@ impl PositioningWorld {
             }
         };
 
-        // Stop the robot, then end the episode.
+        // Stop the robot (the runtime's stop command, or the teleop
+        // program's last zero frame), then end the episode.
         let end_ns = run.now_ns + END_DELAY_NS;
-        run.send(end_ns, &encode_motion(MotionCommand::default(), profile))?;
+        run.advance_to(end_ns)?;
+        let already_stopped = run.core.as_ref().is_some_and(|c| c.ended().is_some());
+        match run.core.as_mut() {
+            Some(_) if already_stopped => {}
+            Some(core) => {
+                let out = core.request_stop(end_ns);
+                run.emit(&out)?;
+            }
+            None => run.send(end_ns, &encode_motion(MotionCommand::default(), profile))?,
+        }
         if let Some(log) = run.log.as_mut() {
             log.episode(
                 end_ns,
@@ -938,19 +1169,26 @@ impl PositioningWorld {
             )?;
         }
         let cycle_stats = run.asm.stats();
+        let (metrics, odometry_metrics) = self.metrics(&steps, &context, start_ns)?;
         let log = match run.log.take() {
             Some(mut log) => {
                 let (frames, teleop_commands) = log.counts();
-                log.metadata(
-                    lfd_log::RECORDER_STATS_METADATA_NAME,
-                    recorder_stats(
-                        &end,
-                        end_ns - base_ns,
-                        frames,
-                        teleop_commands,
-                        &cycle_stats,
-                    ),
-                )?;
+                match run.core.as_ref() {
+                    Some(core) => log.metadata(
+                        RUN_SUMMARY_METADATA_NAME,
+                        run_summary(core, &end, &spec.goal, end_ns - start_ns, log.sent()),
+                    )?,
+                    None => log.metadata(
+                        lfd_log::RECORDER_STATS_METADATA_NAME,
+                        recorder_stats(
+                            &end,
+                            end_ns - base_ns,
+                            frames,
+                            teleop_commands,
+                            &cycle_stats,
+                        ),
+                    )?,
+                }
                 let bytes = log.finish()?;
                 Some(EpisodeLog {
                     sha256: lfd_feedback::sha256_hex(&bytes),
@@ -961,7 +1199,6 @@ impl PositioningWorld {
             }
             None => None,
         };
-        let (metrics, odometry_metrics) = self.metrics(&steps, &context, start_ns)?;
         Ok(EpisodeResult {
             episode_id: spec.episode_id,
             kind: spec.kind,
@@ -1023,6 +1260,123 @@ impl PositioningWorld {
             metrics_of(trace(|s| s.odom_pose))?,
         ))
     }
+}
+
+/// Name of the metadata record with the runtime's configuration (as
+/// `lfd-run` writes it).
+pub const RUN_METADATA_NAME: &str = "lfd.run";
+/// Name of the metadata record with an execution's final counters (as
+/// `lfd-run` writes it).
+pub const RUN_SUMMARY_METADATA_NAME: &str = "run_summary";
+
+/// The `lfd.run` record: the keys `lfd-run` writes, so a replay of the
+/// control core finds what it needs (`runtime` is `lfd-sim`).
+fn run_metadata(
+    core: &ControlCore<Mailbox>,
+    spec: &EpisodeSpec,
+    bundle_sha256: Option<&str>,
+) -> Result<BTreeMap<String, String>, Error> {
+    let setup = core.setup();
+    let json = |v: &dyn erased::Json| v.json();
+    let mut m = BTreeMap::new();
+    m.insert("runtime".into(), "lfd-sim".into());
+    m.insert("start_time_ns".into(), core.start_time_ns().to_string());
+    m.insert("iface".into(), SIM_IFACE.into());
+    m.insert("task".into(), setup.task().name().to_owned());
+    m.insert("task_version".into(), setup.task().version().to_string());
+    m.insert("control_config".into(), json(setup.config())?);
+    m.insert("limits".into(), json(setup.limits())?);
+    if let Some(a) = &spec.attachment {
+        m.insert("bundle_name".into(), a.name.clone());
+    }
+    if let Some(h) = bundle_sha256 {
+        m.insert("bundle_sha256".into(), h.to_owned());
+    }
+    Ok(m)
+}
+
+mod erased {
+    use crate::Error;
+
+    pub(super) trait Json {
+        fn json(&self) -> Result<String, Error>;
+    }
+
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> Result<String, Error> {
+            serde_json::to_string(self).map_err(|e| Error::Json {
+                what: "the runtime's configuration",
+                message: e.to_string(),
+            })
+        }
+    }
+}
+
+/// What went out on `/can/tx`.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Sent {
+    pub(crate) frames: u64,
+    pub(crate) moving: u64,
+    pub(crate) last_ns: Option<u64>,
+    pub(crate) max_gap_ns: u64,
+}
+
+/// The `run_summary` record with the keys `lfd-run` writes.
+fn run_summary(
+    core: &ControlCore<Mailbox>,
+    end: &EndReason,
+    goal: &Goal,
+    duration_ns: u64,
+    sent: Sent,
+) -> BTreeMap<String, String> {
+    let pose = core.pose();
+    let mut m = BTreeMap::new();
+    m.insert("end".into(), end.as_text());
+    let success = lfd_task::task_by_name(core.setup().task().name())
+        .ok()
+        .and_then(|t| {
+            t.is_success(
+                &RobotState::from_pose(pose.x_m, pose.y_m, pose.theta_rad, 0.0, 0.0),
+                &goal_context(goal),
+            )
+            .ok()
+        });
+    m.insert(
+        "success".into(),
+        success.map_or_else(|| "unknown".into(), |b| b.to_string()),
+    );
+    m.insert(
+        "duration_s".into(),
+        format!("{:.3}", duration_ns as f64 * 1e-9),
+    );
+    m.insert(
+        "goal_distance_m".into(),
+        format!("{:.4}", (goal.x_m - pose.x_m).hypot(goal.y_m - pose.y_m)),
+    );
+    m.insert("frames_sent".into(), sent.frames.to_string());
+    m.insert("moving_frames".into(), sent.moving.to_string());
+    let c = core.stats();
+    m.insert(
+        "frames_received".into(),
+        core.cycle_stats().cycles.to_string(),
+    );
+    for (k, v) in [
+        ("steps", c.steps),
+        ("drive_steps", c.drive_steps),
+        ("limited_steps", c.limited_steps),
+        ("hold_steps", c.hold_steps),
+        ("stop_steps", c.stop_steps),
+        ("cycles", c.cycles),
+        ("fresh_cycles", c.fresh_cycles),
+        ("dropped_cycles", c.dropped_cycles),
+        ("stale_events", c.stale_events),
+        ("overruns", c.overruns),
+        ("max_compute_ns", c.max_compute_ns),
+        ("fault_frames", c.fault_frames),
+    ] {
+        m.insert(k.into(), v.to_string());
+    }
+    m
 }
 
 /// The final counters, with the keys `lfd-record` writes (a simulated bus

@@ -10,8 +10,8 @@ use lfd_rmp::{CycleAssembler, MotionCommand, Odometry, Pose2, RobotProfile, id};
 use lfd_sim::{
     ControlError, ControlInput, ControlOutput, Controller, DEMONSTRATION_GOALS,
     DemonstrationTeacher, DemonstrationTeacherConfig, EndReason, EpisodeResult, EpisodeSpec,
-    NoiseConfig, POLICY_STEP_TOPIC, PolicyController, PositioningWorld, WorldConfig,
-    step_offset_ns,
+    NoiseConfig, POLICY_STEP_TOPIC, PolicyController, PositioningWorld, RUN_EVENT_TOPIC,
+    WorldConfig, step_offset_ns,
 };
 use lfd_task::{RobotState, Task};
 
@@ -72,7 +72,8 @@ fn same_seeds_same_log_bytes_and_trace() {
 #[derive(Default)]
 struct Readback {
     rx: Vec<(u64, lfd_rmp::CanFrame)>,
-    tx: usize,
+    tx: Vec<(u64, lfd_rmp::CanFrame)>,
+    events: Vec<(u64, serde_json::Value)>,
     status: Vec<(u64, lfd_log::StatusRecord)>,
     teleop: Vec<(u64, lfd_log::TeleopCommand)>,
     episodes: Vec<(u64, lfd_log::EpisodeEvent)>,
@@ -91,7 +92,7 @@ fn read(bytes: &[u8]) -> Readback {
                 frame,
                 ..
             } => r.rx.push((time_ns, frame)),
-            LogRecord::Can { .. } => r.tx += 1,
+            LogRecord::Can { time_ns, frame, .. } => r.tx.push((time_ns, frame)),
             LogRecord::Status { time_ns, rec } => r.status.push((time_ns, rec)),
             LogRecord::Teleop { time_ns, cmd } => r.teleop.push((time_ns, cmd)),
             LogRecord::Episode { time_ns, ev } => r.episodes.push((time_ns, ev)),
@@ -99,9 +100,14 @@ fn read(bytes: &[u8]) -> Readback {
                 channel,
                 time_ns,
                 value,
+            } if channel == POLICY_STEP_TOPIC => r.policy.push((time_ns, value)),
+            LogRecord::Json {
+                channel,
+                time_ns,
+                value,
             } => {
-                assert_eq!(channel, POLICY_STEP_TOPIC);
-                r.policy.push((time_ns, value));
+                assert_eq!(channel, RUN_EVENT_TOPIC);
+                r.events.push((time_ns, value));
             }
             LogRecord::Metadata { name, map } => r.metadata.push((name, map)),
             LogRecord::Attachment { name, data, .. } => r.attachments.push((name, data)),
@@ -117,7 +123,7 @@ fn demonstration_log_has_the_recorders_channels() {
     let log = res.log.as_ref().expect("log");
     let r = read(&log.bytes);
     assert_eq!(r.rx.len() as u64, log.frames);
-    assert_eq!(r.tx, 0);
+    assert!(r.tx.is_empty() && r.events.is_empty());
     // Status frames at 100 Hz, each cycle assembled and logged.
     let status_frames =
         r.rx.iter()
@@ -265,24 +271,60 @@ fn steps_are_the_rows_the_converter_makes_of_the_log() {
         .expect("runs");
     check_rows_match(&exec, w.task());
     let r = read(&exec.log.as_ref().expect("log").bytes);
-    assert_eq!(r.policy.len(), exec.steps.len());
+    // lfd-run's channels: one record and one /can/tx command per step, and
+    // the stop command 1 ms after the last step.
+    assert_eq!(r.policy.len(), exec.steps.len() + 1);
+    assert_eq!(r.tx.len(), exec.steps.len() + 1);
+    assert!(
+        r.rx.iter().all(|(_, f)| f.id != id::COMMAND),
+        "commands are sent, not received"
+    );
     assert!(r.teleop.is_empty());
     assert_eq!(
         r.attachments,
         vec![("policy.lfdb".to_owned(), vec![1, 2, 3])]
     );
-    for ((_, v), s) in r.policy.iter().zip(&exec.steps) {
-        let p = s.prediction.as_ref().expect("prediction");
+    for ((t, v), s) in r.policy.iter().zip(&exec.steps) {
+        assert_eq!(*t, s.time_ns);
+        let p = s.prediction.as_ref();
         assert_eq!(v["step"].as_u64(), Some(s.step_index));
+        assert_eq!(v["mode"], "drive");
+        assert_eq!(v["trigger"], "tick");
         assert_eq!(
             v["predicting_point_id"].as_u64(),
-            Some(p.predicting_point_id)
+            p.map(|p| p.predicting_point_id)
         );
-        assert_eq!(v["support_distance"].as_f64(), Some(p.support_distance));
-        assert_eq!(v["critique_scale"].as_f64(), Some(p.critique_scale));
+        assert_eq!(
+            v["support_distance"].as_f64(),
+            p.map(|p| p.support_distance)
+        );
+        assert_eq!(v["critique_scale"].as_f64(), p.map(|p| p.critique_scale));
         assert_eq!(v["sub_policy"].as_str(), Some("demonstration"));
-        assert!(v["support_class"].is_string());
+        assert_eq!(v["sub_policy_index"].as_u64(), Some(0));
+        assert_eq!(v["last_compute_ns"].as_u64(), Some(0));
     }
+    let (t_stop, stop) = r.policy.last().expect("stop record");
+    assert_eq!(stop["mode"], "stop");
+    assert_eq!(stop["trigger"], "stop_request");
+    assert_eq!(
+        *t_stop,
+        exec.steps.last().expect("steps").time_ns + lfd_sim::END_DELAY_NS
+    );
+    assert_eq!(r.tx.last().map(|(_, f)| f.data), Some([0; 8]));
+    assert!(r.events.iter().any(|(_, e)| e["event"] == "episode_ended"));
+    let run = &r
+        .metadata
+        .iter()
+        .find(|(n, _)| n == "lfd.run")
+        .expect("lfd.run")
+        .1;
+    assert_eq!(run["runtime"], "lfd-sim");
+    assert_eq!(run["start_time_ns"], exec.start_ns.to_string());
+    assert!(run["limits"].starts_with('{') && run["control_config"].starts_with('{'));
+    assert!(r.metadata.iter().any(|(n, _)| n == "run_summary"));
+    // The first command has no time since a previous one: the runtime's
+    // acceleration budget makes it zero.
+    assert_eq!(exec.steps[0].a, [0.0, 0.0]);
 }
 
 #[test]
