@@ -166,3 +166,120 @@ pub fn exit_code(result: &Result<RunSummary, Error>) -> u8 {
         Err(_) => 1,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn fixture_bundle() -> String {
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../fixtures/bundles/positioning-small.lfdb"
+        )
+        .to_string()
+    }
+
+    fn args(extra: &[&str]) -> RunArgs {
+        let mut argv = vec!["lfd-run", "--iface", "nosuchcan5", "--out"];
+        argv.extend_from_slice(extra);
+        RunArgs::try_parse_from(argv).expect("parses")
+    }
+
+    #[test]
+    fn command_line_is_consistent_and_parses() {
+        RunArgs::command().debug_assert();
+        let b = fixture_bundle();
+        let a = args(&[
+            "x.mcap",
+            "--bundle",
+            &b,
+            "--task",
+            "positioning",
+            "--goal",
+            "-1.5,2,0.25",
+            "--max-duration-s",
+            "12",
+            "--deadline-ms",
+            "5",
+        ]);
+        assert_eq!((a.rate_hz, a.profile.as_str()), (30.0, "rmp200"));
+        let cfg = a.control_config().expect("config");
+        assert_eq!(cfg.max_duration_ns, Some(12_000_000_000));
+        assert_eq!(cfg.prediction_deadline_ns, 5_000_000);
+        assert_eq!(cfg.status_timeout_ns, 100_000_000);
+        let e = RunArgs::try_parse_from([
+            "lfd-run",
+            "--iface",
+            "v",
+            "--out",
+            "x",
+            "--bundle",
+            "b",
+            "--task",
+            "t",
+            "--goal",
+            "1,2,3",
+            "--rate-hz",
+            "200",
+        ])
+        .expect_err("too fast");
+        assert!(e.to_string().contains("10 and 50 Hz"), "{e}");
+    }
+
+    /// The bundle is checked before the interface is opened: a wrong one is
+    /// refused with its reason even though the interface does not exist.
+    #[test]
+    fn a_refused_bundle_is_reported_before_the_interface_is_touched() {
+        let dir = std::env::temp_dir().join(format!("lfd-run-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let out = dir.join("never.mcap");
+        let b = fixture_bundle();
+        let o = out.to_string_lossy().into_owned();
+        let e = run_command(&args(&[
+            &o,
+            "--bundle",
+            &b,
+            "--task",
+            "positioning-with-action",
+            "--goal",
+            "1,0,0",
+        ]))
+        .expect_err("wrong task");
+        let text = e.to_string();
+        assert!(matches!(e, Error::BundleRefused { .. }), "{text}");
+        assert!(
+            text.contains("positioning-with-action") && !text.contains("nosuchcan5"),
+            "{text}"
+        );
+        let e = run_command(&args(&[
+            &o,
+            "--bundle",
+            &b,
+            "--task",
+            "positioning",
+            "--goal",
+            "1,0,0",
+            "--profile",
+            "rmp100",
+        ]))
+        .expect_err("wrong robot");
+        assert!(e.to_string().contains("rmp100"), "{e}");
+        // A good bundle gets as far as the interface, whose error names it.
+        let e = run_command(&args(&[
+            &o,
+            "--bundle",
+            &b,
+            "--task",
+            "positioning",
+            "--goal",
+            "1,0,0",
+        ]))
+        .expect_err("no interface");
+        assert!(e.to_string().contains("nosuchcan5"), "{e}");
+        let left: Vec<_> = std::fs::read_dir(&dir).expect("list").collect();
+        assert!(left.is_empty(), "files left behind: {left:?}");
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+        assert_eq!(exit_code(&Err(e)), 1);
+    }
+}
