@@ -12,6 +12,12 @@ set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 
+# The vcan VM has a /tmp of its own: a checkout under the host's /tmp must be
+# shared into it explicitly (tests/vcan/vm.sh).
+case "$repo/" in
+    /tmp/*) export LFD_VCAN_RW="${LFD_VCAN_RW:+$LFD_VCAN_RW:}$repo" ;;
+esac
+
 if [ "${1:-}" != --inner ]; then
     cargo build --release -p lfd-robot -p lfd-sim -p lfd-cli --bins
     out="${LFD_VCAN_OUT:-$repo/target/vcan-out}/main-job"

@@ -12,6 +12,12 @@ set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 
+# The vcan VM has a /tmp of its own: a checkout under the host's /tmp must be
+# shared into it explicitly (tests/vcan/vm.sh).
+case "$repo/" in
+    /tmp/*) export LFD_VCAN_RW="${LFD_VCAN_RW:+$LFD_VCAN_RW:}$repo" ;;
+esac
+
 step() { printf '\n==> %s\n' "$*"; }
 
 if [ "${LFD_SKIP_INSTALL:-0}" != 1 ]; then
