@@ -800,6 +800,43 @@ impl Demo {
     }
 }
 
+/// The programmed teacher's credit: every run of at least five consecutive
+/// steps the policy drove (holds, whose zero commands are the runtime's, not
+/// the policy's, are left out), as time segments of the execution. A
+/// converted step holds the command of the step before it, so each segment
+/// starts one control period after the run's first step.
+fn credit_items(run: &RunLog) -> String {
+    let mut items = String::new();
+    let mut start: Option<f64> = None;
+    let mut last = 0.0;
+    let mut len = 0;
+    let steps = run
+        .steps
+        .iter()
+        .map(|(_, s)| s)
+        .chain(std::iter::once(&serde_json::Value::Null));
+    for s in steps {
+        let t = s["t_episode_s"].as_f64().unwrap_or(0.0);
+        if s["mode"] == "drive" {
+            start.get_or_insert(t);
+            last = t;
+            len += 1;
+            continue;
+        }
+        if let Some(first) = start.take()
+            && len >= 5
+        {
+            items.push_str(&format!(
+                "\n[[item]]\ntime_s = [{:.3}, {:.3}]\ncredit = true\n",
+                first + 1.0 / 30.0 + 0.005,
+                last
+            ));
+        }
+        len = 0;
+    }
+    items
+}
+
 fn sha256_file(path: &Path) -> String {
     use sha2::{Digest, Sha256};
     let bytes = std::fs::read(path).expect("read");
@@ -975,15 +1012,15 @@ fn the_loop_closes_demonstrations_to_bundle_to_run_to_refit() {
         ],
     )
     .expect("lfd convert execution");
-    let until_s = (s1["duration_s"].as_f64().expect("duration") - 0.2).max(0.5);
+    let items = credit_items(&read_run_log(&run1));
+    assert!(!items.is_empty(), "the run drove");
     let annotation = dir.join("run-1.review.toml");
     std::fs::write(
         &annotation,
         format!(
-            "# written by the programmed teacher of vcan_run: credit a run that reached its goal\n\
+            "# written by the programmed teacher of vcan_run: credit what the policy drove in a run that reached its goal\n\
              version = 1\nteacher = \"programmed\"\ntask = \"positioning\"\n\
-             operator_set = \"positioning-table-5-3\"\n\n[execution]\nlog_sha256 = \"{}\"\nepisode = 0\n\n\
-             [[item]]\ntime_s = [0.0, {until_s:.2}]\ncredit = true\n",
+             operator_set = \"positioning-table-5-3\"\n\n[execution]\nlog_sha256 = \"{}\"\nepisode = 0\n{items}",
             sha256_file(&run1)
         ),
     )
