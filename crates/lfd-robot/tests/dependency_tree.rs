@@ -25,6 +25,8 @@ const FORBIDDEN: &[&str] = &[
     // Our offline crates.
     "lfd-cli",
     "lfd-dataset",
+    "lfd-review",
+    "lfd-pipeline",
 ];
 
 fn is_forbidden(name: &str) -> bool {
