@@ -1,8 +1,9 @@
 //! `lfd-policy` is pure: no I/O, no clock, no threads, in its source and in
 //! its dependency tree.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
+
+use lfd_purity::Allow;
 
 /// Text that must not appear in the crate's source.
 const FORBIDDEN_SOURCE: [&str; 16] = [
@@ -42,76 +43,17 @@ const FORBIDDEN_CRATES: [&str; 14] = [
     "getrandom",
 ];
 
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).expect("readable src dir") {
-        let path = entry.expect("dir entry").path();
-        if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
-            out.push(path);
-        }
-    }
-}
-
 #[test]
 fn source_uses_no_io_clock_or_threads() {
-    let mut files = Vec::new();
-    rust_files(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("src"),
-        &mut files,
+    let files = lfd_purity::assert_sources_pure(
+        Path::new(env!("CARGO_MANIFEST_DIR")),
+        &FORBIDDEN_SOURCE,
+        &Allow::default(),
     );
-    assert!(files.len() > 5, "found the sources");
-    let mut hits = Vec::new();
-    for f in &files {
-        let text = std::fs::read_to_string(f).expect("utf-8 source");
-        for (n, line) in text.lines().enumerate() {
-            for pat in FORBIDDEN_SOURCE {
-                if line.contains(pat) {
-                    hits.push(format!("{}:{}: `{pat}`: {line}", f.display(), n + 1));
-                }
-            }
-        }
-    }
-    assert!(
-        hits.is_empty(),
-        "forbidden in a pure crate:\n{}",
-        hits.join("\n")
-    );
+    assert!(files > 5, "found the sources ({files} files)");
 }
 
 #[test]
 fn dependency_tree_has_no_threads_sockets_or_clocks() {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .args([
-            "tree",
-            "--offline",
-            "-p",
-            env!("CARGO_PKG_NAME"),
-            "-e",
-            "normal",
-            "--prefix",
-            "none",
-            "--format",
-            "{p}",
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("cargo runs");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "cargo tree failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let names: Vec<&str> = text
-        .lines()
-        .filter_map(|l| l.split_whitespace().next())
-        .collect();
-    assert!(names.contains(&"kiddo"), "tree lists dependencies: {text}");
-    let bad: Vec<&&str> = names
-        .iter()
-        .filter(|n| FORBIDDEN_CRATES.contains(n))
-        .collect();
-    assert!(bad.is_empty(), "forbidden dependencies {bad:?} in:\n{text}");
+    lfd_purity::assert_dependency_tree_pure(env!("CARGO_PKG_NAME"), &FORBIDDEN_CRATES, &["kiddo"]);
 }

@@ -917,25 +917,7 @@ fn library_is_sans_io() {
     // only the binary (src/bin) may. Checked on the sources themselves. Two
     // modules are left out on purpose: `simlog.rs` writes the log into an
     // in-memory `std::io::Cursor`, and `files.rs` is the one place that
-    // writes files the caller asked for.
-    let sources = [
-        ("lib.rs", include_str!("lib.rs")),
-        ("noise.rs", include_str!("noise.rs")),
-        ("node.rs", include_str!("node.rs")),
-        ("plant.rs", include_str!("plant.rs")),
-        ("world.rs", include_str!("world.rs")),
-        ("goals.rs", include_str!("goals.rs")),
-        ("records.rs", include_str!("records.rs")),
-        ("seeded.rs", include_str!("seeded.rs")),
-        ("policy_controller.rs", include_str!("policy_controller.rs")),
-        ("teachers/mod.rs", include_str!("teachers/mod.rs")),
-        (
-            "teachers/demonstration.rs",
-            include_str!("teachers/demonstration.rs"),
-        ),
-        ("teachers/feedback.rs", include_str!("teachers/feedback.rs")),
-        ("teachers/review.rs", include_str!("teachers/review.rs")),
-    ];
+    // writes files the caller asked for. This file names the banned words.
     let banned = [
         "std::time",
         "std::fs",
@@ -951,9 +933,16 @@ fn library_is_sans_io() {
         "from_entropy",
         "thread_rng",
     ];
-    for (name, src) in sources {
-        for word in banned {
-            assert!(!src.contains(word), "{name} mentions `{word}`");
-        }
-    }
+    let allow = lfd_purity::Allow {
+        inside_identifiers: false,
+        files: &["bin/", "simlog.rs", "files.rs", "tests.rs"],
+    };
+    let files = lfd_purity::assert_sources_pure(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")),
+        &banned,
+        &allow,
+    );
+    // lib, noise, node, plant, world, goals, records, seeded,
+    // policy_controller and the four teachers modules, at least.
+    assert!(files >= 13, "found the sources ({files} files)");
 }
