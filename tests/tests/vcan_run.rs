@@ -326,7 +326,12 @@ fn a_fitted_bundle_reaches_its_positioning_goal() {
         &goal,
         summary.to_str().expect("utf-8 path"),
     );
-    args.extend(["--max-duration-s", "40"]);
+    // On success: the synthetic teacher's demonstrations end mid-approach
+    // with +-0.02 noise on every command, so this policy never comes to
+    // rest and `--end-on rest` (the default) would run to the maximum
+    // duration. The loop test below runs at rest, on demonstrations that
+    // stop.
+    args.extend(["--max-duration-s", "40", "--end-on", "success"]);
     let mut run = start_run(&dir, &args);
     let code = exit_code(&mut run, "lfd-run", Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(300));
@@ -889,13 +894,14 @@ fn fit_and_export(dir: &Path, name: &str, datasets: &[&Path], annotations: &[&Pa
     bundle
 }
 
-/// Runs `bundle` towards `goal` until the goal is reached; returns the log
-/// and the summary.
+/// Runs `bundle` towards `goal` until the goal is reached (`end_on`: `rest`
+/// or `success`); returns the log and the summary.
 fn run_to_goal(
     dir: &Path,
     name: &str,
     bundle: &Path,
     goal: (f64, f64, f64),
+    end_on: &str,
 ) -> (PathBuf, serde_json::Value) {
     let log = dir.join(format!("{name}.mcap"));
     let summary = dir.join(format!("{name}.summary.json"));
@@ -906,7 +912,14 @@ fn run_to_goal(
         &goal_arg,
         summary.to_str().expect("utf-8 path"),
     );
-    args.extend(["--max-duration-s", "40", "--episode-id", "0"]);
+    args.extend([
+        "--max-duration-s",
+        "40",
+        "--episode-id",
+        "0",
+        "--end-on",
+        end_on,
+    ]);
     let mut run = start_run(dir, &args);
     let code = exit_code(&mut run, "lfd-run", Duration::from_secs(120));
     let s = read_json(&summary).expect("summary");
@@ -993,9 +1006,19 @@ fn the_loop_closes_demonstrations_to_bundle_to_run_to_refit() {
     run_ok("lfd", &argv).expect("lfd convert");
     let bundle = fit_and_export(&dir, "policy-1", &[&demos], &[]);
 
-    // The runtime reaches a demonstrated goal.
+    // The runtime reaches a demonstrated goal: ending on the success
+    // criterion stops it inside 1 m; ending at rest (the default) lets the
+    // policy finish its approach, closer.
     let goal = goals[1];
-    let (run1, s1) = run_to_goal(&dir, "run-1", &bundle, goal);
+    let (_, s0) = run_to_goal(&dir, "run-0", &bundle, goal, "success");
+    let (run1, s1) = run_to_goal(&dir, "run-1", &bundle, goal, "rest");
+    let distance = |s: &serde_json::Value| s["goal_distance_m"].as_f64().expect("distance");
+    assert!(
+        distance(&s1) < distance(&s0),
+        "at rest {} m, on success {} m from the goal",
+        distance(&s1),
+        distance(&s0)
+    );
 
     // Feedback: the execution converts; the programmed teacher credits it
     // (it reached the goal) in an annotation file.
@@ -1034,14 +1057,18 @@ fn the_loop_closes_demonstrations_to_bundle_to_run_to_refit() {
     assert_ne!(sha256_file(&bundle2), sha256_file(&bundle));
 
     // The re-fitted bundle runs again.
-    let (_, s2) = run_to_goal(&dir, "run-2", &bundle2, goal);
+    let (_, s2) = run_to_goal(&dir, "run-2", &bundle2, goal, "rest");
     stop_sim(sim);
     eprintln!(
-        "loop: {} demonstrations; run 1 reached the goal in {:.1} s, run 2 (re-fitted, {} -> {} bytes) in {:.1} s",
+        "loop: {} demonstrations; on success {:.2} m from the goal after {:.1} s; at rest: run 1 {:.2} m after {:.1} s, run 2 (re-fitted, {} -> {} bytes) {:.2} m after {:.1} s",
         DEMOS.len(),
+        distance(&s0),
+        s0["duration_s"].as_f64().unwrap_or(0.0),
+        distance(&s1),
         s1["duration_s"].as_f64().unwrap_or(0.0),
         size(&bundle),
         size(&bundle2),
+        distance(&s2),
         s2["duration_s"].as_f64().unwrap_or(0.0)
     );
 }

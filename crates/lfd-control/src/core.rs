@@ -34,6 +34,101 @@ pub const DEFAULT_RESUME_AFTER_CYCLES: u32 = 3;
 pub const DEFAULT_MAX_CONSECUTIVE_OVERRUNS: u32 = 3;
 /// The RMP's status period (10 ms per servo frame).
 const SERVO_FRAME_NS: u64 = 10_000_000;
+/// Default [`EndRule::AtRest`] run of still steps: 15 (0.5 s at 30 Hz), the
+/// positioning world's.
+pub const DEFAULT_REST_STILL_STEPS: u32 = 15;
+/// Default [`EndRule::AtRest`] speed bound (m/s): measured `|v|` below this
+/// is still.
+pub const DEFAULT_REST_V_EPS_MPS: f64 = 0.02;
+/// Default [`EndRule::AtRest`] yaw rate bound (rad/s): measured `|omega|`
+/// below this is still.
+pub const DEFAULT_REST_OMEGA_EPS_RADPS: f64 = 0.05;
+/// Default [`EndRule::AtRest`] earliest end (ns): 1 s, since the robot
+/// starts at rest.
+pub const DEFAULT_REST_MIN_ELAPSED_NS: u64 = 1_000_000_000;
+
+/// When an episode ends by itself (besides the maximum duration, a stop
+/// request and the safety stops, which apply under either rule).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EndRule {
+    /// As soon as the task's success criterion holds
+    /// ([`EndReason::GoalReached`]). For positioning that is within 1 m and
+    /// pi/2 of the goal, an evaluation criterion: the robot stops wherever
+    /// it first holds, typically about 1 m short of the goal. The default
+    /// of [`ControlConfig`], and what logs written before this rule existed
+    /// ran with.
+    #[default]
+    OnSuccess,
+    /// When the robot has come to rest: the measured speed and yaw rate of
+    /// the latest status cycle have been below the bounds at `still_steps`
+    /// consecutive control steps, and at least `min_elapsed_ns` have passed
+    /// since the start (the run of still steps may begin earlier; the end
+    /// waits). The episode then ends with [`EndReason::GoalReached`] if the
+    /// task's success criterion holds at that state, else with
+    /// [`EndReason::AtRestNotAtGoal`] (not a safety stop). A step that holds
+    /// the robot (stale or missing status) breaks the run. The positioning
+    /// world's rule, and `lfd-run`'s default.
+    AtRest {
+        /// Consecutive still steps needed (at least 1).
+        still_steps: u32,
+        /// Measured `|v|` below this is still (m/s, positive).
+        v_eps_mps: f64,
+        /// Measured `|omega|` below this is still (rad/s, positive).
+        omega_eps_radps: f64,
+        /// No end by this rule before this long after the start (ns).
+        min_elapsed_ns: u64,
+    },
+}
+
+impl EndRule {
+    /// [`EndRule::AtRest`] with the positioning world's parameters: 15
+    /// steps below 0.02 m/s and 0.05 rad/s, not before 1 s.
+    pub const AT_REST_DEFAULT: Self = Self::AtRest {
+        still_steps: DEFAULT_REST_STILL_STEPS,
+        v_eps_mps: DEFAULT_REST_V_EPS_MPS,
+        omega_eps_radps: DEFAULT_REST_OMEGA_EPS_RADPS,
+        min_elapsed_ns: DEFAULT_REST_MIN_ELAPSED_NS,
+    };
+
+    /// Whether this is [`EndRule::OnSuccess`].
+    pub fn is_on_success(&self) -> bool {
+        matches!(self, Self::OnSuccess)
+    }
+
+    /// Checks the values are usable.
+    pub fn validate(&self) -> Result<(), Error> {
+        let Self::AtRest {
+            still_steps,
+            v_eps_mps,
+            omega_eps_radps,
+            ..
+        } = *self
+        else {
+            return Ok(());
+        };
+        if still_steps == 0 {
+            return Err(Error::InvalidConfig {
+                field: "end_rule.still_steps",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        for (field, v) in [
+            ("end_rule.v_eps_mps", v_eps_mps),
+            ("end_rule.omega_eps_radps", omega_eps_radps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be a positive finite number",
+                });
+            }
+        }
+        Ok(())
+    }
+}
 
 /// What the core predicts with: the bundle's [`Policy`], or anything a test
 /// injects.
@@ -82,9 +177,9 @@ impl<P: Predictor + ?Sized> Predictor for Box<P> {
     }
 }
 
-/// The core's timing and safety parameters. Recorded in execution logs, so a
-/// replay runs with the same ones.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// The core's timing, safety and end parameters. Recorded in execution logs,
+/// so a replay runs with the same ones.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControlConfig {
     /// Control period (ns): the runtime ticks the core this often.
@@ -105,6 +200,11 @@ pub struct ControlConfig {
     pub max_consecutive_overruns: u32,
     /// The episode ends after this long (ns), if set.
     pub max_duration_ns: Option<u64>,
+    /// When the episode ends by itself ([`EndRule`]). Left out of the JSON
+    /// when it is [`EndRule::OnSuccess`], and read as that when absent: logs
+    /// written before the rule existed ran it, and keep their bytes.
+    #[serde(default, skip_serializing_if = "EndRule::is_on_success")]
+    pub end_rule: EndRule,
 }
 
 impl Default for ControlConfig {
@@ -119,6 +219,7 @@ impl Default for ControlConfig {
             prediction_deadline_ns: period / 2,
             max_consecutive_overruns: DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
             max_duration_ns: None,
+            end_rule: EndRule::OnSuccess,
         }
     }
 }
@@ -172,7 +273,7 @@ impl ControlConfig {
         if self.max_duration_ns == Some(0) {
             return bad("max_duration_ns", 0, "must be positive");
         }
-        Ok(())
+        self.end_rule.validate()
     }
 }
 
@@ -255,6 +356,7 @@ impl ControlSetup {
             prev_counts: (0, 0),
             last_command_ns: None,
             overruns: 0,
+            still_run: 0,
             last_step_predicted: false,
             stats: CoreStats::default(),
         }
@@ -363,7 +465,15 @@ struct Hold {
 ///    complete cycle older than the status timeout holds it (event). A hold
 ///    sends zero and ends after [`ControlConfig::resume_after_cycles`]
 ///    consecutive complete, gap-free cycles (event).
-/// 3. The task's success criterion ends the episode.
+/// 3. The episode's end rule ([`ControlConfig::end_rule`]):
+///    [`EndRule::OnSuccess`] ends it as soon as the task's success criterion
+///    holds ([`EndReason::GoalReached`]); [`EndRule::AtRest`] ends it once
+///    the measured speeds have been still for its run of steps after its
+///    earliest time, with [`EndReason::GoalReached`] if the criterion holds
+///    then and [`EndReason::AtRestNotAtGoal`] if not (the criterion holding
+///    while the robot still moves ends nothing). Under either rule a
+///    criterion that cannot be evaluated stops
+///    ([`EndReason::NonFiniteObservation`]).
 /// 4. The observation (the task's own function, from odometry and the
 ///    measured speeds); a non-finite one stops.
 /// 5. The prediction; an error, a non-finite action or a wrong length stops.
@@ -393,6 +503,8 @@ pub struct ControlCore<P> {
     prev_counts: (i16, i16),
     last_command_ns: Option<u64>,
     overruns: u32,
+    /// Consecutive ticks at which the robot was still ([`EndRule::AtRest`]).
+    still_run: u32,
     last_step_predicted: bool,
     stats: CoreStats,
 }
@@ -649,24 +761,50 @@ impl<P: Predictor> ControlCore<P> {
         let latest = match (self.holding(), self.latest) {
             (None, Some(l)) => l,
             (reason, _) => {
+                // Stale or missing status says nothing about rest.
+                self.still_run = 0;
                 draft.mode = StepMode::Hold;
                 draft.reason = reason.map(|r| r.as_str().to_owned());
                 return self.finish(draft, events);
             }
         };
         let state = robot_state(&latest);
-        let success = self.setup.task.is_success(&state, &self.setup.context);
-        match success {
-            Ok(true) => {
-                self.end(EndReason::GoalReached, step, &mut events);
-                return self.finish(draft, events);
-            }
-            Ok(false) => {}
+        let success = match self.setup.task.is_success(&state, &self.setup.context) {
+            Ok(s) => s,
             Err(e) => {
                 draft.detail = Some(e.to_string());
                 self.end(EndReason::NonFiniteObservation, step, &mut events);
                 return self.finish(draft, events);
             }
+        };
+        let end = match cfg.end_rule {
+            EndRule::OnSuccess => success.then_some(EndReason::GoalReached),
+            EndRule::AtRest {
+                still_steps,
+                v_eps_mps,
+                omega_eps_radps,
+                min_elapsed_ns,
+            } => {
+                // NaN speeds are not still (and stop at the observation).
+                let still =
+                    latest.v_mps.abs() < v_eps_mps && latest.omega_radps.abs() < omega_eps_radps;
+                self.still_run = if still {
+                    self.still_run.saturating_add(1)
+                } else {
+                    0
+                };
+                (self.still_run >= still_steps && elapsed_ns >= min_elapsed_ns).then_some(
+                    if success {
+                        EndReason::GoalReached
+                    } else {
+                        EndReason::AtRestNotAtGoal
+                    },
+                )
+            }
+        };
+        if let Some(reason) = end {
+            self.end(reason, step, &mut events);
+            return self.finish(draft, events);
         }
         let observation = self.setup.task.observation(&state, &self.setup.context);
         let z = match observation {

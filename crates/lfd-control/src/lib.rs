@@ -15,6 +15,18 @@
 //! or whatever a test injects). The safety rules are documented on
 //! [`ControlCore`].
 //!
+//! Besides the safety stops, the maximum duration and a stop request, an
+//! episode ends by its [`EndRule`] ([`ControlConfig::end_rule`]):
+//! [`EndRule::OnSuccess`] (the config's default) ends it the moment the
+//! task's success criterion holds; [`EndRule::AtRest`] (what `lfd-run` uses
+//! by default, with the positioning world's 15 still steps below 0.02 m/s
+//! and 0.05 rad/s, not before 1 s) ends it once the robot has stopped, as
+//! [`EndReason::GoalReached`] inside the criterion and
+//! [`EndReason::AtRestNotAtGoal`] outside it. Positioning's criterion
+//! (within 1 m and pi/2) is an evaluation threshold, so ending on it stops
+//! the robot about a metre short of the goal; at rest, the policy finishes
+//! its approach.
+//!
 //! Called by `lfd-run` (crate `lfd-robot`) on the robot, by its replay of an
 //! execution log (which reproduces the logged commands bit for bit, since
 //! the core is deterministic and every input is in the log), and by tests
@@ -35,8 +47,9 @@ mod record;
 pub use crate::core::{
     ControlConfig, ControlCore, ControlSetup, CoreStats, CycleReport, DEFAULT_DROPPED_CYCLES_BURST,
     DEFAULT_FIRST_STATUS_TIMEOUT_NS, DEFAULT_MAX_CONSECUTIVE_OVERRUNS, DEFAULT_RATE_HZ,
-    DEFAULT_RESUME_AFTER_CYCLES, DEFAULT_STATUS_TIMEOUT_NS, FrameOutput, MAX_RATE_HZ, MIN_RATE_HZ,
-    Predictor, StepOutput,
+    DEFAULT_REST_MIN_ELAPSED_NS, DEFAULT_REST_OMEGA_EPS_RADPS, DEFAULT_REST_STILL_STEPS,
+    DEFAULT_REST_V_EPS_MPS, DEFAULT_RESUME_AFTER_CYCLES, DEFAULT_STATUS_TIMEOUT_NS, EndRule,
+    FrameOutput, MAX_RATE_HZ, MIN_RATE_HZ, Predictor, StepOutput,
 };
 pub use limits::{AxisLimits, CommandLimits};
 pub use record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};

@@ -10,8 +10,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EndReason {
-    /// The task's success criterion held.
+    /// The task's success criterion held ([`crate::EndRule::OnSuccess`]),
+    /// or held when the robot came to rest ([`crate::EndRule::AtRest`]).
     GoalReached,
+    /// The robot came to rest ([`crate::EndRule::AtRest`]) where the task's
+    /// success criterion does not hold: the policy stopped short of (or
+    /// past) the goal. A normal end, not a safety stop.
+    AtRestNotAtGoal,
     /// The episode's maximum duration elapsed.
     MaxDuration,
     /// The operator (SIGINT/SIGTERM) asked to stop.
@@ -40,6 +45,7 @@ impl EndReason {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::GoalReached => "goal_reached",
+            Self::AtRestNotAtGoal => "at_rest_not_at_goal",
             Self::MaxDuration => "max_duration",
             Self::StopRequest => "stop_request",
             Self::Fault => "fault",
@@ -54,11 +60,11 @@ impl EndReason {
     }
 
     /// Whether the end was a safety stop rather than a normal end (goal,
-    /// duration, operator).
+    /// at rest short of it, duration, operator).
     pub fn is_safety_stop(self) -> bool {
         !matches!(
             self,
-            Self::GoalReached | Self::MaxDuration | Self::StopRequest
+            Self::GoalReached | Self::AtRestNotAtGoal | Self::MaxDuration | Self::StopRequest
         )
     }
 }

@@ -1,6 +1,7 @@
 //! The control core's rules, one case each: driving and limits, status
 //! silence, dropped-cycle bursts, faults, non-finite observations, bad
-//! predictions, deadline overruns, and every way an episode ends.
+//! predictions, deadline overruns, and every way an episode ends (under
+//! both end rules).
 
 mod common;
 
@@ -8,8 +9,8 @@ use common::{
     Constant, CycleSpec, MS, Scripted, T0_NS, cycle_frames, feed_cycle, setup, setup_with_profile,
 };
 use lfd_control::{
-    ControlConfig, ControlCore, CoreEvent, EndReason, HoldReason, Predictor, StepMode, StepOutput,
-    Trigger,
+    ControlConfig, ControlCore, CoreEvent, DEFAULT_REST_STILL_STEPS, EndReason, EndRule,
+    HoldReason, Predictor, StepMode, StepOutput, Trigger,
 };
 use lfd_rmp::RobotProfile;
 
@@ -423,4 +424,209 @@ fn setup_refuses_what_cannot_run() {
     let cfg = ControlConfig::at_rate_hz(20.0).expect("ok");
     assert_eq!(cfg.control_period_ns, 50_000_000);
     assert_eq!(cfg.prediction_deadline_ns, 25_000_000);
+}
+
+/// Like [`run_at_rest`], but the cycles report both wheels at
+/// `wheel_counts` (332 counts per m/s on the rmp200; the odometry
+/// integrators stay put, so the pose does not change).
+fn run_with_wheels<P: Predictor>(
+    core: &mut ControlCore<P>,
+    from_ns: u64,
+    duration_ns: u64,
+    servo: &mut u16,
+    wheel_counts: i16,
+) -> Vec<StepOutput> {
+    let mut outs = Vec::new();
+    let mut next_cycle = from_ns;
+    let mut next_tick = from_ns + PERIOD_NS;
+    let end = from_ns + duration_ns;
+    while next_cycle < end || next_tick < end {
+        if next_cycle <= next_tick {
+            let mut c = CycleSpec::at_rest(*servo);
+            c.wheel_counts = wheel_counts;
+            feed_cycle(core, next_cycle, &c);
+            *servo = servo.wrapping_add(1);
+            next_cycle += 10 * MS;
+        } else {
+            outs.push(core.tick(next_tick, 0));
+            next_tick += PERIOD_NS;
+        }
+    }
+    outs
+}
+
+fn at_rest_config() -> ControlConfig {
+    ControlConfig {
+        end_rule: EndRule::AT_REST_DEFAULT,
+        ..ControlConfig::default()
+    }
+}
+
+/// The default rule is today's: the criterion ends the episode even while
+/// the robot moves.
+#[test]
+fn on_success_ends_as_soon_as_the_criterion_holds_even_while_moving() {
+    assert_eq!(ControlConfig::default().end_rule, EndRule::OnSuccess);
+    let mut core =
+        setup((0.5, 0.0, 0.0), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    let outs = run_with_wheels(&mut core, T0_NS, 200 * MS, &mut servo, 33);
+    assert_eq!(outs[0].ended, Some(EndReason::GoalReached));
+}
+
+/// Under AtRest the criterion holding while the robot moves ends nothing;
+/// once it is still for 15 steps (and 1 s has passed) the episode ends at
+/// that step with GoalReached, with a zero command and none moving after.
+#[test]
+fn at_rest_inside_the_criterion_ends_with_goal_reached_only_once_still() {
+    let mut core = setup((0.5, 0.0, 0.0), at_rest_config()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    // About 0.1 m/s measured, for 2 s: the criterion holds throughout.
+    let moving = run_with_wheels(&mut core, T0_NS, 2_000 * MS, &mut servo, 33);
+    assert!(
+        moving.iter().all(|o| o.ended.is_none()),
+        "ended while moving"
+    );
+    assert!(
+        moving
+            .iter()
+            .skip(3)
+            .all(|o| o.record.mode == StepMode::Drive)
+    );
+    assert_eq!(core.is_success_now(), Some(true));
+    // 0.018 m/s is below the 0.02 m/s bound: still.
+    let still = run_with_wheels(&mut core, T0_NS + 2_000 * MS, 1_000 * MS, &mut servo, 6);
+    let end = still.iter().position(|o| o.ended.is_some()).expect("ended");
+    assert_eq!(
+        end + 1,
+        DEFAULT_REST_STILL_STEPS as usize,
+        "the 15th still step"
+    );
+    assert_eq!(still[end].ended, Some(EndReason::GoalReached));
+    assert_eq!(still[end].record.mode, StepMode::Stop);
+    assert_eq!(still[end].record.reason.as_deref(), Some("goal_reached"));
+    assert!(
+        still[..end]
+            .iter()
+            .all(|o| o.record.mode == StepMode::Drive)
+    );
+    assert!(still[end..].iter().all(|o| o.frame.data == [0; 8]));
+    assert!(matches!(
+        still[end].events.as_slice(),
+        [CoreEvent::EpisodeEnded {
+            reason: EndReason::GoalReached,
+            ..
+        }]
+    ));
+}
+
+/// At rest outside the criterion: the episode ends (not before 1 s) with
+/// AtRestNotAtGoal, which is not a safety stop.
+#[test]
+fn at_rest_outside_the_criterion_ends_with_the_non_safety_reason() {
+    let mut core = setup(far_goal(), at_rest_config()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    let outs = run_at_rest(&mut core, T0_NS, 1_500 * MS, &mut servo);
+    let end = outs.iter().position(|o| o.ended.is_some()).expect("ended");
+    let reason = outs[end].ended.expect("reason");
+    assert_eq!(reason, EndReason::AtRestNotAtGoal);
+    assert_eq!(reason.as_str(), "at_rest_not_at_goal");
+    assert!(!reason.is_safety_stop());
+    assert!(outs[end].record.t_episode_s >= 1.0);
+    assert!(outs[..end].iter().all(|o| o.record.t_episode_s < 1.0));
+    assert!(outs[end..].iter().all(|o| o.frame.data == [0; 8]));
+    assert_eq!(core.is_success_now(), Some(false));
+}
+
+/// A measured speed just over the bound, or a hold, breaks the run of still
+/// steps.
+#[test]
+fn at_rest_needs_an_unbroken_run_of_still_steps() {
+    let mut core = setup(far_goal(), at_rest_config()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    // 0.021 m/s is not still.
+    let outs = run_with_wheels(&mut core, T0_NS, 2_000 * MS, &mut servo, 7);
+    assert!(outs.iter().all(|o| o.ended.is_none()));
+    // 10 still steps, then 300 ms of silence (a hold), then still again:
+    // the end needs 15 still steps after the hold.
+    let t = T0_NS + 2_000 * MS;
+    let outs = run_with_wheels(&mut core, t, 10 * PERIOD_NS, &mut servo, 0);
+    assert!(outs.iter().all(|o| o.ended.is_none()));
+    let mut held = 0;
+    for k in 1..=9 {
+        let o = core.tick(t + 10 * PERIOD_NS + k * PERIOD_NS, 0);
+        held += usize::from(o.record.mode == StepMode::Hold);
+        assert!(o.ended.is_none());
+    }
+    assert!(held > 0, "the silence held the robot");
+    let t = t + 20 * PERIOD_NS;
+    let outs = run_at_rest(&mut core, t, 2_000 * MS, &mut servo);
+    let end = outs.iter().position(|o| o.ended.is_some()).expect("ended");
+    let driving_before = outs[..end]
+        .iter()
+        .filter(|o| o.record.mode == StepMode::Drive)
+        .count();
+    assert_eq!(driving_before + 1, DEFAULT_REST_STILL_STEPS as usize);
+    assert_eq!(outs[end].ended, Some(EndReason::AtRestNotAtGoal));
+}
+
+#[test]
+fn end_rules_are_validated_and_old_configs_read_as_on_success() {
+    let json = serde_json::to_string(&at_rest_config()).expect("json");
+    assert!(
+        json.contains(r#""end_rule":{"rule":"at_rest","still_steps":15"#),
+        "{json}"
+    );
+    let back: ControlConfig = serde_json::from_str(&json).expect("parse");
+    assert_eq!(back, at_rest_config());
+    // OnSuccess is left out, so its JSON is what it was before the rule
+    // existed, and such a log (no `end_rule`) reads as OnSuccess.
+    let old = serde_json::to_string(&ControlConfig::default()).expect("json");
+    assert!(!old.contains("end_rule"), "{old}");
+    let old: ControlConfig = serde_json::from_str(&old).expect("old config");
+    assert_eq!(old.end_rule, EndRule::OnSuccess);
+    let explicit = r#"{"control_period_ns":33333333,"status_timeout_ns":1,"first_status_timeout_ns":1,"dropped_cycles_burst":1,"resume_after_cycles":1,"prediction_deadline_ns":1,"max_consecutive_overruns":1,"max_duration_ns":null,"end_rule":{"rule":"on_success"}}"#;
+    let explicit: ControlConfig = serde_json::from_str(explicit).expect("explicit");
+    assert_eq!(explicit.end_rule, EndRule::OnSuccess);
+    let typo = json.replace("still_steps", "still_step");
+    assert!(
+        serde_json::from_str::<ControlConfig>(&typo).is_err(),
+        "{typo}"
+    );
+    for (rule, field) in [
+        (
+            EndRule::AtRest {
+                still_steps: 0,
+                v_eps_mps: 0.02,
+                omega_eps_radps: 0.05,
+                min_elapsed_ns: 0,
+            },
+            "still_steps",
+        ),
+        (
+            EndRule::AtRest {
+                still_steps: 15,
+                v_eps_mps: f64::NAN,
+                omega_eps_radps: 0.05,
+                min_elapsed_ns: 0,
+            },
+            "v_eps_mps",
+        ),
+        (
+            EndRule::AtRest {
+                still_steps: 15,
+                v_eps_mps: 0.02,
+                omega_eps_radps: 0.0,
+                min_elapsed_ns: 0,
+            },
+            "omega_eps_radps",
+        ),
+    ] {
+        let cfg = ControlConfig {
+            end_rule: rule,
+            ..ControlConfig::default()
+        };
+        let e = cfg.validate().expect_err("refused");
+        assert!(e.to_string().contains(field), "{e}");
+    }
 }

@@ -14,7 +14,7 @@
 mod common;
 
 use common::{CycleSpec, T0_NS, cycle_frames, prediction, setup};
-use lfd_control::{ControlConfig, Predictor, StepOutput};
+use lfd_control::{ControlConfig, EndRule, Predictor, StepOutput};
 use lfd_policy::Prediction;
 use proptest::prelude::*;
 
@@ -170,8 +170,12 @@ proptest! {
         error_every in prop_oneof![4 => Just(0usize), 1 => 5usize..60],
         events in prop::collection::vec(event(), 50..400),
         goal_x in 3.0f64..30.0,
+        at_rest in any::<bool>(),
     ) {
-        let cfg = ControlConfig::default();
+        let cfg = ControlConfig {
+            end_rule: if at_rest { EndRule::AT_REST_DEFAULT } else { EndRule::OnSuccess },
+            ..ControlConfig::default()
+        };
         let predictor = Wild { actions, next: 0, error_every };
         let mut core = setup((goal_x, 0.0, 0.0), cfg).start(predictor, T0_NS);
         let limits = *core.setup().limits();

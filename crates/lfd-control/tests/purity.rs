@@ -48,7 +48,7 @@ const FORBIDDEN_CRATES: &[&str] = &[
 fn source_names_no_io_clock_or_thread() {
     let files = lfd_purity::assert_sources_pure(
         Path::new(env!("CARGO_MANIFEST_DIR")),
-        &FORBIDDEN_SOURCE,
+        FORBIDDEN_SOURCE,
         &Allow::default(),
     );
     assert!(files >= 4, "found the sources ({files} files)");
@@ -64,7 +64,7 @@ fn the_scan_would_catch_a_clock() {
 fn dependency_tree_is_pure() {
     lfd_purity::assert_dependency_tree_pure(
         env!("CARGO_PKG_NAME"),
-        &FORBIDDEN_CRATES,
+        FORBIDDEN_CRATES,
         &["lfd-rmp", "lfd-task", "lfd-policy"],
     );
 }

@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use clap::Parser;
-use lfd_control::ControlConfig;
+use clap::{Parser, ValueEnum};
+use lfd_control::{ControlConfig, EndRule};
 use lfd_log::{Goal, WriterOptions};
 use lfd_task::{TaskContext, task_by_name};
 
@@ -33,6 +33,26 @@ fn parse_ms(s: &str) -> Result<f64, String> {
     }
 }
 
+/// How `lfd-run` ends an episode by itself (`--end-on`): [`EndOn::Rest`] is
+/// [`EndRule::AT_REST_DEFAULT`], [`EndOn::Success`] is [`EndRule::OnSuccess`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EndOn {
+    /// Once the robot has come to rest (15 still steps, after 1 s)
+    Rest,
+    /// As soon as the task's success criterion holds
+    Success,
+}
+
+impl EndOn {
+    /// The core's rule.
+    pub fn rule(self) -> EndRule {
+        match self {
+            Self::Rest => EndRule::AT_REST_DEFAULT,
+            Self::Success => EndRule::OnSuccess,
+        }
+    }
+}
+
 /// `lfd-run`: run a policy bundle on the robot.
 #[derive(Debug, Parser)]
 #[command(
@@ -43,7 +63,13 @@ fn parse_ms(s: &str) -> Result<f64, String> {
 The bundle is checked (checksum, format version, task, robot profile) before \
 the interface is opened: a bundle for another task or robot is refused and \
 nothing is sent. The goal is in the episode's odometry frame (the robot's \
-pose at the first status cycle is the origin, facing +x). Safety: status \
+pose at the first status cycle is the origin, facing +x). End: by default \
+(--end-on rest) the episode ends once the robot has come to rest, measured \
+|v| < 0.02 m/s and |omega| < 0.05 rad/s at 15 consecutive steps, not before \
+1 s: goal_reached if the task's success criterion holds there, else \
+at_rest_not_at_goal. --end-on success ends it the moment the criterion holds \
+(for positioning, within 1 m and pi/2: about a metre short of the goal). \
+Either way --max-duration-s and SIGINT/SIGTERM end it too. Safety: status \
 silent for more than 100 ms or a burst of dropped cycles holds the robot \
 (zero commands) until status is steady again; a fault bit in status word 1, a \
 non-finite observation, a bad prediction, three consecutive overruns of the \
@@ -51,8 +77,8 @@ prediction deadline, a robot restart, SIGINT or SIGTERM end the episode with \
 a zero command. The log (FILE.partial until finished) holds the raw frames \
 (/can/rx, /can/tx), /rmp/status, /policy/step, /run/event, /episode and the \
 bundle.\n\n\
-Exit status: 0 the episode ended by its goal, its maximum duration or a stop \
-request; 3 it ended by a safety stop (the log says which); 1 an error (the \
+Exit status: 0 the episode ended by its goal, at rest away from it, its \
+maximum duration or a stop request; 3 it ended by a safety stop (the log says which); 1 an error (the \
 bundle was refused, the bus failed...); 2 bad arguments."
 )]
 pub struct RunArgs {
@@ -83,6 +109,11 @@ pub struct RunArgs {
     /// End the episode after this many seconds.
     #[arg(long, value_parser = parse_seconds)]
     pub max_duration_s: Option<f64>,
+    /// When the episode ends by itself: `rest` once the robot has stopped
+    /// (goal_reached or at_rest_not_at_goal), `success` as soon as the
+    /// task's success criterion holds.
+    #[arg(long, value_enum, default_value_t = EndOn::Rest)]
+    pub end_on: EndOn,
     /// Episode number within the log.
     #[arg(long, default_value_t = 0)]
     pub episode_id: u32,
@@ -109,6 +140,7 @@ impl RunArgs {
             cfg.prediction_deadline_ns = (ms * 1e6).round() as u64;
         }
         cfg.status_timeout_ns = (self.status_timeout_ms * 1e6).round() as u64;
+        cfg.end_rule = self.end_on.rule();
         cfg.validate()?;
         Ok(cfg)
     }
@@ -208,6 +240,14 @@ mod tests {
         assert_eq!(cfg.max_duration_ns, Some(12_000_000_000));
         assert_eq!(cfg.prediction_deadline_ns, 5_000_000);
         assert_eq!(cfg.status_timeout_ns, 100_000_000);
+        assert_eq!(cfg.end_rule, EndRule::AT_REST_DEFAULT, "rest by default");
+        let on_success = RunArgs::try_parse_from([
+            "lfd-run", "--iface", "v", "--out", "x", "--bundle", "b", "--task", "t", "--goal",
+            "1,2,3", "--end-on", "success",
+        ])
+        .expect("parses");
+        let cfg = on_success.control_config().expect("config");
+        assert_eq!(cfg.end_rule, EndRule::OnSuccess);
         let e = RunArgs::try_parse_from([
             "lfd-run",
             "--iface",

@@ -19,7 +19,11 @@
 //! on `/can/tx`, and the events. A frame that begins a stop or a
 //! hold makes the next command go out at once (10 ms after the previous at
 //! the earliest). SIGINT/SIGTERM: the core's stop command is sent, then the
-//! log is finished. The bundle is attached to the log and the core's
+//! log is finished. The episode ends by itself by the core's
+//! [`lfd_control::EndRule`]: `lfd-run` defaults to
+//! [`lfd_control::EndRule::AT_REST_DEFAULT`] (the robot has stopped; the
+//! positioning world's rule) and `--end-on success` keeps the end on the
+//! task's success criterion. The bundle is attached to the log and the core's
 //! configuration written as the metadata record `lfd.run`, so the log alone
 //! is enough to replay the run ([`replay`]).
 //!
@@ -30,7 +34,7 @@
 mod cli;
 mod replay;
 
-pub use cli::{RunArgs, exit_code, run_command};
+pub use cli::{EndOn, RunArgs, exit_code, run_command};
 pub use replay::{ReplayReport, replay};
 
 use std::collections::BTreeMap;
