@@ -12,7 +12,6 @@ use lfd_task::{RobotState, Task, TaskContext, task_by_name};
 use sha2::{Digest, Sha256};
 
 use crate::manifest::{Dim, InputLog, Manifest, Resampling, Software, TaskInfo};
-use crate::odometry::LogOdometry;
 use crate::parquet_io::StepsWriter;
 use crate::report::{
     BadMessage, ConversionReport, EpisodeReport, InputReport, SkippedEpisode, Truncation,
@@ -22,6 +21,7 @@ use crate::resample::{
     ResampleConfig, Resampler, STATUS_PERIOD_NS, StatusSample, Step, StepSink,
 };
 use crate::{Error, SCHEMA_VERSION, TABLE_KIND};
+use lfd_rmp::GuardedOdometry;
 
 /// Topic of the runtime's per-step records.
 pub const POLICY_STEP_TOPIC: &str = "/policy/step";
@@ -241,7 +241,7 @@ struct LogPass<'a> {
     task_name: &'a str,
     profile: RobotProfile,
     asm: CycleAssembler,
-    odo: LogOdometry,
+    odo: GuardedOdometry,
     v_mps: f64,
     omega_radps: f64,
     resampler: Resampler,
@@ -666,7 +666,7 @@ fn convert_one(
         task_name: task.name(),
         profile: meta.profile.clone(),
         asm: CycleAssembler::new(),
-        odo: LogOdometry::new(),
+        odo: GuardedOdometry::new(),
         v_mps: 0.0,
         omega_radps: 0.0,
         resampler: Resampler::new(cfg),

@@ -28,7 +28,6 @@
 mod convert;
 mod error;
 mod manifest;
-mod odometry;
 mod parquet_io;
 mod report;
 mod resample;
@@ -43,7 +42,6 @@ pub use convert::{
 };
 pub use error::Error;
 pub use manifest::{Dim, InputLog, MANIFEST_FIELDS, Manifest, Resampling, Software, TaskInfo};
-pub use odometry::LogOdometry;
 pub use parquet_io::{
     BATCH_ROWS, StepRecord, StepsWriter, WriteSummary, read_manifest, read_steps, temp_path_for,
 };

@@ -19,7 +19,7 @@ use lfd_log::{
 };
 use lfd_rmp::{CanFrame, CycleAssembler, RmpMessage, RobotProfile, decode, id, put_integrator_i32};
 
-use crate::odometry::LogOdometry;
+use lfd_rmp::GuardedOdometry;
 
 use crate::Error;
 
@@ -61,7 +61,7 @@ pub struct LogRecorder {
     profile: RobotProfile,
     iface: u8,
     asm: CycleAssembler,
-    odo: LogOdometry,
+    odo: GuardedOdometry,
     frames: u64,
     cycles: u64,
 }
@@ -79,7 +79,7 @@ impl LogRecorder {
             profile: meta.profile.clone(),
             iface,
             asm: CycleAssembler::new(),
-            odo: LogOdometry::new(),
+            odo: GuardedOdometry::new(),
             frames: 0,
             cycles: 0,
         })

@@ -20,6 +20,7 @@
 mod command;
 mod cycle;
 mod frame;
+mod guarded;
 mod odometry;
 mod profile;
 mod status;
@@ -31,6 +32,7 @@ pub use command::{
 };
 pub use cycle::{CycleAssembler, CycleEvent, CycleStats, StatusCycle};
 pub use frame::{CanFrame, FrameError, MAX_STANDARD_ID, id, put_integrator_i32};
+pub use guarded::GuardedOdometry;
 pub use odometry::{Odometry, Pose2};
 pub use profile::{ProfileError, RmpModel, RobotProfile};
 pub use status::{

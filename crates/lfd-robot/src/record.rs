@@ -34,8 +34,8 @@ use lfd_log::{
     RECORDER_STATS_TOPIC, StatusRecord, TeleopCommand, WriterOptions,
 };
 use lfd_rmp::{
-    ConfigCommand, CycleAssembler, CycleStats, Odometry, Pose2, RmpMessage, RobotProfile,
-    StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
+    ConfigCommand, CycleAssembler, CycleStats, GuardedOdometry, Pose2, RmpMessage, RobotProfile,
+    StatusCycle, decode, id,
 };
 use serde::Serialize;
 
@@ -227,14 +227,11 @@ struct Channel {
     name: String,
     log_iface: u8,
     assembler: CycleAssembler,
-    odometry: Odometry,
-    rebase_pending: bool,
-    last_cycle_ns: Option<u64>,
+    odometry: GuardedOdometry,
     frames: u64,
     frames_at_last_stats: u64,
     kernel_drops: u64,
     teleop_commands: u64,
-    odometry_rebases: u64,
     teleop: TeleopCommand,
     status: StatusRecord,
 }
@@ -252,37 +249,8 @@ impl Channel {
             kernel_drops: self.kernel_drops,
             foreign_frames,
             teleop_commands: self.teleop_commands,
-            odometry_rebases: self.odometry_rebases,
+            odometry_rebases: self.odometry.rebases(),
             cycles: self.assembler.stats(),
-        }
-    }
-
-    /// Integrates a closed cycle's displacement, guarding against resets.
-    fn integrate(&mut self, cycle: &StatusCycle, profile: &RobotProfile) {
-        let Some(reading) = cycle.displacement else {
-            return;
-        };
-        if self.rebase_pending {
-            self.rebase_pending = false;
-            self.odometry.rebase();
-            self.odometry_rebases += 1;
-        }
-        let dt_s = self
-            .last_cycle_ns
-            .map_or(0.0, |t| cycle.end_time_ns.saturating_sub(t) as f64 / 1e9);
-        self.last_cycle_ns = Some(cycle.end_time_ns);
-        let before = self.odometry.clone();
-        let (ds_m, dtheta_rad) = self.odometry.update(&reading, profile);
-        // Twice the protocol's top speed, plus slack for timestamp jitter.
-        let top_mps =
-            f64::from(VELOCITY_COMMAND_LIMIT_COUNTS) / profile.velocity_command_counts_per_mps;
-        let max_ds_m = 2.0 * top_mps * dt_s + 0.05;
-        let max_dtheta_rad = 4.0 * profile.max_turn_rate_radps.max(3.0) * dt_s + 0.1;
-        if ds_m.abs() > max_ds_m || dtheta_rad.abs() > max_dtheta_rad {
-            self.odometry = before;
-            self.odometry.rebase();
-            self.odometry.update(&reading, profile);
-            self.odometry_rebases += 1;
         }
     }
 }
@@ -316,7 +284,7 @@ impl Recorder<'_> {
             log.write_teleop(rx.time_ns, &ch.teleop)?;
             ch.teleop_commands += 1;
             if matches!(c.config(), Some(ConfigCommand::ResetIntegrators(_))) {
-                ch.rebase_pending = true;
+                ch.odometry.request_rebase();
             }
         }
         if let Some(cycle) = ch
@@ -373,7 +341,7 @@ fn write_cycle<W: std::io::Write + std::io::Seek>(
     cycle: StatusCycle,
     profile: &RobotProfile,
 ) -> Result<(), Error> {
-    ch.integrate(&cycle, profile);
+    ch.odometry.update(&cycle, profile);
     ch.status.cycle = cycle;
     ch.status.odom_pose = ch.odometry.pose();
     log.write_status(cycle.end_time_ns, &ch.status)?;
@@ -505,14 +473,11 @@ pub fn record_into<B: Bus, W: std::io::Write + std::io::Seek>(
             name: name.clone(),
             log_iface,
             assembler: CycleAssembler::new(),
-            odometry: Odometry::new(Pose2::default()),
-            rebase_pending: false,
-            last_cycle_ns: None,
+            odometry: GuardedOdometry::new(),
             frames: 0,
             frames_at_last_stats: 0,
             kernel_drops: 0,
             teleop_commands: 0,
-            odometry_rebases: 0,
             teleop: TeleopCommand {
                 velocity_mps: 0.0,
                 turn_radps: 0.0,

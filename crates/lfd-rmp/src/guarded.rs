@@ -1,23 +1,27 @@
 //! Odometry as the recorder keeps it: integrate every 0x404 reading, start
 //! afresh (keeping the pose) after a commanded integrator reset or a jump no
-//! robot can make between two cycles. It mirrors `lfd-record`'s rules so the
-//! converter's pose is the one the recorder logged on `/rmp/status`.
+//! robot can make between two cycles. One implementation for the recorder and
+//! the dataset converter.
 
-use lfd_rmp::{
-    ConfigCommand, Odometry, Pose2, RmpMessage, RobotProfile, StatusCycle,
-    VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
-};
+use crate::command::{ConfigCommand, VELOCITY_COMMAND_LIMIT_COUNTS};
+use crate::cycle::StatusCycle;
+use crate::frame::{CanFrame, id};
+use crate::odometry::{Odometry, Pose2};
+use crate::profile::RobotProfile;
+use crate::status::{RmpMessage, decode};
 
-/// Guarded odometry over a log.
+/// Odometry guarded against integrator resets and impossible jumps: what
+/// `lfd-record` logs on `/rmp/status` and `lfd convert` recomputes from the
+/// raw frames, so both give the same pose bit for bit.
 #[derive(Debug, Clone, Default)]
-pub struct LogOdometry {
+pub struct GuardedOdometry {
     odometry: Odometry,
     last_cycle_ns: Option<u64>,
     rebase_pending: bool,
     rebases: u64,
 }
 
-impl LogOdometry {
+impl GuardedOdometry {
     /// Starts at the origin with the first reading.
     pub fn new() -> Self {
         Self {
@@ -38,13 +42,19 @@ impl LogOdometry {
 
     /// Looks at a frame seen on the bus: a 0x413 that resets the
     /// integrators makes the next reading a new reference.
-    pub fn observe_frame(&mut self, frame: &lfd_rmp::CanFrame, profile: &RobotProfile) {
+    pub fn observe_frame(&mut self, frame: &CanFrame, profile: &RobotProfile) {
         if frame.id == id::COMMAND
             && let Ok(RmpMessage::Command(c)) = decode(frame, profile)
             && matches!(c.config(), Some(ConfigCommand::ResetIntegrators(_)))
         {
             self.rebase_pending = true;
         }
+    }
+
+    /// Makes the next reading a new reference (the caller saw an integrator
+    /// reset command itself).
+    pub fn request_rebase(&mut self) {
+        self.rebase_pending = true;
     }
 
     /// Integrates a closed cycle's 0x404, if it has one.
