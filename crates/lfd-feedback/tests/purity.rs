@@ -5,47 +5,16 @@ use std::path::Path;
 
 use lfd_purity::Allow;
 
-/// Text that must not appear in the crate's source.
-const FORBIDDEN_SOURCE: [&str; 18] = [
-    "std::fs",
-    "std::net",
-    "std::time",
-    "Instant",
-    "SystemTime",
-    "std::thread",
-    "thread::spawn",
-    "std::process",
-    "std::env",
-    "std::io",
-    "File::",
-    "TcpStream",
-    "UdpSocket",
-    "println!",
-    "eprintln!",
-    "rayon",
-    "rand::",
-    "HashMap",
-];
+/// The pure core's forbidden source text, plus randomness and unordered maps
+/// (their iteration order would break byte-identical output).
+fn forbidden_source() -> Vec<&'static str> {
+    [lfd_purity::PURE_CORE_SOURCE, &["rand::", "HashMap"]].concat()
+}
 
-/// Crates that would bring threads, sockets, clocks, randomness or heavy I/O.
-const FORBIDDEN_CRATES: [&str; 16] = [
-    "rayon",
-    "rayon-core",
-    "crossbeam-utils",
-    "crossbeam-deque",
-    "tokio",
-    "mio",
-    "socket2",
-    "socketcan",
-    "mcap",
-    "arrow",
-    "parquet",
-    "chrono",
-    "time",
-    "getrandom",
-    "rand",
-    "lfd-log",
-];
+/// The pure core's forbidden crates, plus randomness and the log crate.
+fn forbidden_crates() -> Vec<&'static str> {
+    [lfd_purity::PURE_CORE_CRATES, &["rand", "lfd-log"]].concat()
+}
 
 /// Names such as `AnnotationFile::parse` end in a forbidden pattern without
 /// naming it, so a pattern counts only where it starts an identifier.
@@ -57,7 +26,7 @@ const ALLOW: Allow = Allow {
 #[test]
 fn token_matching_sees_real_uses_only() {
     let hits =
-        |line: &str| lfd_purity::scan_text(Path::new("x.rs"), line, &FORBIDDEN_SOURCE, &ALLOW);
+        |line: &str| lfd_purity::scan_text(Path::new("x.rs"), line, &forbidden_source(), &ALLOW);
     assert_eq!(hits("let f = File::open(p);").len(), 1);
     assert!(hits("AnnotationFile::parse(x)").is_empty());
     assert_eq!(hits("use std::fs;").len(), 1);
@@ -67,7 +36,7 @@ fn token_matching_sees_real_uses_only() {
 fn source_uses_no_io_clock_threads_or_randomness() {
     let files = lfd_purity::assert_sources_pure(
         Path::new(env!("CARGO_MANIFEST_DIR")),
-        &FORBIDDEN_SOURCE,
+        &forbidden_source(),
         &ALLOW,
     );
     assert!(files > 5, "found the sources ({files} files)");
@@ -75,5 +44,5 @@ fn source_uses_no_io_clock_threads_or_randomness() {
 
 #[test]
 fn dependency_tree_has_no_threads_sockets_clocks_or_randomness() {
-    lfd_purity::assert_dependency_tree_pure(env!("CARGO_PKG_NAME"), &FORBIDDEN_CRATES, &["toml"]);
+    lfd_purity::assert_dependency_tree_pure(env!("CARGO_PKG_NAME"), &forbidden_crates(), &["toml"]);
 }

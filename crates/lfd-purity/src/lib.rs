@@ -20,6 +20,46 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus};
 
+/// Source text the pure core crates (`lfd-policy`, `lfd-task`, and with
+/// additions `lfd-feedback`) must not contain: I/O, clocks, threads, printing.
+pub const PURE_CORE_SOURCE: &[&str] = &[
+    "std::fs",
+    "std::net",
+    "std::time",
+    "Instant",
+    "SystemTime",
+    "std::thread",
+    "thread::spawn",
+    "std::process",
+    "std::env",
+    "std::io",
+    "File::",
+    "TcpStream",
+    "UdpSocket",
+    "println!",
+    "eprintln!",
+    "rayon",
+];
+
+/// Crates that would bring threads, sockets, clocks or heavy I/O into a pure
+/// core crate's dependency tree.
+pub const PURE_CORE_CRATES: &[&str] = &[
+    "rayon",
+    "rayon-core",
+    "crossbeam-utils",
+    "crossbeam-deque",
+    "tokio",
+    "mio",
+    "socket2",
+    "socketcan",
+    "mcap",
+    "arrow",
+    "parquet",
+    "chrono",
+    "time",
+    "getrandom",
+];
+
 /// What a source scan lets through. `Allow::default()` lets nothing through.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Allow<'a> {
