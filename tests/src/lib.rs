@@ -66,6 +66,18 @@ pub fn spawn(dir: &Path, name: &str, args: &[&str]) -> Result<Child> {
         .with_context(|| format!("spawn {name}"))
 }
 
+/// Starts `lfd-record` writing `log` with the further `args`, and waits until
+/// it is recording: it opens every interface before it creates
+/// `<log>.partial`, so the file's existence means no frame will be missed.
+pub fn start_recorder(dir: &Path, log: &Path, args: &[&str]) -> Result<Child> {
+    let out = log.to_str().context("log path is not UTF-8")?;
+    let mut all = vec!["--out", out];
+    all.extend_from_slice(args);
+    let child = spawn(dir, "lfd-record", &all)?;
+    wait_for_file(&lfd_log::partial_path(log), Duration::from_secs(60))?;
+    Ok(child)
+}
+
 /// Runs a binary to completion and returns its stdout, failing with its
 /// stderr when it exits non-zero.
 pub fn run_ok(name: &str, args: &[&str]) -> Result<String> {

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use lfd_log::{Direction, LogReader, LogRecord};
 use lfd_rmp::CanFrame;
 use lfd_system_tests::{
-    read_json, run_ok, run_status, scratch, signal, spawn, vcan0, vcan1, wait_for_file,
+    read_json, run_ok, run_status, scratch, signal, spawn, start_recorder, vcan0, vcan1,
     wait_timeout,
 };
 
@@ -99,14 +99,12 @@ fn scripted_drive_is_recorded_completely() {
     let dir = scratch("drive");
     let log = dir.join("drive.mcap");
     let iface = vcan0();
-    let mut rec = spawn(
+    let mut rec = start_recorder(
         &dir,
-        "lfd-record",
+        &log,
         &[
             "--iface",
             &iface,
-            "--out",
-            log.to_str().unwrap(),
             "--kind",
             "demonstration",
             "--task",
@@ -121,7 +119,6 @@ fn scripted_drive_is_recorded_completely() {
         ],
     )
     .expect("start recorder");
-    wait_for_file(&lfd_log::partial_path(&log), Duration::from_secs(60)).expect("recorder up");
 
     let truth = dir.join("truth.json");
     let sent = dir.join("sim-sent.log");
@@ -293,16 +290,14 @@ fn two_interfaces_are_recorded_separately() {
     let dir = scratch("two-ifaces");
     let log = dir.join("two.mcap");
     let (a, b) = (vcan0(), vcan1());
-    let mut rec = spawn(
+    let mut rec = start_recorder(
         &dir,
-        "lfd-record",
+        &log,
         &[
             "--iface",
             &a,
             "--iface",
             &b,
-            "--out",
-            log.to_str().unwrap(),
             "--kind",
             "execution",
             "--task",
@@ -311,7 +306,6 @@ fn two_interfaces_are_recorded_separately() {
         ],
     )
     .expect("start recorder");
-    wait_for_file(&lfd_log::partial_path(&log), Duration::from_secs(60)).expect("recorder up");
     let truth = dir.join("truth.json");
     let mut sim = spawn(
         &dir,
@@ -367,14 +361,12 @@ fn kill_9_loses_at_most_the_last_second() {
     let dir = scratch("kill9");
     let log = dir.join("killed.mcap");
     let iface = vcan0();
-    let mut rec = spawn(
+    let mut rec = start_recorder(
         &dir,
-        "lfd-record",
+        &log,
         &[
             "--iface",
             &iface,
-            "--out",
-            log.to_str().unwrap(),
             "--kind",
             "demonstration",
             "--task",
@@ -384,7 +376,6 @@ fn kill_9_loses_at_most_the_last_second() {
     )
     .expect("start recorder");
     let partial = lfd_log::partial_path(&log);
-    wait_for_file(&partial, Duration::from_secs(60)).expect("recorder up");
     let sent = dir.join("sent.log");
     let mut sim = spawn(
         &dir,
@@ -493,14 +484,12 @@ fn burst_loss_is_zero_or_counted_exactly() {
     ] {
         let log = dir.join(format!("{name}.mcap"));
         let summary = dir.join(format!("{name}.json"));
-        let mut rec = spawn(
+        let mut rec = start_recorder(
             &dir,
-            "lfd-record",
+            &log,
             &[
                 "--iface",
                 &iface,
-                "--out",
-                log.to_str().unwrap(),
                 "--kind",
                 "demonstration",
                 "--task",
@@ -511,7 +500,6 @@ fn burst_loss_is_zero_or_counted_exactly() {
             ],
         )
         .expect("start recorder");
-        wait_for_file(&lfd_log::partial_path(&log), Duration::from_secs(60)).expect("up");
         let (sent, rate_fps) = burst(&iface, n, rate);
         // The kernel reports a socket's drop count only with the next frame it
         // queues: let the recorder drain, then send one sentinel frame.

@@ -29,7 +29,7 @@ use lfd_policy::{
 };
 use lfd_rmp::{CanFrame, MotionCommand, RobotProfile, encode_motion};
 use lfd_system_tests::{
-    read_json, run_ok, run_status, scratch, signal, spawn, vcan0, wait_for_file, wait_timeout,
+    read_json, run_ok, run_status, scratch, signal, spawn, start_recorder, vcan0, wait_timeout,
 };
 use lfd_task::Positioning;
 
@@ -952,14 +952,12 @@ fn the_loop_closes_demonstrations_to_bundle_to_run_to_refit() {
         std::fs::write(&script, demo.script()).expect("script");
         let goal_arg = format!("{},{},{}", goal.0, goal.1, goal.2);
         let episode = i.to_string();
-        let mut rec = spawn(
+        let mut rec = start_recorder(
             &dir,
-            "lfd-record",
+            &log,
             &[
                 "--iface",
                 &iface,
-                "--out",
-                log.to_str().expect("utf-8 path"),
                 "--kind",
                 "demonstration",
                 "--task",
@@ -974,7 +972,6 @@ fn the_loop_closes_demonstrations_to_bundle_to_run_to_refit() {
             ],
         )
         .expect("start recorder");
-        wait_for_file(&lfd_log::partial_path(&log), Duration::from_secs(60)).expect("recorder up");
         let mut teleop = spawn(
             &dir,
             "lfd-teleop",

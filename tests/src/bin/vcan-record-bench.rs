@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use lfd_log::{Direction, LogReader, LogRecord};
 use lfd_rmp::CanFrame;
-use lfd_system_tests::{read_json, scratch, signal, spawn, vcan0, wait_for_file, wait_timeout};
+use lfd_system_tests::{read_json, scratch, signal, start_recorder, vcan0, wait_timeout};
 
 /// User + system CPU seconds of a process, from /proc.
 fn cpu_s(pid: u32) -> Result<f64> {
@@ -96,14 +96,12 @@ fn main() -> Result<()> {
         let n = rate.map_or(200_000, |r| (r * 4.0) as u32);
         let log = dir.join(format!("bench-{i}.mcap"));
         let summary = dir.join(format!("bench-{i}.json"));
-        let mut rec = spawn(
+        let mut rec = start_recorder(
             &dir,
-            "lfd-record",
+            &log,
             &[
                 "--iface",
                 &iface,
-                "--out",
-                log.to_str().context("path")?,
                 "--kind",
                 "demonstration",
                 "--task",
@@ -113,7 +111,6 @@ fn main() -> Result<()> {
                 summary.to_str().context("path")?,
             ],
         )?;
-        wait_for_file(&lfd_log::partial_path(&log), Duration::from_secs(60))?;
         std::thread::sleep(Duration::from_millis(300));
         let cpu0 = cpu_s(rec.id())?;
         let wall0 = Instant::now();
