@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::frame::{CanFrame, id};
+use crate::mode::OperationalMode;
 use crate::profile::RobotProfile;
-use crate::status::OperationalMode;
 
 /// Velocity command clamp (counts): about +-8 mph.
 pub const VELOCITY_COMMAND_LIMIT_COUNTS: i16 = 1176;
@@ -214,10 +214,16 @@ pub fn encode_shutdown() -> CanFrame {
     CanFrame::with_data(id::SHUTDOWN, [0; 8])
 }
 
+/// Whether a frame is the shutdown command: id 0x412 with eight data
+/// bytes, all zero. Any other 0x412 (the UI sends some) is not.
+pub fn is_shutdown(frame: &CanFrame) -> bool {
+    frame.id == id::SHUTDOWN && frame.len == 8 && frame.data == [0; 8]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::status::{RmpMessage, decode};
+    use crate::{RmpMessage, decode};
     use proptest::prelude::*;
 
     #[test]

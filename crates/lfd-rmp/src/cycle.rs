@@ -176,7 +176,10 @@ impl CycleAssembler {
                 self.stats.unknown_frames += 1;
                 return CycleEvent::Pending;
             }
-            RmpMessage::UiHeartbeat { .. } | RmpMessage::Command(_) | RmpMessage::Shutdown => {
+            RmpMessage::UiHeartbeat { .. }
+            | RmpMessage::Command(_)
+            | RmpMessage::Shutdown
+            | RmpMessage::Unknown412 { .. } => {
                 self.stats.other_frames += 1;
                 return CycleEvent::Pending;
             }

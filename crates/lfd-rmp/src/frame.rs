@@ -20,7 +20,8 @@ pub mod id {
     pub const BATTERY_AND_MODE: u16 = 0x406;
     /// Echo of the velocity and turn commands; closes a cycle.
     pub const COMMAND_ECHO: u16 = 0x407;
-    /// Shutdown command (all-zero data), also sent by the UI.
+    /// 0x412: the shutdown command when its 8 data bytes are all zero; the
+    /// UI also sends 0x412 frames with other data, which are not.
     pub const SHUTDOWN: u16 = 0x412;
     /// Motion and configuration command (host to robot).
     pub const COMMAND: u16 = 0x413;

@@ -17,27 +17,32 @@
 //! The protocol facts come from `shared/RMP-PROTOCOL.md`, itself compiled
 //! from public open-source RMP drivers.
 
+pub mod bus;
 mod command;
 mod cycle;
 mod frame;
 mod guarded;
+mod mode;
 mod odometry;
 mod profile;
 mod status;
 mod teleop;
 
+pub use bus::{Bus, BusFrame, MemoryBus, MemoryBusError};
 pub use command::{
     ConfigCommand, IntegratorMask, MotionCommand, MotionCounts, TURN_COMMAND_LIMIT_COUNTS,
-    VELOCITY_COMMAND_LIMIT_COUNTS, encode_config, encode_motion, encode_shutdown, motion_counts,
+    VELOCITY_COMMAND_LIMIT_COUNTS, encode_config, encode_motion, encode_shutdown, is_shutdown,
+    motion_counts,
 };
 pub use cycle::{CycleAssembler, CycleEvent, CycleStats, StatusCycle};
 pub use frame::{CanFrame, FrameError, MAX_STANDARD_ID, id, put_integrator_i32};
 pub use guarded::GuardedOdometry;
+pub use mode::OperationalMode;
 pub use odometry::{Odometry, Pose2};
 pub use profile::{ProfileError, RmpModel, RobotProfile};
 pub use status::{
     Attitude, BatteryAndMode, CommandEcho, CuStatus, DecodeError, Displacement, GainSchedule,
-    MotorTorque, OperationalMode, RmpMessage, StatusWord1, WheelDisplacement, WheelSpeeds, decode,
+    MotorTorque, RmpMessage, StatusWord1, WheelDisplacement, WheelSpeeds, decode,
 };
 pub use teleop::{
     IncrementalTeleop, ScriptEvent, TeleopError, TeleopIncrements, TeleopInput, TeleopKey,

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::frame::{CanFrame, id};
+use crate::mode::OperationalMode;
 use crate::profile::RobotProfile;
 
 /// A frame that cannot be decoded as the message its identifier names.
@@ -88,46 +89,6 @@ pub struct MotorTorque {
     pub left_nm: f64,
     /// Right motor torque (N m).
     pub right_nm: f64,
-}
-
-/// Operational mode reported in 0x406 (and commanded with config id 16).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OperationalMode {
-    /// 0.
-    Disabled,
-    /// 1.
-    Tractor,
-    /// 2.
-    Balance,
-    /// 3.
-    PowerDown,
-    /// Any other value, kept verbatim.
-    Other(u16),
-}
-
-impl OperationalMode {
-    /// From the wire value.
-    pub fn from_raw(v: u16) -> Self {
-        match v {
-            0 => Self::Disabled,
-            1 => Self::Tractor,
-            2 => Self::Balance,
-            3 => Self::PowerDown,
-            other => Self::Other(other),
-        }
-    }
-
-    /// To the wire value.
-    pub fn to_raw(self) -> u16 {
-        match self {
-            Self::Disabled => 0,
-            Self::Tractor => 1,
-            Self::Balance => 2,
-            Self::PowerDown => 3,
-            Self::Other(v) => v,
-        }
-    }
 }
 
 /// Gain schedule reported in 0x406.
@@ -287,8 +248,17 @@ pub enum RmpMessage {
     },
     /// 0x413: a host command (motion plus optional configuration).
     Command(crate::command::MotionCounts),
-    /// 0x412: shutdown.
+    /// 0x412 with eight zero data bytes: the shutdown command.
     Shutdown,
+    /// 0x412 with any other data (the UI sends such frames, for example
+    /// with only its green button on): not a shutdown, kept raw, never acts.
+    #[serde(rename = "unknown_0x412_payload")]
+    Unknown412 {
+        /// Data bytes carried.
+        len: u8,
+        /// The data (bytes past `len` are zero).
+        data: [u8; 8],
+    },
     /// Any other identifier: logged and skipped, never fatal.
     Unknown {
         /// The identifier.
@@ -407,7 +377,11 @@ pub fn decode(frame: &CanFrame, profile: &RobotProfile) -> Result<RmpMessage, De
             need(frame, 8)?;
             RmpMessage::Command(crate::command::MotionCounts::from_frame(frame))
         }
-        id::SHUTDOWN => RmpMessage::Shutdown,
+        id::SHUTDOWN if crate::command::is_shutdown(frame) => RmpMessage::Shutdown,
+        id::SHUTDOWN => RmpMessage::Unknown412 {
+            len: frame.len,
+            data: frame.data,
+        },
         other => RmpMessage::Unknown { id: other },
     };
     Ok(msg)
@@ -416,6 +390,32 @@ pub fn decode(frame: &CanFrame, profile: &RobotProfile) -> Result<RmpMessage, De
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_all_zero_0x412_is_shutdown() {
+        let p = RobotProfile::rmp200();
+        let zero = CanFrame::with_data(id::SHUTDOWN, [0; 8]);
+        assert_eq!(decode(&zero, &p), Ok(RmpMessage::Shutdown));
+        assert!(crate::is_shutdown(&zero));
+        // A real UI frame from an RMP capture (green button only).
+        let ui = CanFrame::with_data(id::SHUTDOWN, [0, 0, 0, 0, 0x01, 0x8E, 0, 0]);
+        assert_eq!(
+            decode(&ui, &p),
+            Ok(RmpMessage::Unknown412 {
+                len: 8,
+                data: [0, 0, 0, 0, 0x01, 0x8E, 0, 0]
+            })
+        );
+        assert!(!crate::is_shutdown(&ui));
+        // Shorter frames are not the 8-byte command either.
+        let short = CanFrame::new(0x412, &[0, 0]).expect("frame");
+        assert!(matches!(
+            decode(&short, &p),
+            Ok(RmpMessage::Unknown412 { len: 2, .. })
+        ));
+        let json = serde_json::to_value(decode(&ui, &p).expect("decodes")).expect("json");
+        assert_eq!(json["message"], "unknown_0x412_payload");
+    }
 
     fn dec(id: u16, data: [u8; 8]) -> RmpMessage {
         decode(&CanFrame::with_data(id, data), &RobotProfile::rmp200()).expect("decodes")
