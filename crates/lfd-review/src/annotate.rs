@@ -4,7 +4,6 @@
 //! one item, and saving atomically without ever overwriting a file that
 //! changed on disk or was refused.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use lfd_feedback::{
@@ -300,76 +299,23 @@ pub fn check(
     Ok((annotation.to_toml(), batch))
 }
 
-/// Writes `bytes` to a temporary file beside `path`, syncs it, and moves it
-/// into place: with `replace`, by rename (the old file or the new one,
-/// never half of one); without, by a hard link that fails if `path` exists
-/// (a file that appeared meanwhile is never replaced).
+/// Writes `bytes` to a temporary file beside `path` (creating its
+/// directory), syncs it, and moves it into place, through [`lfd_fs`]: with
+/// `replace`, by rename (the old file or the new one, never half of one);
+/// without, only if no file of that name exists (a file that appeared
+/// meanwhile is never replaced: [`SaveError::Conflict`]). The temporary is
+/// exclusive, never follows a link, and is removed on failure.
 pub fn write_atomically(path: &Path, bytes: &[u8], replace: bool) -> Result<(), SaveError> {
-    let io = |what: &str, p: &Path, e: std::io::Error| {
-        SaveError::Io(format!("{}: cannot {what}: {e}", p.display()))
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&dir).map_err(|e| io("create directory", &dir, e))?;
-    let name = path.file_name().map_or_else(
-        || "annotation".to_owned(),
-        |n| n.to_string_lossy().into_owned(),
-    );
-    let mut tmp = None;
-    for n in 0..100u32 {
-        let candidate = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&candidate)
-        {
-            Ok(f) => {
-                tmp = Some((candidate, f));
-                break;
+    lfd_fs::create_parent_dir(path)
+        .and_then(|()| {
+            if replace {
+                lfd_fs::write_atomically(path, bytes)
+            } else {
+                lfd_fs::write_new(path, bytes)
             }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-            Err(e) => return Err(io("create", &candidate, e)),
-        }
-    }
-    let Some((tmp_path, mut file)) = tmp else {
-        return Err(SaveError::Io(format!(
-            "{}: no free temporary name",
-            dir.display()
-        )));
-    };
-    let result = (|| {
-        file.write_all(bytes)
-            .map_err(|e| io("write", &tmp_path, e))?;
-        file.sync_all().map_err(|e| io("sync", &tmp_path, e))?;
-        drop(file);
-        if replace {
-            std::fs::rename(&tmp_path, path).map_err(|e| io("rename into", path, e))
-        } else {
-            match std::fs::hard_link(&tmp_path, path) {
-                Ok(()) => {
-                    let _ = std::fs::remove_file(&tmp_path);
-                    Ok(())
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    Err(SaveError::Conflict(format!(
-                        "{} appeared on disk meanwhile; nothing was written over it",
-                        path.display()
-                    )))
-                }
-                Err(e) => Err(io("link into", path, e)),
-            }
-        }
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp_path);
-    }
-    if result.is_ok()
-        && let Ok(d) = std::fs::File::open(&dir)
-    {
-        // Make the rename durable; a failure here loses nothing written.
-        let _ = d.sync_all();
-    }
-    result
+        })
+        .map_err(|e| match e {
+            lfd_fs::Error::Exists { .. } => SaveError::Conflict(e.to_string()),
+            other => SaveError::Io(other.to_string()),
+        })
 }
