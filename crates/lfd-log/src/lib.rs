@@ -29,6 +29,7 @@
 mod can_record;
 mod candump;
 mod error;
+pub mod execution;
 mod info;
 mod metadata;
 mod reader;
