@@ -7,9 +7,11 @@
 //!   process and the call), synced, then renamed into place: a crash leaves
 //!   the old file or the new one, never half of one, and a planted symlink
 //!   is never followed ([`PendingFile`], [`write_atomically`]);
-//! - a failed or abandoned write removes its own temporary (on drop), and a
-//!   temporary left by a killed process is removed by the next write of the
-//!   same output once that process is gone;
+//! - a failed or abandoned write removes its own temporary (on drop), a
+//!   process ended by SIGINT, SIGTERM or SIGHUP removes its live temporaries
+//!   first when its `main` asked for it ([`remove_temporaries_on_termination`]),
+//!   and a temporary left by a killed process (`kill -9`) is removed by the
+//!   next write of the same output once that process is gone;
 //! - an output that is the same file as one of the command's inputs, through
 //!   a symlink, a hard link, `./` or `..`, is refused before anything is
 //!   written ([`check_output`]);
@@ -27,6 +29,7 @@ use std::io::{self, Read, Write};
 use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard};
 
 /// What went wrong, with the file the user named.
 #[derive(Debug, thiserror::Error)]
@@ -248,6 +251,86 @@ pub fn create_parent_dir(target: &Path) -> Result<(), Error> {
 
 static NEXT_TEMP: AtomicU64 = AtomicU64::new(0);
 
+/// The temporaries of this process that exist now (created, not yet
+/// renamed or removed). Every creation, rename and removal of a temporary
+/// happens with this lock held, and the termination thread holds it from
+/// its cleanup to the end of the process, so no temporary can appear or be
+/// left behind around a termination signal.
+static LIVE_TEMPS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn live_temps() -> MutexGuard<'static, Vec<PathBuf>> {
+    LIVE_TEMPS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The temporaries this process is writing now (for tests and messages).
+pub fn live_temporaries() -> Vec<PathBuf> {
+    live_temps().clone()
+}
+
+/// Makes SIGINT, SIGTERM and SIGHUP remove this process's live temporaries
+/// before they end it (still by that signal, as the parent sees it).
+///
+/// Call it first in `main`, before any other thread starts: it blocks the
+/// three signals in the calling thread (threads started later inherit
+/// that) and waits for them in a thread of its own, so the cleanup runs as
+/// ordinary code, not in a signal handler. A program whose library code
+/// installs its own handlers for these signals should not call it. Without
+/// it, a signal ends the process at once and its temporaries stay until
+/// the next write of the same output removes them.
+pub fn remove_temporaries_on_termination() {
+    static STARTED: std::sync::Once = std::sync::Once::new();
+    STARTED.call_once(|| {
+        // SAFETY: sigset_t is plain data, initialised by sigemptyset before
+        // use; pthread_sigmask only changes this thread's mask.
+        let set = unsafe {
+            let mut set: libc::sigset_t = std::mem::zeroed();
+            libc::sigemptyset(&mut set);
+            for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+                libc::sigaddset(&mut set, sig);
+            }
+            if libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut()) != 0 {
+                return;
+            }
+            set
+        };
+        let spawned = std::thread::Builder::new()
+            .name("lfd-fs-termination".into())
+            .spawn(move || wait_and_clean(set));
+        if spawned.is_err() {
+            // No thread to wait: let the signals act as before.
+            // SAFETY: as above.
+            unsafe { libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut()) };
+        }
+    });
+}
+
+/// Waits for one of `set`'s signals, removes the live temporaries and ends
+/// the process by that signal.
+fn wait_and_clean(set: libc::sigset_t) {
+    let mut sig: libc::c_int = 0;
+    // SAFETY: `set` is an initialised signal set and `sig` a valid out
+    // pointer.
+    while unsafe { libc::sigwait(&set, &mut sig) } != 0 {}
+    let temps = live_temps();
+    for temp in temps.iter() {
+        let _ = std::fs::remove_file(temp);
+    }
+    // Keep the lock: no new temporary may appear until the process ends.
+    // SAFETY: restoring the default action of a signal and unblocking it
+    // in this thread, then raising it here, ends the process by it.
+    unsafe {
+        libc::signal(sig, libc::SIG_DFL);
+        let mut one: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut one);
+        libc::sigaddset(&mut one, sig);
+        libc::pthread_sigmask(libc::SIG_UNBLOCK, &one, std::ptr::null_mut());
+        libc::raise(sig);
+    }
+    std::process::exit(128 + sig);
+}
+
 /// The directory of `target` ("." for a bare name).
 fn dir_of(target: &Path) -> PathBuf {
     match target.parent() {
@@ -332,6 +415,7 @@ impl PendingFile {
         loop {
             let n = NEXT_TEMP.fetch_add(1, Ordering::Relaxed);
             let temp = dir.join(format!("{prefix}{pid}.{n}.tmp"));
+            let mut live = live_temps();
             match OpenOptions::new()
                 .write(true)
                 .create_new(true)
@@ -340,6 +424,7 @@ impl PendingFile {
                 .open(&temp)
             {
                 Ok(file) => {
+                    live.push(temp.clone());
                     return Ok(Self {
                         file: Some(file),
                         temp,
@@ -385,8 +470,12 @@ impl PendingFile {
     /// Syncs the temporary and renames it over the target.
     pub fn commit(mut self) -> Result<(), Error> {
         self.finish()?;
-        std::fs::rename(&self.temp, &self.target)
-            .map_err(|e| Error::io(&self.target, "rename into place", e))?;
+        {
+            let mut live = live_temps();
+            std::fs::rename(&self.temp, &self.target)
+                .map_err(|e| Error::io(&self.target, "rename into place", e))?;
+            live.retain(|p| *p != self.temp);
+        }
         sync_dir(&self.target);
         self.temp = PathBuf::new();
         Ok(())
@@ -397,17 +486,26 @@ impl PendingFile {
     /// replaced: [`Error::Exists`]).
     pub fn commit_new(mut self) -> Result<(), Error> {
         self.finish()?;
+        let mut live = live_temps();
         match std::fs::hard_link(&self.temp, &self.target) {
             Ok(()) => {
                 let _ = std::fs::remove_file(&self.temp);
+                live.retain(|p| *p != self.temp);
+                drop(live);
                 self.temp = PathBuf::new();
                 sync_dir(&self.target);
                 Ok(())
             }
-            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Err(Error::Exists {
-                path: self.target.clone(),
-            }),
-            Err(e) => Err(Error::io(&self.target, "link into place", e)),
+            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {
+                drop(live);
+                Err(Error::Exists {
+                    path: self.target.clone(),
+                })
+            }
+            Err(e) => {
+                drop(live);
+                Err(Error::io(&self.target, "link into place", e))
+            }
         }
     }
 }
@@ -426,7 +524,9 @@ impl Drop for PendingFile {
     fn drop(&mut self) {
         if !self.temp.as_os_str().is_empty() {
             self.file = None;
+            let mut live = live_temps();
             let _ = std::fs::remove_file(&self.temp);
+            live.retain(|p| *p != self.temp);
         }
     }
 }
@@ -517,6 +617,22 @@ mod tests {
         write_atomically(&p, b"new").expect("write past the links");
         assert_eq!(std::fs::read(&victim).expect("victim"), b"precious");
         assert_eq!(std::fs::read(&p).expect("out"), b"new");
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn live_temporaries_are_registered_until_renamed_or_removed() {
+        let dir = scratch("live");
+        let p = dir.join("out.bin");
+        let a = PendingFile::create(&p).expect("create");
+        let b = PendingFile::create(&p).expect("create");
+        let (ta, tb) = (a.temp_path().to_path_buf(), b.temp_path().to_path_buf());
+        let live = live_temporaries();
+        assert!(live.contains(&ta) && live.contains(&tb), "{live:?}");
+        a.commit().expect("commit");
+        drop(b);
+        let live = live_temporaries();
+        assert!(!live.contains(&ta) && !live.contains(&tb), "{live:?}");
         std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 
