@@ -31,26 +31,27 @@ for f in fixtures/bundles/*.lfdb; do
     head -c "$((size - 32))" "$f" | seed bundle "$(basename "$f" .lfdb)"
 done
 
-# review_request: requests as the review page sends them (lfd-review's
+# review_request: requests to the server lfd_review::fuzzing::request
+# assumes (127.0.0.1:4000), as the review page sends them (lfd-review's
 # routes): a page load, the review read, a check and a save.
 crlf() { sed 's/$/\r/'; }
 crlf <<'REQ' | seed review_request get-page
 GET / HTTP/1.1
-Host: 127.0.0.1:8080
+Host: 127.0.0.1:4000
 Accept: text/html
 
 REQ
 crlf <<'REQ' | seed review_request get-api-localhost
 GET /api/review HTTP/1.1
-Host: localhost:8080
+Host: localhost:4000
 Connection: close
 
 REQ
 body='{"items":[{"steps":[0,9],"critique":true}]}'
 { crlf <<REQ
 POST /api/check HTTP/1.1
-Host: 127.0.0.1:8080
-Origin: http://127.0.0.1:8080
+Host: 127.0.0.1:4000
+Origin: http://127.0.0.1:4000
 Content-Type: application/json
 Content-Length: ${#body}
 
@@ -58,7 +59,7 @@ REQ
   printf '%s' "$body"; } | seed review_request post-check
 { crlf <<REQ
 POST /api/save HTTP/1.1
-Host: 127.0.0.1:8080
+Host: 127.0.0.1:4000
 Content-Type: application/json
 Content-Length: ${#body}
 

@@ -9,16 +9,20 @@
 # prints the input's path under fuzz/artifacts/<target>/ and the end of the
 # fuzzer's log. Inputs that reach new coverage land in
 # fuzz/corpus/<target>/found-<sha1>; a developer commits them (in CI they
-# are left in the clone). Nothing is minimized.
+# are left in the clone). Nothing is minimized unless LFD_FUZZ_MERGE=1.
 #
 # Usage: tests/fuzz.sh [TARGET...]      (default: every target)
 # Environment:
 #   LFD_FUZZ_SECONDS=N   seconds per target (default 30); 0 only replays the corpus
 #   LFD_FUZZ_TIMEOUT_S=N one input running longer is a crash (default 10)
 #   LFD_FUZZ_RSS_MB=N    memory above this is a crash (default 2048)
+#   LFD_FUZZ_MERGE=1     instead of fuzzing, minimize each corpus: keep the
+#                        seed-* files and the fewest found-* files that reach
+#                        the same coverage (before committing new finds)
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo/fuzz"
+mkdir -p artifacts
 
 seconds="${LFD_FUZZ_SECONDS:-30}"
 timeout_s="${LFD_FUZZ_TIMEOUT_S:-10}"
@@ -26,7 +30,7 @@ rss_mb="${LFD_FUZZ_RSS_MB:-2048}"
 all=(rmp_decode candump_line mcap_read mcap_recover annotation operator_set bundle)
 features=()
 # The review server's request parser target needs lfd_review::fuzzing.
-if grep -q '^pub mod fuzzing' ../crates/lfd-review/src/lib.rs; then
+if grep -qw fuzzing ../crates/lfd-review/src/lib.rs; then
     all+=(review_request)
     features=(--features review)
 fi
@@ -46,6 +50,24 @@ printf '==> fuzz: build %d targets (release, %s)\n' "${#targets[@]}" "$host"
 cargo build --quiet --release --target "$host" "${features[@]}" \
     $(printf -- '--bin %s ' "${targets[@]}")
 bin="target/$host/release"
+
+if [ "${LFD_FUZZ_MERGE:-0}" = 1 ]; then
+    for t in "${targets[@]}"; do
+        corpus="corpus/$t"
+        merged="$(mktemp -d "artifacts/merge-$t.XXXXXX")"
+        find "$corpus" -maxdepth 1 -type f -name 'seed-*' -exec cp {} "$merged/" \;
+        before=$(find "$corpus" -type f | wc -l)
+        "$bin/$t" -merge=1 -timeout="$timeout_s" -rss_limit_mb="$rss_mb" \
+            "$merged" "$corpus" > "artifacts/merge-$t.log" 2>&1 ||
+            { echo "merge of $t failed: fuzz/artifacts/merge-$t.log"; exit 1; }
+        find "$corpus" -maxdepth 1 -type f -name 'found-*' -delete
+        find "$merged" -maxdepth 1 -type f ! -name 'seed-*' |
+            while read -r f; do mv "$f" "$corpus/found-$(basename "$f")"; done
+        rm -r "$merged"
+        printf '%-15s corpus %d -> %d\n' "$t" "$before" "$(find "$corpus" -type f | wc -l)"
+    done
+    exit 0
+fi
 
 if [ "$seconds" = 0 ]; then mode=(-runs=0); else mode=(-max_total_time="$seconds"); fi
 failed=()
