@@ -46,7 +46,7 @@ host="$(rustc -vV | sed -n 's/^host: //p')"
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
 -Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cdebug-assertions -Coverflow-checks"
-printf '==> fuzz: build %d targets (release, %s)\n' "${#targets[@]}" "$host"
+printf '\n==> fuzz: build %d targets (release, %s)\n' "${#targets[@]}" "$host"
 cargo build --quiet --release --target "$host" "${features[@]}" \
     $(printf -- '--bin %s ' "${targets[@]}")
 bin="target/$host/release"
