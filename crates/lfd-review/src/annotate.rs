@@ -14,8 +14,11 @@ use crate::Error;
 use crate::load::Review;
 
 /// Name the in-memory annotation is parsed under; errors then start with
-/// `annotation:LINE:`, which [`item_error`] maps to an item number.
+/// `annotation:LINE:`, which [`item_error`] maps to the item.
 const MEMORY_NAME: &str = "annotation";
+
+/// The highest `N` of a "save as" name `<stem>.N.toml` tried.
+const MAX_SAVE_AS: u32 = 9999;
 
 /// What the file on disk was when the review opened it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -35,6 +38,10 @@ pub enum FileState {
 pub struct AnnotationDoc {
     /// Where it is saved.
     pub path: PathBuf,
+    /// The file the review was opened with: "save as" names derive from it
+    /// (`ann.toml` gives `ann.1.toml`, `ann.2.toml`, ...), however many
+    /// times the teacher saves under a new name.
+    pub opened_path: PathBuf,
     /// What the file was when opened (or last saved).
     pub state: FileState,
     /// Why it was refused, or what is wrong with a loaded one.
@@ -73,12 +80,25 @@ impl std::fmt::Display for SaveError {
     }
 }
 
-fn read_sha(path: &Path) -> Result<Option<String>, std::io::Error> {
-    match std::fs::read(path) {
-        Ok(bytes) => Ok(Some(sha256_hex(&bytes))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+/// Largest annotation file read, bytes (a hand-written text file; a device
+/// or a huge file is refused instead of read without end).
+const ANNOTATION_LIMIT_BYTES: u64 = lfd_fs::TEXT_INPUT_LIMIT_BYTES;
+
+/// The bytes of the annotation file, `None` when there is none. Anything but
+/// a regular file (a FIFO, a device, a directory), or a file over
+/// [`ANNOTATION_LIMIT_BYTES`], is an error rather than a hang.
+fn read_existing(path: &Path) -> Result<Option<Vec<u8>>, lfd_fs::Error> {
+    match lfd_fs::read_bounded(path, ANNOTATION_LIMIT_BYTES) {
+        Ok(bytes) => Ok(Some(bytes)),
+        Err(lfd_fs::Error::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
+            Ok(None)
+        }
         Err(e) => Err(e),
     }
+}
+
+fn read_sha(path: &Path) -> Result<Option<String>, lfd_fs::Error> {
+    Ok(read_existing(path)?.map(|bytes| sha256_hex(&bytes)))
 }
 
 impl AnnotationDoc {
@@ -88,6 +108,7 @@ impl AnnotationDoc {
     pub fn open(path: &Path, review: &Review, force: bool) -> Result<Self, Error> {
         let mut doc = Self {
             path: path.to_path_buf(),
+            opened_path: path.to_path_buf(),
             state: FileState::New,
             message: None,
             disk_sha256: None,
@@ -96,10 +117,8 @@ impl AnnotationDoc {
             items: Vec::new(),
             force,
         };
-        let bytes = match std::fs::read(path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(doc),
-            Err(e) => return Err(Error::io(path, "read", e)),
+        let Some(bytes) = read_existing(path)? else {
+            return Ok(doc);
         };
         doc.disk_sha256 = Some(sha256_hex(&bytes));
         let shown = path.display().to_string();
@@ -186,16 +205,22 @@ impl AnnotationDoc {
         }
     }
 
-    /// Where "save as" writes: the first free `<stem>.N.toml` beside the file.
+    /// Where "save as" writes: the first free `<stem>.N.toml` beside the
+    /// file the review was opened with (`<stem>` is that file's, so a second
+    /// "save as" of `ann.toml` is `ann.2.toml`, not `ann.1.1.toml`). A name
+    /// taken by anything, a dangling link included, is skipped; the save
+    /// itself never replaces a file either ([`write_atomically`] without
+    /// `replace`).
     pub fn save_as_path(&self) -> PathBuf {
-        let stem = self.path.file_stem().map_or_else(
+        let base = &self.opened_path;
+        let stem = base.file_stem().map_or_else(
             || "annotation".to_owned(),
             |s| s.to_string_lossy().into_owned(),
         );
-        let dir = self.path.parent().unwrap_or_else(|| Path::new(""));
-        (1..)
+        let dir = base.parent().unwrap_or_else(|| Path::new(""));
+        (1..=MAX_SAVE_AS)
             .map(|n| dir.join(format!("{stem}.{n}.toml")))
-            .find(|p| !p.exists())
+            .find(|p| p.symlink_metadata().is_err())
             .unwrap_or_else(|| dir.join(format!("{stem}.new.toml")))
     }
 
@@ -219,8 +244,7 @@ impl AnnotationDoc {
                     self.message.clone().unwrap_or_default()
                 )));
             }
-            let now = read_sha(&self.path)
-                .map_err(|e| SaveError::Io(format!("{}: cannot read: {e}", self.path.display())))?;
+            let now = read_sha(&self.path).map_err(|e| SaveError::Io(e.to_string()))?;
             if now != self.disk_sha256 {
                 return Err(SaveError::Conflict(format!(
                     "{} {} since the review opened it; nothing was written. Reload the page \
@@ -251,52 +275,132 @@ fn short(sha: &str) -> &str {
     sha.get(..12).unwrap_or(sha)
 }
 
-/// Rewrites `annotation:LINE: reason` as `item N: reason` for the items of
-/// `file` (the canonical form the page's items were written to).
-fn item_error(file: &AnnotationFile, n_items: usize, e: &lfd_feedback::Error) -> String {
-    let msg = e.to_string();
-    let prefix = format!("{MEMORY_NAME}:");
-    let Some(rest) = msg.strip_prefix(&prefix) else {
-        return msg;
+/// 1-based lines of the `[[item]]` headers of a canonical annotation text
+/// ([`Annotation::to_toml`] quotes every value, so no value can hold such a
+/// line).
+fn item_header_lines(text: &str) -> Vec<usize> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| *l == "[[item]]")
+        .map(|(i, _)| i + 1)
+        .collect()
+}
+
+/// A float in a message: at most three decimals, no trailing zeros.
+fn short_float(v: f64) -> String {
+    let t = format!("{v:.3}");
+    let t = t.trim_end_matches('0').trim_end_matches('.');
+    if t.is_empty() || t == "-" {
+        "0".to_owned()
+    } else {
+        t.to_owned()
+    }
+}
+
+/// How the teacher knows item `index` (0-based) on the page:
+/// `item 3 (turn_tightness: more, steps 40-80)`.
+pub fn describe_item(index: usize, item: &Item) -> String {
+    let what = match &item.feedback {
+        lfd_feedback::Feedback::Critique => "critique".to_owned(),
+        lfd_feedback::Feedback::Credit => "credit".to_owned(),
+        lfd_feedback::Feedback::Operator { name, .. } if name.trim().is_empty() => {
+            "operator".to_owned()
+        }
+        lfd_feedback::Feedback::Operator { name, param: None } => name.clone(),
+        lfd_feedback::Feedback::Operator {
+            name,
+            param: Some(p),
+        } => format!("{name}: {p}"),
     };
-    let Some((line, reason)) = rest.split_once(": ") else {
-        return msg;
+    let segment = match item.segment {
+        lfd_feedback::Segment::Steps { first, last } => format!("steps {first}-{last}"),
+        lfd_feedback::Segment::Time { from_s, to_s } => {
+            format!("{}-{} s", short_float(from_s), short_float(to_s))
+        }
     };
-    let Ok(line) = line.parse::<usize>() else {
-        return msg;
+    format!("item {} ({what}, {segment})", index + 1)
+}
+
+/// An error about the in-memory canonical text of `annotation`, told in
+/// the page's terms: the item it is about (number, feedback and segment)
+/// instead of a line of a file the teacher never sees. References to other
+/// items ("the item at line 12") are rewritten the same way.
+fn item_error(annotation: &Annotation, headers: &[usize], e: &lfd_feedback::Error) -> String {
+    use lfd_feedback::Error as E;
+    let cite = |line: usize| {
+        headers
+            .iter()
+            .rposition(|&h| h > 0 && h <= line)
+            .and_then(|i| annotation.items.get(i).map(|it| describe_item(i, it)))
     };
-    let item = (0..n_items).rev().find(|&i| {
-        let l = file.item_line(i);
-        l > 0 && l <= line
-    });
-    match item {
-        Some(i) => format!("item {}: {reason}", i + 1),
-        None => reason.to_owned(),
+    let located = |line: usize, reason: String| match cite(line) {
+        Some(item) => format!("{item}: {reason}"),
+        None => reason,
+    };
+    match e {
+        E::DuplicateItem { at, first_line } => located(
+            at.line,
+            format!(
+                "duplicate item: same segment and feedback as {}",
+                cite(*first_line).unwrap_or_else(|| "another item".to_owned())
+            ),
+        ),
+        E::OverlappingItems {
+            at,
+            kind,
+            other_line,
+            other_kind,
+            first_step,
+            last_step,
+            rule,
+        } => located(
+            at.line,
+            format!(
+                "this {kind} item overlaps {} on steps {first_step}..={last_step} ({rule})",
+                cite(*other_line).unwrap_or_else(|| format!("a {other_kind} item"))
+            ),
+        ),
+        _ => {
+            let msg = e.to_string();
+            let Some(rest) = msg.strip_prefix(MEMORY_NAME) else {
+                return msg;
+            };
+            if let Some(reason) = rest.strip_prefix(": ") {
+                return reason.to_owned();
+            }
+            let Some((line, reason)) = rest.strip_prefix(':').and_then(|r| r.split_once(": "))
+            else {
+                return msg;
+            };
+            match line.parse::<usize>() {
+                Ok(line) => located(line, reason.to_owned()),
+                Err(_) => msg,
+            }
+        }
     }
 }
 
 /// Checks an annotation against the review's execution, task and operator
 /// set exactly as `lfd apply` will (a fresh [`FeedbackSession`]), and
-/// returns its canonical text and what applying it does.
+/// returns its canonical text and what applying it does. Errors cite the
+/// item they are about ([`describe_item`]), never a line of the canonical
+/// text.
 pub fn check(
     review: &Review,
     annotation: &Annotation,
 ) -> Result<(String, FeedbackBatch), SaveError> {
     let invalid = |m: String| SaveError::Invalid(m);
-    let file = AnnotationFile::from_annotation(MEMORY_NAME, annotation).map_err(|e| {
-        // Parsing the canonical form fails only on the item shape rules.
-        invalid(
-            e.to_string()
-                .replacen(&format!("{MEMORY_NAME}:"), "line ", 1),
-        )
-    })?;
+    let text = annotation.to_toml();
+    let headers = item_header_lines(&text);
+    let file = AnnotationFile::parse(MEMORY_NAME, &text)
+        .map_err(|e| invalid(item_error(annotation, &headers, &e)))?;
     let task = review.task().map_err(|e| invalid(e.to_string()))?;
     let mut session =
         FeedbackSession::new(task, review.operators.clone()).map_err(|e| invalid(e.to_string()))?;
     let batch = session
         .apply(&file, &review.trace)
-        .map_err(|e| invalid(item_error(&file, annotation.items.len(), &e)))?;
-    Ok((annotation.to_toml(), batch))
+        .map_err(|e| invalid(item_error(annotation, &headers, &e)))?;
+    Ok((text, batch))
 }
 
 /// Writes `bytes` to a temporary file beside `path` (creating its

@@ -29,7 +29,7 @@ const FAVICON_SVG: &str = include_str!("../assets/favicon.svg");
 pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
 
 /// Bytes of a refused annotation file shown on the page.
-const SHOWN_FILE_BYTES: usize = 64 * 1024;
+const SHOWN_FILE_BYTES: u64 = 64 * 1024;
 
 /// A request, as the HTTP layer parsed it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -262,12 +262,16 @@ fn review_json(state: &ReviewState) -> Value {
         ])
     });
     let doc = &state.doc;
+    // Only the head of a regular file: a file replaced by a FIFO or a device
+    // since it was opened must not hang or flood the page.
     let text = (doc.state == FileState::Refused)
-        .then(|| std::fs::read(&doc.path).ok())
+        .then(|| lfd_fs::open_regular(&doc.path).ok())
         .flatten()
-        .map(|b| {
-            let cut = b.len().min(SHOWN_FILE_BYTES);
-            String::from_utf8_lossy(&b[..cut]).into_owned()
+        .and_then(|f| {
+            let mut b = Vec::new();
+            std::io::Read::read_to_end(&mut std::io::Read::take(f, SHOWN_FILE_BYTES), &mut b)
+                .ok()
+                .map(|_| String::from_utf8_lossy(&b).into_owned())
         });
     let items: Vec<ItemJson> = doc
         .items

@@ -25,6 +25,10 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// A file could not be read or written safely (not a regular file,
+    /// too large, or an I/O error), as [`lfd_fs`] says it.
+    #[error(transparent)]
+    File(#[from] lfd_fs::Error),
     /// Reading or converting a dataset failed.
     #[error(transparent)]
     Dataset(#[from] lfd_dataset::Error),

@@ -41,7 +41,7 @@ pub mod synthetic;
 pub use annotate::{AnnotationDoc, FileState, SaveError, write_atomically};
 pub use api::{Request, Response, ReviewState, handle};
 pub use error::Error;
-pub use http::Server;
+pub use http::{ParsedRequest, Server, ServerLimits, fuzzing, parse_request_bytes};
 pub use load::{
     BUNDLE_MEDIA_TYPE, InputKind, OperatorChoice, Review, ReviewOptions, SupportSource,
     default_annotation_path, load,

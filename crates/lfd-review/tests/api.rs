@@ -444,7 +444,8 @@ fn check_names_the_item_and_the_reason() {
     );
     assert_eq!(st, 422);
     let e = v["error"].as_str().expect("error");
-    assert!(e.starts_with("item 1: ") && e.contains("fly"), "{e}");
+    let fly = format!("item 1 (fly, steps {}-{}): ", ix[0], ix[10]);
+    assert!(e.starts_with(&fly) && e.contains("fly"), "{e}");
     let (st, v) = check(
         &mut s,
         vec![
@@ -454,10 +455,13 @@ fn check_names_the_item_and_the_reason() {
     );
     assert_eq!(st, 422);
     let e = v["error"].as_str().expect("error");
+    let second = format!("item 2 (no_turning, steps {}-{}): ", ix[5], ix[30]);
+    let first = format!("item 1 (credit, steps {}-{})", ix[0], ix[10]);
     assert!(
-        e.starts_with("item 2: ") && e.contains("cannot be both credited"),
+        e.starts_with(&second) && e.contains(&first) && e.contains("cannot be both credited"),
         "{e}"
     );
+    assert_cites_no_internal_line(e);
     let (st, v) = check(
         &mut s,
         vec![json!({ "steps": [0, 100000], "feedback": "credit" })],
@@ -478,6 +482,127 @@ fn check_names_the_item_and_the_reason() {
         ),
     );
     assert_eq!(r.status, 422, "a blank teacher is refused");
+}
+
+/// An error of `/api/check` speaks of items, never of lines of the
+/// in-memory TOML the teacher never sees.
+fn assert_cites_no_internal_line(e: &str) {
+    assert!(
+        !e.contains("line") && !e.contains("annotation:"),
+        "cites the internal TOML: {e}"
+    );
+}
+
+#[test]
+fn check_errors_cite_the_item_never_a_line_of_the_internal_toml() {
+    let dir = scratch("check-cite");
+    let mut s = state(&dir.join("a.toml"));
+    let ix = idx(&s);
+    let mut check = |items: Vec<Value>| {
+        let r = handle(
+            &mut s,
+            &req(
+                "POST",
+                "/api/check",
+                Some(json!({ "teacher": "t", "items": items })),
+            ),
+        );
+        assert_eq!(r.status, 422, "{}", String::from_utf8_lossy(&r.body));
+        json_of(&r)["error"].as_str().expect("error").to_owned()
+    };
+    // Two identical items: the later one names the earlier by number.
+    let credit = item(&ix, 40, 80, "credit", None);
+    let e = check(vec![
+        item(&ix, 0, 5, "critique", None),
+        credit.clone(),
+        credit,
+    ]);
+    let cited = format!("item 2 (credit, steps {}-{})", ix[40], ix[80]);
+    assert!(
+        e.starts_with(&format!("item 3 (credit, steps {}-{}): ", ix[40], ix[80]))
+            && e.contains(&cited),
+        "{e}"
+    );
+    assert_cites_no_internal_line(&e);
+    // An error the parser of the canonical form finds (an empty operator
+    // name) is about the item too.
+    let e = check(vec![
+        item(&ix, 0, 5, "credit", None),
+        json!({ "steps": [ix[10], ix[20]], "feedback": "operator", "operator": "" }),
+    ]);
+    assert!(
+        e.starts_with(&format!("item 2 (operator, steps {}-{}): ", ix[10], ix[20])),
+        "{e}"
+    );
+    assert_cites_no_internal_line(&e);
+    // A time segment outside the execution: the item by its times.
+    let e = check(vec![
+        json!({ "time_s": [1.5, 2.25], "feedback": "credit" }),
+        json!({ "time_s": [9000.0, 9001.0], "feedback": "critique" }),
+    ]);
+    assert!(e.starts_with("item 2 (critique, 9000-9001 s): "), "{e}");
+    assert!(e.contains("outside"), "{e}");
+    assert_cites_no_internal_line(&e);
+    // A whole-annotation error names no item and no line.
+    let r = handle(
+        &mut s,
+        &req(
+            "POST",
+            "/api/check",
+            Some(json!({ "teacher": "  ", "items": [item(&ix, 0, 5, "credit", None)] })),
+        ),
+    );
+    let e = json_of(&r)["error"].as_str().expect("error").to_owned();
+    assert_eq!(r.status, 422, "{e}");
+    assert!(!e.starts_with("item "), "{e}");
+    assert_cites_no_internal_line(&e);
+}
+
+#[test]
+fn each_save_as_takes_the_next_free_number_of_the_opened_file() {
+    let dir = scratch("save-as");
+    let file = dir.join("ann.toml");
+    let mut s = state(&file);
+    let ix = idx(&s);
+    let (st, v) = save(&mut s, vec![item(&ix, 0, 3, "credit", None)], false);
+    assert_eq!(st, 200, "{v}");
+    let mut written = Vec::new();
+    for n in 1..=3 {
+        let shown = json_of(&handle(&mut s, &req("GET", "/api/review", None)));
+        let expected = dir.join(format!("ann.{n}.toml"));
+        assert_eq!(
+            shown["annotation"]["save_as_path"],
+            expected.display().to_string(),
+            "the page names the next save-as file"
+        );
+        let items = vec![item(&ix, 0, 3 + n, "credit", None)];
+        let (st, v) = save(&mut s, items, true);
+        assert_eq!(st, 200, "{v}");
+        assert_eq!(v["path"], expected.display().to_string(), "save as #{n}");
+        written.push((
+            expected.clone(),
+            std::fs::read_to_string(&expected).expect("written"),
+        ));
+    }
+    assert!(!dir.join("ann.1.1.toml").exists());
+    // A name taken by a dangling link is skipped, and the link is kept.
+    #[cfg(unix)]
+    {
+        let link = dir.join("ann.4.toml");
+        std::os::unix::fs::symlink(dir.join("nowhere"), &link).expect("symlink");
+        let (st, v) = save(&mut s, vec![item(&ix, 0, 9, "credit", None)], true);
+        assert_eq!(st, 200, "{v}");
+        assert_eq!(v["path"], dir.join("ann.5.toml").display().to_string());
+        assert!(link.symlink_metadata().is_ok() && !dir.join("nowhere").exists());
+    }
+    for (path, text) in written {
+        assert_eq!(
+            std::fs::read_to_string(&path).expect("kept"),
+            text,
+            "{} was never overwritten",
+            path.display()
+        );
+    }
 }
 
 fn save(s: &mut ReviewState, items: Vec<Value>, save_as: bool) -> (u16, Value) {
