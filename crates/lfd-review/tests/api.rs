@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use lfd_feedback::AnnotationFile;
 use lfd_review::{
-    FileState, OperatorChoice, Request, Response, ReviewOptions, ReviewState, Server,
-    SupportSource, handle,
+    AnnotationDoc, FileState, OperatorChoice, Request, Response, ReviewOptions, ReviewState,
+    Server, SupportSource, handle,
 };
 use serde_json::{Value, json};
 use webdriver::{http, http_raw};
@@ -763,6 +763,48 @@ fn malformed_and_foreign_files_open_with_a_message_and_are_not_overwritten() {
         200
     );
     assert!(AnnotationFile::parse("f", &std::fs::read_to_string(&foreign).expect("file")).is_ok());
+}
+
+/// Opens the annotation file `path` for a review of the fixture on another
+/// thread, failing the test instead of hanging when it does not return
+/// within 10 s.
+fn open_within_10_s(path: &Path) -> Result<AnnotationDoc, String> {
+    let mut opts = options(path, false);
+    opts.annotations = None;
+    let review = lfd_review::load(&opts).expect("load");
+    let path = path.to_path_buf();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let shown = path.display().to_string();
+    std::thread::spawn(move || {
+        let _ = tx.send(AnnotationDoc::open(&path, &review, false).map_err(|e| e.to_string()));
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(10))
+        .unwrap_or_else(|_| panic!("opening {shown} hangs"))
+}
+
+#[test]
+fn an_annotation_path_that_is_not_a_regular_file_is_refused_not_read() {
+    for device in ["/dev/zero", "/dev/null"] {
+        if Path::new(device).exists() {
+            let e = open_within_10_s(Path::new(device)).expect_err(device);
+            assert!(
+                e.contains(device) && e.contains("not a regular file"),
+                "{e}"
+            );
+        }
+    }
+    let dir = scratch("fifo");
+    let fifo = dir.join("a.toml");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success());
+    if made {
+        let e = open_within_10_s(&fifo).expect_err("a FIFO with no writer");
+        assert!(e.contains("a.toml") && e.contains("FIFO"), "{e}");
+    }
+    let e = open_within_10_s(&dir).expect_err("a directory");
+    assert!(e.contains("directory"), "{e}");
 }
 
 #[test]
