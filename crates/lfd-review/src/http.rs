@@ -260,7 +260,12 @@ fn accept_loop(
         if stop.load(Ordering::SeqCst) {
             break;
         }
-        let Ok(stream) = conn else { continue };
+        let Ok(stream) = conn else {
+            // Out of descriptors or memory: do not spin; the connections
+            // being served end within their deadlines.
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        };
         let accepted = Instant::now();
         // Loopback only: the listener is bound to 127.0.0.1, so a peer from
         // elsewhere cannot arrive; checked anyway.
