@@ -9,12 +9,13 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
 "$repo/tests/vcan/setup.sh"
 
-# Python clients no one here wrote, used by the interop tests.
-py_pkgs=(mcap==1.6.0 pyarrow polars duckdb numpy scikit-learn)
+# Python clients no one here wrote, used by the interop tests (lz4: the
+# mcap writer's lz4 chunks, for the lz4 conformance test of lfd-log).
+py_pkgs=(mcap==1.6.0 lz4 pyarrow polars duckdb numpy scikit-learn)
 missing=0
 python3 - <<'PY' || missing=1
 import importlib.util, sys
-mods = ["mcap", "pyarrow", "polars", "duckdb", "numpy", "sklearn"]
+mods = ["mcap", "lz4", "pyarrow", "polars", "duckdb", "numpy", "sklearn"]
 sys.exit(0 if all(importlib.util.find_spec(m) for m in mods) else 1)
 PY
 if [ "$missing" = 1 ]; then

@@ -1,10 +1,18 @@
 //! can-utils candump log lines (`candump -l` files, `candump -L` output):
-//! `(1436509052.249713) can0 413#0001020304050607`, and import into / export
-//! from our logs.
+//! `(1436509052.249713) can0 413#0001020304050607`, with can-utils'
+//! optional direction marker (`candump -x`: ` R` received, ` T` sent), and
+//! import into / export from our logs. Export writes the marker and import
+//! reads it, so `/can/tx` frames stay on `/can/tx` through a round trip; a
+//! line without one is a received frame. Import can also mark episodes by
+//! time range ([`EpisodeMark`]), so a capture from another tool becomes a
+//! log that `lfd convert` turns into a dataset.
+//!
+//! Both write through an exclusive temporary beside the output (`lfd-fs`):
+//! a failed or interrupted run leaves no file that looks like a crashed
+//! recording, and an output that is the input is refused.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
 use lfd_rmp::{
@@ -13,11 +21,13 @@ use lfd_rmp::{
 };
 use serde::Serialize;
 
+use crate::LogError;
 use crate::metadata::{INTERFACES_METADATA_NAME, LogMetadata};
 use crate::reader::{LogReader, LogRecord};
-use crate::records::{Direction, StatusRecord, TeleopCommand};
+use crate::records::{
+    Direction, EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, StatusRecord, TeleopCommand,
+};
 use crate::writer::{LogWriter, WriterOptions};
-use crate::{LogError, sibling_with_suffix};
 
 /// Longest line accepted (a CAN FD line is about 160 characters).
 pub const MAX_LINE_BYTES: usize = 4096;
@@ -35,6 +45,9 @@ pub struct CandumpLine {
     pub iface: String,
     /// The frame.
     pub frame: CanFrame,
+    /// can-utils' direction marker: ` R` received, ` T` sent by the
+    /// capturing host; `None` when the line has none.
+    pub direction: Option<Direction>,
 }
 
 /// Why a line is not a classic standard-id candump data frame.
@@ -251,7 +264,7 @@ fn parse_frame(token: &str) -> Result<CanFrame, CandumpError> {
 
 /// Parses one line of a candump log. Leading and trailing whitespace
 /// (including `\r\n`) is ignored; an optional single `R`/`T` direction
-/// token after the frame is accepted. Only classic data frames with
+/// token after the frame (can-utils' `candump -x` log format) is read. Only classic data frames with
 /// standard ids parse; every other kind is a [`CandumpError`] that says
 /// what the line was.
 pub fn parse_candump_line(line: &str) -> Result<CandumpLine, CandumpError> {
@@ -271,12 +284,14 @@ pub fn parse_candump_line(line: &str) -> Result<CandumpLine, CandumpError> {
     let iface = tokens.next().ok_or(CandumpError::MissingInterface)?;
     let frame_token = tokens.next().ok_or(CandumpError::MissingFrame)?;
     let frame = parse_frame(frame_token)?;
-    match tokens.next() {
-        None | Some("R" | "T") => {}
+    let direction = match tokens.next() {
+        None => None,
+        Some("R") => Some(Direction::Rx),
+        Some("T") => Some(Direction::Tx),
         Some(t) => {
             return Err(CandumpError::TrailingText { text: quote(t) });
         }
-    }
+    };
     if let Some(t) = tokens.next() {
         return Err(CandumpError::TrailingText { text: quote(t) });
     }
@@ -284,6 +299,7 @@ pub fn parse_candump_line(line: &str) -> Result<CandumpLine, CandumpError> {
         time_ns,
         iface: iface.to_string(),
         frame,
+        direction,
     })
 }
 
@@ -308,6 +324,22 @@ pub fn write_candump_line<W: std::fmt::Write>(
         write!(out, "{b:02X}")?;
     }
     Ok(())
+}
+
+/// Appends one candump line with can-utils' direction marker (` R` for
+/// `/can/rx`, ` T` for `/can/tx`, as `candump -x` logs it), no newline.
+pub fn write_candump_line_with_direction<W: std::fmt::Write>(
+    out: &mut W,
+    time_ns: u64,
+    iface: &str,
+    frame: &CanFrame,
+    direction: Direction,
+) -> std::fmt::Result {
+    write_candump_line(out, time_ns, iface, frame)?;
+    out.write_str(match direction {
+        Direction::Rx => " R",
+        Direction::Tx => " T",
+    })
 }
 
 /// One candump line (no newline).
@@ -340,8 +372,12 @@ pub struct ImportReport {
     pub lines: u64,
     /// Blank lines (skipped silently).
     pub blank_lines: u64,
-    /// Frames written to `/can/rx`.
+    /// Frames written (to `/can/rx`, or `/can/tx` for lines marked ` T`).
     pub frames: u64,
+    /// Of which written to `/can/tx`.
+    pub tx_frames: u64,
+    /// Episodes marked ([`EpisodeMark`]).
+    pub episodes: u64,
     /// Status cycles written to `/rmp/status`.
     pub status_records: u64,
     /// 0x413 commands written to `/teleop/command`.
@@ -373,8 +409,15 @@ impl std::fmt::Display for ImportReport {
         )?;
         writeln!(
             f,
-            "  {} lines: {} frames, {} status cycles, {} teleop commands, {} lines not imported",
-            self.lines, self.frames, self.status_records, self.teleop_commands, self.garbage_lines
+            "  {} lines: {} frames ({} sent), {} status cycles, {} teleop commands, {} episodes \
+             marked, {} lines not imported",
+            self.lines,
+            self.frames,
+            self.tx_frames,
+            self.status_records,
+            self.teleop_commands,
+            self.episodes,
+            self.garbage_lines
         )?;
         for (k, n) in &self.rejected {
             writeln!(f, "  rejected {k}: {n}")?;
@@ -442,25 +485,137 @@ fn status_record(
     }
 }
 
+/// An episode to mark in an imported capture: its time range, counted in
+/// seconds from the capture's first frame, and what it was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeMark {
+    /// Start, seconds after the first frame.
+    pub start_s: f64,
+    /// End, seconds after the first frame (after `start_s`).
+    pub end_s: f64,
+    /// Demonstration (a teacher drove) or execution (a policy drove).
+    pub kind: EpisodeKind,
+    /// Task name (`positioning`, ...), as `lfd convert --task` expects it.
+    pub task: String,
+    /// The goal, if the task has one.
+    pub goal: Option<Goal>,
+}
+
+/// Checks episode marks: finite, start before end, not before the first
+/// frame, no overlap. Returns them sorted by start.
+fn checked_marks(output: &Path, marks: &[EpisodeMark]) -> Result<Vec<EpisodeMark>, LogError> {
+    let mut sorted = marks.to_vec();
+    for (i, m) in sorted.iter().enumerate() {
+        if !(m.start_s.is_finite() && m.end_s.is_finite() && m.start_s >= 0.0) {
+            return Err(LogError::usage(
+                output,
+                format!(
+                    "episode {}: times must be finite seconds from the first frame, got {}..{}",
+                    i + 1,
+                    m.start_s,
+                    m.end_s
+                ),
+            ));
+        }
+        if m.end_s <= m.start_s {
+            return Err(LogError::usage(
+                output,
+                format!(
+                    "episode {}: its end ({} s) is not after its start ({} s)",
+                    i + 1,
+                    m.end_s,
+                    m.start_s
+                ),
+            ));
+        }
+        if m.task.is_empty() {
+            return Err(LogError::usage(
+                output,
+                format!("episode {}: no task", i + 1),
+            ));
+        }
+    }
+    sorted.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+    if let Some(w) = sorted.windows(2).find(|w| w[1].start_s < w[0].end_s) {
+        return Err(LogError::usage(
+            output,
+            format!(
+                "episodes {}..{} s and {}..{} s overlap",
+                w[0].start_s, w[0].end_s, w[1].start_s, w[1].end_s
+            ),
+        ));
+    }
+    Ok(sorted)
+}
+
+/// Seconds from the first frame to a log time (ns), rounded to the ns.
+fn offset_ns(first_ns: u64, s: f64) -> u64 {
+    first_ns.saturating_add((s * 1e9).round() as u64)
+}
+
 /// Imports a candump log into a new log at `output`: every frame on
-/// `/can/rx`, decoded status cycles (with odometry) on `/rmp/status`, 0x413
-/// commands seen on the bus on `/teleop/command` (source `bus:0x413`).
-/// Lines that are not classic data frames are counted with their line
-/// numbers, never fatal.
+/// `/can/rx` (`/can/tx` for lines marked ` T`), decoded status cycles (with
+/// odometry) on `/rmp/status`, 0x413 commands seen on the bus on
+/// `/teleop/command` (source `bus:0x413`). Lines that are not classic data
+/// frames are counted with their line numbers, never fatal.
+///
+/// The input must be a regular file other than `output`; the log is written
+/// through an exclusive temporary and renamed into place, so a failure (a
+/// full disk) leaves nothing behind.
 pub fn import_candump(
     input: &Path,
     output: &Path,
     meta: &LogMetadata,
 ) -> Result<ImportReport, LogError> {
-    let file = File::open(input).map_err(|e| LogError::io(input, "open", e))?;
-    let mut reader = BufReader::with_capacity(1 << 16, file);
-    let mut writer = LogWriter::create(output, meta, WriterOptions::default())?;
+    import_candump_with_episodes(input, output, meta, &[])
+}
+
+/// [`import_candump`], marking `episodes` (start and stop events on
+/// `/episode` at their times) so that `lfd convert` finds them.
+pub fn import_candump_with_episodes(
+    input: &Path,
+    output: &Path,
+    meta: &LogMetadata,
+    episodes: &[EpisodeMark],
+) -> Result<ImportReport, LogError> {
+    lfd_fs::check_output(output, &[input])?;
+    let marks = checked_marks(output, episodes)?;
+    let file = lfd_fs::open_regular(input)?;
+    let mut pending = lfd_fs::PendingFile::create(output)?;
+    let (report, sink) = import_candump_stream(
+        BufReader::with_capacity(1 << 16, file),
+        input,
+        BufWriter::with_capacity(1 << 18, pending.file_mut()),
+        output,
+        meta,
+        &marks,
+    )?;
+    sink.into_inner()
+        .map_err(|e| LogError::io(output, "write", e.into_error()))?;
+    pending.commit()?;
+    Ok(report)
+}
+
+/// The import on any line source and seekable sink (`input` and `output`
+/// name them in the report and in errors); what [`import_candump`] runs.
+pub fn import_candump_stream<R: BufRead, W: Write + Seek>(
+    mut reader: R,
+    input: &Path,
+    sink: W,
+    output: &Path,
+    meta: &LogMetadata,
+    episodes: &[EpisodeMark],
+) -> Result<(ImportReport, W), LogError> {
+    let marks = checked_marks(output, episodes)?;
+    let mut writer = LogWriter::from_writer(sink, output, meta, WriterOptions::default())?;
     let mut report = ImportReport {
         input: input.to_path_buf(),
         output: output.to_path_buf(),
         lines: 0,
         blank_lines: 0,
         frames: 0,
+        tx_frames: 0,
+        episodes: 0,
         status_records: 0,
         teleop_commands: 0,
         garbage_lines: 0,
@@ -471,109 +626,169 @@ pub fn import_candump(
         first_time_ns: None,
         last_time_ns: None,
     };
-    let mut states: BTreeMap<u8, IfaceState> = BTreeMap::new();
-    let mut buf = Vec::with_capacity(256);
-    let result = (|| -> Result<(), LogError> {
-        loop {
-            let fits = match read_line_bounded(&mut reader, &mut buf) {
-                Ok(None) => break,
-                Ok(Some(fits)) => fits,
-                Err(e) => return Err(LogError::io(input, "read", e)),
-            };
-            report.lines += 1;
-            let parsed = if !fits {
-                Err((
-                    "too_long_line",
-                    format!("line longer than {MAX_LINE_BYTES} bytes"),
-                ))
-            } else {
-                match std::str::from_utf8(&buf) {
-                    Err(_) => Err(("not_utf8", "line is not UTF-8".to_string())),
-                    Ok(text) => match parse_candump_line(text) {
-                        Ok(l) => Ok(l),
-                        Err(CandumpError::Empty) => {
-                            report.blank_lines += 1;
-                            continue;
-                        }
-                        Err(e) => Err((e.kind(), e.to_string())),
+    // Episode events in time order: (time, mark index, start?).
+    let mut events: Vec<(u64, usize, bool)> = Vec::new();
+    let mut next_event = 0usize;
+    let emit = |writer: &mut LogWriter<W>,
+                report: &mut ImportReport,
+                events: &[(u64, usize, bool)],
+                next_event: &mut usize,
+                up_to_ns: u64|
+     -> Result<(), LogError> {
+        while let Some(&(t, i, start)) = events.get(*next_event) {
+            if t > up_to_ns {
+                break;
+            }
+            let m = &marks[i];
+            writer.write_episode(
+                t,
+                &EpisodeEvent {
+                    event: if start {
+                        EpisodeEventKind::Start
+                    } else {
+                        EpisodeEventKind::Stop
                     },
-                }
-            };
-            let line = match parsed {
-                Ok(l) => l,
-                Err((kind, reason)) => {
-                    report.garbage_lines += 1;
-                    *report.rejected.entry(kind.to_string()).or_default() += 1;
-                    if report.first_garbage.len() < GARBAGE_KEPT {
-                        report.first_garbage.push(GarbageLine {
-                            line: report.lines,
-                            reason,
-                            text: quote(&String::from_utf8_lossy(&buf)),
-                        });
-                    }
-                    continue;
-                }
-            };
-            let t = line.time_ns;
-            let iface = writer.add_interface(&line.iface);
-            writer.write_can(Direction::Rx, iface, t, &line.frame)?;
-            report.frames += 1;
-            report.first_time_ns = Some(report.first_time_ns.map_or(t, |f| f.min(t)));
-            report.last_time_ns = Some(report.last_time_ns.map_or(t, |l| l.max(t)));
-            let state = states.entry(iface).or_insert_with(|| IfaceState {
-                assembler: CycleAssembler::new(),
-                odometry: Odometry::default(),
-            });
-            if line.frame.id == id::COMMAND
-                && let Ok(RmpMessage::Command(counts)) = decode(&line.frame, &meta.profile)
-            {
-                let motion = counts.motion(&meta.profile);
-                writer.write_teleop(
-                    t,
-                    &TeleopCommand {
-                        velocity_mps: motion.velocity_mps,
-                        turn_radps: motion.turn_radps,
-                        velocity_counts: counts.velocity_counts,
-                        turn_counts: counts.turn_counts,
-                        source: "bus:0x413".to_string(),
-                    },
-                )?;
-                report.teleop_commands += 1;
-                if matches!(
-                    counts.config(),
-                    Some(lfd_rmp::ConfigCommand::ResetIntegrators(_))
-                ) {
-                    // The next 0x404 restarts from zero: do not count the jump.
-                    state.odometry.rebase();
-                }
-            }
-            if let Some(cycle) = state
-                .assembler
-                .push_frame(t, &line.frame, &meta.profile)
-                .cycle()
-            {
-                let rec = status_record(iface, state, cycle, meta);
-                writer.write_status(cycle.end_time_ns, &rec)?;
-                report.status_records += 1;
-            }
-            writer.tick(t)?;
-        }
-        for (iface, state) in &mut states {
-            if let Some(cycle) = state.assembler.finish() {
-                let rec = status_record(*iface, state, cycle, meta);
-                writer.write_status(cycle.end_time_ns, &rec)?;
-                report.status_records += 1;
-            }
+                    episode_id: i as u32 + 1,
+                    kind: m.kind,
+                    task: m.task.clone(),
+                    goal: m.goal,
+                    teacher: None,
+                    primitive: None,
+                    reason: (!start).then(|| "marked at import".to_string()),
+                },
+            )?;
+            report.episodes += u64::from(start);
+            *next_event += 1;
         }
         Ok(())
-    })();
-    if let Err(e) = result {
-        // Leave no half log behind: the partial is ours, from this run.
-        let partial = writer.path().to_path_buf();
-        drop(writer);
-        let _ = std::fs::remove_file(partial);
-        return Err(e);
+    };
+    let mut states: BTreeMap<u8, IfaceState> = BTreeMap::new();
+    let mut buf = Vec::with_capacity(256);
+    loop {
+        let fits = match read_line_bounded(&mut reader, &mut buf) {
+            Ok(None) => break,
+            Ok(Some(fits)) => fits,
+            Err(e) => return Err(LogError::io(input, "read", e)),
+        };
+        report.lines += 1;
+        let parsed = if !fits {
+            Err((
+                "too_long_line",
+                format!("line longer than {MAX_LINE_BYTES} bytes"),
+            ))
+        } else {
+            match std::str::from_utf8(&buf) {
+                Err(_) => Err(("not_utf8", "line is not UTF-8".to_string())),
+                Ok(text) => match parse_candump_line(text) {
+                    Ok(l) => Ok(l),
+                    Err(CandumpError::Empty) => {
+                        report.blank_lines += 1;
+                        continue;
+                    }
+                    Err(e) => Err((e.kind(), e.to_string())),
+                },
+            }
+        };
+        let line = match parsed {
+            Ok(l) => l,
+            Err((kind, reason)) => {
+                report.garbage_lines += 1;
+                *report.rejected.entry(kind.to_string()).or_default() += 1;
+                if report.first_garbage.len() < GARBAGE_KEPT {
+                    report.first_garbage.push(GarbageLine {
+                        line: report.lines,
+                        reason,
+                        text: quote(&String::from_utf8_lossy(&buf)),
+                    });
+                }
+                continue;
+            }
+        };
+        let t = line.time_ns;
+        if report.first_time_ns.is_none() {
+            for (i, m) in marks.iter().enumerate() {
+                events.push((offset_ns(t, m.start_s), i, true));
+                events.push((offset_ns(t, m.end_s), i, false));
+            }
+            events.sort();
+        }
+        emit(&mut writer, &mut report, &events, &mut next_event, t)?;
+        let iface = writer.add_interface(&line.iface);
+        let dir = line.direction.unwrap_or(Direction::Rx);
+        writer.write_can(dir, iface, t, &line.frame)?;
+        report.frames += 1;
+        report.tx_frames += u64::from(dir == Direction::Tx);
+        report.first_time_ns = Some(report.first_time_ns.map_or(t, |f| f.min(t)));
+        report.last_time_ns = Some(report.last_time_ns.map_or(t, |l| l.max(t)));
+        let state = states.entry(iface).or_insert_with(|| IfaceState {
+            assembler: CycleAssembler::new(),
+            odometry: Odometry::default(),
+        });
+        if line.frame.id == id::COMMAND
+            && let Ok(RmpMessage::Command(counts)) = decode(&line.frame, &meta.profile)
+        {
+            // The bus is the truth of what the robot was commanded, whoever
+            // sent it: sent frames count too.
+            let motion = counts.motion(&meta.profile);
+            writer.write_teleop(
+                t,
+                &TeleopCommand {
+                    velocity_mps: motion.velocity_mps,
+                    turn_radps: motion.turn_radps,
+                    velocity_counts: counts.velocity_counts,
+                    turn_counts: counts.turn_counts,
+                    source: "bus:0x413".to_string(),
+                },
+            )?;
+            report.teleop_commands += 1;
+            if matches!(
+                counts.config(),
+                Some(lfd_rmp::ConfigCommand::ResetIntegrators(_))
+            ) {
+                // The next 0x404 restarts from zero: do not count the jump.
+                state.odometry.rebase();
+            }
+        }
+        if let Some(cycle) = state
+            .assembler
+            .push_frame(t, &line.frame, &meta.profile)
+            .cycle()
+        {
+            let rec = status_record(iface, state, cycle, meta);
+            writer.write_status(cycle.end_time_ns, &rec)?;
+            report.status_records += 1;
+        }
+        writer.tick(t)?;
     }
+    for (iface, state) in &mut states {
+        if let Some(cycle) = state.assembler.finish() {
+            let rec = status_record(*iface, state, cycle, meta);
+            writer.write_status(cycle.end_time_ns, &rec)?;
+            report.status_records += 1;
+        }
+    }
+    if let (Some(&(_, i, _)), Some(last)) =
+        (events.get(next_event).filter(|e| e.2), report.last_time_ns)
+    {
+        return Err(LogError::usage(
+            output,
+            format!(
+                "episode {}..{} s starts after the capture's last frame ({:.3} s after its \
+                 first); nothing was written",
+                marks[i].start_s,
+                marks[i].end_s,
+                (last - report.first_time_ns.unwrap_or(last)) as f64 * 1e-9
+            ),
+        ));
+    }
+    if report.first_time_ns.is_none() && !marks.is_empty() {
+        return Err(LogError::usage(
+            output,
+            "episodes were asked for but the capture holds no frame; nothing was written",
+        ));
+    }
+    // Stops after the last frame are written at their own times.
+    emit(&mut writer, &mut report, &events, &mut next_event, u64::MAX)?;
     report.interfaces = writer.interfaces().to_vec();
     report.cycle_stats = states
         .iter()
@@ -586,8 +801,8 @@ pub fn import_candump(
             (name, s.assembler.stats())
         })
         .collect();
-    writer.finish()?;
-    Ok(report)
+    let sink = writer.finish_into_inner()?;
+    Ok((report, sink))
 }
 
 /// What an export did.
@@ -607,15 +822,33 @@ pub struct ExportReport {
     pub bad_messages: u64,
 }
 
-/// Writes every CAN frame of a log as candump lines (in log order, both
-/// directions; interface names from the log's `lfd.interfaces`, `canN` when
-/// unnamed). A log that is truncated or corrupt is an error: recover it
-/// first.
+/// Writes every CAN frame of a log as candump lines with can-utils'
+/// direction marker (` R` for `/can/rx`, ` T` for `/can/tx`; in log order;
+/// interface names from the log's `lfd.interfaces`, `canN` when unnamed),
+/// through an exclusive temporary renamed into place. A log that is
+/// truncated or corrupt is an error: recover it first. The output must not
+/// be the input.
 pub fn export_candump(input: &Path, output: &Path) -> Result<ExportReport, LogError> {
+    lfd_fs::check_output(output, &[input])?;
     let reader = LogReader::open(input)?;
-    let tmp = sibling_with_suffix(output, ".tmp");
-    let file = File::create(&tmp).map_err(|e| LogError::io(&tmp, "create", e))?;
-    let mut out = BufWriter::with_capacity(1 << 16, file);
+    let mut pending = lfd_fs::PendingFile::create(output)?;
+    let mut out = BufWriter::with_capacity(1 << 16, pending.file_mut());
+    let report = export_candump_to(reader, input, &mut out, output)?;
+    out.into_inner()
+        .map_err(|e| LogError::io(output, "write", e.into_error()))?;
+    pending.commit()?;
+    Ok(report)
+}
+
+/// Writes the CAN frames of an open log as candump lines to any sink (a
+/// file, stdout); `output` names the sink in the report and in errors. A
+/// closed pipe is an `Io` error with [`LogError::is_broken_pipe`].
+pub fn export_candump_to<R: Read, W: Write>(
+    reader: LogReader<R>,
+    input: &Path,
+    out: &mut W,
+    output: &Path,
+) -> Result<ExportReport, LogError> {
     let mut report = ExportReport {
         input: input.to_path_buf(),
         output: output.to_path_buf(),
@@ -626,50 +859,39 @@ pub fn export_candump(input: &Path, output: &Path) -> Result<ExportReport, LogEr
     };
     let mut names: BTreeMap<u8, String> = BTreeMap::new();
     let mut line = String::with_capacity(64);
-    let result = (|| -> Result<(), LogError> {
-        for item in reader {
-            match item {
-                Ok(LogRecord::Can {
-                    dir,
-                    iface,
-                    time_ns,
-                    frame,
-                }) => {
-                    line.clear();
-                    let name = names.entry(iface).or_insert_with(|| format!("can{iface}"));
-                    let _ = write_candump_line(&mut line, time_ns, name, &frame);
-                    line.push('\n');
-                    out.write_all(line.as_bytes())
-                        .map_err(|e| LogError::io(&tmp, "write", e))?;
-                    report.frames += 1;
-                    match dir {
-                        Direction::Rx => report.rx_frames += 1,
-                        Direction::Tx => report.tx_frames += 1,
-                    }
+    for item in reader {
+        match item {
+            Ok(LogRecord::Can {
+                dir,
+                iface,
+                time_ns,
+                frame,
+            }) => {
+                line.clear();
+                let name = names.entry(iface).or_insert_with(|| format!("can{iface}"));
+                let _ = write_candump_line_with_direction(&mut line, time_ns, name, &frame, dir);
+                line.push('\n');
+                out.write_all(line.as_bytes())
+                    .map_err(|e| LogError::io(output, "write", e))?;
+                report.frames += 1;
+                match dir {
+                    Direction::Rx => report.rx_frames += 1,
+                    Direction::Tx => report.tx_frames += 1,
                 }
-                Ok(LogRecord::Metadata { name, map }) if name == INTERFACES_METADATA_NAME => {
-                    for (k, v) in map {
-                        if let Ok(i) = k.parse::<u8>() {
-                            names.insert(i, v);
-                        }
-                    }
-                }
-                Ok(_) => {}
-                Err(LogError::BadMessage { .. }) => report.bad_messages += 1,
-                Err(e) => return Err(e),
             }
+            Ok(LogRecord::Metadata { name, map }) if name == INTERFACES_METADATA_NAME => {
+                for (k, v) in map {
+                    if let Ok(i) = k.parse::<u8>() {
+                        names.insert(i, v);
+                    }
+                }
+            }
+            Ok(_) => {}
+            Err(LogError::BadMessage { .. }) => report.bad_messages += 1,
+            Err(e) => return Err(e),
         }
-        let file = out
-            .into_inner()
-            .map_err(|e| LogError::io(&tmp, "flush", e.into_error()))?;
-        file.sync_all().map_err(|e| LogError::io(&tmp, "sync", e))?;
-        std::fs::rename(&tmp, output)
-            .map_err(|e| LogError::io(&tmp, format!("rename to {}", output.display()), e))
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
     }
+    out.flush().map_err(|e| LogError::io(output, "write", e))?;
     Ok(report)
 }
 
@@ -690,6 +912,7 @@ mod tests {
             time_ns,
             iface: iface.into(),
             frame: f,
+            direction: None,
         })
     }
 
@@ -725,7 +948,22 @@ mod tests {
         );
         check(
             "(2.000000) can0 402#01 R",
-            ok(2_000_000_000, "can0", frame(0x402, &[1])),
+            Ok(CandumpLine {
+                direction: Some(Direction::Rx),
+                ..ok(2_000_000_000, "can0", frame(0x402, &[1])).expect("ok")
+            }),
+        );
+        check(
+            "(0000000002.000000)  vcan0 413#0001020304050607 T",
+            Ok(CandumpLine {
+                direction: Some(Direction::Tx),
+                ..ok(
+                    2_000_000_000,
+                    "vcan0",
+                    frame(0x413, &[0, 1, 2, 3, 4, 5, 6, 7]),
+                )
+                .expect("ok")
+            }),
         );
     }
 
@@ -858,6 +1096,22 @@ mod tests {
             format_candump_line(5_000_000, "vcan0", &frame(0x7FF, &[])),
             "(0000000000.005000) vcan0 7FF#"
         );
+    }
+
+    #[test]
+    fn direction_marker_as_candump_x_writes_it() {
+        let f = frame(0x413, &[1, 2]);
+        let mut s = String::new();
+        write_candump_line_with_direction(&mut s, 1_000_001_000, "can0", &f, Direction::Tx)
+            .expect("fmt");
+        assert_eq!(s, "(0000000001.000001) can0 413#0102 T");
+        assert_eq!(
+            parse_candump_line(&s).expect("parses").direction,
+            Some(Direction::Tx)
+        );
+        s.clear();
+        write_candump_line_with_direction(&mut s, 0, "can0", &f, Direction::Rx).expect("fmt");
+        assert!(s.ends_with(" R"), "{s}");
     }
 
     #[test]

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// An operating-system call on a file failed.
-    #[error("{}: {action}: {source}", .path.display())]
+    #[error("{}: {action}: {}", .path.display(), lfd_fs::describe_io(.source))]
     Io {
         /// The file.
         path: PathBuf,
@@ -18,7 +18,7 @@ pub enum LogError {
         source: io::Error,
     },
     /// The MCAP writer refused or failed.
-    #[error("{}: writing MCAP: {source}", .path.display())]
+    #[error("{}: writing MCAP: {}", .path.display(), describe_mcap(.source))]
     Write {
         /// The file being written.
         path: PathBuf,
@@ -26,7 +26,7 @@ pub enum LogError {
         source: mcap::McapError,
     },
     /// The bytes are not (or no longer) a well-formed MCAP file.
-    #[error("{}: unreadable MCAP at byte {offset}: {reason}", .path.display())]
+    #[error("{}", corrupt_text(.path, *.offset, .reason))]
     Corrupt {
         /// The file.
         path: PathBuf,
@@ -66,6 +66,10 @@ pub enum LogError {
         /// The leftover partial file.
         partial: PathBuf,
     },
+    /// A file-safety refusal or an I/O error from `lfd-fs` (an output that
+    /// is an input, an input that is not a regular file, a full disk).
+    #[error(transparent)]
+    File(#[from] lfd_fs::Error),
     /// A caller asked for something the log conventions do not allow.
     #[error("{}: {reason}", .path.display())]
     Usage {
@@ -76,7 +80,52 @@ pub enum LogError {
     },
 }
 
+/// "PATH: REASON" for a file that is not MCAP at all (offset 0), else
+/// "PATH: unreadable MCAP at or before byte N: REASON" (a streaming reader
+/// knows how far it read, not where in that read the damage is).
+fn corrupt_text(path: &std::path::Path, offset: u64, reason: &str) -> String {
+    if offset == 0 {
+        format!("{}: {reason}", path.display())
+    } else {
+        format!(
+            "{}: unreadable MCAP at or before byte {offset}: {reason}",
+            path.display()
+        )
+    }
+}
+
+/// An MCAP library error in words; an I/O error without "(os error N)" and
+/// a full disk said plainly.
+fn describe_mcap(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => lfd_fs::describe_io(io),
+        other => other.to_string(),
+    }
+}
+
 impl LogError {
+    /// Whether this error is a full disk (or an exceeded quota).
+    pub fn is_disk_full(&self) -> bool {
+        match self {
+            Self::Io { source, .. } => lfd_fs::is_disk_full(source),
+            Self::Write {
+                source: mcap::McapError::Io(source),
+                ..
+            } => lfd_fs::is_disk_full(source),
+            Self::File(e) => e.is_disk_full(),
+            _ => false,
+        }
+    }
+
+    /// Whether this error is a closed pipe on the output (`lfd log ... |
+    /// head`): the reader went away, which is not a failure.
+    pub fn is_broken_pipe(&self) -> bool {
+        match self {
+            Self::Io { source, .. } => source.kind() == io::ErrorKind::BrokenPipe,
+            _ => false,
+        }
+    }
+
     pub(crate) fn io(
         path: impl Into<PathBuf>,
         action: impl Into<String>,

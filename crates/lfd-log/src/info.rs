@@ -150,10 +150,12 @@ fn iface_name(interfaces: &BTreeMap<u8, String>, iface: u8) -> String {
 /// reason in `error`; a file that cannot be opened, or of which not one
 /// record is readable (not an MCAP file), is an `Err`.
 pub fn info(path: &Path) -> Result<LogInfo, LogError> {
-    let file_bytes = std::fs::metadata(path)
+    let file = lfd_fs::open_regular(path)?;
+    let file_bytes = file
+        .metadata()
         .map_err(|e| LogError::io(path, "stat", e))?
         .len();
-    let mut reader = LogReader::open(path)?;
+    let mut reader = LogReader::from_reader(file, path);
     let mut channels: BTreeMap<u16, ChannelSummary> = BTreeMap::new();
     let mut interfaces = BTreeMap::new();
     let mut metadata = BTreeMap::new();
@@ -163,6 +165,7 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
     let mut profile = RobotProfile::default();
     let mut recorder_stats = None;
     let mut error = None;
+    let mut first_error: Option<LogError> = None;
     let mut messages = 0u64;
     let mut bad_messages = 0u64;
 
@@ -220,8 +223,18 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
             Ok(Item::Record(r)) => r,
             Err(e) => {
                 // Structural errors stop the reader; a record that does not
-                // parse lets it go on. Keep the first.
-                error.get_or_insert_with(|| e.to_string());
+                // parse lets it go on. Keep the first, without the path
+                // (the summary names the file once).
+                if first_error.is_none() {
+                    error = Some(match &e {
+                        LogError::Corrupt { offset, reason, .. } if *offset > 0 => {
+                            format!("at or before byte {offset}: {reason}")
+                        }
+                        LogError::Corrupt { reason, .. } => reason.clone(),
+                        other => other.to_string(),
+                    });
+                    first_error = Some(e);
+                }
                 continue;
             }
         };
@@ -289,13 +302,21 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
     if messages == 0
         && metadata.is_empty()
         && attachments.is_empty()
-        && let Some(reason) = error
+        && let Some(e) = first_error
     {
-        // Nothing readable at all: not a log (or not one any more).
-        return Err(LogError::Corrupt {
-            path: path.to_path_buf(),
-            offset: 0,
-            reason: format!("no readable record: {reason}"),
+        // Nothing readable at all: not a log (the error says so when the
+        // magic is missing), or not one any more.
+        return Err(match e {
+            LogError::Corrupt {
+                path,
+                offset,
+                reason,
+            } if offset > 0 => LogError::Corrupt {
+                path,
+                offset,
+                reason: format!("no readable record: {reason}"),
+            },
+            other => other,
         });
     }
     let mut drops = BTreeMap::new();

@@ -16,15 +16,22 @@
 //! and `lfd.interfaces` (interface index to name). Log time is the frame's
 //! receive time, ns since the Unix epoch.
 //!
-//! Guarantees: [`LogWriter`] writes `<path>.partial` and renames it on
-//! [`LogWriter::finish`]; chunks end at least every `chunk_interval_ns` of
-//! log time (default 1 s) when the caller ticks, so a `kill -9` loses at most
-//! that much, and [`recover`] salvages the rest. [`LogWriter::write_can`]
-//! does no heap allocation. The readers never load a whole file: memory is
-//! bounded by the largest chunk. Nothing here panics on input: truncated,
-//! corrupt or garbage files, bad candump lines and undecodable messages are
-//! errors or counted in reports. This crate reads no clock: every time is
-//! an argument.
+//! Guarantees: [`LogWriter`] writes `<path>.partial` (created exclusively,
+//! never through a link) and renames it on [`LogWriter::finish`]; chunks end
+//! at least every `chunk_interval_ns` of log time (default 1 s) when the
+//! caller ticks, so a `kill -9` loses at most that much, and [`recover`]
+//! salvages the rest, resynchronizing after damaged framing and naming every
+//! byte range it skipped. [`LogWriter::write_can`] does no heap allocation.
+//! The readers never load a whole file: memory is bounded by the largest
+//! chunk, and `recover`'s by a fixed budget ([`RECOVER_BUFFER_LIMIT_BYTES`]).
+//! Chunks may be zstd- or lz4-compressed (MCAP's two registered
+//! compressions); ours are zstd. `recover`, candump import and export write
+//! through `lfd-fs` (an exclusive temporary renamed into place, an output
+//! that is an input refused, a full disk said plainly) and take regular
+//! files only, so a FIFO or a pipe is refused instead of hanging or being
+//! misread. Nothing here panics on input: truncated, corrupt or garbage
+//! files, bad candump lines and undecodable messages are errors or counted
+//! in reports. This crate reads no clock: every time is an argument.
 
 mod can_record;
 mod candump;
@@ -48,8 +55,10 @@ pub use can_record::{
     decode_can_record, encode_can_record,
 };
 pub use candump::{
-    CandumpError, CandumpLine, ExportReport, GarbageLine, ImportReport, MAX_LINE_BYTES,
-    export_candump, format_candump_line, import_candump, parse_candump_line, write_candump_line,
+    CandumpError, CandumpLine, EpisodeMark, ExportReport, GarbageLine, ImportReport,
+    MAX_LINE_BYTES, export_candump, export_candump_to, format_candump_line, import_candump,
+    import_candump_stream, import_candump_with_episodes, parse_candump_line, write_candump_line,
+    write_candump_line_with_direction,
 };
 pub use error::LogError;
 pub use info::{
@@ -65,17 +74,14 @@ pub use records::{
     RECORDER_STATS_TOPIC, STATUS_SCHEMA_JSON, STATUS_SCHEMA_NAME, STATUS_TOPIC, StatusRecord,
     TELEOP_SCHEMA_JSON, TELEOP_SCHEMA_NAME, TELEOP_TOPIC, TeleopCommand,
 };
-pub use recover::{LostSpan, RecoverReport, recover, recover_stream};
+pub use recover::{LostSpan, RECOVER_BUFFER_LIMIT_BYTES, RecoverReport, recover, recover_stream};
 pub use writer::{LogWriter, WriterOptions};
 
-/// `path` with `suffix` appended to its file name (`a.mcap` -> `a.mcap.tmp`).
-pub(crate) fn sibling_with_suffix(path: &Path, suffix: &str) -> PathBuf {
-    let mut name: OsString = path.file_name().map(OsString::from).unwrap_or_default();
-    name.push(suffix);
-    path.with_file_name(name)
-}
-
-/// Where [`LogWriter::create`] writes until `finish`: `<path>.partial`.
+/// Where [`LogWriter::create`] writes until `finish`: `<path>.partial`
+/// (the recorder's crash-safe convention, which `recover` reads; created
+/// exclusively and never through a link).
 pub fn partial_path(path: &Path) -> PathBuf {
-    sibling_with_suffix(path, ".partial")
+    let mut name: OsString = path.file_name().map(OsString::from).unwrap_or_default();
+    name.push(".partial");
+    path.with_file_name(name)
 }

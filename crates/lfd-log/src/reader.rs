@@ -171,7 +171,9 @@ pub(crate) fn explain(e: &mcap::McapError) -> String {
              in progress); `lfd log recover` salvages what is complete"
                 .to_string()
         }
-        mcap::McapError::BadMagic => "not an MCAP file (bad magic bytes)".to_string(),
+        mcap::McapError::BadMagic => {
+            "the MCAP magic at the end of the file is damaged or missing".to_string()
+        }
         other => other.to_string(),
     }
 }
@@ -187,6 +189,8 @@ pub struct LogReader<R: Read = File> {
     channels: HashMap<u16, ChannelInfo>,
     schemas: HashMap<u16, String>,
     bytes_read: u64,
+    /// Records seen so far (to tell "not MCAP" from "damaged MCAP").
+    records: u64,
     done: bool,
     skipped: u64,
 }
@@ -202,9 +206,10 @@ impl<R: Read> std::fmt::Debug for LogReader<R> {
 }
 
 impl LogReader<File> {
-    /// Opens a log file.
+    /// Opens a log file. Anything but a regular file (a FIFO, a terminal, a
+    /// directory) is refused at once instead of hanging or being misread.
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        let file = File::open(path).map_err(|e| LogError::io(path, "open", e))?;
+        let file = lfd_fs::open_regular(path)?;
         Ok(Self::from_reader(file, path))
     }
 }
@@ -225,6 +230,7 @@ impl<R: Read> LogReader<R> {
             channels: HashMap::new(),
             schemas: HashMap::new(),
             bytes_read: 0,
+            records: 0,
             done: false,
             skipped: 0,
         }
@@ -261,10 +267,34 @@ impl<R: Read> LogReader<R> {
                 }
                 Some(Err(e)) => {
                     self.done = true;
+                    let magic_len = mcap::MAGIC.len() as u64;
+                    let (offset, reason) = match e {
+                        // Not even the magic: not a log, not a cut one.
+                        mcap::McapError::UnexpectedEof if self.bytes_read == 0 => {
+                            (0, "the file is empty: not an MCAP file".to_string())
+                        }
+                        mcap::McapError::UnexpectedEof if self.bytes_read < magic_len => (
+                            0,
+                            format!(
+                                "not an MCAP file: {} bytes, too short to hold the MCAP magic",
+                                self.bytes_read
+                            ),
+                        ),
+                        mcap::McapError::BadMagic
+                            if self.bytes_read <= magic_len || self.records == 0 =>
+                        {
+                            (
+                                0,
+                                "not an MCAP file: it does not start with the MCAP magic"
+                                    .to_string(),
+                            )
+                        }
+                        e => (self.bytes_read, explain(&e)),
+                    };
                     return Some(Err(LogError::Corrupt {
                         path: self.path.clone(),
-                        offset: self.bytes_read,
-                        reason: explain(&e),
+                        offset,
+                        reason,
                     }));
                 }
                 Some(Ok(event)) => event,
@@ -286,6 +316,7 @@ impl<R: Read> LogReader<R> {
                     self.bytes_read += n as u64;
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    self.records += 1;
                     let out = handle_record(
                         &mut self.channels,
                         &mut self.schemas,

@@ -3,23 +3,44 @@
 //! intact.
 //!
 //! The input is walked record by record with our own framing (opcode and
-//! length), so every offset is known and a damaged chunk whose framing is
-//! intact can be skipped without losing what follows. Chunks are checked
-//! whole (decompressed with a bounded size, CRC verified) before any of their
-//! records is copied, so nothing half-valid reaches the output. Memory is
-//! bounded by the largest chunk.
+//! length), so every offset is known. A record whose content is damaged but
+//! whose framing is intact (a chunk with a bad CRC) is skipped by its length;
+//! a record whose framing is broken (a flipped bit in a length, the writer's
+//! placeholder length of an unfinished chunk) makes recovery scan forward to
+//! the next record that checks out whole (a chunk that decompresses and
+//! matches its CRC, or a record that parses and is followed by a plausible
+//! record header) and go on from there. The report lists every byte range
+//! skipped and why.
+//!
+//! Chunks are checked whole (decompressed with a bounded size, CRC
+//! verified, every record parsed) before any of their records is copied, so
+//! nothing half-valid reaches the output. Memory is bounded by a fixed budget
+//! ([`RECOVER_BUFFER_LIMIT_BYTES`] for a record and as much for its
+//! decompressed chunk), whatever sizes a damaged file declares: a larger
+//! record is reported and skipped.
+//!
+//! The input must be a regular file (recovery seeks in it); the output is
+//! written through an exclusive temporary (`lfd-fs`) and never replaces the
+//! input.
 
-use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::fs::File;
-use std::io::{BufReader, BufWriter, ErrorKind, Read, Seek, Write};
+use std::io::{BufReader, BufWriter, ErrorKind, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{Record, op};
 use serde::Serialize;
 
-use crate::reader::{RECORD_LENGTH_LIMIT, parse_record_checked};
-use crate::{LogError, sibling_with_suffix};
+use crate::LogError;
+use crate::reader::parse_record_checked;
+
+/// The most bytes `recover` holds for one record, and again for one
+/// decompressed chunk: 64 MiB, 64 times the chunks our writer makes. A
+/// record or chunk declaring more is reported and skipped (the streaming
+/// reader behind `lfd log info` and `lfd convert` may still read it).
+pub const RECOVER_BUFFER_LIMIT_BYTES: usize = 64 << 20;
+
+/// Bytes scanned per read while looking for the next valid record.
+const SCAN_WINDOW_BYTES: usize = 1 << 20;
 
 /// Most damaged spans listed one by one in a report.
 const MAX_SPANS_LISTED: usize = 32;
@@ -27,9 +48,10 @@ const MAX_SPANS_LISTED: usize = 32;
 /// Bytes of the input that did not make it into the output, and why.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct LostSpan {
-    /// Offset of the record in the input.
+    /// Offset of the first byte skipped (a record's start).
     pub offset: u64,
-    /// Its size.
+    /// Bytes skipped from `offset` on; 0 for one record dropped from inside
+    /// a chunk that was otherwise copied (`offset` is then the chunk's).
     pub bytes: u64,
     /// Why it was dropped.
     pub reason: String,
@@ -60,14 +82,16 @@ pub struct RecoverReport {
     pub chunks_recovered: u64,
     /// Chunks dropped (bad CRC, bad compression, broken records).
     pub chunks_lost: u64,
-    /// Damaged records skipped, first ones (see `skipped_spans`).
+    /// Byte ranges skipped, in file order, the first ones (see
+    /// `skipped_spans`).
     pub lost_spans: Vec<LostSpan>,
-    /// Count of damaged records skipped.
+    /// Count of byte ranges (and records inside copied chunks) skipped.
     pub skipped_spans: u64,
-    /// Bytes of the input not carried over: skipped records plus everything
-    /// after the point where reading stopped.
+    /// Bytes of the input not carried over: the skipped ranges plus
+    /// everything from `stopped_at` to the end.
     pub bytes_lost: u64,
-    /// Offset where reading stopped.
+    /// Offset where reading stopped (the input's size when it was read to
+    /// its end or its data-end record).
     pub stopped_at: u64,
     /// Why reading stopped before a data-end record; `None` for a finished
     /// input.
@@ -106,25 +130,37 @@ impl std::fmt::Display for RecoverReport {
             )?;
         }
         for s in &self.lost_spans {
-            writeln!(
-                f,
-                "  skipped {} bytes at {}: {}",
-                s.bytes, s.offset, s.reason
-            )?;
+            if s.bytes == 0 {
+                writeln!(
+                    f,
+                    "  dropped a record of the chunk at byte {}: {}",
+                    s.offset, s.reason
+                )?;
+            } else {
+                writeln!(
+                    f,
+                    "  skipped bytes {}..{} ({} bytes): {}",
+                    s.offset,
+                    s.offset + s.bytes,
+                    s.bytes,
+                    s.reason
+                )?;
+            }
         }
         if self.skipped_spans > self.lost_spans.len() as u64 {
             writeln!(
                 f,
-                "  ... {} more damaged records skipped",
+                "  ... and {} more skipped",
                 self.skipped_spans - self.lost_spans.len() as u64
             )?;
         }
         match &self.stop_reason {
-            Some(r) => writeln!(
+            Some(r) if self.stopped_at < self.input_bytes => writeln!(
                 f,
-                "  stopped at byte {} of {}: {r}",
-                self.stopped_at, self.input_bytes
+                "  stopped at byte {}: {r}; bytes {}..{} were not recovered",
+                self.stopped_at, self.stopped_at, self.input_bytes
             )?,
+            Some(r) => writeln!(f, "  at the end ({} bytes): {r}", self.input_bytes)?,
             None => writeln!(f, "  the input was a finished log")?,
         }
         write!(
@@ -149,57 +185,198 @@ fn read_full<R: Read>(r: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
     Ok(n)
 }
 
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => a == b,
-    }
-}
-
-/// Recovers `input` into a finished log at `output` (written to a temporary
-/// name, then renamed). An input that is not an MCAP file at all (empty,
-/// garbage from the first byte) is an `Err`; anything after a valid start
-/// gives a report, however little survived.
+/// Recovers `input` into a finished log at `output`, written through an
+/// exclusive temporary beside it and renamed into place. The input must be
+/// a regular file other than the output. An input that is not an MCAP file
+/// at all (empty, garbage from the first byte) is an `Err`; anything after a
+/// valid start gives a report, however little survived.
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, LogError> {
-    if same_file(input, output) {
-        return Err(LogError::usage(
-            output,
-            "recover writes a new file: the output must differ from the input",
-        ));
-    }
-    let file = File::open(input).map_err(|e| LogError::io(input, "open", e))?;
+    lfd_fs::check_output(output, &[input])?;
+    let file = lfd_fs::open_regular(input)?;
     let input_len = file
         .metadata()
         .map_err(|e| LogError::io(input, "stat", e))?
         .len();
-    let tmp = sibling_with_suffix(output, ".recovering");
-    let out = File::create(&tmp).map_err(|e| LogError::io(&tmp, "create", e))?;
-    let result = recover_stream(
+    let mut pending = lfd_fs::PendingFile::create(output)?;
+    let (mut report, sink) = recover_stream(
         BufReader::with_capacity(1 << 20, file),
         input_len,
         input,
-        BufWriter::with_capacity(1 << 18, out),
-        &tmp,
-    )
-    .and_then(|(report, sink)| {
-        let file = sink
-            .into_inner()
-            .map_err(|e| LogError::io(&tmp, "flush", e.into_error()))?;
-        file.sync_all().map_err(|e| LogError::io(&tmp, "sync", e))?;
-        std::fs::rename(&tmp, output)
-            .map_err(|e| LogError::io(&tmp, format!("rename to {}", output.display()), e))?;
-        Ok(report)
-    });
-    match result {
-        Ok(mut report) => {
-            report.output = output.to_path_buf();
-            Ok(report)
+        BufWriter::with_capacity(1 << 18, pending.file_mut()),
+        output,
+    )?;
+    sink.into_inner()
+        .map_err(|e| LogError::io(output, "write", e.into_error()))?;
+    pending.commit()?;
+    report.output = output.to_path_buf();
+    Ok(report)
+}
+
+/// The input, read at offsets; seeks only when a read is not where the
+/// last one ended.
+struct Source<R> {
+    inner: R,
+    cursor: u64,
+    len: u64,
+    label: PathBuf,
+}
+
+impl<R: Read + Seek> Source<R> {
+    fn read_at(&mut self, pos: u64, buf: &mut [u8]) -> Result<usize, LogError> {
+        let err = |e| LogError::io(&self.label, "read", e);
+        if pos != self.cursor {
+            self.inner.seek(SeekFrom::Start(pos)).map_err(err)?;
+            self.cursor = pos;
         }
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
+        let n = read_full(&mut self.inner, buf).map_err(err)?;
+        self.cursor += n as u64;
+        Ok(n)
+    }
+
+    /// Bytes after `pos`.
+    fn remaining(&self, pos: u64) -> u64 {
+        self.len.saturating_sub(pos)
+    }
+}
+
+/// The fixed part of a chunk record, read without its data.
+struct ChunkHead {
+    uncompressed_size: u64,
+    compression: String,
+}
+
+/// Opcodes of MCAP's top-level records.
+fn is_record_opcode(opcode: u8) -> bool {
+    matches!(
+        opcode,
+        op::HEADER
+            | op::FOOTER
+            | op::SCHEMA
+            | op::CHANNEL
+            | op::MESSAGE
+            | op::CHUNK
+            | op::MESSAGE_INDEX
+            | op::CHUNK_INDEX
+            | op::ATTACHMENT
+            | op::ATTACHMENT_INDEX
+            | op::STATISTICS
+            | op::METADATA
+            | op::METADATA_INDEX
+            | op::SUMMARY_OFFSET
+            | op::DATA_END
+    )
+}
+
+/// A chunk's data decompressed into memory, at most `size` bytes.
+fn decompress(compression: &str, data: &[u8], size: usize) -> Result<Vec<u8>, String> {
+    match compression {
+        "" => Ok(data.to_vec()),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}")),
+        "lz4" => {
+            let decoder = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
+            let mut out = Vec::with_capacity(size);
+            decoder
+                .take(size as u64 + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| format!("lz4: {e}"))?;
+            Ok(out)
+        }
+        other => Err(format!("unsupported chunk compression `{other}`")),
+    }
+}
+
+/// Checks a chunk record's body whole: header, bounded decompression, CRC,
+/// and the framing and parse of every record inside. Returns the
+/// decompressed records.
+fn decode_chunk(body: &[u8]) -> Result<Vec<u8>, String> {
+    let (header, data) = match parse_record_checked(op::CHUNK, body) {
+        Ok(Record::Chunk { header, data }) => (header, data),
+        Ok(_) => return Err("not a chunk".into()),
+        Err(e) => return Err(format!("chunk header: {e}")),
+    };
+    let Some(size) = usize::try_from(header.uncompressed_size)
+        .ok()
+        .filter(|&s| s <= RECOVER_BUFFER_LIMIT_BYTES)
+    else {
+        return Err(format!(
+            "chunk declares {} uncompressed bytes, over recover's memory budget of \
+             {RECOVER_BUFFER_LIMIT_BYTES} bytes",
+            header.uncompressed_size
+        ));
+    };
+    let raw = decompress(&header.compression, &data, size)?;
+    if raw.len() != size {
+        return Err(format!(
+            "chunk holds {} uncompressed bytes, its header says {size}",
+            raw.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&raw);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "chunk CRC mismatch (stored {:08x}, computed {crc:08x})",
+                header.uncompressed_crc
+            ));
         }
     }
+    for r in chunk_records(&raw) {
+        r?;
+    }
+    Ok(raw)
+}
+
+/// The records of a decompressed chunk, parsed one by one.
+fn chunk_records(raw: &[u8]) -> impl Iterator<Item = Result<Record<'_>, String>> {
+    let mut i = 0usize;
+    let mut failed = false;
+    std::iter::from_fn(move || {
+        if failed || i >= raw.len() {
+            return None;
+        }
+        let Some(head) = raw.get(i..i + 9) else {
+            failed = true;
+            return Some(Err(format!(
+                "chunk ends inside a record header at {i} of its bytes"
+            )));
+        };
+        let opcode = head[0];
+        let mut len_bytes = [0u8; 8];
+        len_bytes.copy_from_slice(&head[1..9]);
+        let len = u64::from_le_bytes(len_bytes);
+        let Some(end) = usize::try_from(len)
+            .ok()
+            .and_then(|l| (i + 9).checked_add(l))
+            .filter(|&e| e <= raw.len())
+        else {
+            failed = true;
+            return Some(Err(format!(
+                "record at {i} of the chunk's bytes overruns the chunk"
+            )));
+        };
+        let start = i;
+        i = end;
+        match parse_record_checked(opcode, &raw[start + 9..end]) {
+            Ok(r) => Some(Ok(r)),
+            Err(e) => {
+                failed = true;
+                Some(Err(format!("record at {start} of the chunk's bytes: {e}")))
+            }
+        }
+    })
+}
+
+/// What the record at an offset turned out to be.
+enum Step {
+    /// Handled (copied, or skipped for its content); go on at this offset.
+    Next(u64),
+    /// A data-end record or footer ending at this offset: the log was
+    /// finished.
+    Finished(u64),
+    /// The input ends exactly here.
+    End,
+    /// The framing at this offset is broken: resynchronize.
+    Broken(String),
 }
 
 struct Recovery<W: Write + Seek> {
@@ -208,6 +385,8 @@ struct Recovery<W: Write + Seek> {
     schemas: HashSet<u16>,
     channels: HashMap<u16, String>,
     report: RecoverReport,
+    /// The body of the record being looked at (at most the budget).
+    body: Vec<u8>,
 }
 
 impl<W: Write + Seek> Recovery<W> {
@@ -301,83 +480,263 @@ impl<W: Write + Seek> Recovery<W> {
         Ok(None)
     }
 
-    /// Checks a whole chunk, then copies its records. `Err(reason)`: the
-    /// chunk was dropped whole.
-    fn chunk(&mut self, body: &[u8]) -> Result<Result<(), String>, LogError> {
-        let (header, data) = match parse_record_checked(op::CHUNK, body) {
-            Ok(Record::Chunk { header, data }) => (header, data),
-            Ok(_) => return Ok(Err("not a chunk".into())),
-            Err(e) => return Ok(Err(format!("chunk header: {e}"))),
+    /// Reads the body of the record at `pos` (`len` bytes, within the
+    /// budget) into `self.body`; `false` if the input ends first.
+    fn read_body<R: Read + Seek>(
+        &mut self,
+        src: &mut Source<R>,
+        pos: u64,
+        len: u64,
+    ) -> Result<bool, LogError> {
+        let len = usize::try_from(len).unwrap_or(usize::MAX);
+        self.body.clear();
+        self.body.resize(len.min(RECOVER_BUFFER_LIMIT_BYTES), 0);
+        let got = src.read_at(pos + 9, &mut self.body)?;
+        Ok(got == len)
+    }
+
+    /// The fixed part of the chunk record at `pos` (body `len` bytes), if
+    /// it is consistent with that length.
+    fn chunk_head<R: Read + Seek>(
+        src: &mut Source<R>,
+        pos: u64,
+        len: u64,
+    ) -> Result<Result<ChunkHead, String>, LogError> {
+        // start, end (16), uncompressed size (8), CRC (4), name length (4),
+        // name (short), compressed size (8).
+        let mut buf = [0u8; 32 + 64 + 8];
+        let n = src.read_at(pos + 9, &mut buf)?;
+        let buf = &buf[..n];
+        let u64_at = |i: usize| {
+            buf.get(i..i + 8)
+                .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
         };
-        let Some(size) = usize::try_from(header.uncompressed_size)
-            .ok()
-            .filter(|&s| s <= RECORD_LENGTH_LIMIT)
+        let (Some(uncompressed_size), Some(name_len)) = (
+            u64_at(16),
+            buf.get(28..32)
+                .map(|b| u32::from_le_bytes(b.try_into().unwrap_or([0; 4])) as usize),
+        ) else {
+            return Ok(Err("chunk header is cut short".into()));
+        };
+        if name_len > 64 {
+            return Ok(Err(format!("chunk compression name of {name_len} bytes")));
+        }
+        let (Some(name), Some(compressed_size)) =
+            (buf.get(32..32 + name_len), u64_at(32 + name_len))
         else {
-            return Ok(Err(format!(
-                "chunk claims {} uncompressed bytes (limit {RECORD_LENGTH_LIMIT})",
-                header.uncompressed_size
-            )));
+            return Ok(Err("chunk header is cut short".into()));
         };
-        let raw: Cow<'_, [u8]> = match header.compression.as_str() {
-            "" => Cow::Borrowed(&data[..]),
-            "zstd" => match zstd::bulk::decompress(&data, size) {
-                Ok(v) => Cow::Owned(v),
-                Err(e) => return Ok(Err(format!("zstd: {e}"))),
-            },
-            other => return Ok(Err(format!("unsupported chunk compression `{other}`"))),
-        };
-        if raw.len() != size {
+        let header_len = 32 + name_len as u64 + 8;
+        if len.checked_sub(header_len) != Some(compressed_size) {
             return Ok(Err(format!(
-                "chunk holds {} uncompressed bytes, its header says {size}",
-                raw.len()
+                "chunk length {len} disagrees with its header ({header_len} header bytes and \
+                 {compressed_size} compressed bytes)"
             )));
         }
-        if header.uncompressed_crc != 0 {
-            let crc = crc32fast::hash(&raw);
-            if crc != header.uncompressed_crc {
-                return Ok(Err(format!(
-                    "chunk CRC mismatch (stored {:08x}, computed {crc:08x})",
-                    header.uncompressed_crc
-                )));
-            }
-        }
-        let mut records = Vec::new();
-        let mut i = 0usize;
-        while i < raw.len() {
-            let Some(head) = raw.get(i..i + 9) else {
-                return Ok(Err(format!("chunk ends inside a record header at {i}")));
-            };
-            let opcode = head[0];
-            let mut len_bytes = [0u8; 8];
-            len_bytes.copy_from_slice(&head[1..9]);
-            let len = u64::from_le_bytes(len_bytes);
-            let Some(end) = usize::try_from(len)
-                .ok()
-                .and_then(|l| (i + 9).checked_add(l))
-                .filter(|&e| e <= raw.len())
-            else {
-                return Ok(Err(format!("record at {i} in chunk overruns the chunk")));
-            };
-            match parse_record_checked(opcode, &raw[i + 9..end]) {
-                Ok(r) => records.push(r),
-                Err(e) => return Ok(Err(format!("record at {i} in chunk: {e}"))),
-            }
-            i = end;
-        }
-        for r in records {
+        let Ok(compression) = std::str::from_utf8(name) else {
+            return Ok(Err("chunk compression name is not UTF-8".into()));
+        };
+        Ok(Ok(ChunkHead {
+            uncompressed_size,
+            compression: compression.to_string(),
+        }))
+    }
+
+    /// Copies the records of a checked chunk at `pos`.
+    fn copy_chunk(&mut self, pos: u64, raw: &[u8]) -> Result<(), LogError> {
+        for r in chunk_records(raw) {
+            let Ok(r) = r else { break }; // checked by decode_chunk
             if let Some(reason) = self.apply(r)? {
                 // One bad definition inside a good chunk: note it, go on.
-                self.lose(0, 0, reason);
+                self.lose(pos, 0, reason);
             }
         }
-        Ok(Ok(()))
+        Ok(())
+    }
+
+    /// Reads and handles the record at `pos`.
+    fn step<R: Read + Seek>(&mut self, src: &mut Source<R>, pos: u64) -> Result<Step, LogError> {
+        if src.remaining(pos) == 0 {
+            return Ok(Step::End);
+        }
+        let mut head = [0u8; 9];
+        if src.read_at(pos, &mut head)? < head.len() {
+            return Ok(Step::Broken("the file ends inside a record header".into()));
+        }
+        let opcode = head[0];
+        let mut len_bytes = [0u8; 8];
+        len_bytes.copy_from_slice(&head[1..]);
+        let len = u64::from_le_bytes(len_bytes);
+        let remaining = src.remaining(pos + 9);
+        if opcode == op::CHUNK && len == u64::MAX {
+            return Ok(Step::Broken(
+                "unfinished chunk: its length is still the writer's placeholder (the writer \
+                 stopped while filling it)"
+                    .into(),
+            ));
+        }
+        if len > remaining {
+            return Ok(Step::Broken(format!(
+                "record (opcode {opcode:#04x}) claims {len} bytes but only {remaining} follow"
+            )));
+        }
+        let end = pos + 9 + len;
+        let record_bytes = 9 + len;
+        if opcode >= 0x80 {
+            // Private records are not ours to copy.
+            return Ok(Step::Next(end));
+        }
+        if !is_record_opcode(opcode) {
+            return Ok(Step::Broken(format!("unknown record opcode {opcode:#04x}")));
+        }
+        if opcode == op::CHUNK {
+            let head = match Self::chunk_head(src, pos, len)? {
+                Ok(h) => h,
+                Err(reason) => return Ok(Step::Broken(reason)),
+            };
+            if head.uncompressed_size > RECOVER_BUFFER_LIMIT_BYTES as u64
+                || len > RECOVER_BUFFER_LIMIT_BYTES as u64
+            {
+                self.report.chunks_lost += 1;
+                self.lose(
+                    pos,
+                    record_bytes,
+                    format!(
+                        "chunk of {len} bytes ({} uncompressed) is over recover's memory \
+                         budget of {RECOVER_BUFFER_LIMIT_BYTES} bytes",
+                        head.uncompressed_size
+                    ),
+                );
+                return Ok(Step::Next(end));
+            }
+            if !self.read_body(src, pos, len)? {
+                return Ok(Step::Broken("the file ends inside the chunk".into()));
+            }
+            match decode_chunk(&self.body) {
+                Ok(raw) => {
+                    self.copy_chunk(pos, &raw)?;
+                    self.report.chunks_recovered += 1;
+                }
+                Err(reason) => {
+                    self.report.chunks_lost += 1;
+                    self.lose(pos, record_bytes, reason);
+                }
+            }
+            return Ok(Step::Next(end));
+        }
+        if len > RECOVER_BUFFER_LIMIT_BYTES as u64 {
+            self.lose(
+                pos,
+                record_bytes,
+                format!(
+                    "record (opcode {opcode:#04x}) of {len} bytes is over recover's memory \
+                     budget of {RECOVER_BUFFER_LIMIT_BYTES} bytes"
+                ),
+            );
+            return Ok(Step::Next(end));
+        }
+        if !self.read_body(src, pos, len)? {
+            return Ok(Step::Broken("the file ends inside the record".into()));
+        }
+        let body = std::mem::take(&mut self.body);
+        let step = match parse_record_checked(opcode, &body) {
+            Err(e) => Step::Broken(format!("record (opcode {opcode:#04x}): {e}")),
+            Ok(_) if matches!(opcode, op::DATA_END | op::FOOTER) => Step::Finished(end),
+            Ok(r) => {
+                if let Some(reason) = self.apply(r)? {
+                    self.lose(pos, record_bytes, reason);
+                }
+                Step::Next(end)
+            }
+        };
+        self.body = body;
+        Ok(step)
+    }
+
+    /// Whether a whole, valid record starts at `q`: a chunk that checks out
+    /// (or a consistent chunk header over the budget), or another record
+    /// that parses and is followed by the end of the file or a plausible
+    /// record header.
+    fn valid_at<R: Read + Seek>(
+        &mut self,
+        src: &mut Source<R>,
+        q: u64,
+        opcode: u8,
+        len: u64,
+    ) -> Result<bool, LogError> {
+        if opcode == op::CHUNK {
+            let Ok(head) = Self::chunk_head(src, q, len)? else {
+                return Ok(false);
+            };
+            if head.uncompressed_size > RECOVER_BUFFER_LIMIT_BYTES as u64
+                || len > RECOVER_BUFFER_LIMIT_BYTES as u64
+            {
+                return Ok(matches!(head.compression.as_str(), "" | "zstd" | "lz4"));
+            }
+            return Ok(self.read_body(src, q, len)? && decode_chunk(&self.body).is_ok());
+        }
+        if len > RECOVER_BUFFER_LIMIT_BYTES as u64 || !self.read_body(src, q, len)? {
+            return Ok(false);
+        }
+        if parse_record_checked(opcode, &self.body).is_err() {
+            return Ok(false);
+        }
+        let next = q + 9 + len;
+        if src.remaining(next) == 0 {
+            return Ok(true);
+        }
+        let mut head = [0u8; 9];
+        if src.read_at(next, &mut head)? < head.len() {
+            return Ok(false);
+        }
+        let mut len_bytes = [0u8; 8];
+        len_bytes.copy_from_slice(&head[1..]);
+        let next_len = u64::from_le_bytes(len_bytes);
+        Ok(is_record_opcode(head[0])
+            && (next_len <= src.remaining(next + 9)
+                || head[0] == op::CHUNK && next_len == u64::MAX))
+    }
+
+    /// The offset of the next valid record at or after `from`, if any.
+    fn find_sync<R: Read + Seek>(
+        &mut self,
+        src: &mut Source<R>,
+        from: u64,
+    ) -> Result<Option<u64>, LogError> {
+        let mut window = vec![0u8; SCAN_WINDOW_BYTES + 8];
+        let mut base = from;
+        while src.remaining(base) >= 9 {
+            let n = src.read_at(base, &mut window)?;
+            if n < 9 {
+                break;
+            }
+            let candidates = (n - 8).min(SCAN_WINDOW_BYTES);
+            for i in 0..candidates {
+                let opcode = window[i];
+                if !is_record_opcode(opcode) {
+                    continue;
+                }
+                let mut len_bytes = [0u8; 8];
+                len_bytes.copy_from_slice(&window[i + 1..i + 9]);
+                let len = u64::from_le_bytes(len_bytes);
+                let q = base + i as u64;
+                if len > src.remaining(q + 9) {
+                    continue;
+                }
+                if self.valid_at(src, q, opcode, len)? {
+                    return Ok(Some(q));
+                }
+            }
+            base += candidates as u64;
+        }
+        Ok(None)
     }
 }
 
-/// The recovery on any byte source and sink: used by [`recover`] and by
-/// the fuzz targets. `input_len` bounds record lengths before anything is
-/// allocated.
-pub fn recover_stream<R: Read, W: Write + Seek>(
+/// The recovery on any seekable byte source and sink: used by [`recover`]
+/// and by the fuzz targets. `input_len` bounds record lengths before
+/// anything is allocated.
+pub fn recover_stream<R: Read + Seek, W: Write + Seek>(
     mut input: R,
     input_len: u64,
     input_label: &Path,
@@ -388,9 +747,11 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
     let n = read_full(&mut input, &mut magic).map_err(|e| LogError::io(input_label, "read", e))?;
     if n < magic.len() || magic != mcap::MAGIC {
         let reason = if input_len == 0 && n == 0 {
-            "the file is empty".to_string()
+            "the file is empty: not an MCAP file".to_string()
+        } else if n < magic.len() {
+            format!("not an MCAP file: {n} bytes, too short to hold the MCAP magic")
         } else {
-            format!("not an MCAP file: the first {n} bytes are not the MCAP magic")
+            "not an MCAP file: it does not start with the MCAP magic".to_string()
         };
         return Err(LogError::Corrupt {
             path: input_label.to_path_buf(),
@@ -406,6 +767,7 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
             mcap::LIBRARY_IDENTIFIER
         ))
         .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(1 << 20))
         .compression_threads(0)
         .create(sink)
         .map_err(|source| LogError::Write {
@@ -417,6 +779,7 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
         out_label: output_label.to_path_buf(),
         schemas: HashSet::new(),
         channels: HashMap::new(),
+        body: Vec::new(),
         report: RecoverReport {
             input: input_label.to_path_buf(),
             output: output_label.to_path_buf(),
@@ -438,97 +801,42 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
             last_time_ns: None,
         },
     };
+    let mut src = Source {
+        inner: input,
+        cursor: magic.len() as u64,
+        len: input_len,
+        label: input_label.to_path_buf(),
+    };
 
     let mut pos: u64 = magic.len() as u64;
-    let mut body = Vec::new();
     let stop_reason: Option<String> = loop {
-        let mut head = [0u8; 9];
-        let n =
-            read_full(&mut input, &mut head).map_err(|e| LogError::io(input_label, "read", e))?;
-        if n == 0 {
-            break Some(format!(
-                "the file ends after byte {pos} without a data-end record: the log was not finished"
-            ));
-        }
-        if n < head.len() {
-            break Some(format!(
-                "the file ends inside a record header at byte {pos}"
-            ));
-        }
-        let opcode = head[0];
-        let mut len_bytes = [0u8; 8];
-        len_bytes.copy_from_slice(&head[1..]);
-        let len = u64::from_le_bytes(len_bytes);
-        let remaining = input_len.saturating_sub(pos + 9);
-        if opcode == op::CHUNK && len == u64::MAX {
-            break Some(format!(
-                "unfinished chunk at byte {pos}: the writer stopped while filling it, so its \
-                 messages (at most one chunk interval) never reached the file"
-            ));
-        }
-        if len > remaining {
-            break Some(format!(
-                "record (opcode {opcode:#04x}) at byte {pos} claims {len} bytes but only {remaining} \
-                 remain: the file is truncated"
-            ));
-        }
-        let Some(len_usize) = usize::try_from(len)
-            .ok()
-            .filter(|&l| l <= RECORD_LENGTH_LIMIT)
-        else {
-            break Some(format!(
-                "record (opcode {opcode:#04x}) at byte {pos} claims {len} bytes, over the limit \
-                 of {RECORD_LENGTH_LIMIT}"
-            ));
-        };
-        body.clear();
-        body.resize(len_usize, 0);
-        let got =
-            read_full(&mut input, &mut body).map_err(|e| LogError::io(input_label, "read", e))?;
-        if got < len_usize {
-            break Some(format!("the file ends inside the record at byte {pos}"));
-        }
-        let record_bytes = 9 + len;
-        let end = pos + record_bytes;
-        match opcode {
-            op::DATA_END | op::FOOTER => {
+        match rec.step(&mut src, pos)? {
+            Step::Next(next) => pos = next,
+            Step::Finished(end) => {
                 rec.report.input_was_finished = true;
                 pos = end;
                 break None;
             }
-            op::CHUNK => match rec.chunk(&body)? {
-                Ok(()) => rec.report.chunks_recovered += 1,
-                Err(reason) => {
-                    rec.report.chunks_lost += 1;
-                    rec.lose(pos, record_bytes, reason);
-                }
-            },
-            op::HEADER
-            | op::MESSAGE_INDEX
-            | op::CHUNK_INDEX
-            | op::ATTACHMENT_INDEX
-            | op::STATISTICS
-            | op::METADATA_INDEX
-            | op::SUMMARY_OFFSET => {}
-            op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::ATTACHMENT => {
-                match parse_record_checked(opcode, &body) {
-                    Ok(r) => {
-                        if let Some(reason) = rec.apply(r)? {
-                            rec.lose(pos, record_bytes, reason);
-                        }
-                    }
-                    Err(e) => rec.lose(pos, record_bytes, format!("opcode {opcode:#04x}: {e}")),
-                }
+            Step::End => {
+                break Some(
+                    "the file ends without a data-end record: the log was not finished".into(),
+                );
             }
-            // Private records (>= 0x80) are not ours to copy.
-            o if o >= 0x80 => {}
-            other => rec.lose(
-                pos,
-                record_bytes,
-                format!("unknown record opcode {other:#04x}"),
-            ),
+            Step::Broken(reason) => match rec.find_sync(&mut src, pos + 1)? {
+                Some(next) => {
+                    rec.lose(
+                        pos,
+                        next - pos,
+                        format!("{reason}; reading resumed at the next valid record"),
+                    );
+                    pos = next;
+                }
+                None if src.remaining(pos) > 9 => {
+                    break Some(format!("{reason}; no valid record follows"));
+                }
+                None => break Some(reason),
+            },
         }
-        pos = end;
     };
 
     rec.report.stopped_at = pos;

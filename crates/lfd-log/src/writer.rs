@@ -14,6 +14,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
 use lfd_rmp::CanFrame;
@@ -127,9 +128,27 @@ impl LogWriter<BufWriter<File>> {
     /// [`finish`]: LogWriter::finish
     pub fn create(path: &Path, meta: &LogMetadata, opts: WriterOptions) -> Result<Self, LogError> {
         let partial = partial_path(path);
-        let file = match File::create_new(&partial) {
+        // Exclusive and never through a link: a planted symlink named like
+        // the partial is refused, its target untouched.
+        let opened = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o644)
+            .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+            .open(&partial);
+        let file = match opened {
             Ok(f) => f,
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                if partial
+                    .symlink_metadata()
+                    .is_ok_and(|m| m.file_type().is_symlink())
+                {
+                    return Err(LogError::usage(
+                        &partial,
+                        "is a symbolic link, not a recording's leftover; remove it (nothing was \
+                         written through it)",
+                    ));
+                }
                 return Err(LogError::PartialExists {
                     path: path.to_path_buf(),
                     partial,

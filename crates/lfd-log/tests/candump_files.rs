@@ -126,9 +126,10 @@ fn import_counts_garbage_and_decodes_status_then_export_round_trips() {
     assert_eq!(er.frames, good.len() as u64);
     let out = std::fs::read_to_string(&exported).expect("read");
     let out_lines: Vec<&str> = out.lines().collect();
+    // Every line comes back, marked as received (the input had no marker).
     assert_eq!(
         out_lines,
-        good.iter().map(String::as_str).collect::<Vec<_>>()
+        good.iter().map(|l| format!("{l} R")).collect::<Vec<_>>()
     );
 }
 
@@ -148,7 +149,7 @@ fn export_names_interfaces_and_covers_both_directions() {
     assert_eq!((r.rx_frames, r.tx_frames), (1, 1));
     assert_eq!(
         std::fs::read_to_string(&out).expect("read"),
-        "(0000000003.000001) vcan1 413#0102\n(0000000003.000002) vcan0 413#0102\n"
+        "(0000000003.000001) vcan1 413#0102 T\n(0000000003.000002) vcan0 413#0102 R\n"
     );
     // A truncated log is refused, and no output is left behind.
     let bytes = std::fs::read(&log).expect("read");
@@ -160,7 +161,12 @@ fn export_names_interfaces_and_covers_both_directions() {
         .to_string();
     assert!(e.contains("cut.mcap"), "{e}");
     assert!(!out2.exists());
-    assert!(!dir.path("cut.log.tmp").exists());
+    let left: Vec<_> = std::fs::read_dir(dir.path(""))
+        .expect("dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("cut.log"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
 }
 
 #[test]
