@@ -55,10 +55,6 @@ pub fn run(args: ApplyArgs) -> anyhow::Result<Exit> {
         operators,
         out: args.out,
     })?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{report}");
-    }
+    crate::stdout::print_report(&report, args.json)?;
     Ok(Exit::Success)
 }

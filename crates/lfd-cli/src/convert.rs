@@ -1,6 +1,6 @@
 //! `lfd convert`: MCAP logs to a Parquet steps dataset. The arguments and
-//! the runner are `lfd-dataset`'s ([`lfd_dataset::cli`]); this module only
-//! maps its exit code.
+//! the runner are `lfd-dataset`'s ([`lfd_dataset::cli`]); this module
+//! prints the report and maps its exit code.
 
 use crate::Exit;
 
@@ -8,7 +8,9 @@ pub use lfd_dataset::cli::ConvertArgs;
 
 /// Runs `lfd convert`.
 pub fn run(args: &ConvertArgs) -> anyhow::Result<Exit> {
-    Ok(match lfd_dataset::cli::run_convert(args)? {
+    let (report, code) = lfd_dataset::cli::run_convert(args)?;
+    crate::stdout::print(&report)?;
+    Ok(match code {
         0 => Exit::Success,
         _ => Exit::Incomplete,
     })

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use lfd_pipeline::eval::{TestSet, eval_bundle};
+use lfd_pipeline::eval::{MAX_TEST_GOALS, TestSet, eval_bundle};
 use lfd_pipeline::sim::WorldSettings;
 
 use crate::Exit;
@@ -23,18 +23,21 @@ pub struct EvalArgs {
     /// Seed of the test goals and their noise.
     #[arg(long, value_name = "N")]
     pub test_seed: u64,
-    /// Number of test goals.
-    #[arg(long, value_name = "N", default_value_t = 25)]
-    pub goals: usize,
+    /// Number of test goals (1 to 10000: each is a simulated execution whose
+    /// path the report keeps).
+    #[arg(long, value_name = "N", default_value_t = 25,
+          value_parser = clap::value_parser!(u64).range(1..=MAX_TEST_GOALS as u64))]
+    pub goals: u64,
     /// Robot profile of the simulated robot.
     #[arg(long, value_name = "NAME", default_value = "rmp200")]
     pub profile: String,
     /// Plant noise level (0 off, 1 default).
     #[arg(long, value_name = "X", default_value_t = 1.0)]
     pub noise_level: f64,
-    /// Threads (the result does not depend on it).
-    #[arg(long, value_name = "N", default_value_t = 2)]
-    pub threads: usize,
+    /// Threads, 1 to 256 (the result does not depend on it).
+    #[arg(long, value_name = "N", default_value_t = 2,
+          value_parser = clap::value_parser!(u64).range(1..=256))]
+    pub threads: u64,
     /// Also write the full report (per goal, with paths) as JSON here.
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -45,24 +48,21 @@ pub struct EvalArgs {
 
 /// Runs `lfd eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<Exit> {
-    if args.goals == 0 {
-        anyhow::bail!("--goals must be at least 1");
-    }
     let world = WorldSettings {
         profile: args.profile,
         noise_level: args.noise_level,
         ..WorldSettings::default()
     };
     let mut test = TestSet::positioning(args.test_seed);
-    test.goals = args.goals;
-    let mut report = eval_bundle(&args.bundle, &world, &test, args.threads, args.out.as_ref())?;
+    // Both fit: clap bounds them far below usize::MAX.
+    test.goals = usize::try_from(args.goals)?;
+    let threads = usize::try_from(args.threads)?;
+    let mut report = eval_bundle(&args.bundle, &world, &test, threads, args.out.as_ref())?;
     if args.json {
         for e in &mut report.episodes {
             e.path.clear();
         }
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{report}");
     }
+    crate::stdout::print_report(&report, args.json)?;
     Ok(Exit::Success)
 }

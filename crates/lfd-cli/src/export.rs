@@ -39,10 +39,6 @@ pub fn run(args: ExportArgs) -> anyhow::Result<Exit> {
         &args.out,
         args.robot_profile.as_deref(),
     )?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{report}");
-    }
+    crate::stdout::print_report(&report, args.json)?;
     Ok(Exit::Success)
 }

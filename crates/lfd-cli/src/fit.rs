@@ -27,10 +27,6 @@ pub struct FitArgs {
 /// Runs `lfd fit`.
 pub fn run(args: FitArgs) -> anyhow::Result<Exit> {
     let report = lfd_pipeline::fit::fit(&args.train, &args.out)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{report}");
-    }
+    crate::stdout::print_report(&report, args.json)?;
     Ok(Exit::Success)
 }

@@ -9,7 +9,12 @@
 //! and a `run` function; adding one (convert, fit, export, apply, eval,
 //! review, pipeline) means a module, a variant of [`Command`] and a match
 //! arm in [`run`]. This crate never panics on input and holds no logic that
-//! a library crate should own: it parses, calls, prints.
+//! a library crate should own: it parses, calls, prints. Reports are
+//! printed through [`stdout`] (a closed pipe ends the command quietly);
+//! errors are printed once by `main` ([`error_message`]: each fact once),
+//! and as a JSON object `{"error": "..."}` on stdout as well when `--json`
+//! was asked for ([`json_error`]). Every output is checked against the
+//! command's inputs (`lfd_fs::check_output`) before anything is written.
 
 pub mod apply;
 pub mod convert;
@@ -20,10 +25,34 @@ pub mod log;
 pub mod pipeline;
 pub mod profile;
 pub mod review;
+pub mod stdout;
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn causes_are_said_once_and_os_error_numbers_dropped() {
+        let io = std::io::Error::from_raw_os_error(2);
+        let e =
+            anyhow::Error::new(io).context("/x.mcap: open: No such file or directory (os error 2)");
+        assert_eq!(
+            error_message(&e),
+            "/x.mcap: open: No such file or directory"
+        );
+        let e = anyhow::anyhow!("the cause").context("reading robot profile");
+        assert_eq!(error_message(&e), "reading robot profile: the cause");
+        assert_eq!(
+            without_os_error_numbers("a (os error x) b"),
+            "a (os error x) b"
+        );
+        assert_eq!(json_error("a \"b\""), r#"{"error":"a \"b\""}"#);
+    }
+}
 
 /// Exit codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,6 +110,72 @@ pub enum Command {
     Pipeline(pipeline::PipelineArgs),
     /// Serve the review page for an execution: select segments, give feedback.
     Review(review::ReviewArgs),
+}
+
+impl Cli {
+    /// Whether the command asked for JSON on stdout (`--json`): its errors
+    /// are then printed as a JSON object there too.
+    pub fn wants_json(&self) -> bool {
+        match &self.command {
+            Command::Log(args) => match &args.command {
+                log::LogCommand::Info { json, .. }
+                | log::LogCommand::Recover { json, .. }
+                | log::LogCommand::ImportCandump { json, .. }
+                | log::LogCommand::ExportCandump { json, .. } => *json,
+                _ => false,
+            },
+            Command::Convert(args) => args.json,
+            Command::Apply(args) => args.json,
+            Command::Fit(args) => args.json,
+            Command::Export(args) => args.json,
+            Command::Eval(args) => args.json,
+            Command::Pipeline(_) | Command::Review(_) => false,
+        }
+    }
+}
+
+/// An error in words, each fact once: the causes anyhow chains up are
+/// appended only when they add something (library errors already say their
+/// cause, and `lfd-fs` names the file once), and Rust's "(os error N)"
+/// suffixes are dropped.
+pub fn error_message(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = without_os_error_numbers(&cause.to_string());
+        if part.is_empty() || text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
+}
+
+/// `text` without " (os error N)" parts.
+fn without_os_error_numbers(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(" (os error ") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i + " (os error ".len()..];
+        match after.find(')') {
+            Some(j) if after[..j].bytes().all(|b| b.is_ascii_digit()) => rest = &after[j + 1..],
+            _ => {
+                out.push_str(" (os error ");
+                rest = after;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The JSON error object a `--json` command prints on stdout when it fails
+/// (one line): `{"error": "<message>"}`.
+pub fn json_error(message: &str) -> String {
+    serde_json::json!({ "error": message }).to_string()
 }
 
 /// Runs a parsed command line.

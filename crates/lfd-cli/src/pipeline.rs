@@ -1,6 +1,7 @@
 //! `lfd pipeline run`: a declarative pipeline, recomputing only what
 //! changed, with progress bars, ending in a report.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -85,7 +86,8 @@ impl Progress for Bars {
         {
             bar.finish_and_clear();
         }
-        eprintln!("{name}: {summary} ({secs:.1} s)");
+        // Progress only: a closed stderr must not stop the run.
+        let _ = writeln!(std::io::stderr(), "{name}: {summary} ({secs:.1} s)");
     }
 }
 
@@ -105,19 +107,20 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<Exit> {
                 started: std::sync::Mutex::new(Instant::now()),
             };
             let summary = run_pipeline(&pipeline, out_dir.as_deref(), &bars)?;
-            println!(
-                "pipeline {}: {} steps computed, {} up to date, {:.1} s",
+            let mut text = format!(
+                "pipeline {}: {} steps computed, {} up to date, {:.1} s\n",
                 pipeline.name,
                 summary.steps_run,
                 summary.steps_skipped,
                 start.elapsed().as_secs_f64()
             );
             for (stage, bundle) in &summary.bundles {
-                println!("bundle ({stage}): {}", bundle.display());
+                text.push_str(&format!("bundle ({stage}): {}\n", bundle.display()));
             }
             if let Some(report) = &summary.report {
-                println!("report: {}", report.display());
+                text.push_str(&format!("report: {}\n", report.display()));
             }
+            crate::stdout::print(&text)?;
             Ok(Exit::Success)
         }
     }

@@ -14,7 +14,8 @@ pub fn load_profile(arg: &str) -> anyhow::Result<RobotProfile> {
         return Ok(RobotProfile::builtin(arg)?);
     }
     let path = Path::new(arg);
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: reading robot profile", path.display()))?;
+    // A hand-written text input: a regular file, bounded in size.
+    let text = lfd_fs::read_text_bounded(path, lfd_fs::TEXT_INPUT_LIMIT_BYTES)
+        .context("reading robot profile")?;
     Ok(RobotProfile::from_toml(&text, arg)?)
 }

@@ -1,6 +1,6 @@
 //! `lfd review`: serve the review page for one execution (`lfd-review`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use lfd_review::{OperatorChoice, ReviewOptions, Server};
@@ -67,6 +67,18 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<Exit> {
         (None, Some(path)) => OperatorChoice::File(path),
         (None, None) => OperatorChoice::TaskDefault,
     };
+    // Every file the review reads; the annotation file it saves must be
+    // none of them.
+    let mut inputs: Vec<PathBuf> = vec![args.input.clone()];
+    inputs.extend(args.bundle.iter().cloned());
+    inputs.extend(args.demos.iter().cloned());
+    if let OperatorChoice::File(path) = &operators {
+        inputs.push(path.clone());
+    }
+    if let Some(out) = &args.annotations {
+        let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+        lfd_fs::check_output(out, &refs)?;
+    }
     let opts = ReviewOptions {
         input: args.input,
         bundle: args.bundle,
@@ -79,8 +91,11 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<Exit> {
         force: args.force,
     };
     let state = lfd_review::open(&opts)?;
-    println!(
-        "reviewing {} episode {} ({} steps, task {}); annotation file {} ({:?})",
+    // The default annotation file is chosen by the review: check it too.
+    let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    lfd_fs::check_output(&state.doc.path, &refs)?;
+    let mut text = format!(
+        "reviewing {} episode {} ({} steps, task {}); annotation file {} ({:?})\n",
         state.review.input.display(),
         state.review.episode_id,
         state.review.steps.len(),
@@ -89,11 +104,15 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<Exit> {
         state.doc.state
     );
     if let Some(m) = &state.doc.message {
-        println!("  {m}");
+        text.push_str(&format!("  {m}\n"));
     }
-    println!("  {}", state.review.support.description);
+    text.push_str(&format!("  {}\n", state.review.support.description));
+    crate::stdout::print(&text)?;
     let server = Server::start(state, args.port)?;
-    println!("serving {} (loopback only); Ctrl-C to stop", server.url());
+    crate::stdout::println(&format!(
+        "serving {} (loopback only); Ctrl-C to stop",
+        server.url()
+    ))?;
     if !args.no_open {
         // Best effort: a machine without a desktop still has the URL above.
         let _ = std::process::Command::new("xdg-open")

@@ -1,5 +1,5 @@
 //! `lfd convert`: the argument struct and the runner that `lfd-cli` wires
-//! in. Exit codes: 0 everything converted; 3 converted with losses
+//! in (the runner returns the report's text; it never prints). Exit codes: 0 everything converted; 3 converted with losses
 //! (`--allow-truncated` and a log was read only in part: the report says
 //! exactly what); errors are returned for `main` to print.
 
@@ -72,16 +72,17 @@ impl ConvertArgs {
     }
 }
 
-/// Runs `lfd convert`: prints the report (text or JSON) on stdout and
-/// returns the exit code.
-pub fn run_convert(args: &ConvertArgs) -> anyhow::Result<i32> {
+/// Runs `lfd convert`: converts, and returns the report as it is to be
+/// printed (text, or JSON with `--json`) and the exit code. The caller
+/// prints it (`lfd-cli` does, treating a closed stdout as a quiet end).
+pub fn run_convert(args: &ConvertArgs) -> anyhow::Result<(String, i32)> {
     let report = convert(&args.options())?;
-    if args.json {
-        println!("{}", report.to_json());
+    let text = if args.json {
+        format!("{}\n", report.to_json())
     } else {
-        print!("{report}");
-    }
-    Ok(if report.complete { 0 } else { EXIT_PARTIAL })
+        report.to_string()
+    };
+    Ok((text, if report.complete { 0 } else { EXIT_PARTIAL }))
 }
 
 #[cfg(test)]

@@ -120,7 +120,7 @@ impl Read for HashingReader {
 /// footer) and returns the digest and the file size.
 fn finish_hash(state: &Rc<RefCell<HashState>>, path: &Path) -> Result<(String, u64), Error> {
     let bytes_seen = state.borrow().bytes;
-    let mut file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let mut file = lfd_fs::open_regular(path)?;
     std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(bytes_seen))
         .map_err(|e| Error::io(path, "seek", e))?;
     let mut rest = HashingReader {
@@ -146,7 +146,7 @@ fn hex(digest: &[u8]) -> String {
 
 /// SHA-256 of a file, lowercase hex, and its size.
 pub fn sha256_file(path: &Path) -> Result<(String, u64), Error> {
-    let mut file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let mut file = lfd_fs::open_regular(path)?;
     let mut hasher = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
     let mut total = 0u64;
@@ -165,10 +165,7 @@ pub fn sha256_file(path: &Path) -> Result<(String, u64), Error> {
 
 /// Reads a log's `lfd` metadata record (the first record a writer puts in).
 fn read_metadata(path: &Path) -> Result<LogMetadata, Error> {
-    let reader = LogReader::open(path).map_err(|source| Error::Log {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let reader = LogReader::from_reader(std::io::BufReader::new(lfd_fs::open_regular(path)?), path);
     for rec in reader {
         match rec {
             Ok(LogRecord::Metadata { name, map }) if name == lfd_log::LFD_METADATA_NAME => {
@@ -493,23 +490,13 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
         });
     }
 
-    // Never replace an input with the dataset.
-    let out_abs = std::path::absolute(&opts.out).unwrap_or_else(|_| opts.out.clone());
+    // Never replace an input with the dataset (through a link or `..`
+    // too), and refuse inputs that are not regular files (a FIFO would hang
+    // the reader) before anything is read or written.
+    let inputs: Vec<&Path> = opts.logs.iter().map(PathBuf::as_path).collect();
+    lfd_fs::check_output(&opts.out, &inputs)?;
     for path in &opts.logs {
-        let same = match (
-            std::fs::canonicalize(path),
-            std::fs::canonicalize(&opts.out),
-        ) {
-            (Ok(a), Ok(b)) => a == b,
-            _ => std::path::absolute(path).is_ok_and(|p| p == out_abs),
-        };
-        if same {
-            return Err(Error::Option {
-                option: "--out",
-                value: opts.out.display().to_string(),
-                reason: "is one of the input logs",
-            });
-        }
+        lfd_fs::require_regular(path)?;
     }
 
     // Check every input's metadata before writing anything.
@@ -580,6 +567,15 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
         report.inputs.push(input);
     }
     report.summarize();
+    if writer.rows() == 0 {
+        // An empty dataset would only fail later (apply, fit) with less to
+        // go on: say here what was missing. The writer is dropped with its
+        // temporary.
+        return Err(Error::NoSteps {
+            output: opts.out.clone(),
+            reason: why_no_steps(&report),
+        });
+    }
 
     let first_profile = &metas[0].profile;
     let common = metas.iter().all(|m| m.profile == *first_profile);
@@ -637,6 +633,33 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
     Ok(report)
 }
 
+/// Why a conversion wrote no step, and what to do about it.
+fn why_no_steps(report: &ConversionReport) -> String {
+    let t = &report.totals;
+    if t.episodes == 0 && t.episodes_skipped == 0 {
+        format!(
+            "the logs hold no `/episode` events ({} CAN frames, {} status cycles read), so no \
+             step belongs to an episode. A capture made by another tool (for example one \
+             imported with `lfd log import-candump`) has none: mark its episodes by time \
+             range, with their task and goal, using the episode-marking command of `lfd log` \
+             (see `lfd log --help`), then convert again",
+            t.can_frames, t.status_cycles
+        )
+    } else if t.episodes == 0 {
+        format!(
+            "all {} episodes were left out (other tasks than `{}`)",
+            t.episodes_skipped, report.task
+        )
+    } else {
+        format!(
+            "{} episodes were found but none has a step: {} status cycles were read, \
+             {} steps came before the first status of their episode (is the status \
+             interface recorded?)",
+            t.episodes, t.status_cycles, t.steps_before_status
+        )
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn convert_one(
     path: &Path,
@@ -647,7 +670,7 @@ fn convert_one(
     task: &dyn Task,
     writer: &mut StepsWriter,
 ) -> Result<InputReport, Error> {
-    let file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let file = lfd_fs::open_regular(path)?;
     let bytes_total = file
         .metadata()
         .map_err(|e| Error::io(path, "stat", e))?

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// An operating-system call on a file failed.
-    #[error("{}: {action}: {source}", .path.display())]
+    #[error("{}: {action}: {}", .path.display(), lfd_fs::describe_io(.source))]
     Io {
         /// The file.
         path: PathBuf,
@@ -18,13 +18,33 @@ pub enum Error {
         source: std::io::Error,
     },
     /// The log could not be read (corrupt, truncated, bad metadata). Without
-    /// `--allow-truncated` any such error stops the conversion.
-    #[error("{}: {source}", .path.display())]
+    /// `--allow-truncated` any such error stops the conversion. The log
+    /// reader's message already names the file, so it is shown as it is.
+    #[error("{source}")]
     Log {
         /// The log.
         path: PathBuf,
         /// The log reader's error (it names the byte offset where it can).
         source: lfd_log::LogError,
+    },
+    /// A file could not be read or written safely: the output is one of
+    /// the inputs, an input is not a regular file, a write failed (the
+    /// message names the output, never its temporary, and says when the
+    /// disk is full; the temporary is removed).
+    #[error(transparent)]
+    File(#[from] lfd_fs::Error),
+    /// The conversion produced no step: the dataset would be empty, so none
+    /// is written.
+    #[error(
+        "{}: no step to write, nothing was written: {reason}",
+        .output.display()
+    )]
+    NoSteps {
+        /// The dataset that was asked for.
+        output: PathBuf,
+        /// What was missing (no `/episode` events, or episodes without
+        /// status), and how to add it.
+        reason: String,
     },
     /// The log has no `lfd` metadata record, so its robot profile is unknown.
     #[error(

@@ -43,7 +43,7 @@ pub use convert::{
 pub use error::Error;
 pub use manifest::{Dim, InputLog, MANIFEST_FIELDS, Manifest, Resampling, Software, TaskInfo};
 pub use parquet_io::{
-    BATCH_ROWS, StepRecord, StepsWriter, WriteSummary, read_manifest, read_steps, temp_path_for,
+    BATCH_ROWS, StepRecord, StepsWriter, WriteSummary, read_manifest, read_steps,
 };
 pub use report::{
     BadMessage, ConversionReport, EpisodeReport, InputReport, SkippedEpisode, Totals, Truncation,

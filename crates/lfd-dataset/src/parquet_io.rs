@@ -3,14 +3,17 @@
 //! The writer streams: rows are appended to column builders, turned into a
 //! record batch every [`BATCH_ROWS`] rows and handed to the Parquet writer,
 //! which holds at most one row group ([`ROW_GROUP_ROWS`]) before flushing.
-//! It writes to a hidden temporary name beside the target and renames it
-//! into place only when the file is complete; dropping an unfinished writer
-//! removes the temporary file, so a failed or interrupted conversion leaves
-//! the old dataset (or none), never half of one.
+//! It writes to an exclusive temporary beside the target (`lfd-fs`: a
+//! unique name, created with `O_EXCL | O_NOFOLLOW`, so a planted link is
+//! never followed) and renames it into place only when the file is
+//! complete; dropping an unfinished writer removes the temporary file, so a
+//! failed or interrupted conversion leaves the old dataset (or none), never
+//! half of one, and its errors name the dataset, not the temporary.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+
+use lfd_fs::PendingFile;
 use std::sync::Arc;
 
 use arrow_array::builder::{
@@ -163,9 +166,8 @@ pub struct WriteSummary {
 /// A steps file being written.
 pub struct StepsWriter {
     path: PathBuf,
-    tmp: PathBuf,
     schema: Arc<Schema>,
-    writer: Option<ArrowWriter<BufWriter<File>>>,
+    writer: Option<ArrowWriter<BufWriter<PendingFile>>>,
     builders: Builders,
     obs_dim: usize,
     action_dim: usize,
@@ -177,19 +179,9 @@ impl std::fmt::Debug for StepsWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("StepsWriter")
             .field("path", &self.path)
-            .field("tmp", &self.tmp)
             .field("rows", &self.rows)
             .finish_non_exhaustive()
     }
-}
-
-/// The hidden temporary name a dataset is written under before the rename.
-pub fn temp_path_for(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".into());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 impl StepsWriter {
@@ -202,8 +194,7 @@ impl StepsWriter {
                 "observation or action dimension too large",
             ));
         };
-        let tmp = temp_path_for(path);
-        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
+        let file = PendingFile::create(path)?;
         let schema = Arc::new(arrow_schema(obs_dim, action_dim));
         let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(|e| Error::parquet(path, e))?;
         // Dictionary encoding only where values repeat (labels, ids): for
@@ -224,17 +215,9 @@ impl StepsWriter {
             schema.clone(),
             Some(props),
         )
-        .map_err(|e| Error::parquet(path, e));
-        let writer = match writer {
-            Ok(w) => w,
-            Err(e) => {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(e);
-            }
-        };
+        .map_err(|e| Error::parquet(path, e))?;
         Ok(Self {
             path: path.to_path_buf(),
-            tmp,
             schema,
             writer: Some(writer),
             builders: Builders::new(obs_i32, act_i32),
@@ -339,7 +322,7 @@ impl StepsWriter {
         let Some(w) = self.writer.as_mut() else {
             return Err(Error::parquet(&self.path, "writer already finished"));
         };
-        w.write(&batch).map_err(|e| Error::parquet(&self.path, e))
+        w.write(&batch).map_err(|e| self.write_error(e))
     }
 
     /// Writes the footer with `manifest`, syncs, and renames the file into
@@ -354,24 +337,16 @@ impl StepsWriter {
             SCHEMA_VERSION_KEY.to_string(),
             SCHEMA_VERSION.to_string(),
         ));
-        let meta = w.finish().map_err(|e| Error::parquet(&self.path, e))?;
-        let row_groups = meta.num_row_groups();
-        // `finish` wrote the footer; push the buffer out and sync.
-        w.inner_mut()
-            .flush()
-            .map_err(|e| Error::io(&self.tmp, "write", e))?;
-        w.inner()
-            .get_ref()
-            .sync_all()
-            .map_err(|e| Error::io(&self.tmp, "sync", e))?;
-        drop(w);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| {
-            Error::io(
-                &self.path,
-                format!("rename {} into place", self.tmp.display()),
-                e,
-            )
-        })?;
+        // Close the last row group, then write the footer and take the
+        // buffered temporary back; sync and rename it (a failure drops the
+        // temporary).
+        w.flush().map_err(|e| self.write_error(e))?;
+        let row_groups = w.flushed_row_groups().len();
+        let buffered = w.into_inner().map_err(|e| self.write_error(e))?;
+        let pending = buffered
+            .into_inner()
+            .map_err(|e| Error::from(lfd_fs::Error::io(&self.path, "write", e.into_error())))?;
+        pending.commit()?;
         Ok(WriteSummary {
             path: self.path.clone(),
             rows: self.rows,
@@ -380,12 +355,18 @@ impl StepsWriter {
     }
 }
 
-impl Drop for StepsWriter {
-    fn drop(&mut self) {
-        if self.writer.is_some() {
-            // Unfinished: never leave a partial file behind.
-            self.writer = None;
-            let _ = std::fs::remove_file(&self.tmp);
+impl StepsWriter {
+    /// A Parquet writer's error: an I/O failure underneath (a full disk)
+    /// is said as such, naming the dataset; anything else is Parquet's.
+    fn write_error(&self, e: parquet::errors::ParquetError) -> Error {
+        match e {
+            parquet::errors::ParquetError::External(inner) => {
+                match inner.downcast::<std::io::Error>() {
+                    Ok(io) => lfd_fs::Error::io(&self.path, "write", *io).into(),
+                    Err(other) => Error::parquet(&self.path, other),
+                }
+            }
+            other => Error::parquet(&self.path, other),
         }
     }
 }
@@ -443,7 +424,7 @@ pub struct StepRecord {
 
 /// Reads the manifest from a steps file's footer.
 pub fn read_manifest(path: &Path) -> Result<Manifest, Error> {
-    let file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let file = lfd_fs::open_regular(path)?;
     let builder =
         ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| Error::parquet(path, e))?;
     manifest_of(
@@ -509,7 +490,7 @@ fn list_values(a: &FixedSizeListArray, i: usize, path: &Path) -> Result<Vec<f64>
 /// Reads a whole steps file (manifest and rows). For tests and small
 /// datasets; readers of large ones use Parquet directly.
 pub fn read_steps(path: &Path) -> Result<(Manifest, Vec<StepRecord>), Error> {
-    let file = File::open(path).map_err(|e| Error::io(path, "open", e))?;
+    let file = lfd_fs::open_regular(path)?;
     let builder =
         ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| Error::parquet(path, e))?;
     let manifest = manifest_of(
@@ -599,4 +580,58 @@ pub fn read_steps(path: &Path) -> Result<(Manifest, Vec<StepRecord>), Error> {
         }
     }
     Ok((manifest, out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("lfd-dataset-pq-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("scratch");
+        dir
+    }
+
+    fn entries(dir: &Path) -> Vec<String> {
+        std::fs::read_dir(dir)
+            .expect("list")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect()
+    }
+
+    #[test]
+    fn a_full_disk_is_said_naming_the_dataset_and_the_temporary_goes() {
+        // Injected: the error the Parquet writer returns when a write of
+        // the temporary fails with ENOSPC.
+        let dir = scratch("full");
+        let out = dir.join("d.parquet");
+        let w = StepsWriter::create(&out, 3, 2).expect("create");
+        assert_eq!(entries(&dir).len(), 1, "the temporary exists");
+        let full = std::io::Error::from(std::io::ErrorKind::StorageFull);
+        let e = w.write_error(parquet::errors::ParquetError::External(Box::new(full)));
+        let msg = e.to_string();
+        assert!(msg.starts_with(&format!("{}:", out.display())), "{msg}");
+        assert!(msg.contains("the disk is full"), "{msg}");
+        assert!(!msg.contains(".tmp"), "{msg}");
+        drop(w);
+        assert!(entries(&dir).is_empty(), "left: {:?}", entries(&dir));
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn a_link_planted_at_the_old_temporary_name_is_not_followed() {
+        // The old writer created `.NAME.tmp-PID` with create-and-truncate.
+        let dir = scratch("link");
+        let victim = dir.join("victim");
+        std::fs::write(&victim, b"precious").expect("victim");
+        let out = dir.join("d.parquet");
+        let planted = dir.join(format!(".d.parquet.tmp-{}", std::process::id()));
+        std::os::unix::fs::symlink(&victim, &planted).expect("plant");
+        let w = StepsWriter::create(&out, 3, 2).expect("create");
+        drop(w);
+        assert_eq!(std::fs::read(&victim).expect("victim"), b"precious");
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
 }

@@ -424,6 +424,12 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
 /// Runs `apply`: builds the training set and writes it (temporary name,
 /// then rename). On any error nothing is written.
 pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport, Error> {
+    let mut inputs: Vec<&std::path::Path> = opts.datasets.iter().map(PathBuf::as_path).collect();
+    inputs.extend(opts.annotations.iter().map(PathBuf::as_path));
+    if let OperatorChoice::File(path) = &opts.operators {
+        inputs.push(path);
+    }
+    crate::files::check_output(&opts.out, &inputs)?;
     let (set, mut report) = build_training_set(opts)?;
     if set.dataset.is_empty() {
         return Err(Error::bad(

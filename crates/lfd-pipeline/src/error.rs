@@ -8,7 +8,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// An operating-system call on a file failed.
-    #[error("{}: {action}: {source}", .path.display())]
+    #[error("{}: {action}: {}", .path.display(), lfd_fs::describe_io(.source))]
     Io {
         /// The file.
         path: PathBuf,
@@ -17,6 +17,12 @@ pub enum Error {
         /// The OS error.
         source: std::io::Error,
     },
+    /// A file could not be read or written safely: an output that is one of
+    /// the inputs, an input that is not a regular file or is too large, a
+    /// failed write (the message names the output, never its temporary,
+    /// and says when the disk is full).
+    #[error(transparent)]
+    File(#[from] lfd_fs::Error),
     /// Converting logs or reading a steps dataset failed (the error names the file).
     #[error(transparent)]
     Dataset(#[from] lfd_dataset::Error),

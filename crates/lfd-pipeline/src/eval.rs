@@ -1,7 +1,7 @@
 //! `eval`: a bundle on a seeded test set in the in-process simulator.
 //!
 //! The test goals are drawn from the test seed alone
-//! ([`lfd_sim::GoalSetKind::Test`], a stream no practice set uses); each
+//! ([`lfd_world::GoalSetKind::Test`], a stream no practice set uses); each
 //! goal is one execution from the start pose with its own plant-noise seed
 //! derived from the test seed and the goal's index. Nothing is logged and
 //! nothing feeds back: an evaluation only reads the bundle. The metrics are
@@ -12,11 +12,11 @@ use std::path::{Path, PathBuf};
 
 use lfd_log::Goal;
 use lfd_policy::Policy;
-use lfd_sim::{GoalBounds, GoalSetKind, PositioningWorld, derive_seed};
+use lfd_world::{GoalBounds, GoalSetKind, PositioningWorld, derive_seed};
 use serde::{Deserialize, Serialize};
 
 use crate::export::read_bundle;
-use crate::files::{file_name, sha256_file, write_atomically};
+use crate::files::{check_output, file_name, sha256_file, write_atomically};
 use crate::sim::{WorldSettings, execute, path_of};
 use crate::trainset::InputFile;
 use crate::{Error, SOFTWARE_VERSION};
@@ -43,7 +43,7 @@ impl TestSet {
     pub fn positioning(seed: u64) -> Self {
         Self {
             seed,
-            goals: lfd_sim::TEST_SET_SIZE,
+            goals: lfd_world::TEST_SET_SIZE,
             bounds: GoalBounds::POSITIONING,
             first_episode: 10_000,
         }
@@ -116,6 +116,11 @@ pub struct EvalReport {
     /// Per goal, in test-set order.
     pub episodes: Vec<EvalEpisode>,
 }
+
+/// The most test goals one evaluation runs: each goal is a simulated
+/// execution of up to a minute and its path is kept in the report, so this
+/// bounds the work (hours on a laptop) and the report (about 100 MB of JSON).
+pub const MAX_TEST_GOALS: usize = 10_000;
 
 /// Steps between kept path points.
 pub const PATH_STRIDE: usize = 3;
@@ -220,6 +225,15 @@ pub fn eval_bundle(
     threads: usize,
     out: Option<&PathBuf>,
 ) -> Result<EvalReport, Error> {
+    if let Some(out) = out {
+        check_output(out, &[bundle])?;
+    }
+    if test.goals == 0 || test.goals > MAX_TEST_GOALS {
+        return Err(Error::Sim(format!(
+            "{} test goals: an evaluation runs 1 to {MAX_TEST_GOALS}",
+            test.goals
+        )));
+    }
     let b = read_bundle(bundle)?;
     if b.policy.task_name() != world_settings.task {
         return Err(Error::Mismatch {
@@ -228,6 +242,20 @@ pub fn eval_bundle(
                 "bundle is for task `{}`, the world runs `{}`",
                 b.policy.task_name(),
                 world_settings.task
+            ),
+        });
+    }
+    // As the runtime does: a bundle made for one robot profile is refused
+    // on another (a bundle that names no profile runs on any).
+    if let Some(made_for) = b.info.robot_profile.as_deref()
+        && made_for != world_settings.profile
+    {
+        return Err(Error::Mismatch {
+            path: bundle.to_path_buf(),
+            reason: format!(
+                "bundle is for robot profile `{made_for}`, the simulated robot is `{}`: \
+                 pass `--profile {made_for}`, or export the policy for `{}`",
+                world_settings.profile, world_settings.profile
             ),
         });
     }
@@ -268,7 +296,7 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Error> {
 
 /// Reads an evaluation report.
 pub fn read_eval(path: &Path) -> Result<EvalReport, Error> {
-    let text = crate::files::read_text(path)?;
+    let text = crate::files::read_report_text(path)?;
     let r: EvalReport = serde_json::from_str(&text)
         .map_err(|e| Error::bad(path, format!("not an evaluation report: {e}")))?;
     if r.kind != EVAL_KIND {

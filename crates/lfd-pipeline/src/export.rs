@@ -13,7 +13,9 @@ use lfd_policy::{
 use lfd_task::task_by_name;
 use serde::Serialize;
 
-use crate::files::{file_name, read_bytes, sha256_bytes, sha256_file, write_atomically};
+use crate::files::{
+    check_output, file_name, read_bytes, sha256_bytes, sha256_file, write_atomically,
+};
 use crate::fit::{lwr_from_fit, read_fit};
 use crate::trainset::TrainingSet;
 use crate::{Error, SOFTWARE_VERSION};
@@ -84,6 +86,7 @@ pub fn export(
     out: &Path,
     robot_profile: Option<&str>,
 ) -> Result<ExportReport, Error> {
+    check_output(out, &[train, fit_path])?;
     let train_bytes = read_bytes(train)?;
     let train_sha = sha256_bytes(&train_bytes);
     let fit = read_fit(fit_path)?;

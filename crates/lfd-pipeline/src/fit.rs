@@ -23,7 +23,7 @@ use lfd_policy::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::files::{file_name, read_text, sha256_file, write_atomically};
+use crate::files::{check_output, file_name, read_report_text, sha256_file, write_atomically};
 use crate::trainset::{InputFile, TrainingSet};
 use crate::{Error, SOFTWARE_VERSION};
 
@@ -132,6 +132,7 @@ pub fn best_bandwidth(reports: &[LoocvReport]) -> (f64, bool) {
 
 /// Runs `fit` on the training set at `train`, writing the report to `out`.
 pub fn fit(train: &Path, out: &Path) -> Result<FitReport, Error> {
+    check_output(out, &[train])?;
     let set = TrainingSet::read(train)?;
     if set.dataset.len() < 2 {
         return Err(Error::bad(
@@ -165,7 +166,7 @@ pub fn fit(train: &Path, out: &Path) -> Result<FitReport, Error> {
 
 /// Reads a fit report.
 pub fn read_fit(path: &Path) -> Result<FitReport, Error> {
-    let text = read_text(path)?;
+    let text = read_report_text(path)?;
     let report: FitReport = serde_json::from_str(&text)
         .map_err(|e| Error::bad(path, format!("not a fit report: {e}")))?;
     if report.kind != FIT_KIND {

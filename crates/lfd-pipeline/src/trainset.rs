@@ -407,7 +407,7 @@ impl TrainingSet {
 
     /// Reads a training set written by [`TrainingSet::write`].
     pub fn read(path: &Path) -> Result<Self, Error> {
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path, "open", e))?;
+        let file = crate::files::open_input(path)?;
         let not = |reason: String| Error::bad(path, format!("not a training set: {reason}"));
         let builder = ParquetRecordBatchReaderBuilder::try_new(file)
             .map_err(|e| not(format!("not Parquet ({e})")))?;

@@ -30,6 +30,14 @@ pub fn load_profile(spec: &str) -> Result<RobotProfile, Error> {
     }
 }
 
+/// Accepts a task name this build knows (`positioning`, ...): a recording
+/// of an unknown task could not be converted later.
+pub fn parse_task(s: &str) -> Result<String, String> {
+    lfd_task::task_by_name(s)
+        .map(|_| s.to_owned())
+        .map_err(|e| e.to_string())
+}
+
 /// Parses `x,y,theta` (m, m, rad).
 pub fn parse_goal(s: &str) -> Result<Goal, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
@@ -78,7 +86,7 @@ pub enum KindArg {
     name = "lfd-record",
     version,
     about = "Record one or two SocketCAN interfaces of a Segway RMP to an MCAP log",
-    after_help = "Example:\n  lfd-record --iface can0 --out logs/demo-001.mcap --kind demonstration \\\n      --task reach --teacher alice --goal 2.0,0.5,0 --duration-s 60\n\n\
+    after_help = "Example:\n  lfd-record --iface can0 --out logs/demo-001.mcap --kind demonstration \\\n      --task positioning --teacher alice --goal 2.0,0.5,0 --duration-s 60\n\n\
 The log is written as FILE.partial and renamed to FILE when the recording \
 ends (SIGINT, SIGTERM or --duration-s). Exit status: 0 recorded, 1 error \
 (a log is still finished if the bus failed mid-recording), 2 bad arguments."
@@ -96,8 +104,9 @@ pub struct RecordArgs {
     /// Who drives.
     #[arg(long, value_enum)]
     pub kind: KindArg,
-    /// Task name.
-    #[arg(long)]
+    /// Task name (checked before any interface is opened: an unknown task is
+    /// a usage error, exit 2).
+    #[arg(long, value_parser = parse_task)]
     pub task: String,
     /// Teacher id.
     #[arg(long)]
@@ -360,7 +369,7 @@ mod tests {
             "--kind",
             "execution",
             "--task",
-            "reach",
+            "positioning",
             "--goal",
             "-1.5,2,0.25",
             "--duration-s",
@@ -387,7 +396,7 @@ mod tests {
             "--kind",
             "demonstration",
             "--task",
-            "t",
+            "positioning",
             "--goal",
             "1,2",
         ])
@@ -450,7 +459,7 @@ mod tests {
             "--kind",
             "demonstration",
             "--task",
-            "t",
+            "positioning",
             "--quiet",
         ])
         .expect("parses");
