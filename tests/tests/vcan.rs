@@ -493,7 +493,7 @@ fn burst_loss_is_zero_or_counted_exactly() {
                 "--kind",
                 "demonstration",
                 "--task",
-                "burst",
+                "positioning",
                 "--quiet",
                 "--summary-out",
                 summary.to_str().unwrap(),

@@ -105,7 +105,7 @@ fn main() -> Result<()> {
                 "--kind",
                 "demonstration",
                 "--task",
-                "bench",
+                "positioning",
                 "--quiet",
                 "--summary-out",
                 summary.to_str().context("path")?,
