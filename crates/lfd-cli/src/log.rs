@@ -1,12 +1,16 @@
 //! `lfd log ...`: inspect, decode, recover, import and export MCAP logs.
+//!
+//! Reports go to stdout (JSON with `--json`); a closed stdout (`lfd log
+//! info F | head`) ends the command quietly with exit 0.
 
 use std::io::{BufRead, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use clap::{Args, Subcommand};
+use clap::{Args, Subcommand, ValueEnum};
 use lfd_log::{
-    CandumpError, LogMetadata, export_candump, import_candump, info, parse_candump_line, recover,
+    CandumpError, EpisodeKind, EpisodeMark, Goal, LogMetadata, LogReader, export_candump,
+    export_candump_to, import_candump_with_episodes, info, parse_candump_line, recover,
 };
 use lfd_rmp::{RmpMessage, RobotProfile, decode};
 use serde_json::{Value, json};
@@ -61,9 +65,9 @@ pub enum LogCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Import a can-utils candump log (candump -l / -L) into an MCAP log.
+    /// Import a can-utils candump log (candump -l / -L / -x) into an MCAP log.
     #[command(
-        after_help = "Example:\n  lfd log import-candump candump-2015-07-10.log logs/imported.mcap --profile rmp200\n\nExit code 3: some lines were not imported (the report lists the first few)."
+        after_help = "Examples:\n  lfd log import-candump candump-2015-07-10.log logs/imported.mcap --profile rmp200\n  lfd log import-candump capture.log logs/demo.mcap --task positioning \\\n      --episode 2.0..14.5 --goal 1.5,0.3,0.8 --episode 20..31 --goal 2.0,-1.0,0\n  lfd convert logs/demo.mcap --task positioning ...\n\nLines marked ` T` (candump -x) go to /can/tx, all others to /can/rx. --episode marks an episode from START_S to END_S seconds after the capture's first frame (repeatable); --goal gives one goal for all episodes or one per --episode, in order.\n\nExit code 3: some lines were not imported (the report lists the first few)."
     )]
     ImportCandump {
         /// The candump file.
@@ -73,18 +77,30 @@ pub enum LogCommand {
         /// Robot profile for decoding status: rmp200, rmp100, or a profile TOML file.
         #[arg(long, default_value = "rmp200")]
         profile: String,
+        /// Mark an episode: START_S..END_S, seconds after the first frame (repeatable).
+        #[arg(long = "episode", value_name = "START_S..END_S", value_parser = parse_time_range, requires = "task")]
+        episodes: Vec<(f64, f64)>,
+        /// Task of the marked episodes (`positioning`, ...).
+        #[arg(long)]
+        task: Option<String>,
+        /// Goal x_m,y_m,theta_rad: one for all episodes or one per --episode.
+        #[arg(long = "goal", value_name = "X_M,Y_M,THETA_RAD", value_parser = parse_goal)]
+        goals: Vec<Goal>,
+        /// Who drove in the marked episodes.
+        #[arg(long, value_enum, default_value = "demonstration")]
+        kind: KindArg,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
     },
-    /// Export the CAN frames of a log as a candump log (both directions, log order).
+    /// Export the CAN frames of a log as a candump log (both directions with R/T markers, log order).
     #[command(
-        after_help = "Example:\n  lfd log export-candump logs/run1.mcap run1.log && canplayer -I run1.log"
+        after_help = "Examples:\n  lfd log export-candump logs/run1.mcap run1.log && canplayer -I run1.log\n  lfd log export-candump logs/run1.mcap - | grep ' 413#'\n\nLines carry can-utils' direction marker (` R` received, ` T` sent, as candump -x logs them). With `-` as the output the lines go to stdout and the summary to stderr."
     )]
     ExportCandump {
         /// The log.
         input: PathBuf,
-        /// The candump file to write.
+        /// The candump file to write, or `-` for stdout.
         output: PathBuf,
         /// Print the report as JSON.
         #[arg(long)]
@@ -92,15 +108,72 @@ pub enum LogCommand {
     },
 }
 
+/// Who drove in episodes marked at import.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KindArg {
+    /// A teacher drove.
+    Demonstration,
+    /// A policy drove.
+    Execution,
+}
+
+fn parse_time_range(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("`{s}`: expected START_S..END_S, e.g. 2.5..14"))?;
+    let num = |t: &str| {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .ok_or_else(|| format!("`{t}` is not a time in seconds (a number >= 0)"))
+    };
+    let (start, end) = (num(a)?, num(b)?);
+    if end <= start {
+        return Err(format!("`{s}`: the end must be after the start"));
+    }
+    Ok((start, end))
+}
+
+fn parse_goal(s: &str) -> Result<Goal, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let nums: Option<Vec<f64>> = parts
+        .iter()
+        .map(|p| p.parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect();
+    match nums.as_deref() {
+        Some(&[x_m, y_m, theta_rad]) => Ok(Goal {
+            x_m,
+            y_m,
+            theta_rad,
+        }),
+        _ => Err(format!(
+            "`{s}`: expected three numbers X_M,Y_M,THETA_RAD, e.g. 1.5,0.3,0.8"
+        )),
+    }
+}
+
+/// Writes `text` and a newline to stdout; a closed stdout is not an error
+/// (`Ok(false)`: stop writing).
+fn emit(text: &str) -> anyhow::Result<bool> {
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(false),
+        Err(e) => Err(anyhow::Error::new(e).context("stdout: writing")),
+    }
+}
+
 fn print_report<T: serde::Serialize + std::fmt::Display>(
     report: &T,
     as_json: bool,
 ) -> anyhow::Result<()> {
-    if as_json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+    let text = if as_json {
+        serde_json::to_string_pretty(report)?
     } else {
-        println!("{report}");
-    }
+        report.to_string()
+    };
+    emit(&text)?;
     Ok(())
 }
 
@@ -146,11 +219,38 @@ pub fn run(args: LogArgs) -> anyhow::Result<Exit> {
             input,
             output,
             profile,
+            episodes,
+            task,
+            goals,
+            kind,
             json,
         } => {
+            if !goals.is_empty() && goals.len() != 1 && goals.len() != episodes.len() {
+                eprintln!(
+                    "error: {} --goal for {} --episode: give one goal for all episodes or one \
+                     per episode",
+                    goals.len(),
+                    episodes.len()
+                );
+                return Ok(Exit::Usage);
+            }
+            let marks: Vec<EpisodeMark> = episodes
+                .iter()
+                .enumerate()
+                .map(|(i, &(start_s, end_s))| EpisodeMark {
+                    start_s,
+                    end_s,
+                    kind: match kind {
+                        KindArg::Demonstration => EpisodeKind::Demonstration,
+                        KindArg::Execution => EpisodeKind::Execution,
+                    },
+                    task: task.clone().unwrap_or_default(),
+                    goal: goals.get(i).or(goals.first()).copied(),
+                })
+                .collect();
             let profile = load_profile(&profile)?;
             let meta = LogMetadata::for_this_build(profile);
-            let report = import_candump(&input, &output, &meta)?;
+            let report = import_candump_with_episodes(&input, &output, &meta, &marks)?;
             print_report(&report, json)?;
             Ok(if report.garbage_lines > 0 {
                 Exit::Incomplete
@@ -163,11 +263,23 @@ pub fn run(args: LogArgs) -> anyhow::Result<Exit> {
             output,
             json,
         } => {
-            let report = export_candump(&input, &output)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+            let to_stdout = output == Path::new("-");
+            let report = if to_stdout {
+                let reader = LogReader::open(&input)?;
+                let mut out = std::io::stdout().lock();
+                match export_candump_to(reader, &input, &mut out, Path::new("<stdout>")) {
+                    Ok(r) => r,
+                    // The reader of the lines went away: a normal end.
+                    Err(e) if e.is_broken_pipe() => return Ok(Exit::Success),
+                    Err(e) => return Err(e.into()),
+                }
             } else {
-                println!(
+                export_candump(&input, &output)?
+            };
+            let summary = if json {
+                serde_json::to_string_pretty(&report)?
+            } else {
+                format!(
                     "exported {} frames ({} rx, {} tx) from {} to {}{}",
                     report.frames,
                     report.rx_frames,
@@ -179,7 +291,12 @@ pub fn run(args: LogArgs) -> anyhow::Result<Exit> {
                     } else {
                         String::new()
                     }
-                );
+                )
+            };
+            if to_stdout {
+                eprintln!("{summary}");
+            } else {
+                emit(&summary)?;
             }
             Ok(if report.bad_messages > 0 {
                 Exit::Incomplete
@@ -238,6 +355,15 @@ pub fn decode_line(
             summary.unknown += 1;
             obj.insert("error".into(), json!(format!("unknown CAN id {id:#05x}")));
             obj.insert("error_kind".into(), json!("unknown_id"));
+            obj.insert("data".into(), json!(hex(frame.payload())));
+        }
+        Ok(RmpMessage::Unknown412 { .. }) => {
+            summary.unknown += 1;
+            obj.insert(
+                "error".into(),
+                json!("unknown 0x412 payload (only all-zero data is the shutdown command)"),
+            );
+            obj.insert("error_kind".into(), json!("unknown_0x412_payload"));
             obj.insert("data".into(), json!(hex(frame.payload())));
         }
         Ok(msg) => {
@@ -305,9 +431,16 @@ pub fn decode_stream<R: BufRead, W: Write>(
             decode_line(line_no, &text, profile, &mut summary)
         };
         if let Some(obj) = obj {
-            serde_json::to_writer(&mut *output, &obj).context("stdout: writing")?;
-            output.write_all(b"\n").context("stdout: writing")?;
-            output.flush().context("stdout: writing")?;
+            let written = serde_json::to_writer(&mut *output, &obj)
+                .map_err(std::io::Error::from)
+                .and_then(|()| output.write_all(b"\n"))
+                .and_then(|()| output.flush());
+            match written {
+                Ok(()) => {}
+                // The reader went away (`| head`): stop quietly.
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => break,
+                Err(e) => return Err(anyhow::Error::new(e).context("stdout: writing")),
+            }
         }
     }
     Ok(summary)

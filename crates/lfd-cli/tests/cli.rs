@@ -250,7 +250,9 @@ fn import_and_export_candump() {
     let back = dir.path("back.log");
     let out = lfd(&["log", "export-candump", p(&log), p(&back)], None);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    assert_eq!(std::fs::read_to_string(&back).expect("read"), input);
+    // Export marks each line's direction as `candump -x` does (all received).
+    let marked: String = input.lines().map(|l| format!("{l} R\n")).collect();
+    assert_eq!(std::fs::read_to_string(&back).expect("read"), marked);
     let out = lfd(&["log", "info", "--json", p(&log)], None);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
     assert_eq!(v["metadata"]["lfd"]["profile_name"], "rmp100");
