@@ -83,7 +83,9 @@ impl From<Exit> for ExitCode {
 #[derive(Debug, Parser)]
 #[command(name = "lfd", version, about, long_about = None)]
 #[command(
-    after_help = "Exit codes: 0 done, 1 failed, 2 bad usage, 3 done but the input was incomplete."
+    after_help = "Exit codes: 0 done, 1 failed, 2 bad usage, 3 done but the input was incomplete.\n\
+With --json, a failure also prints {\"error\": \"<message>\"} on stdout. A closed stdout \
+(`| head`) ends a command quietly with exit 0; its files are written all the same."
 )]
 pub struct Cli {
     /// What to do.

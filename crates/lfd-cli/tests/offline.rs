@@ -98,7 +98,10 @@ fn assert_fails_at(out: &Output, file: &Path, line: usize, words: &str, not_writ
     let stray: Vec<_> = std::fs::read_dir(dir)
         .expect("dir")
         .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.starts_with('.') && n.contains(".tmp")
+        })
         .collect();
     assert!(stray.is_empty(), "temporary files left: {stray:?}");
 }

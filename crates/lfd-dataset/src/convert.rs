@@ -567,10 +567,11 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
         report.inputs.push(input);
     }
     report.summarize();
-    if writer.rows() == 0 {
+    if writer.rows() == 0 && report.complete {
         // An empty dataset would only fail later (apply, fit) with less to
         // go on: say here what was missing. The writer is dropped with its
-        // temporary.
+        // temporary. (A log read only in part under `--allow-truncated`
+        // goes on: its report says what was lost, and the exit status is 3.)
         return Err(Error::NoSteps {
             output: opts.out.clone(),
             reason: why_no_steps(&report),

@@ -358,9 +358,14 @@ fn other_tasks_need_reconciling() {
 
     let mut opts = ConvertOptions::new(vec![a.clone()], "positioning", &out);
     opts.reconcile.skip_other_tasks = true;
-    let report = convert(&opts).expect("skip");
-    assert_eq!(report.rows, 0);
-    assert_eq!(report.inputs[0].skipped_episodes.len(), 2);
+    // Every episode left out: no step, so no dataset, and the error says why.
+    let err = convert(&opts).expect_err("nothing left");
+    assert!(matches!(err, Error::NoSteps { .. }), "{err:?}");
+    assert!(
+        err.to_string().contains("all 2 episodes were left out"),
+        "{err}"
+    );
+    assert!(!out.exists());
 
     opts.reconcile = Reconcile {
         relabel_tasks: true,
@@ -397,13 +402,7 @@ fn the_same_log_twice_is_refused_and_options_are_checked() {
     let err =
         convert(&ConvertOptions::new(vec![a.clone()], "positioning", &a)).expect_err("out = input");
     assert!(
-        matches!(
-            err,
-            Error::Option {
-                option: "--out",
-                ..
-            }
-        ),
+        matches!(err, Error::File(lfd_fs::Error::SameFile { .. })),
         "{err:?}"
     );
     assert!(a.exists());
