@@ -177,3 +177,43 @@ fn import_of_a_missing_file_names_it() {
         .to_string();
     assert!(e.contains("nope.log"), "{e}");
 }
+
+#[test]
+fn a_round_trip_keeps_sent_frames_on_can_tx() {
+    let dir = TempDir::new("direction");
+    let log = dir.path("run.mcap");
+    let mut w = LogWriter::create(&log, &meta(), WriterOptions::default()).expect("create");
+    let iface = w.add_interface("can0");
+    for i in 0..300u64 {
+        let f = CanFrame::new(0x400 + (i % 8) as u32, &i.to_be_bytes()).expect("frame");
+        let dir = if i % 3 == 0 {
+            Direction::Tx
+        } else {
+            Direction::Rx
+        };
+        w.write_can(dir, iface, 5_000_000_000 + i * 1_000_000, &f)
+            .expect("write");
+    }
+    w.finish().expect("finish");
+    let exported = dir.path("run.log");
+    let er = export_candump(&log, &exported).expect("export");
+    assert_eq!((er.rx_frames, er.tx_frames), (200, 100));
+    let back = dir.path("back.mcap");
+    let ir = import_candump(&exported, &back, &meta()).expect("import");
+    assert_eq!((ir.frames, ir.tx_frames), (300, 100));
+    let frames = |path: &std::path::Path| -> Vec<(Direction, u64, CanFrame)> {
+        LogReader::open(path)
+            .expect("open")
+            .filter_map(|r| match r.expect("reads") {
+                LogRecord::Can {
+                    dir,
+                    time_ns,
+                    frame,
+                    ..
+                } => Some((dir, time_ns, frame)),
+                _ => None,
+            })
+            .collect()
+    };
+    assert_eq!(frames(&back), frames(&log));
+}

@@ -2,7 +2,7 @@
 //! (one flipped bit, u64::MAX) costs that chunk only and the report names
 //! the exact byte range skipped; a chunk declaring more than the memory
 //! budget is reported and skipped, with the peak memory of the recovering
-//! process bounded (measured in a child process).
+//! process bounded (measured in a child process, from its own VmHWM).
 
 mod common;
 
@@ -156,16 +156,13 @@ fn recover_child() {
     };
     let report = recover(Path::new(&input), Path::new(&output)).expect("recover");
     println!("{report}");
-}
-
-/// Peak resident memory of the finished children of this process (KiB).
-fn children_max_rss_kib() -> i64 {
-    // SAFETY: getrusage fills the struct it is given.
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: a valid pointer to a rusage struct.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
-    assert_eq!(rc, 0);
-    usage.ru_maxrss
+    // The peak resident memory of this process, as the kernel counted it.
+    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
+    let peak = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .expect("VmHWM");
+    println!("{peak}");
 }
 
 #[test]
@@ -197,10 +194,16 @@ fn a_chunk_over_the_budget_is_skipped_in_bounded_memory() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let peak_mib = children_max_rss_kib() / 1024;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let peak_kib: u64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("the child reports its peak memory");
+    let peak_mib = peak_kib / 1024;
     println!("recover of a 250 MiB zstd zero chunk: child peak RSS {peak_mib} MiB");
     assert!(
-        peak_mib < (RECOVER_BUFFER_LIMIT_BYTES >> 20) as i64 * 2 + 64,
+        peak_mib < (RECOVER_BUFFER_LIMIT_BYTES >> 20) as u64 * 2 + 64,
         "peak RSS {peak_mib} MiB"
     );
 }

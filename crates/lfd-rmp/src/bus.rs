@@ -18,6 +18,10 @@ use std::rc::Rc;
 
 use crate::CanFrame;
 
+/// The protocol's shortest allowed gap between two 0x413 motion commands
+/// (ns): every sender (teleop, the runtime) keeps at least this much.
+pub const MIN_COMMAND_GAP_NS: u64 = 10_000_000;
+
 /// One received frame and where it came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BusFrame {
@@ -52,6 +56,33 @@ pub trait Bus {
     fn foreign_frames(&self, iface: usize) -> u64 {
         let _ = iface;
         0
+    }
+}
+
+/// The clock a bus's times are on: `CLOCK_REALTIME` on the robot
+/// (`lfd-can`'s `RealtimeClock`), a [`VirtualClock`] in simulation.
+pub trait Clock {
+    /// Now (ns since the Unix epoch).
+    fn now_ns(&mut self) -> u64;
+    /// Waits until [`Clock::now_ns`] reaches `t_ns` (a virtual clock jumps).
+    fn sleep_until_ns(&mut self, t_ns: u64);
+}
+
+/// A clock that moves only when waited on: runs are as fast as the CPU
+/// allows and always the same.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct VirtualClock {
+    /// Now (ns).
+    pub now_ns: u64,
+}
+
+impl Clock for VirtualClock {
+    fn now_ns(&mut self) -> u64 {
+        self.now_ns
+    }
+
+    fn sleep_until_ns(&mut self, t_ns: u64) {
+        self.now_ns = self.now_ns.max(t_ns);
     }
 }
 

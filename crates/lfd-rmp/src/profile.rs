@@ -260,12 +260,14 @@ mod tests {
 
     #[test]
     fn bad_profiles_name_the_problem() {
-        let e = RobotProfile::from_toml("name = \"x\"\nyaw_sign = 0.5\n", "p.toml").unwrap_err();
+        let e = RobotProfile::from_toml("name = \"x\"\nyaw_sign = 0.5\n", "p.toml")
+            .expect_err("bad yaw sign");
         assert!(
             e.to_string().contains("p.toml") && e.to_string().contains("yaw_sign"),
             "{e}"
         );
-        let e = RobotProfile::from_toml("name = \"x\"\nbogus = 1\n", "q.toml").unwrap_err();
+        let e = RobotProfile::from_toml("name = \"x\"\nbogus = 1\n", "q.toml")
+            .expect_err("unknown key");
         assert!(
             e.to_string().contains("q.toml") && e.to_string().contains("bogus"),
             "{e}"
