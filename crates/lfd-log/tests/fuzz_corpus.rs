@@ -112,6 +112,53 @@ fn small_log(compression: bool) -> Vec<u8> {
     w.finish_into_inner().expect("finish").into_inner()
 }
 
+/// `log` with the length of its `n`th chunk set by `damage`.
+fn with_chunk_length(log: &[u8], n: usize, damage: impl Fn(u64) -> u64) -> Vec<u8> {
+    let mut out = log.to_vec();
+    let mut pos = 8usize;
+    let mut seen = 0;
+    while pos + 9 <= out.len() {
+        let len = u64::from_le_bytes(out[pos + 1..pos + 9].try_into().expect("8"));
+        if out[pos] == 0x06 {
+            if seen == n {
+                out[pos + 1..pos + 9].copy_from_slice(&damage(len).to_le_bytes());
+                return out;
+            }
+            seen += 1;
+        }
+        pos += 9 + len as usize;
+    }
+    panic!("the seed log has fewer than {} chunks", n + 1);
+}
+
+/// A small log with lz4 chunks (mcap's own writer), on our CAN channel.
+fn lz4_log() -> Vec<u8> {
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Lz4))
+        .chunk_size(Some(256))
+        .create(Cursor::new(Vec::new()))
+        .expect("writer");
+    let schema = w
+        .add_schema(lfd_log::CAN_SCHEMA_NAME, lfd_log::CAN_ENCODING, b"")
+        .expect("schema");
+    let rx = w
+        .add_channel(schema, "/can/rx", lfd_log::CAN_ENCODING, &BTreeMap::new())
+        .expect("channel");
+    for i in 0..30u32 {
+        let f = CanFrame::with_data(0x400 + (i % 8) as u16, [i as u8; 8]);
+        let header = mcap::records::MessageHeader {
+            channel_id: rx,
+            sequence: i,
+            log_time: u64::from(i) * 1_000_000,
+            publish_time: u64::from(i) * 1_000_000,
+        };
+        w.write_to_known_channel(&header, &lfd_log::encode_can_record(0, &f))
+            .expect("message");
+    }
+    w.finish().expect("finish");
+    w.into_inner().into_inner()
+}
+
 fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     let mut s: Vec<(&'static str, String, Vec<u8>)> = Vec::new();
     let vectors = [
@@ -173,6 +220,17 @@ fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
         damaged[mid] ^= 0xFF;
         s.push((target, "log-damaged".into(), damaged));
         s.push((target, "magic-only".into(), mcap::MAGIC.to_vec()));
+        s.push((
+            target,
+            "log-flipped-chunk-length".into(),
+            with_chunk_length(&zstd_log, 1, |l| l ^ 0x10),
+        ));
+        s.push((
+            target,
+            "log-placeholder-chunk-length".into(),
+            with_chunk_length(&zstd_log, 1, |_| u64::MAX),
+        ));
+        s.push((target, "log-lz4".into(), lz4_log()));
     }
     s
 }
@@ -222,6 +280,25 @@ fn seeds_exercise_what_they_claim() {
     )
     .expect("recover");
     assert!(report.messages_total > 0, "{report}");
+    // A broken chunk length costs that chunk only: recovery resumes after it.
+    let damaged = with_chunk_length(&log, 1, |_| u64::MAX);
+    let (report, _) = recover_stream(
+        Cursor::new(&damaged),
+        damaged.len() as u64,
+        Path::new("seed"),
+        Cursor::new(Vec::new()),
+        Path::new("out"),
+    )
+    .expect("recover");
+    assert_eq!(report.chunks_lost, 0, "{report}");
+    assert_eq!(report.lost_spans.len(), 1, "{report}");
+    assert!(report.chunks_recovered > 1, "{report}");
+    // The lz4 seed reads whole.
+    let lz4 = lz4_log();
+    let n = lfd_log::LogReader::from_reader(Cursor::new(&lz4), Path::new("lz4"))
+        .inspect(|r| assert!(r.is_ok(), "lz4 seed: {r:?}"))
+        .count();
+    assert_eq!(n, 30);
     let n = lfd_log::LogReader::from_reader(Cursor::new(&log), Path::new("seed"))
         .inspect(|r| assert!(r.is_ok(), "clean seed: {r:?}"))
         .count();
