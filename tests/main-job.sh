@@ -19,7 +19,7 @@ case "$repo/" in
 esac
 
 if [ "${1:-}" != --inner ]; then
-    cargo build --release -p lfd-robot -p lfd-sim -p lfd-cli --bins
+    cargo build --release -p lfd-robot -p lfd-rmp-sim -p lfd-cli --bins
     out="${LFD_VCAN_OUT:-$repo/target/vcan-out}/main-job"
     rm -rf "$out"
     mkdir -p "$out"

@@ -8,14 +8,18 @@
 use std::path::{Path, PathBuf};
 
 /// The crates whose behaviour reaches pipeline outputs.
-const CRATES: [&str; 8] = [
+const CRATES: [&str; 12] = [
     "lfd-rmp",
     "lfd-task",
     "lfd-policy",
     "lfd-feedback",
     "lfd-log",
     "lfd-dataset",
-    "lfd-sim",
+    "lfd-control",
+    "lfd-runtime",
+    "lfd-rmp-sim",
+    "lfd-world",
+    "lfd-fs",
     "lfd-pipeline",
 ];
 

@@ -780,8 +780,9 @@ impl Demo {
     /// start pose.
     fn end_pose(&self) -> (f64, f64, f64) {
         let profile = RobotProfile::rmp200();
-        let mut plant = lfd_sim::RmpPlant::new(
-            lfd_sim::PlantConfig::new(profile.clone(), 0).with_noise(lfd_sim::NoiseConfig::OFF),
+        let mut plant = lfd_rmp_sim::RmpPlant::new(
+            lfd_rmp_sim::PlantConfig::new(profile.clone(), 0)
+                .with_noise(lfd_rmp_sim::NoiseConfig::OFF),
         )
         .expect("plant");
         let steps = ((self.drive_s + 3.0) * 100.0) as usize;

@@ -24,6 +24,9 @@ use std::time::Duration;
 
 use lfd_rmp::CanFrame;
 
+mod bus;
+pub use bus::{RealtimeClock, SocketBus};
+
 /// What went wrong with a CAN interface; every variant names it.
 #[derive(Debug, thiserror::Error)]
 pub enum CanError {

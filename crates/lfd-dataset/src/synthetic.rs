@@ -6,7 +6,7 @@
 //! are assembled into cycles and each closed cycle (with the odometry pose
 //! after it) goes to `/rmp/status`, teacher commands to `/teleop/command`,
 //! episode events to `/episode`, runtime steps to `/policy/step`. The fixture
-//! generator drives it from the simulated RMP (`lfd-sim`); the benchmark
+//! generator drives it from the simulated RMP (`lfd-rmp-sim`); the benchmark
 //! drives it from [`KinematicRobot`], a plain unicycle that emits the status
 //! frames of an RMP 200 in the order seen on a real bus. It is not a
 //! simulator: no dynamics, no noise, no command handling.

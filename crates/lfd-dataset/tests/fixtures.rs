@@ -5,7 +5,7 @@
 //! Regenerate with `LFD_UPDATE_FIXTURES=1 cargo test -p lfd-dataset --test fixtures`.
 //!
 //! The logs are recorded as `lfd-record` would record them: the simulated
-//! RMP (`lfd-sim`, seeded noise) runs in process at 100 Hz, a scripted
+//! RMP (`lfd-rmp-sim`, seeded noise) runs in process at 100 Hz, a scripted
 //! teacher drives it through `lfd-rmp`'s `IncrementalTeleop` with 0x413
 //! frames at 20 Hz (seen on `/can/rx` and logged as `/teleop/command`), and
 //! every status frame goes to `/can/rx` with its cycle on `/rmp/status`. The
@@ -22,7 +22,7 @@ use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogReader, LogR
 use lfd_rmp::{
     IncrementalTeleop, MotionCommand, RobotProfile, TeleopIncrements, TeleopScript, encode_motion,
 };
-use lfd_sim::{PlantConfig, RmpPlant};
+use lfd_rmp_sim::{PlantConfig, RmpPlant};
 use lfd_task::{RobotState, TaskContext, task_by_name};
 
 const START_NS: u64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z

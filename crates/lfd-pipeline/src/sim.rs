@@ -1,12 +1,13 @@
 //! The simulator as the offline stages use it: the positioning world of
-//! `lfd-sim`, its programmed teachers, and policies run in it.
+//! `lfd-world`, its programmed teachers, and policies run in it.
 
 use lfd_log::Goal;
 use lfd_policy::{Policy, SupportClass};
 use lfd_rmp::RobotProfile;
-use lfd_sim::{
+use lfd_runtime::BundleFile;
+use lfd_world::{
     DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, NoiseConfig,
-    PolicyController, PositioningWorld, WorldConfig,
+    PositioningWorld, WorldConfig,
 };
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +20,7 @@ pub struct WorldSettings {
     /// Built-in robot profile (`rmp200`, `rmp100`).
     #[serde(default = "default_profile")]
     pub profile: String,
-    /// Plant noise level (`lfd_sim::NoiseConfig::level`: 0 off, 1 the default).
+    /// Plant noise level (`lfd_world::NoiseConfig::level`: 0 off, 1 the default).
     #[serde(default = "default_noise")]
     pub noise_level: f64,
     /// Task (`positioning`).
@@ -78,7 +79,7 @@ pub fn demonstrate(
         .map_err(|e| Error::Sim(e.to_string()))?;
     let spec = EpisodeSpec::demonstration(episode_id, goal, seed, &teacher.name);
     world
-        .run_episode(&spec, &mut driver)
+        .run_demonstration(&spec, &mut driver)
         .map_err(|e| Error::Sim(e.to_string()))
 }
 
@@ -93,13 +94,26 @@ pub fn execute(
     seed: u64,
 ) -> Result<EpisodeResult, Error> {
     let mut spec = EpisodeSpec::execution(episode_id, goal, seed);
-    spec = match bundle {
-        Some((name, bytes)) => spec.with_bundle(name, bytes.to_vec()),
-        None => spec.without_log(),
+    let file = match bundle {
+        Some((name, bytes)) => BundleFile {
+            bytes: bytes.to_vec(),
+            name: name.to_owned(),
+            sha256: lfd_policy::PolicyBundle::inspect(bytes)
+                .map_or_else(|_| lfd_feedback::sha256_hex(bytes), |b| b.sha256),
+        },
+        // No log is kept: the runtime's log goes to a sink that keeps
+        // nothing, so the attachment it names is empty.
+        None => {
+            spec = spec.without_log();
+            BundleFile {
+                bytes: Vec::new(),
+                name: "unlogged.lfdb".to_owned(),
+                sha256: String::new(),
+            }
+        }
     };
-    let mut driver = PolicyController::new(policy);
     world
-        .run_episode(&spec, &mut driver)
+        .run_execution(&spec, policy, &file)
         .map_err(|e| Error::Sim(e.to_string()))
 }
 

@@ -2,13 +2,13 @@
 //! cycles per second of wall time, against a baseline in the same run (the
 //! consumer decoding the same frames with lfd-rmp's cycle assembler).
 //!
-//! `cargo bench -p lfd-sim --bench plant`
+//! `cargo bench -p lfd-rmp-sim --bench plant`
 
 use std::hint::black_box;
 use std::time::Instant;
 
 use lfd_rmp::{CanFrame, CycleAssembler, MotionCommand, RobotProfile, encode_motion};
-use lfd_sim::{NoiseConfig, PlantConfig, RmpPlant, StatusFrames};
+use lfd_rmp_sim::{NoiseConfig, PlantConfig, RmpPlant, StatusFrames};
 
 const CYCLES: u64 = 2_000_000;
 
@@ -67,7 +67,7 @@ fn main() {
                 if k % 5 == 0 {
                     pl.handle_frame(&command(k));
                 }
-                pl.step_ns(lfd_sim::CYCLE_NS);
+                pl.step_ns(lfd_rmp_sim::CYCLE_NS);
             },
         );
         black_box(pl.true_pose());

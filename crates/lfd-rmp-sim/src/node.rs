@@ -1,6 +1,6 @@
 //! The simulated RMP as a node on a bus: the 100 Hz loop of `lfd-rmp-sim`,
-//! generic over a small [`SimBus`] so tests drive it on a virtual clock
-//! ([`VirtualBus`]) and the binary on SocketCAN.
+//! generic over the one [`Bus`] trait so tests drive it on a virtual clock
+//! ([`lfd_rmp::MemoryBus`]) and the binary on SocketCAN.
 //!
 //! The loop itself reads no clock and touches no socket: time, sleeping,
 //! sending and receiving all go through the bus.
@@ -15,42 +15,15 @@
 //! as dropped cycles), nothing is sent, and the report counts it. The loop
 //! never sends a burst of old cycles to catch up.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 
-use lfd_rmp::{CanFrame, Pose2};
+use lfd_rmp::{Bus, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::plant::{CYCLE_NS, CommandStats, RmpPlant};
 
 /// A cycle sent this long after its deadline or later counts late (2 ms).
 pub const LATE_THRESHOLD_NS: u64 = 2_000_000;
-
-/// What the node loop needs from the outside world. One or more channels
-/// (CAN interfaces) carry the same status; commands may come on any.
-pub trait SimBus {
-    /// The bus's error type.
-    type Error: std::error::Error + Send + Sync + 'static;
-
-    /// Number of channels (at least one).
-    fn channel_count(&self) -> usize;
-
-    /// The bus clock (ns; the binary uses `CLOCK_REALTIME`).
-    fn now_ns(&mut self) -> u64;
-
-    /// Sleeps until the bus clock reaches `t_ns` (returns at once if past;
-    /// may return early on a stop request).
-    fn sleep_until_ns(&mut self, t_ns: u64);
-
-    /// Sends one frame on one channel.
-    fn send(&mut self, channel: usize, frame: &CanFrame) -> Result<(), Self::Error>;
-
-    /// Waits for a frame on any channel until `deadline_ns`. `Ok(None)` when
-    /// the deadline came, or the wait was interrupted (a signal).
-    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, CanFrame)>, Self::Error>;
-
-    /// Whether the node should stop (SIGINT/SIGTERM in the binary).
-    fn stop_requested(&mut self) -> bool;
-}
 
 /// How to run the node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -176,12 +149,17 @@ fn id_map(by_id: &[u64; 0x800]) -> BTreeMap<String, u64> {
         .collect()
 }
 
-/// Runs the simulated RMP on `bus` until the duration elapses, the bus asks
-/// to stop, or receiving fails. Returns the report in every case: a bus
+/// Runs the simulated RMP on `bus` until the duration elapses, `stop` says
+/// so (SIGINT/SIGTERM in the binary), or receiving fails. Returns the report in every case: a bus
 /// failure is [`StopReason::BusError`], so the caller can still write its
 /// truth file.
-pub fn run_node<B: SimBus>(plant: &mut RmpPlant, bus: &mut B, config: &NodeConfig) -> NodeReport {
-    let channels = bus.channel_count();
+pub fn run_node<B: Bus>(
+    plant: &mut RmpPlant,
+    bus: &mut B,
+    config: &NodeConfig,
+    stop: &dyn Fn() -> bool,
+) -> NodeReport {
+    let channels = bus.ifaces().len();
     let mut counters: Vec<ChannelCounters> = (0..channels)
         .map(|_| ChannelCounters {
             by_id: Box::new([0; 0x800]),
@@ -203,21 +181,22 @@ pub fn run_node<B: SimBus>(plant: &mut RmpPlant, bus: &mut B, config: &NodeConfi
         if total_cycles.is_some_and(|n| k >= n) {
             break StopReason::Duration;
         }
-        if bus.stop_requested() {
+        if stop() {
             break StopReason::StopRequested;
         }
         let deadline = t0.saturating_add(k.saturating_mul(CYCLE_NS));
         // Commands until the deadline.
         loop {
-            if bus.stop_requested() {
+            if stop() {
                 break 'cycles StopReason::StopRequested;
             }
-            match bus.recv_until(deadline) {
-                Ok(Some((ch, frame))) => {
-                    if let Some(c) = counters.get_mut(ch) {
+            let wait_ns = deadline.saturating_sub(bus.now_ns());
+            match bus.recv(wait_ns) {
+                Ok(Some(rx)) => {
+                    if let Some(c) = counters.get_mut(rx.iface) {
                         c.received += 1;
                     }
-                    plant.handle_frame(&frame);
+                    plant.handle_frame(&rx.frame);
                 }
                 Ok(None) => break,
                 Err(e) => {
@@ -228,7 +207,7 @@ pub fn run_node<B: SimBus>(plant: &mut RmpPlant, bus: &mut B, config: &NodeConfi
             }
         }
         bus.sleep_until_ns(deadline);
-        if bus.stop_requested() {
+        if stop() {
             break StopReason::StopRequested;
         }
         if k > 0 {
@@ -321,111 +300,5 @@ pub fn run_node<B: SimBus>(plant: &mut RmpPlant, bus: &mut B, config: &NodeConfi
         final_pose: plant.true_pose(),
         stop_reason,
         trace,
-    }
-}
-
-/// Why a [`VirtualBus`] operation failed (only when a test asks it to).
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("virtual bus: {0}")]
-pub struct VirtualBusError(pub &'static str);
-
-/// An in-memory bus on a virtual clock, for tests of the node loop and of
-/// hosts that talk to the simulated RMP without SocketCAN.
-///
-/// Frames to deliver are queued with their arrival time; `recv_until`
-/// advances the clock to the next arrival or the deadline. Every send is
-/// recorded with its time and costs `send_cost_ns` of virtual time (to
-/// provoke late and skipped cycles).
-#[derive(Debug, Clone, Default)]
-pub struct VirtualBus {
-    /// Number of channels.
-    pub channels: usize,
-    /// The virtual clock (ns).
-    pub now_ns: u64,
-    /// Frames to deliver: (arrival time, channel, frame), in time order.
-    pub incoming: VecDeque<(u64, usize, CanFrame)>,
-    /// Everything sent: (time, channel, frame).
-    pub sent: Vec<(u64, usize, CanFrame)>,
-    /// Virtual time each send takes (ns).
-    pub send_cost_ns: u64,
-    /// Extra virtual time the send at this position in `sent` takes: a
-    /// one-off stall.
-    pub stall_at_send: Option<(usize, u64)>,
-    /// Ask the loop to stop once the clock reaches this.
-    pub stop_at_ns: Option<u64>,
-    /// Fail receiving once the clock reaches this.
-    pub fail_recv_at_ns: Option<u64>,
-    /// Channels whose sends fail.
-    pub failing_channels: Vec<usize>,
-}
-
-impl VirtualBus {
-    /// A bus with `channels` channels whose clock starts at `start_ns`.
-    pub fn new(channels: usize, start_ns: u64) -> Self {
-        Self {
-            channels,
-            now_ns: start_ns,
-            ..Self::default()
-        }
-    }
-
-    /// Queues a frame to arrive at `time_ns` on `channel` (keeps time order).
-    pub fn deliver(&mut self, time_ns: u64, channel: usize, frame: CanFrame) {
-        let at = self.incoming.partition_point(|(t, _, _)| *t <= time_ns);
-        self.incoming.insert(at, (time_ns, channel, frame));
-    }
-}
-
-impl SimBus for VirtualBus {
-    type Error = VirtualBusError;
-
-    fn channel_count(&self) -> usize {
-        self.channels
-    }
-
-    fn now_ns(&mut self) -> u64 {
-        self.now_ns
-    }
-
-    fn sleep_until_ns(&mut self, t_ns: u64) {
-        self.now_ns = self.now_ns.max(t_ns);
-    }
-
-    fn send(&mut self, channel: usize, frame: &CanFrame) -> Result<(), VirtualBusError> {
-        self.now_ns += self.send_cost_ns;
-        if let Some((at, extra)) = self.stall_at_send
-            && at == self.sent.len()
-        {
-            self.now_ns += extra;
-        }
-        if self.failing_channels.contains(&channel) {
-            return Err(VirtualBusError("send failed"));
-        }
-        self.sent.push((self.now_ns, channel, *frame));
-        Ok(())
-    }
-
-    fn recv_until(
-        &mut self,
-        deadline_ns: u64,
-    ) -> Result<Option<(usize, CanFrame)>, VirtualBusError> {
-        if self.fail_recv_at_ns.is_some_and(|t| self.now_ns >= t) {
-            return Err(VirtualBusError("receive failed"));
-        }
-        match self.incoming.front() {
-            Some(&(t, ch, frame)) if t <= deadline_ns => {
-                self.incoming.pop_front();
-                self.now_ns = self.now_ns.max(t);
-                Ok(Some((ch, frame)))
-            }
-            _ => {
-                self.now_ns = self.now_ns.max(deadline_ns);
-                Ok(None)
-            }
-        }
-    }
-
-    fn stop_requested(&mut self) -> bool {
-        self.stop_at_ns.is_some_and(|t| self.now_ns >= t)
     }
 }

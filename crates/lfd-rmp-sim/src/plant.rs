@@ -652,7 +652,9 @@ impl RmpPlant {
                     }
                 }
             }
-            id::SHUTDOWN => {
+            // Only the all-zero 0x412 is the shutdown command; the UI's other
+            // 0x412 frames fall through to `other` and never act.
+            id::SHUTDOWN if lfd_rmp::is_shutdown(frame) => {
                 self.state.commands.received += 1;
                 self.state.commands.shutdowns += 1;
                 self.shutdown();

@@ -1,5 +1,6 @@
 //! Tests of the plant and the node loop, decoding everything with `lfd-rmp`.
 
+use lfd_rmp::MemoryBus;
 use lfd_rmp::{
     CanFrame, ConfigCommand, CycleAssembler, GainSchedule, IntegratorMask, MotionCommand,
     MotionCounts, Odometry, OperationalMode, Pose2, RmpMessage, RobotProfile, StatusCycle,
@@ -9,7 +10,7 @@ use proptest::prelude::*;
 
 use crate::{
     AfterShutdown, CYCLE_NS, CommandOutcome, ConfigOutcome, ConfigRejection, IgnoreReason,
-    Integrators, NodeConfig, NoiseConfig, PlantConfig, RmpPlant, StopReason, VirtualBus, run_node,
+    Integrators, NodeConfig, NoiseConfig, PlantConfig, RmpPlant, StopReason, run_node,
 };
 
 fn plant_with(noise: NoiseConfig, seed: u64) -> RmpPlant {
@@ -650,6 +651,27 @@ fn shutdown_brakes_reports_power_down_and_latches() {
 }
 
 #[test]
+fn a_non_zero_0x412_does_not_shut_down() {
+    let mut plant = quiet_plant();
+    drive(&mut plant, 1.5, |_| Some(motion(1.0, 0.0)));
+    // A UI 0x412 seen in a real RMP capture: not the all-zero shutdown.
+    let ui = CanFrame::with_data(id::SHUTDOWN, [0, 0, 0, 0, 0x01, 0x8E, 0, 0]);
+    assert!(matches!(
+        plant.handle_frame(&ui),
+        CommandOutcome::Ignored(IgnoreReason::NotACommand { id: 0x412 })
+    ));
+    assert!(!plant.state().shut_down);
+    assert_eq!(plant.state().commands.shutdowns, 0);
+    drive(&mut plant, 0.5, |_| Some(motion(1.0, 0.0)));
+    close(
+        "still cruising",
+        plant.state().velocity_mps,
+        quantized(1.0),
+        1e-9,
+    );
+}
+
+#[test]
 fn fault_bits_show_in_status_word_1() {
     let p = RobotProfile::rmp200();
     let mut plant = quiet_plant();
@@ -745,12 +767,17 @@ const T0: u64 = 1_700_000_000_000_000_000;
 
 /// A scripted teleop on the virtual bus: `v` m/s at 20 Hz from `from_s` to
 /// `until_s` (plant time), on `channel`.
-fn teleop(bus: &mut VirtualBus, channel: usize, from_s: f64, until_s: f64, v: f64) -> u64 {
+fn teleop(bus: &mut MemoryBus, channel: usize, from_s: f64, until_s: f64, v: f64) -> u64 {
     let mut n = 0;
     let mut t = from_s;
     while t < until_s {
         // Off the cycle grid, as a real sender would be.
-        bus.deliver(T0 + (t * 1e9) as u64 + 3_000_000, channel, motion(v, 0.1));
+        bus.push_rx(
+            channel,
+            T0 + (t * 1e9) as u64 + 3_000_000,
+            motion(v, 0.1),
+            0,
+        );
         n += 1;
         t += 0.05;
     }
@@ -760,9 +787,9 @@ fn teleop(bus: &mut VirtualBus, channel: usize, from_s: f64, until_s: f64, v: f6
 #[test]
 fn node_runs_on_schedule_and_accounts_for_everything() {
     let mut plant = quiet_plant();
-    let mut bus = VirtualBus::new(2, T0);
+    let mut bus = MemoryBus::with_ifaces(2, T0);
     let sent_cmds = teleop(&mut bus, 0, 0.0, 3.0, 0.8);
-    bus.deliver(T0 + 1_234_567, 1, CanFrame::with_data(0x414, [0; 8]));
+    bus.push_rx(1, T0 + 1_234_567, CanFrame::with_data(0x414, [0; 8]), 0);
     let report = run_node(
         &mut plant,
         &mut bus,
@@ -771,6 +798,7 @@ fn node_runs_on_schedule_and_accounts_for_everything() {
             fault_at_ns: Some(4_000_000_000),
             fault_bits: StatusWord1::SYSTEM_INTEGRITY_FAULT,
         },
+        &|| false,
     );
     assert_eq!(report.stop_reason, StopReason::Duration);
     assert_eq!(report.cycles, 500);
@@ -791,9 +819,9 @@ fn node_runs_on_schedule_and_accounts_for_everything() {
 
     // Cycle k goes out at its deadline, identical on both channels.
     for (k, chunk) in bus.sent.chunks(18).enumerate() {
-        assert_eq!(chunk[0].0, T0 + k as u64 * CYCLE_NS);
+        assert_eq!(chunk[0].1, T0 + k as u64 * CYCLE_NS);
         for pair in chunk.chunks(2) {
-            assert_eq!((pair[0].1, pair[1].1), (0, 1));
+            assert_eq!((pair[0].0, pair[1].0), (0, 1));
             assert_eq!(pair[0].2, pair[1].2);
         }
     }
@@ -803,7 +831,7 @@ fn node_runs_on_schedule_and_accounts_for_everything() {
     let mut asm = CycleAssembler::new();
     let mut odo = Odometry::new(report.start_pose);
     let mut matched = 0;
-    for (t, _, f) in bus.sent.iter().filter(|(_, ch, _)| *ch == 0) {
+    for (_, t, f) in bus.sent.iter().filter(|(ch, _, _)| *ch == 0) {
         if let Some(c) = asm.push_frame(*t, f, &p).cycle() {
             odo.update(&c.displacement.expect("0x404"), &p);
             let truth = report
@@ -827,7 +855,7 @@ fn node_runs_on_schedule_and_accounts_for_everything() {
 #[test]
 fn node_reports_late_and_skipped_cycles_instead_of_bunching() {
     let mut plant = quiet_plant();
-    let mut bus = VirtualBus::new(1, T0);
+    let mut bus = MemoryBus::with_ifaces(1, T0);
     // Each send costs 0.3 ms (a cycle's 9 frames take 2.7 ms, within the
     // period), and one send in cycle 10 stalls 35 ms: cycle 10 ends at
     // 137.7 ms, so cycles 11 and 12 (due 110, 120 ms) are a whole period
@@ -841,6 +869,7 @@ fn node_reports_late_and_skipped_cycles_instead_of_bunching() {
             duration_ns: Some(200_000_000),
             ..NodeConfig::default()
         },
+        &|| false,
     );
     assert_eq!(report.cycles, 20);
     assert_eq!(report.cycles_skipped, 2);
@@ -859,7 +888,7 @@ fn node_reports_late_and_skipped_cycles_instead_of_bunching() {
     // dropped, exactly.
     let p = RobotProfile::rmp200();
     let mut asm = CycleAssembler::new();
-    for (t, _, f) in &bus.sent {
+    for (_, t, f) in &bus.sent {
         asm.push_frame(*t, f, &p);
     }
     asm.finish();
@@ -870,17 +899,18 @@ fn node_reports_late_and_skipped_cycles_instead_of_bunching() {
 #[test]
 fn node_stops_on_request_and_on_bus_errors() {
     let mut plant = quiet_plant();
-    let mut bus = VirtualBus::new(1, T0);
+    let mut bus = MemoryBus::with_ifaces(1, T0);
     bus.stop_at_ns = Some(T0 + 1_005_000_000);
-    let report = run_node(&mut plant, &mut bus, &NodeConfig::default());
+    let flag = bus.stop_flag.clone();
+    let report = run_node(&mut plant, &mut bus, &NodeConfig::default(), &|| flag.get());
     assert_eq!(report.stop_reason, StopReason::StopRequested);
     assert_eq!(report.cycles, 101);
 
     let mut plant = quiet_plant();
-    let mut bus = VirtualBus::new(2, T0);
+    let mut bus = MemoryBus::with_ifaces(2, T0);
     bus.fail_recv_at_ns = Some(T0 + 500_000_000);
-    bus.failing_channels = vec![1];
-    let report = run_node(&mut plant, &mut bus, &NodeConfig::default());
+    bus.failing_ifaces = vec![1];
+    let report = run_node(&mut plant, &mut bus, &NodeConfig::default(), &|| false);
     assert!(matches!(report.stop_reason, StopReason::BusError { .. }));
     // Cycle 50 (due at 500 ms) still goes out; the next receive fails.
     assert_eq!(report.cycles, 51);
@@ -894,7 +924,7 @@ fn node_stops_on_request_and_on_bus_errors() {
 fn node_is_deterministic() {
     let run = || {
         let mut plant = plant_with(NoiseConfig::level(1.0), 11);
-        let mut bus = VirtualBus::new(1, T0);
+        let mut bus = MemoryBus::with_ifaces(1, T0);
         teleop(&mut bus, 0, 0.0, 2.0, 1.0);
         let report = run_node(
             &mut plant,
@@ -903,6 +933,7 @@ fn node_is_deterministic() {
                 duration_ns: Some(2_500_000_000),
                 ..NodeConfig::default()
             },
+            &|| false,
         );
         (bus.sent, report)
     };
@@ -914,10 +945,8 @@ fn node_is_deterministic() {
 #[test]
 fn library_is_sans_io() {
     // The library reads no clock, opens no file or socket, starts no thread:
-    // only the binary (src/bin) may. Checked on the sources themselves. Two
-    // modules are left out on purpose: `simlog.rs` writes the log into an
-    // in-memory `std::io::Cursor`, and `files.rs` is the one place that
-    // writes files the caller asked for. This file names the banned words.
+    // only the binary (src/bin) may. Checked on the sources themselves.
+    // This file names the banned words.
     let banned = [
         "std::time",
         "std::fs",
@@ -935,14 +964,13 @@ fn library_is_sans_io() {
     ];
     let allow = lfd_purity::Allow {
         inside_identifiers: false,
-        files: &["bin/", "simlog.rs", "files.rs", "tests.rs"],
+        files: &["bin/", "tests.rs"],
     };
     let files = lfd_purity::assert_sources_pure(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")),
         &banned,
         &allow,
     );
-    // lib, noise, node, plant, world, goals, records, seeded,
-    // policy_controller and the four teachers modules, at least.
-    assert!(files >= 13, "found the sources ({files} files)");
+    // lib, noise, node, plant, plant_bus and seeded, at least.
+    assert!(files >= 6, "found the sources ({files} files)");
 }

@@ -29,25 +29,22 @@
 //! Not in these numbers: the SocketCAN syscalls (this machine has no CAN;
 //! the vcan suite runs the binary).
 
-#[path = "../tests/support/plant_bus.rs"]
-mod plant_bus;
-
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use lfd_control::{ControlConfig, ControlSetup, Predictor};
-use lfd_log::{Goal, WriterOptions};
+use lfd_log::Goal;
 use lfd_policy::synthetic::{SplitMix64, positioning_demonstrations};
 use lfd_policy::{
     BundleInfo, KernelScales, LwrPolicy, Policy, Prediction, Selector, SubPolicy, SubPolicyRole,
     SupportReport, default_bandwidth_grid, loocv,
 };
 use lfd_rmp::{CanFrame, RobotProfile};
+use lfd_rmp_sim::PlantBus;
+use lfd_rmp_sim::{NoiseConfig, PlantConfig, RmpPlant};
 use lfd_robot::run::{RunConfig, load_bundle};
-use lfd_sim::{NoiseConfig, PlantConfig, RmpPlant};
 use lfd_task::{Positioning, TaskContext};
-use plant_bus::PlantBus;
 
 const T0_NS: u64 = 1_700_000_000_000_000_000;
 const STEPS: usize = 6_000;
@@ -273,21 +270,19 @@ fn cpu_at_30hz<P: Predictor>(
         PlantConfig::new(RobotProfile::rmp200(), 4).with_noise(NoiseConfig::level(1.0)),
     )
     .expect("plant");
-    let mut bus = PlantBus::realtime(plant);
+    let mut bus = PlantBus::with_clock(plant, "sim0", lfd_can::RealtimeClock);
     bus.stop_at = Some(CPU_SECONDS * 1_000_000_000);
     let flag = bus.stop_flag.clone();
     // A goal far away: the episode lasts the whole measurement.
-    let cfg = RunConfig {
-        out: log.to_path_buf(),
-        iface: 0,
-        episode_id: 0,
-        goal: Goal {
+    let cfg = RunConfig::new(
+        log.to_path_buf(),
+        0,
+        Goal {
             x_m: 30.0,
             y_m: 5.0,
             theta_rad: 0.0,
         },
-        writer: WriterOptions::default(),
-    };
+    );
     let s = setup((cfg.goal.x_m, cfg.goal.y_m, cfg.goal.theta_rad), spec);
     let wall = Instant::now();
     let cpu0 = rusage_cpu_s();

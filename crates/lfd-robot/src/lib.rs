@@ -45,6 +45,15 @@ pub use util::write_file_atomically;
 
 use std::path::PathBuf;
 
+impl Error {
+    /// A bus error of any bus, as text (it names the interface).
+    pub fn bus(e: &dyn std::error::Error) -> Self {
+        Self::Bus {
+            message: e.to_string(),
+        }
+    }
+}
+
 /// Everything that can go wrong in the on-robot loops. Each variant names
 /// what it was about.
 #[derive(Debug, thiserror::Error)]
@@ -67,6 +76,15 @@ pub enum Error {
         /// The OS error.
         source: std::io::Error,
     },
+    /// A bus operation failed (the message names the interface).
+    #[error("the CAN bus failed: {message}")]
+    Bus {
+        /// The bus's error.
+        message: String,
+    },
+    /// The runtime's loop failed (log, bundle, replay).
+    #[error(transparent)]
+    Runtime(#[from] lfd_runtime::Error),
     /// A loop was asked for an interface the bus does not have.
     #[error("interface index {index} out of range (the bus has {count})")]
     NoSuchIfaceIndex {
@@ -109,14 +127,6 @@ pub enum Error {
         /// The OS error.
         source: std::io::Error,
     },
-    /// The policy bundle was refused (the source says which check failed).
-    #[error("policy bundle {path} refused, nothing was sent: {source}")]
-    BundleRefused {
-        /// The bundle file.
-        path: PathBuf,
-        /// Why.
-        source: lfd_policy::Error,
-    },
     /// The task name is unknown.
     #[error(transparent)]
     Task {
@@ -127,14 +137,6 @@ pub enum Error {
     /// The control core cannot run with these limits, goal or settings.
     #[error("cannot run: {0}")]
     Control(#[from] lfd_control::Error),
-    /// An execution log cannot be replayed.
-    #[error("replaying {path}: {reason}")]
-    Replay {
-        /// The log.
-        path: PathBuf,
-        /// What is missing or wrong.
-        reason: String,
-    },
     /// The terminal could not be used for keyboard input.
     #[error("{what}: {source}")]
     Terminal {

@@ -997,6 +997,8 @@ mod tests {
     }
 
     impl Bus for FailingBus {
+        type Error = Error;
+
         fn ifaces(&self) -> &[String] {
             self.inner.ifaces()
         }
@@ -1007,7 +1009,7 @@ mod tests {
             self.inner.sleep_until_ns(t_ns)
         }
         fn send(&mut self, iface: usize, frame: &lfd_rmp::CanFrame) -> Result<(), Error> {
-            self.inner.send(iface, frame)
+            self.inner.send(iface, frame).map_err(|e| Error::bus(&e))
         }
         fn recv(&mut self, timeout_ns: u64) -> Result<Option<BusFrame>, Error> {
             if self.frames_left == 0 {
@@ -1016,7 +1018,7 @@ mod tests {
                 });
             }
             self.frames_left -= 1;
-            self.inner.recv(timeout_ns)
+            self.inner.recv(timeout_ns).map_err(|e| Error::bus(&e))
         }
     }
 

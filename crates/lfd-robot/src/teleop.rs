@@ -25,8 +25,7 @@ use crate::keyboard::{KeyDecoder, RawTerminal};
 pub const MIN_RATE_HZ: f64 = 20.0;
 /// Highest accepted send rate (Hz): 20 ms between commands.
 pub const MAX_RATE_HZ: f64 = 50.0;
-/// The protocol's shortest allowed gap between two motion commands (ns).
-pub const MIN_COMMAND_GAP_NS: u64 = 10_000_000;
+pub use lfd_rmp::MIN_COMMAND_GAP_NS;
 
 /// Where the teacher's inputs come from.
 pub trait InputSource {
@@ -269,7 +268,7 @@ pub fn drive<B: Bus, S: InputSource + ?Sized>(
             shown = Some(cmd);
         }
         if let Err(e) = bus.send(cfg.iface, &encode_motion(cmd, &cfg.profile)) {
-            failure = Some(e);
+            failure = Some(Error::bus(&e));
             break TeleopEnd::Error;
         }
         stats.record(now_ns, cmd, &cfg.profile);
@@ -294,7 +293,9 @@ pub fn drive<B: Bus, S: InputSource + ?Sized>(
         on_setpoint(cmd);
     }
     let now_ns = bus.now_ns();
-    let zero_sent = bus.send(cfg.iface, &encode_motion(cmd, &cfg.profile));
+    let zero_sent = bus
+        .send(cfg.iface, &encode_motion(cmd, &cfg.profile))
+        .map_err(|e| Error::bus(&e));
     if let Some(e) = failure {
         return Err(e);
     }
@@ -435,6 +436,8 @@ mod tests {
     }
 
     impl Bus for StallingBus {
+        type Error = crate::bus::MemoryBusError;
+
         fn ifaces(&self) -> &[String] {
             self.inner.ifaces()
         }
@@ -449,10 +452,10 @@ mod tests {
             };
             self.inner.sleep_until_ns(t_ns + extra);
         }
-        fn send(&mut self, iface: usize, frame: &lfd_rmp::CanFrame) -> Result<(), Error> {
+        fn send(&mut self, iface: usize, frame: &lfd_rmp::CanFrame) -> Result<(), Self::Error> {
             self.inner.send(iface, frame)
         }
-        fn recv(&mut self, timeout_ns: u64) -> Result<Option<crate::bus::BusFrame>, Error> {
+        fn recv(&mut self, timeout_ns: u64) -> Result<Option<crate::bus::BusFrame>, Self::Error> {
             self.inner.recv(timeout_ns)
         }
     }

@@ -1,5 +1,5 @@
 //! Synthetic RMP traffic for this crate's tests and benchmarks (not a
-//! simulator: `lfd-sim` has the plant). Builds the frames of one status
+//! simulator: `lfd-rmp-sim` has the plant). Builds the frames of one status
 //! cycle with the real identifiers, order and byte layout.
 
 use lfd_rmp::{CanFrame, put_integrator_i32};

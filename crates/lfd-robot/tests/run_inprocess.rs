@@ -8,22 +8,18 @@
 mod bundles;
 #[path = "support/json_schema.rs"]
 mod json_schema;
-#[path = "support/plant_bus.rs"]
-mod plant_bus;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use lfd_control::{ControlConfig, ControlSetup, Predictor};
-use lfd_log::{Direction, Goal, LogReader, LogRecord, WriterOptions};
+use lfd_log::execution::{POLICY_STEP_TOPIC, RUN_EVENT_TOPIC};
+use lfd_log::{Direction, Goal, LogReader, LogRecord};
 use lfd_rmp::{CanFrame, MotionCounts, RobotProfile};
-use lfd_robot::run::{
-    BundleFile, POLICY_STEP_TOPIC, RUN_EVENT_TOPIC, RunConfig, RunEnd, RunSummary, load_bundle,
-    replay,
-};
-use lfd_sim::{NoiseConfig, PlantConfig, RmpPlant};
+use lfd_rmp_sim::PlantBus;
+use lfd_rmp_sim::{NoiseConfig, PlantConfig, RmpPlant};
+use lfd_robot::run::{BundleFile, RunConfig, RunEnd, RunSummary, load_bundle, replay};
 use lfd_task::{Positioning, TaskContext};
-use plant_bus::PlantBus;
 
 const T0_NS: u64 = 1_700_000_000_000_000_000;
 const S: u64 = 1_000_000_000;
@@ -77,13 +73,7 @@ fn run_on(
         config,
     )
     .expect("setup");
-    let cfg = RunConfig {
-        out: out.to_path_buf(),
-        iface: 0,
-        episode_id: 3,
-        goal: g,
-        writer: WriterOptions::default(),
-    };
+    let cfg = RunConfig::new(out.to_path_buf(), 3, g);
     let flag = bus.stop_flag.clone();
     let stop = move || flag.get();
     let predictor: Box<dyn Predictor> = predictor.unwrap_or_else(|| Box::new(bundle.policy));
@@ -203,7 +193,7 @@ fn assert_log_complete(c: &Contents, bundle_path: &Path, end: &str) {
 fn a_recorded_run_replays_bit_for_bit() {
     let dir = temp_dir("replay");
     let log = dir.join("run.mcap");
-    let mut bus = PlantBus::virtual_clock(plant(1.0, 11), T0_NS);
+    let mut bus = PlantBus::virtual_clock(plant(1.0, 11), "sim0", T0_NS);
     let cfg = ControlConfig {
         max_duration_ns: Some(4 * S),
         ..ControlConfig::default()
@@ -221,7 +211,7 @@ fn a_recorded_run_replays_bit_for_bit() {
     assert_within_limits(&c.tx, &c.steps);
     assert_log_complete(&c, &fixture_bundle(), &summary.end_reason);
     // The commands the plant received are those logged.
-    let sent: Vec<CanFrame> = bus.sent.iter().map(|s| s.1).collect();
+    let sent: Vec<CanFrame> = bus.sent.iter().map(|s| s.frame).collect();
     let logged: Vec<CanFrame> = c.tx.iter().map(|t| t.1).collect();
     assert_eq!(sent, logged);
     // Steps carry the prediction.
@@ -271,7 +261,7 @@ impl Predictor for Spin {
 fn replay_detects_commands_the_bundle_did_not_make() {
     let dir = temp_dir("replay-mismatch");
     let log = dir.join("run.mcap");
-    let mut bus = PlantBus::virtual_clock(plant(0.0, 1), T0_NS);
+    let mut bus = PlantBus::virtual_clock(plant(0.0, 1), "sim0", T0_NS);
     let cfg = ControlConfig {
         max_duration_ns: Some(S),
         ..ControlConfig::default()
@@ -301,7 +291,7 @@ fn a_fitted_bundle_reaches_its_goal_on_the_plant() {
         .enumerate()
     {
         let log = dir.join(format!("goal-{i}.mcap"));
-        let mut bus = PlantBus::virtual_clock(plant(1.0, 20 + i as u64), T0_NS);
+        let mut bus = PlantBus::virtual_clock(plant(1.0, 20 + i as u64), "sim0", T0_NS);
         let cfg = ControlConfig {
             max_duration_ns: Some(20 * S),
             ..ControlConfig::default()
@@ -329,7 +319,7 @@ fn a_fitted_bundle_reaches_its_goal_on_the_plant() {
 fn status_silence_holds_the_robot_then_driving_resumes() {
     let dir = temp_dir("silence");
     let log = dir.join("run.mcap");
-    let mut bus = PlantBus::virtual_clock(plant(0.0, 2), T0_NS);
+    let mut bus = PlantBus::virtual_clock(plant(0.0, 2), "sim0", T0_NS);
     bus.silence.push((1_500_000_000, 2_000_000_000));
     let cfg = ControlConfig {
         max_duration_ns: Some(3 * S),
@@ -390,7 +380,7 @@ fn status_silence_holds_the_robot_then_driving_resumes() {
 fn a_fault_stops_at_once_and_for_good() {
     let dir = temp_dir("fault");
     let log = dir.join("run.mcap");
-    let mut bus = PlantBus::virtual_clock(plant(0.0, 3), T0_NS);
+    let mut bus = PlantBus::virtual_clock(plant(0.0, 3), "sim0", T0_NS);
     bus.fault_at = Some((1_000_000_000, lfd_rmp::StatusWord1::MOTOR_FEEDBACK_FAULT));
     let cfg = ControlConfig {
         max_duration_ns: Some(5 * S),
@@ -432,7 +422,7 @@ fn a_fault_stops_at_once_and_for_good() {
 fn a_stop_request_sends_a_stop_and_finishes_the_log() {
     let dir = temp_dir("stop");
     let log = dir.join("run.mcap");
-    let mut bus = PlantBus::virtual_clock(plant(0.0, 4), T0_NS);
+    let mut bus = PlantBus::virtual_clock(plant(0.0, 4), "sim0", T0_NS);
     bus.stop_at = Some(1_500_000_000);
     let summary = run_on(
         &mut bus,
@@ -506,7 +496,7 @@ fn schema(text: &str) -> serde_json::Value {
 /// does not.
 #[test]
 fn step_records_and_events_match_their_schemas() {
-    use lfd_robot::run::{POLICY_STEP_SCHEMA_JSON, RUN_EVENT_SCHEMA_JSON};
+    use lfd_log::execution::{POLICY_STEP_SCHEMA_JSON, RUN_EVENT_SCHEMA_JSON};
     let steps_schema = schema(POLICY_STEP_SCHEMA_JSON);
     let events_schema = schema(RUN_EVENT_SCHEMA_JSON);
     // The embedded schemas are the files under schemas/.
@@ -522,7 +512,7 @@ fn step_records_and_events_match_their_schemas() {
     }
     let dir = temp_dir("schemas");
     let log = dir.join("run.mcap");
-    let mut bus = PlantBus::virtual_clock(plant(0.0, 8), T0_NS);
+    let mut bus = PlantBus::virtual_clock(plant(0.0, 8), "sim0", T0_NS);
     bus.silence.push((1_000_000_000, 1_300_000_000));
     bus.fault_at = Some((2_000_000_000, lfd_rmp::StatusWord1::SYSTEM_INTEGRITY_FAULT));
     run_on(

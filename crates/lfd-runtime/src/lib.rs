@@ -1,5 +1,11 @@
-//! The loop of `lfd-run`: a policy bundle drives the robot over the bus
-//! through the sans-io [`lfd_control::ControlCore`], and the run is logged.
+//! The runtime's application loop: what `lfd-run` runs on the robot and
+//! what the simulator's worlds run for every execution, generic over a
+//! [`lfd_rmp::Bus`] and the clock that bus keeps. A policy bundle drives the
+//! robot through the sans-io [`lfd_control::ControlCore`], and the run is
+//! logged as the execution-log contract ([`lfd_log::execution`]) says.
+//! On the robot the bus is SocketCAN (`lfd-robot`); beside the simulated
+//! plant it is `lfd-rmp-sim`'s `PlantBus` on a virtual clock: the same
+//! application with its driver replaced.
 //!
 //! Before the bus: [`load_bundle`] reads the bundle and checks its magic,
 //! format version, checksum, task (name, version, observation and action
@@ -18,24 +24,23 @@
 //! the previous step, then `/policy/step`, the 0x413 frame sent and logged
 //! on `/can/tx`, and the events. A frame that begins a stop or a
 //! hold makes the next command go out at once (10 ms after the previous at
-//! the earliest). SIGINT/SIGTERM: the core's stop command is sent, then the
-//! log is finished. The episode ends by itself by the core's
-//! [`lfd_control::EndRule`]: `lfd-run` defaults to
-//! [`lfd_control::EndRule::AT_REST_DEFAULT`] (the robot has stopped; the
-//! positioning world's rule) and `--end-on success` keeps the end on the
-//! task's success criterion. The bundle is attached to the log and the core's
-//! configuration written as the metadata record `lfd.run`, so the log alone
-//! is enough to replay the run ([`replay`]).
+//! the earliest). A stop request (SIGINT/SIGTERM on the robot): the core's
+//! stop command is sent, then the log is finished. The episode ends by
+//! itself by the core's [`lfd_control::EndRule`]. The bundle is attached to
+//! the log and the core's configuration written as the metadata record
+//! `lfd.run`, so the log alone is enough to replay the run ([`replay`]).
 //!
 //! Order of writes, which [`replay`] relies on: a frame's `/can/rx`, then its
 //! `/rmp/status`, then its events; a step's `/policy/step`, then its
 //! `/can/tx`, then its events.
+//!
+//! Reads no clock but the bus's, opens no socket, starts no thread; the only
+//! file it opens is the bundle ([`load_bundle`]) and the log it is asked to
+//! write ([`run`]) or replay ([`replay`]).
 
-mod cli;
 mod replay;
 
-pub use cli::{EndOn, RunArgs, exit_code, run_command};
-pub use replay::{ReplayReport, replay};
+pub use replay::{ReplayReport, replay, replay_reader};
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
@@ -53,30 +58,88 @@ use lfd_rmp::{CycleStats, Pose2, RobotProfile};
 use lfd_task::Task;
 use serde::Serialize;
 
-use crate::Error;
-use crate::bus::{Bus, BusFrame};
-use crate::teleop::MIN_COMMAND_GAP_NS;
+use lfd_log::execution::{
+    BUNDLE_MEDIA_TYPE, POLICY_STEP_SCHEMA_JSON, POLICY_STEP_SCHEMA_NAME, POLICY_STEP_TOPIC,
+    RUN_EVENT_SCHEMA_JSON, RUN_EVENT_SCHEMA_NAME, RUN_EVENT_TOPIC, RUN_METADATA_NAME,
+    RUN_SUMMARY_METADATA_NAME, RunMetadata, RunSummaryRecord,
+};
+use lfd_rmp::{Bus, BusFrame, MIN_COMMAND_GAP_NS};
 
-/// Channel of the runtime's step records.
-pub const POLICY_STEP_TOPIC: &str = "/policy/step";
-/// Schema name of `/policy/step`.
-pub const POLICY_STEP_SCHEMA_NAME: &str = "lfd.PolicyStep";
-/// JSON Schema of [`lfd_control::StepRecord`] (`schemas/policy-step.schema.json`).
-pub const POLICY_STEP_SCHEMA_JSON: &str =
-    include_str!("../../../../schemas/policy-step.schema.json");
-/// Channel of the core's safety events.
-pub const RUN_EVENT_TOPIC: &str = "/run/event";
-/// Schema name of `/run/event`.
-pub const RUN_EVENT_SCHEMA_NAME: &str = "lfd.RunEvent";
-/// JSON Schema of [`lfd_control::CoreEvent`] (`schemas/run-event.schema.json`).
-pub const RUN_EVENT_SCHEMA_JSON: &str = include_str!("../../../../schemas/run-event.schema.json");
-/// Metadata record with what a replay needs: the core's configuration, the
-/// start time, the interface, the bundle's name and checksum.
-pub const RUN_METADATA_NAME: &str = "lfd.run";
-/// Metadata record with the final counters.
-pub const RUN_SUMMARY_METADATA_NAME: &str = "run_summary";
-/// Media type of the attached bundle.
-pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
+/// Everything that can go wrong around the loop. Each variant names what it
+/// was about.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Writing or reading the log failed.
+    #[error(transparent)]
+    Log(#[from] lfd_log::LogError),
+    /// The loop was asked for an interface the bus does not have.
+    #[error("interface index {index} out of range (the bus has {count})")]
+    NoSuchIfaceIndex {
+        /// Requested index.
+        index: usize,
+        /// Interfaces on the bus.
+        count: usize,
+    },
+    /// A value that must be logged does not serialize.
+    #[error("{what} does not serialize to JSON: {reason}")]
+    Json {
+        /// What.
+        what: &'static str,
+        /// Why.
+        reason: &'static str,
+    },
+    /// Reading a file.
+    #[error("{path}: {what}: {source}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What was being done.
+        what: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The policy bundle was refused (the source says which check failed).
+    #[error("policy bundle {path} refused, nothing was sent: {source}")]
+    BundleRefused {
+        /// The bundle file.
+        path: PathBuf,
+        /// Why.
+        source: lfd_policy::Error,
+    },
+    /// An execution log cannot be replayed.
+    #[error("replaying {path}: {reason}")]
+    Replay {
+        /// The log.
+        path: PathBuf,
+        /// What is missing or wrong.
+        reason: String,
+    },
+}
+
+/// Parses a goal as `x_m,y_m,theta_rad` (how the `lfd` record and the
+/// command lines write it).
+pub fn parse_goal(s: &str) -> Result<Goal, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [x, y, t] = parts.as_slice() else {
+        return Err(format!("`{s}`: expected x_m,y_m,theta_rad (three numbers)"));
+    };
+    let num = |w: &str| -> Result<f64, String> {
+        match w.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(format!("`{w}` in `{s}` is not a finite number")),
+        }
+    };
+    Ok(Goal {
+        x_m: num(x)?,
+        y_m: num(y)?,
+        theta_rad: num(t)?,
+    })
+}
+
+/// A goal as the `lfd` record writes it.
+pub fn format_goal(g: &Goal) -> String {
+    format!("{},{},{}", g.x_m, g.y_m, g.theta_rad)
+}
 /// At most this many queued frames are read before a due step (a flooded
 /// bus cannot hold commands back).
 const MAX_DRAIN_FRAMES: usize = 512;
@@ -140,6 +203,30 @@ pub struct RunConfig {
     pub goal: Goal,
     /// Log writer options.
     pub writer: WriterOptions,
+    /// Which program runs the loop, as `lfd.run` and the `lfd` record name
+    /// it ([`RUNTIME_NAME`] on the robot).
+    pub runtime: String,
+    /// The primitive this execution runs (`/episode`), if any.
+    pub primitive: Option<String>,
+}
+
+/// The runtime's name in the logs it writes on a robot.
+pub const RUNTIME_NAME: &str = "lfd-run";
+
+impl RunConfig {
+    /// An episode on interface 0 with default writer options, run by
+    /// [`RUNTIME_NAME`].
+    pub fn new(out: PathBuf, episode_id: u32, goal: Goal) -> Self {
+        Self {
+            out,
+            iface: 0,
+            episode_id,
+            goal,
+            writer: WriterOptions::default(),
+            runtime: RUNTIME_NAME.to_owned(),
+            primitive: None,
+        }
+    }
 }
 
 /// Why a run ended.
@@ -240,47 +327,34 @@ impl RunSummary {
 /// record that a replay needs.
 pub fn run_metadata<P: Predictor>(
     core: &ControlCore<P>,
+    runtime: &str,
     iface: &str,
     bundle: &BundleFile,
-) -> Result<BTreeMap<String, String>, Error> {
+) -> Result<RunMetadata, Error> {
     let setup = core.setup();
-    let json = |what: &'static str, v: &dyn erased::Json| v.json(what);
-    let mut m = BTreeMap::new();
-    m.insert("runtime".into(), "lfd-run".into());
-    m.insert("start_time_ns".into(), core.start_time_ns().to_string());
-    m.insert("iface".into(), iface.to_string());
-    m.insert("task".into(), setup.task().name().to_string());
-    m.insert("task_version".into(), setup.task().version().to_string());
-    m.insert(
-        "control_config".into(),
-        json("control_config", setup.config())?,
-    );
-    m.insert("limits".into(), json("limits", setup.limits())?);
-    m.insert("bundle_name".into(), bundle.name.clone());
-    m.insert("bundle_sha256".into(), bundle.sha256.clone());
-    Ok(m)
+    Ok(RunMetadata {
+        runtime: runtime.to_owned(),
+        start_time_ns: core.start_time_ns(),
+        iface: iface.to_owned(),
+        task: setup.task().name().to_owned(),
+        task_version: setup.task().version(),
+        control_config_json: to_json("control_config", setup.config())?,
+        limits_json: to_json("limits", setup.limits())?,
+        bundle_name: Some(bundle.name.clone()),
+        bundle_sha256: Some(bundle.sha256.clone()),
+    })
 }
 
-mod erased {
-    use crate::Error;
-
-    pub(super) trait Json {
-        fn json(&self, what: &'static str) -> Result<String, Error>;
-    }
-
-    impl<T: serde::Serialize> Json for T {
-        fn json(&self, what: &'static str) -> Result<String, Error> {
-            serde_json::to_string(self).map_err(|e| Error::InvalidArgument {
-                arg: what,
-                value: String::new(),
-                reason: if e.is_data() {
-                    "does not serialize to JSON (non-finite number)"
-                } else {
-                    "does not serialize to JSON"
-                },
-            })
-        }
-    }
+/// A value as compact JSON, or an error naming it.
+fn to_json<T: Serialize>(what: &'static str, v: &T) -> Result<String, Error> {
+    serde_json::to_string(v).map_err(|e| Error::Json {
+        what,
+        reason: if e.is_data() {
+            "non-finite number"
+        } else {
+            "not representable"
+        },
+    })
 }
 
 /// The `lfd` metadata record of an execution log.
@@ -295,15 +369,15 @@ pub fn log_metadata(
     let mut put = |k: &str, v: String| {
         meta.extra.insert(k.to_string(), v);
     };
-    put("recorder", "lfd-run".into());
+    put("recorder", cfg.runtime.clone());
     put("kind", "execution".into());
     put("task", task.name().into());
     put("episode_id", cfg.episode_id.to_string());
     put("interfaces", iface.to_string());
-    put(
-        "goal",
-        format!("{},{},{}", cfg.goal.x_m, cfg.goal.y_m, cfg.goal.theta_rad),
-    );
+    put("goal", format_goal(&cfg.goal));
+    if let Some(p) = &cfg.primitive {
+        put("primitive", p.clone());
+    }
     put("bundle", bundle.name.clone());
     put("bundle_sha256", bundle.sha256.clone());
     meta
@@ -322,8 +396,29 @@ fn episode_event(
         task: task.to_string(),
         goal: Some(cfg.goal),
         teacher: None,
-        primitive: None,
+        primitive: cfg.primitive.clone(),
         reason,
+    }
+}
+
+/// What the caller of [`run_into`] sees while the loop runs, besides the log.
+pub trait RunObserver {
+    /// Whether the run must stop now (SIGINT/SIGTERM on the robot). Asked
+    /// once per loop iteration.
+    fn stop_requested(&mut self) -> bool;
+    /// A step went out: its record was logged and its frame sent (or the
+    /// send failed; the loop ends then). The simulator keeps its trace here.
+    fn on_step(&mut self, out: &StepOutput) {
+        let _ = out;
+    }
+}
+
+/// A stop closure as an observer that keeps nothing.
+struct StopOnly<'a>(&'a dyn Fn() -> bool);
+
+impl RunObserver for StopOnly<'_> {
+    fn stop_requested(&mut self) -> bool {
+        (self.0)()
     }
 }
 
@@ -347,7 +442,15 @@ pub fn run<B: Bus, P: Predictor>(
         })?;
     let meta = log_metadata(setup.profile(), setup.task(), cfg, &iface, bundle);
     let mut log = LogWriter::create(&cfg.out, &meta, cfg.writer)?;
-    let mut summary = run_into(bus, &mut log, setup, predictor, bundle, cfg, stop)?;
+    let mut summary = run_into(
+        bus,
+        &mut log,
+        setup,
+        predictor,
+        bundle,
+        cfg,
+        &mut StopOnly(stop),
+    )?;
     summary.path = log.finish()?;
     Ok(summary)
 }
@@ -451,7 +554,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
     predictor: P,
     bundle: &BundleFile,
     cfg: &RunConfig,
-    stop: &dyn Fn() -> bool,
+    observer: &mut dyn RunObserver,
 ) -> Result<RunSummary, Error> {
     let iface_name = bus
         .ifaces()
@@ -466,7 +569,10 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
     let start_ns = bus.now_ns();
     let mut core = setup.start(predictor, start_ns);
     log.attach(&bundle.name, BUNDLE_MEDIA_TYPE, start_ns, &bundle.bytes)?;
-    log.write_metadata(RUN_METADATA_NAME, run_metadata(&core, &iface_name, bundle)?)?;
+    log.write_metadata(
+        RUN_METADATA_NAME,
+        run_metadata(&core, &cfg.runtime, &iface_name, bundle)?.to_map(),
+    )?;
     log.write_episode(
         start_ns,
         &episode_event(&task_name, cfg, EpisodeEventKind::Start, None),
@@ -485,9 +591,11 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
     };
     let mut bus_error: Option<String> = None;
     let end = loop {
-        if stop() {
+        if observer.stop_requested() {
             let out = core.request_stop(bus.now_ns());
-            if let Err(e) = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)? {
+            let sent_ok = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)?;
+            observer.on_step(&out);
+            if let Err(e) = sent_ok {
                 break RunEnd::BusError(e);
             }
             break RunEnd::Episode(EndReason::StopRequest);
@@ -524,7 +632,9 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
             let now_ns = bus.now_ns();
             let out = core.tick(now_ns, last_compute_ns);
             last_compute_ns = bus.now_ns().saturating_sub(now_ns);
-            if let Err(e) = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)? {
+            let sent_ok = emit_step(bus, log, cfg.iface, log_iface, &out, &mut sent)?;
+            observer.on_step(&out);
+            if let Err(e) = sent_ok {
                 break RunEnd::BusError(e);
             }
             if now_ns >= next_tick_ns {
@@ -577,39 +687,31 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
     Ok(summary)
 }
 
-/// The final counters as a flat metadata map (`run_summary`).
+/// The final counters as the `run_summary` record.
 pub fn summary_metadata(s: &RunSummary) -> BTreeMap<String, String> {
-    let mut m = BTreeMap::new();
-    m.insert("end".into(), s.end_reason.clone());
-    m.insert(
-        "success".into(),
-        s.success
-            .map_or_else(|| "unknown".into(), |b| b.to_string()),
-    );
-    m.insert("duration_s".into(), format!("{:.3}", s.duration_s));
-    m.insert(
-        "goal_distance_m".into(),
-        format!("{:.4}", s.goal_distance_m),
-    );
-    m.insert("frames_sent".into(), s.frames_sent.to_string());
-    m.insert("moving_frames".into(), s.moving_frames.to_string());
-    m.insert("frames_received".into(), s.frames_received.to_string());
     let c = &s.core;
-    for (k, v) in [
-        ("steps", c.steps),
-        ("drive_steps", c.drive_steps),
-        ("limited_steps", c.limited_steps),
-        ("hold_steps", c.hold_steps),
-        ("stop_steps", c.stop_steps),
-        ("cycles", c.cycles),
-        ("fresh_cycles", c.fresh_cycles),
-        ("dropped_cycles", c.dropped_cycles),
-        ("stale_events", c.stale_events),
-        ("overruns", c.overruns),
-        ("max_compute_ns", c.max_compute_ns),
-        ("fault_frames", c.fault_frames),
-    ] {
-        m.insert(k.into(), v.to_string());
+    RunSummaryRecord {
+        end: s.end_reason.clone(),
+        success: s.success,
+        duration_s: s.duration_s,
+        goal_distance_m: s.goal_distance_m,
+        frames_sent: s.frames_sent,
+        moving_frames: s.moving_frames,
+        frames_received: s.frames_received,
+        counters: vec![
+            ("steps", c.steps),
+            ("drive_steps", c.drive_steps),
+            ("limited_steps", c.limited_steps),
+            ("hold_steps", c.hold_steps),
+            ("stop_steps", c.stop_steps),
+            ("cycles", c.cycles),
+            ("fresh_cycles", c.fresh_cycles),
+            ("dropped_cycles", c.dropped_cycles),
+            ("stale_events", c.stale_events),
+            ("overruns", c.overruns),
+            ("max_compute_ns", c.max_compute_ns),
+            ("fault_frames", c.fault_frames),
+        ],
     }
-    m
+    .to_map()
 }

@@ -18,7 +18,10 @@ use lfd_rmp::CanFrame;
 use lfd_task::{TaskContext, task_by_name};
 use serde::Serialize;
 
-use super::{BUNDLE_MEDIA_TYPE, POLICY_STEP_TOPIC, RUN_EVENT_TOPIC, RUN_METADATA_NAME};
+use lfd_log::execution::{
+    BUNDLE_MEDIA_TYPE, POLICY_STEP_TOPIC, RUN_EVENT_TOPIC, RUN_METADATA_NAME,
+};
+
 use crate::Error;
 
 /// What a replay found.
@@ -104,7 +107,7 @@ fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<Policy>, Error> {
         .extra
         .get("goal")
         .ok_or_else(|| bad_log(path, "the `lfd` record has no goal"))?;
-    let g = crate::cli::parse_goal(goal).map_err(|e| bad_log(path, e))?;
+    let g = crate::parse_goal(goal).map_err(|e| bad_log(path, e))?;
     let bundle = PolicyBundle::from_bytes(
         bytes,
         &BundleCheck {
@@ -130,6 +133,19 @@ fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<Policy>, Error> {
 
 /// Replays the execution log at `path` (see the module documentation).
 pub fn replay(path: &Path) -> Result<ReplayReport, Error> {
+    replay_records(path, LogReader::open(path)?)
+}
+
+/// Replays an execution log held in memory (a simulated run's); `label`
+/// names it in errors.
+pub fn replay_reader<R: std::io::Read>(source: R, label: &Path) -> Result<ReplayReport, Error> {
+    replay_records(label, LogReader::from_reader(source, label))
+}
+
+fn replay_records<R: std::io::Read>(
+    path: &Path,
+    reader: LogReader<R>,
+) -> Result<ReplayReport, Error> {
     let mut pre = Preamble::default();
     let mut core: Option<ControlCore<Policy>> = None;
     // lfd-run logs one interface, index 0.
@@ -146,7 +162,6 @@ pub fn replay(path: &Path) -> Result<ReplayReport, Error> {
         logged_end: None,
         replayed_end: None,
     };
-    let reader = LogReader::open(path)?;
     for rec in reader {
         let rec = rec?;
         let needs_core = matches!(
@@ -178,7 +193,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, Error> {
                         report.frames += 1;
                         let out = c.on_frame(time_ns, &frame);
                         if let Some(cy) = out.cycle
-                            && super::pose_is_finite(&cy.odom_pose)
+                            && crate::pose_is_finite(&cy.odom_pose)
                         {
                             replayed.push(Output::Status(to_json(&StatusRecord {
                                 iface: log_iface,

@@ -5,16 +5,16 @@
 //! the same 100 Hz cycles and the host assembling them (no control loop,
 //! no log).
 //!
-//! `cargo bench -p lfd-sim --bench world`
+//! `cargo bench -p lfd-world --bench world`
 
 use std::hint::black_box;
 use std::time::Instant;
 
 use lfd_rmp::{CycleAssembler, MotionCommand, RobotProfile, encode_motion};
-use lfd_sim::{
+use lfd_rmp_sim::{PlantConfig, RmpPlant};
+use lfd_world::{
     ControlError, ControlInput, ControlOutput, Controller, DEMONSTRATION_GOALS,
-    DemonstrationTeacher, DemonstrationTeacherConfig, EndRule, EpisodeSpec, NoiseConfig,
-    PlantConfig, PositioningWorld, RmpPlant,
+    DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeSpec, NoiseConfig, PositioningWorld,
 };
 
 const REPEATS: u32 = 30;
@@ -78,19 +78,16 @@ fn main() {
         let mut bytes = 0usize;
         let start = Instant::now();
         for r in 0..REPEATS {
-            let mut spec = EpisodeSpec::execution(r, DEMONSTRATION_GOALS[0], u64::from(r));
-            spec.end = EndRule {
-                max_duration_s: DRIVE_S,
-                still_steps: None,
-                ..EndRule::EXECUTION
-            };
+            let mut spec =
+                EpisodeSpec::demonstration(r, DEMONSTRATION_GOALS[0], u64::from(r), "script");
+            spec.max_duration_s = DRIVE_S;
             spec.record_log = log;
-            let res = world.run_episode(&spec, &mut Curve).expect("runs");
+            let res = world.run_demonstration(&spec, &mut Curve).expect("runs");
             bytes += res.log.as_ref().map_or(0, |l| l.bytes.len());
             black_box(&res);
         }
         report(
-            &format!("world: scripted 10 s execution, {label}"),
+            &format!("world: scripted 10 s drive, {label}"),
             DRIVE_S * f64::from(REPEATS),
             start.elapsed().as_secs_f64(),
             &if log {
@@ -112,7 +109,7 @@ fn main() {
         let mut teacher =
             DemonstrationTeacher::new(DemonstrationTeacherConfig::default(), &p, u64::from(r))
                 .expect("teacher");
-        let res = world.run_episode(&spec, &mut teacher).expect("runs");
+        let res = world.run_demonstration(&spec, &mut teacher).expect("runs");
         sim_s += res.duration_s();
     }
     report(

@@ -22,7 +22,7 @@
 use lfd_log::Goal;
 use serde::{Deserialize, Serialize};
 
-use crate::seeded::SeededRng;
+use lfd_rmp_sim::SeededRng;
 
 /// An axis-aligned box of goal poses.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,53 +1,37 @@
-//! Simulated robots and worlds for the learning-from-demonstration
-//! toolchain: a Segway RMP that speaks the RMP CAN protocol, the
-//! spatial-positioning world built on it, and programmed teachers.
+//! The simulated worlds the studies run in, their goal sets and their
+//! programmed teachers: the simulated RMP (`lfd-rmp-sim`) plus whatever a
+//! task needs beyond it, with every execution run through the runtime's own
+//! loop (`lfd-runtime`) and every episode written as the robot's log.
 //!
-//! In: a [`lfd_rmp::RobotProfile`], seeds, noise levels, CAN frames, and
-//! controllers (fitted policies, teachers); out: the robot's true pose and
-//! 100 Hz status cycles, whole episodes (steps with `z`, `a`, poses and
-//! prediction records, the task's metrics) and their MCAP logs in exactly
-//! the robot's format, and the feedback teacher's annotation files.
+//! In: a world configuration (robot profile, noise, task), episode specs,
+//! fitted policies in verified bundles, teachers; out: whole episodes (steps
+//! with `z`, `a`, odometry and true poses, prediction records, the task's
+//! metrics) and their MCAP logs in exactly the robot's format, and the
+//! feedback teacher's annotation files.
 //!
-//! - [`RmpPlant`] is the robot: a differential-drive plant with the
-//!   profile's speed, turn-rate and acceleration limits, integrators,
-//!   servo frame counter, attitude, torques, batteries, operational mode,
-//!   status words and command timeout. Callers step it with a time delta.
-//! - [`run_node`] is the 100 Hz loop of the `lfd-rmp-sim` binary, generic
-//!   over a [`SimBus`]; [`VirtualBus`] runs it on a virtual clock in tests.
-//! - [`PositioningWorld`] runs the plant in-process with a 30 Hz control
-//!   loop that sees only the odometry a robot would compute from the
-//!   status frames, for any [`Controller`]: a fitted policy through
-//!   [`PolicyController`], or the [`DemonstrationTeacher`], which drives
-//!   only through `lfd-rmp`'s incremental teleop keys. Executions run
-//!   through the runtime's own control core (`lfd-control`). Each episode
-//!   is written as the log `lfd-record` (demonstrations) or `lfd-run`
-//!   (executions: `/policy/step`, `/run/event`, the bundle attached) would
-//!   write, so it flows through the same dataset converter.
-//! - [`FeedbackTeacher`] reviews an execution from a [`ReviewView`] (the
-//!   drawn path, its support colours and the visible outcome) and answers
-//!   with an `lfd-feedback` annotation using the task's operators.
+//! - [`PositioningWorld`] (thesis 5.3): the plant on a virtual-clock bus.
+//!   Executions are [`lfd_runtime::run_into`] over it (what `lfd-run` runs on
+//!   the robot); demonstrations are a teacher driving through teleop while a
+//!   recorder logs what it hears. It is the worked example of the world
+//!   extension point (ARCHITECTURE.md, "Adding a world").
+//! - [`DemonstrationTeacher`] drives only through `lfd-rmp`'s incremental
+//!   teleop keys; [`FeedbackTeacher`] reviews an execution from a
+//!   [`ReviewView`] (the drawn path, its support colours and the visible
+//!   outcome) and answers with an `lfd-feedback` annotation.
 //! - Goal sets for the positioning study: [`GoalBounds`],
 //!   [`DEMONSTRATION_GOALS`], seeded practice and test sets.
 //!
-//! The plant, the node loop, the world and the teachers read no clock,
-//! open no socket, spawn no thread and draw no unseeded randomness: time
-//! is an argument (or comes through the [`SimBus`]), and all noise and
-//! every teacher's choice come from ChaCha8 streams of explicit seeds, so
-//! the same seeds give the same episodes and the same log bytes. Logs are
-//! built in memory; the only files the library writes are the ones it is
-//! asked to ([`EpisodeLog::write_to`], [`write_file_atomically`]), always
-//! to a temporary name renamed into place. It never panics on any frame it
-//! is handed. The binary `lfd-rmp-sim` (`src/bin/lfd-rmp-sim.rs`, feature
-//! `rmp-sim-bin`) is the only part that touches SocketCAN.
+//! The worlds and teachers read no clock, open no socket, spawn no thread
+//! and draw no unseeded randomness: time is the bus's virtual clock, and
+//! all noise and every teacher's choice come from ChaCha8 streams of
+//! explicit seeds, so the same seeds give the same episodes and the same
+//! log bytes. Logs are built in memory; the only files the library writes
+//! are the ones it is asked to ([`EpisodeLog::write_to`],
+//! [`write_file_atomically`]), through `lfd-fs`.
 
 mod files;
 mod goals;
-mod node;
-mod noise;
-mod plant;
-mod policy_controller;
 mod records;
-mod seeded;
 mod simlog;
 pub mod teachers;
 mod world;
@@ -57,23 +41,8 @@ pub use goals::{
     BASELINE_DEMONSTRATION_ORDER, DEFAULT_PRACTICE_SEED, DEFAULT_TEST_SEED, DEMONSTRATION_GOALS,
     GoalBounds, GoalSetKind, TEST_SET_SIZE, baseline_demonstration_goals,
 };
-pub use node::{
-    ChannelReport, LATE_THRESHOLD_NS, NodeConfig, NodeReport, SimBus, StopReason, TracePoint,
-    VirtualBus, VirtualBusError, run_node,
-};
-pub use noise::NoiseConfig;
-pub use plant::{
-    AfterShutdown, BATTERY_DRAIN_V_PER_H, BATTERY_SAG_V_PER_NM, CYCLE_NS, CommandOutcome,
-    CommandStats, ConfigOutcome, ConfigRejection, IgnoreReason, Integrators, MAX_STATUS_FRAMES,
-    PlantConfig, PlantState, ROLLING_TORQUE_NM, RmpPlant, SCALE_FULL, SIM_BUILD_ID, StatusFrames,
-    TORQUE_NM_PER_MPS2, WireIntegrators,
-};
-pub use policy_controller::PolicyController;
-pub use records::{
-    POLICY_STEP_SCHEMA_JSON, POLICY_STEP_SCHEMA_NAME, POLICY_STEP_TOPIC, PredictionRecord,
-    RUN_EVENT_SCHEMA_JSON, RUN_EVENT_SCHEMA_NAME, RUN_EVENT_TOPIC,
-};
-pub use seeded::{SeededRng, derive_seed};
+pub use lfd_rmp_sim::{NoiseConfig, SeededRng, derive_seed};
+pub use records::PredictionRecord;
 pub use simlog::SIM_IFACE;
 pub use teachers::demonstration::{
     DemonstrationPhase, DemonstrationTeacher, DemonstrationTeacherConfig, KeyPress,
@@ -83,10 +52,11 @@ pub use teachers::feedback::{
 };
 pub use teachers::review::{ReviewPoint, ReviewView, VisibleOutcome};
 pub use world::{
-    Attachment, BUNDLE_MEDIA_TYPE, ControlError, ControlInput, ControlOutput, Controller,
-    DEFAULT_LOG_EPOCH_NS, END_DELAY_NS, EPISODE_TIME_SPACING_NS, EndReason, EndRule, EpisodeLog,
-    EpisodeResult, EpisodeSpec, FRAME_SPACING_NS, PositioningWorld, WorldConfig, WorldStep,
-    goal_context, step_offset_ns,
+    ControlError, ControlInput, ControlOutput, Controller, DEFAULT_LOG_EPOCH_NS,
+    DEMONSTRATION_MAX_DURATION_S, DemonstrationEnd, END_DELAY_NS, EPISODE_TIME_SPACING_NS,
+    EXECUTION_END_RULE, EXECUTION_MAX_DURATION_S, EpisodeEnd, EpisodeLog, EpisodeResult,
+    EpisodeSpec, PositioningWorld, SIM_RUNTIME_NAME, WorldConfig, WorldStep, goal_context,
+    step_offset_ns,
 };
 
 /// What can go wrong in the simulator library.
@@ -202,17 +172,25 @@ pub enum Error {
         episode_id: u32,
     },
     /// A file could not be written.
-    #[error("{}: {op} failed: {source}", path.display())]
-    Io {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The operation.
-        op: &'static str,
-        /// The OS error (an I/O error, named through the one module
-        /// that does file I/O).
-        source: files::IoError,
+    #[error(transparent)]
+    File(#[from] lfd_fs::Error),
+    /// The simulated RMP refused its configuration.
+    #[error(transparent)]
+    Plant(#[from] lfd_rmp_sim::Error),
+    /// The runtime's loop failed (its log).
+    #[error(transparent)]
+    Runtime(#[from] lfd_runtime::Error),
+    /// The plant bus failed (cannot happen with the simulated plant; kept
+    /// so that it is an error, not a panic).
+    #[error("the simulated bus: {message}")]
+    Bus {
+        /// What failed.
+        message: String,
+    },
+    /// A spec of the wrong kind was handed to a runner.
+    #[error("this runner runs {expected} episodes only")]
+    WrongKind {
+        /// The kind it runs.
+        expected: &'static str,
     },
 }
-
-#[cfg(test)]
-mod tests;

@@ -1,24 +1,9 @@
 //! How a policy predicted a step ([`PredictionRecord`], kept in the world's
-//! trace with its support class for review pages), and the channels an
-//! execution log shares with `lfd-run`: `/policy/step` carries
-//! `lfd_control::StepRecord` (written by the runtime's control core itself)
-//! and `/run/event` its safety events, with the workspace's schemas.
+//! trace with its support class for review pages). The log's own record of
+//! it is `/policy/step` (`lfd_log::execution`), written by the runtime.
 
 use lfd_policy::SupportClass;
 use serde::{Deserialize, Serialize};
-
-/// Topic of the runtime's per-step records.
-pub const POLICY_STEP_TOPIC: &str = "/policy/step";
-/// Schema name of `/policy/step`.
-pub const POLICY_STEP_SCHEMA_NAME: &str = "lfd.PolicyStep";
-/// JSON Schema of [`lfd_control::StepRecord`] (`schemas/policy-step.schema.json`).
-pub const POLICY_STEP_SCHEMA_JSON: &str = include_str!("../../../schemas/policy-step.schema.json");
-/// Topic of the runtime's safety events.
-pub const RUN_EVENT_TOPIC: &str = "/run/event";
-/// Schema name of `/run/event`.
-pub const RUN_EVENT_SCHEMA_NAME: &str = "lfd.RunEvent";
-/// JSON Schema of [`lfd_control::CoreEvent`] (`schemas/run-event.schema.json`).
-pub const RUN_EVENT_SCHEMA_JSON: &str = include_str!("../../../schemas/run-event.schema.json");
 
 /// How a policy made one prediction: what `/policy/step` records beside
 /// `z` and `a`, and what a review page colours the path by.
@@ -41,7 +26,7 @@ pub struct PredictionRecord {
     pub critique_scale: f64,
     /// Name of the sub-policy that predicted.
     pub sub_policy: Option<String>,
-    /// Its index in the policy ([`crate::Controller::sub_policy_names`]).
+    /// Its index in the policy.
     pub sub_policy_index: Option<usize>,
     /// DWL selection probability, when a source was sampled.
     pub selection_probability: Option<f64>,
@@ -62,14 +47,6 @@ impl PredictionRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn schemas_are_json() {
-        for text in [POLICY_STEP_SCHEMA_JSON, RUN_EVENT_SCHEMA_JSON] {
-            let v: serde_json::Value = serde_json::from_str(text).expect("schema parses");
-            assert!(v["title"].is_string());
-        }
-    }
 
     #[test]
     fn prediction_record_converts_for_feedback() {

@@ -1,22 +1,16 @@
-//! A simulated episode's MCAP log, written in memory exactly as the robot's
-//! recorder writes one (`crates/lfd-robot/src/record.rs`): every frame the
-//! host receives on `/can/rx` (status frames and the 0x413 commands), each
-//! assembled status cycle with the odometry pose on `/rmp/status`, a
-//! `/teleop/command` derived from every 0x413 of a demonstration,
+//! A simulated demonstration's MCAP log, written in memory exactly as the
+//! robot's recorder writes one (`crates/lfd-robot/src/record.rs`): every
+//! frame the host receives on `/can/rx` (status frames and the teleop
+//! program's 0x413 commands), each assembled status cycle with the odometry
+//! pose on `/rmp/status`, a `/teleop/command` derived from every 0x413,
 //! `/episode` start and stop events, the `lfd` metadata record (robot
 //! profile, software version and git hash, episode extras) and a final
-//! `recorder_stats` metadata record. An execution's log is the one `lfd-run`
-//! writes (`crates/lfd-robot/src/run`): received frames on `/can/rx`, the
-//! commands the runtime sent on `/can/tx`, `/rmp/status`, the control
-//! core's `/policy/step` records and `/run/event` events, `/episode`, the
-//! attached bundle, and the metadata records `lfd`, `lfd.run` and
-//! `run_summary`.
+//! `recorder_stats` metadata record. (Executions are logged by the runtime's
+//! own loop, `lfd-runtime`, as on the robot.)
 //!
-//! What differs from a robot's log, by design: `recorder` (and `runtime`)
-//! is `lfd-sim` in the metadata, the metadata carries the simulator's seed
-//! and noise, there is no `/recorder/stats` channel (a simulated bus drops
-//! nothing), and the runtime's measured step times are 0 (the simulator
-//! reads no clock).
+//! What differs from a robot's log, by design: `recorder` is `lfd-sim` in
+//! the metadata, the metadata carries the simulator's seed and noise, and
+//! there is no `/recorder/stats` channel (a simulated bus drops nothing).
 //!
 //! The log lives in memory (an MCAP file is a few hundred kB per episode);
 //! [`crate::EpisodeLog::write_to`] puts it on disk.
@@ -25,18 +19,12 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::Path;
 
-use lfd_control::{CoreEvent, StepRecord};
 use lfd_log::{
     Direction, EpisodeEvent, LogMetadata, LogWriter, StatusRecord, TeleopCommand, WriterOptions,
 };
 use lfd_rmp::{CanFrame, MotionCounts, Pose2, RobotProfile, StatusCycle};
 
 use crate::Error;
-use crate::records::{
-    POLICY_STEP_SCHEMA_JSON, POLICY_STEP_SCHEMA_NAME, POLICY_STEP_TOPIC, RUN_EVENT_SCHEMA_JSON,
-    RUN_EVENT_SCHEMA_NAME, RUN_EVENT_TOPIC,
-};
-use crate::world::Sent;
 
 /// Name of the simulated CAN interface.
 pub const SIM_IFACE: &str = "can0";
@@ -53,7 +41,6 @@ pub(crate) struct SimLog {
     status: StatusRecord,
     frames: u64,
     teleop_commands: u64,
-    sent: Sent,
 }
 
 impl std::fmt::Debug for SimLog {
@@ -92,7 +79,6 @@ impl SimLog {
             },
             frames: 0,
             teleop_commands: 0,
-            sent: Sent::default(),
         })
     }
 
@@ -105,44 +91,6 @@ impl SimLog {
         self.writer
             .tick(time_ns)
             .map_err(log_err("flushing a chunk"))
-    }
-
-    /// A frame this host sent (the runtime's commands).
-    pub(crate) fn can_tx(&mut self, time_ns: u64, frame: &CanFrame) -> Result<(), Error> {
-        let s = &mut self.sent;
-        if let Some(last) = s.last_ns {
-            s.max_gap_ns = s.max_gap_ns.max(time_ns.saturating_sub(last));
-        }
-        s.last_ns = Some(time_ns);
-        s.frames += 1;
-        s.moving += u64::from(frame.data[..4] != [0; 4]);
-        self.writer
-            .write_can(Direction::Tx, self.iface, time_ns, frame)
-            .map_err(log_err("writing /can/tx"))?;
-        self.writer
-            .tick(time_ns)
-            .map_err(log_err("flushing a chunk"))
-    }
-
-    /// The runtime's safety events.
-    pub(crate) fn run_events(&mut self, time_ns: u64, events: &[CoreEvent]) -> Result<(), Error> {
-        for ev in events {
-            self.writer
-                .write_json(
-                    RUN_EVENT_TOPIC,
-                    RUN_EVENT_SCHEMA_NAME,
-                    RUN_EVENT_SCHEMA_JSON,
-                    time_ns,
-                    ev,
-                )
-                .map_err(log_err("writing /run/event"))?;
-        }
-        Ok(())
-    }
-
-    /// What went out on `/can/tx` so far.
-    pub(crate) fn sent(&self) -> Sent {
-        self.sent
     }
 
     /// A closed status cycle and the odometry pose after it.
@@ -177,37 +125,11 @@ impl SimLog {
             .map_err(log_err("writing /teleop/command"))
     }
 
-    /// One runtime step.
-    pub(crate) fn policy_step(&mut self, time_ns: u64, rec: &StepRecord) -> Result<(), Error> {
-        self.writer
-            .write_json(
-                POLICY_STEP_TOPIC,
-                POLICY_STEP_SCHEMA_NAME,
-                POLICY_STEP_SCHEMA_JSON,
-                time_ns,
-                rec,
-            )
-            .map_err(log_err("writing /policy/step"))
-    }
-
     /// An episode boundary.
     pub(crate) fn episode(&mut self, time_ns: u64, ev: &EpisodeEvent) -> Result<(), Error> {
         self.writer
             .write_episode(time_ns, ev)
             .map_err(log_err("writing /episode"))
-    }
-
-    /// An attachment (the policy bundle of an execution).
-    pub(crate) fn attach(
-        &mut self,
-        name: &str,
-        media_type: &str,
-        time_ns: u64,
-        bytes: &[u8],
-    ) -> Result<(), Error> {
-        self.writer
-            .attach(name, media_type, time_ns, bytes)
-            .map_err(log_err("attaching"))
     }
 
     /// Frames and teleop commands written so far.

@@ -1,74 +1,65 @@
 //! The spatial-positioning world (thesis 5.3; ALGORITHMS 10.3): the
-//! simulated RMP in-process, a 30 Hz control loop that sees only what the
-//! robot would see, and the episode written as the robot's log.
+//! simulated RMP on a bus ([`lfd_rmp_sim::PlantBus`], a virtual clock), and
+//! episodes written as the robot's logs. It is the worked example of a world
+//! (ARCHITECTURE.md, "Adding a world"): the positioning task needs nothing
+//! beyond the RMP plant, so its world only chooses goals, runs episodes and
+//! scores them.
 //!
-//! # Timeline
+//! # Executions
 //!
-//! Simulated time starts at the episode's log base time (ns since the Unix
-//! epoch, [`WorldConfig::log_epoch_ns`] plus one hour per episode id). The
-//! plant sends a status cycle every 10 ms (cycle `n` at `base + n * 10 ms`,
-//! its frames [`FRAME_SPACING_NS`] apart in bus order), stepped exactly to
-//! each cycle and to each command's arrival. The host side assembles the
-//! frames with `lfd-rmp`'s [`CycleAssembler`] and integrates 0x404 with
-//! [`Odometry`] from the first reading, exactly as the recorder and the
-//! dataset converter do. The episode starts when the first status cycle has
-//! closed (a runtime cannot act before it has a state); control step `k` is
-//! at `t_k = start + round(k * 1e9 / 30)` ns, the dataset converter's grid.
+//! An execution runs the runtime's own loop, [`lfd_runtime::run_into`], the
+//! function `lfd-run` calls on the robot, over the plant bus: the same
+//! application with its driver replaced. The control core computes `z`
+//! from the frames it receives, the bundle's policy predicts, the runtime's
+//! limits apply, and the episode ends by the core's [`EndRule`]
+//! ([`EXECUTION_END_RULE`]: at rest for 15 steps after the first second, or
+//! [`EXECUTION_MAX_DURATION_S`]). The log is the one `lfd-run` writes
+//! (`runtime` and `recorder` are `lfd-sim`, plus the simulator's seed and
+//! noise), so a replay through the core reproduces its commands bit for bit.
+//! The world keeps only what a person in the room sees: the plant's true
+//! pose at each command.
 //!
-//! At each step the controller gets the observation `z` of the task,
-//! computed from the latest status cycle closed at or before `t_k`
-//! (odometry pose; `v` the mean wheel speed and `omega` the yaw rate of
-//! 0x402, as the converter takes them), never from the true pose. Its
-//! command goes on the bus as a 0x413 at `t_k`, so the plant obeys it with
-//! its own limits and noise. An execution runs through the runtime's own
-//! control core (`lfd-control`, what `lfd-run` runs on the robot): it gets
-//! every received frame, computes `z` itself (the world checks it is the
-//! same), takes the controller's prediction, limits it exactly as on the
-//! robot and writes the `/policy/step` record; its command goes on
-//! `/can/tx`. A demonstration's command is a teleop program's: another node
-//! on the bus, so the recording host logs it on `/can/rx` with the
-//! `/teleop/command` derived from it. So a step of the returned trace is the
-//! same row the dataset converter makes of the log: same state, same `z`,
-//! same action.
+//! # Demonstrations
 //!
-//! # Episode end
+//! A demonstration is a teacher driving through a teleop program (another
+//! node on the bus) while a recorder logs what it hears, as `lfd-record`
+//! does. The episode starts when the first status cycle has closed (the
+//! teacher cannot act before it sees the robot); control step `k` is at
+//! `t_k = start + round(k * 1e9 / 30)` ns, the dataset converter's grid.
+//! At each step the teacher gets the observation `z` of the task, computed
+//! from the latest status cycle closed at or before `t_k` (odometry pose;
+//! `v` the mean wheel speed and `omega` the yaw rate of 0x402, as the
+//! converter takes them), and the true pose (what the teacher sees). Its
+//! command goes on the bus as a 0x413 at `t_k`; the recording host logs it
+//! on `/can/rx` with the `/teleop/command` derived from it. A demonstration
+//! ends when the teacher says it is done, or at
+//! [`DEMONSTRATION_MAX_DURATION_S`]; the teleop program's last zero command
+//! and the stop event follow [`END_DELAY_NS`] later. This is the only end
+//! rule the world keeps of its own.
 //!
-//! The thesis scores the pose where the robot ends up. An execution ends
-//! ([`EndRule::EXECUTION`]) when the robot has been still (measured
-//! `|v| < 0.02 m/s` and `|omega| < 0.05 rad/s`) for 15 consecutive steps
-//! (0.5 s), not before 1 s has passed (the robot starts at rest); or at
-//! 20 s. It does not end on the task's success test: positioning's
-//! criterion (within 1 m and pi/2) holds long before a good run is over,
-//! and ending there would score a robot that is still driving. A
-//! demonstration ([`EndRule::DEMONSTRATION`]) ends when the teacher says it
-//! is done, or at 40 s. The last step is the one at which the rule held;
-//! the stop event follows 1 ms later, after a zero command (the runtime
-//! stopping the robot, or the teleop program's last frame). Metrics are
-//! the task's, at the last step, from the true pose (what a person
-//! measuring the floor would find); the same from odometry are kept too.
+//! Metrics are the task's, at the last step, from the true pose (what a
+//! person measuring the floor would find); the same from odometry are kept
+//! too.
 
-use std::cell::RefCell;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
+use std::io::{Cursor, Seek, SeekFrom, Write};
 
-use lfd_control::{ControlConfig, ControlCore, ControlSetup, Predictor, StepMode, StepOutput};
-use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata};
-use lfd_policy::Prediction;
+use lfd_control::{ControlConfig, ControlSetup, EndReason, EndRule, StepMode, StepOutput};
+use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter};
+use lfd_policy::{Policy, SupportClass};
 use lfd_rmp::{
-    CanFrame, CycleAssembler, CycleStats, MotionCommand, Odometry, Pose2, RmpMessage, RobotProfile,
-    decode, encode_motion, id,
+    Bus, BusFrame, CanFrame, CycleAssembler, CycleStats, MotionCommand, Odometry, Pose2,
+    RmpMessage, RobotProfile, decode, encode_motion, id,
 };
+use lfd_rmp_sim::{CYCLE_NS, FRAME_SPACING_NS, PlantBus, PlantConfig, RmpPlant};
+use lfd_runtime::{BundleFile, RunConfig, RunObserver};
 use lfd_task::{CONTROL_PERIOD_S, RobotState, Task, TaskContext, TaskMetrics, TraceStep};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::noise::NoiseConfig;
-use crate::plant::{CYCLE_NS, PlantConfig, RmpPlant};
 use crate::records::PredictionRecord;
 use crate::simlog::{SIM_IFACE, SimLog};
-
-/// Time between two frames of a status cycle on the bus (ns): a classic
-/// frame with 8 data bytes is 111 to 130 bits at 1 Mbit/s.
-pub const FRAME_SPACING_NS: u64 = 130_000;
+use lfd_rmp_sim::NoiseConfig;
 
 /// Default log base time: 2023-11-14T22:13:20Z, a fixed instant so that
 /// simulated logs are reproducible byte for byte.
@@ -77,12 +68,23 @@ pub const DEFAULT_LOG_EPOCH_NS: u64 = 1_700_000_000_000_000_000;
 /// Log base times of consecutive episode ids are this far apart (1 h).
 pub const EPISODE_TIME_SPACING_NS: u64 = 3_600_000_000_000;
 
-/// The stop event and the final zero command follow the last step by this
-/// much (1 ms, well before the next grid step).
+/// A demonstration's stop event and final zero command follow its last
+/// step by this much (1 ms, well before the next grid step).
 pub const END_DELAY_NS: u64 = 1_000_000;
 
-/// Media type of an attached policy bundle (the runtime's).
-pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
+/// The longest execution (s).
+pub const EXECUTION_MAX_DURATION_S: f64 = 20.0;
+
+/// The longest demonstration (s).
+pub const DEMONSTRATION_MAX_DURATION_S: f64 = 40.0;
+
+/// How executions end: the runtime's default rule (at rest for 15 steps,
+/// `|v| < 0.02 m/s`, `|omega| < 0.05 rad/s`, not before 1 s), as `lfd-run`
+/// ends them on the robot.
+pub const EXECUTION_END_RULE: EndRule = EndRule::AT_REST_DEFAULT;
+
+/// The runtime's name in simulated logs (`lfd.run` and the `lfd` record).
+pub const SIM_RUNTIME_NAME: &str = "lfd-sim";
 
 /// Offset of control step `k` from the episode start (ns), the dataset
 /// converter's grid at 30 Hz.
@@ -117,82 +119,6 @@ impl WorldConfig {
     }
 }
 
-/// When an episode ends (module documentation).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EndRule {
-    /// Longest episode (s); it ends at the last step before this.
-    pub max_duration_s: f64,
-    /// End after this many consecutive still steps; `None`: never.
-    pub still_steps: Option<u32>,
-    /// Still means measured `|v|` below this (m/s)...
-    pub still_speed_mps: f64,
-    /// ... and measured `|omega|` below this (rad/s).
-    pub still_turn_radps: f64,
-    /// The still rule applies only from this time on (s).
-    pub min_duration_s: f64,
-    /// Also end as soon as the task's success test holds (on odometry).
-    pub end_on_success: bool,
-}
-
-impl EndRule {
-    /// Executions: still for 0.5 s after the first second, or 20 s.
-    pub const EXECUTION: Self = Self {
-        max_duration_s: 20.0,
-        still_steps: Some(15),
-        still_speed_mps: 0.02,
-        still_turn_radps: 0.05,
-        min_duration_s: 1.0,
-        end_on_success: false,
-    };
-
-    /// Demonstrations: the teacher ends them, or 40 s.
-    pub const DEMONSTRATION: Self = Self {
-        max_duration_s: 40.0,
-        still_steps: None,
-        still_speed_mps: 0.02,
-        still_turn_radps: 0.05,
-        min_duration_s: 0.0,
-        end_on_success: false,
-    };
-
-    fn validate(&self) -> Result<(), Error> {
-        for (field, value) in [
-            ("end.max_duration_s", self.max_duration_s),
-            ("end.still_speed_mps", self.still_speed_mps),
-            ("end.still_turn_radps", self.still_turn_radps),
-            ("end.min_duration_s", self.min_duration_s),
-        ] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(Error::InvalidConfig {
-                    field,
-                    value,
-                    reason: "must be a finite number >= 0",
-                });
-            }
-        }
-        if self.max_duration_s > 3600.0 {
-            return Err(Error::InvalidConfig {
-                field: "end.max_duration_s",
-                value: self.max_duration_s,
-                reason: "must be at most 3600 s",
-            });
-        }
-        Ok(())
-    }
-}
-
-/// A file attached to an execution's log (the policy bundle it ran).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Attachment {
-    /// Attachment name (`policy.lfdb`).
-    pub name: String,
-    /// Media type ([`BUNDLE_MEDIA_TYPE`] for bundles).
-    pub media_type: String,
-    /// Contents.
-    pub bytes: Vec<u8>,
-}
-
 /// One episode to run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeSpec {
@@ -208,11 +134,10 @@ pub struct EpisodeSpec {
     pub teacher: Option<String>,
     /// Primitive label.
     pub primitive: Option<String>,
-    /// When the episode ends.
-    pub end: EndRule,
-    /// Attached to the log (the bundle an execution ran).
-    pub attachment: Option<Attachment>,
-    /// Write the MCAP log (off for quick evaluations).
+    /// Longest episode (s).
+    pub max_duration_s: f64,
+    /// Keep the MCAP log (off for quick evaluations: the runtime still
+    /// writes one, into a sink that keeps nothing).
     pub record_log: bool,
 }
 
@@ -226,13 +151,12 @@ impl EpisodeSpec {
             seed,
             teacher: Some(teacher.to_owned()),
             primitive: None,
-            end: EndRule::DEMONSTRATION,
-            attachment: None,
+            max_duration_s: DEMONSTRATION_MAX_DURATION_S,
             record_log: true,
         }
     }
 
-    /// An execution to `goal`, logged, run through the runtime's control core.
+    /// An execution to `goal`, logged, run by the runtime's loop.
     pub fn execution(episode_id: u32, goal: Goal, seed: u64) -> Self {
         Self {
             episode_id,
@@ -241,20 +165,9 @@ impl EpisodeSpec {
             seed,
             teacher: None,
             primitive: None,
-            end: EndRule::EXECUTION,
-            attachment: None,
+            max_duration_s: EXECUTION_MAX_DURATION_S,
             record_log: true,
         }
-    }
-
-    /// The same with the bundle attached to the log.
-    pub fn with_bundle(mut self, name: &str, bytes: Vec<u8>) -> Self {
-        self.attachment = Some(Attachment {
-            name: name.to_owned(),
-            media_type: BUNDLE_MEDIA_TYPE.to_owned(),
-            bytes,
-        });
-        self
     }
 
     /// The same without a log (metrics and trace only; faster).
@@ -266,6 +179,32 @@ impl EpisodeSpec {
     /// The goal as the task's context.
     pub fn context(&self) -> TaskContext {
         goal_context(&self.goal)
+    }
+
+    fn validate(&self) -> Result<(), Error> {
+        let g = self.goal;
+        for (field, value) in [
+            ("goal.x_m", g.x_m),
+            ("goal.y_m", g.y_m),
+            ("goal.theta_rad", g.theta_rad),
+        ] {
+            if !value.is_finite() {
+                return Err(Error::InvalidConfig {
+                    field,
+                    value,
+                    reason: "must be finite",
+                });
+            }
+        }
+        let d = self.max_duration_s;
+        if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+            return Err(Error::InvalidConfig {
+                field: "max_duration_s",
+                value: d,
+                reason: "must be a number of seconds in (0, 3600]",
+            });
+        }
+        Ok(())
     }
 }
 
@@ -323,53 +262,57 @@ pub struct ControlError {
     pub message: String,
 }
 
-/// Anything that drives the robot: a policy (through
-/// [`crate::PolicyController`]), a programmed teacher, a test's script.
+/// Whoever drives a demonstration: a programmed teacher, a test's script.
+/// (Executions are driven by a bundle's policy through the runtime's loop.)
 pub trait Controller {
     /// The command for this step.
     fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError>;
-
-    /// Names of the sub-policies a [`PredictionRecord::sub_policy_index`]
-    /// refers to (none for drivers that are not policies).
-    fn sub_policy_names(&self) -> Vec<String> {
-        Vec::new()
-    }
 }
 
-/// Why an episode ended.
+/// How a demonstration ended (the world's own rule; executions end by the
+/// control core's [`EndReason`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum EndReason {
-    /// The robot stood still for the rule's number of steps.
-    Stopped,
+pub enum DemonstrationEnd {
+    /// The teacher said it was done.
+    TeacherDone,
     /// The maximum duration was reached.
     MaxDuration,
-    /// The controller said it was done.
-    ControllerDone,
-    /// The task's success test held ([`EndRule::end_on_success`]).
-    Success,
-    /// The controller failed; the robot was stopped.
-    ControllerFailed {
+    /// The teacher failed; the teleop program sent zero.
+    TeacherFailed {
         /// Its message.
         message: String,
     },
-    /// The observation could not be computed; the robot was stopped.
+    /// The observation could not be computed; the teleop program sent zero.
     ObservationFailed {
         /// The task's message.
         message: String,
     },
 }
 
-impl EndReason {
+/// Why an episode ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeEnd {
+    /// An execution, ended by the control core.
+    Execution(EndReason),
+    /// A demonstration.
+    Demonstration(DemonstrationEnd),
+}
+
+impl EpisodeEnd {
     /// The reason as written to the `/episode` stop event.
     pub fn as_text(&self) -> String {
         match self {
-            Self::Stopped => "stopped".into(),
-            Self::MaxDuration => "max_duration".into(),
-            Self::ControllerDone => "teacher_done".into(),
-            Self::Success => "success".into(),
-            Self::ControllerFailed { message } => format!("controller failed: {message}"),
-            Self::ObservationFailed { message } => format!("observation failed: {message}"),
+            Self::Execution(r) => r.as_str().into(),
+            Self::Demonstration(DemonstrationEnd::TeacherDone) => "teacher_done".into(),
+            Self::Demonstration(DemonstrationEnd::MaxDuration) => "max_duration".into(),
+            Self::Demonstration(DemonstrationEnd::TeacherFailed { message }) => {
+                format!("teacher failed: {message}")
+            }
+            Self::Demonstration(DemonstrationEnd::ObservationFailed { message }) => {
+                format!("observation failed: {message}")
+            }
         }
     }
 }
@@ -429,6 +372,18 @@ pub struct EpisodeLog {
     pub teleop_commands: u64,
 }
 
+impl EpisodeLog {
+    /// A finished log's bytes and counts; hashes them.
+    pub fn new(bytes: Vec<u8>, frames: u64, teleop_commands: u64) -> Self {
+        Self {
+            sha256: lfd_feedback::sha256_hex(&bytes),
+            bytes,
+            frames,
+            teleop_commands,
+        }
+    }
+}
+
 /// Everything an episode produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeResult {
@@ -451,7 +406,7 @@ pub struct EpisodeResult {
     /// The steps, in order.
     pub steps: Vec<WorldStep>,
     /// Why it ended.
-    pub end: EndReason,
+    pub end: EpisodeEnd,
     /// The task's metrics at the last step, from the true pose.
     pub metrics: TaskMetrics,
     /// The same from the odometry pose.
@@ -516,7 +471,7 @@ impl EpisodeResult {
     }
 }
 
-/// The latest status cycle's view of the robot.
+/// The latest status cycle's view of the robot (a demonstration's host).
 #[derive(Debug, Clone, Copy)]
 struct Observed {
     /// Log time of the frame that closed the cycle.
@@ -526,80 +481,27 @@ struct Observed {
     omega_radps: f64,
 }
 
-/// The bus, host and log of one running episode.
-struct Run<'a> {
+/// The recording host of a demonstration: what `lfd-record` does with what
+/// it hears, plus the latest state for the teacher.
+struct Recorder<'a> {
     profile: &'a RobotProfile,
-    plant: RmpPlant,
-    base_ns: u64,
-    next_cycle: u64,
-    pending: VecDeque<(u64, CanFrame)>,
     asm: CycleAssembler,
     odo: Odometry,
     latest: Option<Observed>,
     log: Option<SimLog>,
-    derive_teleop: bool,
-    /// Executions: the runtime's control core, fed every received frame.
-    core: Option<ControlCore<Mailbox>>,
-    /// Frames received before the core was started (power-up), for it.
-    preroll: Vec<(u64, CanFrame)>,
-    /// The bus has run up to here (ns).
-    now_ns: u64,
 }
 
-impl Run<'_> {
-    /// Plant time corresponding to log time `t_ns`.
-    fn plant_ns(&self, t_ns: u64) -> u64 {
-        t_ns.saturating_sub(self.base_ns)
-    }
-
-    /// Runs the bus up to and including `t_ns`: cycles due by then are
-    /// produced and every frame sent by then is received.
-    fn advance_to(&mut self, t_ns: u64) -> Result<(), Error> {
-        self.now_ns = self.now_ns.max(t_ns);
-        loop {
-            while let Some(&(ft, frame)) = self.pending.front() {
-                if ft > t_ns {
-                    return Ok(());
-                }
-                self.pending.pop_front();
-                self.receive(ft, &frame)?;
-            }
-            let cycle_ns = self.next_cycle * CYCLE_NS;
-            if self.base_ns + cycle_ns > t_ns {
-                return Ok(());
-            }
-            let now = self.plant.time_ns();
-            self.plant.step_ns(cycle_ns.saturating_sub(now));
-            let frames = self.plant.status_cycle_frames();
-            for (i, f) in frames.as_slice().iter().enumerate() {
-                self.pending
-                    .push_back((self.base_ns + cycle_ns + i as u64 * FRAME_SPACING_NS, *f));
-            }
-            self.next_cycle += 1;
-        }
-    }
-
-    /// What the host does with a frame it receives: log it, derive the
-    /// teleop command, assemble, integrate odometry.
-    fn receive(&mut self, t_ns: u64, frame: &CanFrame) -> Result<(), Error> {
+impl Recorder<'_> {
+    /// A frame heard on the bus: logged, a 0x413 turned into the teleop
+    /// command, status assembled and integrated.
+    fn hear(&mut self, t_ns: u64, frame: &CanFrame) -> Result<(), Error> {
         if let Some(log) = self.log.as_mut() {
             log.can_rx(t_ns, frame)?;
-            if self.derive_teleop
-                && frame.id == id::COMMAND
+            if frame.id == id::COMMAND
                 && let Ok(RmpMessage::Command(c)) = decode(frame, self.profile)
             {
                 log.teleop(t_ns, c, self.profile)?;
             }
-        }
-        match self.core.as_mut() {
-            Some(core) => {
-                let out = core.on_frame(t_ns, frame);
-                if let Some(log) = self.log.as_mut() {
-                    log.run_events(t_ns, &out.events)?;
-                }
-            }
-            None if !self.derive_teleop => self.preroll.push((t_ns, *frame)),
-            None => {}
         }
         if let Some(cycle) = self.asm.push_frame(t_ns, frame, self.profile).cycle() {
             if let Some(d) = cycle.displacement {
@@ -621,124 +523,80 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// Sends a 0x413 at `t_ns`: the plant takes it then. A teleop program
-    /// is another node, so the recording host receives its frames (`/can/rx`,
-    /// and the teleop command derived from them); the runtime's own frames
-    /// are logged as sent (`/can/tx`).
-    fn send(&mut self, t_ns: u64, frame: &CanFrame) -> Result<(), Error> {
-        self.advance_to(t_ns)?;
-        let target = self.plant_ns(t_ns);
-        let now = self.plant.time_ns();
-        self.plant.step_ns(target.saturating_sub(now));
-        self.plant.handle_frame(frame);
-        if !self.derive_teleop {
-            match self.log.as_mut() {
-                Some(log) => log.can_tx(t_ns, frame),
-                None => Ok(()),
+    /// Hears everything on the bus up to and including `t_ns`.
+    fn hear_until(&mut self, bus: &mut PlantBus, t_ns: u64) -> Result<(), Error> {
+        loop {
+            let wait_ns = t_ns.saturating_sub(bus.now_ns());
+            match bus.recv(wait_ns).map_err(plant_bus_error)? {
+                Some(BusFrame { time_ns, frame, .. }) => self.hear(time_ns, &frame)?,
+                None => return Ok(()),
             }
-        } else {
-            self.receive(t_ns, frame)
         }
     }
 
-    /// Logs a step of the control core and sends its command.
-    fn emit(&mut self, out: &StepOutput) -> Result<(), Error> {
-        if let Some(log) = self.log.as_mut() {
-            log.policy_step(out.time_ns, &out.record)?;
-        }
-        self.send(out.time_ns, &out.frame)?;
-        if let Some(log) = self.log.as_mut() {
-            log.run_events(out.time_ns, &out.events)?;
-        }
+    /// The teleop program sends `frame` now: the plant takes it and the
+    /// recorder hears it.
+    fn teleop_sends(&mut self, bus: &mut PlantBus, frame: &CanFrame) -> Result<(), Error> {
+        let t_ns = bus.now_ns();
+        bus.send(0, frame).map_err(plant_bus_error)?;
+        self.hear(t_ns, frame)
+    }
+}
+
+fn plant_bus_error(e: lfd_rmp_sim::PlantBusError) -> Error {
+    Error::Bus {
+        message: e.to_string(),
+    }
+}
+
+/// A log sink that keeps nothing (evaluations without a log): the runtime
+/// still writes its log, at the cost of serialising it, and nothing more.
+#[derive(Debug, Default)]
+struct Discard {
+    pos: u64,
+    len: u64,
+}
+
+impl Write for Discard {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.pos += buf.len() as u64;
+        self.len = self.len.max(self.pos);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
         Ok(())
     }
 }
 
-/// The control core's predictor in the world: the controller has already
-/// been asked (with the same `z`, computed by the same function from the
-/// same frames), and its prediction waits here for the core's tick.
-#[derive(Debug)]
-struct Mailbox {
-    next: RefCell<Option<Prediction>>,
-    names: Vec<String>,
-}
-
-impl Predictor for Mailbox {
-    fn predict(&mut self, _z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
-        self.next
-            .get_mut()
-            .take()
-            .ok_or_else(|| lfd_policy::Error::EmptyDataset {
-                what: "the simulated controller (no prediction waiting)".into(),
-            })
-    }
-
-    fn sub_policy_name(&self, index: usize) -> Option<&str> {
-        self.names.get(index).map(String::as_str)
+impl Seek for Discard {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        let base = |b: u64, d: i64| {
+            b.checked_add_signed(d)
+                .ok_or_else(|| std::io::Error::from(std::io::ErrorKind::InvalidInput))
+        };
+        self.pos = match to {
+            SeekFrom::Start(n) => n,
+            SeekFrom::End(d) => base(self.len, d)?,
+            SeekFrom::Current(d) => base(self.pos, d)?,
+        };
+        Ok(self.pos)
     }
 }
 
-/// The task as the world hands it to the control core: the same name,
-/// specs, observation and metrics, but a success test that never ends the
-/// episode. The world decides when an episode ends (module documentation):
-/// positioning's success criterion scores the final pose, it is not a stop
-/// rule, and the core would otherwise stop the robot as soon as it holds.
-#[derive(Debug)]
-struct WorldEndsEpisodes(Box<dyn Task>);
-
-impl Task for WorldEndsEpisodes {
-    fn name(&self) -> &'static str {
-        self.0.name()
-    }
-    fn version(&self) -> u32 {
-        self.0.version()
-    }
-    fn observation_spec(&self) -> lfd_task::ObservationSpec {
-        self.0.observation_spec()
-    }
-    fn obs_dim(&self) -> usize {
-        self.0.obs_dim()
-    }
-    fn action_spec(&self) -> lfd_task::ActionSpec {
-        self.0.action_spec()
-    }
-    fn observation(
-        &self,
-        state: &RobotState,
-        context: &TaskContext,
-    ) -> Result<Vec<f64>, lfd_task::Error> {
-        self.0.observation(state, context)
-    }
-    fn is_success(
-        &self,
-        state: &RobotState,
-        context: &TaskContext,
-    ) -> Result<bool, lfd_task::Error> {
-        // Still computed, so that a state the task refuses is refused here too.
-        self.0.is_success(state, context).map(|_| false)
-    }
-    fn metrics(
-        &self,
-        trace: &[TraceStep],
-        context: &TaskContext,
-    ) -> Result<TaskMetrics, lfd_task::Error> {
-        self.0.metrics(trace, context)
-    }
+/// What an execution keeps of its steps besides the log.
+#[derive(Debug, Default)]
+struct StepTrace {
+    steps: Vec<StepOutput>,
 }
 
-/// The prediction the core is handed for a controller's output.
-fn prediction_of(out: &ControlOutput) -> Prediction {
-    let p = out.prediction.as_ref();
-    Prediction {
-        action: vec![out.command.velocity_mps, out.command.turn_radps],
-        // No record (a scripted driver): no support, written as null.
-        support_distance: p.map_or(f64::NAN, |p| p.support_distance),
-        nearest_point_id: p.map_or(0, |p| p.nearest_point_id),
-        predicting_point_id: p.map_or(0, |p| p.predicting_point_id),
-        predicting_sq_distance: p.map_or(f64::NAN, |p| p.predicting_sq_distance),
-        predicting_critique_scale: p.map_or(f64::NAN, |p| p.critique_scale),
-        sub_policy: p.and_then(|p| p.sub_policy_index),
-        selection_probability: p.and_then(|p| p.selection_probability),
+impl RunObserver for StepTrace {
+    fn stop_requested(&mut self) -> bool {
+        false
+    }
+
+    fn on_step(&mut self, out: &StepOutput) {
+        self.steps.push(out.clone());
     }
 }
 
@@ -791,20 +649,45 @@ impl PositioningWorld {
             .saturating_add(u64::from(episode_id).saturating_mul(EPISODE_TIME_SPACING_NS))
     }
 
-    /// The log metadata of an episode: this build, the profile, and the
-    /// episode's extras (the keys `lfd-record` writes, with `recorder =
-    /// lfd-sim`, plus the simulator's seed and noise).
+    /// A fresh plant on a bus at the episode's base time.
+    fn plant_bus(&self, spec: &EpisodeSpec) -> Result<PlantBus, Error> {
+        let plant = RmpPlant::new(
+            PlantConfig::new(self.config.profile.clone(), spec.seed).with_noise(self.config.noise),
+        )?;
+        Ok(PlantBus::virtual_clock(
+            plant,
+            SIM_IFACE,
+            self.episode_base_ns(spec.episode_id),
+        ))
+    }
+
+    /// The simulator's own extras of every log: world, seed and noise.
+    fn put_sim_extras(&self, meta: &mut LogMetadata, spec: &EpisodeSpec) {
+        let n = self.config.noise;
+        meta.extra.insert("sim.world".into(), "positioning".into());
+        meta.extra.insert("sim.seed".into(), spec.seed.to_string());
+        meta.extra.insert(
+            "sim.noise".into(),
+            format!(
+                "wheel_slip_frac={},attitude_deg={},rate_degps={},torque_nm={}",
+                n.wheel_slip_frac, n.attitude_deg, n.rate_degps, n.torque_nm
+            ),
+        );
+    }
+
+    /// The log metadata of a demonstration: this build, the profile, and
+    /// the keys `lfd-record` writes (with `recorder = lfd-sim`), plus the
+    /// simulator's seed and noise.
     pub fn log_metadata(&self, spec: &EpisodeSpec) -> LogMetadata {
         let mut meta = LogMetadata::for_this_build(self.config.profile.clone());
         let kind = match spec.kind {
             EpisodeKind::Demonstration => "demonstration",
             EpisodeKind::Execution => "execution",
         };
-        let g = spec.goal;
         let mut put = |k: &str, v: String| {
             meta.extra.insert(k.to_owned(), v);
         };
-        put("recorder", "lfd-sim".into());
+        put("recorder", SIM_RUNTIME_NAME.into());
         put("task", self.config.task.clone());
         put("kind", kind.into());
         put("episode_id", spec.episode_id.to_string());
@@ -815,17 +698,8 @@ impl PositioningWorld {
         if let Some(p) = &spec.primitive {
             put("primitive", p.clone());
         }
-        put("goal", format!("{},{},{}", g.x_m, g.y_m, g.theta_rad));
-        put("sim.world", "positioning".into());
-        put("sim.seed", spec.seed.to_string());
-        let n = self.config.noise;
-        put(
-            "sim.noise",
-            format!(
-                "wheel_slip_frac={},attitude_deg={},rate_degps={},torque_nm={}",
-                n.wheel_slip_frac, n.attitude_deg, n.rate_degps, n.torque_nm
-            ),
-        );
+        put("goal", lfd_runtime::format_goal(&spec.goal));
+        self.put_sim_extras(&mut meta, spec);
         meta
     }
 
@@ -847,158 +721,119 @@ impl PositioningWorld {
         }
     }
 
-    /// Runs one episode with `controller` driving. Deterministic: the same
-    /// configuration, spec and controller (same seed) give the same steps
-    /// and the same log bytes.
-    ///
-    /// A demonstration's commands go on the bus as a teleop program's do
-    /// (the world only clamps them to the action spec). An execution runs
-    /// through the runtime's own control core (`lfd-control`, what
-    /// `lfd-run` runs on the robot): the core computes the observation from
-    /// the frames it receives, takes the controller's prediction, applies the
-    /// runtime's speed and acceleration limits on the wire counts (so the
-    /// first command, with no time since a previous one, is zero), and
-    /// writes the `/policy/step` record; the world checks that the core's
-    /// `z` is its own. The episode's end is the world's ([`EndRule`]), sent
-    /// to the core as a stop request; a controller error is one too, and an
-    /// invalid command is the core's own stop.
-    pub fn run_episode(
+    /// Runs one demonstration with `teacher` driving through a teleop
+    /// program (module documentation). Deterministic: the same
+    /// configuration, spec and teacher (same seed) give the same steps and
+    /// the same log bytes. The world only clamps the teacher's commands to
+    /// the action spec, as a teleop program's limits would.
+    pub fn run_demonstration(
         &self,
         spec: &EpisodeSpec,
-        controller: &mut dyn Controller,
+        teacher: &mut dyn Controller,
     ) -> Result<EpisodeResult, Error> {
-        spec.end.validate()?;
-        let g = spec.goal;
-        for (field, value) in [
-            ("goal.x_m", g.x_m),
-            ("goal.y_m", g.y_m),
-            ("goal.theta_rad", g.theta_rad),
-        ] {
-            if !value.is_finite() {
-                return Err(Error::InvalidConfig {
-                    field,
-                    value,
-                    reason: "must be finite",
-                });
-            }
+        spec.validate()?;
+        if spec.kind != EpisodeKind::Demonstration {
+            return Err(Error::WrongKind {
+                expected: "demonstration",
+            });
         }
-        let execution = spec.kind == EpisodeKind::Execution;
         let profile = &self.config.profile;
-        let context = spec.context();
-        let action_spec = self.task.action_spec();
-        let setup = if execution {
-            let task = lfd_task::task_by_name(&self.config.task).map_err(|source| Error::Task {
-                what: "choosing the runtime's task",
-                source,
-            })?;
-            Some(
-                ControlSetup::new(
-                    Box::new(WorldEndsEpisodes(task)),
-                    context.clone(),
-                    profile.clone(),
-                    &action_spec,
-                    ControlConfig::default(),
-                )
-                .map_err(|source| Error::Control { source })?,
-            )
-        } else {
-            None
-        };
-        let plant = RmpPlant::new(
-            PlantConfig::new(profile.clone(), spec.seed).with_noise(self.config.noise),
-        )?;
-        let base_ns = self.episode_base_ns(spec.episode_id);
-        let bundle_sha256 = spec.attachment.as_ref().map(|a| {
-            lfd_policy::PolicyBundle::inspect(&a.bytes)
-                .map_or_else(|_| lfd_feedback::sha256_hex(&a.bytes), |b| b.sha256)
-        });
+        let mut bus = self.plant_bus(spec)?;
+        let base_ns = bus.start_ns();
         let log = if spec.record_log {
             let label = format!("episode-{}.mcap", spec.episode_id);
-            let mut meta = self.log_metadata(spec);
-            if let (Some(a), Some(h)) = (&spec.attachment, &bundle_sha256) {
-                meta.extra.insert("bundle".into(), a.name.clone());
-                meta.extra.insert("bundle_sha256".into(), h.clone());
-            }
-            Some(SimLog::new(&meta, &label)?)
+            Some(SimLog::new(&self.log_metadata(spec), &label)?)
         } else {
             None
         };
-        let mut run = Run {
+        let mut rec = Recorder {
             profile,
-            plant,
-            base_ns,
-            next_cycle: 1,
-            pending: VecDeque::new(),
             asm: CycleAssembler::new(),
             odo: Odometry::new(Pose2::default()),
             latest: None,
             log,
-            derive_teleop: !execution,
-            core: None,
-            preroll: Vec::new(),
-            now_ns: base_ns,
         };
-        if let (Some(log), Some(att)) = (run.log.as_mut(), &spec.attachment) {
-            log.attach(&att.name, &att.media_type, base_ns, &att.bytes)?;
-        }
-
-        // Power-up: the episode starts when the first status cycle closed.
-        for n in 1..=10u64 {
-            run.advance_to(base_ns + n * CYCLE_NS + 16 * FRAME_SPACING_NS)?;
-            if run.latest.is_some() {
-                break;
+        // Power-up: the episode starts when the first status cycle closed
+        // (within ten cycles of a healthy plant).
+        let power_up_ns = base_ns + 10 * CYCLE_NS + 16 * FRAME_SPACING_NS;
+        while rec.latest.is_none() {
+            let wait_ns = power_up_ns.saturating_sub(bus.now_ns());
+            match bus.recv(wait_ns).map_err(plant_bus_error)? {
+                Some(BusFrame { time_ns, frame, .. }) => rec.hear(time_ns, &frame)?,
+                None => break,
             }
         }
-        let start_ns = run.latest.map(|o| o.close_ns).ok_or(Error::NoStatus {
+        let start_ns = rec.latest.map(|o| o.close_ns).ok_or(Error::NoStatus {
             episode_id: spec.episode_id,
         })?;
-        if let Some(setup) = setup {
-            let mailbox = Mailbox {
-                next: RefCell::new(None),
-                names: controller.sub_policy_names(),
-            };
-            let mut core = setup.start(mailbox, start_ns);
-            let mut events = Vec::new();
-            for (t, f) in std::mem::take(&mut run.preroll) {
-                events.extend(core.on_frame(t, &f).events);
-            }
-            if let Some(log) = run.log.as_mut() {
-                log.metadata(
-                    RUN_METADATA_NAME,
-                    run_metadata(&core, spec, bundle_sha256.as_deref())?,
-                )?;
-                log.run_events(start_ns, &events)?;
-            }
-            run.core = Some(core);
-        }
-        if let Some(log) = run.log.as_mut() {
+        if let Some(log) = rec.log.as_mut() {
             log.episode(
                 start_ns,
                 &self.episode_event(spec, EpisodeEventKind::Start, None),
             )?;
         }
+        let (steps, end) = self.demonstration_steps(spec, teacher, &mut bus, &mut rec, start_ns)?;
 
+        // The teleop program's last word is a zero command; then the end.
+        let end_ns = bus.now_ns() + END_DELAY_NS;
+        rec.hear_until(&mut bus, end_ns)?;
+        rec.teleop_sends(&mut bus, &encode_motion(MotionCommand::default(), profile))?;
+        let end = EpisodeEnd::Demonstration(end);
+        let cycle_stats = rec.asm.stats();
+        let log = match rec.log.take() {
+            Some(mut log) => {
+                log.episode(
+                    end_ns,
+                    &self.episode_event(spec, EpisodeEventKind::Stop, Some(end.as_text())),
+                )?;
+                let (frames, teleop_commands) = log.counts();
+                log.metadata(
+                    lfd_log::RECORDER_STATS_METADATA_NAME,
+                    recorder_stats(
+                        &end,
+                        end_ns - base_ns,
+                        frames,
+                        teleop_commands,
+                        &cycle_stats,
+                    ),
+                )?;
+                let bytes = log.finish()?;
+                Some(EpisodeLog::new(bytes, frames, teleop_commands))
+            }
+            None => None,
+        };
+        self.result(spec, start_ns, steps, end, cycle_stats, log)
+    }
+
+    /// The control steps of a demonstration, until the teacher is done,
+    /// fails, or the time is up.
+    fn demonstration_steps(
+        &self,
+        spec: &EpisodeSpec,
+        teacher: &mut dyn Controller,
+        bus: &mut PlantBus,
+        rec: &mut Recorder<'_>,
+        start_ns: u64,
+    ) -> Result<(Vec<WorldStep>, DemonstrationEnd), Error> {
+        let profile = &self.config.profile;
+        let context = spec.context();
+        let action_spec = self.task.action_spec();
         // Steps at times before the maximum (1e-6 absorbs 1/30 rounding).
-        let max_steps = (spec.end.max_duration_s / CONTROL_PERIOD_S - 1e-6)
+        let max_steps = (spec.max_duration_s / CONTROL_PERIOD_S - 1e-6)
             .ceil()
             .max(1.0) as u64;
         let mut steps: Vec<WorldStep> = Vec::with_capacity(max_steps.min(4096) as usize);
-        let mut still = 0u32;
         let mut k = 0u64;
         let end = loop {
             let t_ns = start_ns + step_offset_ns(k);
-            run.advance_to(t_ns)?;
+            rec.hear_until(bus, t_ns)?;
             let time_s = step_offset_ns(k) as f64 * 1e-9;
-            let Some(obs) = run.latest else {
+            let Some(obs) = rec.latest else {
                 return Err(Error::NoStatus {
                     episode_id: spec.episode_id,
                 });
             };
-            // The true pose at t_k: the plant's, stepped to that instant.
-            let target = run.plant_ns(t_ns);
-            let now = run.plant.time_ns();
-            run.plant.step_ns(target.saturating_sub(now));
-            let true_pose = run.plant.true_pose();
+            let true_pose = bus.true_pose_now();
             let state = RobotState::from_pose(
                 obs.pose.x_m,
                 obs.pose.y_m,
@@ -1009,11 +844,7 @@ impl PositioningWorld {
             let z = match self.task.observation(&state, &context) {
                 Ok(z) => z,
                 Err(e) => {
-                    if let Some(core) = run.core.as_mut() {
-                        let out = core.request_stop(t_ns);
-                        run.emit(&out)?;
-                    }
-                    break EndReason::ObservationFailed {
+                    break DemonstrationEnd::ObservationFailed {
                         message: e.to_string(),
                     };
                 }
@@ -1026,86 +857,36 @@ impl PositioningWorld {
                 goal: spec.goal,
                 true_pose,
             };
-            let asked = controller.step(&input);
-            let requested = match &asked {
-                Ok(out) => [out.command.velocity_mps, out.command.turn_radps],
-                Err(_) => [0.0, 0.0],
+            let (out, mut failure) = match teacher.step(&input) {
+                Ok(o) => (o, None),
+                Err(e) => (
+                    ControlOutput::command(MotionCommand::default()),
+                    Some(e.message),
+                ),
             };
-            let mut failure = None;
-            let (a, prediction, done) = match run.core.as_mut() {
-                Some(core) => {
-                    let out = match &asked {
-                        Ok(o) => {
-                            core.predictor().next.replace(Some(prediction_of(o)));
-                            core.tick(t_ns, 0)
-                        }
-                        // The world's driver failed: the runtime is asked to stop.
-                        Err(e) => {
-                            failure = Some(e.message.clone());
-                            core.request_stop(t_ns)
-                        }
-                    };
-                    if out.record.mode == StepMode::Drive && out.record.z.as_deref() != Some(&z[..])
-                    {
-                        return Err(Error::CoreDisagrees {
-                            step: k,
-                            world: z,
-                            core: out.record.z.clone(),
-                        });
-                    }
-                    if failure.is_none() && out.ended.is_some() {
-                        failure = Some(
-                            out.record
-                                .detail
-                                .clone()
-                                .or_else(|| out.record.reason.clone())
-                                .unwrap_or_else(|| "stopped by the control core".into()),
-                        );
-                    }
-                    run.emit(&out)?;
-                    let prediction = match (&asked, out.record.mode) {
-                        (Ok(o), StepMode::Drive) => o.prediction.clone(),
-                        _ => None,
-                    };
-                    let done = asked.as_ref().is_ok_and(|o| o.done);
-                    (out.record.a, prediction, done)
-                }
-                None => {
-                    let out = match asked {
-                        Ok(o) => o,
-                        Err(e) => {
-                            failure = Some(e.message);
-                            ControlOutput::command(MotionCommand::default())
-                        }
-                    };
-                    let c = out.command;
-                    let mut a = [c.velocity_mps, c.turn_radps];
-                    if !a.iter().all(|v| v.is_finite()) {
-                        failure = Some(format!("non-finite command ({}, {})", a[0], a[1]));
-                        a = [0.0, 0.0];
-                    }
-                    for (v, d) in a.iter_mut().zip(&action_spec.dims) {
-                        *v = v.clamp(d.min, d.max);
-                    }
-                    let frame = encode_motion(
-                        MotionCommand {
-                            velocity_mps: a[0],
-                            turn_radps: a[1],
-                        },
-                        profile,
-                    );
-                    // What the recorder's /teleop/command says: the 0x413 decoded.
-                    if let Ok(RmpMessage::Command(counts)) = decode(&frame, profile) {
-                        let m = counts.motion(profile);
-                        a = [m.velocity_mps, m.turn_radps];
-                    }
-                    run.send(t_ns, &frame)?;
-                    (a, None, out.done)
-                }
-            };
-            let is_still = obs.v_mps.abs() < spec.end.still_speed_mps
-                && obs.omega_radps.abs() < spec.end.still_turn_radps;
-            still = if is_still { still.saturating_add(1) } else { 0 };
+            let c = out.command;
+            let requested = [c.velocity_mps, c.turn_radps];
+            let mut a = requested;
+            if !a.iter().all(|v| v.is_finite()) {
+                failure = Some(format!("non-finite command ({}, {})", a[0], a[1]));
+                a = [0.0, 0.0];
+            }
+            for (v, d) in a.iter_mut().zip(&action_spec.dims) {
+                *v = v.clamp(d.min, d.max);
+            }
+            let frame = encode_motion(
+                MotionCommand {
+                    velocity_mps: a[0],
+                    turn_radps: a[1],
+                },
+                profile,
+            );
+            // What the recorder's /teleop/command says: the 0x413 decoded.
+            if let Ok(RmpMessage::Command(counts)) = decode(&frame, profile) {
+                let m = counts.motion(profile);
+                a = [m.velocity_mps, m.turn_radps];
+            }
+            rec.teleop_sends(bus, &frame)?;
             steps.push(WorldStep {
                 step_index: k,
                 time_s,
@@ -1117,88 +898,131 @@ impl PositioningWorld {
                 z,
                 a,
                 a_requested: requested,
-                prediction,
+                prediction: None,
             });
             if let Some(message) = failure {
-                break EndReason::ControllerFailed { message };
+                break DemonstrationEnd::TeacherFailed { message };
             }
-            if done {
-                break EndReason::ControllerDone;
-            }
-            if spec.end.end_on_success
-                && self
-                    .task
-                    .is_success(&state, &context)
-                    .map_err(|source| Error::Task {
-                        what: "testing success",
-                        source,
-                    })?
-            {
-                break EndReason::Success;
-            }
-            if spec
-                .end
-                .still_steps
-                .is_some_and(|n| still >= n && time_s + 1e-9 >= spec.end.min_duration_s)
-            {
-                break EndReason::Stopped;
+            if out.done {
+                break DemonstrationEnd::TeacherDone;
             }
             k += 1;
             if k >= max_steps {
-                break EndReason::MaxDuration;
+                break DemonstrationEnd::MaxDuration;
             }
         };
+        Ok((steps, end))
+    }
 
-        // Stop the robot (the runtime's stop command, or the teleop
-        // program's last zero frame), then end the episode.
-        let end_ns = run.now_ns + END_DELAY_NS;
-        run.advance_to(end_ns)?;
-        let already_stopped = run.core.as_ref().is_some_and(|c| c.ended().is_some());
-        match run.core.as_mut() {
-            Some(_) if already_stopped => {}
-            Some(core) => {
-                let out = core.request_stop(end_ns);
-                run.emit(&out)?;
-            }
-            None => run.send(end_ns, &encode_motion(MotionCommand::default(), profile))?,
+    /// Runs one execution of `policy` (the policy of `bundle`, already
+    /// verified) through the runtime's own loop over the plant bus (module
+    /// documentation). Deterministic: the same configuration, spec and
+    /// bundle give the same steps and the same log bytes, and the log
+    /// replays through the control core bit for bit.
+    pub fn run_execution(
+        &self,
+        spec: &EpisodeSpec,
+        policy: &Policy,
+        bundle: &BundleFile,
+    ) -> Result<EpisodeResult, Error> {
+        spec.validate()?;
+        if spec.kind != EpisodeKind::Execution {
+            return Err(Error::WrongKind {
+                expected: "execution",
+            });
         }
-        if let Some(log) = run.log.as_mut() {
-            log.episode(
-                end_ns,
-                &self.episode_event(spec, EpisodeEventKind::Stop, Some(end.as_text())),
-            )?;
-        }
-        let cycle_stats = run.asm.stats();
-        let (metrics, odometry_metrics) = self.metrics(&steps, &context, start_ns)?;
-        let log = match run.log.take() {
-            Some(mut log) => {
-                let (frames, teleop_commands) = log.counts();
-                match run.core.as_ref() {
-                    Some(core) => log.metadata(
-                        RUN_SUMMARY_METADATA_NAME,
-                        run_summary(core, &end, &spec.goal, end_ns - start_ns, log.sent()),
-                    )?,
-                    None => log.metadata(
-                        lfd_log::RECORDER_STATS_METADATA_NAME,
-                        recorder_stats(
-                            &end,
-                            end_ns - base_ns,
-                            frames,
-                            teleop_commands,
-                            &cycle_stats,
-                        ),
-                    )?,
-                }
-                let bytes = log.finish()?;
-                Some(EpisodeLog {
-                    sha256: lfd_feedback::sha256_hex(&bytes),
-                    bytes,
-                    frames,
-                    teleop_commands,
-                })
-            }
-            None => None,
+        let profile = &self.config.profile;
+        let task = lfd_task::task_by_name(&self.config.task).map_err(|source| Error::Task {
+            what: "choosing the runtime's task",
+            source,
+        })?;
+        let mut control = ControlConfig {
+            end_rule: EXECUTION_END_RULE,
+            ..ControlConfig::default()
         };
+        control.max_duration_ns = Some((spec.max_duration_s * 1e9).round() as u64);
+        let mut cfg = RunConfig::new(
+            format!("episode-{}.mcap", spec.episode_id).into(),
+            spec.episode_id,
+            spec.goal,
+        );
+        cfg.runtime = SIM_RUNTIME_NAME.into();
+        cfg.primitive = spec.primitive.clone();
+        cfg.writer.compression = spec.record_log;
+        let mut meta = lfd_runtime::log_metadata(profile, task.as_ref(), &cfg, SIM_IFACE, bundle);
+        self.put_sim_extras(&mut meta, spec);
+        let setup = ControlSetup::new(
+            task,
+            spec.context(),
+            profile.clone(),
+            policy.action_spec(),
+            control,
+        )
+        .map_err(|source| Error::Control { source })?;
+        let mut bus = self.plant_bus(spec)?;
+        let mut trace = StepTrace::default();
+        let label = cfg.out.clone();
+        let (summary, log) = if spec.record_log {
+            let mut w = LogWriter::from_writer(
+                Cursor::new(Vec::with_capacity(256 * 1024)),
+                &label,
+                &meta,
+                cfg.writer,
+            )
+            .map_err(|source| Error::Log {
+                what: "starting the log",
+                source,
+            })?;
+            let s =
+                lfd_runtime::run_into(&mut bus, &mut w, setup, policy, bundle, &cfg, &mut trace)?;
+            let bytes = w
+                .finish_into_inner()
+                .map_err(|source| Error::Log {
+                    what: "finishing the log",
+                    source,
+                })?
+                .into_inner();
+            let frames = s.frames_received;
+            (s, Some(EpisodeLog::new(bytes, frames, 0)))
+        } else {
+            let mut w = LogWriter::from_writer(Discard::default(), &label, &meta, cfg.writer)
+                .map_err(|source| Error::Log {
+                    what: "starting the log",
+                    source,
+                })?;
+            let s =
+                lfd_runtime::run_into(&mut bus, &mut w, setup, policy, bundle, &cfg, &mut trace)?;
+            (s, None)
+        };
+        let end = match &summary.end {
+            lfd_runtime::RunEnd::Episode(r) => EpisodeEnd::Execution(*r),
+            lfd_runtime::RunEnd::BusError(message) => {
+                return Err(Error::Bus {
+                    message: message.clone(),
+                });
+            }
+        };
+        let steps = execution_steps(
+            policy,
+            self.task.as_ref(),
+            &spec.context(),
+            &trace.steps,
+            &bus,
+        )?;
+        let start_ns = bus.start_ns();
+        self.result(spec, start_ns, steps, end, summary.cycles, log)
+    }
+
+    fn result(
+        &self,
+        spec: &EpisodeSpec,
+        start_ns: u64,
+        steps: Vec<WorldStep>,
+        end: EpisodeEnd,
+        cycle_stats: CycleStats,
+        log: Option<EpisodeLog>,
+    ) -> Result<EpisodeResult, Error> {
+        let (metrics, odometry_metrics) = self.metrics(&steps, &spec.context(), start_ns)?;
         Ok(EpisodeResult {
             episode_id: spec.episode_id,
             kind: spec.kind,
@@ -1262,127 +1086,97 @@ impl PositioningWorld {
     }
 }
 
-/// Name of the metadata record with the runtime's configuration (as
-/// `lfd-run` writes it).
-pub const RUN_METADATA_NAME: &str = "lfd.run";
-/// Name of the metadata record with an execution's final counters (as
-/// `lfd-run` writes it).
-pub const RUN_SUMMARY_METADATA_NAME: &str = "run_summary";
-
-/// The `lfd.run` record: the keys `lfd-run` writes, so a replay of the
-/// control core finds what it needs (`runtime` is `lfd-sim`).
-fn run_metadata(
-    core: &ControlCore<Mailbox>,
-    spec: &EpisodeSpec,
-    bundle_sha256: Option<&str>,
-) -> Result<BTreeMap<String, String>, Error> {
-    let setup = core.setup();
-    let json = |v: &dyn erased::Json| v.json();
-    let mut m = BTreeMap::new();
-    m.insert("runtime".into(), "lfd-sim".into());
-    m.insert("start_time_ns".into(), core.start_time_ns().to_string());
-    m.insert("iface".into(), SIM_IFACE.into());
-    m.insert("task".into(), setup.task().name().to_owned());
-    m.insert("task_version".into(), setup.task().version().to_string());
-    m.insert("control_config".into(), json(setup.config())?);
-    m.insert("limits".into(), json(setup.limits())?);
-    if let Some(a) = &spec.attachment {
-        m.insert("bundle_name".into(), a.name.clone());
-    }
-    if let Some(h) = bundle_sha256 {
-        m.insert("bundle_sha256".into(), h.to_owned());
-    }
-    Ok(m)
-}
-
-mod erased {
-    use crate::Error;
-
-    pub(super) trait Json {
-        fn json(&self) -> Result<String, Error>;
-    }
-
-    impl<T: serde::Serialize> Json for T {
-        fn json(&self) -> Result<String, Error> {
-            serde_json::to_string(self).map_err(|e| Error::Json {
-                what: "the runtime's configuration",
-                message: e.to_string(),
-            })
-        }
-    }
-}
-
-/// What went out on `/can/tx`.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Sent {
-    pub(crate) frames: u64,
-    pub(crate) moving: u64,
-    pub(crate) last_ns: Option<u64>,
-    pub(crate) max_gap_ns: u64,
-}
-
-/// The `run_summary` record with the keys `lfd-run` writes.
-fn run_summary(
-    core: &ControlCore<Mailbox>,
-    end: &EndReason,
-    goal: &Goal,
-    duration_ns: u64,
-    sent: Sent,
-) -> BTreeMap<String, String> {
-    let pose = core.pose();
-    let mut m = BTreeMap::new();
-    m.insert("end".into(), end.as_text());
-    let success = lfd_task::task_by_name(core.setup().task().name())
-        .ok()
-        .and_then(|t| {
-            t.is_success(
-                &RobotState::from_pose(pose.x_m, pose.y_m, pose.theta_rad, 0.0, 0.0),
-                &goal_context(goal),
-            )
-            .ok()
+/// The steps of an execution as the world reports them: every step the
+/// runtime took with a measured state, with the true pose at its command.
+/// A step the core did not drive (its stop) has no `z` of the core's; it
+/// gets the task's observation of the same state, as the converter does.
+fn execution_steps(
+    policy: &Policy,
+    task: &dyn Task,
+    context: &TaskContext,
+    outs: &[StepOutput],
+    bus: &PlantBus,
+) -> Result<Vec<WorldStep>, Error> {
+    if outs.len() != bus.sent.len() {
+        return Err(Error::Bus {
+            message: format!(
+                "{} steps but {} frames on the bus",
+                outs.len(),
+                bus.sent.len()
+            ),
         });
-    m.insert(
-        "success".into(),
-        success.map_or_else(|| "unknown".into(), |b| b.to_string()),
-    );
-    m.insert(
-        "duration_s".into(),
-        format!("{:.3}", duration_ns as f64 * 1e-9),
-    );
-    m.insert(
-        "goal_distance_m".into(),
-        format!("{:.4}", (goal.x_m - pose.x_m).hypot(goal.y_m - pose.y_m)),
-    );
-    m.insert("frames_sent".into(), sent.frames.to_string());
-    m.insert("moving_frames".into(), sent.moving.to_string());
-    let c = core.stats();
-    m.insert(
-        "frames_received".into(),
-        core.cycle_stats().cycles.to_string(),
-    );
-    for (k, v) in [
-        ("steps", c.steps),
-        ("drive_steps", c.drive_steps),
-        ("limited_steps", c.limited_steps),
-        ("hold_steps", c.hold_steps),
-        ("stop_steps", c.stop_steps),
-        ("cycles", c.cycles),
-        ("fresh_cycles", c.fresh_cycles),
-        ("dropped_cycles", c.dropped_cycles),
-        ("stale_events", c.stale_events),
-        ("overruns", c.overruns),
-        ("max_compute_ns", c.max_compute_ns),
-        ("fault_frames", c.fault_frames),
-    ] {
-        m.insert(k.into(), v.to_string());
     }
-    m
+    let start_ns = bus.start_ns();
+    let mut steps = Vec::with_capacity(outs.len());
+    for (k, (out, sent)) in outs.iter().zip(&bus.sent).enumerate() {
+        let r = &out.record;
+        let Some(state) = r.state else { continue };
+        let prediction = match (r.mode, r.support_distance) {
+            (StepMode::Drive, Some(d)) => Some(PredictionRecord {
+                support_distance: d,
+                support_class: support_class(policy, r.sub_policy_index, d),
+                predicting_point_id: r.predicting_point_id.unwrap_or(0),
+                nearest_point_id: r.nearest_point_id.unwrap_or(0),
+                predicting_sq_distance: r.predicting_sq_distance.unwrap_or(f64::NAN),
+                critique_scale: r.critique_scale.unwrap_or(f64::NAN),
+                sub_policy: r.sub_policy.clone(),
+                sub_policy_index: r.sub_policy_index,
+                selection_probability: r.selection_probability,
+            }),
+            _ => None,
+        };
+        let a_requested = match r.a_policy.as_deref() {
+            Some([v, w]) => [*v, *w],
+            _ => r.a,
+        };
+        steps.push(WorldStep {
+            step_index: k as u64,
+            time_s: out.time_ns.saturating_sub(start_ns) as f64 * 1e-9,
+            time_ns: out.time_ns,
+            odom_pose: state.pose,
+            true_pose: sent.true_pose,
+            v_mps: state.v_mps,
+            omega_radps: state.omega_radps,
+            z: match &r.z {
+                Some(z) => z.clone(),
+                None => task
+                    .observation(
+                        &RobotState::from_pose(
+                            state.pose.x_m,
+                            state.pose.y_m,
+                            state.pose.theta_rad,
+                            state.v_mps,
+                            state.omega_radps,
+                        ),
+                        context,
+                    )
+                    .map_err(|source| Error::Task {
+                        what: "observing a stop step",
+                        source,
+                    })?,
+            },
+            a: r.a,
+            a_requested,
+            prediction,
+        });
+    }
+    Ok(steps)
+}
+
+/// The display class of a support distance under the predicting
+/// sub-policy's statistics (the first sub-policy when none is named).
+fn support_class(policy: &Policy, sub_policy: Option<usize>, distance: f64) -> SupportClass {
+    let subs = policy.sub_policies();
+    sub_policy
+        .and_then(|i| subs.get(i))
+        .or_else(|| subs.first())
+        .map_or(SupportClass::LightBlue, |s| s.support().classify(distance))
 }
 
 /// The final counters, with the keys `lfd-record` writes (a simulated bus
 /// drops nothing).
 fn recorder_stats(
-    end: &EndReason,
+    end: &EpisodeEnd,
     elapsed_ns: u64,
     frames: u64,
     teleop_commands: u64,

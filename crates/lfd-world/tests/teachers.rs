@@ -9,12 +9,12 @@ use lfd_feedback::{AnnotationFile, Feedback, FeedbackSession, Segment, default_o
 use lfd_log::Goal;
 use lfd_policy::SupportClass;
 use lfd_rmp::{IncrementalTeleop, RobotProfile, TeleopIncrements, TeleopInput, TeleopScript};
-use lfd_sim::{
+use lfd_task::{Task, task_by_name};
+use lfd_world::{
     DemonstrationTeacherConfig, EpisodeSpec, FeedbackStyle, FeedbackTeacher, FeedbackTeacherConfig,
-    GoalBounds, GoalSetKind, PolicyController, PositioningWorld, ReviewPoint, ReviewView, Verdict,
+    GoalBounds, GoalSetKind, PositioningWorld, ReviewPoint, ReviewView, Verdict,
     baseline_demonstration_goals, write_file_atomically,
 };
-use lfd_task::{Task, task_by_name};
 
 fn world() -> PositioningWorld {
     PositioningWorld::positioning().expect("world")
@@ -74,9 +74,9 @@ fn demonstration_teacher_is_its_key_presses() {
     let spec = EpisodeSpec::demonstration(0, goal, 5, "sim-teleop");
     let profile = w.config().profile.clone();
     let mut teacher =
-        lfd_sim::DemonstrationTeacher::new(DemonstrationTeacherConfig::default(), &profile, 6)
+        lfd_world::DemonstrationTeacher::new(DemonstrationTeacherConfig::default(), &profile, 6)
             .expect("teacher");
-    let res = w.run_episode(&spec, &mut teacher).expect("runs");
+    let res = w.run_demonstration(&spec, &mut teacher).expect("runs");
     let keys = teacher.keys();
     assert!(keys.len() >= 5);
     // Human pace: at least 100 ms between two presses.
@@ -115,8 +115,8 @@ fn demonstration_teacher_is_its_key_presses() {
         },
         ..DemonstrationTeacherConfig::default()
     };
-    let mut coarse = lfd_sim::DemonstrationTeacher::new(cfg, &profile, 6).expect("teacher");
-    let res = w.run_episode(&spec, &mut coarse).expect("runs");
+    let mut coarse = lfd_world::DemonstrationTeacher::new(cfg, &profile, 6).expect("teacher");
+    let res = w.run_demonstration(&spec, &mut coarse).expect("runs");
     assert!(
         res.steps
             .iter()
@@ -127,7 +127,7 @@ fn demonstration_teacher_is_its_key_presses() {
         key_interval_s: [0.3, 0.1],
         ..DemonstrationTeacherConfig::default()
     };
-    let e = lfd_sim::DemonstrationTeacher::new(bad, &profile, 1).expect_err("bad range");
+    let e = lfd_world::DemonstrationTeacher::new(bad, &profile, 1).expect_err("bad range");
     assert!(e.to_string().contains("key_interval_s"), "{e}");
 }
 
@@ -141,15 +141,14 @@ fn feedback_annotations_are_valid_for_their_executions() {
     let teacher = FeedbackTeacher::new(FeedbackTeacherConfig::default(), &ops, 3).expect("teacher");
     let mut session = FeedbackSession::new(positioning(), ops.clone()).expect("session");
     let goals = GoalBounds::POSITIONING.sample(GoalSetKind::Practice, 99, 8);
-    let dir = std::env::temp_dir().join(format!("lfd-sim-teachers-{}", std::process::id()));
+    let bundle = support::bundle(&policy);
+    let dir = std::env::temp_dir().join(format!("lfd-world-teachers-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let mut annotated = 0;
     let mut verdicts = Vec::new();
     for (i, g) in goals.iter().enumerate() {
         let spec = EpisodeSpec::execution(100 + i as u32, *g, 700 + i as u64);
-        let res = w
-            .run_episode(&spec, &mut PolicyController::new(&policy))
-            .expect("runs");
+        let res = w.run_execution(&spec, &policy, &bundle).expect("runs");
         let view = ReviewView::from_episode(&res, task.as_ref()).expect("view");
         let review = teacher.review(&view);
         assert_eq!(review, teacher.review(&view), "deterministic");
@@ -425,9 +424,8 @@ fn feedback_teacher_sees_only_the_review_view() {
     let demos = support::demonstrations(&w, &baseline_demonstration_goals()[..3], 2);
     let policy = support::fit(support::dataset(&demos));
     let spec = EpisodeSpec::execution(7, baseline_demonstration_goals()[4], 8);
-    let res = w
-        .run_episode(&spec, &mut PolicyController::new(&policy))
-        .expect("runs");
+    let bundle = support::bundle(&policy);
+    let res = w.run_execution(&spec, &policy, &bundle).expect("runs");
     let mut altered = res.clone();
     for s in &mut altered.steps {
         if let Some(p) = s.prediction.as_mut() {

@@ -1,19 +1,21 @@
 //! The positioning world: determinism, the log format, the converter's step
-//! rule, odometry-only observations, runtime limits and episode ends.
+//! rule, executions run by the runtime's own loop (and replayed bit for
+//! bit), odometry-only observations, runtime limits and episode ends.
 
 mod support;
 
 use std::path::Path;
 
+use lfd_control::EndReason;
+use lfd_log::execution::{POLICY_STEP_TOPIC, RUN_EVENT_TOPIC};
 use lfd_log::{Direction, EpisodeEventKind, EpisodeKind, Goal, LogReader, LogRecord};
 use lfd_rmp::{CycleAssembler, MotionCommand, Odometry, Pose2, RobotProfile, id};
-use lfd_sim::{
-    ControlError, ControlInput, ControlOutput, Controller, DEMONSTRATION_GOALS,
-    DemonstrationTeacher, DemonstrationTeacherConfig, EndReason, EpisodeResult, EpisodeSpec,
-    NoiseConfig, POLICY_STEP_TOPIC, PolicyController, PositioningWorld, RUN_EVENT_TOPIC,
-    WorldConfig, step_offset_ns,
-};
 use lfd_task::{RobotState, Task};
+use lfd_world::{
+    ControlError, ControlInput, ControlOutput, Controller, DEMONSTRATION_GOALS, DemonstrationEnd,
+    DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeEnd, EpisodeResult, EpisodeSpec,
+    NoiseConfig, PositioningWorld, WorldConfig, step_offset_ns,
+};
 
 fn world() -> PositioningWorld {
     PositioningWorld::positioning().expect("world")
@@ -32,7 +34,7 @@ fn demonstration(
         teacher_seed,
     )
     .expect("teacher");
-    world.run_episode(&spec, &mut teacher).expect("runs")
+    world.run_demonstration(&spec, &mut teacher).expect("runs")
 }
 
 /// Drives with a fixed function of time.
@@ -174,7 +176,7 @@ fn demonstration_log_has_the_recorders_channels() {
     assert_eq!(times, sorted);
     times.clear();
     // lfd-log's own summary agrees.
-    let dir = std::env::temp_dir().join(format!("lfd-sim-world-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("lfd-world-world-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let path = dir.join("demo.mcap");
     log.write_to(&path).expect("writes");
@@ -188,7 +190,7 @@ fn demonstration_log_has_the_recorders_channels() {
 /// the first 0x404, grid `t_k = start + round(k * 1e9 / 30)`, state of the
 /// latest cycle closed at or before `t_k`, action of the latest command at
 /// or before it.
-fn converter_rows(bytes: &[u8], kind: EpisodeKind) -> Vec<(Pose2, f64, f64, [f64; 2])> {
+fn converter_rows(bytes: &[u8]) -> Vec<(Pose2, f64, f64, [f64; 2])> {
     let p = RobotProfile::rmp200();
     let r = read(bytes);
     let start = r.episodes[0].0;
@@ -211,21 +213,11 @@ fn converter_rows(bytes: &[u8], kind: EpisodeKind) -> Vec<(Pose2, f64, f64, [f64
             }
         }
     }
-    let actions: Vec<(u64, [f64; 2])> = match kind {
-        EpisodeKind::Demonstration => r
-            .teleop
-            .iter()
-            .map(|(t, c)| (*t, [c.velocity_mps, c.turn_radps]))
-            .collect(),
-        EpisodeKind::Execution => r
-            .policy
-            .iter()
-            .map(|(t, v)| {
-                let a = v["a"].as_array().expect("a");
-                (*t, [a[0].as_f64().expect("v"), a[1].as_f64().expect("w")])
-            })
-            .collect(),
-    };
+    let actions: Vec<(u64, [f64; 2])> = r
+        .teleop
+        .iter()
+        .map(|(t, c)| (*t, [c.velocity_mps, c.turn_radps]))
+        .collect();
     let mut rows = Vec::new();
     for k in 0.. {
         let t = start + step_offset_ns(k);
@@ -240,7 +232,7 @@ fn converter_rows(bytes: &[u8], kind: EpisodeKind) -> Vec<(Pose2, f64, f64, [f64
 }
 
 fn check_rows_match(res: &EpisodeResult, task: &dyn Task) {
-    let rows = converter_rows(&res.log.as_ref().expect("log").bytes, res.kind);
+    let rows = converter_rows(&res.log.as_ref().expect("log").bytes);
     assert_eq!(rows.len(), res.steps.len(), "one row per step");
     for (s, (pose, v, w, a)) in res.steps.iter().zip(&rows) {
         assert_eq!(s.odom_pose, *pose, "step {}", s.step_index);
@@ -257,61 +249,54 @@ fn check_rows_match(res: &EpisodeResult, task: &dyn Task) {
 }
 
 #[test]
-fn steps_are_the_rows_the_converter_makes_of_the_log() {
+fn demonstration_steps_are_the_rows_the_converter_makes_of_the_log() {
     let w = world();
     let demo = demonstration(&w, DEMONSTRATION_GOALS[3], 5, 6);
+    assert_eq!(demo.kind, EpisodeKind::Demonstration);
     check_rows_match(&demo, w.task());
-    // An execution, with the policy fitted on two demonstrations.
-    let demos = support::demonstrations(&w, &DEMONSTRATION_GOALS[..2], 9);
+}
+
+/// A policy fitted on two demonstrations, and its bundle.
+fn fitted(w: &PositioningWorld) -> (lfd_policy::Policy, lfd_runtime::BundleFile) {
+    let demos = support::demonstrations(w, &DEMONSTRATION_GOALS[..2], 9);
     let policy = support::fit(support::dataset(&demos));
-    let spec = EpisodeSpec::execution(40, DEMONSTRATION_GOALS[0], 3)
-        .with_bundle("policy.lfdb", vec![1, 2, 3]);
-    let exec = w
-        .run_episode(&spec, &mut PolicyController::new(&policy))
-        .expect("runs");
-    check_rows_match(&exec, w.task());
-    let r = read(&exec.log.as_ref().expect("log").bytes);
-    // lfd-run's channels: one record and one /can/tx command per step, and
-    // the stop command 1 ms after the last step.
-    assert_eq!(r.policy.len(), exec.steps.len() + 1);
-    assert_eq!(r.tx.len(), exec.steps.len() + 1);
-    assert!(
-        r.rx.iter().all(|(_, f)| f.id != id::COMMAND),
-        "commands are sent, not received"
-    );
+    let bundle = support::bundle(&policy);
+    (policy, bundle)
+}
+
+#[test]
+fn executions_run_the_runtimes_loop_and_replay_bit_for_bit() {
+    let w = world();
+    let (policy, bundle) = fitted(&w);
+    let spec = EpisodeSpec::execution(40, DEMONSTRATION_GOALS[0], 3);
+    let exec = w.run_execution(&spec, &policy, &bundle).expect("runs");
+    let again = w.run_execution(&spec, &policy, &bundle).expect("runs");
+    assert_eq!(exec, again, "same inputs, same episode and log bytes");
+    let log = exec.log.as_ref().expect("log");
+    let r = read(&log.bytes);
+    // lfd-run's channels: one /policy/step and one /can/tx command per
+    // step, the bundle attached, nothing received on 0x413.
+    assert_eq!(r.policy.len(), r.tx.len());
+    assert_eq!(r.policy.len(), exec.steps.len(), "every step had a state");
+    assert!(r.rx.iter().all(|(_, f)| f.id != id::COMMAND));
     assert!(r.teleop.is_empty());
     assert_eq!(
         r.attachments,
-        vec![("policy.lfdb".to_owned(), vec![1, 2, 3])]
+        vec![("policy.lfdb".to_owned(), bundle.bytes.clone())]
     );
     for ((t, v), s) in r.policy.iter().zip(&exec.steps) {
         assert_eq!(*t, s.time_ns);
-        let p = s.prediction.as_ref();
-        assert_eq!(v["step"].as_u64(), Some(s.step_index));
-        assert_eq!(v["mode"], "drive");
-        assert_eq!(v["trigger"], "tick");
-        assert_eq!(
-            v["predicting_point_id"].as_u64(),
-            p.map(|p| p.predicting_point_id)
-        );
-        assert_eq!(
-            v["support_distance"].as_f64(),
-            p.map(|p| p.support_distance)
-        );
-        assert_eq!(v["critique_scale"].as_f64(), p.map(|p| p.critique_scale));
-        assert_eq!(v["sub_policy"].as_str(), Some("demonstration"));
-        assert_eq!(v["sub_policy_index"].as_u64(), Some(0));
-        assert_eq!(v["last_compute_ns"].as_u64(), Some(0));
+        assert_eq!(v["last_compute_ns"].as_u64(), Some(0), "virtual clock");
+        if v["mode"] == "drive" {
+            let p = s.prediction.as_ref().expect("a drive step predicted");
+            assert_eq!(
+                v["predicting_point_id"].as_u64(),
+                Some(p.predicting_point_id)
+            );
+            assert_eq!(v["critique_scale"].as_f64(), Some(p.critique_scale));
+            assert_eq!(v["sub_policy"].as_str(), Some("demonstration"));
+        }
     }
-    let (t_stop, stop) = r.policy.last().expect("stop record");
-    assert_eq!(stop["mode"], "stop");
-    assert_eq!(stop["trigger"], "stop_request");
-    assert_eq!(
-        *t_stop,
-        exec.steps.last().expect("steps").time_ns + lfd_sim::END_DELAY_NS
-    );
-    assert_eq!(r.tx.last().map(|(_, f)| f.data), Some([0; 8]));
-    assert!(r.events.iter().any(|(_, e)| e["event"] == "episode_ended"));
     let run = &r
         .metadata
         .iter()
@@ -320,11 +305,31 @@ fn steps_are_the_rows_the_converter_makes_of_the_log() {
         .1;
     assert_eq!(run["runtime"], "lfd-sim");
     assert_eq!(run["start_time_ns"], exec.start_ns.to_string());
-    assert!(run["limits"].starts_with('{') && run["control_config"].starts_with('{'));
+    assert_eq!(run["bundle_sha256"], bundle.sha256);
     assert!(r.metadata.iter().any(|(n, _)| n == "run_summary"));
-    // The first command has no time since a previous one: the runtime's
-    // acceleration budget makes it zero.
-    assert_eq!(exec.steps[0].a, [0.0, 0.0]);
+    // The episode ended by the core's rule, with its stop command last.
+    assert!(
+        matches!(
+            exec.end,
+            EpisodeEnd::Execution(EndReason::GoalReached | EndReason::AtRestNotAtGoal)
+        ),
+        "{:?}",
+        exec.end
+    );
+    assert_eq!(
+        r.tx.last().map(|(_, f)| f.data[..4].to_vec()),
+        Some(vec![0; 4])
+    );
+    assert_eq!(
+        r.episodes[1].1.reason.as_deref(),
+        Some(exec.end.as_text().as_str())
+    );
+    // The log alone replays through the control core, bit for bit.
+    let report =
+        lfd_runtime::replay_reader(log.bytes.as_slice(), Path::new("exec.mcap")).expect("replays");
+    assert!(report.is_exact(), "{report:?}");
+    assert_eq!(report.commands_compared, r.tx.len() as u64);
+    assert!(report.commands_compared > 30);
 }
 
 #[test]
@@ -332,15 +337,9 @@ fn observations_come_from_odometry_not_the_true_pose() {
     let mut cfg = WorldConfig::positioning();
     cfg.noise = NoiseConfig::level(5.0);
     let w = PositioningWorld::new(cfg).expect("world");
+    let (policy, bundle) = fitted(&w);
     let spec = EpisodeSpec::execution(1, DEMONSTRATION_GOALS[0], 77).without_log();
-    let mut drive = Scripted(|t| {
-        if t < 4.0 {
-            cmd(0.6, 0.4)
-        } else {
-            cmd(0.0, 0.0)
-        }
-    });
-    let res = w.run_episode(&spec, &mut drive).expect("runs");
+    let res = w.run_execution(&spec, &policy, &bundle).expect("runs");
     let last = res.steps.last().expect("steps");
     let drift =
         (last.odom_pose.x_m - last.true_pose.x_m).hypot(last.odom_pose.y_m - last.true_pose.y_m);
@@ -348,7 +347,7 @@ fn observations_come_from_odometry_not_the_true_pose() {
         drift > 0.005,
         "slip should separate odometry and truth, drift {drift}"
     );
-    for s in &res.steps {
+    for s in res.steps.iter().filter(|s| !s.z.is_empty()) {
         assert_eq!(
             s.z,
             w.task().observation(&s.state(), &res.context()).expect("z")
@@ -363,15 +362,9 @@ fn observations_come_from_odometry_not_the_true_pose() {
 #[test]
 fn executions_are_held_to_the_runtime_limits() {
     let w = world();
+    let (policy, bundle) = fitted(&w);
     let spec = EpisodeSpec::execution(2, DEMONSTRATION_GOALS[1], 1).without_log();
-    let mut wild = Scripted(|t| {
-        if (t * 3.0) as i64 % 2 == 0 {
-            cmd(9.0, -9.0)
-        } else {
-            cmd(-9.0, 9.0)
-        }
-    });
-    let res = w.run_episode(&spec, &mut wild).expect("runs");
+    let res = w.run_execution(&spec, &policy, &bundle).expect("runs");
     let spec_a = w.task().action_spec();
     let mut prev = [0.0, 0.0];
     for s in &res.steps {
@@ -383,57 +376,37 @@ fn executions_are_held_to_the_runtime_limits() {
                 s.step_index,
                 s.a
             );
+            // The runtime's budget is per elapsed time; steps are 1/30 s
+            // apart, so one step's change stays within max_accel / 30
+            // (with the wire counts' rounding).
             let eta = d.max_accel * spec_a.control_period_s;
             assert!(
-                (s.a[i] - prev[i]).abs() <= eta + 1e-12,
+                (s.a[i] - prev[i]).abs() <= eta * 1.05 + 0.01,
                 "step {}: {:?} after {prev:?}",
                 s.step_index,
                 s.a
             );
         }
-        assert!(s.a_requested[0].abs() == 9.0);
         prev = s.a;
     }
-    assert_eq!(res.end, EndReason::MaxDuration);
-    assert_eq!(res.steps.len(), 600, "20 s at 30 Hz");
+    // (The loop above starts from rest: the first command too is within
+    // one step's budget of zero.)
 }
 
 #[test]
-fn episodes_end_by_their_rules() {
+fn demonstrations_end_by_the_teacher_or_the_time() {
     let w = world();
-    // Never moves: still from the start, so it ends 15 steps after 1 s.
-    let spec = EpisodeSpec::execution(3, DEMONSTRATION_GOALS[0], 1).without_log();
+    let spec = EpisodeSpec::demonstration(3, DEMONSTRATION_GOALS[0], 1, "script");
+    // A teacher that never says it is done: 40 s at 30 Hz.
     let res = w
-        .run_episode(&spec, &mut Scripted(|_| cmd(0.0, 0.0)))
+        .run_demonstration(&spec, &mut Scripted(|_| cmd(0.0, 0.0)))
         .expect("runs");
-    assert_eq!(res.end, EndReason::Stopped);
     assert_eq!(
-        res.steps.len(),
-        31,
-        "steps 0..=30: 15 still steps and t >= 1 s"
+        res.end,
+        EpisodeEnd::Demonstration(DemonstrationEnd::MaxDuration)
     );
-    assert!(!res.success());
-    // Drives, stops: ends half a second after the robot came to rest.
-    let res = w
-        .run_episode(
-            &spec,
-            &mut Scripted(|t| {
-                if t < 2.0 {
-                    cmd(0.8, 0.0)
-                } else {
-                    cmd(0.0, 0.0)
-                }
-            }),
-        )
-        .expect("runs");
-    assert_eq!(res.end, EndReason::Stopped);
-    let rest_from = res
-        .steps
-        .iter()
-        .position(|s| s.time_s > 2.0 && s.v_mps.abs() < 0.02)
-        .expect("rests");
-    assert_eq!(res.steps.len() - rest_from, 15);
-    // A controller that fails is stopped, and the step records the stop.
+    assert_eq!(res.steps.len(), 1200);
+    // A teacher that fails is answered with a zero command.
     struct Failing;
     impl Controller for Failing {
         fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
@@ -445,34 +418,42 @@ fn episodes_end_by_their_rules() {
             Ok(ControlOutput::command(cmd(0.5, 0.0)))
         }
     }
-    let res = w.run_episode(&spec, &mut Failing).expect("runs");
+    let res = w.run_demonstration(&spec, &mut Failing).expect("runs");
     assert_eq!(
         res.end,
-        EndReason::ControllerFailed {
+        EpisodeEnd::Demonstration(DemonstrationEnd::TeacherFailed {
             message: "boom".into()
-        }
+        })
     );
     assert_eq!(res.steps.len(), 21);
     assert_eq!(res.steps[20].a, [0.0, 0.0]);
     // A non-finite command too.
     let res = w
-        .run_episode(&spec, &mut Scripted(|_| cmd(f64::NAN, 0.0)))
+        .run_demonstration(&spec, &mut Scripted(|_| cmd(f64::NAN, 0.0)))
         .expect("runs");
-    assert!(matches!(res.end, EndReason::ControllerFailed { .. }));
+    assert!(matches!(
+        res.end,
+        EpisodeEnd::Demonstration(DemonstrationEnd::TeacherFailed { .. })
+    ));
     assert_eq!(res.steps.len(), 1);
-    // Bad specs are errors.
+    // Bad specs are errors; so is a spec of the other kind.
     let mut bad = spec.clone();
     bad.goal.x_m = f64::INFINITY;
     assert!(
-        w.run_episode(&bad, &mut Scripted(|_| cmd(0.0, 0.0)))
+        w.run_demonstration(&bad, &mut Scripted(|_| cmd(0.0, 0.0)))
             .is_err()
     );
     let mut bad = spec;
-    bad.end.max_duration_s = -1.0;
+    bad.max_duration_s = -1.0;
     let e = w
-        .run_episode(&bad, &mut Scripted(|_| cmd(0.0, 0.0)))
-        .expect_err("bad rule");
+        .run_demonstration(&bad, &mut Scripted(|_| cmd(0.0, 0.0)))
+        .expect_err("bad duration");
     assert!(e.to_string().contains("max_duration_s"), "{e}");
+    let exec = EpisodeSpec::execution(3, DEMONSTRATION_GOALS[0], 1);
+    assert!(
+        w.run_demonstration(&exec, &mut Scripted(|_| cmd(0.0, 0.0)))
+            .is_err()
+    );
 }
 
 #[test]
@@ -488,8 +469,8 @@ fn worlds_refuse_tasks_they_cannot_run() {
     cfg.task = "positioning-with-action".into();
     let w = PositioningWorld::new(cfg).expect("5-D variant runs too");
     let res = w
-        .run_episode(
-            &EpisodeSpec::execution(0, DEMONSTRATION_GOALS[0], 0).without_log(),
+        .run_demonstration(
+            &EpisodeSpec::demonstration(0, DEMONSTRATION_GOALS[0], 0, "script").without_log(),
             &mut Scripted(|_| cmd(0.3, 0.1)),
         )
         .expect("runs");

@@ -16,11 +16,11 @@ use lfd_dataset::{ConvertOptions, convert, read_steps};
 use lfd_feedback::default_operator_set;
 use lfd_log::Goal;
 use lfd_policy::PolicyBundle;
-use lfd_sim::{
+use lfd_task::task_by_name;
+use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
     ReviewPoint, ReviewView, derive_seed,
 };
-use lfd_task::task_by_name;
 use serde::{Deserialize, Serialize};
 
 use super::cache::{Cache, Step};
@@ -173,7 +173,7 @@ struct Runner<'a> {
     cache: Cache,
     progress: &'a dyn Progress,
     outputs: BTreeMap<String, StageOutput>,
-    world: lfd_sim::PositioningWorld,
+    world: lfd_world::PositioningWorld,
 }
 
 fn rel(out_dir: &Path, p: &Path) -> String {

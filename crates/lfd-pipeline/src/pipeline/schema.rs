@@ -53,11 +53,11 @@ fn uint(description: &str) -> Value {
 /// The schema.
 pub fn pipeline_schema() -> Value {
     let teacher = json!({
-        "description": "The programmed demonstration teacher's settings (lfd_sim::DemonstrationTeacherConfig, every field); default: lfd-sim's.",
+        "description": "The programmed demonstration teacher's settings (lfd_world::DemonstrationTeacherConfig, every field); default: lfd-world's.",
         "type": "object"
     });
     let feedback_teacher = json!({
-        "description": "The programmed feedback teacher's settings (lfd_sim::FeedbackTeacherConfig, every field); default: lfd-sim's.",
+        "description": "The programmed feedback teacher's settings (lfd_world::FeedbackTeacherConfig, every field); default: lfd-world's.",
         "type": "object"
     });
     let stages = vec![

@@ -30,7 +30,7 @@
 use std::path::{Path, PathBuf};
 
 use lfd_log::Goal;
-use lfd_sim::{DemonstrationTeacherConfig, FeedbackTeacherConfig};
+use lfd_world::{DemonstrationTeacherConfig, FeedbackTeacherConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
@@ -91,7 +91,7 @@ pub enum StageSpec {
         /// Episode id of the first demonstration.
         #[serde(default)]
         first_episode: u32,
-        /// The teacher (default: `lfd-sim`'s defaults).
+        /// The teacher (default: `lfd-world`'s defaults).
         #[serde(default)]
         teacher: Option<DemonstrationTeacherConfig>,
     },
@@ -144,10 +144,10 @@ pub enum StageSpec {
         /// See `start_from`.
         #[serde(default)]
         start_run: usize,
-        /// Demonstration teacher (default: `lfd-sim`'s).
+        /// Demonstration teacher (default: `lfd-world`'s).
         #[serde(default)]
         teacher: Option<DemonstrationTeacherConfig>,
-        /// Feedback teacher (default: `lfd-sim`'s).
+        /// Feedback teacher (default: `lfd-world`'s).
         #[serde(default)]
         feedback_teacher: Option<FeedbackTeacherConfig>,
     },
@@ -189,7 +189,7 @@ fn default_snapshot_every() -> usize {
     10
 }
 fn default_test_goals() -> usize {
-    lfd_sim::TEST_SET_SIZE
+    lfd_world::TEST_SET_SIZE
 }
 fn default_test_episode() -> u32 {
     10_000
@@ -501,7 +501,7 @@ impl Pipeline {
     /// The goals of a `goals` parameter.
     pub fn goals(spec: &GoalsSpec) -> Vec<Goal> {
         match spec {
-            GoalsSpec::Named(_) => lfd_sim::baseline_demonstration_goals(),
+            GoalsSpec::Named(_) => lfd_world::baseline_demonstration_goals(),
             GoalsSpec::List(l) => l
                 .iter()
                 .map(|g| Goal {

@@ -3,7 +3,7 @@
 //! Sends 100 Hz status cycles (the same on every interface), obeys 0x413 and
 //! 0x412 from any of them, and at exit writes what it did (truth file) and
 //! every frame it sent (candump -L log), both atomically. The loop is
-//! `lfd_sim::run_node`; this file only wires it to sockets, signals, the
+//! `lfd_rmp_sim::run_node`; this file only wires it to sockets, signals, the
 //! clock and files.
 
 use std::fs::File;
@@ -13,11 +13,10 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use lfd_can::{CanError, CanSocket, StopFlag};
-use lfd_rmp::{CanFrame, Pose2, RobotProfile, StatusWord1};
-use lfd_sim::{
-    AfterShutdown, NodeConfig, NodeReport, NoiseConfig, PlantConfig, RmpPlant, SimBus, StopReason,
-    run_node,
+use lfd_can::{CanError, SocketBus, StopFlag};
+use lfd_rmp::{Bus, BusFrame, CanFrame, Pose2, RobotProfile, StatusWord1};
+use lfd_rmp_sim::{
+    AfterShutdown, NodeConfig, NodeReport, NoiseConfig, PlantConfig, RmpPlant, StopReason, run_node,
 };
 use serde::Serialize;
 
@@ -185,116 +184,43 @@ impl CandumpLog {
     }
 }
 
-/// SocketCAN interfaces as a [`SimBus`]: `CLOCK_REALTIME` (the clock of
-/// kernel receive timestamps), absolute sleeps, `ppoll` over all sockets.
-struct SocketBus {
-    socks: Vec<CanSocket>,
-    /// Where round-robin receiving starts next, so no interface starves.
-    next: usize,
-    stop: StopFlag,
+/// SocketCAN (`lfd_can::SocketBus`, the robot's bus) with the frames the
+/// node sends also written to a candump log when asked.
+struct LoggingBus {
+    inner: SocketBus,
     sent_log: Option<CandumpLog>,
 }
 
-impl SocketBus {
-    fn try_queued(&mut self) -> Result<Option<(usize, CanFrame)>, CanError> {
-        let n = self.socks.len();
-        for i in 0..n {
-            let ch = (self.next + i) % n;
-            if let Some(rx) = self.socks[ch].recv_nonblocking()? {
-                self.next = (ch + 1) % n;
-                return Ok(Some((ch, rx.frame)));
-            }
-        }
-        Ok(None)
-    }
-}
-
-impl SimBus for SocketBus {
+impl Bus for LoggingBus {
     type Error = CanError;
 
-    fn channel_count(&self) -> usize {
-        self.socks.len()
+    fn ifaces(&self) -> &[String] {
+        self.inner.ifaces()
     }
 
     fn now_ns(&mut self) -> u64 {
-        lfd_can::now_realtime_ns()
+        self.inner.now_ns()
     }
 
     fn sleep_until_ns(&mut self, t_ns: u64) {
-        while lfd_can::now_realtime_ns() < t_ns && !self.stop.is_set() {
-            lfd_can::sleep_until_ns(t_ns);
-        }
+        self.inner.sleep_until_ns(t_ns);
     }
 
-    fn send(&mut self, channel: usize, frame: &CanFrame) -> Result<(), CanError> {
-        let Some(sock) = self.socks.get(channel) else {
-            return Ok(());
-        };
-        sock.send(frame)?;
+    fn send(&mut self, iface: usize, frame: &CanFrame) -> Result<(), CanError> {
+        self.inner.send(iface, frame)?;
         if let Some(log) = self.sent_log.as_mut() {
-            log.line(lfd_can::now_realtime_ns(), sock.iface(), frame);
+            let name = self.inner.ifaces().get(iface).map_or("", String::as_str);
+            log.line(lfd_can::now_realtime_ns(), name, frame);
         }
         Ok(())
     }
 
-    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, CanFrame)>, CanError> {
-        loop {
-            if let Some(got) = self.try_queued()? {
-                return Ok(Some(got));
-            }
-            let now = lfd_can::now_realtime_ns();
-            if now >= deadline_ns || self.stop.is_set() {
-                return Ok(None);
-            }
-            let left = deadline_ns - now;
-            let timeout = libc::timespec {
-                tv_sec: (left / 1_000_000_000) as libc::time_t,
-                tv_nsec: (left % 1_000_000_000) as libc::c_long,
-            };
-            let mut fds: [libc::pollfd; 8] = [libc::pollfd {
-                fd: -1,
-                events: 0,
-                revents: 0,
-            }; 8];
-            let n = self.socks.len().min(fds.len());
-            for (fd, sock) in fds.iter_mut().zip(&self.socks) {
-                fd.fd = std::os::fd::AsRawFd::as_raw_fd(sock);
-                fd.events = libc::POLLIN;
-            }
-            // SAFETY: `fds` holds `n` initialised pollfds; `timeout` is a
-            // valid timespec; a null signal mask keeps the current one.
-            let rc = unsafe {
-                libc::ppoll(
-                    fds.as_mut_ptr(),
-                    n as libc::nfds_t,
-                    &timeout,
-                    std::ptr::null(),
-                )
-            };
-            if rc < 0 {
-                let e = io::Error::last_os_error();
-                if e.raw_os_error() == Some(libc::EINTR) {
-                    return Ok(None);
-                }
-                return Err(CanError::Io {
-                    iface: self
-                        .socks
-                        .first()
-                        .map(|s| s.iface().to_string())
-                        .unwrap_or_default(),
-                    op: "ppoll",
-                    os_error: e,
-                });
-            }
-            if rc == 0 {
-                return Ok(None);
-            }
-            // Readable: the next pass drains it (foreign frames just loop).
-        }
+    fn recv(&mut self, timeout_ns: u64) -> Result<Option<BusFrame>, CanError> {
+        self.inner.recv(timeout_ns)
     }
 
-    fn stop_requested(&mut self) -> bool {
-        self.stop.is_set()
+    fn foreign_frames(&self, iface: usize) -> u64 {
+        self.inner.foreign_frames(iface)
     }
 }
 
@@ -360,22 +286,13 @@ fn run() -> anyhow::Result<ExitCode> {
     let after_shutdown = config.after_shutdown;
     let mut plant = RmpPlant::new(config)?;
 
-    let socks = args
-        .ifaces
-        .iter()
-        .map(|iface| CanSocket::open(iface))
-        .collect::<Result<Vec<_>, _>>()?;
-    if socks.len() > 8 {
-        bail!("at most 8 interfaces (got {})", socks.len());
+    if args.ifaces.len() > 8 {
+        bail!("at most 8 interfaces (got {})", args.ifaces.len());
     }
+    let inner = SocketBus::open(&args.ifaces)?;
     let stop = StopFlag::install().context("installing the SIGINT/SIGTERM handlers")?;
     let sent_log = args.sent_log.clone().map(CandumpLog::create).transpose()?;
-    let mut bus = SocketBus {
-        socks,
-        next: 0,
-        stop,
-        sent_log,
-    };
+    let mut bus = LoggingBus { inner, sent_log };
     eprintln!(
         "lfd-rmp-sim: {} on {}, seed {}, noise {}; {}",
         profile.name,
@@ -396,6 +313,7 @@ fn run() -> anyhow::Result<ExitCode> {
             fault_at_ns,
             fault_bits: args.fault_bits,
         },
+        &|| stop.is_set(),
     );
 
     // The truth first: it is what tests need most, even if the log fails.

@@ -5,10 +5,11 @@ use std::path::PathBuf;
 
 use clap::{Parser, ValueEnum};
 use lfd_control::{ControlConfig, EndRule};
-use lfd_log::{Goal, WriterOptions};
+use lfd_log::Goal;
 use lfd_task::{TaskContext, task_by_name};
 
-use super::{RunConfig, RunSummary, load_bundle};
+use lfd_runtime::{RunConfig, RunSummary, load_bundle};
+
 use crate::Error;
 use crate::bus::SocketBus;
 use crate::cli::{load_profile, parse_goal};
@@ -165,14 +166,8 @@ pub fn run_command(args: &RunArgs) -> Result<RunSummary, Error> {
     }
     let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
     let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
-    let cfg = RunConfig {
-        out: args.out.clone(),
-        iface: 0,
-        episode_id: args.episode_id,
-        goal: args.goal,
-        writer: WriterOptions::default(),
-    };
-    let summary = super::run(&mut bus, setup, bundle.policy, &file, &cfg, &|| {
+    let cfg = RunConfig::new(args.out.clone(), args.episode_id, args.goal);
+    let summary = lfd_runtime::run(&mut bus, setup, bundle.policy, &file, &cfg, &|| {
         stop.is_set()
     })?;
     if !args.quiet {
@@ -287,7 +282,10 @@ mod tests {
         ]))
         .expect_err("wrong task");
         let text = e.to_string();
-        assert!(matches!(e, Error::BundleRefused { .. }), "{text}");
+        assert!(
+            matches!(e, Error::Runtime(lfd_runtime::Error::BundleRefused { .. })),
+            "{text}"
+        );
         assert!(
             text.contains("positioning-with-action") && !text.contains("nosuchcan5"),
             "{text}"

@@ -22,8 +22,8 @@ use lfd_task::{angle_difference, wrap_angle};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::seeded::SeededRng;
 use crate::world::{ControlError, ControlInput, ControlOutput, Controller};
+use lfd_rmp_sim::SeededRng;
 
 /// How the teacher drives. Ranges `[lo, hi]` are drawn uniformly (per
 /// demonstration or per look, as documented).

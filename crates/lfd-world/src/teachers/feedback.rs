@@ -57,8 +57,8 @@ use lfd_task::{angle_difference, wrap_angle};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::seeded::{SeededRng, derive_seed};
 use crate::teachers::review::{ReviewPoint, ReviewView};
+use lfd_rmp_sim::{SeededRng, derive_seed};
 
 /// What kind of answers the teacher gives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -7,10 +7,11 @@
 use lfd_feedback::demonstration_point_id;
 use lfd_log::Goal;
 use lfd_policy::{
-    Dataset, KernelScales, LwrPolicy, PointMeta, Policy, Selector, SourceKind, SubPolicy,
-    SubPolicyRole, SupportStats, default_bandwidth_grid, loocv,
+    BundleCheck, BundleInfo, Dataset, KernelScales, LwrPolicy, PointMeta, Policy, PolicyBundle,
+    Selector, SourceKind, SubPolicy, SubPolicyRole, SupportStats, default_bandwidth_grid, loocv,
 };
-use lfd_sim::{
+use lfd_runtime::BundleFile;
+use lfd_world::{
     DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, PositioningWorld,
     derive_seed,
 };
@@ -35,7 +36,7 @@ pub fn demonstrations(world: &PositioningWorld, goals: &[Goal], seed: u64) -> Ve
             )
             .expect("teacher");
             world
-                .run_episode(&spec, &mut teacher)
+                .run_demonstration(&spec, &mut teacher)
                 .expect("demonstration runs")
         })
         .collect()
@@ -85,4 +86,30 @@ pub fn fit_for(task: &str, dataset: Dataset) -> Policy {
         Selector::Single,
     )
     .expect("policy")
+}
+
+/// `policy` as a verified bundle file (what `lfd export` writes and the
+/// runtime attaches to its log).
+pub fn bundle(policy: &Policy) -> BundleFile {
+    let bytes = policy
+        .to_bundle_bytes(&BundleInfo {
+            software_version: "lfd-world tests".into(),
+            robot_profile: Some("rmp200".into()),
+            provenance: Vec::new(),
+        })
+        .expect("bundle bytes");
+    let task = lfd_task::task_by_name(policy.task_name()).expect("task");
+    let b = PolicyBundle::from_bytes(
+        &bytes,
+        &BundleCheck {
+            task: task.as_ref(),
+            robot_profile: Some("rmp200"),
+        },
+    )
+    .expect("bundle verifies");
+    BundleFile {
+        bytes,
+        name: "policy.lfdb".into(),
+        sha256: b.sha256,
+    }
 }
