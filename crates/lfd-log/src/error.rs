@@ -1,14 +1,16 @@
 //! The one error type of the crate. Every variant names the file it is about
-//! and says why, so a message printed by a binary is enough to act on.
+//! and says why, so a message printed by a binary is enough to act on. The
+//! message is whole: it carries the OS or MCAP reason in words, so the error
+//! reports no separate `source()` (a caller printing the chain would say
+//! the reason twice).
 
 use std::io;
 use std::path::PathBuf;
 
 /// Why a log could not be written, read, recovered, imported or exported.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug)]
 pub enum LogError {
     /// An operating-system call on a file failed.
-    #[error("{}: {action}: {}", .path.display(), lfd_fs::describe_io(.source))]
     Io {
         /// The file.
         path: PathBuf,
@@ -18,7 +20,6 @@ pub enum LogError {
         source: io::Error,
     },
     /// The MCAP writer refused or failed.
-    #[error("{}: writing MCAP: {}", .path.display(), describe_mcap(.source))]
     Write {
         /// The file being written.
         path: PathBuf,
@@ -26,7 +27,6 @@ pub enum LogError {
         source: mcap::McapError,
     },
     /// The bytes are not (or no longer) a well-formed MCAP file.
-    #[error("{}", corrupt_text(.path, *.offset, .reason))]
     Corrupt {
         /// The file.
         path: PathBuf,
@@ -36,7 +36,6 @@ pub enum LogError {
         reason: String,
     },
     /// One message could not be decoded; reading can go on past it.
-    #[error("{}: message on {channel} at log time {time_ns} ns: {reason}", .path.display())]
     BadMessage {
         /// The file.
         path: PathBuf,
@@ -48,7 +47,6 @@ pub enum LogError {
         reason: String,
     },
     /// The `lfd` metadata record is missing or malformed.
-    #[error("{}: metadata: {reason}", .path.display())]
     Metadata {
         /// The file.
         path: PathBuf,
@@ -56,10 +54,6 @@ pub enum LogError {
         reason: String,
     },
     /// A crashed recording's `.partial` file is in the way.
-    #[error(
-        "{}: {} already exists: an earlier recording did not finish; run `lfd log recover` on it or remove it",
-        .path.display(), .partial.display()
-    )]
     PartialExists {
         /// The log that was to be created.
         path: PathBuf,
@@ -68,16 +62,72 @@ pub enum LogError {
     },
     /// A file-safety refusal or an I/O error from `lfd-fs` (an output that
     /// is an input, an input that is not a regular file, a full disk).
-    #[error(transparent)]
-    File(#[from] lfd_fs::Error),
+    File(lfd_fs::Error),
     /// A caller asked for something the log conventions do not allow.
-    #[error("{}: {reason}", .path.display())]
     Usage {
         /// The file.
         path: PathBuf,
         /// What was refused and why.
         reason: String,
     },
+}
+
+impl std::fmt::Display for LogError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Io {
+                path,
+                action,
+                source,
+            } => write!(
+                f,
+                "{}: {action}: {}",
+                path.display(),
+                lfd_fs::describe_io(source)
+            ),
+            Self::Write { path, source } => {
+                write!(
+                    f,
+                    "{}: writing MCAP: {}",
+                    path.display(),
+                    describe_mcap(source)
+                )
+            }
+            Self::Corrupt {
+                path,
+                offset,
+                reason,
+            } => f.write_str(&corrupt_text(path, *offset, reason)),
+            Self::BadMessage {
+                path,
+                channel,
+                time_ns,
+                reason,
+            } => write!(
+                f,
+                "{}: message on {channel} at log time {time_ns} ns: {reason}",
+                path.display()
+            ),
+            Self::Metadata { path, reason } => write!(f, "{}: metadata: {reason}", path.display()),
+            Self::PartialExists { path, partial } => write!(
+                f,
+                "{}: {} already exists: an earlier recording did not finish; run `lfd log \
+                 recover` on it or remove it",
+                path.display(),
+                partial.display()
+            ),
+            Self::File(e) => e.fmt(f),
+            Self::Usage { path, reason } => write!(f, "{}: {reason}", path.display()),
+        }
+    }
+}
+
+impl std::error::Error for LogError {}
+
+impl From<lfd_fs::Error> for LogError {
+    fn from(e: lfd_fs::Error) -> Self {
+        Self::File(e)
+    }
 }
 
 /// "PATH: REASON" for a file that is not MCAP at all (offset 0), else
@@ -94,12 +144,23 @@ fn corrupt_text(path: &std::path::Path, offset: u64, reason: &str) -> String {
     }
 }
 
-/// An MCAP library error in words; an I/O error without "(os error N)" and
-/// a full disk said plainly.
+/// An MCAP library error in words; an I/O error (also one inside a
+/// compression stream) without "(os error N)" and a full disk said plainly.
 fn describe_mcap(e: &mcap::McapError) -> String {
+    use std::error::Error as _;
     match e {
-        mcap::McapError::Io(io) => lfd_fs::describe_io(io),
-        other => other.to_string(),
+        mcap::McapError::Io(io) => {
+            // The compressor wraps the OS error: describe the innermost.
+            let inner = io
+                .get_ref()
+                .and_then(|i| i.downcast_ref::<io::Error>())
+                .unwrap_or(io);
+            lfd_fs::describe_io(inner)
+        }
+        other => match other.source().and_then(|s| s.downcast_ref::<io::Error>()) {
+            Some(io) => lfd_fs::describe_io(io),
+            None => other.to_string(),
+        },
     }
 }
 

@@ -178,6 +178,26 @@ fn a_full_disk_is_said_plainly_by_the_import() {
     let text = e.to_string();
     assert!(text.contains("the disk is full"), "{text}");
     assert!(text.contains("out.mcap"), "{text}");
+    says_disk_full_once(&e);
+    assert!(!text.contains("os error"), "{text}");
+}
+
+/// The error and its sources, as a binary printing the chain shows them.
+fn chain_text(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
+}
+
+/// Says the disk is full exactly once, through the whole chain.
+fn says_disk_full_once(e: &LogError) {
+    let text = chain_text(e).to_lowercase();
+    assert_eq!(text.matches("no space left").count(), 1, "{text}");
     assert!(!text.contains("os error"), "{text}");
 }
 
@@ -215,6 +235,7 @@ fn a_full_disk_import_leaves_nothing_and_the_next_import_is_not_refused() {
     let out = small.join("imported.mcap");
     let e = import_candump(&capture, &out, &meta()).expect_err("64 KiB is too small");
     assert!(e.is_disk_full(), "{e}");
+    says_disk_full_once(&e);
     assert!(e.to_string().contains("the disk is full"), "{e}");
     assert!(
         !e.to_string().contains(".tmp"),
@@ -237,6 +258,7 @@ fn a_full_disk_import_leaves_nothing_and_the_next_import_is_not_refused() {
     std::fs::remove_file(&out).expect("rm");
     let e = export_candump(&log, &small.join("big.log")).expect_err("too small");
     assert!(e.is_disk_full(), "{e}");
+    says_disk_full_once(&e);
     assert_eq!(others(&small, &[]), Vec::<String>::new());
 }
 
