@@ -26,6 +26,7 @@
 //! bad options are [`Error`]s that name the file.
 
 mod convert;
+mod episodes;
 mod error;
 mod manifest;
 mod parquet_io;
@@ -40,6 +41,7 @@ pub mod cli;
 pub use convert::{
     ConvertOptions, POLICY_STEP_TOPIC, Reconcile, convert, policy_step, sha256_file,
 };
+pub use episodes::{EpisodeRows, episode_rows};
 pub use error::Error;
 pub use manifest::{Dim, InputLog, MANIFEST_FIELDS, Manifest, Resampling, Software, TaskInfo};
 pub use parquet_io::{

@@ -1,11 +1,12 @@
 //! Loading what a review shows: one execution episode of a log or steps
 //! dataset, its support classes, the demonstrations, and the operator set.
 
-use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use lfd_dataset::{ConvertOptions, Manifest, StepRecord, convert, read_steps};
+use lfd_dataset::{
+    ConvertOptions, EpisodeRows, Manifest, StepRecord, convert, episode_rows, read_steps,
+};
 use lfd_feedback::{
     ExecutionStep, ExecutionTrace, OperatorSet, PredictionInfo, default_operator_set,
     shipped_operator_set,
@@ -16,8 +17,11 @@ use lfd_task::{Task, TaskContext, task_by_name};
 
 use crate::Error;
 
-/// Media type under which `lfd-run` attaches the bundle it ran to its log.
-pub const BUNDLE_MEDIA_TYPE: &str = "application/x-lfd-policy-bundle";
+pub use lfd_log::execution::BUNDLE_MEDIA_TYPE;
+
+/// The largest bundle file a review reads (1 GiB: a 15,000-point 6-D
+/// bundle is a few MB).
+const BUNDLE_LIMIT_BYTES: u64 = 1 << 30;
 
 const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 const PARQUET_MAGIC: &[u8] = b"PAR1";
@@ -279,14 +283,6 @@ fn read_rows(
     }
 }
 
-/// One episode's rows.
-struct EpisodeRows {
-    log_sha256: String,
-    episode_id: u64,
-    kind: String,
-    rows: Vec<StepRecord>,
-}
-
 fn u64_of(v: i64) -> u64 {
     u64::try_from(v).unwrap_or(0)
 }
@@ -296,38 +292,7 @@ fn episodes_of(
     manifest: &Manifest,
     rows: Vec<StepRecord>,
 ) -> Result<Vec<EpisodeRows>, Error> {
-    let mut out: Vec<EpisodeRows> = Vec::new();
-    let mut index: BTreeMap<(i32, i64), usize> = BTreeMap::new();
-    for row in rows {
-        let key = (row.log_index, row.episode_id);
-        let i = match index.get(&key) {
-            Some(&i) => i,
-            None => {
-                let log = usize::try_from(row.log_index)
-                    .ok()
-                    .and_then(|i| manifest.inputs.get(i))
-                    .ok_or_else(|| {
-                        Error::not_reviewable(
-                            path,
-                            format!(
-                                "a row names log_index {} not in the manifest",
-                                row.log_index
-                            ),
-                        )
-                    })?;
-                out.push(EpisodeRows {
-                    log_sha256: log.sha256.to_ascii_lowercase(),
-                    episode_id: u64_of(row.episode_id),
-                    kind: row.episode_kind.clone(),
-                    rows: Vec::new(),
-                });
-                index.insert(key, out.len() - 1);
-                out.len() - 1
-            }
-        };
-        out[i].rows.push(row);
-    }
-    Ok(out)
+    episode_rows(manifest, rows).map_err(|reason| Error::not_reviewable(path, reason))
 }
 
 /// The trace and display steps of one episode; rows without an action are
@@ -506,7 +471,7 @@ fn operator_set(choice: &OperatorChoice, task: &dyn Task) -> Result<OperatorSet,
         OperatorChoice::TaskDefault => default_operator_set(task)?,
         OperatorChoice::Shipped(name) => shipped_operator_set(name, &task.action_spec())?,
         OperatorChoice::File(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "read", e))?;
+            let text = lfd_fs::read_text_bounded(path, lfd_fs::TEXT_INPUT_LIMIT_BYTES)?;
             OperatorSet::parse(&path.display().to_string(), &text, &task.action_spec())?
         }
     })
@@ -528,7 +493,7 @@ fn choose_episode(
             .join(", ")
     };
     let from_file = annotation
-        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|p| lfd_fs::read_text_bounded(p, lfd_fs::TEXT_INPUT_LIMIT_BYTES).ok())
         .and_then(|text| lfd_feedback::AnnotationFile::parse("annotation", &text).ok())
         .map(|f| f.annotation().execution.clone());
     if let Some(episode) = asked {
@@ -630,7 +595,7 @@ pub fn load(opts: &ReviewOptions) -> Result<Review, Error> {
 
     let bundle = match (&opts.bundle, &extras.bundle) {
         (Some(path), _) => {
-            let bytes = std::fs::read(path).map_err(|e| Error::io(path, "read", e))?;
+            let bytes = lfd_fs::read_bounded(path, BUNDLE_LIMIT_BYTES)?;
             Some((path.clone(), bytes))
         }
         (None, Some((name, bytes))) => {

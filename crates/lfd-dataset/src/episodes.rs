@@ -1,0 +1,93 @@
+//! A steps dataset's rows grouped by episode, the way every reader of
+//! executions needs them (`lfd apply`, `lfd review`): one [`EpisodeRows`] per
+//! (log, episode) pair, in row order, named by the log's SHA-256 from the
+//! manifest (what annotations name an execution by).
+
+use std::collections::BTreeMap;
+
+use crate::{Manifest, StepRecord};
+
+/// One episode's rows of a steps dataset.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRows {
+    /// The SHA-256 of the episode's log (lowercase hex, from the manifest).
+    pub log_sha256: String,
+    /// The episode id within that log.
+    pub episode_id: u64,
+    /// `demonstration` or `execution`.
+    pub kind: String,
+    /// Its rows, in dataset order.
+    pub rows: Vec<StepRecord>,
+}
+
+impl EpisodeRows {
+    /// The episode's goal (`[x_m, y_m, theta_rad]`), from the first row that
+    /// has one.
+    pub fn goal(&self) -> Option<[f64; 3]> {
+        self.rows.iter().find_map(|r| r.goal)
+    }
+}
+
+/// The rows of a dataset grouped by episode, in the order episodes first
+/// appear. The error names a row whose `log_index` the manifest does not
+/// have (a damaged or hand-edited dataset).
+pub fn episode_rows(
+    manifest: &Manifest,
+    rows: Vec<StepRecord>,
+) -> Result<Vec<EpisodeRows>, String> {
+    let mut out: Vec<EpisodeRows> = Vec::new();
+    let mut index: BTreeMap<(i32, i64), usize> = BTreeMap::new();
+    for row in rows {
+        let key = (row.log_index, row.episode_id);
+        let i = match index.get(&key) {
+            Some(&i) => i,
+            None => {
+                let log = usize::try_from(row.log_index)
+                    .ok()
+                    .and_then(|i| manifest.inputs.get(i))
+                    .ok_or_else(|| {
+                        format!(
+                            "a row names log_index {} not in the manifest",
+                            row.log_index
+                        )
+                    })?;
+                out.push(EpisodeRows {
+                    log_sha256: log.sha256.to_ascii_lowercase(),
+                    episode_id: u64::try_from(row.episode_id).unwrap_or(0),
+                    kind: row.episode_kind.clone(),
+                    rows: Vec::new(),
+                });
+                index.insert(key, out.len() - 1);
+                out.len() - 1
+            }
+        };
+        out[i].rows.push(row);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fixture_execution_groups_into_its_episodes_in_order() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/datasets/exec-positioning.parquet");
+        let (manifest, rows) = crate::read_steps(&path).expect("fixture reads");
+        let n = rows.len();
+        let episodes = episode_rows(&manifest, rows).expect("groups");
+        assert!(!episodes.is_empty());
+        assert_eq!(episodes.iter().map(|e| e.rows.len()).sum::<usize>(), n);
+        for e in &episodes {
+            assert_eq!(e.log_sha256, manifest.inputs[0].sha256.to_ascii_lowercase());
+            assert_eq!(e.kind, "execution");
+            assert!(e.goal().is_some());
+            assert!(e.rows.windows(2).all(|w| w[0].step_index < w[1].step_index));
+        }
+        let (manifest, mut rows) = crate::read_steps(&path).expect("fixture reads");
+        rows[0].log_index = 7;
+        let e = episode_rows(&manifest, rows).expect_err("bad index");
+        assert!(e.contains("log_index 7"), "{e}");
+    }
+}
