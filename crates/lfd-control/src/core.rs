@@ -852,12 +852,12 @@ impl<P: Predictor> ControlCore<P> {
         draft.nearest_point_id = Some(p.nearest_point_id);
         draft.predicting_point_id = Some(p.predicting_point_id);
         draft.predicting_sq_distance = Some(p.predicting_sq_distance);
-        draft.critique_scale = Some(p.predicting_critique_scale);
+        draft.critique_scale = Some(p.critique_scale);
         draft.sub_policy = p
-            .sub_policy
+            .sub_policy_index
             .and_then(|i| self.predictor.sub_policy_name(i))
             .map(str::to_owned);
-        draft.sub_policy_index = p.sub_policy;
+        draft.sub_policy_index = p.sub_policy_index;
         draft.selection_probability = p.selection_probability;
         draft.a_policy = Some(p.action);
         self.finish(draft, events)

@@ -148,8 +148,8 @@ impl BcPolicy {
             nearest_point_id: dataset.meta(c.nearest).id,
             predicting_point_id: meta.id,
             predicting_sq_distance: c.predicting_sq,
-            predicting_critique_scale: meta.critique_scale,
-            sub_policy: None,
+            critique_scale: meta.critique_scale,
+            sub_policy_index: None,
             selection_probability: None,
         })
     }

@@ -253,8 +253,8 @@ impl LwrPolicy {
             nearest_point_id: meta.id,
             predicting_point_id: meta.id,
             predicting_sq_distance: d1,
-            predicting_critique_scale: meta.critique_scale,
-            sub_policy: None,
+            critique_scale: meta.critique_scale,
+            sub_policy_index: None,
             selection_probability: None,
         })
     }

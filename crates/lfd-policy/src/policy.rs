@@ -27,9 +27,9 @@ pub struct Prediction {
     /// its critique scale (the input of a BC critique).
     pub predicting_sq_distance: f64,
     /// Critique scale of the predicting point.
-    pub predicting_critique_scale: f64,
+    pub critique_scale: f64,
     /// Index of the sub-policy that predicted (in a [`Policy`]).
-    pub sub_policy: Option<usize>,
+    pub sub_policy_index: Option<usize>,
     /// Probability with which that sub-policy was selected (DWL only).
     pub selection_probability: Option<f64>,
 }
@@ -345,7 +345,7 @@ impl Policy {
     fn predict_inner(&self, z: &[f64], draw: Option<f64>) -> Result<Prediction, Error> {
         let (i, probability) = self.select(z, draw)?;
         let mut p = self.sub_policies[i].predict(z)?;
-        p.sub_policy = Some(i);
+        p.sub_policy_index = Some(i);
         p.selection_probability = probability;
         Ok(p)
     }

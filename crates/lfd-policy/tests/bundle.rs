@@ -265,7 +265,7 @@ fn fps_selects_the_primitive_whose_region_holds_the_query_and_round_trips() {
     for (k, p) in parts.iter().enumerate() {
         for q in queries_near(p, 30, 0.01, k as u64) {
             let pred = policy.predict(&q).expect("ok");
-            assert_eq!(pred.sub_policy, Some(k));
+            assert_eq!(pred.sub_policy_index, Some(k));
             let own = policy.sub_policies()[k].predict(&q).expect("ok");
             assert_eq!(pred.action, own.action);
         }
@@ -321,12 +321,12 @@ fn dwl_samples_by_weight_and_bc_sub_policies_round_trip() {
     assert!(p > 0.5 && p <= 1.0);
     // A draw past the first source's mass selects the second.
     let sampled = policy.predict_sampled(&q, 1.0 - 1e-15).expect("ok");
-    assert!(sampled.sub_policy == Some(1) || p == 1.0);
+    assert!(sampled.sub_policy_index == Some(1) || p == 1.0);
     // Weight the second source up by a lot: it now wins at the same query.
     dwl.log_weights = vec![-600.0, 0.0];
     let mut policy = policy;
     policy.set_dwl(dwl).expect("valid");
-    assert_eq!(policy.predict(&q).expect("ok").sub_policy, Some(1));
+    assert_eq!(policy.predict(&q).expect("ok").sub_policy_index, Some(1));
     let bytes = policy
         .to_bundle_bytes(&BundleInfo::default())
         .expect("bytes");

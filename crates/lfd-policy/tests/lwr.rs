@@ -185,5 +185,5 @@ fn bc_reports_the_critique_inputs() {
     assert_eq!(p.action, vec![20.0]);
     assert!((p.predicting_sq_distance - 0.64).abs() < 1e-12);
     assert!((p.support_distance - 0.2).abs() < 1e-12);
-    assert_eq!(p.predicting_critique_scale, 1.0);
+    assert_eq!(p.critique_scale, 1.0);
 }

@@ -127,8 +127,8 @@ impl Predictor for Constant {
             nearest_point_id: 0,
             predicting_point_id: 0,
             predicting_sq_distance: 0.0,
-            predicting_critique_scale: 1.0,
-            sub_policy: Some(0),
+            critique_scale: 1.0,
+            sub_policy_index: Some(0),
             selection_probability: None,
         })
     }

@@ -250,8 +250,8 @@ impl Predictor for Spin {
             nearest_point_id: 0,
             predicting_point_id: 0,
             predicting_sq_distance: 0.0,
-            predicting_critique_scale: 1.0,
-            sub_policy: None,
+            critique_scale: 1.0,
+            sub_policy_index: None,
             selection_probability: None,
         })
     }

@@ -95,8 +95,8 @@ pub fn prediction(action: Vec<f64>) -> Prediction {
         nearest_point_id: 7,
         predicting_point_id: 7,
         predicting_sq_distance: 0.0625,
-        predicting_critique_scale: 1.0,
-        sub_policy: Some(0),
+        critique_scale: 1.0,
+        sub_policy_index: Some(0),
         selection_probability: None,
     }
 }
