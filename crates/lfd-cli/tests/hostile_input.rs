@@ -485,3 +485,28 @@ fn convert_on_a_full_disk_removes_its_temporary_and_says_so() {
     assert!(!err.contains(".tmp"), "names the temporary: {err}");
     assert!(left.is_empty(), "left on the full disk: {left:?}");
 }
+
+// Items 2/3: a temporary left by a killed conversion (kill -9: no cleanup
+// could run) is removed by the next conversion of the same output; a link
+// planted at a temporary name is never followed.
+#[test]
+fn a_killed_conversions_temporary_is_cleaned_and_planted_links_are_not_followed() {
+    let t = TempDir::new("stale");
+    let out = t.path("d.parquet");
+    // pid 2^22+7 is above Linux's pid_max default: never running.
+    let stale = t.path(".d.parquet.4194311.0.tmp");
+    std::fs::write(&stale, b"half a dataset").expect("stale temporary");
+    let victim = t.path("victim.txt");
+    std::fs::write(&victim, b"precious").expect("victim");
+    // The old fixed name, and the next names this process could pick.
+    std::os::unix::fs::symlink(&victim, t.path(".d.parquet.tmp-1")).expect("plant");
+    let log = fixture("fixtures/logs/demo-positioning.mcap");
+    let r = lfd(&["convert", &log, "--task", "positioning", "--out", p(&out)]);
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    assert!(
+        !stale.exists(),
+        "the dead process's temporary is still there"
+    );
+    assert_eq!(std::fs::read(&victim).expect("victim"), b"precious");
+    assert!(out.exists());
+}
