@@ -22,18 +22,20 @@
 #![forbid(unsafe_code)]
 
 mod angle;
+mod path;
 mod positioning;
 mod spec;
 mod state;
 mod trajectory;
 
 pub use angle::{angle_difference, wrap_angle};
+pub use path::Trajectory;
 pub use positioning::{
     POSITIONING_HEADING_TOLERANCE_RAD, POSITIONING_POSITION_TOLERANCE_M, Positioning,
 };
 pub use spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationDim, ObservationSpec};
 pub use state::{Metric, RobotState, Sensors, TaskContext, TaskMetrics, TraceStep};
-pub use trajectory::{Trajectory, TrajectoryFollowing};
+pub use trajectory::TrajectoryFollowing;
 
 /// Everything that can go wrong computing an observation or a metric.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,7 +1,7 @@
 //! Spatial positioning (thesis 5.3.1.1, ALGORITHMS 10.3): reach a goal pose.
 
 use crate::angle::{angle_difference, wrap_angle};
-use crate::spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationSpec};
+use crate::spec::{ActionSpec, ObservationSpec, differential_drive_action_spec};
 use crate::state::{RobotState, TaskContext, TaskMetrics, TraceStep};
 use crate::{Error, Task, check_finite};
 
@@ -179,32 +179,6 @@ impl Task for Positioning {
         out.push("heading_error_rad", heading_error_rad);
         out.push("execution_time_s", last.time_s - first.time_s);
         Ok(out)
-    }
-}
-
-/// The `(v, omega)` action space shared by positioning and trajectory
-/// following on the Segway RMP.
-pub(crate) fn differential_drive_action_spec() -> ActionSpec {
-    ActionSpec {
-        dims: vec![
-            ActionDim {
-                name: "v".into(),
-                unit: "m/s".into(),
-                min: -1.2,
-                max: 1.2,
-                standard_accel: 0.5,
-                max_accel: 1.0,
-            },
-            ActionDim {
-                name: "omega".into(),
-                unit: "rad/s".into(),
-                min: -1.5,
-                max: 1.5,
-                standard_accel: 1.5,
-                max_accel: 3.0,
-            },
-        ],
-        control_period_s: CONTROL_PERIOD_S,
     }
 }
 

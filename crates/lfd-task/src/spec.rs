@@ -152,6 +152,32 @@ impl ActionSpec {
     }
 }
 
+/// The `(v, omega)` action space shared by positioning and trajectory
+/// following on the Segway RMP.
+pub(crate) fn differential_drive_action_spec() -> ActionSpec {
+    ActionSpec {
+        dims: vec![
+            ActionDim {
+                name: "v".into(),
+                unit: "m/s".into(),
+                min: -1.2,
+                max: 1.2,
+                standard_accel: 0.5,
+                max_accel: 1.0,
+            },
+            ActionDim {
+                name: "omega".into(),
+                unit: "rad/s".into(),
+                min: -1.5,
+                max: 1.5,
+                standard_accel: 1.5,
+                max_accel: 3.0,
+            },
+        ],
+        control_period_s: CONTROL_PERIOD_S,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

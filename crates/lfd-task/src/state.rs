@@ -3,7 +3,7 @@
 use nalgebra::{Isometry2, Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::trajectory::Trajectory;
+use crate::path::Trajectory;
 
 /// The robot as the observation function sees it at one control step.
 ///
