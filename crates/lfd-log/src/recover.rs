@@ -366,6 +366,43 @@ fn chunk_records(raw: &[u8]) -> impl Iterator<Item = Result<Record<'_>, String>>
     })
 }
 
+/// The fixed part of a chunk record from the first bytes of its body, if it
+/// is consistent with the record's length `len`.
+fn parse_chunk_head(buf: &[u8], len: u64) -> Result<ChunkHead, String> {
+    let u64_at = |i: usize| {
+        buf.get(i..i + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    };
+    let (Some(uncompressed_size), Some(name_len)) = (
+        u64_at(16),
+        buf.get(28..32)
+            .map(|b| u32::from_le_bytes(b.try_into().unwrap_or([0; 4])) as usize),
+    ) else {
+        return Err("chunk header is cut short".into());
+    };
+    if name_len > 64 {
+        return Err(format!("chunk compression name of {name_len} bytes"));
+    }
+    let (Some(name), Some(compressed_size)) = (buf.get(32..32 + name_len), u64_at(32 + name_len))
+    else {
+        return Err("chunk header is cut short".into());
+    };
+    let header_len = 32 + name_len as u64 + 8;
+    if len.checked_sub(header_len) != Some(compressed_size) {
+        return Err(format!(
+            "chunk length {len} disagrees with its header ({header_len} header bytes and \
+                 {compressed_size} compressed bytes)"
+        ));
+    }
+    let Ok(compression) = std::str::from_utf8(name) else {
+        return Err("chunk compression name is not UTF-8".into());
+    };
+    Ok(ChunkHead {
+        uncompressed_size,
+        compression: compression.to_string(),
+    })
+}
+
 /// What the record at an offset turned out to be.
 enum Step {
     /// Handled (copied, or skipped for its content); go on at this offset.
@@ -496,50 +533,25 @@ impl<W: Write + Seek> Recovery<W> {
     }
 
     /// The fixed part of the chunk record at `pos` (body `len` bytes), if
-    /// it is consistent with that length.
+    /// it is consistent with that length. A chunk within the budget is
+    /// read whole into `self.body` on the way (one read, no seek back).
     fn chunk_head<R: Read + Seek>(
+        &mut self,
         src: &mut Source<R>,
         pos: u64,
         len: u64,
     ) -> Result<Result<ChunkHead, String>, LogError> {
+        if len <= RECOVER_BUFFER_LIMIT_BYTES as u64 {
+            if !self.read_body(src, pos, len)? {
+                return Ok(Err("the file ends inside the chunk".into()));
+            }
+            return Ok(parse_chunk_head(&self.body, len));
+        }
         // start, end (16), uncompressed size (8), CRC (4), name length (4),
         // name (short), compressed size (8).
         let mut buf = [0u8; 32 + 64 + 8];
         let n = src.read_at(pos + 9, &mut buf)?;
-        let buf = &buf[..n];
-        let u64_at = |i: usize| {
-            buf.get(i..i + 8)
-                .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
-        };
-        let (Some(uncompressed_size), Some(name_len)) = (
-            u64_at(16),
-            buf.get(28..32)
-                .map(|b| u32::from_le_bytes(b.try_into().unwrap_or([0; 4])) as usize),
-        ) else {
-            return Ok(Err("chunk header is cut short".into()));
-        };
-        if name_len > 64 {
-            return Ok(Err(format!("chunk compression name of {name_len} bytes")));
-        }
-        let (Some(name), Some(compressed_size)) =
-            (buf.get(32..32 + name_len), u64_at(32 + name_len))
-        else {
-            return Ok(Err("chunk header is cut short".into()));
-        };
-        let header_len = 32 + name_len as u64 + 8;
-        if len.checked_sub(header_len) != Some(compressed_size) {
-            return Ok(Err(format!(
-                "chunk length {len} disagrees with its header ({header_len} header bytes and \
-                 {compressed_size} compressed bytes)"
-            )));
-        }
-        let Ok(compression) = std::str::from_utf8(name) else {
-            return Ok(Err("chunk compression name is not UTF-8".into()));
-        };
-        Ok(Ok(ChunkHead {
-            uncompressed_size,
-            compression: compression.to_string(),
-        }))
+        Ok(parse_chunk_head(&buf[..n], len))
     }
 
     /// Copies the records of a checked chunk at `pos`.
@@ -590,7 +602,7 @@ impl<W: Write + Seek> Recovery<W> {
             return Ok(Step::Broken(format!("unknown record opcode {opcode:#04x}")));
         }
         if opcode == op::CHUNK {
-            let head = match Self::chunk_head(src, pos, len)? {
+            let head = match self.chunk_head(src, pos, len)? {
                 Ok(h) => h,
                 Err(reason) => return Ok(Step::Broken(reason)),
             };
@@ -609,9 +621,7 @@ impl<W: Write + Seek> Recovery<W> {
                 );
                 return Ok(Step::Next(end));
             }
-            if !self.read_body(src, pos, len)? {
-                return Ok(Step::Broken("the file ends inside the chunk".into()));
-            }
+            // Within the budget: chunk_head read the body.
             match decode_chunk(&self.body) {
                 Ok(raw) => {
                     self.copy_chunk(pos, &raw)?;
@@ -665,7 +675,7 @@ impl<W: Write + Seek> Recovery<W> {
         len: u64,
     ) -> Result<bool, LogError> {
         if opcode == op::CHUNK {
-            let Ok(head) = Self::chunk_head(src, q, len)? else {
+            let Ok(head) = self.chunk_head(src, q, len)? else {
                 return Ok(false);
             };
             if head.uncompressed_size > RECOVER_BUFFER_LIMIT_BYTES as u64
@@ -673,7 +683,7 @@ impl<W: Write + Seek> Recovery<W> {
             {
                 return Ok(matches!(head.compression.as_str(), "" | "zstd" | "lz4"));
             }
-            return Ok(self.read_body(src, q, len)? && decode_chunk(&self.body).is_ok());
+            return Ok(decode_chunk(&self.body).is_ok());
         }
         if len > RECOVER_BUFFER_LIMIT_BYTES as u64 || !self.read_body(src, q, len)? {
             return Ok(false);
