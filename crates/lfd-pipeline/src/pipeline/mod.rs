@@ -6,9 +6,12 @@
 //!   with stamps recording their outputs' hashes;
 //! - [`run`]: the stages (demonstrate, convert, train, practice, evaluate,
 //!   report) as steps;
+//! - [`outputs`]: what stages produce (the records `run` writes and
+//!   `report` reads);
 //! - [`report`]: Markdown and SVG.
 
 pub mod cache;
+pub mod outputs;
 pub mod report;
 pub mod run;
 pub mod schema;

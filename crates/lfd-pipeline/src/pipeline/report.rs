@@ -11,7 +11,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::run::{EvalEntry, StageOutput};
+use super::outputs::{EvalEntry, StageOutput};
 use super::spec::{Improvement, Pipeline, StageSpec, ThesisFigures};
 use crate::Error;
 use crate::eval::read_eval;

@@ -21,14 +21,13 @@ use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
     ReviewPoint, ReviewView, derive_seed,
 };
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use super::cache::{Cache, Step};
+pub use super::outputs::{EvalEntry, PracticeRun, RunOutcome, Snapshot, StageOutput};
 use super::spec::{Improvement, Pipeline, StageSpec};
 use crate::apply::{ApplyOptions, OperatorChoice, apply};
-use crate::eval::{
-    EvalReport, EvalSummary, TestSet, evaluate_policy, read_eval, summarize, write_json,
-};
+use crate::eval::{EvalReport, TestSet, evaluate_policy, read_eval, summarize, write_json};
 use crate::export::{export, read_bundle};
 use crate::files::{read_bytes, read_text, write_atomically};
 use crate::fit::fit;
@@ -56,101 +55,6 @@ impl Progress for NoProgress {
     fn stage_end(&self, _: &str, _: &str) {}
 }
 
-/// Outcome of a practice execution, as the teacher and the report see it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunOutcome {
-    /// Task success (true pose).
-    pub success: bool,
-    /// Final position error (m).
-    pub position_error_m: f64,
-    /// Final heading error (rad).
-    pub heading_error_rad: f64,
-    /// Duration (s).
-    pub duration_s: f64,
-    /// Why it ended.
-    pub end: String,
-}
-
-/// One practice run, after it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PracticeRun {
-    /// Runs completed (1-based).
-    pub run: usize,
-    /// The practice goal.
-    pub goal: Goal,
-    /// What the run added.
-    pub improvement: Improvement,
-    /// The execution's outcome (feedback runs).
-    pub outcome: Option<RunOutcome>,
-    /// The teacher's verdict (feedback runs).
-    pub verdict: Option<String>,
-    /// Items in the teacher's annotation (0: none written).
-    pub items: usize,
-    /// Training-set size after the run.
-    pub points: u64,
-    /// Datasets used after the run (a prefix of the stage's list).
-    pub datasets: usize,
-    /// Annotations used after the run (a prefix of the stage's list).
-    pub annotations: usize,
-    /// The bundle after the run (relative to the output directory).
-    pub bundle: String,
-}
-
-/// A kept policy.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Snapshot {
-    /// Practice runs completed when it was kept.
-    pub run: usize,
-    /// Bundle (relative to the output directory).
-    pub bundle: String,
-    /// Points.
-    pub points: u64,
-}
-
-/// One evaluation in an evaluate stage.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EvalEntry {
-    /// The stage whose policy it is.
-    pub stage: String,
-    /// Practice runs completed.
-    pub run: usize,
-    /// Points in the policy.
-    pub points: u64,
-    /// Whether this is the stage's final policy.
-    pub final_policy: bool,
-    /// The report (relative to the output directory).
-    pub report: String,
-    /// Its summary.
-    pub summary: EvalSummary,
-}
-
-/// What a stage produced.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct StageOutput {
-    /// Logs (demonstrate).
-    pub logs: Vec<PathBuf>,
-    /// Steps datasets (convert; train and practice: those they use).
-    pub datasets: Vec<PathBuf>,
-    /// Annotation files used.
-    pub annotations: Vec<PathBuf>,
-    /// The final training set.
-    pub training_set: Option<PathBuf>,
-    /// The final bundle.
-    pub bundle: Option<PathBuf>,
-    /// Its points.
-    pub points: u64,
-    /// Practice runs.
-    pub runs: Vec<PracticeRun>,
-    /// Kept policies (run 0 is the starting policy).
-    pub snapshots: Vec<Snapshot>,
-    /// History file (practice) or summary file (evaluate).
-    pub summary_file: Option<PathBuf>,
-    /// Evaluations (evaluate).
-    pub evals: Vec<EvalEntry>,
-    /// The report (report).
-    pub report: Option<PathBuf>,
-}
-
 /// What a pipeline run did.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
@@ -166,6 +70,27 @@ pub struct RunSummary {
     pub report: Option<PathBuf>,
     /// Final bundle of each train and practice stage.
     pub bundles: Vec<(String, PathBuf)>,
+}
+
+/// Where a practice stage stands after the runs so far: what its policy is
+/// made of.
+struct PracticeState {
+    datasets: Vec<PathBuf>,
+    annotations: Vec<PathBuf>,
+    bundle: PathBuf,
+    points: u64,
+    training_set: Option<PathBuf>,
+    history: Vec<PracticeRun>,
+    snapshots: Vec<Snapshot>,
+}
+
+/// What every run of a practice stage shares.
+struct PracticeStage<'a> {
+    name: &'a str,
+    improvement: Improvement,
+    teacher: &'a DemonstrationTeacherConfig,
+    advisor: &'a (FeedbackTeacher, u64),
+    feedback_config: &'a FeedbackTeacherConfig,
 }
 
 struct Runner<'a> {
@@ -524,131 +449,32 @@ impl Runner<'_> {
             advisor_seed,
         );
 
-        let mut datasets = base.datasets.clone();
-        let mut annotations = base.annotations.clone();
-        let mut bundle = base
-            .bundle
-            .clone()
-            .ok_or_else(|| Error::Sim(format!("stage `{}` made no bundle", inputs[0])))?;
-        let mut points = base.points;
-        let mut training_set = base.training_set.clone();
-        let mut history: Vec<PracticeRun> = Vec::new();
-        let mut snapshots = vec![Snapshot {
-            run: 0,
-            bundle: rel(self.out(), &bundle),
-            points,
-        }];
-        if let Some(from) = start_from {
-            let src = self.input(from)?;
-            let taken = &src.runs[..(*start_run).min(src.runs.len())];
-            if let Some(last) = taken.last() {
-                datasets = src.datasets[..last.datasets].to_vec();
-                annotations = src.annotations[..last.annotations].to_vec();
-                bundle = self.out().join(&last.bundle);
-                points = last.points;
-                training_set = None;
-            }
-            history.extend(taken.iter().cloned());
-            snapshots.extend(
-                src.snapshots
-                    .iter()
-                    .filter(|s| s.run > 0 && s.run <= *start_run)
-                    .cloned(),
-            );
-            if *start_run % snapshot_every != 0 {
-                snapshots.push(Snapshot {
-                    run: *start_run,
-                    bundle: rel(self.out(), &bundle),
-                    points,
-                });
-            }
-        }
+        let mut st = self.practice_start(
+            &base,
+            &inputs[0],
+            start_from.as_deref(),
+            *start_run,
+            *snapshot_every,
+        )?;
+        let practice = PracticeStage {
+            name,
+            improvement: *improvement,
+            teacher: &teacher,
+            advisor: &advisor,
+            feedback_config: &feedback_config,
+        };
         for (r, &goal) in goals.iter().enumerate().skip(*start_run) {
             let seed = derive_seed(*practice_seed, "practice-episode", r as u64);
             let episode = first_episode.saturating_add(r as u32);
-            let dir = self.out().join(name).join(format!("run-{:03}", r + 1));
-            let id = format!("{name}/run-{:03}", r + 1);
-            let mut run = PracticeRun {
-                run: r + 1,
-                goal,
-                improvement: *improvement,
-                outcome: None,
-                verdict: None,
-                items: 0,
-                points,
-                datasets: datasets.len(),
-                annotations: annotations.len(),
-                bundle: rel(self.out(), &bundle),
-            };
-            let changed = match improvement {
-                Improvement::Demonstration => {
-                    let log = dir.join("demo.mcap");
-                    self.demo_step(
-                        name,
-                        &format!("{id}/demonstrate"),
-                        &teacher,
-                        episode,
-                        goal,
-                        seed,
-                        &log,
-                    )?;
-                    let steps = dir.join("demo.parquet");
-                    self.convert_step(name, &format!("{id}/convert"), &[log], &steps)?;
-                    datasets.push(steps);
-                    true
-                }
-                Improvement::Feedback => {
-                    let (steps, outcome) =
-                        self.execute_step(name, &id, &dir, &bundle, episode, goal, seed)?;
-                    run.outcome = Some(outcome);
-                    let (verdict, annotation, items) = self.teach_step(
-                        name,
-                        &id,
-                        &dir,
-                        &steps,
-                        &bundle,
-                        &advisor,
-                        &feedback_config,
-                    )?;
-                    run.verdict = Some(verdict);
-                    run.items = items;
-                    match annotation {
-                        Some(a) => {
-                            datasets.push(steps);
-                            annotations.push(a);
-                            true
-                        }
-                        None => {
-                            for what in ["apply", "fit", "export"] {
-                                self.progress.step(
-                                    name,
-                                    &format!("{id}/{what} (no feedback)"),
-                                    false,
-                                );
-                            }
-                            false
-                        }
-                    }
-                }
-            };
-            if changed {
-                let (t, b, p) = self.train(name, &id, &dir, &datasets, &annotations)?;
-                training_set = Some(t);
-                bundle = b;
-                points = p;
-            }
-            run.points = points;
-            run.datasets = datasets.len();
-            run.annotations = annotations.len();
-            run.bundle = rel(self.out(), &bundle);
+            let run = self.practice_run(&practice, &mut st, r, goal, episode, seed)?;
             if (r + 1) % snapshot_every == 0 || r + 1 == *runs {
-                snapshots.push(Snapshot {
+                st.snapshots.push(Snapshot {
                     run: r + 1,
                     bundle: run.bundle.clone(),
-                    points,
+                    points: st.points,
                 });
             }
-            history.push(run);
+            st.history.push(run);
         }
         let history_file = self.out().join(name).join("history.json");
         write_json(
@@ -660,21 +486,164 @@ impl Runner<'_> {
                 "improvement": improvement,
                 "start_from": start_from,
                 "start_run": start_run,
-                "runs": history,
-                "snapshots": snapshots,
+                "runs": st.history,
+                "snapshots": st.snapshots,
             }),
         )?;
         Ok(StageOutput {
-            datasets,
-            annotations,
-            training_set,
-            bundle: Some(bundle),
-            points,
-            runs: history,
-            snapshots,
+            datasets: st.datasets,
+            annotations: st.annotations,
+            training_set: st.training_set,
+            bundle: Some(st.bundle),
+            points: st.points,
+            runs: st.history,
+            snapshots: st.snapshots,
             summary_file: Some(history_file),
             ..StageOutput::default()
         })
+    }
+
+    /// Where a practice stage starts: its input's policy, or the state
+    /// after run `start_run` of the stage `start_from`.
+    fn practice_start(
+        &self,
+        base: &StageOutput,
+        input: &str,
+        start_from: Option<&str>,
+        start_run: usize,
+        snapshot_every: usize,
+    ) -> Result<PracticeState, Error> {
+        let bundle = base
+            .bundle
+            .clone()
+            .ok_or_else(|| Error::Sim(format!("stage `{input}` made no bundle")))?;
+        let mut st = PracticeState {
+            datasets: base.datasets.clone(),
+            annotations: base.annotations.clone(),
+            snapshots: vec![Snapshot {
+                run: 0,
+                bundle: rel(self.out(), &bundle),
+                points: base.points,
+            }],
+            bundle,
+            points: base.points,
+            training_set: base.training_set.clone(),
+            history: Vec::new(),
+        };
+        let Some(from) = start_from else {
+            return Ok(st);
+        };
+        let src = self.input(from)?;
+        let taken = &src.runs[..start_run.min(src.runs.len())];
+        if let Some(last) = taken.last() {
+            st.datasets = src.datasets[..last.datasets].to_vec();
+            st.annotations = src.annotations[..last.annotations].to_vec();
+            st.bundle = self.out().join(&last.bundle);
+            st.points = last.points;
+            st.training_set = None;
+        }
+        st.history.extend(taken.iter().cloned());
+        st.snapshots.extend(
+            src.snapshots
+                .iter()
+                .filter(|s| s.run > 0 && s.run <= start_run)
+                .cloned(),
+        );
+        if start_run % snapshot_every != 0 {
+            st.snapshots.push(Snapshot {
+                run: start_run,
+                bundle: rel(self.out(), &st.bundle),
+                points: st.points,
+            });
+        }
+        Ok(st)
+    }
+
+    /// Practice run `r` (0-based): a demonstration, or an execution the
+    /// feedback teacher reviews; the policy is re-trained when it changed.
+    fn practice_run(
+        &self,
+        p: &PracticeStage<'_>,
+        st: &mut PracticeState,
+        r: usize,
+        goal: Goal,
+        episode: u32,
+        seed: u64,
+    ) -> Result<PracticeRun, Error> {
+        let name = p.name;
+        let dir = self.out().join(name).join(format!("run-{:03}", r + 1));
+        let id = format!("{name}/run-{:03}", r + 1);
+        let mut run = PracticeRun {
+            run: r + 1,
+            goal,
+            improvement: p.improvement,
+            outcome: None,
+            verdict: None,
+            items: 0,
+            points: st.points,
+            datasets: st.datasets.len(),
+            annotations: st.annotations.len(),
+            bundle: rel(self.out(), &st.bundle),
+        };
+        let changed = match p.improvement {
+            Improvement::Demonstration => {
+                let log = dir.join("demo.mcap");
+                self.demo_step(
+                    name,
+                    &format!("{id}/demonstrate"),
+                    p.teacher,
+                    episode,
+                    goal,
+                    seed,
+                    &log,
+                )?;
+                let steps = dir.join("demo.parquet");
+                self.convert_step(name, &format!("{id}/convert"), &[log], &steps)?;
+                st.datasets.push(steps);
+                true
+            }
+            Improvement::Feedback => {
+                let (steps, outcome) =
+                    self.execute_step(name, &id, &dir, &st.bundle, episode, goal, seed)?;
+                run.outcome = Some(outcome);
+                let (verdict, annotation, items) = self.teach_step(
+                    name,
+                    &id,
+                    &dir,
+                    &steps,
+                    &st.bundle,
+                    p.advisor,
+                    p.feedback_config,
+                )?;
+                run.verdict = Some(verdict);
+                run.items = items;
+                match annotation {
+                    Some(a) => {
+                        st.datasets.push(steps);
+                        st.annotations.push(a);
+                        true
+                    }
+                    None => {
+                        for what in ["apply", "fit", "export"] {
+                            self.progress
+                                .step(name, &format!("{id}/{what} (no feedback)"), false);
+                        }
+                        false
+                    }
+                }
+            }
+        };
+        if changed {
+            let (t, b, points) = self.train(name, &id, &dir, &st.datasets, &st.annotations)?;
+            st.training_set = Some(t);
+            st.bundle = b;
+            st.points = points;
+        }
+        run.points = st.points;
+        run.datasets = st.datasets.len();
+        run.annotations = st.annotations.len();
+        run.bundle = rel(self.out(), &st.bundle);
+        Ok(run)
     }
 
     #[allow(clippy::too_many_arguments)]

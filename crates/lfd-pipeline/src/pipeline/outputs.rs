@@ -1,0 +1,105 @@
+//! What stages produce: the records `run` writes and `report` reads
+//! (practice runs, kept policies, evaluations, stage outputs).
+
+use std::path::PathBuf;
+
+use lfd_log::Goal;
+use serde::{Deserialize, Serialize};
+
+use super::spec::Improvement;
+use crate::eval::EvalSummary;
+
+/// Outcome of a practice execution, as the teacher and the report see it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutcome {
+    /// Task success (true pose).
+    pub success: bool,
+    /// Final position error (m).
+    pub position_error_m: f64,
+    /// Final heading error (rad).
+    pub heading_error_rad: f64,
+    /// Duration (s).
+    pub duration_s: f64,
+    /// Why it ended.
+    pub end: String,
+}
+
+/// One practice run, after it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PracticeRun {
+    /// Runs completed (1-based).
+    pub run: usize,
+    /// The practice goal.
+    pub goal: Goal,
+    /// What the run added.
+    pub improvement: Improvement,
+    /// The execution's outcome (feedback runs).
+    pub outcome: Option<RunOutcome>,
+    /// The teacher's verdict (feedback runs).
+    pub verdict: Option<String>,
+    /// Items in the teacher's annotation (0: none written).
+    pub items: usize,
+    /// Training-set size after the run.
+    pub points: u64,
+    /// Datasets used after the run (a prefix of the stage's list).
+    pub datasets: usize,
+    /// Annotations used after the run (a prefix of the stage's list).
+    pub annotations: usize,
+    /// The bundle after the run (relative to the output directory).
+    pub bundle: String,
+}
+
+/// A kept policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// Practice runs completed when it was kept.
+    pub run: usize,
+    /// Bundle (relative to the output directory).
+    pub bundle: String,
+    /// Points.
+    pub points: u64,
+}
+
+/// One evaluation in an evaluate stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalEntry {
+    /// The stage whose policy it is.
+    pub stage: String,
+    /// Practice runs completed.
+    pub run: usize,
+    /// Points in the policy.
+    pub points: u64,
+    /// Whether this is the stage's final policy.
+    pub final_policy: bool,
+    /// The report (relative to the output directory).
+    pub report: String,
+    /// Its summary.
+    pub summary: EvalSummary,
+}
+
+/// What a stage produced.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StageOutput {
+    /// Logs (demonstrate).
+    pub logs: Vec<PathBuf>,
+    /// Steps datasets (convert; train and practice: those they use).
+    pub datasets: Vec<PathBuf>,
+    /// Annotation files used.
+    pub annotations: Vec<PathBuf>,
+    /// The final training set.
+    pub training_set: Option<PathBuf>,
+    /// The final bundle.
+    pub bundle: Option<PathBuf>,
+    /// Its points.
+    pub points: u64,
+    /// Practice runs.
+    pub runs: Vec<PracticeRun>,
+    /// Kept policies (run 0 is the starting policy).
+    pub snapshots: Vec<Snapshot>,
+    /// History file (practice) or summary file (evaluate).
+    pub summary_file: Option<PathBuf>,
+    /// Evaluations (evaluate).
+    pub evals: Vec<EvalEntry>,
+    /// The report (report).
+    pub report: Option<PathBuf>,
+}
