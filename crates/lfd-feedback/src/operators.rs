@@ -405,241 +405,266 @@ impl OperatorSet {
 
         // Pass 1: names, kinds and parameter names of every defined operator.
         for sop in &raw.operator {
-            let rop = sop.get_ref();
-            let name = rop.name.get_ref();
-            let line = Location::at_offset(file, text, sop.span().start).line;
-            if !is_slug(name) {
-                return Err(Error::InvalidOperator {
-                    at: at(rop.name.span()),
-                    operator: name.clone(),
-                    reason: "names use lowercase letters, digits, `_` and `-` (dots are \
-                             reserved for baseline operators such as `static.v`)"
-                        .to_owned(),
-                });
-            }
-            if let Some(&first) = set.by_name.get(name) {
-                return Err(Error::DuplicateOperator {
-                    at: at(rop.name.span()),
-                    name: name.clone(),
-                    first_line: set.ops[first].line,
-                });
-            }
-            let body = match (&rop.observation, &rop.children) {
-                (Some(obs), None) => {
-                    if obs.get_ref() != "reset_goal" {
-                        return Err(Error::InvalidOperator {
-                            at: at(obs.span()),
-                            operator: name.clone(),
-                            reason: format!(
-                                "unknown observation operator `{}` (known: reset_goal)",
-                                obs.get_ref()
-                            ),
-                        });
-                    }
-                    if let Some(p) = &rop.params {
-                        return Err(Error::InvalidOperator {
-                            at: at(p.span()),
-                            operator: name.clone(),
-                            reason: "`reset_goal` takes no parameter".to_owned(),
-                        });
-                    }
-                    Body::ResetGoal
-                }
-                (None, Some(children)) => {
-                    if children.get_ref().is_empty() {
-                        return Err(Error::InvalidOperator {
-                            at: at(children.span()),
-                            operator: name.clone(),
-                            reason: "`children` is empty".to_owned(),
-                        });
-                    }
-                    Body::Scaffold {
-                        children: Vec::new(),
-                        combos: Vec::new(),
-                    }
-                }
-                _ => {
-                    return Err(Error::InvalidOperator {
-                        at: Location::new(file, line),
-                        operator: name.clone(),
-                        reason: "needs exactly one of `children` (a scaffolded operator) or \
-                                 `observation` (an observation-modifying operator)"
-                            .to_owned(),
-                    });
-                }
-            };
-            let mut params: Vec<String> = Vec::new();
-            for p in rop.params.iter().flat_map(|p| p.get_ref()) {
-                let pname = p.get_ref().name.get_ref();
-                if !is_slug(pname) {
-                    return Err(Error::InvalidOperator {
-                        at: at(p.get_ref().name.span()),
-                        operator: name.clone(),
-                        reason: format!(
-                            "parameter name `{pname}`: use lowercase letters, digits, `_` and `-`"
-                        ),
-                    });
-                }
-                if params.iter().any(|q| q == pname) {
-                    return Err(Error::InvalidOperator {
-                        at: at(p.get_ref().name.span()),
-                        operator: name.clone(),
-                        reason: format!("parameter `{pname}` is defined twice"),
-                    });
-                }
-                params.push(pname.clone());
-            }
-            if let Some(p) = &rop.params
-                && p.get_ref().is_empty()
-            {
-                return Err(Error::InvalidOperator {
-                    at: at(p.span()),
-                    operator: name.clone(),
-                    reason: "`params` is empty (leave it out for an operator without parameters)"
-                        .to_owned(),
-                });
-            }
-            set.by_name.insert(name.clone(), set.ops.len());
-            set.ops.push(OperatorDef {
-                name: name.clone(),
-                label: rop
-                    .label
-                    .as_ref()
-                    .map_or_else(|| name.clone(), |l| l.get_ref().clone()),
-                number: rop.number.as_ref().map(|n| *n.get_ref()),
-                params,
-                body,
-                line,
-                offered: rop.offered.as_ref().is_none_or(|o| *o.get_ref()),
-            });
+            set.define_operator(file, text, sop)?;
         }
-
         // Pass 2: children and parameter combinations.
         for (k, sop) in raw.operator.iter().enumerate() {
-            let index = first_defined + k;
-            let rop = sop.get_ref();
-            let Some(raw_children) = &rop.children else {
-                continue;
-            };
-            let parent = set.ops[index].name.clone();
-            let parent_has_params = !set.ops[index].params.is_empty();
-            let mut children = Vec::new();
-            for sc in raw_children.get_ref() {
-                let rc = sc.get_ref();
-                let cname = rc.operator.get_ref();
-                let cat = at(rc.operator.span());
-                let op = set.lookup_for_definition(cname, &cat)?;
-                if set.ops[op].kind() == OperatorKind::ObservationModifying {
-                    return Err(Error::InvalidOperator {
-                        at: cat,
-                        operator: parent.clone(),
-                        reason: format!(
-                            "child `{cname}` is observation-modifying; only action-modifying \
-                             operators can be children"
-                        ),
-                    });
-                }
-                let (from_percent, to_percent) = match &rc.percent {
-                    None => (0, 100),
-                    Some(p) => {
-                        let v = p.get_ref();
-                        let ok = v.len() == 2
-                            && (0..=100).contains(v[0].get_ref())
-                            && (0..=100).contains(v[1].get_ref())
-                            && v[0].get_ref() < v[1].get_ref();
-                        if !ok {
-                            return Err(Error::InvalidValue {
-                                at: at(p.span()),
-                                field: "percent",
-                                reason: "needs [from, to], whole percent, 0 <= from < to <= 100"
-                                    .to_owned(),
-                            });
-                        }
-                        (*v[0].get_ref() as u32, *v[1].get_ref() as u32)
-                    }
-                };
-                let child_params = &set.ops[op].params;
-                let fixed = match &rc.param {
-                    None => {
-                        if !parent_has_params && !child_params.is_empty() {
-                            return Err(Error::MissingParameter {
-                                at: cat,
-                                operator: cname.clone(),
-                                known: join(child_params.iter().map(String::as_str)),
-                            });
-                        }
-                        None
-                    }
-                    Some(p) => {
-                        let pat = at(p.span());
-                        if parent_has_params {
-                            return Err(Error::InvalidOperator {
-                                at: pat,
-                                operator: parent.clone(),
-                                reason: "a child of an operator with `params` takes its \
-                                         parameter from each entry's `children` list; remove \
-                                         this `param`"
-                                    .to_owned(),
-                            });
-                        }
-                        if child_params.is_empty() {
-                            return Err(Error::UnexpectedParameter {
-                                at: pat,
-                                operator: cname.clone(),
-                                param: p.get_ref().clone(),
-                            });
-                        }
-                        Some(set.param_index(op, p.get_ref(), &pat)?)
-                    }
-                };
-                children.push(Child {
-                    op,
-                    from_percent,
-                    to_percent,
-                    fixed,
-                    line: cat.line,
-                });
-            }
-            let mut combos = Vec::new();
-            for sp in rop.params.iter().flat_map(|p| p.get_ref()) {
-                let rp = sp.get_ref();
-                let list = rp.children.get_ref();
-                if list.len() != children.len() {
-                    return Err(Error::InvalidOperator {
-                        at: at(rp.children.span()),
-                        operator: parent.clone(),
-                        reason: format!(
-                            "parameter `{}` lists {} child parameters; the operator has {} children",
-                            rp.name.get_ref(),
-                            list.len(),
-                            children.len()
-                        ),
-                    });
-                }
-                let mut combo = Vec::with_capacity(list.len());
-                for (child, entry) in children.iter().zip(list) {
-                    let eat = at(entry.span());
-                    let value = entry.get_ref();
-                    if set.ops[child.op].params.is_empty() {
-                        if !value.is_empty() {
-                            return Err(Error::UnexpectedParameter {
-                                at: eat,
-                                operator: set.ops[child.op].name.clone(),
-                                param: value.clone(),
-                            });
-                        }
-                        combo.push(None);
-                    } else {
-                        combo.push(Some(set.param_index(child.op, value, &eat)?));
-                    }
-                }
-                combos.push(combo);
-            }
-            set.ops[index].body = Body::Scaffold { children, combos };
+            set.resolve_children(file, text, first_defined + k, sop.get_ref())?;
         }
 
         set.check_acyclic_and_bounded(file)?;
         Ok(set)
+    }
+
+    /// Pass 1 of [`OperatorSet::parse`]: one operator's name, kind and
+    /// parameter names (children are resolved in pass 2, once every name is
+    /// known).
+    fn define_operator(
+        &mut self,
+        file: &str,
+        text: &str,
+        sop: &Spanned<RawOperator>,
+    ) -> Result<(), Error> {
+        let at = |span: std::ops::Range<usize>| Location::at_offset(file, text, span.start);
+        let rop = sop.get_ref();
+        let name = rop.name.get_ref();
+        let line = Location::at_offset(file, text, sop.span().start).line;
+        if !is_slug(name) {
+            return Err(Error::InvalidOperator {
+                at: at(rop.name.span()),
+                operator: name.clone(),
+                reason: "names use lowercase letters, digits, `_` and `-` (dots are \
+                         reserved for baseline operators such as `static.v`)"
+                    .to_owned(),
+            });
+        }
+        if let Some(&first) = self.by_name.get(name) {
+            return Err(Error::DuplicateOperator {
+                at: at(rop.name.span()),
+                name: name.clone(),
+                first_line: self.ops[first].line,
+            });
+        }
+        let body = match (&rop.observation, &rop.children) {
+            (Some(obs), None) => {
+                if obs.get_ref() != "reset_goal" {
+                    return Err(Error::InvalidOperator {
+                        at: at(obs.span()),
+                        operator: name.clone(),
+                        reason: format!(
+                            "unknown observation operator `{}` (known: reset_goal)",
+                            obs.get_ref()
+                        ),
+                    });
+                }
+                if let Some(p) = &rop.params {
+                    return Err(Error::InvalidOperator {
+                        at: at(p.span()),
+                        operator: name.clone(),
+                        reason: "`reset_goal` takes no parameter".to_owned(),
+                    });
+                }
+                Body::ResetGoal
+            }
+            (None, Some(children)) => {
+                if children.get_ref().is_empty() {
+                    return Err(Error::InvalidOperator {
+                        at: at(children.span()),
+                        operator: name.clone(),
+                        reason: "`children` is empty".to_owned(),
+                    });
+                }
+                Body::Scaffold {
+                    children: Vec::new(),
+                    combos: Vec::new(),
+                }
+            }
+            _ => {
+                return Err(Error::InvalidOperator {
+                    at: Location::new(file, line),
+                    operator: name.clone(),
+                    reason: "needs exactly one of `children` (a scaffolded operator) or \
+                             `observation` (an observation-modifying operator)"
+                        .to_owned(),
+                });
+            }
+        };
+        let mut params: Vec<String> = Vec::new();
+        for p in rop.params.iter().flat_map(|p| p.get_ref()) {
+            let pname = p.get_ref().name.get_ref();
+            if !is_slug(pname) {
+                return Err(Error::InvalidOperator {
+                    at: at(p.get_ref().name.span()),
+                    operator: name.clone(),
+                    reason: format!(
+                        "parameter name `{pname}`: use lowercase letters, digits, `_` and `-`"
+                    ),
+                });
+            }
+            if params.iter().any(|q| q == pname) {
+                return Err(Error::InvalidOperator {
+                    at: at(p.get_ref().name.span()),
+                    operator: name.clone(),
+                    reason: format!("parameter `{pname}` is defined twice"),
+                });
+            }
+            params.push(pname.clone());
+        }
+        if let Some(p) = &rop.params
+            && p.get_ref().is_empty()
+        {
+            return Err(Error::InvalidOperator {
+                at: at(p.span()),
+                operator: name.clone(),
+                reason: "`params` is empty (leave it out for an operator without parameters)"
+                    .to_owned(),
+            });
+        }
+        self.by_name.insert(name.clone(), self.ops.len());
+        self.ops.push(OperatorDef {
+            name: name.clone(),
+            label: rop
+                .label
+                .as_ref()
+                .map_or_else(|| name.clone(), |l| l.get_ref().clone()),
+            number: rop.number.as_ref().map(|n| *n.get_ref()),
+            params,
+            body,
+            line,
+            offered: rop.offered.as_ref().is_none_or(|o| *o.get_ref()),
+        });
+        Ok(())
+    }
+
+    /// Pass 2 of [`OperatorSet::parse`]: the children of the scaffolded
+    /// operator at `index` and its parameter combinations.
+    fn resolve_children(
+        &mut self,
+        file: &str,
+        text: &str,
+        index: usize,
+        rop: &RawOperator,
+    ) -> Result<(), Error> {
+        let at = |span: std::ops::Range<usize>| Location::at_offset(file, text, span.start);
+        let Some(raw_children) = &rop.children else {
+            return Ok(());
+        };
+        let parent = self.ops[index].name.clone();
+        let parent_has_params = !self.ops[index].params.is_empty();
+        let mut children = Vec::new();
+        for sc in raw_children.get_ref() {
+            let rc = sc.get_ref();
+            let cname = rc.operator.get_ref();
+            let cat = at(rc.operator.span());
+            let op = self.lookup_for_definition(cname, &cat)?;
+            if self.ops[op].kind() == OperatorKind::ObservationModifying {
+                return Err(Error::InvalidOperator {
+                    at: cat,
+                    operator: parent.clone(),
+                    reason: format!(
+                        "child `{cname}` is observation-modifying; only action-modifying \
+                         operators can be children"
+                    ),
+                });
+            }
+            let (from_percent, to_percent) = match &rc.percent {
+                None => (0, 100),
+                Some(p) => {
+                    let v = p.get_ref();
+                    let ok = v.len() == 2
+                        && (0..=100).contains(v[0].get_ref())
+                        && (0..=100).contains(v[1].get_ref())
+                        && v[0].get_ref() < v[1].get_ref();
+                    if !ok {
+                        return Err(Error::InvalidValue {
+                            at: at(p.span()),
+                            field: "percent",
+                            reason: "needs [from, to], whole percent, 0 <= from < to <= 100"
+                                .to_owned(),
+                        });
+                    }
+                    (*v[0].get_ref() as u32, *v[1].get_ref() as u32)
+                }
+            };
+            let child_params = &self.ops[op].params;
+            let fixed = match &rc.param {
+                None => {
+                    if !parent_has_params && !child_params.is_empty() {
+                        return Err(Error::MissingParameter {
+                            at: cat,
+                            operator: cname.clone(),
+                            known: join(child_params.iter().map(String::as_str)),
+                        });
+                    }
+                    None
+                }
+                Some(p) => {
+                    let pat = at(p.span());
+                    if parent_has_params {
+                        return Err(Error::InvalidOperator {
+                            at: pat,
+                            operator: parent.clone(),
+                            reason: "a child of an operator with `params` takes its \
+                                     parameter from each entry's `children` list; remove \
+                                     this `param`"
+                                .to_owned(),
+                        });
+                    }
+                    if child_params.is_empty() {
+                        return Err(Error::UnexpectedParameter {
+                            at: pat,
+                            operator: cname.clone(),
+                            param: p.get_ref().clone(),
+                        });
+                    }
+                    Some(self.param_index(op, p.get_ref(), &pat)?)
+                }
+            };
+            children.push(Child {
+                op,
+                from_percent,
+                to_percent,
+                fixed,
+                line: cat.line,
+            });
+        }
+        let mut combos = Vec::new();
+        for sp in rop.params.iter().flat_map(|p| p.get_ref()) {
+            let rp = sp.get_ref();
+            let list = rp.children.get_ref();
+            if list.len() != children.len() {
+                return Err(Error::InvalidOperator {
+                    at: at(rp.children.span()),
+                    operator: parent.clone(),
+                    reason: format!(
+                        "parameter `{}` lists {} child parameters; the operator has {} children",
+                        rp.name.get_ref(),
+                        list.len(),
+                        children.len()
+                    ),
+                });
+            }
+            let mut combo = Vec::with_capacity(list.len());
+            for (child, entry) in children.iter().zip(list) {
+                let eat = at(entry.span());
+                let value = entry.get_ref();
+                if self.ops[child.op].params.is_empty() {
+                    if !value.is_empty() {
+                        return Err(Error::UnexpectedParameter {
+                            at: eat,
+                            operator: self.ops[child.op].name.clone(),
+                            param: value.clone(),
+                        });
+                    }
+                    combo.push(None);
+                } else {
+                    combo.push(Some(self.param_index(child.op, value, &eat)?));
+                }
+            }
+            combos.push(combo);
+        }
+        self.ops[index].body = Body::Scaffold { children, combos };
+        Ok(())
     }
 
     /// Looks a child reference up while compiling, with the errors a file
