@@ -35,6 +35,7 @@
 
 mod can_record;
 mod candump;
+mod chunk;
 mod error;
 pub mod execution;
 mod info;

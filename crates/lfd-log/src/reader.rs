@@ -1,5 +1,8 @@
 //! The streaming reader: fed from the file in pieces through mcap's sans-io
 //! `LinearReader`, so memory is bounded by the largest chunk, never the file.
+//! Chunks are handed to us whole and decoded by `chunk` (bounded
+//! decompression, CRC, every inner record's length checked against the
+//! chunk), not by the `mcap` crate.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -12,6 +15,7 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use crate::LogError;
 use crate::can_record::{CAN_ENCODING, decode_can_record};
+use crate::chunk::{chunk_data, framed_at};
 use crate::records::{
     CAN_RX_TOPIC, CAN_TX_TOPIC, Direction, EPISODE_TOPIC, EpisodeEvent, JSON_ENCODING,
     STATUS_TOPIC, StatusRecord, TELEOP_TOPIC, TeleopCommand,
@@ -191,6 +195,10 @@ pub struct LogReader<R: Read = File> {
     bytes_read: u64,
     /// Records seen so far (to tell "not MCAP" from "damaged MCAP").
     records: u64,
+    /// The decompressed records of the chunk being read, and where the
+    /// next one starts (`chunk_pos == chunk.len()`: none left).
+    chunk: Vec<u8>,
+    chunk_pos: usize,
     done: bool,
     skipped: u64,
 }
@@ -218,8 +226,7 @@ impl<R: Read> LogReader<R> {
     /// Reads a log from any byte source; `label` names it in errors.
     pub fn from_reader(source: R, label: &Path) -> Self {
         let options = LinearReaderOptions::default()
-            .with_validate_chunk_crcs(true)
-            .with_prevalidate_chunk_crcs(true)
+            .with_emit_chunks(true)
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true)
             .with_record_length_limit(RECORD_LENGTH_LIMIT);
@@ -231,6 +238,8 @@ impl<R: Read> LogReader<R> {
             schemas: HashMap::new(),
             bytes_read: 0,
             records: 0,
+            chunk: Vec::new(),
+            chunk_pos: 0,
             done: false,
             skipped: 0,
         }
@@ -260,6 +269,35 @@ impl<R: Read> LogReader<R> {
             return None;
         }
         loop {
+            if self.chunk_pos < self.chunk.len() {
+                match framed_at(&self.chunk, self.chunk_pos) {
+                    Ok(Some((opcode, body))) => {
+                        self.chunk_pos = body.end;
+                        let out = handle_record(
+                            &mut self.channels,
+                            &mut self.schemas,
+                            &self.path,
+                            self.bytes_read,
+                            opcode,
+                            &self.chunk[body],
+                        );
+                        if let Some(out) = out {
+                            return Some(out);
+                        }
+                        continue;
+                    }
+                    Ok(None) => self.chunk_pos = self.chunk.len(),
+                    Err(reason) => {
+                        self.done = true;
+                        self.chunk_pos = self.chunk.len();
+                        return Some(Err(LogError::Corrupt {
+                            path: self.path.clone(),
+                            offset: self.bytes_read,
+                            reason,
+                        }));
+                    }
+                }
+            }
             let event = match self.reader.next_event() {
                 None => {
                     self.done = true;
@@ -314,6 +352,23 @@ impl<R: Read> LogReader<R> {
                     };
                     self.reader.notify_read(n);
                     self.bytes_read += n as u64;
+                }
+                LinearReadEvent::Record { opcode, data } if opcode == op::CHUNK => {
+                    self.records += 1;
+                    match chunk_data(data, RECORD_LENGTH_LIMIT, "the reader's record limit") {
+                        Ok(raw) => {
+                            self.chunk = raw;
+                            self.chunk_pos = 0;
+                        }
+                        Err(reason) => {
+                            self.done = true;
+                            return Some(Err(LogError::Corrupt {
+                                path: self.path.clone(),
+                                offset: self.bytes_read,
+                                reason,
+                            }));
+                        }
+                    }
                 }
                 LinearReadEvent::Record { opcode, data } => {
                     self.records += 1;

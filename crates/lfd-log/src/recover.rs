@@ -31,6 +31,7 @@ use mcap::records::{Record, op};
 use serde::Serialize;
 
 use crate::LogError;
+use crate::chunk::{chunk_data, chunk_records};
 use crate::reader::parse_record_checked;
 
 /// The most bytes `recover` holds for one record, and again for one
@@ -267,103 +268,15 @@ fn is_record_opcode(opcode: u8) -> bool {
     )
 }
 
-/// A chunk's data decompressed into memory, at most `size` bytes.
-fn decompress(compression: &str, data: &[u8], size: usize) -> Result<Vec<u8>, String> {
-    match compression {
-        "" => Ok(data.to_vec()),
-        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}")),
-        "lz4" => {
-            let decoder = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
-            let mut out = Vec::with_capacity(size);
-            decoder
-                .take(size as u64 + 1)
-                .read_to_end(&mut out)
-                .map_err(|e| format!("lz4: {e}"))?;
-            Ok(out)
-        }
-        other => Err(format!("unsupported chunk compression `{other}`")),
-    }
-}
-
 /// Checks a chunk record's body whole: header, bounded decompression, CRC,
 /// and the framing and parse of every record inside. Returns the
 /// decompressed records.
 fn decode_chunk(body: &[u8]) -> Result<Vec<u8>, String> {
-    let (header, data) = match parse_record_checked(op::CHUNK, body) {
-        Ok(Record::Chunk { header, data }) => (header, data),
-        Ok(_) => return Err("not a chunk".into()),
-        Err(e) => return Err(format!("chunk header: {e}")),
-    };
-    let Some(size) = usize::try_from(header.uncompressed_size)
-        .ok()
-        .filter(|&s| s <= RECOVER_BUFFER_LIMIT_BYTES)
-    else {
-        return Err(format!(
-            "chunk declares {} uncompressed bytes, over recover's memory budget of \
-             {RECOVER_BUFFER_LIMIT_BYTES} bytes",
-            header.uncompressed_size
-        ));
-    };
-    let raw = decompress(&header.compression, &data, size)?;
-    if raw.len() != size {
-        return Err(format!(
-            "chunk holds {} uncompressed bytes, its header says {size}",
-            raw.len()
-        ));
-    }
-    if header.uncompressed_crc != 0 {
-        let crc = crc32fast::hash(&raw);
-        if crc != header.uncompressed_crc {
-            return Err(format!(
-                "chunk CRC mismatch (stored {:08x}, computed {crc:08x})",
-                header.uncompressed_crc
-            ));
-        }
-    }
+    let raw = chunk_data(body, RECOVER_BUFFER_LIMIT_BYTES, "recover's memory budget")?;
     for r in chunk_records(&raw) {
         r?;
     }
     Ok(raw)
-}
-
-/// The records of a decompressed chunk, parsed one by one.
-fn chunk_records(raw: &[u8]) -> impl Iterator<Item = Result<Record<'_>, String>> {
-    let mut i = 0usize;
-    let mut failed = false;
-    std::iter::from_fn(move || {
-        if failed || i >= raw.len() {
-            return None;
-        }
-        let Some(head) = raw.get(i..i + 9) else {
-            failed = true;
-            return Some(Err(format!(
-                "chunk ends inside a record header at {i} of its bytes"
-            )));
-        };
-        let opcode = head[0];
-        let mut len_bytes = [0u8; 8];
-        len_bytes.copy_from_slice(&head[1..9]);
-        let len = u64::from_le_bytes(len_bytes);
-        let Some(end) = usize::try_from(len)
-            .ok()
-            .and_then(|l| (i + 9).checked_add(l))
-            .filter(|&e| e <= raw.len())
-        else {
-            failed = true;
-            return Some(Err(format!(
-                "record at {i} of the chunk's bytes overruns the chunk"
-            )));
-        };
-        let start = i;
-        i = end;
-        match parse_record_checked(opcode, &raw[start + 9..end]) {
-            Ok(r) => Some(Ok(r)),
-            Err(e) => {
-                failed = true;
-                Some(Err(format!("record at {start} of the chunk's bytes: {e}")))
-            }
-        }
-    })
 }
 
 /// The fixed part of a chunk record from the first bytes of its body, if it
