@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use lfd_dataset::{StepRecord, read_steps};
+use lfd_dataset::{EpisodeRows, episode_rows, read_steps};
 use lfd_feedback::{
     AnnotationFile, ExecutionStep, ExecutionTrace, FeedbackSession, OperatorSet, PredictionInfo,
     SHIPPED_OPERATOR_SETS, default_operator_set, default_operator_set_name, demonstration_point_id,
@@ -82,13 +82,17 @@ pub struct ApplyReport {
     pub critiqued_points: u64,
 }
 
-/// One episode of one dataset.
-struct EpisodeRows {
+/// One episode of one dataset (its index in the inputs, and its rows).
+struct DatasetEpisode {
     dataset: usize,
-    log_sha256: String,
-    episode_id: u64,
-    kind: String,
-    rows: Vec<StepRecord>,
+    episode: EpisodeRows,
+}
+
+impl std::ops::Deref for DatasetEpisode {
+    type Target = EpisodeRows;
+    fn deref(&self) -> &EpisodeRows {
+        &self.episode
+    }
 }
 
 fn u64_of(v: i64) -> u64 {
@@ -99,8 +103,8 @@ fn u64_of(v: i64) -> u64 {
 fn read_episodes(
     paths: &[PathBuf],
     task: &dyn Task,
-) -> Result<(Vec<EpisodeRows>, Vec<InputFile>), Error> {
-    let mut episodes: Vec<EpisodeRows> = Vec::new();
+) -> Result<(Vec<DatasetEpisode>, Vec<InputFile>), Error> {
+    let mut episodes: Vec<DatasetEpisode> = Vec::new();
     let mut inputs = Vec::new();
     let mut seen: BTreeMap<(String, u64), usize> = BTreeMap::new();
     for (di, path) in paths.iter().enumerate() {
@@ -121,48 +125,24 @@ fn read_episodes(
             name: file_name(path),
             sha256: sha256_file(path)?,
         });
-        let mut by_key: BTreeMap<(i32, i64), usize> = BTreeMap::new();
-        for row in rows {
-            let key = (row.log_index, row.episode_id);
-            let index = match by_key.get(&key) {
-                Some(&i) => i,
-                None => {
-                    let log = manifest
-                        .inputs
-                        .get(usize::try_from(row.log_index).unwrap_or(usize::MAX))
-                        .ok_or_else(|| {
-                            Error::bad(
-                                path,
-                                format!(
-                                    "row names log_index {} not in the manifest",
-                                    row.log_index
-                                ),
-                            )
-                        })?;
-                    let sha = log.sha256.to_ascii_lowercase();
-                    let episode_id = u64_of(row.episode_id);
-                    if let Some(&other) = seen.get(&(sha.clone(), episode_id)) {
-                        return Err(Error::Mismatch {
-                            path: path.clone(),
-                            reason: format!(
-                                "episode {episode_id} of log {sha} is also in {}: give each dataset once",
-                                paths[other].display()
-                            ),
-                        });
-                    }
-                    seen.insert((sha.clone(), episode_id), di);
-                    episodes.push(EpisodeRows {
-                        dataset: di,
-                        log_sha256: sha,
-                        episode_id,
-                        kind: row.episode_kind.clone(),
-                        rows: Vec::new(),
-                    });
-                    by_key.insert(key, episodes.len() - 1);
-                    episodes.len() - 1
-                }
-            };
-            episodes[index].rows.push(row);
+        for episode in episode_rows(&manifest, rows).map_err(|reason| Error::bad(path, reason))? {
+            let key = (episode.log_sha256.clone(), episode.episode_id);
+            if let Some(&other) = seen.get(&key) {
+                return Err(Error::Mismatch {
+                    path: path.clone(),
+                    reason: format!(
+                        "episode {} of log {} is also in {}: give each dataset once",
+                        key.1,
+                        key.0,
+                        paths[other].display()
+                    ),
+                });
+            }
+            seen.insert(key, di);
+            episodes.push(DatasetEpisode {
+                dataset: di,
+                episode,
+            });
         }
     }
     Ok((episodes, inputs))
