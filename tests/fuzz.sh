@@ -18,7 +18,8 @@
 #   LFD_FUZZ_RSS_MB=N    memory above this is a crash (default 2048)
 #   LFD_FUZZ_MERGE=1     instead of fuzzing, minimize each corpus: keep the
 #                        seed-* files and the fewest found-* files that reach
-#                        the same coverage (before committing new finds)
+#                        the same code edges (hit counts ignored), before a
+#                        developer commits new finds
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo/fuzz"
@@ -27,13 +28,7 @@ mkdir -p artifacts
 seconds="${LFD_FUZZ_SECONDS:-30}"
 timeout_s="${LFD_FUZZ_TIMEOUT_S:-10}"
 rss_mb="${LFD_FUZZ_RSS_MB:-2048}"
-all=(rmp_decode candump_line mcap_read mcap_recover annotation operator_set bundle)
-features=()
-# The review server's request parser target needs lfd_review::fuzzing.
-if grep -qw fuzzing ../crates/lfd-review/src/lib.rs; then
-    all+=(review_request)
-    features=(--features review)
-fi
+all=(rmp_decode candump_line mcap_read mcap_recover annotation operator_set bundle review_request)
 if [ $# -gt 0 ]; then targets=("$@"); else targets=("${all[@]}"); fi
 
 # Coverage for libFuzzer (SanitizerCoverage: 8-bit counters, PC table,
@@ -47,7 +42,7 @@ export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
 -Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cdebug-assertions -Coverflow-checks"
 printf '\n==> fuzz: build %d targets (release, %s)\n' "${#targets[@]}" "$host"
-cargo build --quiet --release --target "$host" "${features[@]}" \
+cargo build --quiet --release --target "$host" \
     $(printf -- '--bin %s ' "${targets[@]}")
 bin="target/$host/release"
 
@@ -57,7 +52,7 @@ if [ "${LFD_FUZZ_MERGE:-0}" = 1 ]; then
         merged="$(mktemp -d "artifacts/merge-$t.XXXXXX")"
         find "$corpus" -maxdepth 1 -type f -name 'seed-*' -exec cp {} "$merged/" \;
         before=$(find "$corpus" -type f | wc -l)
-        "$bin/$t" -merge=1 -timeout="$timeout_s" -rss_limit_mb="$rss_mb" \
+        "$bin/$t" -merge=1 -use_counters=0 -timeout="$timeout_s" -rss_limit_mb="$rss_mb" \
             "$merged" "$corpus" > "artifacts/merge-$t.log" 2>&1 ||
             { echo "merge of $t failed: fuzz/artifacts/merge-$t.log"; exit 1; }
         find "$corpus" -maxdepth 1 -type f -name 'found-*' -delete
