@@ -137,11 +137,7 @@ fn finish_hash(state: &Rc<RefCell<HashState>>, path: &Path) -> Result<(String, u
         }
     }
     let st = std::mem::take(&mut *state.borrow_mut());
-    Ok((hex(&st.hasher.finalize()), st.bytes))
-}
-
-fn hex(digest: &[u8]) -> String {
-    digest.iter().map(|b| format!("{b:02x}")).collect()
+    Ok((format!("{:x}", st.hasher.finalize()), st.bytes))
 }
 
 /// SHA-256 of a file, lowercase hex, and its size.
@@ -160,7 +156,7 @@ pub fn sha256_file(path: &Path) -> Result<(String, u64), Error> {
         hasher.update(&buf[..n]);
         total += n as u64;
     }
-    Ok((hex(&hasher.finalize()), total))
+    Ok((format!("{:x}", hasher.finalize()), total))
 }
 
 /// Reads a log's `lfd` metadata record (the first record a writer puts in).

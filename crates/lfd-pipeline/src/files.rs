@@ -9,20 +9,9 @@ use sha2::{Digest, Sha256};
 
 use crate::Error;
 
-/// Lowercase hex of `bytes`.
-pub fn hex(bytes: &[u8]) -> String {
-    const HEX: &[u8; 16] = b"0123456789abcdef";
-    let mut out = String::with_capacity(bytes.len() * 2);
-    for b in bytes {
-        out.push(char::from(HEX[usize::from(b >> 4)]));
-        out.push(char::from(HEX[usize::from(b & 0x0f)]));
-    }
-    out
-}
-
 /// SHA-256 (hex) of bytes.
 pub fn sha256_bytes(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
+    format!("{:x}", Sha256::digest(bytes))
 }
 
 /// SHA-256 (hex) of a file's content, streamed. The file must be a
@@ -39,7 +28,7 @@ pub fn sha256_file(path: &Path) -> Result<String, Error> {
             Err(e) => return Err(Error::io(path, "read", e)),
         }
     }
-    Ok(hex(&hasher.finalize()))
+    Ok(format!("{:x}", hasher.finalize()))
 }
 
 /// The file name of `path` (no directory), as outputs record inputs: the

@@ -184,10 +184,6 @@ fn source_from_code(c: u8) -> Option<SourceKind> {
     }
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 struct ArrayWriter {
     bytes: Vec<u8>,
     table: Vec<ArrayEntry>,
@@ -532,8 +528,8 @@ fn parse_verified(bytes: &[u8]) -> Result<(Manifest, &[u8], String), Error> {
     let computed = Sha256::digest(&bytes[..body_end]);
     if recorded != computed.as_slice() {
         return Err(Error::ChecksumMismatch {
-            expected: hex(recorded),
-            found: hex(&computed),
+            expected: format!("{:x}", sha2::digest::Output::<Sha256>::from_slice(recorded)),
+            found: format!("{computed:x}"),
         });
     }
     let mut r = Reader {
@@ -558,7 +554,7 @@ fn parse_verified(bytes: &[u8]) -> Result<(Manifest, &[u8], String), Error> {
             manifest.format, manifest.format_version
         )));
     }
-    Ok((manifest, arrays, hex(recorded)))
+    Ok((manifest, arrays, format!("{computed:x}")))
 }
 
 fn build(manifest: Manifest, arrays: &[u8], sha256: String) -> Result<PolicyBundle, Error> {

@@ -23,10 +23,6 @@ const GOALS: [(f64, f64, f64); 5] = [
     (2.0, -0.5, -1.0),
 ];
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// The bundle bytes and the expectation text.
 pub fn positioning_small() -> (Vec<u8>, String) {
     let task = Positioning::new();
@@ -36,7 +32,7 @@ pub fn positioning_small() -> (Vec<u8>, String) {
     for v in demos.observations().iter().chain(demos.actions()) {
         hasher.update(v.to_le_bytes());
     }
-    let dataset_sha = hex(&hasher.finalize());
+    let dataset_sha = format!("{:x}", hasher.finalize());
     let scales = KernelScales::from_datasets(&[&demos]).expect("scales");
     let support = SupportReport::compute(&demos, &scales)
         .expect("support")
@@ -75,7 +71,7 @@ pub fn positioning_small() -> (Vec<u8>, String) {
     let expect = serde_json::json!({
         "what": "LWR policy for `positioning` v1 fitted on 5 synthetic go-to-goal demonstrations (300 points); bandwidth by LOOCV over the default 16-value grid",
         "bundle": BUNDLE_PATH,
-        "bundle_sha256": hex(&Sha256::digest(&bytes[..bytes.len() - 32])),
+        "bundle_sha256": format!("{:x}", Sha256::digest(&bytes[..bytes.len() - 32])),
         "bundle_bytes": bytes.len(),
         "task": "positioning",
         "task_version": 1,
