@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # tests/run-all.sh: the project's one test command. Everything CI runs, in
-# order: install what the tests need (idempotent), formatting, the unit and
+# order: install what the tests need (idempotent), formatting, lints, the unit and
 # workspace tests, then the vcan suite on real SocketCAN (natively where the
 # kernel has vcan, else in the suite's VM; see tests/vcan/).
 #
@@ -27,6 +27,9 @@ fi
 
 step "format"
 cargo fmt --all -- --check
+
+step "lints (clippy, every target, warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
 
 step "build (debug, every binary: the workspace tests spawn them)"
 cargo build --workspace --bins

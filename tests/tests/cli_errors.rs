@@ -14,7 +14,7 @@ fn recorder_names_a_missing_interface_and_leaves_no_log() {
             "--iface",
             "nosuchcan7",
             "--out",
-            log.to_str().unwrap(),
+            log.to_str().expect("UTF-8 path"),
             "--kind",
             "demonstration",
             "--task",

@@ -115,7 +115,7 @@ fn scripted_drive_is_recorded_completely() {
             "3.0,1.0,0.5",
             "--quiet",
             "--summary-out",
-            dir.join("record.json").to_str().unwrap(),
+            dir.join("record.json").to_str().expect("UTF-8 path"),
         ],
     )
     .expect("start recorder");
@@ -133,9 +133,9 @@ fn scripted_drive_is_recorded_completely() {
             "--noise",
             "0",
             "--truth-out",
-            truth.to_str().unwrap(),
+            truth.to_str().expect("UTF-8 path"),
             "--sent-log",
-            sent.to_str().unwrap(),
+            sent.to_str().expect("UTF-8 path"),
         ],
     )
     .expect("start simulator");
@@ -149,9 +149,9 @@ fn scripted_drive_is_recorded_completely() {
             "--iface",
             &iface,
             "--script",
-            script.to_str().unwrap(),
+            script.to_str().expect("UTF-8 path"),
             "--summary-out",
-            teleop_json.to_str().unwrap(),
+            teleop_json.to_str().expect("UTF-8 path"),
             "--quiet",
         ],
     )
@@ -268,7 +268,7 @@ fn scripted_drive_is_recorded_completely() {
 
     // `lfd log info` agrees.
     let info: serde_json::Value = serde_json::from_str(
-        &run_ok("lfd", &["log", "info", log.to_str().unwrap(), "--json"]).expect("lfd log info"),
+        &run_ok("lfd", &["log", "info", log.to_str().expect("UTF-8 path"), "--json"]).expect("lfd log info"),
     )
     .expect("info json");
     let info_text = info.to_string();
@@ -318,7 +318,7 @@ fn two_interfaces_are_recorded_separately() {
             "--duration-s",
             "3",
             "--truth-out",
-            truth.to_str().unwrap(),
+            truth.to_str().expect("UTF-8 path"),
         ],
     )
     .expect("start simulator");
@@ -384,7 +384,7 @@ fn kill_9_loses_at_most_the_last_second() {
             "--iface",
             &iface,
             "--sent-log",
-            sent.to_str().unwrap(),
+            sent.to_str().expect("UTF-8 path"),
             "--duration-s",
             "6",
         ],
@@ -413,8 +413,8 @@ fn kill_9_loses_at_most_the_last_second() {
         &[
             "log",
             "recover",
-            partial.to_str().unwrap(),
-            recovered.to_str().unwrap(),
+            partial.to_str().expect("UTF-8 path"),
+            recovered.to_str().expect("UTF-8 path"),
         ],
     )
     .expect("lfd log recover");
@@ -496,7 +496,7 @@ fn burst_loss_is_zero_or_counted_exactly() {
                 "positioning",
                 "--quiet",
                 "--summary-out",
-                summary.to_str().unwrap(),
+                summary.to_str().expect("UTF-8 path"),
             ],
         )
         .expect("start recorder");

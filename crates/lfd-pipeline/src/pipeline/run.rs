@@ -450,7 +450,7 @@ impl Runner<'_> {
         );
 
         let mut st = self.practice_start(
-            &base,
+            base,
             &inputs[0],
             start_from.as_deref(),
             *start_run,
@@ -549,7 +549,7 @@ impl Runner<'_> {
                 .filter(|s| s.run > 0 && s.run <= start_run)
                 .cloned(),
         );
-        if start_run % snapshot_every != 0 {
+        if !start_run.is_multiple_of(snapshot_every) {
             st.snapshots.push(Snapshot {
                 run: start_run,
                 bundle: rel(self.out(), &st.bundle),
