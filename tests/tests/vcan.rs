@@ -268,7 +268,11 @@ fn scripted_drive_is_recorded_completely() {
 
     // `lfd log info` agrees.
     let info: serde_json::Value = serde_json::from_str(
-        &run_ok("lfd", &["log", "info", log.to_str().expect("UTF-8 path"), "--json"]).expect("lfd log info"),
+        &run_ok(
+            "lfd",
+            &["log", "info", log.to_str().expect("UTF-8 path"), "--json"],
+        )
+        .expect("lfd log info"),
     )
     .expect("info json");
     let info_text = info.to_string();

@@ -28,9 +28,7 @@ mod profile;
 mod status;
 mod teleop;
 
-pub use bus::{
-    Bus, BusFrame, Clock, MIN_COMMAND_GAP_NS, MemoryBus, MemoryBusError, VirtualClock,
-};
+pub use bus::{Bus, BusFrame, Clock, MIN_COMMAND_GAP_NS, MemoryBus, MemoryBusError, VirtualClock};
 pub use command::{
     ConfigCommand, IntegratorMask, MotionCommand, MotionCounts, TURN_COMMAND_LIMIT_COUNTS,
     VELOCITY_COMMAND_LIMIT_COUNTS, encode_config, encode_motion, encode_shutdown, is_shutdown,
