@@ -16,7 +16,7 @@ use std::cell::Cell;
 use std::collections::VecDeque;
 use std::rc::Rc;
 
-use crate::CanFrame;
+use crate::{CanFrame, ErrorFrame};
 
 /// The protocol's shortest allowed gap between two 0x413 motion commands
 /// (ns): every sender (teleop, the runtime) keeps at least this much.
@@ -56,6 +56,13 @@ pub trait Bus {
     fn foreign_frames(&self, iface: usize) -> u64 {
         let _ = iface;
         0
+    }
+    /// The oldest CAN error frame received and not yet taken (bus-off,
+    /// error-passive, ...: [`ErrorFrame`]). A bus reads them alongside data
+    /// frames; a loop takes them after each [`Bus::recv`]. None by default
+    /// (a bus without error reporting).
+    fn take_error_frame(&mut self) -> Option<ErrorFrame> {
+        None
     }
 }
 
@@ -133,6 +140,9 @@ pub struct MemoryBus {
     /// What a loop's stop closure reads (shared, so the closure can hold it
     /// while the loop holds the bus).
     pub stop_flag: Rc<Cell<bool>>,
+    /// Error frames to deliver, in time order: each is handed out by
+    /// [`Bus::take_error_frame`] once the clock has reached its time.
+    pub errors: VecDeque<ErrorFrame>,
 }
 
 impl MemoryBus {
@@ -167,6 +177,12 @@ impl MemoryBus {
                 drops_total,
             },
         );
+    }
+
+    /// Queues an error frame for delivery once the clock reaches its time.
+    pub fn push_error(&mut self, error: ErrorFrame) {
+        let at = self.errors.partition_point(|e| e.time_ns <= error.time_ns);
+        self.errors.insert(at, error);
     }
 
     /// Frames still queued.
@@ -231,7 +247,12 @@ impl Bus for MemoryBus {
         if self.fail_recv_at_ns.is_some_and(|t| self.now_ns >= t) {
             return Err(MemoryBusError::Injected("receive failed"));
         }
-        let deadline = self.now_ns.saturating_add(timeout_ns);
+        let mut deadline = self.now_ns.saturating_add(timeout_ns);
+        if let Some(e) = self.errors.front() {
+            // A pending error frame ends the wait at its time, as a socket's
+            // poll would wake for it.
+            deadline = deadline.min(e.time_ns.max(self.now_ns));
+        }
         let got = match self.incoming.front() {
             Some(f) if f.time_ns <= deadline => {
                 self.now_ns = self.now_ns.max(f.time_ns);
@@ -244,6 +265,14 @@ impl Bus for MemoryBus {
         };
         self.check_stop();
         Ok(got)
+    }
+
+    fn take_error_frame(&mut self) -> Option<ErrorFrame> {
+        if self.errors.front()?.time_ns <= self.now_ns {
+            self.errors.pop_front()
+        } else {
+            None
+        }
     }
 }
 
@@ -287,6 +316,28 @@ mod tests {
         assert_eq!(
             bus.send(0, &f),
             Err(MemoryBusError::Injected("send failed"))
+        );
+    }
+
+    #[test]
+    fn error_frames_are_delivered_at_their_time_and_wake_a_wait() {
+        let mut bus = MemoryBus::with_ifaces(1, 0);
+        let e = ErrorFrame {
+            iface: 0,
+            time_ns: 500,
+            class_bits: crate::error_frame::class::BUS_OFF,
+            data: [0; 8],
+        };
+        bus.push_error(e);
+        bus.push_rx(0, 900, CanFrame::with_data(0x400, [0; 8]), 0);
+        assert_eq!(bus.take_error_frame(), None, "not yet due");
+        assert_eq!(bus.recv(10_000).expect("recv"), None, "woken by the error");
+        assert_eq!(bus.now_ns, 500);
+        assert_eq!(bus.take_error_frame(), Some(e));
+        assert_eq!(bus.take_error_frame(), None);
+        assert_eq!(
+            bus.recv(10_000).expect("recv").map(|f| f.time_ns),
+            Some(900)
         );
     }
 }

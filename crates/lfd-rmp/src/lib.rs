@@ -20,6 +20,7 @@
 pub mod bus;
 mod command;
 mod cycle;
+pub mod error_frame;
 mod frame;
 mod guarded;
 mod mode;
@@ -35,6 +36,7 @@ pub use command::{
     motion_counts,
 };
 pub use cycle::{CycleAssembler, CycleEvent, CycleStats, StatusCycle};
+pub use error_frame::ErrorFrame;
 pub use frame::{CanFrame, FrameError, MAX_STANDARD_ID, id, put_integrator_i32};
 pub use guarded::GuardedOdometry;
 pub use mode::OperationalMode;
