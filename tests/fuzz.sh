@@ -16,10 +16,10 @@
 #   LFD_FUZZ_SECONDS=N   seconds per target (default 30); 0 only replays the corpus
 #   LFD_FUZZ_TIMEOUT_S=N one input running longer is a crash (default 10)
 #   LFD_FUZZ_RSS_MB=N    memory above this is a crash (default 2048)
-#   LFD_FUZZ_MERGE=1     instead of fuzzing, minimize each corpus: keep the
-#                        seed-* files and the fewest found-* files that reach
-#                        the same code edges (hit counts ignored), before a
-#                        developer commits new finds
+#   LFD_FUZZ_MERGE=1     instead of fuzzing, minimize each corpus (before a
+#                        developer commits new finds): keep every file not
+#                        named found-* (seed-*, regress-*) and the fewest
+#                        found-* files reaching the same code edges
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo/fuzz"
@@ -50,13 +50,13 @@ if [ "${LFD_FUZZ_MERGE:-0}" = 1 ]; then
     for t in "${targets[@]}"; do
         corpus="corpus/$t"
         merged="$(mktemp -d "artifacts/merge-$t.XXXXXX")"
-        find "$corpus" -maxdepth 1 -type f -name 'seed-*' -exec cp {} "$merged/" \;
+        find "$corpus" -maxdepth 1 -type f ! -name 'found-*' -exec cp {} "$merged/" \;
         before=$(find "$corpus" -type f | wc -l)
         "$bin/$t" -merge=1 -use_counters=0 -timeout="$timeout_s" -rss_limit_mb="$rss_mb" \
             "$merged" "$corpus" > "artifacts/merge-$t.log" 2>&1 ||
             { echo "merge of $t failed: fuzz/artifacts/merge-$t.log"; exit 1; }
         find "$corpus" -maxdepth 1 -type f -name 'found-*' -delete
-        find "$merged" -maxdepth 1 -type f ! -name 'seed-*' |
+        find "$merged" -maxdepth 1 -type f -regextype posix-extended -regex '.*/[0-9a-f]{40}' |
             while read -r f; do mv "$f" "$corpus/found-$(basename "$f")"; done
         rm -r "$merged"
         printf '%-15s corpus %d -> %d\n' "$t" "$before" "$(find "$corpus" -type f | wc -l)"
