@@ -114,6 +114,15 @@ impl Bus for SocketBus {
         self.sockets.get(iface).map_or(0, CanSocket::foreign_frames)
     }
 
+    fn take_error_frame(&mut self) -> Option<lfd_rmp::ErrorFrame> {
+        self.sockets.iter_mut().enumerate().find_map(|(i, s)| {
+            s.take_error_frame().map(|mut e| {
+                e.iface = i;
+                e
+            })
+        })
+    }
+
     fn send(&mut self, iface: usize, frame: &CanFrame) -> Result<(), CanError> {
         let socket = self
             .sockets

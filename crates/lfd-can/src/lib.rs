@@ -11,9 +11,13 @@
 //! socket crates do not expose without allocation.
 //!
 //! It never allocates per frame: receive buffers live in the socket. It never
-//! panics on what the bus delivers: extended, RTR, error and CAN FD frames are
+//! panics on what the bus delivers: extended, RTR and CAN FD frames are
 //! counted ([`CanSocket::foreign_frames`]) and skipped, since the RMP speaks
-//! only classic 11-bit data frames.
+//! only classic 11-bit data frames. CAN error frames are data: the socket
+//! subscribes to every class (`CAN_RAW_ERR_FILTER` = `CAN_ERR_MASK`) and keeps
+//! the ones it reads in a fixed ring of [`ERROR_RING_LEN`] (no allocation;
+//! the oldest is overwritten and counted when nobody takes them), taken with
+//! [`CanSocket::take_error_frame`] as [`lfd_rmp::ErrorFrame`]s.
 
 use std::io;
 use std::mem::{MaybeUninit, size_of, zeroed};
@@ -22,7 +26,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use lfd_rmp::CanFrame;
+use lfd_rmp::{CanFrame, ErrorFrame};
 
 mod bus;
 pub use bus::{RealtimeClock, SocketBus};
@@ -79,7 +83,26 @@ pub struct CanSocket {
     iface: String,
     drops_total: u32,
     foreign_frames: u64,
+    errors: [ErrorFrame; ERROR_RING_LEN],
+    errors_head: usize,
+    errors_len: usize,
+    errors_overwritten: u64,
 }
+
+/// Error frames kept between two takes; older ones are overwritten.
+pub const ERROR_RING_LEN: usize = 64;
+
+const NO_ERROR: ErrorFrame = ErrorFrame {
+    iface: 0,
+    time_ns: 0,
+    class_bits: 0,
+    data: [0; 8],
+};
+
+/// `CAN_ERR_MASK`: every error class.
+const CAN_ERR_MASK: u32 = 0x1FFF_FFFF;
+/// `CAN_RAW_ERR_FILTER` (linux/can/raw.h).
+const CAN_RAW_ERR_FILTER: i32 = 2;
 
 const CAN_EFF_FLAG: u32 = 0x8000_0000;
 const CAN_RTR_FLAG: u32 = 0x4000_0000;
@@ -185,11 +208,26 @@ impl CanSocket {
         if set_int_opt(raw, libc::SOL_SOCKET, libc::SO_RCVBUFFORCE, want).is_err() {
             let _ = set_int_opt(raw, libc::SOL_SOCKET, libc::SO_RCVBUF, want);
         }
+        set_int_opt(
+            raw,
+            libc::SOL_CAN_RAW,
+            CAN_RAW_ERR_FILTER,
+            CAN_ERR_MASK as i32,
+        )
+        .map_err(|source| CanError::Io {
+            iface: iface.to_string(),
+            op: "setsockopt(CAN_RAW_ERR_FILTER)",
+            os_error: source,
+        })?;
         Ok(Self {
             fd,
             iface: iface.to_string(),
             drops_total: 0,
             foreign_frames: 0,
+            errors: [NO_ERROR; ERROR_RING_LEN],
+            errors_head: 0,
+            errors_len: 0,
+            errors_overwritten: 0,
         })
     }
 
@@ -204,9 +242,38 @@ impl CanSocket {
     }
 
     /// Frames received and skipped because they are not classic 11-bit data
-    /// frames (extended, RTR, error, CAN FD).
+    /// frames (extended, RTR, CAN FD). Error frames are not counted here:
+    /// they are kept ([`CanSocket::take_error_frame`]).
     pub fn foreign_frames(&self) -> u64 {
         self.foreign_frames
+    }
+
+    /// The oldest error frame read and not yet taken; its `iface` is 0 (a
+    /// bus of several sockets sets it).
+    pub fn take_error_frame(&mut self) -> Option<ErrorFrame> {
+        if self.errors_len == 0 {
+            return None;
+        }
+        let e = self.errors[self.errors_head];
+        self.errors_head = (self.errors_head + 1) % ERROR_RING_LEN;
+        self.errors_len -= 1;
+        Some(e)
+    }
+
+    /// Error frames overwritten in the ring before anybody took them.
+    pub fn errors_overwritten(&self) -> u64 {
+        self.errors_overwritten
+    }
+
+    fn keep_error(&mut self, e: ErrorFrame) {
+        if self.errors_len == ERROR_RING_LEN {
+            self.errors_head = (self.errors_head + 1) % ERROR_RING_LEN;
+            self.errors_len -= 1;
+            self.errors_overwritten += 1;
+        }
+        let at = (self.errors_head + self.errors_len) % ERROR_RING_LEN;
+        self.errors[at] = e;
+        self.errors_len += 1;
     }
 
     /// Whether to also receive the frames this socket sends (off by default).
@@ -262,6 +329,31 @@ impl CanSocket {
         }
     }
 
+    /// Writes an error-class frame (`CAN_ERR_FLAG` set, class bits and data
+    /// as given): for tests on vcan, where the kernel accepts it and delivers
+    /// it to the other sockets like any frame. A real controller's driver
+    /// may refuse it.
+    pub fn send_error_frame(&self, class_bits: u32, data: [u8; 8]) -> Result<(), CanError> {
+        // SAFETY: all-zero is a valid can_frame.
+        let mut raw: libc::can_frame = unsafe { zeroed() };
+        raw.can_id = CAN_ERR_FLAG | (class_bits & CAN_ERR_MASK);
+        raw.can_dlc = 8;
+        raw.data = data;
+        // SAFETY: `raw` is a can_frame of the passed size.
+        let n = unsafe {
+            libc::write(
+                self.fd.as_raw_fd(),
+                (&raw as *const libc::can_frame).cast(),
+                size_of::<libc::can_frame>(),
+            )
+        };
+        if n == size_of::<libc::can_frame>() as isize {
+            Ok(())
+        } else {
+            Err(self.err("write (error frame)", io::Error::last_os_error()))
+        }
+    }
+
     /// Waits up to `timeout` (forever for `None`) for the next classic data
     /// frame. `Ok(None)` on timeout or when a signal interrupted the wait.
     pub fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<RxFrame>, CanError> {
@@ -304,7 +396,9 @@ impl CanSocket {
     }
 
     /// Reads one queued classic data frame without waiting; foreign frames
-    /// are counted and skipped.
+    /// are counted and skipped, error frames kept for
+    /// [`CanSocket::take_error_frame`] (so `Ok(None)` can follow a read that
+    /// found only error frames).
     pub fn recv_nonblocking(&mut self) -> Result<Option<RxFrame>, CanError> {
         loop {
             // SAFETY: all-zero is a valid can_frame.
@@ -346,6 +440,15 @@ impl CanSocket {
                     }
                     c = libc::CMSG_NXTHDR(&msg, c);
                 }
+            }
+            if n as usize == size_of::<libc::can_frame>() && raw.can_id & CAN_ERR_FLAG != 0 {
+                self.keep_error(ErrorFrame {
+                    iface: 0,
+                    time_ns: time_ns.unwrap_or_else(now_realtime_ns),
+                    class_bits: raw.can_id & CAN_ERR_MASK,
+                    data: raw.data,
+                });
+                continue;
             }
             let is_classic = n as usize == size_of::<libc::can_frame>()
                 && raw.can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG) == 0
@@ -479,5 +582,34 @@ mod tests {
         sleep_until_ns(a + 2_000_000);
         assert!(now_realtime_ns() >= a + 2_000_000);
         assert!(now_monotonic_ns() > 0);
+    }
+
+    /// The error ring keeps the newest [`ERROR_RING_LEN`] frames in order
+    /// and counts what it overwrote (a socket on /dev/null: no CAN needed).
+    #[test]
+    fn error_ring_keeps_the_newest_in_order() {
+        let fd: OwnedFd = std::fs::File::open("/dev/null").expect("null").into();
+        let mut s = CanSocket {
+            fd,
+            iface: "test".into(),
+            drops_total: 0,
+            foreign_frames: 0,
+            errors: [NO_ERROR; ERROR_RING_LEN],
+            errors_head: 0,
+            errors_len: 0,
+            errors_overwritten: 0,
+        };
+        assert_eq!(s.take_error_frame(), None);
+        let n = ERROR_RING_LEN as u64 + 3;
+        for t in 0..n {
+            s.keep_error(ErrorFrame {
+                time_ns: t,
+                ..NO_ERROR
+            });
+        }
+        assert_eq!(s.errors_overwritten(), 3);
+        let got: Vec<u64> =
+            std::iter::from_fn(|| s.take_error_frame().map(|e| e.time_ns)).collect();
+        assert_eq!(got, (3..n).collect::<Vec<_>>());
     }
 }
