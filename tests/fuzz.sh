@@ -38,6 +38,10 @@ if [ $# -gt 0 ]; then targets=("$@"); else targets=("${all[@]}"); fi
 # catch out-of-bounds access. An explicit --target keeps these flags off
 # build scripts and proc macros.
 host="$(rustc -vV | sed -n 's/^host: //p')"
+if ! command -v "${CXX:-c++}" > /dev/null; then
+    echo "tests/fuzz.sh: no C++ compiler (${CXX:-c++}); libfuzzer-sys builds libFuzzer with it (apt-get install g++)" >&2
+    exit 1
+fi
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
 -Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cdebug-assertions -Coverflow-checks"
