@@ -584,6 +584,23 @@ impl<P: Predictor> ControlCore<P> {
         out
     }
 
+    /// The CAN controller reported bus-off or error-passive (the runtime
+    /// decides which error frames count: `lfd_rmp::ErrorFrame::holds_robot`):
+    /// the robot is held (zero commands, an `inputs_stale` event with reason
+    /// `bus_error`) and resumes as after silence, once
+    /// [`ControlConfig::resume_after_cycles`] complete cycles have arrived
+    /// after it. A second report during the hold restarts that count.
+    pub fn on_bus_error(&mut self) -> FrameOutput {
+        let mut out = FrameOutput::default();
+        if self.ended.is_some() {
+            return out;
+        }
+        let was_holding = self.hold.is_some();
+        self.start_hold(HoldReason::BusError, 0, &mut out.events);
+        out.urgent = !was_holding;
+        out
+    }
+
     /// Feeds a cycle assembled elsewhere (instead of its frames: use one way
     /// or the other).
     pub fn on_cycle(&mut self, cycle: &StatusCycle) -> FrameOutput {

@@ -79,6 +79,9 @@ pub enum HoldReason {
     StatusSilent,
     /// A burst of dropped status cycles (servo frame counter gap).
     DroppedCycles,
+    /// The CAN controller reported bus-off or error-passive
+    /// ([`crate::ControlCore::on_bus_error`]): commands may not reach the robot.
+    BusError,
 }
 
 impl HoldReason {
@@ -88,6 +91,7 @@ impl HoldReason {
             Self::WaitingForStatus => "waiting_for_status",
             Self::StatusSilent => "status_silent",
             Self::DroppedCycles => "dropped_cycles",
+            Self::BusError => "bus_error",
         }
     }
 }

@@ -630,3 +630,50 @@ fn end_rules_are_validated_and_old_configs_read_as_on_success() {
         assert!(e.to_string().contains(field), "{e}");
     }
 }
+
+/// Bus-off or error-passive holds at once with one event, and the hold ends
+/// as after silence: after `resume_after_cycles` complete cycles.
+#[test]
+fn a_bus_error_holds_with_an_event_and_resumes_after_fresh_cycles() {
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    let outs = run_at_rest(&mut core, T0_NS, 1_000 * MS, &mut servo);
+    assert_eq!(outs.last().map(|o| o.record.mode), Some(StepMode::Drive));
+    let t = T0_NS + 1_000 * MS;
+    let first = core.on_bus_error();
+    assert!(first.urgent, "the hold goes out at once");
+    assert!(
+        matches!(
+            first.events.as_slice(),
+            [CoreEvent::InputsStale {
+                reason: HoldReason::BusError,
+                ..
+            }]
+        ),
+        "{:?}",
+        first.events
+    );
+    let again = core.on_bus_error();
+    assert!(
+        !again.urgent && again.events.is_empty(),
+        "one event per hold"
+    );
+    let held = core.tick(t + MS, 0);
+    assert_eq!(held.record.mode, StepMode::Hold);
+    assert_eq!(held.record.reason.as_deref(), Some("bus_error"));
+    assert_eq!(held.frame.data, [0; 8]);
+    let resume = ControlConfig::default().resume_after_cycles;
+    let mut events = Vec::new();
+    for k in 0..u64::from(resume) {
+        assert_eq!(core.holding(), Some(HoldReason::BusError));
+        events.extend(feed_cycle(&mut core, t + (k + 2) * 10 * MS, &CycleSpec::at_rest(servo)).1);
+        servo = servo.wrapping_add(1);
+    }
+    assert_eq!(core.holding(), None);
+    assert!(
+        matches!(events.as_slice(), [CoreEvent::InputsFresh { .. }]),
+        "{events:?}"
+    );
+    assert_eq!(core.tick(t + 100 * MS, 0).record.mode, StepMode::Drive);
+}
