@@ -531,6 +531,97 @@ impl Drop for PendingFile {
     }
 }
 
+/// A directory output being written: an exclusive temporary directory
+/// beside the target (`.NAME.PID.N.tmpdir`, created by `mkdir`, which never
+/// follows a link) that becomes the target on [`PendingDir::commit_new`] and
+/// is removed with everything in it if dropped uncommitted. Files inside are
+/// written by the caller (the directory is new and private to this process).
+#[derive(Debug)]
+pub struct PendingDir {
+    temp: PathBuf,
+    target: PathBuf,
+}
+
+impl PendingDir {
+    /// Creates the temporary directory in `target`'s parent (which must
+    /// exist; see [`create_parent_dir`]).
+    pub fn create(target: &Path) -> Result<Self, Error> {
+        let dir = dir_of(target);
+        let prefix = temp_prefix(target);
+        let pid = std::process::id();
+        loop {
+            let n = NEXT_TEMP.fetch_add(1, Ordering::Relaxed);
+            let temp = dir.join(format!("{prefix}{pid}.{n}.tmpdir"));
+            match std::fs::create_dir(&temp) {
+                Ok(()) => {
+                    return Ok(Self {
+                        temp,
+                        target: target.to_path_buf(),
+                    });
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists && n < u64::MAX => continue,
+                Err(e) => return Err(Error::io(target, "create directory", e)),
+            }
+        }
+    }
+
+    /// The temporary directory to write into.
+    pub fn path(&self) -> &Path {
+        &self.temp
+    }
+
+    /// The directory this will become.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Renames the temporary directory to the target only if nothing of
+    /// that name exists ([`Error::Exists`] otherwise; an empty directory
+    /// is not replaced either).
+    pub fn commit_new(mut self) -> Result<(), Error> {
+        use std::os::unix::ffi::OsStrExt;
+        let c = |p: &Path| std::ffi::CString::new(p.as_os_str().as_bytes());
+        let (Ok(from), Ok(to)) = (c(&self.temp), c(&self.target)) else {
+            return Err(Error::io(
+                &self.target,
+                "rename into place",
+                io::Error::from(io::ErrorKind::InvalidInput),
+            ));
+        };
+        // SAFETY: both are valid NUL-terminated paths; renameat2 only reads them.
+        let rc = unsafe {
+            libc::renameat2(
+                libc::AT_FDCWD,
+                from.as_ptr(),
+                libc::AT_FDCWD,
+                to.as_ptr(),
+                libc::RENAME_NOREPLACE,
+            )
+        };
+        if rc != 0 {
+            let e = io::Error::last_os_error();
+            return Err(if e.kind() == io::ErrorKind::AlreadyExists {
+                Error::Exists {
+                    path: self.target.clone(),
+                }
+            } else {
+                Error::io(&self.target, "rename into place", e)
+            });
+        }
+        self.temp = PathBuf::new();
+        sync_dir(&self.target);
+        Ok(())
+    }
+}
+
+impl Drop for PendingDir {
+    fn drop(&mut self) {
+        if !self.temp.as_os_str().is_empty() {
+            let _ = std::fs::remove_dir_all(&self.temp);
+        }
+    }
+}
+
 /// Makes a rename in `target`'s directory durable; a failure here loses
 /// nothing written, so it is not an error.
 fn sync_dir(target: &Path) {
@@ -731,5 +822,30 @@ mod tests {
             e.to_string(),
             "/nonexistent.mcap: cannot open: No such file or directory"
         );
+    }
+
+    #[test]
+    fn a_pending_dir_becomes_the_target_once_and_never_replaces_one() {
+        let base = scratch("pending-dir");
+        let _ = std::fs::remove_dir_all(&base);
+        std::fs::create_dir_all(&base).unwrap();
+        let target = base.join("out");
+        let d = PendingDir::create(&target).unwrap();
+        std::fs::write(d.path().join("a.txt"), b"a").unwrap();
+        let temp = d.path().to_path_buf();
+        d.commit_new().unwrap();
+        assert_eq!(std::fs::read(target.join("a.txt")).unwrap(), b"a");
+        assert!(!temp.exists());
+        // An existing (even empty) directory is never replaced; the
+        // temporary is removed on drop.
+        let empty = base.join("empty");
+        std::fs::create_dir(&empty).unwrap();
+        let d = PendingDir::create(&empty).unwrap();
+        std::fs::write(d.path().join("b.txt"), b"b").unwrap();
+        let temp = d.path().to_path_buf();
+        assert!(matches!(d.commit_new(), Err(Error::Exists { .. })));
+        assert!(!temp.exists(), "the temporary directory is removed");
+        assert!(std::fs::read_dir(&empty).unwrap().next().is_none());
+        let _ = std::fs::remove_dir_all(&base);
     }
 }
