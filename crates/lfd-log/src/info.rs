@@ -10,7 +10,9 @@ use serde::Serialize;
 use crate::LogError;
 use crate::metadata::{INTERFACES_METADATA_NAME, LFD_METADATA_NAME, LogMetadata};
 use crate::reader::{Item, LogReader, LogRecord};
-use crate::records::{Direction, EpisodeEventKind, EpisodeKind, RECORDER_STATS_TOPIC};
+use crate::records::{
+    CAN_ERROR_TOPIC, CanErrorRecord, Direction, EpisodeEventKind, EpisodeKind, RECORDER_STATS_TOPIC,
+};
 
 /// Name of the Metadata record a recorder may write at the end with its
 /// final counters; `info` reads drop counters from it.
@@ -104,6 +106,9 @@ pub struct LogInfo {
     pub drops: BTreeMap<String, u64>,
     /// The last `/recorder/stats` message as written.
     pub recorder_stats: Option<serde_json::Value>,
+    /// CAN error frames on `/can/error` by class (and controller detail as
+    /// `controller_<detail>`, e.g. `controller_tx_passive`).
+    pub can_errors: BTreeMap<String, u64>,
 }
 
 fn is_drop_key(key: &str) -> bool {
@@ -164,6 +169,7 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
     let mut assemblers: BTreeMap<u8, CycleAssembler> = BTreeMap::new();
     let mut profile = RobotProfile::default();
     let mut recorder_stats = None;
+    let mut can_errors: BTreeMap<String, u64> = BTreeMap::new();
     let mut error = None;
     let mut first_error: Option<LogError> = None;
     let mut messages = 0u64;
@@ -272,6 +278,16 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
             LogRecord::Json { channel, value, .. } if channel == RECORDER_STATS_TOPIC => {
                 recorder_stats = Some(value);
             }
+            LogRecord::Json { channel, value, .. } if channel == CAN_ERROR_TOPIC => {
+                match serde_json::from_value::<CanErrorRecord>(value) {
+                    Ok(r) => {
+                        for k in r.count_keys() {
+                            *can_errors.entry(k).or_default() += 1;
+                        }
+                    }
+                    Err(_) => *can_errors.entry("undecodable".into()).or_default() += 1,
+                }
+            }
             LogRecord::Metadata { name, map } => {
                 if name == LFD_METADATA_NAME {
                     if let Ok(meta) = LogMetadata::from_map(&map, path) {
@@ -363,6 +379,7 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
         status_cycles,
         drops,
         recorder_stats,
+        can_errors,
     })
 }
 
@@ -459,6 +476,16 @@ impl fmt::Display for LogInfo {
                     String::new()
                 }
             )?;
+        }
+        if self.can_errors.is_empty() {
+            writeln!(f, "can errors  none")?;
+        } else {
+            let list: Vec<String> = self
+                .can_errors
+                .iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect();
+            writeln!(f, "can errors  {}", list.join(" "))?;
         }
         if self.drops.is_empty() {
             writeln!(f, "drops       none reported by the recorder")?;

@@ -1,7 +1,7 @@
 //! The typed records of the JSON channels, their channel names and their
 //! JSON Schemas (the files under `schemas/`, embedded).
 
-use lfd_rmp::{Pose2, StatusCycle};
+use lfd_rmp::{ErrorFrame, Pose2, StatusCycle};
 use serde::{Deserialize, Serialize};
 
 /// Channel of frames received.
@@ -14,6 +14,8 @@ pub const STATUS_TOPIC: &str = "/rmp/status";
 pub const TELEOP_TOPIC: &str = "/teleop/command";
 /// Channel of episode start/stop events.
 pub const EPISODE_TOPIC: &str = "/episode";
+/// Channel of CAN error frames ([`CanErrorRecord`]).
+pub const CAN_ERROR_TOPIC: &str = "/can/error";
 /// Channel the recorder writes its counters to (free-form JSON); `info`
 /// reads drop counters from it.
 pub const RECORDER_STATS_TOPIC: &str = "/recorder/stats";
@@ -31,6 +33,10 @@ pub const STATUS_SCHEMA_JSON: &str = include_str!("../../../schemas/rmp-status.s
 pub const TELEOP_SCHEMA_NAME: &str = "lfd.TeleopCommand";
 /// JSON Schema of [`TeleopCommand`] (`schemas/teleop-command.schema.json`).
 pub const TELEOP_SCHEMA_JSON: &str = include_str!("../../../schemas/teleop-command.schema.json");
+/// `/can/error` schema name.
+pub const CAN_ERROR_SCHEMA_NAME: &str = "lfd.CanError";
+/// JSON Schema of [`CanErrorRecord`] (`schemas/can-error.schema.json`).
+pub const CAN_ERROR_SCHEMA_JSON: &str = include_str!("../../../schemas/can-error.schema.json");
 /// `/episode` schema name.
 pub const EPISODE_SCHEMA_NAME: &str = "lfd.Episode";
 /// JSON Schema of [`EpisodeEvent`] (`schemas/episode.schema.json`).
@@ -82,6 +88,44 @@ pub struct TeleopCommand {
     pub turn_counts: i16,
     /// Origin: `bus:0x413` (derived from the bus), `keyboard`, `script:NAME`...
     pub source: String,
+}
+
+/// One CAN error frame (`/can/error`): the kernel's classes by name.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanErrorRecord {
+    /// Interface index in the log.
+    pub iface: u8,
+    /// The identifier's class bits.
+    pub class_bits: u32,
+    /// Class names ([`ErrorFrame::classes`]).
+    pub classes: Vec<String>,
+    /// Controller details ([`ErrorFrame::controller_details`]).
+    pub controller: Vec<String>,
+    /// The data bytes.
+    pub data: [u8; 8],
+}
+
+impl CanErrorRecord {
+    /// The record of `frame` on log interface `iface`.
+    pub fn new(iface: u8, frame: &ErrorFrame) -> Self {
+        Self {
+            iface,
+            class_bits: frame.class_bits,
+            classes: frame.classes().map(str::to_owned).collect(),
+            controller: frame.controller_details().map(str::to_owned).collect(),
+            data: frame.data,
+        }
+    }
+
+    /// The names `lfd log info` counts: each class, and each controller
+    /// detail as `controller_<detail>`.
+    pub fn count_keys(&self) -> impl Iterator<Item = String> + '_ {
+        self.classes
+            .iter()
+            .cloned()
+            .chain(self.controller.iter().map(|d| format!("controller_{d}")))
+    }
 }
 
 /// Start or stop.

@@ -1,10 +1,9 @@
 //! The JSON Schemas under `schemas/` describe exactly what the code writes:
 //! sample values of every record (all optional parts present, all absent,
 //! every enum form) are serialized and checked against the schema files
-//! with a small validator for the subset of JSON Schema they use (type,
-//! properties, required, additionalProperties, items, enum, oneOf,
-//! minimum/maximum, minItems/maxItems). A field added to or removed from a
-//! struct (here or in lfd-rmp) fails this test until the schema follows.
+//! with the workspace's JSON Schema validator (`lfd-testkit`, draft
+//! 2020-12). A field added to or removed from a struct (here or in lfd-rmp)
+//! fails this test until the schema follows.
 
 use std::path::PathBuf;
 
@@ -23,128 +22,6 @@ fn schema_file(name: &str) -> String {
         .join("../../schemas")
         .join(name);
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
-fn type_ok(t: &str, v: &Value) -> bool {
-    match t {
-        "object" => v.is_object(),
-        "array" => v.is_array(),
-        "string" => v.is_string(),
-        "integer" => v.is_i64() || v.is_u64(),
-        "number" => v.is_number(),
-        "boolean" => v.is_boolean(),
-        "null" => v.is_null(),
-        other => panic!("schema uses type {other}, unknown to this validator"),
-    }
-}
-
-/// Errors of `v` against `schema`, with JSON paths.
-fn validate(schema: &Value, v: &Value, path: &str, errors: &mut Vec<String>) {
-    let s = schema.as_object().expect("schema is an object");
-    for key in s.keys() {
-        let known = [
-            "$schema",
-            "$id",
-            "title",
-            "description",
-            "type",
-            "properties",
-            "required",
-            "additionalProperties",
-            "items",
-            "enum",
-            "oneOf",
-            "minimum",
-            "maximum",
-            "minItems",
-            "maxItems",
-        ];
-        assert!(
-            known.contains(&key.as_str()),
-            "{path}: schema keyword {key} not supported here"
-        );
-    }
-    if let Some(one_of) = s.get("oneOf").and_then(Value::as_array) {
-        let passing = one_of
-            .iter()
-            .filter(|alt| {
-                let mut e = Vec::new();
-                validate(alt, v, path, &mut e);
-                e.is_empty()
-            })
-            .count();
-        if passing != 1 {
-            errors.push(format!(
-                "{path}: {v} matches {passing} of the oneOf alternatives"
-            ));
-        }
-    }
-    if let Some(t) = s.get("type") {
-        let ok = match t {
-            Value::String(t) => type_ok(t, v),
-            Value::Array(ts) => ts
-                .iter()
-                .any(|t| type_ok(t.as_str().expect("type name"), v)),
-            _ => panic!("{path}: bad type keyword"),
-        };
-        if !ok {
-            errors.push(format!("{path}: {v} is not of type {t}"));
-            return;
-        }
-    }
-    if let Some(e) = s.get("enum").and_then(Value::as_array)
-        && !e.contains(v)
-    {
-        errors.push(format!("{path}: {v} not in {e:?}"));
-    }
-    if let (Some(min), Some(x)) = (s.get("minimum").and_then(Value::as_f64), v.as_f64())
-        && x < min
-    {
-        errors.push(format!("{path}: {x} < minimum {min}"));
-    }
-    if let (Some(max), Some(x)) = (s.get("maximum").and_then(Value::as_f64), v.as_f64())
-        && x > max
-    {
-        errors.push(format!("{path}: {x} > maximum {max}"));
-    }
-    if let Value::Array(items) = v {
-        if let Some(n) = s.get("minItems").and_then(Value::as_u64)
-            && (items.len() as u64) < n
-        {
-            errors.push(format!("{path}: fewer than {n} items"));
-        }
-        if let Some(n) = s.get("maxItems").and_then(Value::as_u64)
-            && items.len() as u64 > n
-        {
-            errors.push(format!("{path}: more than {n} items"));
-        }
-        if let Some(item_schema) = s.get("items") {
-            for (i, item) in items.iter().enumerate() {
-                validate(item_schema, item, &format!("{path}[{i}]"), errors);
-            }
-        }
-    }
-    if let Value::Object(fields) = v {
-        let props = s.get("properties").and_then(Value::as_object);
-        if let Some(required) = s.get("required").and_then(Value::as_array) {
-            for r in required {
-                let r = r.as_str().expect("required name");
-                if !fields.contains_key(r) {
-                    errors.push(format!("{path}: required field {r} missing"));
-                }
-            }
-        }
-        for (k, fv) in fields {
-            match props.and_then(|p| p.get(k)) {
-                Some(ps) => validate(ps, fv, &format!("{path}.{k}"), errors),
-                None => {
-                    if s.get("additionalProperties") == Some(&Value::Bool(false)) {
-                        errors.push(format!("{path}: field {k} is not in the schema"));
-                    }
-                }
-            }
-        }
-    }
 }
 
 /// Our convention: every object schema lists all its properties as required
@@ -188,8 +65,7 @@ fn check<T: serde::Serialize>(schema_text: &str, samples: &[T]) {
     check_conventions(&schema, "$");
     for s in samples {
         let v = serde_json::to_value(s).expect("serializes");
-        let mut errors = Vec::new();
-        validate(&schema, &v, "$", &mut errors);
+        let errors = lfd_testkit::errors(&schema, &v);
         assert!(
             errors.is_empty(),
             "value {v}\nviolates the schema:\n{}",
@@ -337,8 +213,7 @@ fn the_validator_catches_drift() {
         serde_json::json!({"velocity_mps": "fast", "turn_radps": 0.0, "velocity_counts": 0, "turn_counts": 0, "source": "x"}),
         serde_json::json!({"velocity_mps": 0.0, "turn_radps": 0.0, "velocity_counts": 40000, "turn_counts": 0, "source": "x"}),
     ] {
-        let mut errors = Vec::new();
-        validate(&schema, &bad, "$", &mut errors);
+        let errors = lfd_testkit::errors(&schema, &bad);
         assert!(!errors.is_empty(), "{bad} passed");
     }
 }
@@ -348,4 +223,27 @@ fn can_frame_spec_is_embedded() {
     assert_eq!(lfd_log::CAN_SCHEMA_TEXT, schema_file("can-frame.md"));
     assert!(lfd_log::CAN_SCHEMA_TEXT.contains(lfd_log::CAN_ENCODING));
     assert_eq!(lfd_log::CAN_RECORD_LEN, 16);
+}
+
+#[test]
+fn can_error_schema_matches_the_code() {
+    use lfd_log::{CAN_ERROR_SCHEMA_JSON, CanErrorRecord};
+    use lfd_rmp::ErrorFrame;
+    use lfd_rmp::error_frame::{class, controller};
+    assert_eq!(CAN_ERROR_SCHEMA_JSON, schema_file("can-error.schema.json"));
+    let frame = |class_bits, byte1| ErrorFrame {
+        iface: 0,
+        time_ns: 1,
+        class_bits,
+        data: [0, byte1, 0, 0, 0, 0, 0, 255],
+    };
+    check(
+        CAN_ERROR_SCHEMA_JSON,
+        &[
+            CanErrorRecord::new(0, &frame(class::ALL, 0x7F)),
+            CanErrorRecord::new(255, &frame(class::BUS_OFF, 0)),
+            CanErrorRecord::new(1, &frame(class::CONTROLLER, controller::TX_PASSIVE)),
+            CanErrorRecord::new(0, &frame(0, 0)),
+        ],
+    );
 }
