@@ -6,8 +6,6 @@
 
 #[path = "support/bundles.rs"]
 mod bundles;
-#[path = "support/json_schema.rs"]
-mod json_schema;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -531,7 +529,7 @@ fn step_records_and_events_match_their_schemas() {
         .collect();
     assert_eq!(modes.len(), 3, "drive, hold and stop steps: {modes:?}");
     for s in &c.steps {
-        let e = json_schema::errors(&steps_schema, s);
+        let e = lfd_testkit::errors(&steps_schema, s);
         assert!(e.is_empty(), "{e:?}");
     }
     let mut samples = c.events.clone();
@@ -560,18 +558,18 @@ fn step_records_and_events_match_their_schemas() {
         .collect();
     assert_eq!(kinds.len(), 5, "every event kind: {kinds:?}");
     for e in &samples {
-        let errs = json_schema::errors(&events_schema, e);
+        let errs = lfd_testkit::errors(&events_schema, e);
         assert!(errs.is_empty(), "{errs:?}");
     }
     // The validator rejects what it should.
     let mut extra = c.steps[0].clone();
     extra["bogus"] = serde_json::json!(1);
-    assert!(!json_schema::errors(&steps_schema, &extra).is_empty());
+    assert!(!lfd_testkit::errors(&steps_schema, &extra).is_empty());
     let mut missing = c.steps[0].clone();
     missing.as_object_mut().expect("object").remove("z");
-    assert!(!json_schema::errors(&steps_schema, &missing).is_empty());
+    assert!(!lfd_testkit::errors(&steps_schema, &missing).is_empty());
     let mut bad = samples[0].clone();
     bad["event"] = serde_json::json!("explosion");
-    assert!(!json_schema::errors(&events_schema, &bad).is_empty());
+    assert!(!lfd_testkit::errors(&events_schema, &bad).is_empty());
     std::fs::remove_dir_all(&dir).expect("cleanup");
 }
