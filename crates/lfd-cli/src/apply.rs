@@ -18,9 +18,15 @@ operators add points, each recording the annotation and item that made it. Any b
 (unknown operator, segment outside the execution, a log no dataset holds, the same annotation \
 twice) is an error naming the file and line, and nothing is written.")]
 pub struct ApplyArgs {
-    /// Steps datasets (from `lfd convert`): demonstrations and the executions annotated.
+    /// Steps datasets (from `lfd convert`): demonstrations and the executions
+    /// annotated. A fleet directory (`lfd convert --out-dir`) stands for its
+    /// files, in its manifest's order, filtered by --where.
     #[arg(required = true, value_name = "DATASET")]
     pub datasets: Vec<PathBuf>,
+    /// Keep only a fleet directory's files whose partition KEY is VALUE
+    /// (e.g. task=positioning; repeatable: all must hold).
+    #[arg(long = "where", value_name = "KEY=VALUE", value_parser = lfd_dataset::fleet::parse_filter)]
+    pub filters: Vec<(String, String)>,
     /// Annotation files, applied in the order given (repeatable).
     #[arg(long = "annotation", short = 'a', value_name = "FILE")]
     pub annotations: Vec<PathBuf>,
@@ -41,6 +47,44 @@ pub struct ApplyArgs {
     pub json: bool,
 }
 
+/// The datasets with each fleet directory replaced by its files that match
+/// the filters. `--where` without a fleet directory, or a fleet directory
+/// with no matching file, is an error (a typo would otherwise train on
+/// nothing or on everything).
+pub fn expand_fleet_dirs(
+    datasets: &[PathBuf],
+    filters: &[(String, String)],
+) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut any_fleet = false;
+    for d in datasets {
+        if lfd_dataset::is_fleet_dir(d) {
+            any_fleet = true;
+            let files = lfd_dataset::select_files(d, filters)?;
+            if files.is_empty() {
+                anyhow::bail!(
+                    "{}: no file of this fleet dataset matches {}",
+                    d.display(),
+                    filters
+                        .iter()
+                        .map(|(k, v)| format!("--where {k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
+            }
+            out.extend(files);
+        } else {
+            out.push(d.clone());
+        }
+    }
+    if !filters.is_empty() && !any_fleet {
+        anyhow::bail!(
+            "--where filters a fleet directory (`lfd convert --out-dir`), and no DATASET is one"
+        );
+    }
+    Ok(out)
+}
+
 /// Runs `lfd apply`.
 pub fn run(args: ApplyArgs) -> anyhow::Result<Exit> {
     let operators = match (args.operator_set, args.operators) {
@@ -48,8 +92,9 @@ pub fn run(args: ApplyArgs) -> anyhow::Result<Exit> {
         (None, Some(path)) => OperatorChoice::File(path),
         (None, None) => OperatorChoice::TaskDefault,
     };
+    let datasets = expand_fleet_dirs(&args.datasets, &args.filters)?;
     let report = apply(&ApplyOptions {
-        datasets: args.datasets,
+        datasets,
         annotations: args.annotations,
         task: args.task,
         operators,

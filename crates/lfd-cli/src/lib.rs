@@ -18,6 +18,7 @@
 
 pub mod apply;
 pub mod convert;
+pub mod dataset;
 pub mod eval;
 pub mod export;
 pub mod fit;
@@ -100,6 +101,8 @@ pub enum Command {
     Log(log::LogArgs),
     /// Convert demonstration and execution logs into a Parquet steps dataset.
     Convert(convert::ConvertArgs),
+    /// Export steps datasets to other tools' formats (LeRobot).
+    Dataset(dataset::DatasetArgs),
     /// Apply annotation files to steps datasets: a training set.
     Apply(apply::ApplyArgs),
     /// Fit a policy to a training set (LOOCV bandwidth, support).
@@ -127,6 +130,9 @@ impl Cli {
                 _ => false,
             },
             Command::Convert(args) => args.json,
+            Command::Dataset(args) => match &args.command {
+                dataset::DatasetCommand::ExportLerobot(a) => a.json,
+            },
             Command::Apply(args) => args.json,
             Command::Fit(args) => args.json,
             Command::Export(args) => args.json,
@@ -185,6 +191,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
     match cli.command {
         Command::Log(args) => log::run(args),
         Command::Convert(args) => convert::run(&args),
+        Command::Dataset(args) => dataset::run(args),
         Command::Apply(args) => apply::run(args),
         Command::Fit(args) => fit::run(args),
         Command::Export(args) => export::run(args),

@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+use crate::fleet::{FleetOptions, PartitionKey, convert_fleet};
 use crate::{ConvertOptions, DEFAULT_MAX_GAP_CYCLES, Reconcile, convert};
 
 /// Exit code of a conversion that lost something under `--allow-truncated`.
@@ -24,7 +25,15 @@ pub enum ReconcileArg {
 /// Convert demonstration and execution logs into a Parquet steps dataset.
 #[derive(Debug, Clone, clap::Args)]
 #[command(
-    after_help = "Example:\n  lfd convert logs/demo-*.mcap --task positioning --out datasets/demos.parquet\n\n\
+    after_help = "Examples:\n  lfd convert logs/demo-*.mcap --task positioning --out datasets/demos.parquet\n  \
+lfd convert fleet/*.mcap --out-dir datasets/fleet --partition-by robot,task,date --threads 8\n\n\
+With --out-dir, each log becomes DIR/robot=R/task=T/date=D/part-NNNN.parquet (NNNN: the log's \
+position on the command line; the keys in the order given, any subset) and DIR/_manifest.json \
+lists every file with its partition values, rows, SHA-256 and its log's SHA-256. robot: the log \
+metadata's `robot` entry, else its robot profile's name; task: --task, else the log's first \
+episode's task; date: the UTC date of the log's first episode start. Logs convert in parallel \
+(--threads, default: the cores); the output is the same bytes for any thread count. The \
+directory must not exist; it is written under a temporary name and renamed into place.\n\n\
 Exit status: 0 converted completely, 3 converted with losses (--allow-truncated), 1 error."
 )]
 pub struct ConvertArgs {
@@ -32,11 +41,28 @@ pub struct ConvertArgs {
     #[arg(required = true, value_name = "LOG")]
     pub logs: Vec<PathBuf>,
     /// Task whose observation function computes `z` (e.g. positioning).
-    #[arg(long, value_name = "NAME")]
-    pub task: String,
+    /// With --out-dir it may be left out: each log's first episode's task.
+    #[arg(long, value_name = "NAME", required_unless_present = "out_dir")]
+    pub task: Option<String>,
     /// Dataset to write (Parquet); replaced atomically.
-    #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "out_dir")]
+    pub out: Option<PathBuf>,
+    /// Write a fleet dataset instead: a new Hive-partitioned directory, one
+    /// file per log (see below).
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    pub out_dir: Option<PathBuf>,
+    /// Partition keys of --out-dir, outermost first (comma separated).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        value_name = "KEYS",
+        requires = "out_dir"
+    )]
+    pub partition_by: Vec<PartitionKey>,
+    /// Logs converted at once with --out-dir (default: the cores).
+    #[arg(long, value_name = "N", requires = "out_dir", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: Option<u32>,
     /// Steps per second.
     #[arg(long, value_name = "HZ", default_value_t = crate::DEFAULT_RATE_HZ)]
     pub rate_hz: f64,
@@ -57,25 +83,70 @@ pub struct ConvertArgs {
 }
 
 impl ConvertArgs {
-    /// The library options these arguments mean.
-    pub fn options(&self) -> ConvertOptions {
-        let mut opts = ConvertOptions::new(self.logs.clone(), &self.task, &self.out);
-        opts.rate_hz = self.rate_hz;
-        opts.max_gap_cycles = self.max_gap_cycles;
-        opts.allow_truncated = self.allow_truncated;
-        opts.reconcile = Reconcile {
+    fn reconcile(&self) -> Reconcile {
+        Reconcile {
             profiles: self.reconcile.contains(&ReconcileArg::Profiles),
             skip_other_tasks: self.reconcile.contains(&ReconcileArg::SkipOtherTasks),
             relabel_tasks: self.reconcile.contains(&ReconcileArg::RelabelTasks),
-        };
+        }
+    }
+
+    /// The library options these arguments mean (one dataset file).
+    pub fn options(&self) -> ConvertOptions {
+        let out = self.out.clone().unwrap_or_default();
+        let mut opts = ConvertOptions::new(
+            self.logs.clone(),
+            self.task.as_deref().unwrap_or_default(),
+            &out,
+        );
+        opts.rate_hz = self.rate_hz;
+        opts.max_gap_cycles = self.max_gap_cycles;
+        opts.allow_truncated = self.allow_truncated;
+        opts.reconcile = self.reconcile();
         opts
+    }
+
+    /// The fleet options, when `--out-dir` was given.
+    pub fn fleet_options(&self) -> Option<FleetOptions> {
+        let out_dir = self.out_dir.clone()?;
+        let threads = match self.threads {
+            Some(n) => n as usize,
+            None => std::thread::available_parallelism().map_or(1, usize::from),
+        };
+        Some(FleetOptions {
+            logs: self.logs.clone(),
+            task: self.task.clone(),
+            out_dir,
+            partition_by: self.partition_by.clone(),
+            threads,
+            rate_hz: self.rate_hz,
+            max_gap_cycles: self.max_gap_cycles,
+            allow_truncated: self.allow_truncated,
+            reconcile: self.reconcile(),
+        })
     }
 }
 
 /// Runs `lfd convert`: converts, and returns the report as it is to be
 /// printed (text, or JSON with `--json`) and the exit code. The caller
 /// prints it (`lfd-cli` does, treating a closed stdout as a quiet end).
-pub fn run_convert(args: &ConvertArgs) -> anyhow::Result<(String, i32)> {
+/// With `--out-dir`, `progress` is called with the number of logs done.
+pub fn run_convert(
+    args: &ConvertArgs,
+    progress: &(dyn Fn(usize) + Sync),
+) -> anyhow::Result<(String, i32)> {
+    if let Some(fleet) = args.fleet_options() {
+        let report = convert_fleet(&fleet, progress)?;
+        let text = if args.json {
+            format!(
+                "{}\n",
+                serde_json::to_string_pretty(&report).unwrap_or_default()
+            )
+        } else {
+            report.to_string()
+        };
+        return Ok((text, if report.complete { 0 } else { EXIT_PARTIAL }));
+    }
     let report = convert(&args.options())?;
     let text = if args.json {
         format!("{}\n", report.to_json())
@@ -127,6 +198,46 @@ mod tests {
     }
 
     #[test]
+    fn parses_the_fleet_command_line() {
+        let cli = Cli::try_parse_from([
+            "x",
+            "a.mcap",
+            "b.mcap",
+            "--out-dir",
+            "fleet",
+            "--partition-by",
+            "robot,task,date",
+            "--threads",
+            "2",
+        ])
+        .expect("parses without --task");
+        let f = cli.args.fleet_options().expect("fleet");
+        assert_eq!(
+            f.partition_by,
+            vec![PartitionKey::Robot, PartitionKey::Task, PartitionKey::Date]
+        );
+        assert_eq!((f.threads, f.task.as_deref()), (2, None));
+        // --out and --out-dir exclude each other; the fleet options need --out-dir.
+        for bad in [
+            &["x", "a", "--out-dir", "d", "--out", "f"][..],
+            &[
+                "x",
+                "a",
+                "--task",
+                "t",
+                "--out",
+                "f",
+                "--partition-by",
+                "task",
+            ][..],
+            &["x", "a", "--out-dir", "d", "--partition-by", "site"][..],
+            &["x", "a", "--out-dir", "d", "--threads", "0"][..],
+        ] {
+            assert!(Cli::try_parse_from(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
     fn defaults_and_required_arguments() {
         let cli =
             Cli::try_parse_from(["x", "a.mcap", "--task", "positioning", "--out", "d.parquet"])
@@ -139,6 +250,7 @@ mod tests {
         assert_eq!(o.reconcile, Reconcile::default());
         assert!(Cli::try_parse_from(["x", "--task", "t", "--out", "d"]).is_err());
         assert!(Cli::try_parse_from(["x", "a.mcap", "--out", "d"]).is_err());
+        assert!(cli.args.fleet_options().is_none());
         assert!(
             Cli::try_parse_from([
                 "x",

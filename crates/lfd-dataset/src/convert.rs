@@ -185,6 +185,27 @@ fn read_metadata(path: &Path) -> Result<LogMetadata, Error> {
     })
 }
 
+/// What a fleet conversion needs to know of a log before converting it: its
+/// metadata, and the task and log time of its first `/episode` start (None
+/// when the readable part has none). A read error after the metadata ends
+/// the scan quietly: the conversion itself reports it.
+pub(crate) fn log_facts(path: &Path) -> Result<(LogMetadata, Option<(String, u64)>), Error> {
+    let meta = read_metadata(path)?;
+    let reader = LogReader::from_reader(std::io::BufReader::new(lfd_fs::open_regular(path)?), path);
+    for rec in reader {
+        match rec {
+            Ok(LogRecord::Episode { time_ns, ev })
+                if ev.event == lfd_log::EpisodeEventKind::Start =>
+            {
+                return Ok((meta, Some((ev.task, time_ns))));
+            }
+            Ok(_) | Err(LogError::BadMessage { .. }) => {}
+            Err(_) => break,
+        }
+    }
+    Ok((meta, None))
+}
+
 fn file_name(path: &Path) -> String {
     path.file_name().map_or_else(
         || path.display().to_string(),

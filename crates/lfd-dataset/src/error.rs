@@ -163,9 +163,25 @@ pub enum Error {
         /// What is missing or different.
         reason: String,
     },
+    /// An output (a fleet directory, a LeRobot export) or its inputs cannot
+    /// be what was asked: the reason says why and what to do.
+    #[error("{}: {reason}", .path.display())]
+    Refused {
+        /// The file or directory.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
 }
 
 impl Error {
+    pub(crate) fn refused(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
+        Self::Refused {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+
     pub(crate) fn io(
         path: impl Into<PathBuf>,
         action: impl Into<String>,

@@ -11,7 +11,9 @@
 //! file footer; and a [`ConversionReport`] (frames seen, cycles dropped,
 //! steps written, gaps, per episode). Called by `lfd convert` (through
 //! [`cli`]), and by later stages that read datasets back ([`read_steps`],
-//! [`read_manifest`]).
+//! [`read_manifest`]). [`fleet`] converts many logs in parallel into one
+//! Hive-partitioned directory with a dataset-level manifest; [`lerobot`]
+//! exports steps datasets in the LeRobot v3 dataset format.
 //!
 //! The resampling and gap rules are [`RESAMPLING_RULE`]: sample-and-hold, no
 //! interpolation, and a status gap longer than `max_gap_cycles` splits the
@@ -28,6 +30,8 @@
 mod convert;
 mod episodes;
 mod error;
+pub mod fleet;
+pub mod lerobot;
 mod manifest;
 mod parquet_io;
 mod report;
@@ -43,6 +47,10 @@ pub use convert::{
 };
 pub use episodes::{EpisodeRows, episode_rows};
 pub use error::Error;
+pub use fleet::{
+    FleetManifest, FleetOptions, FleetReport, PartitionKey, convert_fleet, is_fleet_dir,
+    select_files,
+};
 pub use manifest::{Dim, InputLog, MANIFEST_FIELDS, Manifest, Resampling, Software, TaskInfo};
 pub use parquet_io::{
     BATCH_ROWS, StepRecord, StepsWriter, WriteSummary, read_manifest, read_steps,
