@@ -48,7 +48,7 @@ export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4
 printf '\n==> fuzz: build %d targets (release, %s)\n' "${#targets[@]}" "$host"
 cargo build --quiet --release --target "$host" \
     $(printf -- '--bin %s ' "${targets[@]}")
-bin="target/$host/release"
+bin="${CARGO_TARGET_DIR:-target}/$host/release"
 
 if [ "${LFD_FUZZ_MERGE:-0}" = 1 ]; then
     for t in "${targets[@]}"; do
