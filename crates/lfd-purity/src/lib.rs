@@ -58,7 +58,23 @@ pub const PURE_CORE_CRATES: &[&str] = &[
     "chrono",
     "time",
     "getrandom",
+    // This workspace's adapters: files, sockets, logs, the runtime's loop.
+    "lfd-can",
+    "lfd-fs",
+    "lfd-log",
+    "lfd-dataset",
+    "lfd-runtime",
+    "lfd-robot",
+    "lfd-rmp-sim",
+    "lfd-world",
+    "lfd-pipeline",
+    "lfd-review",
 ];
+
+/// Source text `lfd-control` forbids beyond [`PURE_CORE_SOURCE`]: the
+/// runtime's core must not reach the OS at all, not even through `libc` or
+/// `unsafe` code, nor keep global state.
+pub const CONTROL_CORE_EXTRA_SOURCE: &[&str] = &["libc", "unsafe ", "static mut", "thread_local!"];
 
 /// What a source scan lets through. `Allow::default()` lets nothing through.
 #[derive(Debug, Clone, Copy, Default)]
