@@ -23,8 +23,8 @@ use crate::resample::{
 use crate::{Error, SCHEMA_VERSION, TABLE_KIND};
 use lfd_rmp::GuardedOdometry;
 
-/// Topic of the runtime's per-step records.
-pub const POLICY_STEP_TOPIC: &str = "/policy/step";
+/// The runtime's step records (the execution-log contract's topic).
+pub use lfd_log::execution::POLICY_STEP_TOPIC;
 
 /// How to treat inputs that do not agree.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

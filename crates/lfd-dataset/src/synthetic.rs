@@ -44,7 +44,7 @@ pub const POLICY_STEP_SCHEMA_JSON: &str = r#"{
 "#;
 
 /// Schema name of `/policy/step`.
-pub const POLICY_STEP_SCHEMA_NAME: &str = "lfd.PolicyStep";
+pub use lfd_log::execution::POLICY_STEP_SCHEMA_NAME;
 
 fn log_err(path: &Path, source: lfd_log::LogError) -> Error {
     Error::Log {
