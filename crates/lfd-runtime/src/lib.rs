@@ -30,6 +30,13 @@
 //! the log and the core's configuration written as the metadata record
 //! `lfd.run`, so the log alone is enough to replay the run ([`replay`]).
 //!
+//! CAN error frames ([`lfd_rmp::Bus::take_error_frame`], taken after every
+//! receive) of the run's interface go on `/can/error`; bus-off and
+//! error-passive ([`lfd_rmp::ErrorFrame::holds_robot`]) hold the robot
+//! through [`lfd_control::ControlCore::on_bus_error`] (zero commands, an
+//! `inputs_stale` event with reason `bus_error`, the next command at once),
+//! and it resumes as after silence.
+//!
 //! Order of writes, which [`replay`] relies on: a frame's `/can/rx`, then its
 //! `/rmp/status`, then its events; a step's `/policy/step`, then its
 //! `/can/tx`, then its events.
@@ -50,8 +57,9 @@ use lfd_control::{
     ControlCore, ControlSetup, CoreEvent, CoreStats, EndReason, Predictor, StepOutput,
 };
 use lfd_log::{
-    Direction, EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter,
-    StatusRecord, WriterOptions,
+    CAN_ERROR_SCHEMA_JSON, CAN_ERROR_SCHEMA_NAME, CAN_ERROR_TOPIC, CanErrorRecord, Direction,
+    EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter, StatusRecord,
+    WriterOptions,
 };
 use lfd_policy::{BundleCheck, PolicyBundle};
 use lfd_rmp::{CycleStats, Pose2, RobotProfile};
@@ -522,6 +530,38 @@ fn on_frame<W: Write + Seek, P: Predictor>(
     Ok(fo.urgent)
 }
 
+/// Takes every pending error frame of the bus: those of interface `iface`
+/// are logged on `/can/error`, and one that holds the robot is fed to the
+/// core (its events logged at the frame's time). Returns whether the core
+/// wants a command now.
+fn take_errors<B: Bus, W: Write + Seek, P: Predictor>(
+    bus: &mut B,
+    log: &mut LogWriter<W>,
+    core: &mut ControlCore<P>,
+    iface: usize,
+    log_iface: u8,
+) -> Result<bool, Error> {
+    let mut urgent = false;
+    while let Some(e) = bus.take_error_frame() {
+        if e.iface != iface {
+            continue;
+        }
+        log.write_json(
+            CAN_ERROR_TOPIC,
+            CAN_ERROR_SCHEMA_NAME,
+            CAN_ERROR_SCHEMA_JSON,
+            e.time_ns,
+            &CanErrorRecord::new(log_iface, &e),
+        )?;
+        if e.holds_robot() {
+            let out = core.on_bus_error();
+            write_events(log, e.time_ns, &out.events)?;
+            urgent |= out.urgent;
+        }
+    }
+    Ok(urgent)
+}
+
 /// Whether a pose can be logged as JSON numbers.
 pub fn pose_is_finite(p: &Pose2) -> bool {
     p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite()
@@ -625,6 +665,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
                     }
                 }
             }
+            take_errors(bus, log, &mut core, cfg.iface, log_iface)?;
             if let Some(e) = bus_error.take() {
                 break RunEnd::BusError(e);
             }
@@ -659,6 +700,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
             Ok(_) => {}
             Err(e) => break RunEnd::BusError(e.to_string()),
         }
+        urgent |= take_errors(bus, log, &mut core, cfg.iface, log_iface)?;
     };
 
     let now_ns = bus.now_ns();

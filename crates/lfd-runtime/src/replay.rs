@@ -240,6 +240,20 @@ fn replay_records<R: std::io::Read>(
                     replayed.extend(out.events.iter().map(|e| Output::Event(to_json(e))));
                 } else if channel == RUN_EVENT_TOPIC {
                     logged.push(Output::Event(value));
+                } else if channel == lfd_log::CAN_ERROR_TOPIC {
+                    // The runtime held the robot on bus-off / error-passive.
+                    let rec: lfd_log::CanErrorRecord = serde_json::from_value(value)
+                        .map_err(|e| bad_log(path, format!("a /can/error record: {e}")))?;
+                    let frame = lfd_rmp::ErrorFrame {
+                        iface: 0,
+                        time_ns,
+                        class_bits: rec.class_bits,
+                        data: rec.data,
+                    };
+                    if frame.holds_robot() {
+                        let out = c.on_bus_error();
+                        replayed.extend(out.events.iter().map(|e| Output::Event(to_json(e))));
+                    }
                 }
             }
             LogRecord::Episode { ev, .. } if ev.event == EpisodeEventKind::Stop => {

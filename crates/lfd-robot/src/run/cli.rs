@@ -27,6 +27,19 @@ fn parse_seconds(s: &str) -> Result<f64, String> {
     }
 }
 
+fn parse_cap(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number")),
+    }
+}
+
+/// `--max-duration-s` when it is not given (s). A first run on a real robot
+/// wants a run that ends by itself even if the policy never comes to rest:
+/// 60 s is longer than any positioning episode of the bundled tasks (they
+/// end at rest within about 20 s) and short enough to wait out.
+pub const DEFAULT_MAX_DURATION_S: f64 = 60.0;
+
 fn parse_ms(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 && v <= 1.0e6 => Ok(v),
@@ -70,7 +83,12 @@ pose at the first status cycle is the origin, facing +x). End: by default \
 1 s: goal_reached if the task's success criterion holds there, else \
 at_rest_not_at_goal. --end-on success ends it the moment the criterion holds \
 (for positioning, within 1 m and pi/2: about a metre short of the goal). \
-Either way --max-duration-s and SIGINT/SIGTERM end it too. Safety: status \
+Either way --max-duration-s (default 60 s: a first run ends by itself even \
+if the policy never comes to rest) and SIGINT/SIGTERM end it too. Speed: \
+--max-speed-mps and --max-turn-radps cap the commands below the bundle's \
+and the profile's limits (the strictest of the three wins); start a first \
+run with e.g. --max-speed-mps 0.3 --max-turn-radps 0.5. Safety: CAN \
+bus-off or error-passive, or status \
 silent for more than 100 ms or a burst of dropped cycles holds the robot \
 (zero commands) until status is steady again; a fault bit in status word 1, a \
 non-finite observation, a bad prediction, three consecutive overruns of the \
@@ -107,9 +125,18 @@ pub struct RunArgs {
     /// Control rate (Hz), 10-50.
     #[arg(long, default_value_t = lfd_control::DEFAULT_RATE_HZ, value_parser = parse_rate_hz)]
     pub rate_hz: f64,
-    /// End the episode after this many seconds.
-    #[arg(long, value_parser = parse_seconds)]
-    pub max_duration_s: Option<f64>,
+    /// End the episode after this many seconds (default 60: a first run
+    /// ends by itself even if the policy never comes to rest).
+    #[arg(long, value_parser = parse_seconds, default_value_t = DEFAULT_MAX_DURATION_S)]
+    pub max_duration_s: f64,
+    /// Cap the translational speed (m/s) below the bundle's and the
+    /// profile's limits (the strictest wins).
+    #[arg(long, value_parser = parse_cap)]
+    pub max_speed_mps: Option<f64>,
+    /// Cap the turn rate (rad/s) below the bundle's and the profile's
+    /// limits (the strictest wins).
+    #[arg(long, value_parser = parse_cap)]
+    pub max_turn_radps: Option<f64>,
     /// When the episode ends by itself: `rest` once the robot has stopped
     /// (goal_reached or at_rest_not_at_goal), `success` as soon as the
     /// task's success criterion holds.
@@ -136,7 +163,7 @@ impl RunArgs {
     /// The core's configuration from the arguments.
     pub fn control_config(&self) -> Result<ControlConfig, Error> {
         let mut cfg = ControlConfig::at_rate_hz(self.rate_hz)?;
-        cfg.max_duration_ns = self.max_duration_s.map(|s| (s * 1e9).round() as u64);
+        cfg.max_duration_ns = Some((self.max_duration_s * 1e9).round() as u64);
         if let Some(ms) = self.deadline_ms {
             cfg.prediction_deadline_ns = (ms * 1e6).round() as u64;
         }
@@ -147,10 +174,45 @@ impl RunArgs {
     }
 }
 
-/// Runs `lfd-run`: profile, task, bundle (verified), limits and goal are
-/// checked first; then the interface is opened, then the log is created.
-pub fn run_command(args: &RunArgs) -> Result<RunSummary, Error> {
-    let profile = load_profile(&args.profile)?;
+/// A run checked and ready for a bus: what [`prepare`] makes of the
+/// arguments.
+#[derive(Debug)]
+pub struct PreparedRun {
+    /// The core's setup (profile with the caps applied, limits, goal).
+    pub setup: lfd_control::ControlSetup,
+    /// The bundle's policy.
+    pub policy: lfd_policy::Policy,
+    /// The bundle file as the log attaches it.
+    pub file: lfd_runtime::BundleFile,
+    /// The episode's configuration.
+    pub cfg: RunConfig,
+}
+
+/// The profile with `--max-speed-mps` / `--max-turn-radps` applied: each
+/// limit becomes the smaller of the profile's and the flag's (the bundle's
+/// own limits are applied after, by the core: the strictest wins).
+pub fn capped_profile(
+    mut profile: lfd_rmp::RobotProfile,
+    max_speed_mps: Option<f64>,
+    max_turn_radps: Option<f64>,
+) -> lfd_rmp::RobotProfile {
+    if let Some(v) = max_speed_mps {
+        profile.max_speed_mps = profile.max_speed_mps.min(v);
+    }
+    if let Some(w) = max_turn_radps {
+        profile.max_turn_rate_radps = profile.max_turn_rate_radps.min(w);
+    }
+    profile
+}
+
+/// Checks everything that can be refused before a bus is opened: profile
+/// (with the caps), task, bundle (verified), limits, goal and the output.
+pub fn prepare(args: &RunArgs) -> Result<PreparedRun, Error> {
+    let profile = capped_profile(
+        load_profile(&args.profile)?,
+        args.max_speed_mps,
+        args.max_turn_radps,
+    );
     let task = task_by_name(&args.task).map_err(|source| Error::Task { source })?;
     let (file, bundle) = load_bundle(&args.bundle, task.as_ref(), &profile)?;
     let config = args.control_config()?;
@@ -164,10 +226,22 @@ pub fn run_command(args: &RunArgs) -> Result<RunSummary, Error> {
             source: std::io::Error::from(std::io::ErrorKind::AlreadyExists),
         });
     }
+    Ok(PreparedRun {
+        setup,
+        policy: bundle.policy,
+        file,
+        cfg: RunConfig::new(args.out.clone(), args.episode_id, args.goal),
+    })
+}
+
+/// Runs `lfd-run`: profile, task, bundle (verified), limits and goal are
+/// checked first ([`prepare`]); then the interface is opened, then the log
+/// is created.
+pub fn run_command(args: &RunArgs) -> Result<RunSummary, Error> {
+    let p = prepare(args)?;
     let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
     let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
-    let cfg = RunConfig::new(args.out.clone(), args.episode_id, args.goal);
-    let summary = lfd_runtime::run(&mut bus, setup, bundle.policy, &file, &cfg, &|| {
+    let summary = lfd_runtime::run(&mut bus, p.setup, p.policy, &p.file, &p.cfg, &|| {
         stop.is_set()
     })?;
     if !args.quiet {
@@ -243,6 +317,11 @@ mod tests {
         .expect("parses");
         let cfg = on_success.control_config().expect("config");
         assert_eq!(cfg.end_rule, EndRule::OnSuccess);
+        assert_eq!(
+            cfg.max_duration_ns,
+            Some(60_000_000_000),
+            "a documented default end"
+        );
         let e = RunArgs::try_parse_from([
             "lfd-run",
             "--iface",

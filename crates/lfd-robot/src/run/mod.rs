@@ -5,7 +5,10 @@
 
 mod cli;
 
-pub use cli::{EndOn, RunArgs, exit_code, run_command};
+pub use cli::{
+    DEFAULT_MAX_DURATION_S, EndOn, PreparedRun, RunArgs, capped_profile, exit_code, prepare,
+    run_command,
+};
 pub use lfd_runtime::{
     BundleFile, ReplayReport, RunConfig, RunEnd, RunObserver, RunSummary, load_bundle,
     log_metadata, pose_is_finite, replay, replay_reader, run, run_into, run_metadata,
