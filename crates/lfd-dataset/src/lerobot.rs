@@ -661,11 +661,21 @@ fn write_meta(
         "creator": {"library": "lfd-dataset", "version": env!("CARGO_PKG_VERSION")},
         "pandas_version": "2.0.0"
     });
+    // In the Arrow schema's metadata, where pyarrow's pandas conversion
+    // looks for it.
+    let schema = tasks
+        .schema()
+        .as_ref()
+        .clone()
+        .with_metadata(std::collections::HashMap::from([("pandas".to_string(), pandas.to_string())]));
+    let tasks = tasks
+        .with_schema(Arc::new(schema))
+        .map_err(|e| Error::parquet(ex.target.join("meta/tasks.parquet"), e))?;
     write_parquet(
         &ex.dir.join("meta/tasks.parquet"),
         &ex.target.join("meta/tasks.parquet"),
         &tasks,
-        vec![KeyValue::new("pandas".to_string(), pandas.to_string())],
+        Vec::new(),
     )?;
 
     write_episodes(ex)?;
