@@ -10,12 +10,17 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$repo/tests/vcan/setup.sh"
 
 # Python clients no one here wrote, used by the interop tests (lz4: the
-# mcap writer's lz4 chunks, for the lz4 conformance test of lfd-log).
-py_pkgs=(mcap==1.6.0 lz4 pyarrow polars duckdb numpy scikit-learn)
+# mcap writer's lz4 chunks, for the lz4 conformance test of lfd-log;
+# pandas: LeRobot's tasks table is read as pandas reads it; lerobot-doctor:
+# the LeRobot dataset validator, no torch; pyspark: Spark in local mode reads
+# the fleet datasets, about 100 s and 490 MB to install, runs on the
+# machine's Java 17).
+py_pkgs=(mcap==1.6.0 lz4 pyarrow polars duckdb numpy scikit-learn pandas lerobot-doctor==0.2.0 pyspark)
 missing=0
 python3 - <<'PY' || missing=1
 import importlib.util, sys
-mods = ["mcap", "lz4", "pyarrow", "polars", "duckdb", "numpy", "sklearn"]
+mods = ["mcap", "lz4", "pyarrow", "polars", "duckdb", "numpy", "sklearn", "pandas",
+        "lerobot_doctor", "pyspark"]
 sys.exit(0 if all(importlib.util.find_spec(m) for m in mods) else 1)
 PY
 if [ "$missing" = 1 ]; then
