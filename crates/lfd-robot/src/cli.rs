@@ -89,7 +89,9 @@ pub enum KindArg {
     after_help = "Example:\n  lfd-record --iface can0 --out logs/demo-001.mcap --kind demonstration \\\n      --task positioning --teacher alice --goal 2.0,0.5,0 --duration-s 60\n\n\
 The log is written as FILE.partial and renamed to FILE when the recording \
 ends (SIGINT, SIGTERM or --duration-s). Exit status: 0 recorded, 1 error \
-(a log is still finished if the bus failed mid-recording), 2 bad arguments."
+(a log is still finished if the bus failed mid-recording), 2 bad arguments.\n\n\
+Before the first recording: `lfd-record --check --iface can0 [--seconds N]` \
+listens and says whether the bus is healthy (see `lfd-record --check --help`)."
 )]
 pub struct RecordArgs {
     /// CAN interface to record (give twice for the two CU channels).
@@ -132,6 +134,56 @@ pub struct RecordArgs {
     /// Also write the final summary as JSON to this file.
     #[arg(long)]
     pub summary_out: Option<PathBuf>,
+}
+
+/// `lfd-record --check`: listen and judge the bus (`crate::check`).
+#[derive(Debug, Parser)]
+#[command(
+    name = "lfd-record --check",
+    version,
+    about = "Check a Segway RMP's CAN bus before recording or running: status rates, complete cycles, error frames, another commander",
+    after_help = "Example:\n  lfd-record --check --iface can0 --seconds 3\n\n\
+Listens (sends nothing) and prints per status id (0x400..0x407) the frames \
+seen and their rate against the protocol's 100 Hz, the share of complete \
+status cycles, error frames by class, any 0x413 commands from another \
+sender, and which profile the traffic fits (the RMP 50/100 and 200/400 send \
+identical frames: the check says so rather than guess). Exit status: 0 \
+healthy, 3 unhealthy (each problem printed with what to do: power the RMP, \
+set the bitrate to 500000, stop the other commander...), 1 error (no such \
+interface...), 2 bad arguments."
+)]
+pub struct CheckArgs {
+    /// Check the bus instead of recording (required: it selects this mode).
+    #[arg(long, required = true)]
+    pub check: bool,
+    /// CAN interface to check (give twice for the two CU channels).
+    #[arg(long = "iface", required = true, num_args = 1)]
+    pub ifaces: Vec<String>,
+    /// How long to listen (s).
+    #[arg(long, default_value_t = 3.0, value_parser = parse_duration_s)]
+    pub seconds: f64,
+    /// Print the report as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `lfd-record --check` and prints the report; `Ok(healthy)`.
+pub fn run_check(args: &CheckArgs) -> Result<bool, Error> {
+    let mut bus = SocketBus::open(&args.ifaces)?;
+    let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
+    let report = crate::check::check_bus(&mut bus, args.seconds, &|| stop.is_set())?;
+    let text = if args.json {
+        let mut t = serde_json::to_string_pretty(&report).map_err(|e| Error::Bus {
+            message: format!("the report does not serialize: {e}"),
+        })?;
+        t.push('\n');
+        t
+    } else {
+        report.to_string()
+    };
+    // A closed stdout (a pipe to `head`) is not an error of the check.
+    let _ = std::io::stdout().write_all(text.as_bytes());
+    Ok(report.healthy())
 }
 
 /// Runs `lfd-record`. Opens every interface before creating the log, so a

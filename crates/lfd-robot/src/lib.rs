@@ -32,6 +32,7 @@
 //! its bundle is verified.
 
 pub mod bus;
+pub mod check;
 pub mod cli;
 pub mod keyboard;
 pub mod record;

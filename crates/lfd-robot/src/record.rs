@@ -297,6 +297,26 @@ impl Recorder<'_> {
         Ok(())
     }
 
+    /// Logs a CAN error frame on `/can/error` (rare: the record's class
+    /// names are the only allocation, never on a data frame's path).
+    fn on_error<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        log: &mut LogWriter<W>,
+        e: &lfd_rmp::ErrorFrame,
+    ) -> Result<(), Error> {
+        let Some(ch) = self.channels.get(e.iface) else {
+            return Ok(());
+        };
+        log.write_json(
+            lfd_log::CAN_ERROR_TOPIC,
+            lfd_log::CAN_ERROR_SCHEMA_NAME,
+            lfd_log::CAN_ERROR_SCHEMA_JSON,
+            e.time_ns,
+            &lfd_log::CanErrorRecord::new(ch.log_iface, e),
+        )?;
+        Ok(())
+    }
+
     fn stats<B: Bus>(&self, bus: &B, elapsed_s: f64, interval_s: f64) -> RecorderStats {
         let interfaces: Vec<InterfaceStats> = self
             .channels
@@ -546,6 +566,9 @@ pub fn record_into<B: Bus, W: std::io::Write + std::io::Seek>(
             Ok(Some(rx)) => rec.on_frame(log, &rx)?,
             Ok(None) => {}
             Err(e) => break RecordEnd::BusError(e.to_string()),
+        }
+        while let Some(e) = bus.take_error_frame() {
+            rec.on_error(log, &e)?;
         }
     };
 
@@ -940,6 +963,55 @@ mod tests {
         assert_eq!(summary.stats.interfaces[0].cycles.incomplete_cycles, 1);
         assert_eq!(r.episodes[1].reason.as_deref(), Some("signal"));
         assert!(lfd_log::info(&out).expect("info").complete);
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    /// Error frames go on `/can/error` with the log's interface index and
+    /// are counted by class by `lfd log info`.
+    #[test]
+    fn error_frames_are_logged_on_can_error() {
+        use lfd_rmp::error_frame::{class, controller};
+        let dir = temp_dir("errors");
+        let out = dir.join("errors.mcap");
+        let mut frames = Vec::new();
+        queue_cycles(&mut frames, 1, T0_NS, 100, &[], false);
+        let mut bus = bus_from(frames, &["vcan0", "vcan1"]);
+        for (k, (iface, bits, byte1)) in [
+            (1, class::BUS_OFF, 0),
+            (0, class::CONTROLLER, controller::TX_PASSIVE),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            bus.push_error(lfd_rmp::ErrorFrame {
+                iface,
+                time_ns: T0_NS + 200_000_000 + k as u64,
+                class_bits: bits,
+                data: [0, byte1, 0, 0, 0, 0, 0, 0],
+            });
+        }
+        let cfg = config(&out, 1.0);
+        record(&mut bus, &cfg, &|| false, &mut |_| {}).expect("records");
+        let mut errors = Vec::new();
+        for rec in lfd_log::LogReader::open(&out).expect("opens") {
+            if let lfd_log::LogRecord::Json {
+                channel,
+                value,
+                time_ns,
+            } = rec.expect("record")
+                && channel == lfd_log::CAN_ERROR_TOPIC
+            {
+                errors.push((time_ns, value));
+            }
+        }
+        assert_eq!(errors.len(), 2, "{errors:?}");
+        assert_eq!(errors[0].0, T0_NS + 200_000_000);
+        assert_eq!(errors[0].1["iface"], 1);
+        assert_eq!(errors[0].1["classes"][0], "bus_off");
+        assert_eq!(errors[1].1["controller"][0], "tx_passive");
+        let info = lfd_log::info(&out).expect("info");
+        assert_eq!(info.can_errors.get("bus_off"), Some(&1));
+        assert_eq!(info.can_errors.get("controller_tx_passive"), Some(&1));
         std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 
