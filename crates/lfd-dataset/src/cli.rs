@@ -1,5 +1,7 @@
 //! `lfd convert`: the argument struct and the runner that `lfd-cli` wires
-//! in (the runner returns the report's text; it never prints). Exit codes: 0 everything converted; 3 converted with losses
+//! in (the runner returns the report's text; it never prints). `--out FILE`
+//! writes one steps file; `--out-dir DIR` a fleet dataset ([`crate::fleet`]),
+//! reporting progress through the caller's callback. Exit codes: 0 everything converted; 3 converted with losses
 //! (`--allow-truncated` and a log was read only in part: the report says
 //! exactly what); errors are returned for `main` to print.
 
