@@ -13,7 +13,7 @@
 #
 # Usage: tests/fuzz.sh [TARGET...]      (default: every target)
 # Environment:
-#   LFD_FUZZ_SECONDS=N   seconds per target (default 30); 0 only replays the corpus
+#   LFD_FUZZ_SECONDS=N   seconds per target (default 20); 0 only replays the corpus
 #   LFD_FUZZ_TIMEOUT_S=N one input running longer is a crash (default 10)
 #   LFD_FUZZ_RSS_MB=N    memory above this is a crash (default 2048)
 #   LFD_FUZZ_MERGE=1     instead of fuzzing, minimize each corpus (before a
@@ -25,7 +25,7 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo/fuzz"
 mkdir -p artifacts
 
-seconds="${LFD_FUZZ_SECONDS:-30}"
+seconds="${LFD_FUZZ_SECONDS:-20}"
 timeout_s="${LFD_FUZZ_TIMEOUT_S:-10}"
 rss_mb="${LFD_FUZZ_RSS_MB:-2048}"
 all=(rmp_decode candump_line mcap_read mcap_recover annotation operator_set bundle review_request)

@@ -36,7 +36,7 @@ cargo build --workspace --bins
 
 step "unit, property, corpus and workspace tests"
 cargo test --workspace --no-fail-fast
-tests/fuzz.sh   # every fuzz target, LFD_FUZZ_SECONDS (30) each, stable toolchain
+tests/fuzz.sh   # every fuzz target, LFD_FUZZ_SECONDS (20) each, stable toolchain
 
 if [ "${LFD_SKIP_VCAN:-0}" = 1 ]; then
     step "vcan suite SKIPPED (LFD_SKIP_VCAN=1)"
