@@ -188,7 +188,9 @@ fn stop(mut child: std::process::Child, what: &str) {
 #[ignore = "needs vcan0: run through tests/vcan/cargo-test.sh"]
 fn readme_robot_commands_run_on_vcan() {
     let dir = scratch("readme-robot");
-    let sim = start_sim(&dir);
+    // The simulated RMP starts once the interface is back up (a socket's
+    // sends fail while its interface is down).
+    let mut sim = None;
     let mut ran = 0;
     for cmd in readme_commands() {
         if NOT_RUN.contains(&cmd.as_str()) {
@@ -197,6 +199,7 @@ fn readme_robot_commands_run_on_vcan() {
         let (program, args) = exercise_plan(&cmd).expect(NEEDS_VCAN);
         let Some(program) = program else { continue };
         let exe = if program.starts_with("lfd") {
+            sim.get_or_insert_with(|| start_sim(&dir));
             bin(&program)
         } else {
             PathBuf::from(&program)
@@ -217,7 +220,7 @@ fn readme_robot_commands_run_on_vcan() {
         eprintln!("ran: {program} {args:?}");
         ran += 1;
     }
-    stop(sim, "lfd-rmp-sim");
+    stop(sim.expect("the simulator ran"), "lfd-rmp-sim");
     assert!(ran >= 8, "{ran} commands ran");
     assert!(dir.join("logs/demo-001.mcap").is_file());
     assert!(dir.join("logs/run-001.mcap").is_file());
