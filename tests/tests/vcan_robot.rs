@@ -246,7 +246,7 @@ fn send_traffic(
                 }
                 let _ = s.send(&CanFrame::with_data(sid, data));
             }
-            if command_every.is_some_and(|n| c % n == 0) {
+            if command_every.is_some_and(|n| c.is_multiple_of(n)) {
                 let _ = s.send(&CanFrame::with_data(id::COMMAND, [0; 8]));
             }
             c += 1;
