@@ -52,7 +52,8 @@ pub trait Bus {
     /// `Ok(None)` on timeout or when a signal interrupted the wait.
     fn recv(&mut self, timeout_ns: u64) -> Result<Option<BusFrame>, Self::Error>;
     /// Frames skipped on interface `iface` because they were not classic
-    /// 11-bit data frames (extended, RTR, error, CAN FD).
+    /// 11-bit data frames (extended, RTR, CAN FD; error frames are kept:
+    /// [`Bus::take_error_frame`]).
     fn foreign_frames(&self, iface: usize) -> u64 {
         let _ = iface;
         0

@@ -1,6 +1,7 @@
 //! What runs on the robot: the loops behind `lfd-record` (SocketCAN to an
-//! MCAP log), `lfd-teleop` (keyboard or scripted teleoperation onto the
-//! bus) and `lfd-run` (the thin runtime: a policy bundle drives the robot).
+//! MCAP log; with `--check`, the bus health check of [`check`]),
+//! `lfd-teleop` (keyboard or scripted teleoperation onto the bus) and
+//! `lfd-run` (the thin runtime: a policy bundle drives the robot).
 //!
 //! In: one or two CAN interfaces behind the [`bus::Bus`] trait, a robot
 //! profile, episode metadata, teacher inputs, a policy bundle. Out: an MCAP

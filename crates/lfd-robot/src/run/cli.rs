@@ -94,8 +94,8 @@ silent for more than 100 ms or a burst of dropped cycles holds the robot \
 non-finite observation, a bad prediction, three consecutive overruns of the \
 prediction deadline, a robot restart, SIGINT or SIGTERM end the episode with \
 a zero command. The log (FILE.partial until finished) holds the raw frames \
-(/can/rx, /can/tx), /rmp/status, /policy/step, /run/event, /episode and the \
-bundle.\n\n\
+(/can/rx, /can/tx), CAN error frames (/can/error), /rmp/status, \
+/policy/step, /run/event, /episode and the bundle.\n\n\
 Exit status: 0 the episode ended by its goal, at rest away from it, its \
 maximum duration or a stop request; 3 it ended by a safety stop (the log says which); 1 an error (the \
 bundle was refused, the bus failed...); 2 bad arguments."
