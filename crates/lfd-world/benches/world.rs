@@ -1,9 +1,11 @@
 //! How fast the positioning world runs episodes (what a simulated study
 //! costs): wall time per simulated second, for a fixed 10 s scripted drive
-//! with and without the MCAP log, and for a demonstration by the programmed
-//! teacher; against a baseline in the same run, the bare plant producing
-//! the same 100 Hz cycles and the host assembling them (no control loop,
-//! no log).
+//! with and without the MCAP log, for executions of a fitted policy through
+//! the runtime's own loop (without a kept log: it is serialised into a sink
+//! that keeps nothing; and with it), and for a demonstration by the
+//! programmed teacher; against a baseline in the same run, the bare plant
+//! producing the same 100 Hz cycles and the host assembling them (no
+//! control loop, no log).
 //!
 //! `cargo bench -p lfd-world --bench world`
 
@@ -98,6 +100,59 @@ fn main() {
             } else {
                 String::new()
             },
+        );
+    }
+
+    // A policy fitted on synthetic go-to-goal demonstrations, as a bundle.
+    let task = lfd_task::Positioning::new();
+    let goals: Vec<(f64, f64, f64)> = DEMONSTRATION_GOALS
+        .iter()
+        .map(|g| (g.x_m, g.y_m, g.theta_rad))
+        .collect();
+    let data = lfd_policy::synthetic::positioning_demonstrations(&task, &goals, 240, 5)
+        .expect("demonstrations");
+    let lwr = lfd_policy::LwrPolicy::fit(data, 0.05).expect("fit");
+    let policy = lfd_policy::Policy::new(
+        &task,
+        vec![lfd_policy::SubPolicy::lwr(
+            "demonstration",
+            lfd_policy::SubPolicyRole::Single,
+            lwr,
+        )],
+        lfd_policy::Selector::Single,
+    )
+    .expect("policy");
+    let bytes = policy
+        .to_bundle_bytes(&lfd_policy::BundleInfo {
+            software_version: "bench".into(),
+            robot_profile: Some("rmp200".into()),
+            provenance: Vec::new(),
+        })
+        .expect("bundle");
+    let sha256 = lfd_policy::PolicyBundle::inspect(&bytes)
+        .expect("bundle reads")
+        .sha256;
+    let bundle = lfd_runtime::BundleFile {
+        bytes,
+        name: "policy.lfdb".into(),
+        sha256,
+    };
+    for (label, log) in [("no log kept", false), ("with MCAP log", true)] {
+        let mut sim_s = 0.0;
+        let start = Instant::now();
+        for r in 0..REPEATS {
+            let goal = DEMONSTRATION_GOALS[r as usize % DEMONSTRATION_GOALS.len()];
+            let mut spec = EpisodeSpec::execution(r, goal, u64::from(r));
+            spec.record_log = log;
+            let res = world.run_execution(&spec, &policy, &bundle).expect("runs");
+            sim_s += res.duration_s();
+            black_box(&res);
+        }
+        report(
+            &format!("world: policy execution (runtime loop), {label}"),
+            sim_s,
+            start.elapsed().as_secs_f64(),
+            &format!("{:.1} s per execution", sim_s / f64::from(REPEATS)),
         );
     }
 
