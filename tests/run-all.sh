@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # tests/run-all.sh: the project's one test command. Everything CI runs, in
 # order: install what the tests need (idempotent), formatting, lints, the unit and
-# workspace tests, then the vcan suite on real SocketCAN (natively where the
-# kernel has vcan, else in the suite's VM; see tests/vcan/).
+# workspace tests, every fuzz target for a bounded time (tests/fuzz.sh), then
+# the vcan suite on real SocketCAN (natively where the kernel has vcan, else
+# in the suite's VM; see tests/vcan/).
 #
 # Usage: tests/run-all.sh            (from anywhere in the repository)
 # Environment:
 #   LFD_SKIP_INSTALL=1   do not apt-get/pip install (you have everything)
 #   LFD_SKIP_VCAN=1      skip the vcan suite (says so loudly)
+#   LFD_FUZZ_SECONDS=N   seconds per fuzz target (default 20; 0 replays the corpus)
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
