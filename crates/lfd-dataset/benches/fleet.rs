@@ -55,7 +55,9 @@ fn main() {
             let spec = SyntheticSpec {
                 duration_s: seconds,
                 episode_s: 20.0,
-                start_ns: 1_767_225_600_000_000_000 + (i as u64 % 2) * day_ns,
+                start_ns: 1_767_225_600_000_000_000
+                    + (i as u64 % 2) * day_ns
+                    + i as u64 * 60_000_000_000,
                 profile: if i % 3 == 0 {
                     RobotProfile::rmp100()
                 } else {

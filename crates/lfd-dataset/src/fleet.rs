@@ -196,7 +196,8 @@ pub fn hive_escape(value: &str) -> String {
         if b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-') {
             out.push(char::from(b));
         } else {
-            out.push_str(&format!("%{b:02X}"));
+            out.push('%');
+            out.push_str(&format!("{b:02X}"));
         }
     }
     if out == "." || out == ".." {
@@ -275,6 +276,9 @@ fn plan(i: usize, log: &Path, opts: &FleetOptions) -> Result<Plan, Error> {
     })
 }
 
+/// One log's outcome.
+type LogResult = Result<(FleetFile, ConversionReport), Error>;
+
 fn convert_log(
     i: usize,
     log: &Path,
@@ -350,8 +354,7 @@ pub fn convert_fleet(
     let pending = lfd_fs::PendingDir::create(&opts.out_dir)?;
 
     let n = opts.logs.len();
-    let results: Mutex<Vec<Option<Result<(FleetFile, ConversionReport), Error>>>> =
-        Mutex::new((0..n).map(|_| None).collect());
+    let results: Mutex<Vec<Option<LogResult>>> = Mutex::new((0..n).map(|_| None).collect());
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);

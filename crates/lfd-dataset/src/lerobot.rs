@@ -293,7 +293,7 @@ pub fn task_text(task: &str, goal: Option<[f64; 3]>) -> String {
 
 impl Export<'_> {
     fn flush_file(&mut self) -> Result<(), Error> {
-        if self.file.len() == 0 {
+        if self.file.index.is_empty() {
             return Ok(());
         }
         let rows = std::mem::take(&mut self.file);
@@ -444,7 +444,8 @@ fn check_compatible(opts: &LeRobotOptions, manifests: &[Manifest]) -> Result<u32
         ));
     }
     let hz = first.resampling.rate_hz;
-    if !(hz >= 1.0 && hz <= f64::from(u16::MAX) && hz.fract() == 0.0) {
+    let whole = (1.0..=f64::from(u16::MAX)).contains(&hz) && hz.fract() == 0.0;
+    if !whole {
         return Err(Error::refused(
             &opts.datasets[0],
             format!(
@@ -667,7 +668,10 @@ fn write_meta(
         .schema()
         .as_ref()
         .clone()
-        .with_metadata(std::collections::HashMap::from([("pandas".to_string(), pandas.to_string())]));
+        .with_metadata(std::collections::HashMap::from([(
+            "pandas".to_string(),
+            pandas.to_string(),
+        )]));
     let tasks = tasks
         .with_schema(Arc::new(schema))
         .map_err(|e| Error::parquet(ex.target.join("meta/tasks.parquet"), e))?;
