@@ -828,24 +828,32 @@ mod tests {
     fn a_pending_dir_becomes_the_target_once_and_never_replaces_one() {
         let base = scratch("pending-dir");
         let _ = std::fs::remove_dir_all(&base);
-        std::fs::create_dir_all(&base).unwrap();
+        std::fs::create_dir_all(&base).expect("scratch io");
         let target = base.join("out");
-        let d = PendingDir::create(&target).unwrap();
-        std::fs::write(d.path().join("a.txt"), b"a").unwrap();
+        let d = PendingDir::create(&target).expect("scratch io");
+        std::fs::write(d.path().join("a.txt"), b"a").expect("scratch io");
         let temp = d.path().to_path_buf();
-        d.commit_new().unwrap();
-        assert_eq!(std::fs::read(target.join("a.txt")).unwrap(), b"a");
+        d.commit_new().expect("scratch io");
+        assert_eq!(
+            std::fs::read(target.join("a.txt")).expect("scratch io"),
+            b"a"
+        );
         assert!(!temp.exists());
         // An existing (even empty) directory is never replaced; the
         // temporary is removed on drop.
         let empty = base.join("empty");
-        std::fs::create_dir(&empty).unwrap();
-        let d = PendingDir::create(&empty).unwrap();
-        std::fs::write(d.path().join("b.txt"), b"b").unwrap();
+        std::fs::create_dir(&empty).expect("scratch io");
+        let d = PendingDir::create(&empty).expect("scratch io");
+        std::fs::write(d.path().join("b.txt"), b"b").expect("scratch io");
         let temp = d.path().to_path_buf();
         assert!(matches!(d.commit_new(), Err(Error::Exists { .. })));
         assert!(!temp.exists(), "the temporary directory is removed");
-        assert!(std::fs::read_dir(&empty).unwrap().next().is_none());
+        assert!(
+            std::fs::read_dir(&empty)
+                .expect("scratch io")
+                .next()
+                .is_none()
+        );
         let _ = std::fs::remove_dir_all(&base);
     }
 }
