@@ -137,6 +137,11 @@ pub fn run_convert(
     args: &ConvertArgs,
     progress: &(dyn Fn(usize) + Sync),
 ) -> anyhow::Result<(String, i32)> {
+    if args.out_dir.is_none() && (!args.partition_by.is_empty() || args.threads.is_some()) {
+        anyhow::bail!(
+            "--partition-by and --threads apply to --out-dir (a fleet dataset), not to --out"
+        );
+    }
     if let Some(fleet) = args.fleet_options() {
         let report = convert_fleet(&fleet, progress)?;
         let text = if args.json {
@@ -219,24 +224,28 @@ mod tests {
             vec![PartitionKey::Robot, PartitionKey::Task, PartitionKey::Date]
         );
         assert_eq!((f.threads, f.task.as_deref()), (2, None));
-        // --out and --out-dir exclude each other; the fleet options need --out-dir.
+        // --out and --out-dir exclude each other; bad keys and thread counts
+        // do not parse; --partition-by without --out-dir is refused on run.
         for bad in [
             &["x", "a", "--out-dir", "d", "--out", "f"][..],
-            &[
-                "x",
-                "a",
-                "--task",
-                "t",
-                "--out",
-                "f",
-                "--partition-by",
-                "task",
-            ][..],
             &["x", "a", "--out-dir", "d", "--partition-by", "site"][..],
             &["x", "a", "--out-dir", "d", "--threads", "0"][..],
         ] {
             assert!(Cli::try_parse_from(bad).is_err(), "{bad:?}");
         }
+        let cli = Cli::try_parse_from([
+            "x",
+            "a",
+            "--task",
+            "t",
+            "--out",
+            "f",
+            "--partition-by",
+            "task",
+        ])
+        .expect("parses");
+        let e = run_convert(&cli.args, &|_| {}).expect_err("no --out-dir");
+        assert!(e.to_string().contains("apply to --out-dir"), "{e}");
     }
 
     #[test]

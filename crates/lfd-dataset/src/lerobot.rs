@@ -800,8 +800,8 @@ mod tests {
         assert_eq!(a.n, 5);
         assert!((a.mean[0] - all.mean[0]).abs() < 1e-12);
         assert!((a.std()[0] - all.std()[0]).abs() < 1e-12);
-        // numpy: np.std([1, 2, 4, 8, -3]) = 3.6878177829171546
-        assert!((all.std()[0] - 3.687_817_782_917_154_6).abs() < 1e-12);
+        // np.std([1, 2, 4, 8, -3]): mean 2.4, squared deviations sum 65.2.
+        assert!((all.std()[0] - (65.2f64 / 5.0).sqrt()).abs() < 1e-12);
         assert_eq!((a.min[0], a.max[0]), (-3.0, 8.0));
     }
 
