@@ -4,9 +4,6 @@
 //! reaches its goal, and the safety cases (silence, fault, stop request)
 //! end or hold as they should, with the log complete.
 
-#[path = "support/bundles.rs"]
-mod bundles;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -18,6 +15,7 @@ use lfd_rmp_sim::PlantBus;
 use lfd_rmp_sim::{NoiseConfig, PlantConfig, RmpPlant};
 use lfd_robot::run::{BundleFile, RunConfig, RunEnd, RunSummary, load_bundle, replay};
 use lfd_task::{Positioning, TaskContext};
+use lfd_testkit::bundles;
 
 const T0_NS: u64 = 1_700_000_000_000_000_000;
 const S: u64 = 1_000_000_000;
@@ -283,7 +281,11 @@ fn replay_detects_commands_the_bundle_did_not_make() {
 fn a_fitted_bundle_reaches_its_goal_on_the_plant() {
     let dir = temp_dir("goal");
     let bundle = dir.join("demo.lfdb");
-    std::fs::write(&bundle, bundles::positioning_bundle(150, 5, "rmp200")).expect("write");
+    std::fs::write(
+        &bundle,
+        bundles::bundle_bytes(&bundles::synthetic_positioning_policy(150, 5), "rmp200"),
+    )
+    .expect("write");
     for (i, &(x, y, th)) in [bundles::GOALS[0], bundles::GOALS[4], bundles::GOALS[6]]
         .iter()
         .enumerate()
@@ -454,7 +456,11 @@ fn a_stop_request_sends_a_stop_and_finishes_the_log() {
 fn bundles_for_another_task_or_robot_are_refused() {
     let dir = temp_dir("refuse");
     let other_robot = dir.join("rmp100.lfdb");
-    std::fs::write(&other_robot, bundles::positioning_bundle(20, 1, "rmp100")).expect("write");
+    std::fs::write(
+        &other_robot,
+        bundles::bundle_bytes(&bundles::synthetic_positioning_policy(20, 1), "rmp100"),
+    )
+    .expect("write");
     let e = load_bundle(&other_robot, &Positioning::new(), &RobotProfile::rmp200())
         .expect_err("other robot");
     let text = e.to_string();

@@ -2,10 +2,13 @@
 //! only): JSON Schema validation of what our programs write (log records,
 //! annotation and operator-set files, pipeline files) against the schemas
 //! under `schemas/`, by the `jsonschema` crate (draft 2020-12), instead of
-//! a hand-written validator per crate.
+//! a hand-written validator per crate; and policy bundles fitted the way
+//! `lfd fit` and `lfd export` fit them ([`bundles`]).
 //!
 //! It never resolves a remote reference: the schemas are self-contained and
 //! the crate's network and file resolvers are compiled out.
+
+pub mod bundles;
 
 use serde_json::Value;
 

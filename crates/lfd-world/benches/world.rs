@@ -104,39 +104,8 @@ fn main() {
     }
 
     // A policy fitted on synthetic go-to-goal demonstrations, as a bundle.
-    let task = lfd_task::Positioning::new();
-    let goals: Vec<(f64, f64, f64)> = DEMONSTRATION_GOALS
-        .iter()
-        .map(|g| (g.x_m, g.y_m, g.theta_rad))
-        .collect();
-    let data = lfd_policy::synthetic::positioning_demonstrations(&task, &goals, 240, 5)
-        .expect("demonstrations");
-    let lwr = lfd_policy::LwrPolicy::fit(data, 0.05).expect("fit");
-    let policy = lfd_policy::Policy::new(
-        &task,
-        vec![lfd_policy::SubPolicy::lwr(
-            "demonstration",
-            lfd_policy::SubPolicyRole::Single,
-            lwr,
-        )],
-        lfd_policy::Selector::Single,
-    )
-    .expect("policy");
-    let bytes = policy
-        .to_bundle_bytes(&lfd_policy::BundleInfo {
-            software_version: "bench".into(),
-            robot_profile: Some("rmp200".into()),
-            provenance: Vec::new(),
-        })
-        .expect("bundle");
-    let sha256 = lfd_policy::PolicyBundle::inspect(&bytes)
-        .expect("bundle reads")
-        .sha256;
-    let bundle = lfd_runtime::BundleFile {
-        bytes,
-        name: "policy.lfdb".into(),
-        sha256,
-    };
+    let policy = lfd_testkit::bundles::synthetic_positioning_policy(240, 5);
+    let bundle = lfd_testkit::bundles::bundle_file(&policy, "rmp200");
     for (label, log) in [("no log kept", false), ("with MCAP log", true)] {
         let mut sim_s = 0.0;
         let start = Instant::now();

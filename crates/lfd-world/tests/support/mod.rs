@@ -1,15 +1,11 @@
-//! Shared helpers of the integration tests: demonstrations and a policy
-//! fitted on them the way `lfd fit` does (LOOCV bandwidth on the default
-//! grid, one LWR sub-policy).
+//! Shared helpers of the integration tests: demonstrations, and a policy
+//! fitted on them the way `lfd fit` does (`lfd-testkit`).
 
 #![allow(dead_code)]
 
 use lfd_feedback::demonstration_point_id;
 use lfd_log::Goal;
-use lfd_policy::{
-    BundleCheck, BundleInfo, Dataset, KernelScales, LwrPolicy, PointMeta, Policy, PolicyBundle,
-    Selector, SourceKind, SubPolicy, SubPolicyRole, SupportStats, default_bandwidth_grid, loocv,
-};
+use lfd_policy::{Dataset, PointMeta, Policy, SourceKind};
 use lfd_runtime::BundleFile;
 use lfd_world::{
     DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, PositioningWorld,
@@ -74,42 +70,11 @@ pub fn fit(dataset: Dataset) -> Policy {
 
 /// LWR fitted with the LOOCV bandwidth, for `task`.
 pub fn fit_for(task: &str, dataset: Dataset) -> Policy {
-    let scales = KernelScales::from_datasets(&[&dataset]).expect("scales");
-    let probe = LwrPolicy::fit_with_scales(dataset.clone(), scales.clone(), 0.05).expect("probe");
-    let support: SupportStats = *probe.support();
-    let report = loocv(&dataset, &scales, &default_bandwidth_grid(&support)).expect("loocv");
-    let lwr = LwrPolicy::fit_with_scales(dataset, scales, report.best_bandwidth).expect("fit");
     let task = lfd_task::task_by_name(task).expect("task");
-    Policy::new(
-        task.as_ref(),
-        vec![SubPolicy::lwr("demonstration", SubPolicyRole::Single, lwr)],
-        Selector::Single,
-    )
-    .expect("policy")
+    lfd_testkit::bundles::lwr_policy(task.as_ref(), "demonstration", dataset)
 }
 
-/// `policy` as a verified bundle file (what `lfd export` writes and the
-/// runtime attaches to its log).
+/// `policy` as a verified bundle file for the RMP 200.
 pub fn bundle(policy: &Policy) -> BundleFile {
-    let bytes = policy
-        .to_bundle_bytes(&BundleInfo {
-            software_version: "lfd-world tests".into(),
-            robot_profile: Some("rmp200".into()),
-            provenance: Vec::new(),
-        })
-        .expect("bundle bytes");
-    let task = lfd_task::task_by_name(policy.task_name()).expect("task");
-    let b = PolicyBundle::from_bytes(
-        &bytes,
-        &BundleCheck {
-            task: task.as_ref(),
-            robot_profile: Some("rmp200"),
-        },
-    )
-    .expect("bundle verifies");
-    BundleFile {
-        bytes,
-        name: "policy.lfdb".into(),
-        sha256: b.sha256,
-    }
+    lfd_testkit::bundles::bundle_file(policy, "rmp200")
 }
