@@ -71,6 +71,25 @@ pub const PURE_CORE_CRATES: &[&str] = &[
     "lfd-review",
 ];
 
+/// Source text the simulator's libraries (`lfd-rmp-sim`, `lfd-world`) must
+/// not contain: clocks, files, sockets, threads, processes, the environment,
+/// SocketCAN and unseeded randomness. (They may name `std::io` where they
+/// write logs into in-memory sinks; each crate says which files.)
+pub const SIMULATION_SOURCE: &[&str] = &[
+    "std::time",
+    "std::fs",
+    "std::net",
+    "std::thread",
+    "std::process",
+    "std::env",
+    "lfd_can",
+    "libc",
+    "Instant",
+    "SystemTime",
+    "from_entropy",
+    "thread_rng",
+];
+
 /// Source text `lfd-control` forbids beyond [`PURE_CORE_SOURCE`]: the
 /// runtime's core must not reach the OS at all, not even through `libc` or
 /// `unsafe` code, nor keep global state.

@@ -947,21 +947,9 @@ fn library_is_sans_io() {
     // The library reads no clock, opens no file or socket, starts no thread:
     // only the binary (src/bin) may. Checked on the sources themselves.
     // This file names the banned words.
-    let banned = [
-        "std::time",
-        "std::fs",
-        "std::net",
-        "std::thread",
-        "std::io",
-        "std::process",
-        "std::env",
-        "lfd_can",
-        "libc",
-        "Instant",
-        "SystemTime",
-        "from_entropy",
-        "thread_rng",
-    ];
+    let mut banned = lfd_purity::SIMULATION_SOURCE.to_vec();
+    // The plant writes no log either: not even in-memory I/O.
+    banned.push("std::io");
     let allow = lfd_purity::Allow {
         inside_identifiers: false,
         files: &["bin/", "tests.rs"],

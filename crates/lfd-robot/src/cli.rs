@@ -38,24 +38,9 @@ pub fn parse_task(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
-/// Parses `x,y,theta` (m, m, rad).
-pub fn parse_goal(s: &str) -> Result<Goal, String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    let [x, y, t] = parts.as_slice() else {
-        return Err(format!("`{s}`: expected x_m,y_m,theta_rad (three numbers)"));
-    };
-    let num = |w: &str| -> Result<f64, String> {
-        match w.parse::<f64>() {
-            Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(format!("`{w}` in `{s}` is not a finite number")),
-        }
-    };
-    Ok(Goal {
-        x_m: num(x)?,
-        y_m: num(y)?,
-        theta_rad: num(t)?,
-    })
-}
+/// Parses a goal as `x_m,y_m,theta_rad` (the runtime's rule, used by every
+/// command line that takes a goal).
+pub use lfd_runtime::parse_goal;
 
 fn parse_duration_s(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {

@@ -409,6 +409,17 @@ fn episode_event(
     }
 }
 
+/// The name of interface `index` of `bus`.
+fn iface_name<B: Bus>(bus: &B, index: usize) -> Result<String, Error> {
+    bus.ifaces()
+        .get(index)
+        .cloned()
+        .ok_or(Error::NoSuchIfaceIndex {
+            index,
+            count: bus.ifaces().len(),
+        })
+}
+
 /// What the caller of [`run_into`] sees while the loop runs, besides the log.
 pub trait RunObserver {
     /// Whether the run must stop now (SIGINT/SIGTERM on the robot). Asked
@@ -440,14 +451,7 @@ pub fn run<B: Bus, P: Predictor>(
     cfg: &RunConfig,
     stop: &dyn Fn() -> bool,
 ) -> Result<RunSummary, Error> {
-    let iface = bus
-        .ifaces()
-        .get(cfg.iface)
-        .cloned()
-        .ok_or(Error::NoSuchIfaceIndex {
-            index: cfg.iface,
-            count: bus.ifaces().len(),
-        })?;
+    let iface = iface_name(bus, cfg.iface)?;
     let meta = log_metadata(setup.profile(), setup.task(), cfg, &iface, bundle);
     let mut log = LogWriter::create(&cfg.out, &meta, cfg.writer)?;
     let mut summary = run_into(
@@ -596,14 +600,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
     cfg: &RunConfig,
     observer: &mut dyn RunObserver,
 ) -> Result<RunSummary, Error> {
-    let iface_name = bus
-        .ifaces()
-        .get(cfg.iface)
-        .cloned()
-        .ok_or(Error::NoSuchIfaceIndex {
-            index: cfg.iface,
-            count: bus.ifaces().len(),
-        })?;
+    let iface_name = iface_name(bus, cfg.iface)?;
     let log_iface = log.add_interface(&iface_name);
     let task_name = setup.task().name().to_string();
     let start_ns = bus.now_ns();

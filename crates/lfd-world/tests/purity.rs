@@ -6,27 +6,13 @@
 
 #[test]
 fn library_is_sans_io() {
-    let banned = [
-        "std::time",
-        "std::fs",
-        "std::net",
-        "std::thread",
-        "std::process",
-        "std::env",
-        "lfd_can",
-        "libc",
-        "Instant",
-        "SystemTime",
-        "from_entropy",
-        "thread_rng",
-    ];
     let allow = lfd_purity::Allow {
         inside_identifiers: false,
         files: &["files.rs"],
     };
     let files = lfd_purity::assert_sources_pure(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")),
-        &banned,
+        lfd_purity::SIMULATION_SOURCE,
         &allow,
     );
     // lib, world, goals, records, simlog, files and the teachers, at least.
