@@ -11,35 +11,31 @@ use std::time::{Duration, Instant};
 use lfd_log::{Direction, LogMetadata, LogWriter, WriterOptions};
 use lfd_rmp::{CanFrame, RobotProfile};
 
-struct TempDir(PathBuf);
+use lfd_testkit::ScratchDir;
+
+/// This file's scratch directories (`lfd-testkit`).
+struct TempDir(ScratchDir);
 
 impl TempDir {
     fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("lfd-cli-hostile-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        Self(dir)
-    }
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-    /// Names in the directory that look like temporaries (hidden files).
-    fn hidden(&self) -> Vec<String> {
-        let mut v: Vec<String> = std::fs::read_dir(&self.0)
-            .expect("list")
-            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with('.') || n.contains(".tmp"))
-            .collect();
-        v.sort();
-        v
+        let d = ScratchDir::new(&format!("cli-hostile-{name}"));
+        Self(d)
     }
 }
 
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+impl std::ops::Deref for TempDir {
+    type Target = ScratchDir;
+    fn deref(&self) -> &ScratchDir {
+        &self.0
     }
+}
+
+/// Names in the directory that look like temporaries (hidden files).
+fn hidden(t: &TempDir) -> Vec<String> {
+    t.names()
+        .into_iter()
+        .filter(|n| n.starts_with('.') || n.contains(".tmp"))
+        .collect()
 }
 
 fn root() -> PathBuf {
@@ -157,11 +153,11 @@ fn convert_refuses_fifos_with_or_without_a_writer_and_does_not_hang() {
     assert!(err.contains("FIFO"), "{err}");
     drop(writer);
     assert!(!out.exists());
-    assert!(t.hidden().is_empty(), "left behind: {:?}", t.hidden());
+    assert!(hidden(&t).is_empty(), "left behind: {:?}", hidden(&t));
     // A directory is refused too (it used to fail deep in the reader).
     let r = lfd(&[
         "convert",
-        p(&t.0),
+        p(t.root()),
         "--task",
         "positioning",
         "--out",
@@ -195,7 +191,7 @@ fn sigterm_during_convert_leaves_no_temporary() {
         let start = Instant::now();
         let mut seen = false;
         while start.elapsed() < Duration::from_secs(30) {
-            if t.hidden().iter().any(|n| n.starts_with(".out.parquet.")) {
+            if hidden(&t).iter().any(|n| n.starts_with(".out.parquet.")) {
                 seen = true;
                 break;
             }
@@ -213,9 +209,9 @@ fn sigterm_during_convert_leaves_no_temporary() {
         if seen && r.status.signal() == Some(15) {
             signalled += 1;
             assert!(
-                t.hidden().is_empty(),
+                hidden(&t).is_empty(),
                 "left behind after SIGTERM: {:?}",
-                t.hidden()
+                hidden(&t)
             );
             assert!(!out.exists());
         }
@@ -349,7 +345,7 @@ fn a_conversion_without_steps_fails_and_says_why() {
     assert!(err.contains("500 CAN frames"), "{err}");
     assert!(err.contains("lfd log import-candump"), "{err}");
     assert!(!out.exists());
-    assert!(t.hidden().is_empty(), "left behind: {:?}", t.hidden());
+    assert!(hidden(&t).is_empty(), "left behind: {:?}", hidden(&t));
 }
 
 // Item 15: a bundle for rmp100 is refused on the rmp200 simulator.

@@ -5,23 +5,22 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-struct TempDir(PathBuf);
+use lfd_testkit::ScratchDir;
+
+/// This file's scratch directories (`lfd-testkit`).
+struct TempDir(ScratchDir);
 
 impl TempDir {
     fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("lfd-cli-off-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        Self(dir)
-    }
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
+        let d = ScratchDir::new(&format!("cli-off-{name}"));
+        Self(d)
     }
 }
 
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+impl std::ops::Deref for TempDir {
+    type Target = ScratchDir;
+    fn deref(&self) -> &ScratchDir {
+        &self.0
     }
 }
 

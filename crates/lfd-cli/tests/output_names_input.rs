@@ -7,23 +7,23 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-struct TempDir(PathBuf);
+use lfd_testkit::ScratchDir;
+
+/// This file's scratch directories (`lfd-testkit`).
+struct TempDir(ScratchDir);
 
 impl TempDir {
     fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("lfd-cli-same-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(dir.join("sub")).expect("temp dir");
-        Self(dir)
-    }
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
+        let d = ScratchDir::new(&format!("cli-same-{name}"));
+        std::fs::create_dir_all(d.path("sub")).expect("sub dir");
+        Self(d)
     }
 }
 
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+impl std::ops::Deref for TempDir {
+    type Target = ScratchDir;
+    fn deref(&self) -> &ScratchDir {
+        &self.0
     }
 }
 
@@ -91,8 +91,8 @@ fn aliases(dir: &TempDir, input: &Path) -> Vec<(&'static str, PathBuf)> {
         ("directly", input.to_path_buf()),
         ("through a symlink", sym),
         ("through a hard link", hard),
-        ("with a ./ prefix", dir.0.join(".").join(&name)),
-        ("through ..", dir.0.join("sub").join("..").join(&name)),
+        ("with a ./ prefix", dir.root().join(".").join(&name)),
+        ("through ..", dir.root().join("sub").join("..").join(&name)),
     ]
 }
 

@@ -3,12 +3,16 @@
 //! annotation and operator-set files, pipeline files) against the schemas
 //! under `schemas/`, by the `jsonschema` crate (draft 2020-12), instead of
 //! a hand-written validator per crate; and policy bundles fitted the way
-//! `lfd fit` and `lfd export` fit them ([`bundles`]).
+//! `lfd fit` and `lfd export` fit them ([`bundles`]); scratch directories
+//! ([`ScratchDir`]).
 //!
 //! It never resolves a remote reference: the schemas are self-contained and
 //! the crate's network and file resolvers are compiled out.
 
 pub mod bundles;
+mod scratch;
+
+pub use scratch::ScratchDir;
 
 use serde_json::Value;
 
