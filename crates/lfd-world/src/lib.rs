@@ -94,25 +94,6 @@ pub enum Error {
         /// Its error.
         source: lfd_control::Error,
     },
-    /// The control core computed another observation than the world (a bug
-    /// in one of them: they run the same function on the same frames).
-    #[error("step {step}: the control core's observation {core:?} is not the world's {world:?}")]
-    CoreDisagrees {
-        /// The step.
-        step: u64,
-        /// The world's `z`.
-        world: Vec<f64>,
-        /// The core's.
-        core: Option<Vec<f64>>,
-    },
-    /// A value did not serialize to JSON.
-    #[error("{what} does not serialize to JSON: {message}")]
-    Json {
-        /// What.
-        what: &'static str,
-        /// serde_json's message.
-        message: String,
-    },
     /// A teleop setting was rejected.
     #[error("teacher's teleop: {source}")]
     Teleop {
