@@ -27,6 +27,9 @@ if [ "${LFD_SKIP_INSTALL:-0}" != 1 ]; then
     tests/install-deps.sh
 fi
 
+# Incremental caches double the debug tree and a CI checkout builds once.
+if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
+
 step "format"
 cargo fmt --all -- --check
 
