@@ -28,14 +28,18 @@ use crate::lwr::{LwrParams, check_bandwidth, check_tolerance};
 use crate::policy::{Model, Selector, SubPolicy};
 use crate::{
     BcPolicy, Dataset, DwlSelector, Error, FpsSelector, KernelScales, LwrPolicy, Method, PointMeta,
-    Policy, SourceKind, SupportStats,
+    Policy, PolicyKind, SourceKind, SupportStats,
 };
 
 /// First bytes of every bundle: a non-ASCII byte, a name, and CR LF SUB so
 /// that text-mode transfers visibly corrupt it.
 pub const BUNDLE_MAGIC: [u8; 8] = *b"\x89LFDB\r\n\x1a";
 /// The format version this build writes and reads.
-pub const BUNDLE_FORMAT_VERSION: u32 = 1;
+/// Version 2 added the manifest's `policy_kind`; version 1 bundles (every
+/// one an `lwr` policy) are still read.
+pub const BUNDLE_FORMAT_VERSION: u32 = 2;
+/// The oldest format version this build reads.
+pub const BUNDLE_FORMAT_VERSION_MIN: u32 = 1;
 
 const HEADER_LEN: usize = 8 + 4;
 const CHECKSUM_LEN: usize = 32;
@@ -91,6 +95,10 @@ struct Manifest {
     format: String,
     format_version: u32,
     writer: Writer,
+    /// `lwr`, `bc`, `fps` or `dwl` (absent in format version 1: `lwr`).
+    /// Kept as text so that an unknown kind is its own error.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    policy_kind: Option<String>,
     task: TaskManifest,
     info: BundleInfo,
     kernel: KernelScales,
@@ -296,6 +304,7 @@ impl Policy {
                 crate_name: env!("CARGO_PKG_NAME").into(),
                 crate_version: env!("CARGO_PKG_VERSION").into(),
             },
+            policy_kind: Some(self.kind().as_str().to_owned()),
             task: TaskManifest {
                 name: self.task_name().to_owned(),
                 version: self.task_version(),
@@ -510,7 +519,7 @@ fn parse_verified(bytes: &[u8]) -> Result<(Manifest, &[u8], String), Error> {
     let mut v = [0u8; 4];
     v.copy_from_slice(r.take(4, "format version")?);
     let version = u32::from_le_bytes(v);
-    if version != BUNDLE_FORMAT_VERSION {
+    if !(BUNDLE_FORMAT_VERSION_MIN..=BUNDLE_FORMAT_VERSION).contains(&version) {
         return Err(Error::UnsupportedFormatVersion {
             found: version,
             supported: BUNDLE_FORMAT_VERSION,
@@ -546,8 +555,30 @@ fn parse_verified(bytes: &[u8]) -> Result<(Manifest, &[u8], String), Error> {
             body_end - r.pos
         )));
     }
-    let manifest: Manifest =
+    // The kind first: a kind this build does not know says so, whatever
+    // else of its manifest this build cannot parse.
+    let value: serde_json::Value =
         serde_json::from_slice(json).map_err(|e| manifest_error(e.to_string()))?;
+    match (version, value.get("policy_kind")) {
+        (1, None) => {}
+        (1, Some(_)) => {
+            return Err(manifest_error(
+                "format version 1 has no `policy_kind`".into(),
+            ));
+        }
+        (_, None) => return Err(manifest_error("no `policy_kind`".into())),
+        (_, Some(kind)) => {
+            let kind = kind.as_str().unwrap_or_default();
+            if PolicyKind::parse(kind).is_none() {
+                return Err(Error::UnknownPolicyKind {
+                    kind: kind.to_owned(),
+                    known: PolicyKind::known(),
+                });
+            }
+        }
+    }
+    let manifest: Manifest =
+        serde_json::from_value(value).map_err(|e| manifest_error(e.to_string()))?;
     if manifest.format != "lfd-policy-bundle" || manifest.format_version != version {
         return Err(manifest_error(format!(
             "manifest names format `{}` v{}, header says v{version}",
@@ -648,6 +679,10 @@ fn build(manifest: Manifest, arrays: &[u8], sha256: String) -> Result<PolicyBund
         };
         subs.push(sub);
     }
+    let declared = manifest
+        .policy_kind
+        .as_deref()
+        .map_or(Some(PolicyKind::Lwr), PolicyKind::parse);
     let selector = match manifest.selector {
         SelectorManifest::Single => Selector::Single,
         SelectorManifest::Fps { fps } => Selector::Fps(fps),
@@ -661,6 +696,13 @@ fn build(manifest: Manifest, arrays: &[u8], sha256: String) -> Result<PolicyBund
         subs,
         selector,
     )?;
+    if declared != Some(policy.kind()) {
+        return Err(manifest_error(format!(
+            "manifest says `{}` but holds a `{}` policy",
+            manifest.policy_kind.as_deref().unwrap_or("lwr"),
+            policy.kind()
+        )));
+    }
     Ok(PolicyBundle {
         policy,
         info: manifest.info,

@@ -39,7 +39,8 @@ mod tree;
 
 pub use bc::BcPolicy;
 pub use bundle::{
-    BUNDLE_FORMAT_VERSION, BUNDLE_MAGIC, BundleCheck, BundleInfo, PolicyBundle, ProvenanceEntry,
+    BUNDLE_FORMAT_VERSION, BUNDLE_FORMAT_VERSION_MIN, BUNDLE_MAGIC, BundleCheck, BundleInfo,
+    PolicyBundle, ProvenanceEntry,
 };
 pub use dataset::{CritiqueParams, CritiqueReport, CritiqueStep, Dataset, PointMeta, SourceKind};
 pub use dwl::{DwlParams, DwlSelector, DwlStep, DwlUpdate, RewardBaseline};
@@ -49,7 +50,7 @@ pub use loocv::{
     loocv_naive,
 };
 pub use lwr::{DEFAULT_TRUNCATION_TOLERANCE, LwrPolicy};
-pub use policy::{Method, Policy, Prediction, Selector, SubPolicy};
+pub use policy::{Method, Policy, PolicyKind, Prediction, Selector, SubPolicy};
 pub use scaling::KernelScales;
 pub use support::{SupportClass, SupportReport, SupportStats};
 pub use tree::MAX_OBS_DIM;
@@ -196,6 +197,14 @@ pub enum Error {
         needed: u64,
         /// Bytes available.
         available: u64,
+    },
+    /// The bundle holds a policy kind this build does not know.
+    #[error("bundle holds a `{kind}` policy, which this build does not know (known: {known})")]
+    UnknownPolicyKind {
+        /// The kind the manifest names.
+        kind: String,
+        /// The kinds this build knows.
+        known: String,
     },
     /// The manifest is malformed or inconsistent with the arrays.
     #[error("bundle manifest: {reason}")]

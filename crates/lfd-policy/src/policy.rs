@@ -34,6 +34,76 @@ pub struct Prediction {
     pub selection_probability: Option<f64>,
 }
 
+/// The four policy kinds a bundle can hold, one per feedback mechanism of
+/// the thesis. The kind decides which feedback a policy can use and where
+/// it goes (ALGORITHMS sections 3, 5, 8, 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyKind {
+    /// One LWR policy; corrections and positive credit add points (A-OPI,
+    /// chapter 5).
+    Lwr,
+    /// Critique-scaled 1-NN; critiques raise the predicting points' scales
+    /// (Binary Critiquing, chapter 3).
+    Bc,
+    /// One LWR sub-policy per primitive plus feedback sub-policies, selected
+    /// by summed kernel values (Feedback for Policy Scaffolding, chapter 6).
+    Fps,
+    /// One LWR sub-policy per data source, sampled by learned weights
+    /// (Demonstration Weight Learning, chapter 7).
+    Dwl,
+}
+
+impl PolicyKind {
+    /// Every kind, in manifest order.
+    pub const ALL: [PolicyKind; 4] = [Self::Lwr, Self::Bc, Self::Fps, Self::Dwl];
+
+    /// Name as manifests and command lines spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Lwr => "lwr",
+            Self::Bc => "bc",
+            Self::Fps => "fps",
+            Self::Dwl => "dwl",
+        }
+    }
+
+    /// The kind of this name, if it is one.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.as_str() == name)
+    }
+
+    /// The known names, comma-separated (for error messages).
+    pub fn known() -> String {
+        Self::ALL.map(Self::as_str).join(", ")
+    }
+
+    /// Whether a policy of this kind uses critiques (only `bc`).
+    pub fn uses_critique(self) -> bool {
+        self == Self::Bc
+    }
+
+    /// Whether a policy of this kind uses corrections and positive credit
+    /// (every kind but `bc`).
+    pub fn uses_points(self) -> bool {
+        self != Self::Bc
+    }
+}
+
+impl std::fmt::Display for PolicyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for PolicyKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::parse(s)
+            .ok_or_else(|| format!("unknown policy kind `{s}` (known: {})", PolicyKind::known()))
+    }
+}
+
 /// The regression method of a sub-policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -249,6 +319,28 @@ impl Policy {
             }
             Selector::Single => {}
         }
+        for (i, s) in sub_policies.iter().enumerate() {
+            let role_fits = match (&selector, s.role) {
+                (Selector::Single, SubPolicyRole::Single) => true,
+                (Selector::Fps(_), SubPolicyRole::Primitive { .. })
+                | (Selector::Fps(_), SubPolicyRole::Feedback { .. }) => true,
+                (Selector::Dwl(_), SubPolicyRole::Source) => true,
+                _ => false,
+            };
+            if !role_fits {
+                return inconsistent(format!(
+                    "sub-policy {i} (`{}`) has role {:?}, which this selector does not use",
+                    s.name, s.role
+                ));
+            }
+            if !matches!(selector, Selector::Single) && s.method() != Method::Lwr {
+                return inconsistent(format!(
+                    "sub-policy {i} (`{}`) is {:?}: FPS and DWL sub-policies are LWR",
+                    s.name,
+                    s.method()
+                ));
+            }
+        }
         Ok(Self {
             task_name,
             task_version,
@@ -293,6 +385,17 @@ impl Policy {
     /// The selector.
     pub fn selector(&self) -> &Selector {
         &self.selector
+    }
+
+    /// The policy's kind, from its selector and methods (checked at
+    /// construction: every policy is exactly one kind).
+    pub fn kind(&self) -> PolicyKind {
+        match (&self.selector, self.sub_policies[0].method()) {
+            (Selector::Single, Method::Lwr) => PolicyKind::Lwr,
+            (Selector::Single, Method::BcNearest) => PolicyKind::Bc,
+            (Selector::Fps(_), _) => PolicyKind::Fps,
+            (Selector::Dwl(_), _) => PolicyKind::Dwl,
+        }
     }
 
     /// Replaces the DWL selector state (after a weight update).

@@ -297,10 +297,11 @@ fn fps_selects_the_primitive_whose_region_holds_the_query_and_round_trips() {
 }
 
 #[test]
-fn dwl_samples_by_weight_and_bc_sub_policies_round_trip() {
+fn dwl_samples_by_weight_and_round_trips_and_refuses_bc_sources() {
     let (parts, scales) = primitives();
     let task = TrajectoryFollowing::new();
-    let subs = vec![
+    // DWL sources are LWR policies (thesis 7.1): a BC source is refused.
+    let with_bc = vec![
         SubPolicy::lwr(
             "demo",
             SubPolicyRole::Source,
@@ -310,6 +311,26 @@ fn dwl_samples_by_weight_and_bc_sub_policies_round_trip() {
             "feedback_c",
             SubPolicyRole::Source,
             BcPolicy::fit_with_scales(parts[1].clone(), scales.clone()).expect("fit"),
+        ),
+    ];
+    let dwl2 = DwlSelector::new(2, DwlParams::new(0.05)).expect("valid");
+    let refused = Policy::new(&task, with_bc, Selector::Dwl(dwl2)).expect_err("BC source");
+    assert!(
+        refused
+            .to_string()
+            .contains("FPS and DWL sub-policies are LWR"),
+        "{refused}"
+    );
+    let subs = vec![
+        SubPolicy::lwr(
+            "demo",
+            SubPolicyRole::Source,
+            LwrPolicy::fit_with_scales(parts[0].clone(), scales.clone(), 0.02).expect("fit"),
+        ),
+        SubPolicy::lwr(
+            "feedback_c",
+            SubPolicyRole::Source,
+            LwrPolicy::fit_with_scales(parts[1].clone(), scales.clone(), 0.02).expect("fit"),
         ),
     ];
     let mut dwl = DwlSelector::new(2, DwlParams::new(0.05)).expect("valid");
