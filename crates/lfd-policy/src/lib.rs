@@ -50,7 +50,9 @@ pub use loocv::{
     loocv_naive,
 };
 pub use lwr::{DEFAULT_TRUNCATION_TOLERANCE, LwrPolicy};
-pub use policy::{Method, Policy, PolicyKind, Prediction, Selector, SubPolicy};
+pub use policy::{
+    Method, Policy, PolicyKind, PolicySummary, Prediction, Selector, SubPolicy, SubPolicySummary,
+};
 pub use scaling::KernelScales;
 pub use support::{SupportClass, SupportReport, SupportStats};
 pub use tree::MAX_OBS_DIM;

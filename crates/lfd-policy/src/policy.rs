@@ -104,6 +104,38 @@ impl std::str::FromStr for PolicyKind {
     }
 }
 
+/// What a running policy is, in the words feedback needs: its kind and,
+/// per sub-policy, the name the runtime logs, the role, the method and the
+/// support statistics (FPS routing's `mu + 5 sigma`). The runtime writes it
+/// into each execution log's `lfd.run` metadata (key `policy`, as JSON), the
+/// converter carries it into the steps dataset, and `lfd apply` and the
+/// review page read it back, so a dataset alone says how its executions'
+/// feedback is routed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicySummary {
+    /// The kind.
+    pub kind: PolicyKind,
+    /// Sub-policies in the policy's order (`sub_policy_index` indexes it).
+    pub sub_policies: Vec<SubPolicySummary>,
+}
+
+/// One sub-policy of a [`PolicySummary`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubPolicySummary {
+    /// Name, as `/policy/step` logs it in `sub_policy`.
+    pub name: String,
+    /// Role.
+    pub role: SubPolicyRole,
+    /// Method.
+    pub method: Method,
+    /// Points in its dataset.
+    pub points: usize,
+    /// Support statistics of its dataset.
+    pub support: SupportStats,
+}
+
 /// The regression method of a sub-policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -395,6 +427,24 @@ impl Policy {
             (Selector::Single, Method::BcNearest) => PolicyKind::Bc,
             (Selector::Fps(_), _) => PolicyKind::Fps,
             (Selector::Dwl(_), _) => PolicyKind::Dwl,
+        }
+    }
+
+    /// Kind and sub-policies, as execution logs record them.
+    pub fn summary(&self) -> PolicySummary {
+        PolicySummary {
+            kind: self.kind(),
+            sub_policies: self
+                .sub_policies
+                .iter()
+                .map(|s| SubPolicySummary {
+                    name: s.name.clone(),
+                    role: s.role,
+                    method: s.method(),
+                    points: s.dataset().len(),
+                    support: *s.support(),
+                })
+                .collect(),
         }
     }
 
