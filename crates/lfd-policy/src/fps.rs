@@ -75,7 +75,7 @@ impl FpsSelector {
 
 /// Picks the dataset with the largest shifted kernel sum; `None` if every
 /// list is empty.
-fn choose(sq_distances: &[Vec<f64>], bandwidth: f64) -> Option<(usize, Vec<f64>)> {
+pub(crate) fn choose(sq_distances: &[Vec<f64>], bandwidth: f64) -> Option<(usize, Vec<f64>)> {
     let d_min = sq_distances
         .iter()
         .flatten()

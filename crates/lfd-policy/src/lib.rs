@@ -27,6 +27,7 @@ mod bc;
 mod bundle;
 mod dataset;
 mod dwl;
+mod exact;
 mod fps;
 mod index;
 mod loocv;
