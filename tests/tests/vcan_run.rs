@@ -73,6 +73,7 @@ fn write_bundle(path: &Path, task: &Positioning, robot_profile: &str) {
             software_version: "vcan_run".into(),
             robot_profile: Some(robot_profile.into()),
             provenance: Vec::new(),
+            dwl_history: Vec::new(),
         })
         .expect("bundle");
     std::fs::write(path, bytes).expect("write bundle");

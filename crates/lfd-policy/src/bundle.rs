@@ -27,8 +27,8 @@ use crate::index::PointIndex;
 use crate::lwr::{LwrParams, check_bandwidth, check_tolerance};
 use crate::policy::{Model, Selector, SubPolicy};
 use crate::{
-    BcPolicy, Dataset, DwlSelector, Error, FpsSelector, KernelScales, LwrPolicy, Method, PointMeta,
-    Policy, PolicyKind, SourceKind, SupportStats,
+    BcPolicy, Dataset, DwlSelector, DwlUpdate, Error, FpsSelector, KernelScales, LwrPolicy, Method,
+    PointMeta, Policy, PolicyKind, SourceKind, SupportStats,
 };
 
 /// First bytes of every bundle: a non-ASCII byte, a name, and CR LF SUB so
@@ -65,6 +65,27 @@ pub struct BundleInfo {
     pub robot_profile: Option<String>,
     /// Hashes of the datasets and annotations the policy derives from.
     pub provenance: Vec<ProvenanceEntry>,
+    /// DWL: every weight update applied since the fit, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dwl_history: Vec<DwlHistoryEntry>,
+}
+
+/// One DWL weight update (`lfd dwl update`), as a bundle's provenance keeps it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DwlHistoryEntry {
+    /// The execution log the outcome came from (file name and SHA-256).
+    pub log: ProvenanceEntry,
+    /// Its episode.
+    pub episode_id: u64,
+    /// Fraction of the task completed.
+    pub completion: f64,
+    /// Mean linear speed (m/s).
+    pub mean_speed_mps: f64,
+    /// The update: reward and per-source scaled rewards.
+    pub update: DwlUpdate,
+    /// `ln w_i` per source after it.
+    pub log_weights: Vec<f64>,
 }
 
 /// What a reader expects of a bundle.

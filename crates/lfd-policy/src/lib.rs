@@ -34,6 +34,7 @@ mod loocv;
 mod lwr;
 mod policy;
 mod scaling;
+mod selection;
 mod support;
 pub mod synthetic;
 mod tree;

@@ -26,6 +26,7 @@ fn info() -> BundleInfo {
             sha256: "ab".repeat(32),
         }],
     }
+    dwl_history: Vec::new(),
 }
 
 fn single_policy(task: &Positioning) -> Policy {

@@ -101,6 +101,7 @@ fn fit_bundles(path: &Path, wide: &Path) {
                 software_version: "run_step bench".into(),
                 robot_profile: Some("rmp200".into()),
                 provenance: Vec::new(),
+                dwl_history: Vec::new(),
             })
             .expect("bundle");
         let tmp = out.with_extension("tmp");

@@ -55,6 +55,7 @@ pub fn bundle_bytes(policy: &Policy, robot_profile: &str) -> Vec<u8> {
             software_version: "lfd tests".into(),
             robot_profile: Some(robot_profile.into()),
             provenance: Vec::new(),
+            dwl_history: Vec::new(),
         })
         .expect("bundle bytes")
 }

@@ -53,6 +53,7 @@ pub fn positioning_small() -> (Vec<u8>, String) {
             name: "synthetic:positioning_demonstrations(goals=5, steps=60, seed=42)".into(),
             sha256: dataset_sha,
         }],
+        dwl_history: Vec::new(),
     };
     let bytes = policy.to_bundle_bytes(&info).expect("bundle");
     let samples: Vec<serde_json::Value> = queries_near(&demos, 5, 0.05, 7)
