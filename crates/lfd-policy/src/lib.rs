@@ -42,7 +42,7 @@ mod tree;
 pub use bc::BcPolicy;
 pub use bundle::{
     BUNDLE_FORMAT_VERSION, BUNDLE_FORMAT_VERSION_MIN, BUNDLE_MAGIC, BundleCheck, BundleInfo,
-    PolicyBundle, ProvenanceEntry,
+    DwlHistoryEntry, PolicyBundle, ProvenanceEntry,
 };
 pub use dataset::{CritiqueParams, CritiqueReport, CritiqueStep, Dataset, PointMeta, SourceKind};
 pub use dwl::{DwlParams, DwlSelector, DwlStep, DwlUpdate, RewardBaseline};
