@@ -56,7 +56,7 @@ pub struct ProvenanceEntry {
 }
 
 /// Caller-supplied facts recorded in a bundle.
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BundleInfo {
     /// Version (and git hash) of the software that fitted the policy.
