@@ -1,6 +1,6 @@
 //! The control core: status frames and ticks in, commands and records out.
 
-use lfd_policy::{Policy, Prediction};
+use lfd_policy::{PolicySummary, Prediction, SupportClass};
 use lfd_rmp::{
     CanFrame, CycleAssembler, CycleStats, MotionCounts, Odometry, Pose2, RmpMessage, RobotProfile,
     StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
@@ -130,8 +130,13 @@ impl EndRule {
     }
 }
 
-/// What the core predicts with: the bundle's [`Policy`], or anything a test
-/// injects.
+/// What the core predicts with: the bundle's policy through
+/// [`crate::PolicyPredictor`] (every kind, DWL with its draw stream), or
+/// anything a test injects. Besides the action, a predictor can say what
+/// the step record holds about the prediction: the predicting sub-policy's
+/// name and support class and the step's selection draw; and what the run
+/// metadata holds: the policy's summary and the draw stream's seed. A
+/// predictor that knows none of these leaves them `null`.
 pub trait Predictor {
     /// The action at observation `z` (one value per action dimension).
     fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error>;
@@ -141,29 +146,28 @@ pub trait Predictor {
         let _ = index;
         None
     }
-}
 
-/// The bundle's policy predicts deterministically ([`Policy::predict`]: a
-/// DWL policy uses its most probable source), so a replay reproduces it.
-impl Predictor for Policy {
-    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
-        Policy::predict(self, z)
+    /// Support class of a prediction by sub-policy `index` at
+    /// `support_distance` (that sub-policy's support statistics).
+    fn support_class(&self, index: usize, support_distance: f64) -> Option<SupportClass> {
+        let _ = (index, support_distance);
+        None
     }
 
-    fn sub_policy_name(&self, index: usize) -> Option<&str> {
-        self.sub_policies().get(index).map(|s| s.name())
-    }
-}
-
-/// A borrowed policy predicts the same way (several cores in turn, one
-/// policy: benchmarks and replays of many episodes).
-impl Predictor for &Policy {
-    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
-        Policy::predict(self, z)
+    /// The uniform draw the latest [`Predictor::predict`] selected its
+    /// source with (DWL), if it drew one.
+    fn selection_draw(&self) -> Option<f64> {
+        None
     }
 
-    fn sub_policy_name(&self, index: usize) -> Option<&str> {
-        self.sub_policies().get(index).map(|s| s.name())
+    /// The policy's kind and sub-policies, for the run metadata.
+    fn policy_summary(&self) -> Option<PolicySummary> {
+        None
+    }
+
+    /// The seed of the selection draw stream, for the run metadata.
+    fn selection_seed(&self) -> Option<u64> {
+        None
     }
 }
 
@@ -174,6 +178,22 @@ impl<P: Predictor + ?Sized> Predictor for Box<P> {
 
     fn sub_policy_name(&self, index: usize) -> Option<&str> {
         (**self).sub_policy_name(index)
+    }
+
+    fn support_class(&self, index: usize, support_distance: f64) -> Option<SupportClass> {
+        (**self).support_class(index, support_distance)
+    }
+
+    fn selection_draw(&self) -> Option<f64> {
+        (**self).selection_draw()
+    }
+
+    fn policy_summary(&self) -> Option<PolicySummary> {
+        (**self).policy_summary()
+    }
+
+    fn selection_seed(&self) -> Option<u64> {
+        (**self).selection_seed()
     }
 }
 
@@ -840,6 +860,7 @@ impl<P: Predictor> ControlCore<P> {
         let prediction = self.predictor.predict(&z);
         draft.predicted = true;
         draft.z = Some(z);
+        draft.selection_draw = self.predictor.selection_draw();
         let p = match prediction {
             Ok(p) => p,
             Err(e) => {
@@ -874,6 +895,9 @@ impl<P: Predictor> ControlCore<P> {
             .sub_policy_index
             .and_then(|i| self.predictor.sub_policy_name(i))
             .map(str::to_owned);
+        draft.support_class = p
+            .sub_policy_index
+            .and_then(|i| self.predictor.support_class(i, p.support_distance));
         draft.sub_policy_index = p.sub_policy_index;
         draft.selection_probability = p.selection_probability;
         draft.a_policy = Some(p.action);
@@ -961,6 +985,8 @@ impl<P: Predictor> ControlCore<P> {
             sub_policy: draft.sub_policy,
             sub_policy_index: draft.sub_policy_index,
             selection_probability: draft.selection_probability,
+            support_class: draft.support_class,
+            selection_draw: draft.selection_draw,
         };
         StepOutput {
             time_ns: draft.time_ns,
@@ -1005,6 +1031,8 @@ struct Draft {
     sub_policy: Option<String>,
     sub_policy_index: Option<usize>,
     selection_probability: Option<f64>,
+    support_class: Option<SupportClass>,
+    selection_draw: Option<f64>,
 }
 
 impl Draft {
@@ -1052,6 +1080,8 @@ impl Draft {
             sub_policy: None,
             sub_policy_index: None,
             selection_probability: None,
+            support_class: None,
+            selection_draw: None,
         }
     }
 }

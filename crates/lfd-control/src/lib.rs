@@ -11,8 +11,12 @@
 //! ([`CoreEvent`]) and the episode's end ([`EndReason`]). Inside: the status
 //! cycle assembler and odometry of `lfd-rmp`, the task's own observation
 //! function and success criterion (`lfd-task`, the same function the dataset
-//! converter calls), and a [`Predictor`] (the bundle's `lfd_policy::Policy`,
-//! or whatever a test injects). The safety rules are documented on
+//! converter calls), and a [`Predictor`] (the bundle's `lfd_policy::Policy`
+//! of any kind through [`PolicyPredictor`], or whatever a test injects).
+//! A DWL policy samples its source at every predicting step with one draw
+//! of a seeded [`SelectionStream`] (SplitMix64, 53-bit draws in [0, 1)); the
+//! step record names the predicting sub-policy, its support class and the
+//! draw, so a replay from the logged seed reproduces the run. The safety rules are documented on
 //! [`ControlCore`].
 //!
 //! Besides the safety stops, the maximum duration and a stop request, an
@@ -43,6 +47,7 @@
 mod core;
 mod limits;
 mod record;
+mod selection;
 
 pub use crate::core::{
     ControlConfig, ControlCore, ControlSetup, CoreStats, CycleReport, DEFAULT_DROPPED_CYCLES_BURST,
@@ -53,6 +58,7 @@ pub use crate::core::{
 };
 pub use limits::{AxisLimits, CommandLimits};
 pub use record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
+pub use selection::{PolicyPredictor, SelectionStream, seed_from_time_ns};
 
 /// Why a core could not be set up. Each variant says what to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -2,6 +2,7 @@
 //! [`CoreEvent`]s for safety transitions (`/run/event`), and why an episode
 //! ended ([`EndReason`]).
 
+use lfd_policy::SupportClass;
 use lfd_rmp::Pose2;
 use serde::{Deserialize, Serialize};
 
@@ -187,6 +188,13 @@ pub struct StepRecord {
     pub sub_policy_index: Option<usize>,
     /// Its selection probability (DWL).
     pub selection_probability: Option<f64>,
+    /// The predicting sub-policy's support class at `support_distance`
+    /// (its own support statistics), when the step predicted.
+    pub support_class: Option<SupportClass>,
+    /// The uniform draw in [0, 1) the step selected its source with: set on
+    /// every predicting step of a DWL policy, `null` for the other kinds
+    /// and for steps that did not predict.
+    pub selection_draw: Option<f64>,
 }
 
 /// A safety transition or notable event (`/run/event`). The time is the

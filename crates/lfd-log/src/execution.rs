@@ -10,7 +10,8 @@
 //! - the policy bundle the run executed, attached with
 //!   [`BUNDLE_MEDIA_TYPE`];
 //! - the metadata record [`RUN_METADATA_NAME`] (`lfd.run`, [`RunMetadata`]):
-//!   what a replay needs besides the bundle and the `lfd` record;
+//!   what a replay needs besides the bundle and the `lfd` record, with the
+//!   policy's summary (`policy`) and the selection seed (`selection_seed`);
 //! - the metadata record [`RUN_SUMMARY_METADATA_NAME`] (`run_summary`,
 //!   [`RunSummaryRecord`]): the final counters.
 //!
@@ -61,6 +62,15 @@ pub struct RunMetadata {
     pub bundle_name: Option<String>,
     /// The bundle's checksum (hex SHA-256).
     pub bundle_sha256: Option<String>,
+    /// The running policy's kind and sub-policies as JSON
+    /// (`lfd_policy::PolicySummary`), key `policy`; kept as text so this
+    /// crate needs no policy types. Absent in logs written before policy
+    /// kinds existed.
+    pub policy_json: Option<String>,
+    /// The seed of the control core's selection draw stream (DWL source
+    /// selection), key `selection_seed`, decimal. Written for every run;
+    /// absent in older logs.
+    pub selection_seed: Option<u64>,
 }
 
 impl RunMetadata {
@@ -79,6 +89,12 @@ impl RunMetadata {
         }
         if let Some(h) = &self.bundle_sha256 {
             m.insert("bundle_sha256".into(), h.clone());
+        }
+        if let Some(p) = &self.policy_json {
+            m.insert("policy".into(), p.clone());
+        }
+        if let Some(seed) = self.selection_seed {
+            m.insert("selection_seed".into(), seed.to_string());
         }
         m
     }
@@ -106,6 +122,14 @@ impl RunMetadata {
             limits_json: get("limits")?,
             bundle_name: m.get("bundle_name").cloned(),
             bundle_sha256: m.get("bundle_sha256").cloned(),
+            policy_json: m.get("policy").cloned(),
+            selection_seed: m
+                .get("selection_seed")
+                .map(|v| {
+                    v.parse()
+                        .map_err(|e| format!("`{RUN_METADATA_NAME}` `selection_seed` `{v}`: {e}"))
+                })
+                .transpose()?,
         })
     }
 }
@@ -172,8 +196,12 @@ mod tests {
             limits_json: "{}".into(),
             bundle_name: Some("p.lfdb".into()),
             bundle_sha256: None,
+            policy_json: Some(r#"{"kind":"dwl","sub_policies":[]}"#.into()),
+            selection_seed: Some(u64::MAX),
         };
         let map = m.to_map();
+        assert_eq!(map["policy"], r#"{"kind":"dwl","sub_policies":[]}"#);
+        assert_eq!(map["selection_seed"], "18446744073709551615");
         assert_eq!(RunMetadata::from_map(&map), Ok(m));
         let mut broken = map.clone();
         broken.remove("iface");
@@ -181,6 +209,30 @@ mod tests {
             RunMetadata::from_map(&broken),
             Err("`lfd.run` has no `iface`".into())
         );
+    }
+
+    #[test]
+    fn run_metadata_without_policy_or_seed_reads_as_none_and_a_bad_seed_is_named() {
+        let mut map = RunMetadata {
+            runtime: "lfd-run".into(),
+            start_time_ns: 1,
+            iface: "can0".into(),
+            task: "positioning".into(),
+            task_version: 1,
+            control_config_json: "{}".into(),
+            limits_json: "{}".into(),
+            bundle_name: None,
+            bundle_sha256: None,
+            policy_json: None,
+            selection_seed: None,
+        }
+        .to_map();
+        assert!(!map.contains_key("policy") && !map.contains_key("selection_seed"));
+        let old = RunMetadata::from_map(&map).expect("an old record reads");
+        assert_eq!((old.policy_json, old.selection_seed), (None, None));
+        map.insert("selection_seed".into(), "-3".into());
+        let e = RunMetadata::from_map(&map).expect_err("a negative seed is refused");
+        assert!(e.contains("`selection_seed` `-3`"), "{e}");
     }
 
     #[test]

@@ -33,7 +33,7 @@ use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use lfd_control::{ControlConfig, ControlSetup, Predictor};
+use lfd_control::{ControlConfig, ControlSetup, PolicyPredictor, Predictor};
 use lfd_log::Goal;
 use lfd_policy::synthetic::{SplitMix64, positioning_demonstrations};
 use lfd_policy::{
@@ -306,7 +306,7 @@ fn child_wide(bundle_path: &Path) {
         load_bundle(bundle_path, &task, &RobotProfile::rmp200()).expect("bundle loads");
     let policy = bundle.policy;
     let spec = policy.action_spec().clone();
-    let l = closed_loop(|| &policy, &spec);
+    let l = closed_loop(|| PolicyPredictor::new(&policy, 1), &spec);
     let mut predict_only: Vec<f64> = l
         .queries
         .iter()
@@ -353,7 +353,7 @@ fn child(bundle_path: &Path) {
     let spec = policy.action_spec().clone();
     let rss_loaded_kb = proc_status_kb("VmRSS:");
 
-    let full_l = closed_loop(|| &policy, &spec);
+    let full_l = closed_loop(|| PolicyPredictor::new(&policy, 1), &spec);
     let core_l = closed_loop(|| Constant, &spec);
     let (full, core_only, episodes) = (&full_l.wall, &core_l.wall, full_l.episodes);
     let mut predict_only: Vec<f64> = full_l
@@ -370,7 +370,7 @@ fn child(bundle_path: &Path) {
     predict_only.sort_by(f64::total_cmp);
 
     let log = out_dir().join("run-step-cpu.mcap");
-    let (cpu_policy, steps_policy) = cpu_at_30hz(&policy, &spec, &file, &log);
+    let (cpu_policy, steps_policy) = cpu_at_30hz(PolicyPredictor::new(&policy, 1), &spec, &file, &log);
     let (cpu_const, steps_const) = cpu_at_30hz(Constant, &spec, &file, &log);
     let _ = std::fs::remove_file(&log);
     let hwm_kb = proc_status_kb("VmHWM:");

@@ -72,7 +72,8 @@ fn run_on(
     let cfg = RunConfig::new(out.to_path_buf(), 3, g);
     let flag = bus.stop_flag.clone();
     let stop = move || flag.get();
-    let predictor: Box<dyn Predictor> = predictor.unwrap_or_else(|| Box::new(bundle.policy));
+    let predictor: Box<dyn Predictor> =
+        predictor.unwrap_or_else(|| Box::new(lfd_control::PolicyPredictor::new(bundle.policy, 0)));
     let summary = lfd_robot::run::run(bus, setup, predictor, &file, &cfg, &stop).expect("run");
     eprint!("{}", summary.text());
     summary

@@ -8,7 +8,8 @@
 //! application with its driver replaced.
 //!
 //! Before the bus: [`load_bundle`] reads the bundle and checks its magic,
-//! format version, checksum, task (name, version, observation and action
+//! format version, checksum, policy kind (one this build runs, with
+//! sub-policies that fit it), task (name, version, observation and action
 //! specs) and robot profile, and [`lfd_control::ControlSetup`] checks the
 //! limits and the goal; a refusal is an error that says why, and nothing has
 //! been opened or sent yet.
@@ -28,7 +29,9 @@
 //! stop command is sent, then the log is finished. The episode ends by
 //! itself by the core's [`lfd_control::EndRule`]. The bundle is attached to
 //! the log and the core's configuration written as the metadata record
-//! `lfd.run`, so the log alone is enough to replay the run ([`replay`]).
+//! `lfd.run` with the policy's summary and the seed of the DWL selection
+//! draws ([`lfd_control::PolicyPredictor`]), so the log alone is enough to
+//! replay the run, sampled sources included ([`replay`]).
 //!
 //! CAN error frames ([`lfd_rmp::Bus::take_error_frame`], taken after every
 //! receive) of the run's interface go on `/can/error`; bus-off and
@@ -332,7 +335,9 @@ impl RunSummary {
 }
 
 /// The `lfd.run` metadata: everything besides the bundle and the `lfd`
-/// record that a replay needs.
+/// record that a replay needs, with the predictor's policy summary
+/// (`policy`) and selection seed (`selection_seed`) when it has them (a
+/// [`lfd_control::PolicyPredictor`] always does).
 pub fn run_metadata<P: Predictor>(
     core: &ControlCore<P>,
     runtime: &str,
@@ -350,6 +355,12 @@ pub fn run_metadata<P: Predictor>(
         limits_json: to_json("limits", setup.limits())?,
         bundle_name: Some(bundle.name.clone()),
         bundle_sha256: Some(bundle.sha256.clone()),
+        policy_json: core
+            .predictor()
+            .policy_summary()
+            .map(|s| to_json("policy summary", &s))
+            .transpose()?,
+        selection_seed: core.predictor().selection_seed(),
     })
 }
 

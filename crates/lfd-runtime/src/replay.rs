@@ -5,15 +5,17 @@
 //! profile, the `lfd.run` configuration and start time, the goal), so
 //! feeding the inputs to a new core must reproduce the logged outputs (the
 //! `/can/tx` frames, the `/policy/step` records, the `/rmp/status` cycles and
-//! the `/run/event` events) exactly, in order.
+//! the `/run/event` events) exactly, in order. A DWL run's draw stream is
+//! started again from the logged `selection_seed`, so every sampled source,
+//! hence every command, is reproduced too.
 
 use std::path::Path;
 
-use lfd_control::{ControlConfig, ControlCore, ControlSetup};
+use lfd_control::{ControlConfig, ControlCore, ControlSetup, PolicyPredictor};
 use lfd_log::{
     Direction, EpisodeEventKind, LFD_METADATA_NAME, LogMetadata, LogReader, LogRecord, StatusRecord,
 };
-use lfd_policy::{BundleCheck, Policy, PolicyBundle};
+use lfd_policy::{BundleCheck, PolicyBundle, PolicyKind};
 use lfd_rmp::CanFrame;
 use lfd_task::{TaskContext, task_by_name};
 use serde::Serialize;
@@ -79,7 +81,7 @@ struct Preamble {
     bundle: Option<Vec<u8>>,
 }
 
-fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<Policy>, Error> {
+fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<PolicyPredictor>, Error> {
     let meta = p
         .meta
         .as_ref()
@@ -119,6 +121,22 @@ fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<Policy>, Error> {
         path: path.to_path_buf(),
         source,
     })?;
+    // The draw stream starts from the logged seed. Logs written before the
+    // seed was logged ran no sampled selection; a DWL run needs its seed.
+    let seed = match run.get("selection_seed") {
+        Some(v) => v
+            .parse::<u64>()
+            .map_err(|e| bad_log(path, format!("selection_seed `{v}`: {e}")))?,
+        None if bundle.policy.kind() == PolicyKind::Dwl => {
+            return Err(bad_log(
+                path,
+                format!(
+                    "`{RUN_METADATA_NAME}` has no `selection_seed`, which a dwl run's sampled source selection needs"
+                ),
+            ));
+        }
+        None => 0,
+    };
     let spec = bundle.policy.action_spec().clone();
     let setup = ControlSetup::new(
         task,
@@ -128,7 +146,21 @@ fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<Policy>, Error> {
         config,
     )
     .map_err(|e| bad_log(path, e.to_string()))?;
-    Ok(setup.start(bundle.policy, start_ns))
+    Ok(setup.start(PolicyPredictor::new(bundle.policy, seed), start_ns))
+}
+
+/// Step record fields added after logs were first written: a logged record
+/// without one is compared without it (its run had no such output).
+const LATER_STEP_FIELDS: [&str; 2] = ["support_class", "selection_draw"];
+
+fn drop_fields_older_logs_lack(logged: &serde_json::Value, replayed: &mut serde_json::Value) {
+    if let (Some(l), Some(r)) = (logged.as_object(), replayed.as_object_mut()) {
+        for k in LATER_STEP_FIELDS {
+            if !l.contains_key(k) {
+                r.remove(k);
+            }
+        }
+    }
 }
 
 /// Replays the execution log at `path` (see the module documentation).
@@ -147,7 +179,7 @@ fn replay_records<R: std::io::Read>(
     reader: LogReader<R>,
 ) -> Result<ReplayReport, Error> {
     let mut pre = Preamble::default();
-    let mut core: Option<ControlCore<Policy>> = None;
+    let mut core: Option<ControlCore<PolicyPredictor>> = None;
     // lfd-run logs one interface, index 0.
     let log_iface = 0u8;
     let mut logged: Vec<Output> = Vec::new();
@@ -234,8 +266,10 @@ fn replay_records<R: std::io::Read>(
                             ));
                         }
                     };
+                    let mut step = to_json(&out.record);
+                    drop_fields_older_logs_lack(&value, &mut step);
                     logged.push(Output::Step(value));
-                    replayed.push(Output::Step(to_json(&out.record)));
+                    replayed.push(Output::Step(step));
                     replayed.push(Output::Command(out.frame));
                     replayed.extend(out.events.iter().map(|e| Output::Event(to_json(e))));
                 } else if channel == RUN_EVENT_TOPIC {

@@ -56,7 +56,7 @@ pub use world::{
     DEMONSTRATION_MAX_DURATION_S, DemonstrationEnd, END_DELAY_NS, EPISODE_TIME_SPACING_NS,
     EXECUTION_END_RULE, EXECUTION_MAX_DURATION_S, EpisodeEnd, EpisodeLog, EpisodeResult,
     EpisodeSpec, PositioningWorld, SIM_RUNTIME_NAME, WorldConfig, WorldStep, goal_context,
-    step_offset_ns,
+    selection_seed_for, step_offset_ns,
 };
 
 /// What can go wrong in the simulator library.

@@ -10,7 +10,8 @@
 //! An execution runs the runtime's own loop, [`lfd_runtime::run_into`], the
 //! function `lfd-run` calls on the robot, over the plant bus: the same
 //! application with its driver replaced. The control core computes `z`
-//! from the frames it receives, the bundle's policy predicts, the runtime's
+//! from the frames it receives, the bundle's policy predicts (any kind; a
+//! DWL policy samples its sources from the spec's `selection_seed`), the runtime's
 //! limits apply, and the episode ends by the core's [`EndRule`]
 //! ([`EXECUTION_END_RULE`]: at rest for 15 steps after the first second, or
 //! [`EXECUTION_MAX_DURATION_S`]). The log is the one `lfd-run` writes
@@ -44,7 +45,9 @@
 use std::collections::BTreeMap;
 use std::io::{Cursor, Seek, SeekFrom, Write};
 
-use lfd_control::{ControlConfig, ControlSetup, EndReason, EndRule, StepMode, StepOutput};
+use lfd_control::{
+    ControlConfig, ControlSetup, EndReason, EndRule, PolicyPredictor, StepMode, StepOutput,
+};
 use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter};
 use lfd_policy::{Policy, SupportClass};
 use lfd_rmp::{
@@ -119,6 +122,13 @@ impl WorldConfig {
     }
 }
 
+/// The default selection seed of an episode: derived from its plant seed
+/// and episode number (`lfd_rmp_sim::derive_seed`, label `selection`), so
+/// different episodes draw unrelated streams and the same spec the same.
+pub fn selection_seed_for(seed: u64, episode_id: u32) -> u64 {
+    lfd_rmp_sim::derive_seed(seed, "selection", u64::from(episode_id))
+}
+
 /// One episode to run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeSpec {
@@ -130,6 +140,11 @@ pub struct EpisodeSpec {
     pub goal: Goal,
     /// Seed of the plant's noise.
     pub seed: u64,
+    /// Seed of the runtime's selection draw stream (the sampled sources of
+    /// a DWL policy; logged as `selection_seed`). The constructors derive it
+    /// from `seed` and the episode number ([`selection_seed_for`]), so an
+    /// execution is reproducible from its spec.
+    pub selection_seed: u64,
     /// Teacher id (demonstrations).
     pub teacher: Option<String>,
     /// Primitive label.
@@ -149,6 +164,7 @@ impl EpisodeSpec {
             kind: EpisodeKind::Demonstration,
             goal,
             seed,
+            selection_seed: selection_seed_for(seed, episode_id),
             teacher: Some(teacher.to_owned()),
             primitive: None,
             max_duration_s: DEMONSTRATION_MAX_DURATION_S,
@@ -163,6 +179,7 @@ impl EpisodeSpec {
             kind: EpisodeKind::Execution,
             goal,
             seed,
+            selection_seed: selection_seed_for(seed, episode_id),
             teacher: None,
             primitive: None,
             max_duration_s: EXECUTION_MAX_DURATION_S,
@@ -973,8 +990,15 @@ impl PositioningWorld {
                 what: "starting the log",
                 source,
             })?;
-            let s =
-                lfd_runtime::run_into(&mut bus, &mut w, setup, policy, bundle, &cfg, &mut trace)?;
+            let s = lfd_runtime::run_into(
+                &mut bus,
+                &mut w,
+                setup,
+                PolicyPredictor::new(policy, spec.selection_seed),
+                bundle,
+                &cfg,
+                &mut trace,
+            )?;
             let bytes = w
                 .finish_into_inner()
                 .map_err(|source| Error::Log {
@@ -990,8 +1014,15 @@ impl PositioningWorld {
                     what: "starting the log",
                     source,
                 })?;
-            let s =
-                lfd_runtime::run_into(&mut bus, &mut w, setup, policy, bundle, &cfg, &mut trace)?;
+            let s = lfd_runtime::run_into(
+                &mut bus,
+                &mut w,
+                setup,
+                PolicyPredictor::new(policy, spec.selection_seed),
+                bundle,
+                &cfg,
+                &mut trace,
+            )?;
             (s, None)
         };
         let end = match &summary.end {

@@ -74,9 +74,13 @@ impl EndOn {
     version,
     about = "Run a policy bundle on a Segway RMP over SocketCAN, safely, and log the run to MCAP",
     after_help = "Example:\n  lfd-run --iface can0 --bundle policy.lfdb --task positioning --goal 2.0,0.5,0 \\\n      --out logs/run-001.mcap --max-duration-s 30\n\n\
-The bundle is checked (checksum, format version, task, robot profile) before \
-the interface is opened: a bundle for another task or robot is refused and \
-nothing is sent. The goal is in the episode's odometry frame (the robot's \
+The bundle is checked (checksum, format version, policy kind, task, robot \
+profile) before the interface is opened: a bundle for another task or robot, \
+or of a kind this build does not run, is refused and nothing is sent. Every \
+kind runs (lwr, bc, fps, dwl); a dwl bundle samples its source at every step \
+from a seeded stream (--selection-seed N, default derived from the start \
+time; the seed is logged, each draw is in /policy/step, and a replay \
+reproduces the run). The goal is in the episode's odometry frame (the robot's \
 pose at the first status cycle is the origin, facing +x). End: by default \
 (--end-on rest) the episode ends once the robot has come to rest, measured \
 |v| < 0.02 m/s and |omega| < 0.05 rad/s at 15 consecutive steps, not before \
@@ -157,6 +161,12 @@ pub struct RunArgs {
     /// Also write the summary as JSON to this file.
     #[arg(long)]
     pub summary_out: Option<PathBuf>,
+    /// Seed of the draw stream a `dwl` bundle samples its source with at
+    /// every step (a replay reproduces the run from it). Default: derived
+    /// from the time the run starts. Logged for every run (`lfd.run`
+    /// `selection_seed`).
+    #[arg(long, value_name = "N")]
+    pub selection_seed: Option<u64>,
 }
 
 impl RunArgs {
@@ -180,8 +190,9 @@ impl RunArgs {
 pub struct PreparedRun {
     /// The core's setup (profile with the caps applied, limits, goal).
     pub setup: lfd_control::ControlSetup,
-    /// The bundle's policy.
-    pub policy: lfd_policy::Policy,
+    /// The bundle's policy (any kind) with its selection draw stream
+    /// seeded (`--selection-seed`, or from the time of [`prepare`]).
+    pub predictor: lfd_control::PolicyPredictor,
     /// The bundle file as the log attaches it.
     pub file: lfd_runtime::BundleFile,
     /// The episode's configuration.
@@ -226,12 +237,23 @@ pub fn prepare(args: &RunArgs) -> Result<PreparedRun, Error> {
             source: std::io::Error::from(std::io::ErrorKind::AlreadyExists),
         });
     }
+    let selection_seed = args
+        .selection_seed
+        .unwrap_or_else(|| lfd_control::seed_from_time_ns(wall_clock_ns()));
     Ok(PreparedRun {
         setup,
-        policy: bundle.policy,
+        predictor: lfd_control::PolicyPredictor::new(bundle.policy, selection_seed),
         file,
         cfg: RunConfig::new(args.out.clone(), args.episode_id, args.goal),
     })
+}
+
+/// Now on the wall clock (ns since the Unix epoch; 0 before it), the
+/// clock the run's start time is on.
+fn wall_clock_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// Runs `lfd-run`: profile, task, bundle (verified), limits and goal are
@@ -241,7 +263,7 @@ pub fn run_command(args: &RunArgs) -> Result<RunSummary, Error> {
     let p = prepare(args)?;
     let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
     let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
-    let summary = lfd_runtime::run(&mut bus, p.setup, p.policy, &p.file, &p.cfg, &|| {
+    let summary = lfd_runtime::run(&mut bus, p.setup, p.predictor, &p.file, &p.cfg, &|| {
         stop.is_set()
     })?;
     if !args.quiet {
@@ -339,6 +361,39 @@ mod tests {
         ])
         .expect_err("too fast");
         assert!(e.to_string().contains("10 and 50 Hz"), "{e}");
+    }
+
+    #[test]
+    fn the_selection_seed_is_the_flag_or_derived_from_the_time() {
+        let b = fixture_bundle();
+        let base = [
+            "x.mcap",
+            "--bundle",
+            &b,
+            "--task",
+            "positioning",
+            "--goal",
+            "1,0,0",
+        ];
+        let mut seeded = base.to_vec();
+        seeded.extend(["--selection-seed", "18446744073709551615"]);
+        let p = prepare(&args(&seeded)).expect("prepared");
+        assert_eq!(
+            lfd_control::Predictor::selection_seed(&p.predictor),
+            Some(u64::MAX)
+        );
+        let a = prepare(&args(&base)).expect("prepared");
+        let b2 = prepare(&args(&base)).expect("prepared");
+        // Two runs a moment apart get different streams.
+        assert_ne!(a.predictor.seed(), b2.predictor.seed());
+        let mut bad = base.to_vec();
+        bad.extend(["--selection-seed", "-1"]);
+        let mut argv = vec!["lfd-run", "--iface", "v", "--out"];
+        argv.extend_from_slice(&bad);
+        assert!(
+            RunArgs::try_parse_from(argv).is_err(),
+            "a negative seed is refused"
+        );
     }
 
     /// The bundle is checked before the interface is opened: a wrong one is
