@@ -100,7 +100,7 @@ fn run_args(out: &Path, extra: &[&str]) -> RunArgs {
 fn run_with<B: Bus>(bus: &mut B, args: &RunArgs) -> RunSummary {
     let p = prepare(args).expect("prepared");
     let summary =
-        lfd_robot::run::run(bus, p.setup, p.policy, &p.file, &p.cfg, &|| false).expect("run");
+        lfd_robot::run::run(bus, p.setup, p.predictor, &p.file, &p.cfg, &|| false).expect("run");
     eprint!("{}", summary.text());
     summary
 }
