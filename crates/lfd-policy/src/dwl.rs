@@ -20,7 +20,6 @@
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::index::PointIndex;
 use crate::lwr::check_bandwidth;
 
 /// DWL parameters.
@@ -185,18 +184,6 @@ impl DwlSelector {
             .collect();
         let total: f64 = exps.iter().sum();
         Ok(exps.iter().map(|e| e / total).collect())
-    }
-
-    pub(crate) fn probabilities_at(
-        &self,
-        indices: &[&PointIndex],
-        u: &[f64],
-    ) -> Result<Vec<f64>, Error> {
-        let d: Vec<Option<f64>> = indices
-            .iter()
-            .map(|i| i.nearest(u).map(|(_, d)| d))
-            .collect();
-        self.probabilities(&d)
     }
 
     /// The source a uniform draw in [0, 1) selects (inverse CDF); draws

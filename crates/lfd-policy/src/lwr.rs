@@ -166,9 +166,20 @@ impl LwrPolicy {
         check_query(z, dim)?;
         let ubuf = self.index.scale_query(z);
         let u = &ubuf[..dim];
-        let (nearest, d1) = self.index.nearest(u).ok_or_else(|| Error::EmptyDataset {
+        let nearest = self.index.nearest(u).ok_or_else(|| Error::EmptyDataset {
             what: "LWR prediction".into(),
         })?;
+        self.predict_scaled(u, nearest)
+    }
+
+    /// [`LwrPolicy::predict`] at the scaled, checked query `u` whose nearest
+    /// point `(index, squared distance)` is already known (a composite
+    /// policy's selection found it): one tree query instead of two.
+    pub(crate) fn predict_scaled(
+        &self,
+        u: &[f64],
+        (nearest, d1): (usize, f64),
+    ) -> Result<Prediction, Error> {
         let h2 = self.bandwidth * self.bandwidth;
         let inv_h2 = 1.0 / h2;
         let ad = self.index.dataset.action_dim();

@@ -7,7 +7,6 @@ use crate::index::PointIndex;
 use crate::support::SupportStats;
 use crate::{
     BcPolicy, Dataset, DwlSelector, Error, FpsSelector, KernelScales, LwrPolicy, SubPolicyRole,
-    check_query,
 };
 
 /// What a prediction returns, whatever produced it.
@@ -477,29 +476,11 @@ impl Policy {
     /// The sub-policy the selector picks at `z`, and its selection
     /// probability for DWL.
     pub fn select(&self, z: &[f64], draw: Option<f64>) -> Result<(usize, Option<f64>), Error> {
-        check_query(z, self.observation_spec.len())?;
-        let mut u = vec![0.0; z.len()];
-        self.scales.scale_into(z, &mut u);
-        let indices: Vec<&PointIndex> = self.sub_policies.iter().map(|s| s.index()).collect();
-        match &self.selector {
-            Selector::Single => Ok((0, None)),
-            Selector::Fps(f) => Ok((f.select(&indices, &u)?.0, None)),
-            Selector::Dwl(d) => {
-                let p = d.probabilities_at(&indices, &u)?;
-                let i = match draw {
-                    Some(draw) => DwlSelector::sample(&p, draw),
-                    None => DwlSelector::most_probable(&p),
-                };
-                Ok((i, Some(p[i])))
-            }
-        }
+        let s = self.selection(z, draw)?;
+        Ok((s.index, s.probability))
     }
 
     fn predict_inner(&self, z: &[f64], draw: Option<f64>) -> Result<Prediction, Error> {
-        let (i, probability) = self.select(z, draw)?;
-        let mut p = self.sub_policies[i].predict(z)?;
-        p.sub_policy_index = Some(i);
-        p.selection_probability = probability;
-        Ok(p)
+        self.predict_selected(z, draw)
     }
 }

@@ -25,8 +25,8 @@ fn info() -> BundleInfo {
             name: "dataset:test".into(),
             sha256: "ab".repeat(32),
         }],
+        dwl_history: Vec::new(),
     }
-    dwl_history: Vec::new(),
 }
 
 fn single_policy(task: &Positioning) -> Policy {
