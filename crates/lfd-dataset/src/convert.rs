@@ -265,6 +265,53 @@ struct LogPass<'a> {
     /// An episode being skipped (other task): its id.
     skipping: Option<u32>,
     last_time_ns: Option<u64>,
+    /// What the log's `lfd.run` metadata says of the policy that ran.
+    run: RunPolicy,
+}
+
+/// The `lfd.run` keys the manifest carries per input log.
+#[derive(Debug, Default)]
+struct RunPolicy {
+    /// `policy`: the running bundle's policy summary, JSON.
+    policy: Option<serde_json::Value>,
+    /// `selection_seed`.
+    selection_seed: Option<u64>,
+}
+
+impl RunPolicy {
+    /// Reads the two keys of an `lfd.run` record; a value that does not
+    /// parse is an error naming the log and the key (a log whose policy
+    /// cannot be told would route its feedback wrongly).
+    fn from_map(
+        map: &std::collections::BTreeMap<String, String>,
+        path: &Path,
+    ) -> Result<Self, Error> {
+        let bad = |key: &'static str, reason: String| Error::RunMetadata {
+            path: path.to_path_buf(),
+            key,
+            reason,
+        };
+        let policy = match map.get("policy") {
+            None => None,
+            Some(text) => match serde_json::from_str::<serde_json::Value>(text) {
+                Ok(v) if v.is_object() => Some(v),
+                Ok(_) => return Err(bad("policy", "not a JSON object".into())),
+                Err(e) => return Err(bad("policy", format!("not JSON: {e}"))),
+            },
+        };
+        let selection_seed = match map.get("selection_seed") {
+            None => None,
+            Some(text) => Some(
+                text.trim()
+                    .parse::<u64>()
+                    .map_err(|e| bad("selection_seed", format!("`{text}`: {e}")))?,
+            ),
+        };
+        Ok(Self {
+            policy,
+            selection_seed,
+        })
+    }
 }
 
 impl LogPass<'_> {
@@ -377,6 +424,10 @@ impl LogPass<'_> {
                 self.report.other_records += 1;
                 self.last_time_ns = Some(time_ns);
             }
+            LogRecord::Metadata { name, map } if name == lfd_log::execution::RUN_METADATA_NAME => {
+                self.report.other_records += 1;
+                self.run = RunPolicy::from_map(&map, self.path)?;
+            }
             LogRecord::Metadata { .. } | LogRecord::Attachment { .. } => {
                 self.report.other_records += 1
             }
@@ -461,6 +512,11 @@ pub fn policy_step(time_ns: u64, v: &serde_json::Value) -> PolicyStep {
             .and_then(serde_json::Value::as_f64)
             .filter(|x| x.is_finite())
     };
+    let text = |k: &str| {
+        v.get(k)
+            .and_then(serde_json::Value::as_str)
+            .map(str::to_string)
+    };
     let a = v.get("a").and_then(|a| a.as_array()).and_then(|a| {
         let x = a.first()?.as_f64()?;
         let y = a.get(1)?.as_f64()?;
@@ -477,10 +533,10 @@ pub fn policy_step(time_ns: u64, v: &serde_json::Value) -> PolicyStep {
             .or_else(|| id.and_then(serde_json::Value::as_i64)),
         predicting_sq_distance: num("predicting_sq_distance"),
         critique_scale: num("predicting_critique_scale").or_else(|| num("critique_scale")),
-        sub_policy: v
-            .get("sub_policy")
-            .and_then(serde_json::Value::as_str)
-            .map(str::to_string),
+        sub_policy: text("sub_policy"),
+        selection_probability: num("selection_probability"),
+        selection_draw: num("selection_draw"),
+        support_class: text("support_class"),
     }
 }
 
@@ -560,7 +616,8 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             action_timeout_ns: (meta.profile.command_timeout_s * 1e9).round() as u64,
         };
         cfg.validate()?;
-        let input = convert_one(path, log_index, meta, cfg, opts, task.as_ref(), &mut writer)?;
+        let (input, run) =
+            convert_one(path, log_index, meta, cfg, opts, task.as_ref(), &mut writer)?;
         let (sha, bytes) = (input.sha256.clone(), input.bytes);
         // The same file twice would duplicate its episodes: refuse (the
         // unfinished dataset is discarded).
@@ -580,6 +637,8 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             recorded_git_hash: meta.git_hash.clone(),
             complete: input.complete(),
             records_read: input.records_read,
+            policy: run.policy,
+            selection_seed: run.selection_seed,
         });
         report.inputs.push(input);
     }
@@ -687,7 +746,7 @@ fn convert_one(
     opts: &ConvertOptions,
     task: &dyn Task,
     writer: &mut StepsWriter,
-) -> Result<InputReport, Error> {
+) -> Result<(InputReport, RunPolicy), Error> {
     let file = lfd_fs::open_regular(path)?;
     let bytes_total = file
         .metadata()
@@ -736,6 +795,7 @@ fn convert_one(
         episode_base: None,
         skipping: None,
         last_time_ns: None,
+        run: RunPolicy::default(),
     };
     let mut sink = RowSink {
         writer,
@@ -797,7 +857,7 @@ fn convert_one(
     let (sha, bytes) = finish_hash(&hash, path)?;
     pass.report.sha256 = sha;
     pass.report.bytes = bytes;
-    Ok(pass.report)
+    Ok((pass.report, pass.run))
 }
 
 fn record_time(rec: &LogRecord) -> Option<u64> {

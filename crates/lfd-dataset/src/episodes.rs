@@ -1,7 +1,9 @@
 //! A steps dataset's rows grouped by episode, the way every reader of
 //! executions needs them (`lfd apply`, `lfd review`): one [`EpisodeRows`] per
 //! (log, episode) pair, in row order, named by the log's SHA-256 from the
-//! manifest (what annotations name an execution by).
+//! manifest (what annotations name an execution by), with what the manifest
+//! says of the policy that ran it (the `lfd.run` policy summary and draw
+//! seed, for routing feedback by policy kind).
 
 use std::collections::BTreeMap;
 
@@ -16,6 +18,12 @@ pub struct EpisodeRows {
     pub episode_id: u64,
     /// `demonstration` or `execution`.
     pub kind: String,
+    /// The policy summary of the episode's log (`lfd_policy::PolicySummary`
+    /// as JSON, from the manifest's `inputs[].policy`); `None` for
+    /// demonstrations and logs that do not record it.
+    pub policy: Option<serde_json::Value>,
+    /// The log's `selection_seed`, if recorded.
+    pub selection_seed: Option<u64>,
     /// Its rows, in dataset order.
     pub rows: Vec<StepRecord>,
 }
@@ -25,6 +33,15 @@ impl EpisodeRows {
     /// has one.
     pub fn goal(&self) -> Option<[f64; 3]> {
         self.rows.iter().find_map(|r| r.goal)
+    }
+
+    /// The policy kind its log records (`policy.kind`: `lwr`, `bc`, `fps`,
+    /// `dwl`), if any.
+    pub fn policy_kind(&self) -> Option<&str> {
+        self.policy
+            .as_ref()
+            .and_then(|p| p.get("kind"))
+            .and_then(serde_json::Value::as_str)
     }
 }
 
@@ -55,6 +72,8 @@ pub fn episode_rows(
                     log_sha256: log.sha256.to_ascii_lowercase(),
                     episode_id: u64::try_from(row.episode_id).unwrap_or(0),
                     kind: row.episode_kind.clone(),
+                    policy: log.policy.clone(),
+                    selection_seed: log.selection_seed,
                     rows: Vec::new(),
                 });
                 index.insert(key, out.len() - 1);

@@ -55,6 +55,17 @@ pub enum Error {
         /// The log.
         path: PathBuf,
     },
+    /// The log's `lfd.run` metadata holds a `policy` that is not JSON or a
+    /// `selection_seed` that is not a decimal u64.
+    #[error("{}: `lfd.run` metadata `{key}`: {reason}", .path.display())]
+    RunMetadata {
+        /// The log.
+        path: PathBuf,
+        /// The key (`policy`, `selection_seed`).
+        key: &'static str,
+        /// What is wrong with its value.
+        reason: String,
+    },
     /// The same log was given twice.
     #[error(
         "{} and {} are the same log (SHA-256 {sha256}): give each log once",

@@ -64,6 +64,7 @@ pub use resample::{
     StatusSample, Step, StepSink, missing_cycles,
 };
 pub use schema::{
-    COLUMNS, Column, ColumnType, MANIFEST_KEY, ROW_GROUP_ROWS, SCHEMA_VERSION, SCHEMA_VERSION_KEY,
-    TABLE_KIND, ZSTD_LEVEL, arrow_schema, schema_json, schema_markdown,
+    COLUMNS, Column, ColumnType, MANIFEST_KEY, OLDEST_READABLE_SCHEMA_VERSION, ROW_GROUP_ROWS,
+    SCHEMA_VERSION, SCHEMA_VERSION_KEY, TABLE_KIND, ZSTD_LEVEL, arrow_schema, schema_json,
+    schema_markdown,
 };

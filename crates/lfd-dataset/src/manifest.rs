@@ -44,7 +44,11 @@ pub const MANIFEST_FIELDS: &[(&str, &str)] = &[
         "inputs",
         "one entry per log in `log_index` order: `{name, sha256, bytes, robot_profile, \
          recorded_software_version, recorded_git_hash, complete, records_read}`; \
-         `complete` is false when `--allow-truncated` converted only a readable prefix",
+         `complete` is false when `--allow-truncated` converted only a readable prefix; \
+         executions also carry `policy` (the running bundle's policy summary, JSON \
+         verbatim from the log's `lfd.run` metadata: `{kind, sub_policies: [{name, role, \
+         method, points, support}]}`) and `selection_seed` (the seed of the DWL draw \
+         stream), each absent when the log does not record it",
     ),
     ("rows", "steps in the file"),
     ("episodes", "episodes with at least one step in the file"),
@@ -130,6 +134,15 @@ pub struct InputLog {
     pub complete: bool,
     /// Records read from it.
     pub records_read: u64,
+    /// The running bundle's policy summary (`lfd_policy::PolicySummary` as
+    /// JSON), verbatim from the log's `lfd.run` metadata key `policy`;
+    /// `None` for demonstrations and logs that do not record it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<serde_json::Value>,
+    /// The seed of the run's source-selection draws (`lfd.run` key
+    /// `selection_seed`); `None` when the log does not record it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection_seed: Option<u64>,
 }
 
 /// What a steps file was made from and how.

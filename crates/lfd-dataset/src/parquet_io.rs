@@ -35,7 +35,8 @@ use crate::Error;
 use crate::manifest::Manifest;
 use crate::resample::{EpisodeInfo, Step};
 use crate::schema::{
-    MANIFEST_KEY, ROW_GROUP_ROWS, SCHEMA_VERSION, SCHEMA_VERSION_KEY, ZSTD_LEVEL, arrow_schema,
+    MANIFEST_KEY, OLDEST_READABLE_SCHEMA_VERSION, ROW_GROUP_ROWS, SCHEMA_VERSION,
+    SCHEMA_VERSION_KEY, ZSTD_LEVEL, arrow_schema,
 };
 
 /// Target size of a data page before compression: small enough that the
@@ -80,6 +81,9 @@ struct Builders {
     predicting_sq_distance: Float64Builder,
     critique_scale: Float64Builder,
     sub_policy: StringBuilder,
+    selection_probability: Float64Builder,
+    selection_draw: Float64Builder,
+    support_class: StringBuilder,
     teacher: StringBuilder,
     primitive: StringBuilder,
 }
@@ -113,6 +117,9 @@ impl Builders {
             predicting_sq_distance: Float64Builder::new(),
             critique_scale: Float64Builder::new(),
             sub_policy: StringBuilder::new(),
+            selection_probability: Float64Builder::new(),
+            selection_draw: Float64Builder::new(),
+            support_class: StringBuilder::new(),
             teacher: StringBuilder::new(),
             primitive: StringBuilder::new(),
         }
@@ -146,6 +153,9 @@ impl Builders {
             Arc::new(self.predicting_sq_distance.finish()),
             Arc::new(self.critique_scale.finish()),
             Arc::new(self.sub_policy.finish()),
+            Arc::new(self.selection_probability.finish()),
+            Arc::new(self.selection_draw.finish()),
+            Arc::new(self.support_class.finish()),
             Arc::new(self.teacher.finish()),
             Arc::new(self.primitive.finish()),
         ]
@@ -302,6 +312,12 @@ impl StepsWriter {
             .append_option(policy.and_then(|p| p.critique_scale));
         b.sub_policy
             .append_option(policy.and_then(|p| p.sub_policy.as_deref()));
+        b.selection_probability
+            .append_option(policy.and_then(|p| p.selection_probability));
+        b.selection_draw
+            .append_option(policy.and_then(|p| p.selection_draw));
+        b.support_class
+            .append_option(policy.and_then(|p| p.support_class.as_deref()));
         b.teacher.append_option(ep.teacher.as_deref());
         b.primitive.append_option(ep.primitive.as_deref());
         self.buffered += 1;
@@ -416,6 +432,12 @@ pub struct StepRecord {
     pub critique_scale: Option<f64>,
     /// `sub_policy`.
     pub sub_policy: Option<String>,
+    /// `selection_probability` (null in version 1 files).
+    pub selection_probability: Option<f64>,
+    /// `selection_draw` (null in version 1 files).
+    pub selection_draw: Option<f64>,
+    /// `support_class` (null in version 1 files).
+    pub support_class: Option<String>,
     /// `teacher`.
     pub teacher: Option<String>,
     /// `primitive`.
@@ -444,9 +466,10 @@ fn manifest_of(path: &Path, kv: Option<&Vec<KeyValue>>) -> Result<Manifest, Erro
         .ok_or_else(|| not(format!("no `{MANIFEST_KEY}` footer metadata")))?;
     let manifest: Manifest =
         serde_json::from_str(&text).map_err(|e| not(format!("manifest does not parse: {e}")))?;
-    if manifest.schema_version != SCHEMA_VERSION {
+    if !(OLDEST_READABLE_SCHEMA_VERSION..=SCHEMA_VERSION).contains(&manifest.schema_version) {
         return Err(not(format!(
-            "schema version {}, this build reads {SCHEMA_VERSION}",
+            "schema version {}, this build reads {OLDEST_READABLE_SCHEMA_VERSION} to \
+             {SCHEMA_VERSION}",
             manifest.schema_version
         )));
     }
@@ -543,6 +566,17 @@ pub fn read_steps(path: &Path) -> Result<(Manifest, Vec<StepRecord>), Error> {
         );
         let (sq, cs) = (f64c("predicting_sq_distance")?, f64c("critique_scale")?);
         let (teacher, primitive) = (strc("teacher")?, strc("primitive")?);
+        // Version 1 files have no selection columns: those read as nulls.
+        let v2 = manifest.schema_version >= 2;
+        let (selp, draw, class) = if v2 {
+            (
+                Some(f64c("selection_probability")?),
+                Some(f64c("selection_draw")?),
+                Some(strc("support_class")?),
+            )
+        } else {
+            (None, None, None)
+        };
         for i in 0..batch.num_rows() {
             let goal = match (opt_f64(gx, i), opt_f64(gy, i), opt_f64(gt, i)) {
                 (Some(a), Some(b), Some(c)) => Some([a, b, c]),
@@ -574,6 +608,9 @@ pub fn read_steps(path: &Path) -> Result<(Manifest, Vec<StepRecord>), Error> {
                 predicting_sq_distance: opt_f64(sq, i),
                 critique_scale: opt_f64(cs, i),
                 sub_policy: opt_str(sp, i),
+                selection_probability: selp.and_then(|c| opt_f64(c, i)),
+                selection_draw: draw.and_then(|c| opt_f64(c, i)),
+                support_class: class.and_then(|c| opt_str(c, i)),
                 teacher: opt_str(teacher, i),
                 primitive: opt_str(primitive, i),
             });
@@ -617,6 +654,87 @@ mod tests {
         assert!(!msg.contains(".tmp"), "{msg}");
         drop(w);
         assert!(entries(&dir).is_empty(), "left: {:?}", entries(&dir));
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn a_version_1_file_reads_with_nulls_for_the_selection_columns() {
+        // A version 1 file is a version 2 file without the three columns
+        // and with the older manifest: made here from the fixture.
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/datasets/exec-positioning.parquet");
+        let (manifest, rows) = read_steps(&fixture).expect("fixture");
+        assert!(rows.iter().any(|r| r.support_class.is_some()));
+        let builder =
+            ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(&fixture).expect("open"))
+                .expect("builder");
+        let batches: Vec<RecordBatch> = builder
+            .build()
+            .expect("reader")
+            .map(|b| b.expect("batch"))
+            .collect();
+        let new = ["selection_probability", "selection_draw", "support_class"];
+        let keep: Vec<usize> = batches[0]
+            .schema()
+            .fields()
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| !new.contains(&f.name().as_str()))
+            .map(|(i, _)| i)
+            .collect();
+        let dir = scratch("v1");
+        let out = dir.join("v1.parquet");
+        let schema = Arc::new(batches[0].schema().project(&keep).expect("project"));
+        let mut w =
+            ArrowWriter::try_new(std::fs::File::create(&out).expect("create"), schema, None)
+                .expect("writer");
+        for b in &batches {
+            w.write(&b.project(&keep).expect("project")).expect("write");
+        }
+        let mut v1 = manifest.clone();
+        v1.schema_version = 1;
+        w.append_key_value_metadata(KeyValue::new(MANIFEST_KEY.into(), v1.to_json()));
+        w.close().expect("close");
+
+        let (m1, rows1) = read_steps(&out).expect("a version 1 file reads");
+        assert_eq!(m1.schema_version, 1);
+        assert_eq!(rows1.len(), rows.len());
+        for (old, new) in rows1.iter().zip(&rows) {
+            assert_eq!(old.selection_probability, None);
+            assert_eq!(old.selection_draw, None);
+            assert_eq!(old.support_class, None);
+            let mut same = new.clone();
+            same.selection_probability = None;
+            same.selection_draw = None;
+            same.support_class = None;
+            assert_eq!(old, &same);
+        }
+        // A version 2 file missing a column is damaged, not old.
+        let mut v2 = manifest;
+        v2.schema_version = 2;
+        let out2 = dir.join("v2-missing.parquet");
+        let schema = Arc::new(batches[0].schema().project(&keep).expect("project"));
+        let mut w =
+            ArrowWriter::try_new(std::fs::File::create(&out2).expect("create"), schema, None)
+                .expect("writer");
+        w.write(&batches[0].project(&keep).expect("project"))
+            .expect("write");
+        w.append_key_value_metadata(KeyValue::new(MANIFEST_KEY.into(), v2.to_json()));
+        w.close().expect("close");
+        let e = read_steps(&out2).expect_err("missing column");
+        assert!(e.to_string().contains("selection_probability"), "{e}");
+        // And a version from the future is refused by name.
+        let mut v9 = m1;
+        v9.schema_version = 9;
+        let out9 = dir.join("v9.parquet");
+        let schema = Arc::new(batches[0].schema().project(&keep).expect("project"));
+        let mut w =
+            ArrowWriter::try_new(std::fs::File::create(&out9).expect("create"), schema, None)
+                .expect("writer");
+        w.append_key_value_metadata(KeyValue::new(MANIFEST_KEY.into(), v9.to_json()));
+        w.close().expect("close");
+        let e = read_manifest(&out9).expect_err("future");
+        assert!(e.to_string().contains("schema version 9"), "{e}");
         std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 

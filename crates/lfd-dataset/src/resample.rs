@@ -111,6 +111,13 @@ pub struct PolicyStep {
     pub critique_scale: Option<f64>,
     /// The sub-policy it chose.
     pub sub_policy: Option<String>,
+    /// Probability with which that sub-policy was selected.
+    pub selection_probability: Option<f64>,
+    /// The uniform draw in [0, 1) that selected it (DWL policies only).
+    pub selection_draw: Option<f64>,
+    /// The support class of `support_distance` under the predicting
+    /// sub-policy's support statistics (`black`, `dark_blue`, `light_blue`).
+    pub support_class: Option<String>,
 }
 
 /// Demonstration or execution.

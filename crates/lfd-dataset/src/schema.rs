@@ -9,8 +9,14 @@ use std::sync::Arc;
 use arrow_schema::{DataType, Field, Schema};
 
 /// Version of the steps table layout and of the manifest. Bumped whenever a
-/// column is added, removed, renamed, retyped or changes meaning.
-pub const SCHEMA_VERSION: u32 = 1;
+/// column is added, removed, renamed, retyped or changes meaning. Version 2
+/// added `selection_probability`, `selection_draw`, `support_class` and the
+/// manifest's `inputs[].policy` / `inputs[].selection_seed`.
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// The oldest version this build still reads: a version 1 file reads with
+/// the columns it lacks as nulls and its inputs without a policy.
+pub const OLDEST_READABLE_SCHEMA_VERSION: u32 = 1;
 
 /// Name of the table kind, recorded in the manifest.
 pub const TABLE_KIND: &str = "lfd.steps";
@@ -311,8 +317,36 @@ pub const COLUMNS: &[Column] = &[
         Utf8,
         true,
         "",
-        "Executions: the sub-policy (primitive) the runtime chose. Null for \
-         demonstrations.",
+        "Executions: name of the sub-policy that predicted (a primitive or feedback \
+         sub-policy of an FPS policy, a data source of a DWL one, `lwr` / `bc` for a \
+         single policy), from /policy/step. Null for demonstrations.",
+    ),
+    col(
+        "selection_probability",
+        Float64,
+        true,
+        "",
+        "Executions: probability with which that sub-policy was selected (the DWL \
+         source's p_i; 1 when selection is deterministic), when recorded. Null for \
+         demonstrations and for steps without a prediction.",
+    ),
+    col(
+        "selection_draw",
+        Float64,
+        true,
+        "",
+        "Executions of DWL policies: the uniform draw in [0, 1) of the logged seeded \
+         stream that selected the source (the run's seed is the manifest's \
+         `inputs[].selection_seed`). Null for every other kind and for demonstrations.",
+    ),
+    col(
+        "support_class",
+        Utf8,
+        true,
+        "",
+        "Executions: `black`, `dark_blue` or `light_blue`: support_distance classified \
+         by the predicting sub-policy's support statistics at run time (mu + sigma, \
+         mu + 3 sigma). Null for demonstrations and for steps without a prediction.",
     ),
     col(
         "teacher",

@@ -23,21 +23,30 @@ use lfd_rmp::GuardedOdometry;
 
 use crate::Error;
 
-/// JSON Schema of the `/policy/step` records the synthetic and fixture
-/// executions carry (the fields the converter reads).
+/// JSON Schema the recorder embeds for `/policy/step`: the fields the
+/// converter reads, a subset of the runtime's record
+/// (`lfd_log::execution::POLICY_STEP_SCHEMA_JSON`), so that the committed
+/// fixture logs do not change whenever the runtime's schema gains a field.
+/// `predicting_critique_scale` is the older name of `critique_scale`, still
+/// read (the fixture execution log uses it).
 pub const POLICY_STEP_SCHEMA_JSON: &str = r#"{
   "$schema": "https://json-schema.org/draft/2020-12/schema",
   "title": "lfd.PolicyStep",
   "type": "object",
   "properties": {
     "step": { "type": "integer" },
-    "z": { "type": "array", "items": { "type": "number" } },
+    "z": { "type": ["array", "null"], "items": { "type": "number" } },
     "a": { "type": "array", "items": { "type": "number" }, "minItems": 2, "maxItems": 2 },
-    "support_distance": { "type": "number" },
-    "predicting_point_id": { "type": "integer" },
+    "support_distance": { "type": ["number", "null"] },
+    "predicting_point_id": { "type": ["integer", "null"] },
+    "predicting_sq_distance": { "type": ["number", "null"] },
+    "critique_scale": { "type": ["number", "null"] },
+    "predicting_critique_scale": { "type": "number" },
     "sub_policy": { "type": ["string", "null"] },
-    "predicting_sq_distance": { "type": "number" },
-    "predicting_critique_scale": { "type": "number" }
+    "sub_policy_index": { "type": ["integer", "null"] },
+    "selection_probability": { "type": ["number", "null"] },
+    "selection_draw": { "type": ["number", "null"] },
+    "support_class": { "type": ["string", "null"] }
   },
   "required": ["a"]
 }
@@ -153,6 +162,17 @@ impl LogRecorder {
     pub fn episode(&mut self, time_ns: u64, ev: &EpisodeEvent) -> Result<(), Error> {
         self.writer
             .write_episode(time_ns, ev)
+            .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// A metadata record (the runtime's `lfd.run`, for example).
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        map: std::collections::BTreeMap<String, String>,
+    ) -> Result<(), Error> {
+        self.writer
+            .write_metadata(name, map)
             .map_err(|e| log_err(&self.path, e))
     }
 
@@ -291,6 +311,14 @@ pub struct SyntheticSpec {
     pub execution: bool,
     /// No frames at all in this interval (s from the start): a bus outage.
     pub outage_s: Option<(f64, f64)>,
+    /// Executions: the `policy` of the log's `lfd.run` record (a policy
+    /// summary as JSON, `{kind, sub_policies: [{name, ...}]}`), or `None`
+    /// for a log without `lfd.run` (as logs before policy kinds were).
+    /// Its sub-policy names are the ones the steps name (alternating with
+    /// the turn direction); a `dwl` kind also records a draw per step.
+    pub policy_json: Option<String>,
+    /// Executions with `policy_json`: the `lfd.run` `selection_seed`.
+    pub selection_seed: u64,
 }
 
 impl Default for SyntheticSpec {
@@ -304,6 +332,8 @@ impl Default for SyntheticSpec {
             task: "positioning".into(),
             execution: false,
             outage_s: None,
+            policy_json: None,
+            selection_seed: 0,
         }
     }
 }
@@ -323,10 +353,72 @@ pub fn synthetic_command(t_s: f64) -> [f64; 2] {
     [0.5 + 0.3 * (0.2 * t_s).sin(), 0.4 * (0.13 * t_s).sin()]
 }
 
+/// The `lfd.run` record of a synthetic execution: the keys the runtime
+/// writes (fixed values) plus `policy` and `selection_seed`.
+fn run_metadata(
+    spec: &SyntheticSpec,
+    policy_json: &str,
+) -> std::collections::BTreeMap<String, String> {
+    let mut m = std::collections::BTreeMap::new();
+    for (k, v) in [
+        ("runtime", "lfd-sim"),
+        ("iface", "can0"),
+        ("task_version", "1"),
+        ("control_config", "{}"),
+        ("limits", "{}"),
+        ("bundle_name", "synthetic.lfdb"),
+    ] {
+        m.insert(k.to_string(), v.to_string());
+    }
+    m.insert("start_time_ns".into(), spec.start_ns.to_string());
+    m.insert("task".into(), spec.task.clone());
+    m.insert("policy".into(), policy_json.to_string());
+    m.insert("selection_seed".into(), spec.selection_seed.to_string());
+    m
+}
+
+/// The sub-policy names and kind a synthetic execution's steps use.
+fn step_policy(spec: &SyntheticSpec) -> (Vec<String>, bool) {
+    let parsed: Option<serde_json::Value> = spec
+        .policy_json
+        .as_deref()
+        .and_then(|t| serde_json::from_str(t).ok());
+    let names: Vec<String> = parsed
+        .as_ref()
+        .and_then(|p| p.get("sub_policies"))
+        .and_then(serde_json::Value::as_array)
+        .map(|subs| {
+            subs.iter()
+                .filter_map(|s| s.get("name").and_then(serde_json::Value::as_str))
+                .map(str::to_string)
+                .collect()
+        })
+        .unwrap_or_default();
+    let dwl = parsed
+        .as_ref()
+        .and_then(|p| p.get("kind"))
+        .and_then(serde_json::Value::as_str)
+        == Some("dwl");
+    if names.is_empty() {
+        (vec!["left".into(), "right".into()], dwl)
+    } else {
+        (names, dwl)
+    }
+}
+
 /// Writes a log along `spec`; returns (frames, cycles) recorded.
 pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u64), Error> {
     let profile = spec.profile.clone();
     let mut rec = LogRecorder::create(path, &LogRecorder::metadata(profile.clone(), "synthetic"))?;
+    if spec.execution
+        && let Some(policy) = &spec.policy_json
+    {
+        rec.write_metadata(
+            lfd_log::execution::RUN_METADATA_NAME,
+            run_metadata(spec, policy),
+        )?;
+    }
+    let (sub_names, dwl) = step_policy(spec);
     let mut robot = KinematicRobot::new(profile.clone());
     let cycles = (spec.duration_s * 100.0).round() as u64;
     let teleop_every = ((100.0 / spec.teleop_hz).round() as u64).max(1);
@@ -378,15 +470,39 @@ pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u6
             let due = (ts * 30.0).floor() as u64;
             if due >= runtime_step {
                 runtime_step = due + 1;
+                // The fields of the runtime's record (lfd_control's
+                // StepRecord) that a drive step fills; the state is left
+                // out (the converter rebuilds it from the frames).
+                let support = 0.01 * (due % 50) as f64;
+                let k = usize::from(w < 0.0) % sub_names.len();
+                let n = sub_names.len() as f64;
                 let value = serde_json::json!({
                     "step": due,
+                    "trigger": "tick",
+                    "mode": "drive",
+                    "reason": null,
+                    "detail": null,
+                    "t_episode_s": 0.0,
+                    "last_compute_ns": 0,
+                    "state": null,
                     "z": [0.0, 0.0, 0.0],
                     "a": [v, w],
-                    "support_distance": 0.01 * (due % 50) as f64,
+                    "a_policy": [v, w],
+                    "limited": false,
+                    "support_distance": support,
+                    "nearest_point_id": (due * 7) % 900,
                     "predicting_point_id": (due * 7) % 900,
-                    "sub_policy": if w >= 0.0 { "left" } else { "right" },
-                    "predicting_sq_distance": (0.01 * (due % 50) as f64).powi(2),
-                    "predicting_critique_scale": 1.0,
+                    "predicting_sq_distance": support * support,
+                    "critique_scale": 1.0,
+                    "sub_policy": sub_names[k],
+                    "sub_policy_index": k,
+                    "selection_probability": if dwl { 1.0 / n } else { 1.0 },
+                    "selection_draw": if dwl {
+                        serde_json::json!(((due * 37) % 100) as f64 / 100.0)
+                    } else {
+                        serde_json::Value::Null
+                    },
+                    "support_class": if support < 0.2 { "black" } else if support < 0.4 { "dark_blue" } else { "light_blue" },
                 });
                 rec.policy_step(t0 + 1_000, &value)?;
             }

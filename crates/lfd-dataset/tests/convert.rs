@@ -163,6 +163,110 @@ fn executions_carry_prediction_info() {
     }
 }
 
+/// A DWL policy summary as the runtime writes it into `lfd.run`.
+const DWL_POLICY: &str = r#"{"kind":"dwl","sub_policies":[
+ {"name":"demonstration","role":{"kind":"source"},"method":"lwr","points":120,
+  "support":{"points":120,"lambda":0.04,"sigma":0.2,"empirical_std":0.01,"black_below":0.24,"light_blue_from":0.64,"strong_below":1.04}},
+ {"name":"correction","role":{"kind":"source"},"method":"lwr","points":30,
+  "support":{"points":30,"lambda":0.09,"sigma":0.3,"empirical_std":0.02,"black_below":0.39,"light_blue_from":0.99,"strong_below":1.59}}]}"#;
+
+#[test]
+fn executions_carry_the_policy_summary_seed_and_selection_of_each_step() {
+    let dir = scratch("exec-dwl");
+    let spec = SyntheticSpec {
+        execution: true,
+        policy_json: Some(DWL_POLICY.into()),
+        selection_seed: 18_446_744_073_709_551_557,
+        ..short_spec()
+    };
+    let input = log(&dir, "dwl.mcap", &spec);
+    let out = dir.join("dwl.parquet");
+    convert(&ConvertOptions::new(vec![input], "positioning", &out)).expect("converts");
+    let (manifest, rows) = read_steps(&out).expect("reads");
+    let want: serde_json::Value = serde_json::from_str(DWL_POLICY).expect("json");
+    assert_eq!(manifest.inputs[0].policy.as_ref(), Some(&want));
+    assert_eq!(
+        manifest.inputs[0].selection_seed,
+        Some(18_446_744_073_709_551_557)
+    );
+    let predicted: Vec<_> = rows
+        .iter()
+        .filter(|r| r.support_distance.is_some())
+        .collect();
+    assert!(predicted.len() >= 240, "{}", predicted.len());
+    for r in &predicted {
+        assert!(matches!(
+            r.sub_policy.as_deref(),
+            Some("demonstration" | "correction")
+        ));
+        assert_eq!(r.selection_probability, Some(0.5));
+        let draw = r.selection_draw.expect("a dwl step records its draw");
+        assert!((0.0..1.0).contains(&draw), "{draw}");
+        let d = r.support_distance.expect("d");
+        let want = if d < 0.2 {
+            "black"
+        } else if d < 0.4 {
+            "dark_blue"
+        } else {
+            "light_blue"
+        };
+        assert_eq!(r.support_class.as_deref(), Some(want));
+    }
+    // Grouped by episode, each execution knows its log's policy kind.
+    let episodes = lfd_dataset::episode_rows(&manifest, rows).expect("groups");
+    assert_eq!(episodes.len(), 2);
+    for e in &episodes {
+        assert_eq!(e.policy_kind(), Some("dwl"));
+        assert_eq!(e.selection_seed, Some(18_446_744_073_709_551_557));
+    }
+    // The footer manifest holds the summary verbatim.
+    let m = read_manifest(&out).expect("manifest");
+    assert_eq!(m.inputs[0].policy.as_ref(), Some(&want));
+}
+
+#[test]
+fn an_execution_log_without_the_policy_converts_with_nulls() {
+    let dir = scratch("exec-old");
+    let spec = SyntheticSpec {
+        execution: true,
+        ..short_spec()
+    };
+    let out = dir.join("old.parquet");
+    let input = log(&dir, "old.mcap", &spec);
+    convert(&ConvertOptions::new(vec![input], "positioning", &out)).expect("converts");
+    let (manifest, rows) = read_steps(&out).expect("reads");
+    assert_eq!(manifest.inputs[0].policy, None);
+    assert_eq!(manifest.inputs[0].selection_seed, None);
+    // The manifest JSON of such a log has no `policy` key at all (old
+    // readers with deny_unknown_fields still read it).
+    assert!(!manifest.to_json().contains("\"policy\""));
+    assert!(rows.iter().all(|r| r.selection_draw.is_none()));
+    let episodes = lfd_dataset::episode_rows(&manifest, rows).expect("groups");
+    assert!(episodes.iter().all(|e| e.policy_kind().is_none()));
+}
+
+#[test]
+fn a_policy_that_is_not_json_is_refused_naming_the_log_and_key() {
+    let dir = scratch("exec-badpolicy");
+    for (policy, key) in [("{not json", "policy"), ("[1, 2]", "policy")] {
+        let spec = SyntheticSpec {
+            execution: true,
+            policy_json: Some(policy.into()),
+            ..short_spec()
+        };
+        let input = log(&dir, "bad.mcap", &spec);
+        let out = dir.join("bad.parquet");
+        let e =
+            convert(&ConvertOptions::new(vec![input], "positioning", &out)).expect_err("refused");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("bad.mcap") && msg.contains(&format!("`lfd.run` metadata `{key}`")),
+            "{msg}"
+        );
+        assert!(!out.exists());
+    }
+}
+
 #[test]
 fn an_outage_splits_the_episode_and_is_reported() {
     let dir = scratch("outage");

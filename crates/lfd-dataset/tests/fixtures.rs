@@ -239,6 +239,8 @@ fn write_exec_log(path: &Path) {
                 "predicting_sq_distance": support * support,
                 "predicting_critique_scale": 1.0 + 0.1 * (step % 3) as f64,
                 "sub_policy": if w >= 0.0 { "left" } else { "right" },
+                "selection_probability": 1.0,
+                "support_class": if support < 0.05 { "black" } else { "dark_blue" },
             });
             rec.policy_step(t_ns + 30_000, &value).expect("policy step");
             step += 1;
@@ -450,6 +452,10 @@ fn execution_fixture_carries_the_runtime_records() {
         assert!((r.predicting_sq_distance.expect("sq") - sd * sd).abs() < 1e-12);
         assert!(r.critique_scale.expect("m") >= 1.0);
         assert!(r.predicting_point_id.expect("id") < 900);
+        assert_eq!(r.selection_probability, Some(1.0));
+        assert_eq!(r.selection_draw, None);
+        let class = if sd < 0.05 { "black" } else { "dark_blue" };
+        assert_eq!(r.support_class.as_deref(), Some(class));
     }
     // The controller brings the robot near its goal.
     let last = rows.last().expect("rows");

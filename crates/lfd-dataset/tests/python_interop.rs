@@ -96,6 +96,9 @@ fn row_json(r: &StepRecord) -> Value {
         "predicting_sq_distance": r.predicting_sq_distance,
         "critique_scale": r.critique_scale,
         "sub_policy": r.sub_policy,
+        "selection_probability": r.selection_probability,
+        "selection_draw": r.selection_draw,
+        "support_class": r.support_class,
         "teacher": r.teacher,
         "primitive": r.primitive,
     })

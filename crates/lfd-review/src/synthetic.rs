@@ -104,6 +104,9 @@ pub fn write_execution(path: &Path, points: usize) -> Result<String, Error> {
                 predicting_sq_distance: Some(d * d),
                 critique_scale: Some(1.0),
                 sub_policy: Some(if a[1] >= 0.0 { "left" } else { "right" }.to_owned()),
+                selection_probability: Some(1.0),
+                selection_draw: None,
+                support_class: None,
             }),
         };
         writer.push(0, &episode, &step, &z)?;
@@ -155,6 +158,8 @@ pub fn write_execution(path: &Path, points: usize) -> Result<String, Error> {
             recorded_git_hash: "synthetic".to_owned(),
             complete: true,
             records_read: 0,
+            policy: None,
+            selection_seed: None,
         }],
         rows: points as u64,
         episodes: 1,
