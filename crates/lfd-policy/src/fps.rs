@@ -47,8 +47,8 @@ impl FpsSelector {
         Ok(())
     }
 
-    /// Chosen index, per-dataset scores and the chosen dataset's nearest
-    /// point `(index, squared distance)` for scaled query `u`. Scores are
+    /// Chosen index and the chosen dataset's nearest point `(index,
+    /// squared distance)` for scaled query `u`. Scores (see `choose`) are
     /// relative: all are multiplied by `exp(d_min^2 / h^2)`, with `d_min`
     /// the distance to the nearest point of any dataset, so they never
     /// underflow together.
@@ -56,7 +56,7 @@ impl FpsSelector {
         &self,
         indices: &[&PointIndex],
         u: &[f64],
-    ) -> Result<(usize, Vec<f64>, Option<(usize, f64)>), Error> {
+    ) -> Result<(usize, Option<(usize, f64)>), Error> {
         let mut nearest: Vec<Vec<(usize, f64)>> = Vec::with_capacity(indices.len());
         let mut scratch = Vec::with_capacity(self.k);
         for index in indices {
@@ -68,10 +68,10 @@ impl FpsSelector {
             .iter()
             .map(|f| f.iter().map(|(_, d)| *d).collect())
             .collect();
-        let (best, scores) = choose(&sq, self.bandwidth).ok_or_else(|| Error::EmptyDataset {
+        let (best, _) = choose(&sq, self.bandwidth).ok_or_else(|| Error::EmptyDataset {
             what: "FPS selection (every sub-policy dataset is empty)".into(),
         })?;
-        Ok((best, scores, nearest[best].first().copied()))
+        Ok((best, nearest[best].first().copied()))
     }
 }
 

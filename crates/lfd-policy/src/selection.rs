@@ -37,7 +37,7 @@ impl Policy {
                 nearest: None,
             }),
             Selector::Fps(f) => {
-                let (index, _, nearest) = f.select(&indices(), u)?;
+                let (index, nearest) = f.select(&indices(), u)?;
                 Ok(Selection {
                     index,
                     probability: None,
