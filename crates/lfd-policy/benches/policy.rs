@@ -9,17 +9,24 @@
 //!
 //! Datasets: 15,000 points in 6-D (synthetic trajectories; the thesis's
 //! largest set had 14,657 points) and 900 points in 3-D (synthetic
-//! positioning demonstrations: 9 demonstrations of 100 steps). Writes the
-//! datasets, queries, predictions and figures under `target/lfd-bench/`.
+//! positioning demonstrations: 9 demonstrations of 100 steps). On each, one
+//! policy of every kind (lwr, bc, fps, dwl) over the same points is timed
+//! through `Policy::predict` (`predict_sampled` for dwl, as the robot runs
+//! it) against `Policy::predict_exact`, its brute-force version, selection
+//! included, in the same run. Writes the datasets, queries, predictions and
+//! figures under `target/lfd-bench/`.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use lfd_policy::synthetic::{positioning_demonstrations, queries_near, trajectory_dataset};
+use lfd_policy::synthetic::{
+    SplitMix64, positioning_demonstrations, queries_near, trajectory_dataset,
+};
 use lfd_policy::{
-    BcPolicy, BundleCheck, BundleInfo, Dataset, KernelScales, LwrPolicy, Policy, PolicyBundle,
-    Selector, SubPolicy, SubPolicyRole, SupportReport, default_bandwidth_grid, loocv, loocv_naive,
+    BcPolicy, BundleCheck, BundleInfo, Dataset, DwlParams, DwlSelector, FpsSelector, KernelScales,
+    LwrPolicy, PointMeta, Policy, PolicyBundle, Prediction, Selector, SourceKind, SubPolicy,
+    SubPolicyRole, SupportReport, default_bandwidth_grid, loocv, loocv_naive, tune_fps_bandwidth,
 };
 use lfd_task::{Positioning, Task, TrajectoryFollowing};
 use serde_json::json;
@@ -39,7 +46,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// Per-call latencies in microseconds, sorted.
-fn latencies_us(queries: &[Vec<f64>], mut f: impl FnMut(&[f64])) -> Vec<f64> {
+fn latencies_us<T>(queries: &[T], mut f: impl FnMut(&T)) -> Vec<f64> {
     // Warm-up pass.
     for q in queries.iter().take(200) {
         f(q);
@@ -83,6 +90,7 @@ fn bench_dataset(
     task: &dyn Task,
     data: Dataset,
     naive_points: usize,
+    group_len: u64,
     out_dir: &Path,
     report: &mut Report,
 ) -> serde_json::Value {
@@ -223,6 +231,8 @@ fn bench_dataset(
         "-",
     );
 
+    let kinds = bench_kinds(name, task, &data, &scales, h, group_len, &queries, report);
+
     // Bundle: load (checksum, manifest, tree build) plus the first prediction.
     let bundle_policy = Policy::new(
         task,
@@ -311,6 +321,7 @@ fn bench_dataset(
             "loocv_prefix_mse": cv_small.candidates.iter().map(|c| c.mse).collect::<Vec<_>>(),
             "support_s": t_support,
         },
+        "kinds": kinds,
     });
     write_atomically(
         &base.with_extension("json"),
@@ -319,6 +330,238 @@ fn bench_dataset(
             .as_bytes(),
     );
     meta
+}
+
+/// The points of `data` whose group (`id / group_len`: one trajectory or
+/// demonstration) passes `keep`, re-tagged with `source`.
+fn subset(
+    data: &Dataset,
+    group_len: u64,
+    source: SourceKind,
+    keep: impl Fn(u64) -> bool,
+) -> Dataset {
+    let mut out = Dataset::new(data.obs_dim(), data.action_dim()).expect("dims");
+    for i in 0..data.len() {
+        let m = data.meta(i);
+        if keep(m.id / group_len) {
+            let meta = PointMeta {
+                source,
+                ..m.clone()
+            };
+            out.push(meta, data.observation(i), data.action(i))
+                .expect("valid point");
+        }
+    }
+    out
+}
+
+/// One policy of each kind over the same points (split into primitives and
+/// feedback sets for FPS, into three sources for DWL), each timed through
+/// `Policy::predict` against `Policy::predict_exact` (brute force over every
+/// point, selection included) in the same run.
+#[allow(clippy::too_many_arguments)]
+fn bench_kinds(
+    name: &str,
+    task: &dyn Task,
+    data: &Dataset,
+    scales: &KernelScales,
+    h: f64,
+    group_len: u64,
+    queries: &[Vec<f64>],
+    report: &mut Report,
+) -> serde_json::Value {
+    let n = data.len();
+    let lwr = |d: Dataset| LwrPolicy::fit_with_scales(d, scales.clone(), h).expect("fit");
+    let mut policies: Vec<(&str, String, Policy)> = Vec::new();
+
+    let single = |s: SubPolicy| Policy::new(task, vec![s], Selector::Single).expect("policy");
+    policies.push((
+        "lwr",
+        format!("{n} points"),
+        single(SubPolicy::lwr(
+            "lwr",
+            SubPolicyRole::Single,
+            lwr(data.clone()),
+        )),
+    ));
+
+    let mut critiqued = data.clone();
+    for i in (0..n).step_by(7) {
+        let id = critiqued.meta(i).id;
+        critiqued
+            .set_critique_scale(id, 1.0 + (i % 13) as f64 * 3.0)
+            .expect("valid");
+    }
+    let raised = critiqued
+        .metas()
+        .iter()
+        .filter(|m| m.critique_scale > 1.0)
+        .count();
+    policies.push((
+        "bc",
+        format!("{n} points, {raised} with critique scale > 1"),
+        single(SubPolicy::bc(
+            "bc",
+            SubPolicyRole::Single,
+            BcPolicy::fit_with_scales(critiqued, scales.clone()).expect("fit"),
+        )),
+    ));
+
+    // FPS: two primitives (alternate trajectories), each with a feedback set
+    // (every fifth trajectory).
+    let demo = SourceKind::Demonstration;
+    let parts = [
+        subset(data, group_len, demo, |g| g % 2 == 0 && g % 5 != 4),
+        subset(data, group_len, demo, |g| g % 2 == 1 && g % 5 != 4),
+        subset(data, group_len, SourceKind::Correction, |g| {
+            g % 2 == 0 && g % 5 == 4
+        }),
+        subset(data, group_len, SourceKind::Correction, |g| {
+            g % 2 == 1 && g % 5 == 4
+        }),
+    ];
+    let refs: Vec<&Dataset> = parts.iter().collect();
+    let tuning =
+        tune_fps_bandwidth(&refs, scales, &[h / 4.0, h / 2.0, h, 2.0 * h], 10).expect("FPS tuning");
+    let sizes: Vec<String> = parts.iter().map(|p| p.len().to_string()).collect();
+    let roles = [
+        ("p0", SubPolicyRole::Primitive { feedback: Some(2) }),
+        ("p1", SubPolicyRole::Primitive { feedback: Some(3) }),
+        ("p0.feedback", SubPolicyRole::Feedback { primitive: 0 }),
+        ("p1.feedback", SubPolicyRole::Feedback { primitive: 1 }),
+    ];
+    let subs = parts
+        .iter()
+        .zip(roles)
+        .map(|(p, (sub, role))| SubPolicy::lwr(sub, role, lwr(p.clone())))
+        .collect();
+    policies.push((
+        "fps",
+        format!(
+            "primitives + feedback sets of {} points, selection h = {:.4}",
+            sizes.join(" + "),
+            tuning.best_bandwidth
+        ),
+        Policy::new(
+            task,
+            subs,
+            Selector::Fps(FpsSelector::new(tuning.best_bandwidth).expect("h")),
+        )
+        .expect("policy"),
+    ));
+
+    // DWL: three sources with unequal weights.
+    let sources = [
+        subset(data, group_len, demo, |g| g % 5 < 3),
+        subset(data, group_len, SourceKind::PositiveCredit, |g| g % 5 == 3),
+        subset(data, group_len, SourceKind::Correction, |g| g % 5 == 4),
+    ];
+    let sizes: Vec<String> = sources.iter().map(|p| p.len().to_string()).collect();
+    let log_weights = vec![0.0, -0.4, -1.2];
+    let subs = sources
+        .iter()
+        .zip(["demonstration", "positive_credit", "correction"])
+        .map(|(p, sub)| SubPolicy::lwr(sub, SubPolicyRole::Source, lwr(p.clone())))
+        .collect();
+    let mut dwl = DwlSelector::new(3, DwlParams::new(h)).expect("dwl");
+    dwl.log_weights = log_weights.clone();
+    policies.push((
+        "dwl",
+        format!(
+            "sources of {} points, log weights {log_weights:?}",
+            sizes.join(" + ")
+        ),
+        Policy::new(task, subs, Selector::Dwl(dwl)).expect("policy"),
+    ));
+
+    let ranges = data.action_ranges();
+    let mut rng = SplitMix64::new(23);
+    let draws: Vec<f64> = queries.iter().map(|_| rng.uniform()).collect();
+    let mut out = serde_json::Map::new();
+    for (kind, what, policy) in &policies {
+        assert_eq!(policy.kind().as_str(), *kind);
+        // DWL is timed as it runs on the robot: sampled, one draw per step.
+        let draw = |k: usize| (*kind == "dwl").then(|| draws[k]);
+        let run = |k: usize| -> Prediction {
+            match draw(k) {
+                Some(d) => policy.predict_sampled(black_box(&queries[k]), d),
+                None => policy.predict(black_box(&queries[k])),
+            }
+            .expect("ok")
+        };
+        let idx: Vec<usize> = (0..queries.len()).collect();
+        let tree = latencies_us(&idx, |&k| {
+            black_box(run(k));
+        });
+        let brute = latencies_us(&idx[..BRUTE_QUERIES], |&k| {
+            black_box(
+                policy
+                    .predict_exact(black_box(&queries[k]), draw(k))
+                    .expect("ok"),
+            );
+        });
+        let mut max_dev: f64 = 0.0;
+        let mut identical = 0usize;
+        let mut same_sub = 0usize;
+        let mut deterministic_dev: f64 = 0.0;
+        for (k, q) in queries.iter().enumerate() {
+            let a = run(k);
+            let b = policy.predict_exact(q, draw(k)).expect("ok");
+            identical += usize::from(a == b);
+            same_sub += usize::from(a.sub_policy_index == b.sub_policy_index);
+            for ((x, y), r) in a.action.iter().zip(&b.action).zip(&ranges) {
+                max_dev = max_dev.max((x - y).abs() / r);
+            }
+            if *kind == "dwl" {
+                let a = policy.predict(q).expect("ok");
+                let b = policy.predict_exact(q, None).expect("ok");
+                for ((x, y), r) in a.action.iter().zip(&b.action).zip(&ranges) {
+                    deterministic_dev = deterministic_dev.max((x - y).abs() / r);
+                }
+            }
+        }
+        let median = percentile(&tree, 0.5);
+        let p99 = percentile(&tree, 0.99);
+        let brute_median = percentile(&brute, 0.5);
+        let agreement = if *kind == "bc" {
+            format!("identical to brute force: {identical}/{}", queries.len())
+        } else {
+            format!(
+                "max deviation {max_dev:.1e} of action range, same sub-policy {same_sub}/{}",
+                queries.len()
+            )
+        };
+        report.row(
+            &format!(
+                "{name}: {kind} Policy::predict{} ({what})",
+                if *kind == "dwl" { "_sampled" } else { "" }
+            ),
+            format!("median {median:.2} us, p99 {p99:.2} us"),
+            format!("brute-force exact median {brute_median:.1} us"),
+            format!("{:.0}x ({agreement})", brute_median / median),
+            if *kind == "bc" {
+                "median <= 20 us; identical"
+            } else {
+                "median <= 20 us; <= 1e-6"
+            },
+        );
+        out.insert(
+            (*kind).to_owned(),
+            json!({
+                "what": what,
+                "median_us": median,
+                "p99_us": p99,
+                "brute_median_us": brute_median,
+                "ratio": brute_median / median,
+                "max_deviation": max_dev,
+                "deterministic_max_deviation": deterministic_dev,
+                "identical": identical,
+                "same_sub_policy": same_sub,
+                "queries": queries.len(),
+            }),
+        );
+    }
+    serde_json::Value::Object(out)
 }
 
 fn main() {
@@ -334,7 +577,7 @@ fn main() {
     // yet, so it is bundled under a 6-D stand-in spec: see `six_d_task`.
     let six = six_d_task::SixD;
     let _ = &trajectory;
-    bench_dataset("d15k-6d", &six, big, 3000, &out_dir, &mut report);
+    bench_dataset("d15k-6d", &six, big, 3000, 300, &out_dir, &mut report);
     let positioning = Positioning::new();
     let goals = [
         (2.2, 1.5, 0.8),
@@ -348,7 +591,15 @@ fn main() {
         (1.2, 2.0, 2.0),
     ];
     let small = positioning_demonstrations(&positioning, &goals, 100, 5).expect("demos");
-    bench_dataset("d900-3d", &positioning, small, 900, &out_dir, &mut report);
+    bench_dataset(
+        "d900-3d",
+        &positioning,
+        small,
+        900,
+        100,
+        &out_dir,
+        &mut report,
+    );
     write_atomically(
         &out_dir.join("rust-report.md"),
         (report.lines.join("\n") + "\n").as_bytes(),
