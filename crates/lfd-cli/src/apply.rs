@@ -16,7 +16,12 @@ Demonstration episodes become demonstration points; each annotation is applied t
 names (by log SHA-256 and episode), in the order given: critiques raise critique scales, credit and \
 operators add points, each recording the annotation and item that made it. Any bad annotation \
 (unknown operator, segment outside the execution, a log no dataset holds, the same annotation \
-twice) is an error naming the file and line, and nothing is written.")]
+twice) is an error naming the file and line, and nothing is written.\n\n\
+Policy kinds: feedback is routed for --policy (default: the kind that ran the annotated \
+executions, else lwr). lwr, fps and dwl use corrections and credit, bc uses critiques; an item \
+that the execution's kind or the training set's kind cannot use is refused. fps puts each point \
+in the dataset of the sub-policy that predicted its step, or in that primitive's feedback dataset \
+when the prediction was weakly supported; dwl puts it in its source's dataset.")]
 pub struct ApplyArgs {
     /// Steps datasets (from `lfd convert`): demonstrations and the executions
     /// annotated. A fleet directory (`lfd convert --out-dir`) stands for its
@@ -42,6 +47,13 @@ pub struct ApplyArgs {
     /// An operator-set file (TOML) instead of a shipped set.
     #[arg(long, value_name = "FILE")]
     pub operators: Option<PathBuf>,
+    /// Policy kind to route the feedback for: lwr, bc, fps or dwl.
+    #[arg(long, value_name = "KIND")]
+    pub policy: Option<lfd_policy::PolicyKind>,
+    /// Binary Critiquing's kappa: a critiqued step raises its predicting
+    /// point's scale by kappa / l_t (default 0.1, thesis Algorithm 2).
+    #[arg(long, value_name = "KAPPA")]
+    pub kappa: Option<f64>,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -98,6 +110,8 @@ pub fn run(args: ApplyArgs) -> anyhow::Result<Exit> {
         annotations: args.annotations,
         task: args.task,
         operators,
+        policy: args.policy,
+        kappa: args.kappa,
         out: args.out,
     })?;
     crate::stdout::print_report(&report, args.json)?;

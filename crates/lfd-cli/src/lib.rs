@@ -19,6 +19,7 @@
 pub mod apply;
 pub mod convert;
 pub mod dataset;
+pub mod dwl;
 pub mod eval;
 pub mod export;
 pub mod fit;
@@ -111,6 +112,8 @@ pub enum Command {
     Export(export::ExportArgs),
     /// Run a bundle on a seeded test set in the simulator.
     Eval(eval::EvalArgs),
+    /// Demonstration Weight Learning: update a dwl bundle's source weights.
+    Dwl(dwl::DwlArgs),
     /// Run declarative pipelines (the simulated studies).
     Pipeline(pipeline::PipelineArgs),
     /// Serve the review page for an execution: select segments, give feedback.
@@ -137,6 +140,9 @@ impl Cli {
             Command::Fit(args) => args.json,
             Command::Export(args) => args.json,
             Command::Eval(args) => args.json,
+            Command::Dwl(args) => match &args.command {
+                dwl::DwlCommand::Update { json, .. } => *json,
+            },
             Command::Pipeline(_) | Command::Review(_) => false,
         }
     }
@@ -196,6 +202,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Fit(args) => fit::run(args),
         Command::Export(args) => export::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Dwl(args) => dwl::run(args),
         Command::Pipeline(args) => pipeline::run(args),
         Command::Review(args) => review::run(args),
     }

@@ -57,7 +57,8 @@ pub use operators::{
     constrain_action,
 };
 pub use routing::{
-    DWL_CORRECTION, DWL_DEMONSTRATION, DWL_POSITIVE_CREDIT, DwlSource, FpsRouter, FpsSubPolicy,
+    DWL_CORRECTION, DWL_DEMONSTRATION, DWL_POSITIVE_CREDIT, DwlSource, FPS_FEEDBACK_PREFIX,
+    FpsRouter, FpsSubPolicy, fps_feedback_name,
 };
 pub use shipped::{
     SHIPPED_OPERATOR_SETS, ShippedOperatorSet, default_operator_set, default_operator_set_name,

@@ -2,7 +2,7 @@
 //! routing (thesis 6.1.3.2; ALGORITHMS section 8) and DWL sources (thesis
 //! 7.1; ALGORITHMS section 9).
 
-use lfd_policy::{SourceKind, SubPolicyRole, SupportStats, fps_route};
+use lfd_policy::{PolicySummary, SourceKind, SubPolicyRole, SupportStats, fps_route};
 
 use crate::Error;
 use crate::apply::NewPoint;
@@ -42,6 +42,42 @@ impl FpsRouter {
             roles,
             supports,
         }
+    }
+
+    /// A router over the sub-policies of a running policy, as its
+    /// execution log recorded them.
+    pub fn from_summary(summary: &PolicySummary) -> Self {
+        Self::new(
+            summary
+                .sub_policies
+                .iter()
+                .map(|s| FpsSubPolicy {
+                    name: s.name.clone(),
+                    role: s.role,
+                    support: s.support,
+                })
+                .collect(),
+        )
+    }
+
+    /// Name of the dataset `point` goes to. As [`Self::route`], except that
+    /// a weakly supported point predicted by a primitive that has no
+    /// feedback sub-policy yet goes to the one it will have:
+    /// [`fps_feedback_name`] of the primitive (phase 2 begins with an empty
+    /// feedback dataset per primitive, thesis 6.1.3; an empty dataset cannot
+    /// be a sub-policy, so it is created by its first point).
+    pub fn route_name(&self, point: &NewPoint) -> Result<String, Error> {
+        let index = self.route(point)?;
+        let sub = &self.subs[index];
+        let weak = point
+            .origin
+            .prediction
+            .as_ref()
+            .is_some_and(|p| !sub.support.is_strongly_supported(p.support_distance));
+        Ok(match sub.role {
+            SubPolicyRole::Primitive { feedback: None } if weak => fps_feedback_name(&sub.name),
+            _ => sub.name.clone(),
+        })
     }
 
     /// The sub-policies.
@@ -93,6 +129,14 @@ impl FpsRouter {
         points.iter().map(|p| self.route(p)).collect()
     }
 }
+
+/// Name of the FPS feedback sub-policy of a primitive: `feedback:<primitive>`.
+pub fn fps_feedback_name(primitive: &str) -> String {
+    format!("{FPS_FEEDBACK_PREFIX}{primitive}")
+}
+
+/// Prefix of an FPS feedback sub-policy's name.
+pub const FPS_FEEDBACK_PREFIX: &str = "feedback:";
 
 /// Sub-policy name of the demonstration source in DWL.
 pub const DWL_DEMONSTRATION: &str = "demo";

@@ -11,6 +11,14 @@
 //! dataset holds, an operator on a dimension the task lacks, the same
 //! annotation twice) is an error naming the file and line, and no output
 //! appears. The same inputs give a byte-identical training set.
+//!
+//! Feedback is routed for a policy kind ([`crate::kinds`]): the one asked
+//! for (`--policy`), else the kind of the policy that ran the annotated
+//! executions when they agree, else `lwr`. Each execution's kind and
+//! sub-policies come from its steps dataset (the log's `lfd.run` metadata,
+//! carried by the converter); an item that the execution's kind or the
+//! training set's kind cannot use is refused, naming the file, the item and
+//! the kinds that would use it.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -21,12 +29,13 @@ use lfd_feedback::{
     SHIPPED_OPERATOR_SETS, default_operator_set, default_operator_set_name, demonstration_point_id,
     shipped_operator_set,
 };
-use lfd_policy::{Dataset, PointMeta, SourceKind};
+use lfd_policy::{CritiqueParams, Dataset, PointMeta, PolicyKind, PolicySummary, SourceKind};
 use lfd_task::{Task, TaskContext, task_by_name};
 use serde::Serialize;
 
 use crate::Error;
 use crate::files::{file_name, line_of_key, read_text, sha256_bytes, sha256_file};
+use crate::kinds::check_annotation_kinds;
 use crate::trainset::{
     AnnotationInput, AnnotationOrigin, InputFile, OperatorSetRecord, PointOrigin, TrainingSet,
     new_manifest,
@@ -55,6 +64,11 @@ pub struct ApplyOptions {
     pub task: Option<String>,
     /// Operator set.
     pub operators: OperatorChoice,
+    /// The policy kind to route feedback for; `None`: the annotated
+    /// executions' kind when they agree, else `lwr`.
+    pub policy: Option<PolicyKind>,
+    /// Binary Critiquing's `kappa` (default 0.1, thesis Algorithm 2).
+    pub kappa: Option<f64>,
     /// Training set to write.
     pub out: PathBuf,
 }
@@ -80,6 +94,8 @@ pub struct ApplyReport {
     pub annotations: Vec<AnnotationInput>,
     /// Points whose critique scale is above 1.
     pub critiqued_points: u64,
+    /// The policy kind the feedback was routed for.
+    pub policy: PolicyKind,
 }
 
 /// One episode of one dataset (its index in the inputs, and its rows).
@@ -103,9 +119,10 @@ fn u64_of(v: i64) -> u64 {
 fn read_episodes(
     paths: &[PathBuf],
     task: &dyn Task,
-) -> Result<(Vec<DatasetEpisode>, Vec<InputFile>), Error> {
+) -> Result<(Vec<DatasetEpisode>, Vec<InputFile>, ExecutionPolicies), Error> {
     let mut episodes: Vec<DatasetEpisode> = Vec::new();
     let mut inputs = Vec::new();
+    let mut policies = ExecutionPolicies::new();
     let mut seen: BTreeMap<(String, u64), usize> = BTreeMap::new();
     for (di, path) in paths.iter().enumerate() {
         let (manifest, rows) = read_steps(path)?;
@@ -125,6 +142,17 @@ fn read_episodes(
             name: file_name(path),
             sha256: sha256_file(path)?,
         });
+        for log in &manifest.inputs {
+            if let Some(v) = &log.policy {
+                let summary: PolicySummary = serde_json::from_value(v.clone()).map_err(|e| {
+                    Error::bad(
+                        path,
+                        format!("log {}: its recorded policy does not parse: {e}", log.name),
+                    )
+                })?;
+                policies.insert(log.sha256.to_ascii_lowercase(), (path.clone(), summary));
+            }
+        }
         for episode in episode_rows(&manifest, rows).map_err(|reason| Error::bad(path, reason))? {
             let key = (episode.log_sha256.clone(), episode.episode_id);
             if let Some(&other) = seen.get(&key) {
@@ -145,7 +173,18 @@ fn read_episodes(
             });
         }
     }
-    Ok((episodes, inputs))
+    Ok((episodes, inputs, policies))
+}
+
+/// Per execution log (by SHA-256): the dataset that said so and the policy
+/// that ran it. A log missing here was run by an `lwr` policy (logs from
+/// before policy kinds) or is a demonstration.
+type ExecutionPolicies = BTreeMap<String, (PathBuf, PolicySummary)>;
+
+fn kind_of_log(policies: &ExecutionPolicies, log_sha256: &str) -> PolicyKind {
+    policies
+        .get(&log_sha256.to_ascii_lowercase())
+        .map_or(PolicyKind::Lwr, |(_, s)| s.kind)
 }
 
 fn trace_of(e: &EpisodeRows) -> ExecutionTrace {
@@ -244,7 +283,7 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
         path: first.clone(),
         source,
     })?;
-    let (episodes, dataset_inputs) = read_episodes(&opts.datasets, task.as_ref())?;
+    let (episodes, dataset_inputs, policies) = read_episodes(&opts.datasets, task.as_ref())?;
     let (operators, operator_record) = operator_set(&opts.operators, task.as_ref())?;
 
     // Demonstration points first, in dataset and row order.
@@ -277,6 +316,7 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
                     episode_id: e.episode_id,
                     step_index: step,
                     annotation: None,
+                    sub_policy: None,
                 });
             }
         } else {
@@ -336,6 +376,23 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
         };
         files.push((file, index));
     }
+    let execution_kinds: Vec<PolicyKind> = files
+        .iter()
+        .map(|(f, _)| kind_of_log(&policies, &f.annotation().execution.log_sha256))
+        .collect();
+    let set_kind = match opts.policy {
+        Some(k) => k,
+        None => match execution_kinds.first() {
+            Some(k) if execution_kinds.iter().all(|e| e == k) => *k,
+            _ => PolicyKind::Lwr,
+        },
+    };
+    for ((file, _), (exec_kind, path)) in files
+        .iter()
+        .zip(execution_kinds.iter().zip(&opts.annotations))
+    {
+        check_annotation_kinds(file, &path.display().to_string(), *exec_kind, set_kind)?;
+    }
     let mut session = FeedbackSession::new(
         task_by_name(&task_name).map_err(|source| Error::Task {
             path: first.clone(),
@@ -343,11 +400,18 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
         })?,
         operators,
     )?;
+    if let Some(kappa) = opts.kappa {
+        session = session.with_critique_params(CritiqueParams {
+            kappa,
+            ..CritiqueParams::default()
+        })?;
+    }
     let inputs: Vec<(&AnnotationFile, &ExecutionTrace)> =
         files.iter().map(|(f, i)| (f, &trace_list[*i])).collect();
     let batches = session.apply_all(&inputs)?;
 
     let mut manifest = new_manifest(task.as_ref());
+    manifest.policy_kind = set_kind;
     manifest.operator_set = operator_record;
     manifest.datasets = dataset_inputs;
     for (batch, path) in batches.iter().zip(&opts.annotations) {
@@ -355,7 +419,8 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
             path: path.clone(),
             reason: format!("{e} (was the execution run by a policy fitted on these datasets?)"),
         })?;
-        for p in &batch.points {
+        let routes = fps_routes(set_kind, &policies, batch, path)?;
+        for (p, sub_policy) in batch.points.iter().zip(routes) {
             origins.push(PointOrigin {
                 log_sha256: batch.log_sha256.clone(),
                 episode_id: batch.episode_id,
@@ -368,6 +433,7 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
                     operator: p.origin.operator.clone(),
                     param: p.origin.param.clone(),
                 }),
+                sub_policy,
             });
         }
         manifest.annotations.push(AnnotationInput {
@@ -397,8 +463,51 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
         executions: trace_list.len() as u64,
         annotations: set.manifest.annotations.clone(),
         critiqued_points: set.manifest.critiqued_points,
+        policy: set_kind,
     };
     Ok((set, report))
+}
+
+/// For an `fps` training set, the dataset each of the batch's points goes
+/// to: on an `fps` execution by [`lfd_feedback::FpsRouter`]; on an
+/// execution of one primitive's own policy (phase 1, thesis 6.1.2), that
+/// primitive. Other kinds route by source kind at fit time: all `None`.
+fn fps_routes(
+    set_kind: PolicyKind,
+    policies: &ExecutionPolicies,
+    batch: &lfd_feedback::FeedbackBatch,
+    path: &std::path::Path,
+) -> Result<Vec<Option<String>>, Error> {
+    if set_kind != PolicyKind::Fps {
+        return Ok(vec![None; batch.points.len()]);
+    }
+    let summary = policies.get(&batch.log_sha256.to_ascii_lowercase());
+    match summary {
+        Some((_, s)) if s.kind == PolicyKind::Fps => {
+            let router = lfd_feedback::FpsRouter::from_summary(s);
+            batch
+                .points
+                .iter()
+                .map(|p| router.route_name(p).map(Some).map_err(Error::from))
+                .collect()
+        }
+        _ => batch
+            .points
+            .iter()
+            .map(|p| match &p.primitive {
+                Some(prim) => Ok(Some(prim.clone())),
+                None => Err(Error::AnnotationTarget {
+                    at: format!("{}:{}", path.display(), p.origin.item_line),
+                    reason: format!(
+                        "item {} adds points to an `fps` training set from an execution that \
+                         was neither run by an `fps` policy nor labelled with a primitive \
+                         (`lfd-run --primitive NAME`): no dataset to route them to",
+                        p.origin.item_index
+                    ),
+                }),
+            })
+            .collect(),
+    }
 }
 
 /// Runs `apply`: builds the training set and writes it (temporary name,

@@ -1,4 +1,5 @@
-//! `export`: a training set and its fit to a policy bundle (`.lfdb`).
+//! `export`: a training set and its fit to a policy bundle (`.lfdb`) of
+//! the fit's policy kind ([`crate::kinds::policy_from_fit`]).
 //!
 //! The bundle's provenance lists the training set, the fit report, every
 //! steps dataset and every annotation the training set was made from, each
@@ -7,21 +8,17 @@
 
 use std::path::{Path, PathBuf};
 
-use lfd_policy::{
-    BundleInfo, Policy, PolicyBundle, ProvenanceEntry, Selector, SubPolicy, SubPolicyRole,
-};
+use lfd_policy::{BundleInfo, PolicyBundle, PolicyKind, ProvenanceEntry};
 use lfd_task::task_by_name;
 use serde::Serialize;
 
 use crate::files::{
     check_output, file_name, read_bytes, sha256_bytes, sha256_file, write_atomically,
 };
-use crate::fit::{lwr_from_fit, read_fit};
+use crate::fit::read_fit;
+use crate::kinds::policy_from_fit;
 use crate::trainset::TrainingSet;
 use crate::{Error, SOFTWARE_VERSION};
-
-/// Name of the one sub-policy of an exported LWR policy.
-pub const SINGLE_SUB_POLICY: &str = "lwr";
 
 /// What an export wrote.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -34,7 +31,11 @@ pub struct ExportReport {
     pub bytes: u64,
     /// Points.
     pub points: u64,
-    /// Bandwidth.
+    /// The policy kind.
+    pub policy: PolicyKind,
+    /// Sub-policies (name and points), in the policy's order.
+    pub sub_policies: Vec<(String, u64)>,
+    /// Bandwidth of the whole training set (0 for `bc`).
     pub bandwidth: f64,
     /// Provenance recorded.
     pub provenance: Vec<ProvenanceEntry>,
@@ -118,21 +119,12 @@ pub fn export(
             ),
         });
     }
-    let lwr = lwr_from_fit(&set, &fit, fit_path)?;
-    let policy = Policy::new(
-        task.as_ref(),
-        vec![SubPolicy::lwr(
-            SINGLE_SUB_POLICY,
-            SubPolicyRole::Single,
-            lwr,
-        )],
-        Selector::Single,
-    )
-    .map_err(|e| Error::policy(train, "building the policy", e))?;
+    let policy = policy_from_fit(&set, &fit, task.as_ref(), train, fit_path)?;
     let info = BundleInfo {
         software_version: SOFTWARE_VERSION.to_owned(),
         robot_profile: robot_profile.map(str::to_owned),
         provenance: provenance(&set, train, &train_sha, fit_path)?,
+        dwl_history: Vec::new(),
     };
     let bytes = policy
         .to_bundle_bytes(&info)
@@ -152,6 +144,12 @@ pub fn export(
         sha256: back.sha256,
         bytes: bytes.len() as u64,
         points: set.dataset.len() as u64,
+        policy: policy.kind(),
+        sub_policies: policy
+            .sub_policies()
+            .iter()
+            .map(|s| (s.name().to_owned(), s.dataset().len() as u64))
+            .collect(),
         bandwidth: fit.bandwidth,
         provenance: info.provenance,
     })
@@ -185,12 +183,18 @@ impl std::fmt::Display for ExportReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "bundle {} ({} bytes, {} points, bandwidth {:.5})",
+            "bundle {} ({} policy, {} bytes, {} points, bandwidth {:.5})",
             self.out.display(),
+            self.policy,
             self.bytes,
             self.points,
             self.bandwidth
         )?;
+        if self.sub_policies.len() > 1 {
+            for (name, points) in &self.sub_policies {
+                writeln!(f, "  sub-policy {name}: {points} points")?;
+            }
+        }
         writeln!(f, "  sha256 {}", self.sha256)?;
         for p in &self.provenance {
             writeln!(f, "  from {} {}", p.name, p.sha256)?;

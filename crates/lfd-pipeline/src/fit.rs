@@ -1,5 +1,17 @@
-//! `fit`: a training set to a fitted LWR policy's parameters.
+//! `fit`: a training set to a fitted policy's parameters, for one of the
+//! four policy kinds ([`crate::kinds`]).
 //!
+//! `lwr`: as below. `bc`: kernel scales and support only (critique-scaled
+//! 1-NN has no bandwidth). `fps` and `dwl`: the training set is split into
+//! the kind's sub-policy datasets ([`crate::kinds::partition`]), each gets
+//! its own bandwidth search as below (or the whole set's bandwidth when it
+//! has fewer than [`crate::kinds::SUB_POLICY_LOOCV_MIN_POINTS`] points),
+//! all share the whole set's kernel scales; `fps` also tunes its selection
+//! bandwidth by [`crate::kinds::FPS_SELECTION_FOLDS`]-fold cross-validation
+//! on primitive-label error over the LOOCV grid, and `dwl` records its
+//! selection parameters (weights start equal).
+//!
+//! The LWR bandwidth search:
 //! The kernel scales come from the training set's observations (inverse
 //! range), the support statistics from its 1-NN distances, and the
 //! bandwidth from leave-one-out cross-validation over
@@ -18,12 +30,15 @@
 use std::path::Path;
 
 use lfd_policy::{
-    KernelScales, LoocvReport, LwrPolicy, SupportReport, SupportStats, default_bandwidth_grid,
-    log_spaced, loocv,
+    Dataset, DwlParams, FpsTuning, KernelScales, LoocvReport, PolicyKind, SubPolicyRole,
+    SupportReport, SupportStats, default_bandwidth_grid, log_spaced, loocv, tune_fps_bandwidth,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::files::{check_output, file_name, read_report_text, sha256_file, write_atomically};
+use crate::kinds::{
+    DEFAULT_DWL_SELECTION_BANDWIDTH, FPS_SELECTION_FOLDS, SUB_POLICY_LOOCV_MIN_POINTS, partition,
+};
 use crate::trainset::{InputFile, TrainingSet};
 use crate::{Error, SOFTWARE_VERSION};
 
@@ -53,19 +68,67 @@ pub struct FitReport {
     pub training_set: InputFile,
     /// Task name.
     pub task: String,
+    /// The policy kind fitted (`lwr` in reports that predate kinds).
+    #[serde(default = "lwr_kind")]
+    pub policy: PolicyKind,
     /// Points fitted on.
     pub points: u64,
     /// Kernel scales (inverse range of the observations).
     pub scales: KernelScales,
     /// Support statistics of the training set.
     pub support: SupportStats,
-    /// The chosen bandwidth.
+    /// The chosen bandwidth of the whole training set (`lwr`; for `fps`
+    /// and `dwl` the fallback of small sub-policies; 0 for `bc`, which has
+    /// none).
     pub bandwidth: f64,
     /// Every candidate searched, with its LOOCV score (default grid, then
-    /// the wider one if it was searched).
+    /// the wider one if it was searched). Empty for `bc`.
     pub loocv: Vec<LoocvReport>,
     /// Whether the chosen bandwidth is still the widest searched.
     pub bandwidth_at_upper_edge: bool,
+    /// `fps` and `dwl`: each sub-policy's fit, in the policy's order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sub_policies: Vec<SubPolicyFit>,
+    /// `fps`: the selection bandwidth's cross-validation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps_selection: Option<FpsTuning>,
+    /// `dwl`: the selection parameters.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dwl: Option<DwlParams>,
+}
+
+/// The fit of one sub-policy of an `fps` or `dwl` policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubPolicyFit {
+    /// Name (`left`, `feedback:left`, `demo`, `feedback_c`).
+    pub name: String,
+    /// Role.
+    pub role: SubPolicyRole,
+    /// Points.
+    pub points: u64,
+    /// Support statistics of its dataset.
+    pub support: SupportStats,
+    /// Its bandwidth.
+    pub bandwidth: f64,
+    /// Whether that bandwidth is its own LOOCV's (else the whole set's).
+    pub own_loocv: bool,
+    /// Its LOOCV candidates (empty when it took the whole set's).
+    pub loocv: Vec<LoocvReport>,
+}
+
+/// What to fit.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FitOptions {
+    /// The kind; `None`: the kind the training set was made for.
+    pub policy: Option<PolicyKind>,
+    /// `dwl`: the selection bandwidth (default
+    /// [`DEFAULT_DWL_SELECTION_BANDWIDTH`]).
+    pub dwl_selection_bandwidth: Option<f64>,
+}
+
+fn lwr_kind() -> PolicyKind {
+    PolicyKind::Lwr
 }
 
 /// Fits parameters for a training set in memory.
@@ -79,7 +142,18 @@ pub fn fit_training_set(
     let support = SupportReport::compute(d, &scales)
         .map_err(|e| Error::policy(path, "support", e))?
         .stats;
-    let grid = default_bandwidth_grid(&support);
+    let reports = search_bandwidth(d, &scales, &support, path)?;
+    Ok((scales, support, reports))
+}
+
+/// The ascending LOOCV bandwidth search on one dataset.
+pub fn search_bandwidth(
+    d: &Dataset,
+    scales: &KernelScales,
+    support: &SupportStats,
+    path: &Path,
+) -> Result<Vec<LoocvReport>, Error> {
+    let grid = default_bandwidth_grid(support);
     let mut reports = Vec::new();
     let mut evaluated = 0;
     // Ascending, a chunk at a time: the cost of a candidate grows with its
@@ -87,8 +161,8 @@ pub fn fit_training_set(
     // of the grid is scored only while the best is near the widest scored.
     while evaluated < grid.len() {
         let end = (evaluated + LOOCV_CHUNK).min(grid.len());
-        let r = loocv(d, &scales, &grid[evaluated..end])
-            .map_err(|e| Error::policy(path, "LOOCV", e))?;
+        let r =
+            loocv(d, scales, &grid[evaluated..end]).map_err(|e| Error::policy(path, "LOOCV", e))?;
         reports.push(r);
         evaluated = end;
         let scored: Vec<f64> = reports
@@ -103,11 +177,11 @@ pub fn fit_training_set(
     }
     if evaluated == grid.len() && best_bandwidth(&reports).1 {
         let (lo, hi, n) = WIDER_GRID;
-        let wider = loocv(d, &scales, &log_spaced(lo, hi, n))
+        let wider = loocv(d, scales, &log_spaced(lo, hi, n))
             .map_err(|e| Error::policy(path, "LOOCV (wider grid)", e))?;
         reports.push(wider);
     }
-    Ok((scales, support, reports))
+    Ok(reports)
 }
 
 /// The best bandwidth over all searched grids (the smaller on a tie).
@@ -131,18 +205,111 @@ pub fn best_bandwidth(reports: &[LoocvReport]) -> (f64, bool) {
 }
 
 /// Runs `fit` on the training set at `train`, writing the report to `out`.
-pub fn fit(train: &Path, out: &Path) -> Result<FitReport, Error> {
+pub fn fit(train: &Path, out: &Path, opts: &FitOptions) -> Result<FitReport, Error> {
     check_output(out, &[train])?;
     let set = TrainingSet::read(train)?;
-    if set.dataset.len() < 2 {
+    let report = fit_set(&set, train, opts)?;
+    let mut text =
+        serde_json::to_string_pretty(&report).map_err(|e| Error::bad(out, e.to_string()))?;
+    text.push('\n');
+    write_atomically(out, text.as_bytes())?;
+    Ok(report)
+}
+
+/// The kind a fit of this training set makes: the one asked for, which
+/// must be the set's own unless the set holds no feedback (its feedback
+/// was routed for its kind: a critique means nothing to `lwr`, an `fps`
+/// routing nothing to `dwl`).
+pub fn kind_for(
+    set: &TrainingSet,
+    train: &Path,
+    asked: Option<PolicyKind>,
+) -> Result<PolicyKind, Error> {
+    let own = set.manifest.policy_kind;
+    let Some(kind) = asked else {
+        return Ok(own);
+    };
+    let feedback = set.manifest.annotations.len();
+    if kind != own && feedback > 0 {
+        return Err(Error::Mismatch {
+            path: train.to_path_buf(),
+            reason: format!(
+                "this training set's {feedback} annotation(s) were applied for a `{own}` \
+                 policy, so it cannot fit a `{kind}` one: run `lfd apply --policy {kind}` \
+                 on the datasets and annotations again"
+            ),
+        });
+    }
+    Ok(kind)
+}
+
+/// Fits a training set in memory (no file is written).
+pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<FitReport, Error> {
+    let kind = kind_for(set, train, opts.policy)?;
+    let points = set.dataset.len();
+    if points < 2 {
         return Err(Error::bad(
             train,
-            format!("{} points: LOOCV needs at least 2", set.dataset.len()),
+            format!("{points} points: a fit needs at least 2"),
         ));
     }
-    let (scales, support, loocv) = fit_training_set(&set, train)?;
-    let (bandwidth, at_edge) = best_bandwidth(&loocv);
-    let report = FitReport {
+    let d = &set.dataset;
+    let scales =
+        KernelScales::from_datasets(&[d]).map_err(|e| Error::policy(train, "kernel scales", e))?;
+    let support = SupportReport::compute(d, &scales)
+        .map_err(|e| Error::policy(train, "support", e))?
+        .stats;
+    let loocv = if kind == PolicyKind::Bc {
+        Vec::new()
+    } else {
+        search_bandwidth(d, &scales, &support, train)?
+    };
+    let (bandwidth, at_edge) = if loocv.is_empty() {
+        (0.0, false)
+    } else {
+        best_bandwidth(&loocv)
+    };
+    let mut sub_policies = Vec::new();
+    let mut fps_selection = None;
+    let mut dwl = None;
+    if matches!(kind, PolicyKind::Fps | PolicyKind::Dwl) {
+        let parts = partition(set, kind, train)?;
+        for part in &parts {
+            let sub_support = SupportReport::compute(&part.dataset, &scales)
+                .map_err(|e| Error::policy(train, "sub-policy support", e))?
+                .stats;
+            let own = part.dataset.len() >= SUB_POLICY_LOOCV_MIN_POINTS;
+            let (sub_loocv, sub_bw) = if own {
+                let r = search_bandwidth(&part.dataset, &scales, &sub_support, train)?;
+                let bw = best_bandwidth(&r).0;
+                (r, bw)
+            } else {
+                (Vec::new(), bandwidth)
+            };
+            sub_policies.push(SubPolicyFit {
+                name: part.name.clone(),
+                role: part.role,
+                points: part.dataset.len() as u64,
+                support: sub_support,
+                bandwidth: sub_bw,
+                own_loocv: own,
+                loocv: sub_loocv,
+            });
+        }
+        if kind == PolicyKind::Fps {
+            let datasets: Vec<&Dataset> = parts.iter().map(|p| &p.dataset).collect();
+            let grid = default_bandwidth_grid(&support);
+            let tuning = tune_fps_bandwidth(&datasets, &scales, &grid, FPS_SELECTION_FOLDS)
+                .map_err(|e| Error::policy(train, "FPS selection cross-validation", e))?;
+            fps_selection = Some(tuning);
+        } else {
+            let h = opts
+                .dwl_selection_bandwidth
+                .unwrap_or(DEFAULT_DWL_SELECTION_BANDWIDTH);
+            dwl = Some(DwlParams::new(h));
+        }
+    }
+    Ok(FitReport {
         kind: FIT_KIND.to_owned(),
         software: SOFTWARE_VERSION.to_owned(),
         training_set: InputFile {
@@ -150,18 +317,17 @@ pub fn fit(train: &Path, out: &Path) -> Result<FitReport, Error> {
             sha256: sha256_file(train)?,
         },
         task: set.manifest.task.name.clone(),
-        points: set.dataset.len() as u64,
+        policy: kind,
+        points: points as u64,
         scales,
         support,
         bandwidth,
         loocv,
         bandwidth_at_upper_edge: at_edge,
-    };
-    let mut text =
-        serde_json::to_string_pretty(&report).map_err(|e| Error::bad(out, e.to_string()))?;
-    text.push('\n');
-    write_atomically(out, text.as_bytes())?;
-    Ok(report)
+        sub_policies,
+        fps_selection,
+        dwl,
+    })
 }
 
 /// Reads a fit report.
@@ -178,34 +344,56 @@ pub fn read_fit(path: &Path) -> Result<FitReport, Error> {
     Ok(report)
 }
 
-/// Fits the LWR policy a fit report describes on its training set.
-pub fn lwr_from_fit(
-    set: &TrainingSet,
-    fit: &FitReport,
-    fit_path: &Path,
-) -> Result<LwrPolicy, Error> {
-    LwrPolicy::fit_with_scales(set.dataset.clone(), fit.scales.clone(), fit.bandwidth)
-        .map_err(|e| Error::policy(fit_path, "fitting the policy", e))
-}
-
 impl std::fmt::Display for FitReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "fit of {} ({} points, task {})",
-            self.training_set.name, self.points, self.task
+            "fit of {} ({} points, task {}, {} policy)",
+            self.training_set.name, self.points, self.task, self.policy
         )?;
-        writeln!(
-            f,
-            "  bandwidth {:.5} (LOOCV over {} candidates{})",
-            self.bandwidth,
-            self.loocv.iter().map(|r| r.candidates.len()).sum::<usize>(),
-            if self.bandwidth_at_upper_edge {
-                "; still the widest searched"
-            } else {
-                ""
-            }
-        )?;
+        if self.policy == PolicyKind::Bc {
+            writeln!(f, "  critique-scaled 1-NN: no bandwidth")?;
+        } else {
+            writeln!(
+                f,
+                "  bandwidth {:.5} (LOOCV over {} candidates{})",
+                self.bandwidth,
+                self.loocv.iter().map(|r| r.candidates.len()).sum::<usize>(),
+                if self.bandwidth_at_upper_edge {
+                    "; still the widest searched"
+                } else {
+                    ""
+                }
+            )?;
+        }
+        for sp in &self.sub_policies {
+            writeln!(
+                f,
+                "  sub-policy {}: {} points, bandwidth {:.5}{}",
+                sp.name,
+                sp.points,
+                sp.bandwidth,
+                if sp.own_loocv {
+                    ""
+                } else {
+                    " (the whole set's: too few points)"
+                }
+            )?;
+        }
+        if let Some(t) = &self.fps_selection {
+            writeln!(
+                f,
+                "  FPS selection bandwidth {:.5} ({}-fold CV, primitive-label error {:.3})",
+                t.best_bandwidth, FPS_SELECTION_FOLDS, t.best_error_rate
+            )?;
+        }
+        if let Some(d) = &self.dwl {
+            writeln!(
+                f,
+                "  DWL selection bandwidth {:.5}, equal initial weights",
+                d.selection_bandwidth
+            )?;
+        }
         writeln!(
             f,
             "  support: mean 1-NN distance {:.5}, black below {:.5}, light blue from {:.5} (empirical sd {:.5})",

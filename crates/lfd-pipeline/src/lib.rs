@@ -22,11 +22,13 @@
 #![forbid(unsafe_code)]
 
 pub mod apply;
+pub mod dwl;
 mod error;
 pub mod eval;
 pub mod export;
 pub mod files;
 pub mod fit;
+pub mod kinds;
 pub mod pipeline;
 pub mod sim;
 pub mod trainset;

@@ -21,7 +21,7 @@ use arrow_array::{
     StringArray,
 };
 use arrow_schema::{DataType, Field, Schema};
-use lfd_policy::{CritiqueParams, Dataset, PointMeta, SourceKind};
+use lfd_policy::{CritiqueParams, Dataset, PointMeta, PolicyKind, SourceKind};
 use lfd_task::{ActionSpec, ObservationSpec};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
@@ -35,8 +35,10 @@ use crate::{Error, SOFTWARE_VERSION};
 
 /// Table kind recorded in the manifest.
 pub const TRAINING_TABLE_KIND: &str = "lfd.training_set";
-/// Version of the column layout and manifest.
-pub const TRAINING_SCHEMA_VERSION: u32 = 1;
+/// Version of the column layout and manifest. Version 2 added the
+/// `sub_policy` column and the manifest's `policy_kind`; version 1 sets
+/// still read (every point unrouted, kind `lwr`).
+pub const TRAINING_SCHEMA_VERSION: u32 = 2;
 /// Footer key of the manifest (the steps table's key, another table kind).
 pub const TRAINING_MANIFEST_KEY: &str = "lfd.manifest";
 
@@ -133,6 +135,14 @@ pub const TRAINING_COLUMNS: &[(&str, &str, bool, &str)] = &[
         true,
         "Corrections: its parameter, if it takes one.",
     ),
+    (
+        "sub_policy",
+        "utf8",
+        true,
+        "FPS feedback points: the sub-policy dataset routing put the point in \
+         (a primitive, or `feedback:<primitive>`). Null otherwise: demonstrations \
+         go by their primitive, DWL points by their source.",
+    ),
 ];
 
 /// Where a point came from, beyond what [`PointMeta`] holds.
@@ -146,6 +156,8 @@ pub struct PointOrigin {
     pub step_index: u64,
     /// For feedback points: the annotation and item that made it.
     pub annotation: Option<AnnotationOrigin>,
+    /// FPS feedback points: the sub-policy dataset routing chose.
+    pub sub_policy: Option<String>,
 }
 
 /// The annotation item that made a feedback point.
@@ -233,6 +245,9 @@ pub struct TrainingManifest {
     pub software: String,
     /// The task.
     pub task: TaskRecord,
+    /// The policy kind the feedback was routed for (`lwr` in version 1).
+    #[serde(default = "lwr_kind")]
+    pub policy_kind: PolicyKind,
     /// The operator set annotations were resolved with.
     pub operator_set: Option<OperatorSetRecord>,
     /// The critique parameters.
@@ -259,6 +274,10 @@ pub struct TrainingSet {
     pub origins: Vec<PointOrigin>,
     /// Manifest.
     pub manifest: TrainingManifest,
+}
+
+fn lwr_kind() -> PolicyKind {
+    PolicyKind::Lwr
 }
 
 fn source_from_str(s: &str) -> Option<SourceKind> {
@@ -337,6 +356,7 @@ impl TrainingSet {
         let mut item_line = Int32Builder::new();
         let mut operator = StringBuilder::new();
         let mut param = StringBuilder::new();
+        let mut sub_policy = StringBuilder::new();
         if self.origins.len() != d.len() {
             return Err(Error::bad(
                 path_for_errors,
@@ -364,6 +384,7 @@ impl TrainingSet {
             item_line.append_option(ann.map(|x| i32::try_from(x.item_line).unwrap_or(i32::MAX)));
             operator.append_option(ann.and_then(|x| x.operator.as_deref()));
             param.append_option(ann.and_then(|x| x.param.as_deref()));
+            sub_policy.append_option(o.sub_policy.as_deref());
         }
         let columns: Vec<ArrayRef> = vec![
             Arc::new(id.finish()),
@@ -382,6 +403,7 @@ impl TrainingSet {
             Arc::new(item_line.finish()),
             Arc::new(operator.finish()),
             Arc::new(param.finish()),
+            Arc::new(sub_policy.finish()),
         ];
         let schema = schema(obs_dim, action_dim);
         let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| err(&e))?;
@@ -429,7 +451,7 @@ impl TrainingSet {
         }
         let manifest: TrainingManifest = serde_json::from_str(&text)
             .map_err(|e| not(format!("manifest does not parse: {e}")))?;
-        if manifest.schema_version != TRAINING_SCHEMA_VERSION {
+        if !(1..=TRAINING_SCHEMA_VERSION).contains(&manifest.schema_version) {
             return Err(not(format!(
                 "schema version {}, this build reads {TRAINING_SCHEMA_VERSION}",
                 manifest.schema_version
@@ -496,6 +518,11 @@ fn read_batch(
     let (ann_file, ann_sha) = (s("annotation_file")?, s("annotation_sha256")?);
     let (item_index, item_line) = (i32c("item_index")?, i32c("item_line")?);
     let (operator, param) = (s("operator")?, s("param")?);
+    // Version 1 sets have no `sub_policy` column.
+    let sub_policy = match batch.column_by_name("sub_policy") {
+        None => None,
+        Some(_) => Some(s("sub_policy")?),
+    };
     let opt = |a: &StringArray, i: usize| a.is_valid(i).then(|| a.value(i).to_owned());
     for i in 0..batch.num_rows() {
         let row = i + 1 + dataset.len();
@@ -530,6 +557,7 @@ fn read_batch(
             episode_id: u64::try_from(episode.value(i)).unwrap_or(0),
             step_index: u64::try_from(step.value(i)).unwrap_or(0),
             annotation,
+            sub_policy: sub_policy.and_then(|c| opt(c, i)),
         });
     }
     Ok(())
@@ -547,6 +575,7 @@ pub fn new_manifest(task: &dyn lfd_task::Task) -> TrainingManifest {
             observation: task.observation_spec(),
             action: task.action_spec(),
         },
+        policy_kind: PolicyKind::Lwr,
         operator_set: None,
         critique: CritiqueParams::default(),
         datasets: Vec::new(),
@@ -595,6 +624,7 @@ mod tests {
                     operator: (item % 2 == 0).then(|| "turn_tightness".to_owned()),
                     param: (item % 4 == 0).then(|| "more".to_owned()),
                 }),
+                sub_policy: (i % 3 == 0).then(|| "feedback:left".to_owned()),
             });
         }
         let mut set = TrainingSet {

@@ -89,6 +89,14 @@ impl PolicyKind {
     }
 }
 
+/// `lwr`: what a bundle, a training set or a fit report that predates
+/// policy kinds holds.
+impl Default for PolicyKind {
+    fn default() -> Self {
+        Self::Lwr
+    }
+}
+
 impl std::fmt::Display for PolicyKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())

@@ -102,4 +102,6 @@ pub struct StageOutput {
     pub evals: Vec<EvalEntry>,
     /// The report (report).
     pub report: Option<PathBuf>,
+    /// Policy kind (train and practice).
+    pub policy: lfd_policy::PolicyKind,
 }

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use lfd_dataset::{ConvertOptions, convert, read_steps};
 use lfd_feedback::default_operator_set;
 use lfd_log::Goal;
-use lfd_policy::PolicyBundle;
+use lfd_policy::{PolicyBundle, PolicyKind};
 use lfd_task::task_by_name;
 use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
@@ -30,7 +30,7 @@ use crate::apply::{ApplyOptions, OperatorChoice, apply};
 use crate::eval::{EvalReport, TestSet, evaluate_policy, read_eval, summarize, write_json};
 use crate::export::{export, read_bundle};
 use crate::files::{read_bytes, read_text, write_atomically};
-use crate::fit::fit;
+use crate::fit::{FitOptions, fit};
 use crate::sim::{demonstrate, execute};
 use crate::trainset::TrainingSet;
 use crate::{Error, SOFTWARE_VERSION};
@@ -75,6 +75,7 @@ pub struct RunSummary {
 /// Where a practice stage stands after the runs so far: what its policy is
 /// made of.
 struct PracticeState {
+    policy: PolicyKind,
     datasets: Vec<PathBuf>,
     annotations: Vec<PathBuf>,
     bundle: PathBuf,
@@ -222,6 +223,7 @@ impl Runner<'_> {
             StageSpec::Train {
                 inputs,
                 annotations,
+                policy,
                 ..
             } => {
                 self.progress.stage_start(name, stage.kind(), 3);
@@ -240,8 +242,10 @@ impl Runner<'_> {
                     &dir,
                     &datasets,
                     &annotations,
+                    *policy,
                 )?;
                 StageOutput {
+                    policy: *policy,
                     datasets,
                     annotations,
                     training_set: Some(train),
@@ -349,6 +353,7 @@ impl Runner<'_> {
         dir: &Path,
         datasets: &[PathBuf],
         annotations: &[PathBuf],
+        policy: PolicyKind,
     ) -> Result<(PathBuf, PathBuf, u64), Error> {
         let train = dir.join("train.parquet");
         let fit_path = dir.join("fit.json");
@@ -365,6 +370,7 @@ impl Runner<'_> {
                     "task": task,
                     "datasets": datasets.len(),
                     "operators": "task-default",
+                    "policy": policy,
                 }),
                 inputs: &inputs,
             },
@@ -374,6 +380,8 @@ impl Runner<'_> {
                     annotations: annotations.to_vec(),
                     task: Some(task.clone()),
                     operators: OperatorChoice::TaskDefault,
+                    policy: Some(policy),
+                    kappa: None,
                     out: train.clone(),
                 })?;
                 Ok(vec![train.clone()])
@@ -384,11 +392,18 @@ impl Runner<'_> {
             &Step {
                 id: format!("{id}/fit"),
                 kind: "fit",
-                params: serde_json::Value::Null,
+                params: serde_json::json!({ "policy": policy }),
                 inputs: std::slice::from_ref(&train),
             },
             || {
-                fit(&train, &fit_path)?;
+                fit(
+                    &train,
+                    &fit_path,
+                    &FitOptions {
+                        policy: Some(policy),
+                        dwl_selection_bandwidth: None,
+                    },
+                )?;
                 Ok(vec![fit_path.clone()])
             },
         )?;
@@ -491,6 +506,7 @@ impl Runner<'_> {
             }),
         )?;
         Ok(StageOutput {
+            policy: st.policy,
             datasets: st.datasets,
             annotations: st.annotations,
             training_set: st.training_set,
@@ -518,6 +534,7 @@ impl Runner<'_> {
             .clone()
             .ok_or_else(|| Error::Sim(format!("stage `{input}` made no bundle")))?;
         let mut st = PracticeState {
+            policy: base.policy,
             datasets: base.datasets.clone(),
             annotations: base.annotations.clone(),
             snapshots: vec![Snapshot {
@@ -634,7 +651,8 @@ impl Runner<'_> {
             }
         };
         if changed {
-            let (t, b, points) = self.train(name, &id, &dir, &st.datasets, &st.annotations)?;
+            let (t, b, points) =
+                self.train(name, &id, &dir, &st.datasets, &st.annotations, st.policy)?;
             st.training_set = Some(t);
             st.bundle = b;
             st.points = points;

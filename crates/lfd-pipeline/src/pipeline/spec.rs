@@ -117,6 +117,10 @@ pub enum StageSpec {
         /// Annotation files (relative to the pipeline file), in order.
         #[serde(default)]
         annotations: Vec<String>,
+        /// Policy kind (`lwr` by default); practice stages that start from
+        /// this stage keep it.
+        #[serde(default)]
+        policy: lfd_policy::PolicyKind,
     },
     /// Practice runs: execute-feedback-update (or demonstrate-update) cycles
     /// on practice goals, starting from a trained policy.

@@ -1,0 +1,259 @@
+//! `dwl update`: a `dwl` bundle and the logs of runs it made to a bundle
+//! with updated source weights (thesis 7.1.2, Algorithm 6; ALGORITHMS
+//! section 9).
+//!
+//! Each run's log is converted (in a temporary directory beside the
+//! output, removed afterwards) so that its steps are read exactly as
+//! `lfd apply` reads them. Per execution episode, in the order given:
+//! - the steps: each step's source is the `sub_policy` the runtime logged,
+//!   with the `selection_probability` it was drawn with;
+//! - the outcome: `completion`, the fraction of the task completed, and the
+//!   mean linear speed `mean |v|` (m/s) over the episode's steps. For a
+//!   goal-reaching task completion is `1 - d_T / d_0` clamped to [0, 1],
+//!   with `d_0` and `d_T` the distances from the first and the last pose to
+//!   the goal (project reading: the thesis's racetrack measures the fraction
+//!   of the track driven);
+//! - [`lfd_policy::DwlSelector::update`]: reward against the running
+//!   baseline, shared by contribution, scaled by the inverse mean selection
+//!   probability, added to the log weights.
+//!
+//! A log that another policy ran (its recorded policy summary differs from
+//! the bundle's) is refused. The new bundle keeps the old one's provenance
+//! and appends each update to `dwl_history`.
+
+use std::path::{Path, PathBuf};
+
+use lfd_dataset::{ConvertOptions, convert, episode_rows, read_steps};
+use lfd_policy::{DwlHistoryEntry, DwlStep, PolicyKind, PolicySummary, ProvenanceEntry, Selector};
+use serde::Serialize;
+
+use crate::Error;
+use crate::export::read_bundle;
+use crate::files::{check_output, file_name, sha256_bytes, sha256_file, write_atomically};
+
+/// What `dwl update` did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DwlUpdateReport {
+    /// The new bundle.
+    pub out: PathBuf,
+    /// Its SHA-256.
+    pub sha256: String,
+    /// Source names, in the policy's order.
+    pub sources: Vec<String>,
+    /// `ln w_i` before the updates.
+    pub log_weights_before: Vec<f64>,
+    /// One entry per execution applied.
+    pub updates: Vec<DwlHistoryEntry>,
+}
+
+/// Fraction of a goal-reaching task completed: `1 - d_T / d_0`, clamped to
+/// [0, 1] (1 when the run started at the goal).
+pub fn goal_completion(first_xy: [f64; 2], last_xy: [f64; 2], goal_xy: [f64; 2]) -> f64 {
+    let d = |p: [f64; 2]| (p[0] - goal_xy[0]).hypot(p[1] - goal_xy[1]);
+    let d0 = d(first_xy);
+    if d0 <= 0.0 {
+        return 1.0;
+    }
+    (1.0 - d(last_xy) / d0).clamp(0.0, 1.0)
+}
+
+/// Runs `dwl update`.
+pub fn dwl_update(
+    bundle_path: &Path,
+    logs: &[PathBuf],
+    out: &Path,
+) -> Result<DwlUpdateReport, Error> {
+    let mut inputs: Vec<&Path> = vec![bundle_path];
+    inputs.extend(logs.iter().map(PathBuf::as_path));
+    check_output(out, &inputs)?;
+    if logs.is_empty() {
+        return Err(Error::bad(bundle_path, "no run log given"));
+    }
+    let mut bundle = read_bundle(bundle_path)?;
+    let kind = bundle.policy.kind();
+    if kind != PolicyKind::Dwl {
+        return Err(Error::bad(
+            bundle_path,
+            format!(
+                "a `{kind}` bundle has no source weights: `lfd dwl update` takes a `dwl` bundle"
+            ),
+        ));
+    }
+    let Selector::Dwl(mut selector) = bundle.policy.selector().clone() else {
+        return Err(Error::bad(
+            bundle_path,
+            "a `dwl` bundle without a DWL selector",
+        ));
+    };
+    let summary = bundle.policy.summary();
+    let sources: Vec<String> = summary
+        .sub_policies
+        .iter()
+        .map(|s| s.name.clone())
+        .collect();
+    let before = selector.log_weights.clone();
+
+    let scratch = lfd_fs::PendingDir::create(&out.with_extension("dwl-steps"))?;
+    let steps_path = scratch.path().join("runs.parquet");
+    let task = bundle.policy.task_name().to_owned();
+    convert(&ConvertOptions::new(logs.to_vec(), &task, &steps_path))?;
+    let (manifest, rows) = read_steps(&steps_path)?;
+    let log_path = |sha: &str| -> (PathBuf, String) {
+        let i = manifest.inputs.iter().position(|l| l.sha256 == sha);
+        let path = i.and_then(|i| logs.get(i)).cloned().unwrap_or_default();
+        (path, sha.to_owned())
+    };
+    let mut updates = Vec::new();
+    for episode in
+        episode_rows(&manifest, rows).map_err(|reason| Error::bad(&steps_path, reason))?
+    {
+        if episode.kind != "execution" {
+            continue;
+        }
+        let (path, sha) = log_path(&episode.log_sha256);
+        let recorded: Option<PolicySummary> = episode
+            .policy
+            .as_ref()
+            .and_then(|v| serde_json::from_value(v.clone()).ok());
+        if recorded.as_ref() != Some(&summary) {
+            return Err(Error::Mismatch {
+                path,
+                reason: format!(
+                    "episode {} was not run by {} (the policy its log records differs, or it \
+                     records none): a weight update needs the runs of the bundle it updates",
+                    episode.episode_id,
+                    bundle_path.display()
+                ),
+            });
+        }
+        let applied = bundle
+            .info
+            .dwl_history
+            .iter()
+            .chain(&updates)
+            .any(|h| h.log.sha256 == sha && h.episode_id == episode.episode_id);
+        if applied {
+            return Err(Error::Mismatch {
+                path,
+                reason: format!(
+                    "episode {} has already updated these weights (the bundle's dwl_history \
+                     lists it): each run counts once",
+                    episode.episode_id
+                ),
+            });
+        }
+        let mut steps = Vec::new();
+        for r in &episode.rows {
+            let (Some(name), Some(probability)) = (&r.sub_policy, r.selection_probability) else {
+                continue;
+            };
+            let source = sources
+                .iter()
+                .position(|s| s == name)
+                .ok_or_else(|| Error::Mismatch {
+                    path: path.clone(),
+                    reason: format!(
+                        "step {} names source `{name}`, which the bundle does not have ({})",
+                        r.step_index,
+                        sources.join(", ")
+                    ),
+                })?;
+            steps.push(DwlStep {
+                source,
+                probability,
+            });
+        }
+        let (Some(first), Some(last)) = (episode.rows.first(), episode.rows.last()) else {
+            continue;
+        };
+        let goal = episode.goal().ok_or_else(|| {
+            Error::bad(
+                &path,
+                format!(
+                    "episode {} has no goal: its completion is unknown",
+                    episode.episode_id
+                ),
+            )
+        })?;
+        let completion = goal_completion(
+            [first.pose[0], first.pose[1]],
+            [last.pose[0], last.pose[1]],
+            [goal[0], goal[1]],
+        );
+        let mean_speed_mps =
+            episode.rows.iter().map(|r| r.v_mps.abs()).sum::<f64>() / episode.rows.len() as f64;
+        let update = selector
+            .update(&steps, completion, mean_speed_mps)
+            .map_err(|e| Error::policy(&path, "DWL update", e))?;
+        updates.push(DwlHistoryEntry {
+            log: ProvenanceEntry {
+                name: file_name(&path),
+                sha256: sha,
+            },
+            episode_id: episode.episode_id,
+            completion,
+            mean_speed_mps,
+            update,
+            log_weights: selector.log_weights.clone(),
+        });
+    }
+    drop(scratch);
+    if updates.is_empty() {
+        return Err(Error::bad(
+            &logs[0],
+            "no execution episode in the logs given: nothing to update the weights from",
+        ));
+    }
+    bundle
+        .policy
+        .set_dwl(selector)
+        .map_err(|e| Error::policy(bundle_path, "DWL weights", e))?;
+    bundle.info.provenance.push(ProvenanceEntry {
+        name: format!("dwl_update_of:{}", file_name(bundle_path)),
+        sha256: sha256_file(bundle_path)?,
+    });
+    bundle.info.dwl_history.extend(updates.iter().cloned());
+    let bytes = bundle
+        .policy
+        .to_bundle_bytes(&bundle.info)
+        .map_err(|e| Error::policy(out, "writing the bundle", e))?;
+    write_atomically(out, &bytes)?;
+    Ok(DwlUpdateReport {
+        out: out.to_path_buf(),
+        sha256: sha256_bytes(&bytes),
+        sources,
+        log_weights_before: before,
+        updates,
+    })
+}
+
+impl std::fmt::Display for DwlUpdateReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "bundle {} ({} updates)",
+            self.out.display(),
+            self.updates.len()
+        )?;
+        for u in &self.updates {
+            writeln!(
+                f,
+                "  {} episode {}: completion {:.3}, mean speed {:.3} m/s, reward {:+.4}",
+                u.log.name, u.episode_id, u.completion, u.mean_speed_mps, u.update.reward
+            )?;
+        }
+        let last = self
+            .updates
+            .last()
+            .map_or(&self.log_weights_before, |u| &u.log_weights);
+        for (i, name) in self.sources.iter().enumerate() {
+            writeln!(
+                f,
+                "  {name}: ln w {:+.4} -> {:+.4}",
+                self.log_weights_before.get(i).copied().unwrap_or(0.0),
+                last.get(i).copied().unwrap_or(0.0)
+            )?;
+        }
+        writeln!(f, "  sha256 {}", self.sha256)
+    }
+}
