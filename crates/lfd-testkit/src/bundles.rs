@@ -65,8 +65,9 @@ fn lwr_with_scales(dataset: Dataset, scales: &KernelScales) -> LwrPolicy {
 }
 
 /// The points of `dataset` whose primitive label is one of `goals`'s
-/// `goal-<i>` labels, relabelled as `source` with primitive `primitive`.
-fn relabel(dataset: &Dataset, goals: &[usize], source: SourceKind, primitive: &str) -> Dataset {
+/// `goal-<i>` labels (as `lfd_policy::synthetic::positioning_demonstrations`
+/// writes them), relabelled as `source` with primitive `primitive`.
+pub fn relabel(dataset: &Dataset, goals: &[usize], source: SourceKind, primitive: &str) -> Dataset {
     let labels: Vec<String> = goals.iter().map(|g| format!("goal-{g}")).collect();
     let mut out = Dataset::new(dataset.obs_dim(), dataset.action_dim()).expect("dataset");
     for i in 0..dataset.len() {
@@ -89,10 +90,14 @@ fn demonstrations(steps: usize, seed: u64) -> Dataset {
 /// A `bc` positioning policy (critique-scaled 1-NN, every scale 1) on the
 /// synthetic demonstrations of [`GOALS`]; its one sub-policy is `bc`.
 pub fn bc_positioning_policy(steps: usize, seed: u64) -> Policy {
-    let task = Positioning::new();
-    let bc = BcPolicy::fit(demonstrations(steps, seed)).expect("bc fit");
+    bc_policy(&Positioning::new(), demonstrations(steps, seed))
+}
+
+/// A `bc` policy for `task` on `dataset`, its one sub-policy named `bc`.
+pub fn bc_policy(task: &dyn Task, dataset: Dataset) -> Policy {
+    let bc = BcPolicy::fit(dataset).expect("bc fit");
     Policy::new(
-        &task,
+        task,
         vec![SubPolicy::bc("bc", SubPolicyRole::Single, bc)],
         Selector::Single,
     )
@@ -127,6 +132,14 @@ pub fn fps_positioning_policy(steps: usize, seed: u64) -> Policy {
             .push(meta, far_left.observation(i), far_left.action(i))
             .expect("point");
     }
+    fps_policy(&task, left, right, feedback)
+}
+
+/// An `fps` policy for `task`: primitives `left` and `right` on their
+/// datasets and `left-feedback`, the feedback sub-policy of `left`; one
+/// kernel scaling over the three, each its own LOOCV bandwidth, selection
+/// bandwidth 0.5 (scaled units).
+pub fn fps_policy(task: &dyn Task, left: Dataset, right: Dataset, feedback: Dataset) -> Policy {
     let scales = KernelScales::from_datasets(&[&left, &right, &feedback]).expect("kernel scales");
     let subs = vec![
         SubPolicy::lwr(
@@ -146,7 +159,7 @@ pub fn fps_positioning_policy(steps: usize, seed: u64) -> Policy {
         ),
     ];
     let selector = FpsSelector::new(0.5).expect("fps selector");
-    Policy::new(&task, subs, Selector::Fps(selector)).expect("fps policy")
+    Policy::new(task, subs, Selector::Fps(selector)).expect("fps policy")
 }
 
 /// A `dwl` positioning policy with three sources: `demo` (the
@@ -172,6 +185,13 @@ pub fn dwl_positioning_policy(steps: usize, seed: u64) -> Policy {
             relabel(&demos, &[7], SourceKind::Correction, "feedback_c"),
         ),
     ];
+    dwl_policy(&task, sources)
+}
+
+/// A `dwl` policy for `task` with the three named sources in order, log
+/// weights 0, -0.5 and 0.3, one kernel scaling over them, each its own
+/// LOOCV bandwidth, selection bandwidth 2.0 (scaled units).
+pub fn dwl_policy(task: &dyn Task, sources: [(&str, Dataset); 3]) -> Policy {
     let refs: Vec<&Dataset> = sources.iter().map(|(_, d)| d).collect();
     let scales = KernelScales::from_datasets(&refs).expect("kernel scales");
     let subs = sources
@@ -180,7 +200,7 @@ pub fn dwl_positioning_policy(steps: usize, seed: u64) -> Policy {
         .collect();
     let mut dwl = DwlSelector::new(3, DwlParams::new(2.0)).expect("dwl selector");
     dwl.log_weights = vec![0.0, -0.5, 0.3];
-    Policy::new(&task, subs, Selector::Dwl(dwl)).expect("dwl policy")
+    Policy::new(task, subs, Selector::Dwl(dwl)).expect("dwl policy")
 }
 
 /// `bytes` (a valid bundle) with its manifest JSON replaced by

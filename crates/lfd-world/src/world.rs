@@ -1145,7 +1145,11 @@ fn execution_steps(
         let prediction = match (r.mode, r.support_distance) {
             (StepMode::Drive, Some(d)) => Some(PredictionRecord {
                 support_distance: d,
-                support_class: support_class(policy, r.sub_policy_index, d),
+                // The runtime's own class; computed here only for a record
+                // without one.
+                support_class: r
+                    .support_class
+                    .unwrap_or_else(|| support_class(policy, r.sub_policy_index, d)),
                 predicting_point_id: r.predicting_point_id.unwrap_or(0),
                 nearest_point_id: r.nearest_point_id.unwrap_or(0),
                 predicting_sq_distance: r.predicting_sq_distance.unwrap_or(f64::NAN),
