@@ -1,7 +1,9 @@
-// lfd review page: draws one execution's ground path coloured by support,
-// plays it back with interactive tagging, selects segments on the path or on
-// the speed timeline, offers the task's feedback list, previews an item, and
-// saves the annotation file through the server's JSON API. No library, no
+// lfd review page: draws one execution's ground path coloured by support or
+// by the sub-policy (source) that predicted each step, plays it back with
+// interactive tagging, selects segments on the path or on the speed
+// timeline, offers the feedback the reviewed policy's kind uses (each with
+// what it will do), previews an item, and saves the annotation file through
+// the server's JSON API. No library, no
 // network beyond this server (the Content-Security-Policy enforces it).
 'use strict';
 
@@ -38,6 +40,7 @@
     tags: [], tagStart: null,
     dirty: false,
     drag: null,
+    colorMode: 'support', // or 'sub_policy'
     zooming: 0, needs: true, staticMap: null, staticView: null, playLayer: null, staticTime: null,
     perf: null,
   };
@@ -115,6 +118,9 @@
     ctx.globalAlpha = 1;
   }
   const supportColor = (i) => { const c = S.data.steps.class[i]; return c >= 0 ? COLORS[c] : NONE_COLOR; };
+  const subColor = (i) => { const k = S.data.steps.sub_policy[i]; return k >= 0 ? SUB_COLORS[k % SUB_COLORS.length] : NONE_COLOR; };
+  // The path's colour: support class (default) or predicting sub-policy.
+  const pathColor = (i) => (S.colorMode === 'sub_policy' ? subColor(i) : supportColor(i));
 
   function renderStaticMap() {
     const c = $('map'); const { w, h, dpr } = canvasSize(c);
@@ -140,7 +146,7 @@
       strokeRange(ctx, it.range[0], Math.max(it.range[1], it.range[0] + 1), () => KIND_COLORS[it.feedback], 11, 0.28);
     });
     const played = S.playhead > 0 || S.playing;
-    strokeRange(ctx, 0, S.n - 1, supportColor, 2.5, played ? 0.3 : 1);
+    strokeRange(ctx, 0, S.n - 1, pathColor, 2.5, played ? 0.3 : 1);
     if ($('show-ticks').checked) {
       ctx.strokeStyle = '#64748b'; ctx.lineWidth = 1.3; ctx.beginPath();
       let lx = -1e9, ly = -1e9;
@@ -155,7 +161,7 @@
       }
       ctx.stroke();
     }
-    if (d.sub_policies.length && $('show-subpolicy').checked) {
+    if (d.sub_policies.length && $('show-subpolicy').checked && S.colorMode !== 'sub_policy') {
       let lx = -1e9, ly = -1e9;
       for (let i = 0; i < S.n; i++) {
         const x = X(st.x[i]), y = Y(st.y[i]);
@@ -195,7 +201,7 @@
     if (S.playhead > L.upto) {
       const ctx = L.canvas.getContext('2d'); ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
       const v = S.view; S.view = S.staticView;
-      strokeRange(ctx, L.upto, S.playhead, supportColor, 2.5, 1);
+      strokeRange(ctx, L.upto, S.playhead, pathColor, 2.5, 1);
       S.view = v; L.upto = S.playhead;
     }
   }
@@ -304,7 +310,7 @@
       if (k >= 0) { ctx.fillStyle = SUB_COLORS[k % SUB_COLORS.length]; ctx.fillRect(x0, sy + TL.strip + 2, Math.max(x1 - x0, 1), TL.strip - 2); }
     }
     ctx.fillStyle = '#475569'; ctx.font = '10px sans-serif'; ctx.fillText('support', 4, sy + 7);
-    if (d.sub_policies.length) ctx.fillText('policy', 4, sy + TL.strip + 8);
+    if (d.sub_policies.length) ctx.fillText(d.policy.kind === 'dwl' ? 'source' : 'policy', 4, sy + TL.strip + 8);
     ctx.fillStyle = '#f59e0b';
     for (const t of S.tags) { const x = tlX(t, w); ctx.fillRect(x - 1, TL.top, 2, 8); }
     S.staticTime = { canvas: off, lanes: L };
@@ -413,13 +419,28 @@
     const box = $('choices'); box.textContent = '';
     const ops = S.data.operator_set.operators;
     $('opset').textContent = S.data.operator_set.title + ' (' + S.data.operator_set.name + ')';
-    const entries = [
-      { feedback: 'critique', label: 'Critique: bad (raise the critique scale of the predicting points)', params: [] },
-      { feedback: 'credit', label: 'Credit: good (add the points unchanged)', params: [] },
-    ].concat(ops.map((o) => ({ feedback: 'operator', operator: o.name, label: o.label, number: o.number, params: o.params, kind: o.kind })));
-    entries.forEach((e, k) => {
+    // Only the feedback this policy kind uses, each under its one line of
+    // what it will do; corrections list the operator set's operators.
+    const entries = [];
+    for (const f of S.data.feedback) {
+      entries.push({ header: true, feedback: f.feedback, label: f.label, description: f.description });
+      if (f.feedback === 'operator') {
+        for (const o of ops) entries.push({ feedback: 'operator', operator: o.name, label: o.label, number: o.number, params: o.params, kind: o.kind });
+      } else {
+        entries.push({ feedback: f.feedback, label: f.feedback === 'critique' ? 'bad' : 'good', params: [] });
+      }
+    }
+    let k = 0;
+    entries.forEach((e) => {
+      if (e.header) {
+        const h = el('div', { class: 'offer kind-' + e.feedback, 'data-offer': e.feedback });
+        h.appendChild(el('span', { class: 'offer-label' }, e.label));
+        h.appendChild(el('span', { class: 'offer-desc' }, ': ' + e.description));
+        box.appendChild(h); return;
+      }
+      k += 1;
       const row = el('label', { class: 'choice kind-' + e.feedback });
-      const radio = el('input', { type: 'radio', name: 'choice', value: String(k), 'data-feedback': e.feedback, 'data-operator': e.operator || '' });
+      const radio = el('input', { type: 'radio', name: 'choice', value: String(k - 1), 'data-feedback': e.feedback, 'data-operator': e.operator || '' });
       row.appendChild(radio);
       row.appendChild(el('span', { class: 'num' }, e.number === undefined || e.number === null ? '' : String(e.number)));
       row.appendChild(el('span', { class: 'lbl' }, e.label + (e.kind === 'observation' ? ' (changes observations)' : '')));
@@ -664,6 +685,7 @@
     $('scrub').addEventListener('input', () => setPlayhead(parseInt($('scrub').value, 10) || 0, true));
     $('fit').addEventListener('click', fitView);
     for (const id of ['show-demos', 'show-ticks', 'show-subpolicy']) $(id).addEventListener('change', () => { S.staticMap = null; S.needs = true; });
+    $('color-mode').addEventListener('change', () => setColorMode($('color-mode').value));
     $('add').addEventListener('click', addItem);
     $('cancel-edit').addEventListener('click', cancelEdit);
     $('note').addEventListener('change', () => { if (S.preview) refreshPreview(); });
@@ -681,22 +703,39 @@
     window.addEventListener('beforeunload', (ev) => { if (S.dirty) { ev.preventDefault(); ev.returnValue = ''; } });
   }
 
+  function setColorMode(mode) {
+    S.colorMode = mode === 'sub_policy' ? 'sub_policy' : 'support';
+    $('color-mode').value = S.colorMode;
+    $('legend').hidden = S.colorMode !== 'support';
+    $('sublegend').classList.toggle('active', S.colorMode === 'sub_policy');
+    S.staticMap = null; S.playLayer = null; S.needs = true;
+  }
+
   async function start() {
     const d = await api('/api/review');
     if (!d || d.status !== 200) { $('runinfo').textContent = 'could not load the review: ' + (d && d.error); return; }
     S.data = d; S.n = d.steps.t_s.length;
-    $('runinfo').textContent = `${d.input} · ${d.task} · episode ${d.episode} · log ${d.log_sha256.slice(0, 12)} · ${S.n} steps · ${d.support.source === 'bundle' ? 'bundle thresholds' : d.support.source === 'recorded' ? 'recorded thresholds' : 'no support'}`;
+    const thr = { bundle: 'bundle thresholds', log: 'logged thresholds', recorded: 'recorded thresholds' }[d.support.source] || 'no support';
+    $('runinfo').textContent = `${d.input} · ${d.task} · episode ${d.episode} · log ${d.log_sha256.slice(0, 12)} · ${S.n} steps · ${d.policy.kind} policy · ${thr}`;
+    $('policy-note').textContent = d.policy.description;
     $('support-note').textContent = d.support.description;
-    if (!d.sub_policies.length) $('subpolicy-toggle').hidden = true;
-    else $('sublegend').innerHTML = '';
-    d.sub_policies.forEach((name, k) => {
-      const s = el('span', {}, '● ' + name + '  '); s.style.color = SUB_COLORS[k % SUB_COLORS.length]; $('sublegend').appendChild(s);
-    });
-    if (d.sub_policies.length) $('sublegend').insertBefore(document.createTextNode('sub-policy: '), $('sublegend').firstChild);
+    // The colour key of sub-policies (sources for DWL): one swatch each,
+    // the same colours as the timeline strip and the path's sub-policy mode.
+    const key = $('sublegend'); key.textContent = '';
+    if (!d.sub_policies.length) { $('subpolicy-toggle').hidden = true; $('color-mode-box').hidden = true; }
+    else {
+      key.appendChild(el('span', { class: 'keytitle' }, (d.policy.kind === 'dwl' ? 'source' : 'sub-policy') + ':'));
+      d.policy.sub_policies.forEach((sp, k) => {
+        const item = el('span', { class: 'keyitem', 'data-sub-policy': sp.name });
+        const sw = el('span', { class: 'keysw' }); sw.style.background = SUB_COLORS[k % SUB_COLORS.length];
+        item.appendChild(sw); item.appendChild(document.createTextNode(sp.name + (sp.role && sp.role !== 'single' ? ' (' + sp.role + ')' : '')));
+        key.appendChild(item);
+      });
+    }
     if (!d.demos.length) $('show-demos').parentElement.hidden = true;
     $('scrub').max = String(S.n - 1);
     S.items = d.annotation.items.slice();
-    buildChoices(); showFile(); renderItems(); renderSelection(); wire(); fitView(); setPlayhead(0, true);
+    buildChoices(); showFile(); renderItems(); renderSelection(); wire(); setColorMode('support'); fitView(); setPlayhead(0, true);
     requestAnimationFrame(frame);
     window.lfdReview.ready = true;
   }

@@ -181,6 +181,12 @@ impl AnnotationDoc {
         doc.teacher = Some(a.teacher.clone());
         doc.allow_operator_overlap = a.allow_operator_overlap;
         doc.items = a.items.clone();
+        if let Err(e) = kind_check(review, &doc.items) {
+            doc.message = Some(format!(
+                "{e}. Delete that item: the file can only be saved without it."
+            ));
+            return Ok(doc);
+        }
         let mut session = FeedbackSession::new(review.task()?, review.operators.clone())?;
         if let Err(e) = session.apply(&file, &review.trace) {
             doc.message = Some(format!(
@@ -380,7 +386,20 @@ fn item_error(annotation: &Annotation, headers: &[usize], e: &lfd_feedback::Erro
     }
 }
 
-/// Checks an annotation against the review's execution, task and operator
+/// Refuses the first item whose feedback the reviewed policy's kind cannot
+/// use (a critique on an `lwr` execution, a correction on a `bc` one),
+/// citing the item and the kinds that would use it.
+fn kind_check(review: &Review, items: &[Item]) -> Result<(), String> {
+    for (i, item) in items.iter().enumerate() {
+        if let Some(why) = crate::kinds::refusal(review.policy.kind, &item.feedback) {
+            return Err(format!("{}: {why}", describe_item(i, item)));
+        }
+    }
+    Ok(())
+}
+
+/// Checks an annotation against the review's execution, the kind of its
+/// policy (feedback the kind cannot use is refused), task and operator
 /// set exactly as `lfd apply` will (a fresh [`FeedbackSession`]), and
 /// returns its canonical text and what applying it does. Errors cite the
 /// item they are about ([`describe_item`]), never a line of the canonical
@@ -394,6 +413,7 @@ pub fn check(
     let headers = item_header_lines(&text);
     let file = AnnotationFile::parse(MEMORY_NAME, &text)
         .map_err(|e| invalid(item_error(annotation, &headers, &e)))?;
+    kind_check(review, &annotation.items).map_err(invalid)?;
     let task = review.task().map_err(|e| invalid(e.to_string()))?;
     let mut session =
         FeedbackSession::new(task, review.operators.clone()).map_err(|e| invalid(e.to_string()))?;

@@ -220,17 +220,14 @@ fn review_json(state: &ReviewState) -> Value {
     let col = |f: &dyn Fn(&crate::load::StepView) -> Value| -> Value {
         Value::Array(r.steps.iter().map(f).collect())
     };
-    let sub_policies: Vec<String> = {
-        let mut names: Vec<String> = Vec::new();
-        for s in &r.steps {
-            if let Some(n) = &s.sub_policy
-                && !names.contains(n)
-            {
-                names.push(n.clone());
-            }
-        }
-        names
-    };
+    // The colour key: the policy's sub-policies, then other names the
+    // steps use; the steps' `sub_policy` column indexes it.
+    let sub_policies: Vec<String> = r
+        .policy
+        .sub_policies
+        .iter()
+        .map(|k| k.name.clone())
+        .collect();
     let spec = r.operators.action_spec();
     let action_dims: Vec<Value> = spec
         .dims
@@ -288,6 +285,8 @@ fn review_json(state: &ReviewState) -> Value {
         "dt_s": num(r.dt_s),
         "goal": goal,
         "support": r.support,
+        "policy": r.policy,
+        "feedback": crate::kinds::offered(r.policy.kind),
         "sub_policies": sub_policies,
         "action_dims": action_dims,
         "steps": {

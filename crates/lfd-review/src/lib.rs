@@ -35,6 +35,7 @@ pub mod annotate;
 pub mod api;
 mod error;
 mod http;
+pub mod kinds;
 pub mod load;
 pub mod synthetic;
 
@@ -42,6 +43,7 @@ pub use annotate::{AnnotationDoc, FileState, SaveError, write_atomically};
 pub use api::{Request, Response, ReviewState, handle};
 pub use error::Error;
 pub use http::{ParsedRequest, Server, ServerLimits, fuzzing, parse_request_bytes};
+pub use kinds::{FeedbackOffer, KindSource, PolicyView};
 pub use load::{
     BUNDLE_MEDIA_TYPE, InputKind, OperatorChoice, Review, ReviewOptions, SupportSource,
     default_annotation_path, load,

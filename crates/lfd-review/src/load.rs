@@ -12,10 +12,13 @@ use lfd_feedback::{
     shipped_operator_set,
 };
 use lfd_log::{EpisodeEventKind, LogReader, LogRecord};
-use lfd_policy::{BundleCheck, PolicyBundle, SupportClass, SupportStats};
+use lfd_policy::{
+    BundleCheck, PolicyBundle, PolicyKind, PolicySummary, SupportClass, SupportStats,
+};
 use lfd_task::{Task, TaskContext, task_by_name};
 
 use crate::Error;
+use crate::kinds::{KindSource, PolicyView};
 
 pub use lfd_log::execution::BUNDLE_MEDIA_TYPE;
 
@@ -105,6 +108,9 @@ pub struct StepView {
 pub enum SupportSource {
     /// A bundle's support statistics (given, or attached to the log).
     Bundle,
+    /// The support statistics of the policy summary the log recorded
+    /// (`lfd.run` `policy`), when no bundle is given.
+    Log,
     /// The execution's own recorded support distances.
     Recorded,
     /// No support distance was recorded.
@@ -167,6 +173,8 @@ pub struct Review {
     pub support: SupportView,
     /// Demonstrations.
     pub demos: Vec<DemoPath>,
+    /// The policy that ran: its kind decides the feedback offered.
+    pub policy: PolicyView,
     /// The operator set offered.
     pub operators: OperatorSet,
     /// The control period of the task, s.
@@ -354,32 +362,43 @@ fn fmt_threshold(v: f64) -> String {
     format!("{v:.4}")
 }
 
-/// Colours the steps and says how.
-fn classify(steps: &mut [StepView], bundle: Option<(&Path, &PolicyBundle)>) -> SupportView {
+/// Where per-sub-policy support statistics come from: a bundle file (its
+/// name) or the log's policy summary.
+enum StatsFrom<'a> {
+    Bundle(&'a Path),
+    Log,
+}
+
+/// Colours the steps and says how: by the support statistics of each
+/// sub-policy (`(name, stats)` in policy order, from a bundle or the log's
+/// summary), else by the execution's own recorded distances.
+fn classify(
+    steps: &mut [StepView],
+    stats: Option<(StatsFrom<'_>, Vec<(String, SupportStats)>)>,
+) -> SupportView {
     let missing_steps = steps
         .iter()
         .filter(|s| s.support_distance.is_none())
         .count();
     let recorded: Vec<f64> = steps.iter().filter_map(|s| s.support_distance).collect();
-    match bundle {
-        Some((path, bundle)) => {
-            let subs = bundle.policy.sub_policies();
+    match stats {
+        Some((from, subs)) => {
             let thresholds: Vec<Thresholds> = subs
                 .iter()
-                .map(|s| Thresholds {
-                    sub_policy: (subs.len() > 1).then(|| s.name().to_owned()),
-                    stats: *s.support(),
+                .map(|(name, stats)| Thresholds {
+                    sub_policy: (subs.len() > 1).then(|| name.clone()),
+                    stats: *stats,
                 })
                 .collect();
             let mut unmatched_steps = 0;
             for s in steps.iter_mut() {
                 let stats = if subs.len() == 1 {
-                    subs.first().map(|p| p.support())
+                    subs.first().map(|p| &p.1)
                 } else {
                     s.sub_policy
                         .as_deref()
-                        .and_then(|n| subs.iter().find(|p| p.name() == n))
-                        .map(|p| p.support())
+                        .and_then(|n| subs.iter().find(|p| p.0 == n))
+                        .map(|p| &p.1)
                 };
                 match (stats, s.support_distance) {
                     (Some(st), Some(d)) => s.class = Some(st.classify(d)),
@@ -387,10 +406,16 @@ fn classify(steps: &mut [StepView], bundle: Option<(&Path, &PolicyBundle)>) -> S
                     _ => {}
                 }
             }
-            let name = path.file_name().map_or_else(
-                || path.display().to_string(),
-                |n| n.to_string_lossy().into_owned(),
-            );
+            let (source, origin) = match from {
+                StatsFrom::Bundle(path) => (
+                    SupportSource::Bundle,
+                    format!("bundle {}", file_label(path)),
+                ),
+                StatsFrom::Log => (
+                    SupportSource::Log,
+                    "the policy summary the log recorded".to_owned(),
+                ),
+            };
             let each: Vec<String> = thresholds
                 .iter()
                 .map(|t| {
@@ -407,17 +432,17 @@ fn classify(steps: &mut [StepView], bundle: Option<(&Path, &PolicyBundle)>) -> S
                 })
                 .collect();
             let mut description = format!(
-                "Support thresholds from bundle {name} (training-set 1-NN distances, Poisson \
+                "Support thresholds from {origin} (training-set 1-NN distances, Poisson \
                  model mu = lambda, sigma = sqrt(lambda)): {}.",
                 each.join("; ")
             );
             if unmatched_steps > 0 {
                 description.push_str(&format!(
-                    " {unmatched_steps} steps name a sub-policy the bundle lacks: grey."
+                    " {unmatched_steps} steps name a sub-policy the policy lacks: grey."
                 ));
             }
             SupportView {
-                source: SupportSource::Bundle,
+                source,
                 description,
                 thresholds,
                 unmatched_steps,
@@ -617,7 +642,27 @@ pub fn load(opts: &ReviewOptions) -> Result<Review, Error> {
         }
         None => None,
     };
-    let support = classify(&mut steps, bundle.as_ref().map(|(p, b)| (p.as_path(), b)));
+    let policy = policy_view(input, episode, bundle.as_ref().map(|(_, b)| b), &steps)?;
+    let stats = match (&bundle, &policy.summary) {
+        (Some((path, b)), _) => Some((
+            StatsFrom::Bundle(path.as_path()),
+            b.policy
+                .sub_policies()
+                .iter()
+                .map(|s| (s.name().to_owned(), *s.support()))
+                .collect(),
+        )),
+        (None, Some(summary)) if policy.source == KindSource::Log => Some((
+            StatsFrom::Log,
+            summary
+                .sub_policies
+                .iter()
+                .map(|s| (s.name.clone(), s.support))
+                .collect(),
+        )),
+        _ => None,
+    };
+    let support = classify(&mut steps, stats);
 
     let mut demos: Vec<DemoPath> = episodes
         .iter()
@@ -653,7 +698,56 @@ pub fn load(opts: &ReviewOptions) -> Result<Review, Error> {
         steps,
         support,
         demos,
+        policy,
         operators,
         dt_s,
+    })
+}
+
+/// The policy of the reviewed execution: the log's recorded summary, else
+/// the bundle's, else `lwr` (see [`crate::kinds`]). A recorded kind this
+/// build does not know is an error naming the input.
+fn policy_view(
+    input: &Path,
+    episode: &EpisodeRows,
+    bundle: Option<&PolicyBundle>,
+    steps: &[StepView],
+) -> Result<PolicyView, Error> {
+    let mut names: Vec<String> = Vec::new();
+    for s in steps {
+        if let Some(n) = &s.sub_policy
+            && !names.contains(n)
+        {
+            names.push(n.clone());
+        }
+    }
+    if let Some(recorded) = &episode.policy {
+        let kind_text = recorded
+            .get("kind")
+            .and_then(serde_json::Value::as_str)
+            .unwrap_or("");
+        let kind = PolicyKind::parse(kind_text).ok_or_else(|| {
+            Error::not_reviewable(
+                input,
+                format!(
+                    "the log records policy kind `{kind_text}`, which this build does not know \
+                     (known: {})",
+                    PolicyKind::known()
+                ),
+            )
+        })?;
+        // A summary written by another version may not parse in full: the
+        // kind is what decides the feedback, the rest only the colours.
+        let summary = serde_json::from_value::<PolicySummary>(recorded.clone()).ok();
+        return Ok(PolicyView::new(kind, KindSource::Log, summary, &names));
+    }
+    Ok(match bundle {
+        Some(b) => PolicyView::new(
+            b.policy.kind(),
+            KindSource::Bundle,
+            Some(b.policy.summary()),
+            &names,
+        ),
+        None => PolicyView::new(PolicyKind::Lwr, KindSource::Default, None, &names),
     })
 }

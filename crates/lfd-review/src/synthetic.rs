@@ -3,7 +3,10 @@
 //! convert` writes them) of one `positioning` execution whose recorded
 //! support distances rise and fall so that all three colours appear under
 //! the recorded-thresholds rule, and whose sub-policy follows the turn
-//! direction (`left` / `right`), like a scaffolded policy's. Not a
+//! direction (`left` / `right`), like a scaffolded policy's. With a policy
+//! summary ([`write_execution_of`]) the manifest records it as the log's
+//! `lfd.run` policy would be, and the steps name its sub-policies in turn
+//! (three seconds each; a `dwl` policy also records a draw per step). Not a
 //! simulation: poses are integrated from a fixed smooth command.
 
 use std::path::Path;
@@ -44,6 +47,31 @@ pub fn log_sha256(points: usize) -> String {
 /// name, then rename, by the dataset writer). Returns the log hash its
 /// manifest records.
 pub fn write_execution(path: &Path, points: usize) -> Result<String, Error> {
+    write_execution_of(path, points, None)
+}
+
+/// [`write_execution`] of a policy: `policy` is a policy summary's JSON
+/// (`lfd_policy::PolicySummary`), recorded in the manifest's input;
+/// step `i` names its sub-policy `(i / 90) % n`.
+pub fn write_execution_of(
+    path: &Path,
+    points: usize,
+    policy: Option<&serde_json::Value>,
+) -> Result<String, Error> {
+    let names: Vec<String> = policy
+        .and_then(|p| p.get("sub_policies"))
+        .and_then(serde_json::Value::as_array)
+        .map(|subs| {
+            subs.iter()
+                .filter_map(|s| s.get("name").and_then(serde_json::Value::as_str))
+                .map(str::to_owned)
+                .collect()
+        })
+        .unwrap_or_default();
+    let dwl = policy
+        .and_then(|p| p.get("kind"))
+        .and_then(serde_json::Value::as_str)
+        == Some("dwl");
     let task = task_by_name("positioning").map_err(|source| Error::Task {
         path: path.to_path_buf(),
         source,
@@ -103,9 +131,17 @@ pub fn write_execution(path: &Path, points: usize) -> Result<String, Error> {
                 predicting_point_id: Some((i % 997) as i64),
                 predicting_sq_distance: Some(d * d),
                 critique_scale: Some(1.0),
-                sub_policy: Some(if a[1] >= 0.0 { "left" } else { "right" }.to_owned()),
-                selection_probability: Some(1.0),
-                selection_draw: None,
+                sub_policy: Some(if names.is_empty() {
+                    if a[1] >= 0.0 { "left" } else { "right" }.to_owned()
+                } else {
+                    names[(i / 90) % names.len()].clone()
+                }),
+                selection_probability: Some(if dwl {
+                    1.0 / names.len().max(1) as f64
+                } else {
+                    1.0
+                }),
+                selection_draw: dwl.then(|| ((i * 37) % 100) as f64 / 100.0),
                 support_class: None,
             }),
         };
@@ -158,8 +194,8 @@ pub fn write_execution(path: &Path, points: usize) -> Result<String, Error> {
             recorded_git_hash: "synthetic".to_owned(),
             complete: true,
             records_read: 0,
-            policy: None,
-            selection_seed: None,
+            policy: policy.cloned(),
+            selection_seed: policy.map(|_| 7),
         }],
         rows: points as u64,
         episodes: 1,

@@ -279,7 +279,18 @@ fn review_payload_colours_steps_by_the_bundle_or_says_which_thresholds() {
         .collect();
     assert_eq!(shown, offered, "exactly the task's list");
     assert_eq!(v["operator_set"]["name"], "positioning-table-5-3");
-    assert_eq!(v["sub_policies"], json!(["left"]));
+    // The colour key: the bundle's one sub-policy, then the name the
+    // fixture's steps record (an older stand-in runtime's).
+    assert_eq!(v["sub_policies"], json!(["main", "left"]));
+    assert_eq!(v["policy"]["kind"], "lwr");
+    assert_eq!(v["policy"]["source"], "bundle");
+    let offered: Vec<&str> = v["feedback"]
+        .as_array()
+        .expect("feedback")
+        .iter()
+        .map(|f| f["feedback"].as_str().expect("feedback"))
+        .collect();
+    assert_eq!(offered, ["operator", "credit"], "no critique for lwr");
     assert_eq!(v["demos"].as_array().map(Vec::len), Some(2));
     assert!(v["goal"].is_array());
     assert_eq!(v["annotation"]["state"], "new");
@@ -373,16 +384,21 @@ fn preview_shows_exactly_what_the_operator_set_computes() {
     assert_eq!(got, expected);
     assert_eq!(v["range"], json!([a, b]));
 
-    let crit = json_of(&handle(
+    // An LWR policy does not read critique scales: no preview of one.
+    let crit = handle(
         &mut s,
         &req(
             "POST",
             "/api/preview",
             Some(json!({ "item": item(&ix, 5, 9, "critique", None) })),
         ),
-    ));
-    assert_eq!(crit["critiques"].as_array().map(Vec::len), Some(5));
-    assert_eq!(crit["points"].as_array().map(Vec::len), Some(0));
+    );
+    assert_eq!(crit.status, 422);
+    let e = json_of(&crit)["error"].as_str().expect("error").to_owned();
+    assert!(
+        e.contains("critique") && e.contains("`lwr`") && e.contains("`bc`"),
+        "{e}"
+    );
 
     let reset = json_of(&handle(
         &mut s,
@@ -513,7 +529,7 @@ fn check_errors_cite_the_item_never_a_line_of_the_internal_toml() {
     // Two identical items: the later one names the earlier by number.
     let credit = item(&ix, 40, 80, "credit", None);
     let e = check(vec![
-        item(&ix, 0, 5, "critique", None),
+        item(&ix, 0, 5, "operator", Some(("reset_goal", None))),
         credit.clone(),
         credit,
     ]);
@@ -538,9 +554,9 @@ fn check_errors_cite_the_item_never_a_line_of_the_internal_toml() {
     // A time segment outside the execution: the item by its times.
     let e = check(vec![
         json!({ "time_s": [1.5, 2.25], "feedback": "credit" }),
-        json!({ "time_s": [9000.0, 9001.0], "feedback": "critique" }),
+        json!({ "time_s": [9000.0, 9001.0], "feedback": "credit" }),
     ]);
-    assert!(e.starts_with("item 2 (critique, 9000-9001 s): "), "{e}");
+    assert!(e.starts_with("item 2 (credit, 9000-9001 s): "), "{e}");
     assert!(e.contains("outside"), "{e}");
     assert_cites_no_internal_line(&e);
     // A whole-annotation error names no item and no line.
@@ -648,7 +664,7 @@ fn saves_are_validated_atomic_and_never_clobber_a_changed_file() {
         &mut s,
         vec![
             item(&ix, 0, 10, "credit", None),
-            item(&ix, 40, 50, "critique", None),
+            item(&ix, 40, 50, "credit", None),
         ],
         false,
     );
