@@ -1,32 +1,45 @@
-//! Writes the committed fixture bundle and its expectation:
+//! Writes the committed fixture bundles (one per policy kind: lwr, bc, fps,
+//! dwl) and their expectations:
 //! `cargo run -p lfd-policy --example gen_fixtures` from anywhere.
-//! Each file goes to a temporary name first and is renamed into place.
+//! Each file is written to a temporary beside it and renamed into place
+//! (`lfd_fs::write_atomically`).
 
 #[path = "../tests/support/fixture.rs"]
 mod fixture;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::process::ExitCode;
 
-fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
-}
-
-fn main() -> std::io::Result<()> {
+fn main() -> ExitCode {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let (bytes, expect) = fixture::positioning_small();
-    let bundle = root.join(fixture::BUNDLE_PATH);
-    if let Some(dir) = bundle.parent() {
-        std::fs::create_dir_all(dir)?;
+    for f in fixture::all() {
+        let bundle = root.join(f.bundle_path);
+        if let Some(dir) = bundle.parent()
+            && let Err(e) = std::fs::create_dir_all(dir)
+        {
+            eprintln!(
+                "gen_fixtures: cannot create {}: {}",
+                dir.display(),
+                lfd_fs::describe_io(&e)
+            );
+            return ExitCode::FAILURE;
+        }
+        for (path, bytes) in [
+            (bundle, f.bytes.as_slice()),
+            (root.join(f.expect_path), f.expect.as_bytes()),
+        ] {
+            if let Err(e) = lfd_fs::write_atomically(&path, bytes) {
+                eprintln!("gen_fixtures: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+        println!(
+            "wrote {} ({}, {} bytes) and {}",
+            f.bundle_path,
+            f.kind,
+            f.bytes.len(),
+            f.expect_path
+        );
     }
-    write_atomically(&bundle, &bytes)?;
-    write_atomically(&root.join(fixture::EXPECT_PATH), expect.as_bytes())?;
-    println!(
-        "wrote {} ({} bytes) and {}",
-        fixture::BUNDLE_PATH,
-        bytes.len(),
-        fixture::EXPECT_PATH
-    );
-    Ok(())
+    ExitCode::SUCCESS
 }
