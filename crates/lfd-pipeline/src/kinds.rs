@@ -210,16 +210,16 @@ pub fn partition(set: &TrainingSet, kind: PolicyKind, path: &Path) -> Result<Vec
             }
             let primitives = order.clone();
             for n in &names {
-                if let Some(p) = n.strip_prefix(FPS_FEEDBACK_PREFIX) {
-                    if !primitives.iter().any(|q| q == p) {
-                        return Err(Error::bad(
-                            path,
-                            format!(
-                                "feedback dataset `{n}` has no primitive `{p}`: no \
-                                 demonstration is labelled with it"
-                            ),
-                        ));
-                    }
+                if let Some(p) = n.strip_prefix(FPS_FEEDBACK_PREFIX)
+                    && !primitives.iter().any(|q| q == p)
+                {
+                    return Err(Error::bad(
+                        path,
+                        format!(
+                            "feedback dataset `{n}` has no primitive `{p}`: no \
+                             demonstration is labelled with it"
+                        ),
+                    ));
                 }
             }
             for p in &primitives {
@@ -241,9 +241,9 @@ pub fn partition(set: &TrainingSet, kind: PolicyKind, path: &Path) -> Result<Vec
     }
     if kind == PolicyKind::Fps {
         let index_of = |n: &str| order.iter().position(|o| o == n);
-        for i in 0..parts.len() {
-            let name = parts[i].name.clone();
-            parts[i].role = match name.strip_prefix(FPS_FEEDBACK_PREFIX) {
+        for part in &mut parts {
+            let name = part.name.clone();
+            part.role = match name.strip_prefix(FPS_FEEDBACK_PREFIX) {
                 Some(p) => SubPolicyRole::Feedback {
                     primitive: index_of(p).unwrap_or(0),
                 },

@@ -359,13 +359,13 @@ impl Policy {
             Selector::Single => {}
         }
         for (i, s) in sub_policies.iter().enumerate() {
-            let role_fits = match (&selector, s.role) {
-                (Selector::Single, SubPolicyRole::Single) => true,
-                (Selector::Fps(_), SubPolicyRole::Primitive { .. })
-                | (Selector::Fps(_), SubPolicyRole::Feedback { .. }) => true,
-                (Selector::Dwl(_), SubPolicyRole::Source) => true,
-                _ => false,
-            };
+            let role_fits = matches!(
+                (&selector, s.role),
+                (Selector::Single, SubPolicyRole::Single)
+                    | (Selector::Fps(_), SubPolicyRole::Primitive { .. })
+                    | (Selector::Fps(_), SubPolicyRole::Feedback { .. })
+                    | (Selector::Dwl(_), SubPolicyRole::Source)
+            );
             if !role_fits {
                 return inconsistent(format!(
                     "sub-policy {i} (`{}`) has role {:?}, which this selector does not use",
