@@ -111,7 +111,17 @@ fn select_apply_save_reopen_in_chromium() {
     let pts: Vec<(f64, f64)> = (a..=z).step_by(5).map(|i| point(&b, i)).collect();
     b.drag(&pts, 15);
     let sel = b.js("return window.lfdReview.state.sel;", json!([]));
-    assert_eq!(sel, json!([a, z]), "the drag selects the dragged stretch");
+    // Near the goal the robot is slow: consecutive points are a third of a
+    // pixel apart there, so the pointer's whole-pixel end may pick a
+    // neighbour of the last point; the rest of the test uses what was
+    // selected.
+    let end = sel[1].as_u64().expect("selection end") as usize;
+    assert_eq!(sel[0], json!(a), "the drag starts where it was pressed");
+    assert!(
+        end.abs_diff(z) <= 2,
+        "the drag selects the dragged stretch: {sel}"
+    );
+    let z = end;
     assert!(
         b.text("#selection")
             .starts_with(&format!("steps {}–{}", steps[a], steps[z])),
@@ -220,6 +230,8 @@ fn select_apply_save_reopen_in_chromium() {
         annotations: vec![file.clone()],
         task: None,
         operators: lfd_pipeline::apply::OperatorChoice::TaskDefault,
+        policy: None,
+        kappa: None,
         out: out.clone(),
     })
     .expect("lfd apply accepts the saved file");
@@ -320,4 +332,106 @@ fn malformed_file_is_shown_and_not_overwritten_in_chromium() {
         garbage,
         "still untouched"
     );
+}
+
+#[test]
+fn a_dwl_review_shows_its_sources_and_offers_only_what_dwl_uses_in_chromium() {
+    if !browser_available(
+        "a_dwl_review_shows_its_sources_and_offers_only_what_dwl_uses_in_chromium",
+    ) {
+        return;
+    }
+    let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
+    let dir = scratch("dwl");
+    let support = lfd_policy::SupportStats::from_distances(&[0.3; 10]);
+    let policy = lfd_policy::PolicySummary {
+        kind: lfd_policy::PolicyKind::Dwl,
+        sub_policies: ["demo", "feedback_p", "feedback_c"]
+            .iter()
+            .map(|n| lfd_policy::SubPolicySummary {
+                name: (*n).to_owned(),
+                role: lfd_policy::SubPolicyRole::Source,
+                method: lfd_policy::Method::Lwr,
+                points: 10,
+                support,
+            })
+            .collect(),
+    };
+    let input = dir.join("dwl.parquet");
+    lfd_review::synthetic::write_execution_of(
+        &input,
+        600,
+        Some(&serde_json::to_value(&policy).expect("json")),
+    )
+    .expect("dataset");
+    let file = dir.join("dwl.toml");
+    let opts = ReviewOptions {
+        input,
+        annotations: Some(file.clone()),
+        operators: OperatorChoice::TaskDefault,
+        teacher: Some("browser-test".to_owned()),
+        ..ReviewOptions::default()
+    };
+    let server = Server::start(lfd_review::open(&opts).expect("open"), 0).expect("server");
+    let b = Browser::start(1400, 1000);
+    open_page(&b, &server);
+
+    // Only corrections and credit, each with where it goes.
+    let offers = b.js(
+        "return [...document.querySelectorAll('#choices .offer')].map(e => [e.dataset.offer, e.textContent]);",
+        json!([]),
+    );
+    let offers = offers.as_array().expect("offers");
+    assert_eq!(offers.len(), 2, "{offers:?}");
+    assert_eq!(offers[0][0], "operator");
+    assert!(offers[0][1].as_str().expect("text").contains("feedback_c"));
+    assert_eq!(offers[1][0], "credit");
+    assert!(offers[1][1].as_str().expect("text").contains("feedback_p"));
+    let critiques = b.js(
+        "return document.querySelectorAll('input[name=choice][data-feedback=critique]').length;",
+        json!([]),
+    );
+    assert_eq!(critiques, json!(0), "no critique for dwl");
+    // The colour key names the three sources; the path colours by source.
+    let key = b.js(
+        "return [...document.querySelectorAll('#sublegend .keyitem')].map(e => e.dataset.subPolicy);",
+        json!([]),
+    );
+    assert_eq!(key, json!(["demo", "feedback_p", "feedback_c"]));
+    assert!(b.text("#policy-note").contains("Policy kind dwl"));
+    assert!(b.text("#runinfo").contains("dwl policy"));
+    b.click("#color-mode");
+    b.click("#color-mode option[value='sub_policy']");
+    b.wait_for(
+        "window.lfdReview.state.colorMode === 'sub_policy'",
+        "the sub-policy colouring",
+    );
+    assert_eq!(
+        b.js(
+            "return document.getElementById('legend').hidden;",
+            json!([])
+        ),
+        json!(true),
+        "the support legend gives way to the source key"
+    );
+    // Credit a stretch and save: the file holds only what dwl uses.
+    let pts: Vec<(f64, f64)> = (100..=160).step_by(6).map(|i| point(&b, i)).collect();
+    b.drag(&pts, 10);
+    b.click("input[name=choice][data-feedback=credit]");
+    b.wait_for("document.getElementById('preview-summary')", "the preview");
+    b.click("#add");
+    b.wait_for(
+        "document.querySelectorAll('#items li').length === 1",
+        "the item",
+    );
+    b.screenshot(&art.join("06-dwl-sources.png"));
+    b.click("#save");
+    b.wait_for(
+        "document.getElementById('save-status').textContent.startsWith('saved')",
+        "the save",
+    );
+    let text = std::fs::read_to_string(&file).expect("saved");
+    let parsed = AnnotationFile::parse("dwl.toml", &text).expect("valid");
+    assert_eq!(parsed.annotation().items.len(), 1);
+    assert_eq!(parsed.annotation().items[0].feedback, Feedback::Credit);
 }
