@@ -93,7 +93,8 @@ pub fn pipeline_schema() -> Value {
             &["inputs"],
             json!({
                 "inputs": inputs("convert stages"),
-                "annotations": { "description": "Annotation files, relative to the pipeline file, applied in order.", "type": "array", "items": { "type": "string" } }
+                "annotations": { "description": "Annotation files, relative to the pipeline file, applied in order.", "type": "array", "items": { "type": "string" } },
+                "policy": { "description": "Policy kind: lwr (A-OPI, default), bc (Binary Critiquing), fps (policy scaffolding), dwl (demonstration weight learning). Practice stages that start from this stage keep it.", "enum": lfd_policy::PolicyKind::ALL.map(lfd_policy::PolicyKind::as_str) }
             }),
         ),
         stage(
