@@ -5,16 +5,21 @@
 //! removed) or steps dataset (Parquet), optionally the policy bundle that
 //! ran (its support statistics colour the path black, dark blue and light
 //! blue, ALGORITHMS section 3; a bundle attached to the log is used when
-//! none is given, and without either the thresholds come from the
-//! execution's own recorded support distances, which the page says),
+//! none is given; without either, the support statistics of the policy
+//! summary the log recorded, else the execution's own recorded support
+//! distances, which the page says),
 //! demonstrations to draw underneath, the task's operator set
 //! (`lfd-feedback`'s shipped definitions), and an annotation file to open.
 //! Out: a local web page served on 127.0.0.1 ([`Server`]) that draws the
 //! ground path, plays it back with interactive tagging, lets the teacher
-//! select segments on the path or on a speed timeline, offers exactly the
-//! operator set's feedback (critique, credit, each operator and its
-//! parameters), previews what an item would add, and saves a valid
-//! annotation file. Called by `lfd review` (`lfd-cli`) and by this crate's
+//! select segments on the path or on a speed timeline, shows which
+//! sub-policy or source predicted each step (a colour key, a timeline strip,
+//! and the path coloured by it as a mode beside the support colours), offers
+//! exactly the feedback the reviewed policy's kind uses ([`kinds`]: the
+//! kind from the log's `lfd.run` policy, else the bundle, else `lwr`;
+//! corrections by the operator set's operators and credit for `lwr`, `fps`
+//! and `dwl`, critique for `bc`), each with one line of what it will do,
+//! previews what an item would add, and saves a valid annotation file. Called by `lfd review` (`lfd-cli`) and by this crate's
 //! browser tests.
 //!
 //! Never: listens on anything but loopback, answers a request for another
@@ -25,7 +30,8 @@
 //! file that does not parse, is about another execution, or changed on disk
 //! since it was opened (unless started with `force`, for the first two),
 //! writes a file that `lfd apply` would refuse (every save is checked by a
-//! fresh [`lfd_feedback::FeedbackSession`] against the execution), writes in
+//! fresh [`lfd_feedback::FeedbackSession`] against the execution) or that
+//! holds feedback the policy's kind cannot use, writes in
 //! place (temporary name, then rename), or panics on input. It is not
 //! linked by the on-robot binaries (`lfd-robot`'s dependency-tree test).
 
