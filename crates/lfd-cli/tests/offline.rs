@@ -467,3 +467,129 @@ fn every_offline_command_has_help_with_an_example() {
         "{out}"
     );
 }
+
+#[test]
+fn policy_kinds_through_fit_export_and_dwl_update() {
+    let t = TempDir::new("kinds");
+    let train = t.path("demos.parquet");
+    ok(&lfd(&["apply", &demo(), "--out", p(&train)]));
+    // bc from demonstrations alone: no bandwidth search.
+    let fit = t.path("bc.fit.json");
+    let out = ok(&lfd(&[
+        "fit",
+        p(&train),
+        "--policy",
+        "bc",
+        "--out",
+        p(&fit),
+    ]));
+    assert!(
+        out.contains("bc policy") && out.contains("no bandwidth"),
+        "{out}"
+    );
+    let bundle = t.path("bc.lfdb");
+    let out = ok(&lfd(&[
+        "export",
+        p(&train),
+        "--fit",
+        p(&fit),
+        "--out",
+        p(&bundle),
+    ]));
+    assert!(out.contains("bc policy"), "{out}");
+    let b = lfd_pipeline::export::read_bundle(&bundle).expect("bundle");
+    assert_eq!(b.policy.kind(), lfd_policy::PolicyKind::Bc);
+
+    // An unknown kind lists the known ones.
+    let out = lfd(&["fit", p(&train), "--policy", "gp", "--out", p(&fit)]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("unknown policy kind `gp` (known: lwr, bc, fps, dwl)"),
+        "{err}"
+    );
+
+    // fps: one sub-policy per demonstrated primitive (the fixture's
+    // demonstrations carry `--primitive` labels).
+    let fps_fit = t.path("fps.fit.json");
+    let out = ok(&lfd(&[
+        "fit",
+        p(&train),
+        "--policy",
+        "fps",
+        "--out",
+        p(&fps_fit),
+    ]));
+    assert!(out.contains("FPS selection bandwidth"), "{out}");
+    let fps = t.path("fps.lfdb");
+    ok(&lfd(&[
+        "export",
+        p(&train),
+        "--fit",
+        p(&fps_fit),
+        "--out",
+        p(&fps),
+    ]));
+    let b = lfd_pipeline::export::read_bundle(&fps).expect("bundle");
+    assert_eq!(b.policy.kind(), lfd_policy::PolicyKind::Fps);
+    let set = lfd_pipeline::trainset::TrainingSet::read(&train).expect("set");
+    let mut labels: Vec<String> = set
+        .dataset
+        .metas()
+        .iter()
+        .filter_map(|m| m.primitive.clone())
+        .collect();
+    labels.dedup();
+    labels.sort();
+    labels.dedup();
+    let mut names: Vec<String> = b
+        .policy
+        .sub_policies()
+        .iter()
+        .map(|s| s.name().to_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, labels);
+
+    // A training set whose feedback was applied for lwr fits no other kind.
+    let ann = t.path("review.toml");
+    std::fs::write(&ann, annotation(&exec_log_sha())).expect("write");
+    let with_feedback = t.path("fb.parquet");
+    ok(&lfd(&[
+        "apply",
+        &demo(),
+        &exec(),
+        "-a",
+        p(&ann),
+        "--out",
+        p(&with_feedback),
+    ]));
+    let out = lfd(&[
+        "fit",
+        p(&with_feedback),
+        "--policy",
+        "dwl",
+        "--out",
+        p(&t.path("dwl.fit.json")),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(err.contains("lfd apply --policy dwl"), "{err}");
+
+    // dwl update takes only a dwl bundle.
+    let out = lfd(&[
+        "dwl",
+        "update",
+        p(&bundle),
+        &fixture("fixtures/logs/exec-positioning.mcap"),
+        "--out",
+        p(&t.path("w.lfdb")),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("bc.lfdb") && err.contains("`bc` bundle"),
+        "{err}"
+    );
+    assert!(!t.path("w.lfdb").exists());
+}

@@ -339,3 +339,75 @@ pub fn policy_from_fit(
     Policy::new(task, subs, selector)
         .map_err(|e| Error::policy(train_path, "building the policy", e))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lfd_policy::SourceKind;
+
+    fn origin(sub_policy: Option<&str>) -> PointOrigin {
+        PointOrigin {
+            log_sha256: "ab".repeat(32),
+            episode_id: 3,
+            step_index: 17,
+            annotation: None,
+            sub_policy: sub_policy.map(str::to_owned),
+        }
+    }
+
+    #[test]
+    fn each_kind_puts_a_point_in_its_dataset_and_fps_needs_a_primitive() {
+        let demo = PointMeta::new(1, SourceKind::Demonstration, "ann");
+        let labelled = demo.clone().with_primitive("left");
+        let credit = PointMeta::new(2, SourceKind::PositiveCredit, "bob");
+        let fix = PointMeta::new(3, SourceKind::Correction, "bob");
+        assert_eq!(
+            sub_policy_of(PolicyKind::Lwr, &demo, &origin(None)),
+            Ok(None)
+        );
+        assert_eq!(sub_policy_of(PolicyKind::Bc, &fix, &origin(None)), Ok(None));
+        assert_eq!(
+            sub_policy_of(PolicyKind::Dwl, &demo, &origin(None)),
+            Ok(Some("demo".into()))
+        );
+        assert_eq!(
+            sub_policy_of(PolicyKind::Dwl, &credit, &origin(None)),
+            Ok(Some("feedback_p".into()))
+        );
+        assert_eq!(
+            sub_policy_of(PolicyKind::Dwl, &fix, &origin(Some("feedback:left"))),
+            Ok(Some("feedback_c".into()))
+        );
+        assert_eq!(
+            sub_policy_of(PolicyKind::Fps, &labelled, &origin(None)),
+            Ok(Some("left".into()))
+        );
+        assert_eq!(
+            sub_policy_of(PolicyKind::Fps, &fix, &origin(Some("feedback:left"))),
+            Ok(Some("feedback:left".into()))
+        );
+        let err = sub_policy_of(PolicyKind::Fps, &demo, &origin(None)).expect_err("unlabelled");
+        assert!(
+            err.contains("no primitive label") && err.contains("episode 3 step 17"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn critiques_are_bc_only_and_points_are_everything_else() {
+        assert_eq!(kinds_using(&Feedback::Critique), [PolicyKind::Bc]);
+        let op = Feedback::Operator {
+            name: "turn_tightness".into(),
+            param: None,
+        };
+        for f in [Feedback::Credit, op] {
+            assert_eq!(
+                kinds_using(&f),
+                [PolicyKind::Lwr, PolicyKind::Fps, PolicyKind::Dwl]
+            );
+            assert!(feedback_effect(PolicyKind::Bc, &f).is_none());
+        }
+        assert!(feedback_effect(PolicyKind::Lwr, &Feedback::Critique).is_none());
+        assert!(feedback_effect(PolicyKind::Bc, &Feedback::Critique).is_some());
+    }
+}
