@@ -107,6 +107,9 @@ pub struct EvalReport {
     pub bundle: InputFile,
     /// Points in the policy.
     pub points: u64,
+    /// Its kind (`lwr` in reports that predate kinds).
+    #[serde(default)]
+    pub policy: lfd_policy::PolicyKind,
     /// The world.
     pub world: WorldSettings,
     /// The test set.
@@ -275,6 +278,7 @@ pub fn eval_bundle(
             sha256: sha256_file(bundle)?,
         },
         points,
+        policy: b.policy.kind(),
         world: world_settings.clone(),
         test: *test,
         summary: summarize(&episodes),
@@ -313,8 +317,8 @@ impl std::fmt::Display for EvalReport {
         let s = &self.summary;
         writeln!(
             f,
-            "{}: {} test goals (seed {}), {} points",
-            self.bundle.name, s.episodes, self.test.seed, self.points
+            "{}: {} policy, {} test goals (seed {}), {} points",
+            self.bundle.name, self.policy, s.episodes, self.test.seed, self.points
         )?;
         writeln!(
             f,

@@ -859,6 +859,7 @@ impl Runner<'_> {
                             sha256: hash.clone(),
                         },
                         points: snap.points,
+                        policy: b.policy.kind(),
                         world: self.pipeline.world.clone(),
                         test,
                         summary: summarize(&episodes),
