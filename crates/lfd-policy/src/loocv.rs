@@ -138,6 +138,73 @@ pub fn loocv(
     scales: &KernelScales,
     candidates: &[f64],
 ) -> Result<LoocvReport, Error> {
+    loocv_inner(dataset, scales, candidates, None)
+}
+
+/// Leave-one-group-out cross-validation over `candidates` using the
+/// KD-tree: each point's action is predicted from the points of every
+/// *other* group (`groups[i]` is point `i`'s group: an episode, or a
+/// segment), so near-duplicate neighbours along one 30 Hz trace cannot
+/// score a kernel that only memorizes. Needs at least two groups.
+pub fn loocv_grouped(
+    dataset: &Dataset,
+    scales: &KernelScales,
+    candidates: &[f64],
+    groups: &[u64],
+) -> Result<LoocvReport, Error> {
+    if groups.len() != dataset.len() {
+        return Err(Error::DimensionMismatch {
+            what: "LOOCV groups",
+            expected: dataset.len(),
+            found: groups.len(),
+        });
+    }
+    let distinct: std::collections::BTreeSet<u64> = groups.iter().copied().collect();
+    if distinct.len() < 2 {
+        return Err(Error::TooFewPoints {
+            what: "leave-one-group-out LOOCV (groups)",
+            needed: 2,
+            found: distinct.len(),
+        });
+    }
+    loocv_inner(dataset, scales, candidates, Some(groups))
+}
+
+/// The nearest point to point `i` that is not left out with it, and its
+/// squared distance: with groups, the k-nearest query doubles until one
+/// outside `i`'s group appears.
+fn nearest_other(
+    index: &PointIndex,
+    i: usize,
+    groups: Option<&[u64]>,
+    found: &mut Vec<(usize, f64)>,
+    scratch: &mut Vec<usize>,
+) -> f64 {
+    let u = index.point(i);
+    let n = index.len();
+    let mut k = 2usize;
+    loop {
+        index.nearest_n(u, k.min(n), found, scratch);
+        let other = found.iter().find(|(j, _)| match groups {
+            None => *j != i,
+            Some(g) => g[*j] != g[i],
+        });
+        if let Some((_, d)) = other {
+            return *d;
+        }
+        if k >= n {
+            return 0.0;
+        }
+        k *= 4;
+    }
+}
+
+fn loocv_inner(
+    dataset: &Dataset,
+    scales: &KernelScales,
+    candidates: &[f64],
+    groups: Option<&[u64]>,
+) -> Result<LoocvReport, Error> {
     check_inputs(dataset, candidates)?;
     let index = PointIndex::new(dataset.clone(), scales.clone())?;
     let n = index.len();
@@ -163,11 +230,14 @@ pub fn loocv(
     let mut sum_wa = vec![0.0; count * ad];
     for i in 0..n {
         let u = index.point(i);
-        index.nearest_n(u, 2, &mut found, &mut scratch);
-        let d1 = found.iter().find(|(j, _)| *j != i).map_or(0.0, |(_, d)| *d);
+        let d1 = nearest_other(&index, i, groups, &mut found, &mut scratch);
         neighbours.clear();
         index.visit_within(u, d1 + cut[count - 1], |j, d| {
-            if j != i {
+            let left_out = match groups {
+                None => j == i,
+                Some(g) => g[j] == g[i],
+            };
+            if !left_out {
                 neighbours.push((d - d1, j));
             }
         });
@@ -205,6 +275,17 @@ pub fn loocv_naive(
     scales: &KernelScales,
     candidates: &[f64],
 ) -> Result<LoocvReport, Error> {
+    let singletons: Vec<u64> = (0..dataset.len() as u64).collect();
+    loocv_grouped_naive(dataset, scales, candidates, &singletons)
+}
+
+/// [`loocv_grouped`] by brute force, exact: the reference for tests.
+pub fn loocv_grouped_naive(
+    dataset: &Dataset,
+    scales: &KernelScales,
+    candidates: &[f64],
+    groups: &[u64],
+) -> Result<LoocvReport, Error> {
     check_inputs(dataset, candidates)?;
     let n = dataset.len();
     let dim = dataset.obs_dim();
@@ -220,12 +301,12 @@ pub fn loocv_naive(
         for i in 0..n {
             let u = point(i);
             let d1 = (0..n)
-                .filter(|&j| j != i)
+                .filter(|&j| groups[j] != groups[i])
                 .map(|j| sq_dist(u, point(j)))
                 .fold(f64::INFINITY, f64::min);
             let mut sum_w = 0.0;
             sum_wa.iter_mut().for_each(|s| *s = 0.0);
-            for j in (0..n).filter(|&j| j != i) {
+            for j in (0..n).filter(|&j| groups[j] != groups[i]) {
                 let w = (-(sq_dist(u, point(j)) - d1) * inv_h2).exp();
                 sum_w += w;
                 for (s, v) in sum_wa.iter_mut().zip(&actions[j * ad..(j + 1) * ad]) {
@@ -236,4 +317,67 @@ pub fn loocv_naive(
         }
     }
     Ok(report(candidates, &sums, n))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{PointMeta, SourceKind};
+
+    /// Three "episodes" of a noisy 1-D trace, consecutive points nearly
+    /// duplicate each other.
+    fn traces() -> (Dataset, Vec<u64>) {
+        let mut d = Dataset::new(2, 1).expect("dims");
+        let mut groups = Vec::new();
+        let mut id = 0;
+        for e in 0..3u64 {
+            for k in 0..40 {
+                let x = k as f64 / 40.0;
+                let wobble = ((k * 7 + e as usize * 13) % 11) as f64 / 110.0;
+                let z = [x, 0.3 * e as f64 + 0.01 * wobble];
+                let a = [(3.0 * x).sin() + wobble];
+                d.push(PointMeta::new(id, SourceKind::Demonstration, "t"), &z, &a)
+                    .expect("push");
+                groups.push(e);
+                id += 1;
+            }
+        }
+        (d, groups)
+    }
+
+    #[test]
+    fn grouped_matches_brute_force_and_singleton_groups_are_point_loocv() {
+        let (d, groups) = traces();
+        let scales = KernelScales::from_datasets(&[&d]).expect("scales");
+        let grid = log_spaced(0.005, 0.3, 8);
+        let fast = loocv_grouped(&d, &scales, &grid, &groups).expect("grouped");
+        let slow = loocv_grouped_naive(&d, &scales, &grid, &groups).expect("naive");
+        for (a, b) in fast.candidates.iter().zip(&slow.candidates) {
+            assert!(
+                (a.mse - b.mse).abs() <= 1e-5 * b.mse.max(1e-9),
+                "{a:?} vs {b:?}"
+            );
+        }
+        assert_eq!(fast.best_bandwidth, slow.best_bandwidth);
+        let singletons: Vec<u64> = (0..d.len() as u64).collect();
+        let as_points = loocv_grouped(&d, &scales, &grid, &singletons).expect("points");
+        let points = loocv(&d, &scales, &grid).expect("points");
+        assert_eq!(as_points, points);
+        // Leaving whole traces out scores wider kernels than leaving one
+        // point out of a 30 Hz trace does.
+        assert!(
+            fast.best_bandwidth >= points.best_bandwidth,
+            "{fast:?} {points:?}"
+        );
+    }
+
+    #[test]
+    fn one_group_is_refused() {
+        let (d, _) = traces();
+        let scales = KernelScales::from_datasets(&[&d]).expect("scales");
+        let err = loocv_grouped(&d, &scales, &[0.1], &vec![7; d.len()]).expect_err("one group");
+        assert!(err.to_string().contains("groups"), "{err}");
+        let err = loocv_grouped(&d, &scales, &[0.1], &[1, 2]).expect_err("length");
+        assert!(matches!(err, Error::DimensionMismatch { .. }), "{err}");
+    }
 }
