@@ -107,7 +107,13 @@ fn row_json(r: &StepRecord) -> Value {
 fn check_dataset(name: &str) {
     let dataset = repo().join(format!("fixtures/datasets/{name}.parquet"));
     let log = repo().join(format!("fixtures/logs/{name}.mcap"));
-    let (manifest, rows) = read_steps(&dataset).expect("fixture dataset");
+    check_dataset_at(name, &dataset, &log, &[0, 1]);
+}
+
+/// Checks `dataset` (converted from `log`) with the Python readers; the
+/// sample rows are `first`, the last row and the first of a later segment.
+fn check_dataset_at(name: &str, dataset: &Path, log: &Path, first: &[usize]) {
+    let (manifest, rows) = read_steps(dataset).expect("dataset");
     let mut per_episode: BTreeMap<String, (usize, i32)> = BTreeMap::new();
     for r in &rows {
         let e = per_episode.entry(r.episode_id.to_string()).or_default();
@@ -117,7 +123,7 @@ fn check_dataset(name: &str) {
     // Samples: the first rows (the very first has a null action), the last,
     // and the first of a later segment if any.
     let mut samples = BTreeMap::new();
-    for i in [0, 1, rows.len() - 1] {
+    for &i in first.iter().chain([rows.len() - 1].iter()) {
         samples.insert(i.to_string(), row_json(&rows[i]));
     }
     if let Some(i) = rows.iter().position(|r| r.segment > 0) {
@@ -132,6 +138,8 @@ fn check_dataset(name: &str) {
         "null_actions": rows.iter().filter(|r| r.a.is_none()).count(),
         "rows_with_support": rows.iter().filter(|r| r.support_distance.is_some()).count(),
         "sum_x_m": rows.iter().map(|r| r.pose[0]).sum::<f64>(),
+        "input_policy": manifest.inputs[0].policy,
+        "input_selection_seed": manifest.inputs[0].selection_seed,
         "sample_rows": samples,
     });
     let dir = scratch(name);
@@ -140,10 +148,10 @@ fn check_dataset(name: &str) {
     run(
         "read_dataset.py",
         &[
-            &dataset,
+            dataset,
             &repo().join("schemas/dataset-steps.json"),
             &exp,
-            &log,
+            log,
         ],
     );
 }
@@ -212,6 +220,44 @@ fn pyarrow_polars_duckdb_read_the_execution_dataset() {
     if have_python("pyarrow, polars, duckdb") {
         check_dataset("exec-positioning");
     }
+}
+
+#[test]
+fn pyarrow_polars_duckdb_read_a_dwl_execution_with_its_policy_and_draws() {
+    if !have_python("pyarrow, polars, duckdb") {
+        return;
+    }
+    let dir = scratch("dwl-input");
+    let log = dir.join("dwl.mcap");
+    let policy = r#"{"kind":"dwl","sub_policies":[{"name":"demo","role":{"kind":"source"},"method":"lwr","points":3,"support":{"points":3,"lambda":0.1,"sigma":0.3,"empirical_std":0.0,"black_below":0.4,"light_blue_from":1.0,"strong_below":1.6}},{"name":"feedback_c","role":{"kind":"source"},"method":"lwr","points":3,"support":{"points":3,"lambda":0.1,"sigma":0.3,"empirical_std":0.0,"black_below":0.4,"light_blue_from":1.0,"strong_below":1.6}}]}"#;
+    lfd_dataset::synthetic::write_synthetic_log(
+        &log,
+        &lfd_dataset::synthetic::SyntheticSpec {
+            duration_s: 9.5,
+            episode_s: 4.0,
+            execution: true,
+            policy_json: Some(policy.into()),
+            selection_seed: u64::MAX,
+            ..lfd_dataset::synthetic::SyntheticSpec::default()
+        },
+    )
+    .expect("log");
+    let dataset = dir.join("dwl.parquet");
+    lfd_dataset::convert(&lfd_dataset::ConvertOptions::new(
+        vec![log.clone()],
+        "positioning",
+        &dataset,
+    ))
+    .expect("converts");
+    let (_, rows) = read_steps(&dataset).expect("reads");
+    // Sample rows that carry a draw (the first step of an episode precedes
+    // the runtime's first record).
+    let drawn: Vec<usize> = (0..rows.len())
+        .filter(|&i| rows[i].selection_draw.is_some())
+        .take(3)
+        .collect();
+    assert_eq!(drawn.len(), 3);
+    check_dataset_at("dwl", &dataset, &log, &drawn);
 }
 
 #[test]

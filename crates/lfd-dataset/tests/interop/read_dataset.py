@@ -80,6 +80,12 @@ def main():
         fail(f"manifest sha256 {manifest['inputs'][0]['sha256']} != sha256 of {log_path} {digest}")
     if manifest["rows"] != expected["rows"] or manifest["task"]["name"] != expected["task"]:
         fail(f"manifest rows/task {manifest['rows']} {manifest['task']['name']}")
+    # The policy that ran (verbatim from the log's lfd.run) and its draw seed
+    # (a u64 JSON number: compared exactly, Python ints are unbounded).
+    if manifest["inputs"][0].get("policy") != expected["input_policy"]:
+        fail(f"manifest inputs[0].policy {manifest['inputs'][0].get('policy')!r} != {expected['input_policy']!r}")
+    if manifest["inputs"][0].get("selection_seed") != expected["input_selection_seed"]:
+        fail(f"manifest inputs[0].selection_seed {manifest['inputs'][0].get('selection_seed')!r}")
     if len(manifest["task"]["observation"]) != obs_dim:
         fail("manifest observation spec length")
     comp = {meta.row_group(i).column(j).compression for i in range(meta.num_row_groups) for j in range(meta.num_columns)}
