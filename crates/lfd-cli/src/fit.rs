@@ -30,6 +30,10 @@ pub struct FitArgs {
     /// dwl: the selection bandwidth h of p_i ~ w_i exp(-l_i^2 / h^2), scaled units (default 1).
     #[arg(long, value_name = "H")]
     pub dwl_selection_bandwidth: Option<f64>,
+    /// What each LOOCV fold leaves out: `episode` (default: every point of
+    /// one demonstration or of one execution's feedback) or `point`.
+    #[arg(long, value_name = "UNIT", default_value = "episode")]
+    pub loocv: lfd_pipeline::fit::LoocvUnit,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -43,6 +47,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<Exit> {
         &lfd_pipeline::fit::FitOptions {
             policy: args.policy,
             dwl_selection_bandwidth: args.dwl_selection_bandwidth,
+            loocv: args.loocv,
         },
     )?;
     crate::stdout::print_report(&report, args.json)?;

@@ -11,6 +11,17 @@
 //! on primitive-label error over the LOOCV grid, and `dwl` records its
 //! selection parameters (weights start equal).
 //!
+//! What LOOCV leaves out ([`LoocvUnit`]): by default a whole episode (every
+//! point recorded in one demonstration, or made from one execution's
+//! feedback), not one point. Consecutive points of a 30 Hz trace nearly
+//! duplicate each other, so leaving one out scores a kernel that only
+//! memorizes its neighbours (h of about 0.003, a near-1-NN policy, on the
+//! positioning demonstrations). The thesis tunes the bandwidth by LOOCV on
+//! the demonstration set (line 991) without saying what is left out; the
+//! episode is this project's reading, and `--loocv point` keeps the point
+//! version. With fewer than two episodes the search falls back to points
+//! and the report says so.
+//!
 //! The LWR bandwidth search:
 //! The kernel scales come from the training set's observations (inverse
 //! range), the support statistics from its 1-NN distances, and the
@@ -31,7 +42,8 @@ use std::path::Path;
 
 use lfd_policy::{
     Dataset, DwlParams, FpsTuning, KernelScales, LoocvReport, PolicyKind, SubPolicyRole,
-    SupportReport, SupportStats, default_bandwidth_grid, log_spaced, loocv, tune_fps_bandwidth,
+    SupportReport, SupportStats, default_bandwidth_grid, log_spaced, loocv, loocv_grouped,
+    tune_fps_bandwidth,
 };
 use serde::{Deserialize, Serialize};
 
@@ -86,6 +98,13 @@ pub struct FitReport {
     pub loocv: Vec<LoocvReport>,
     /// Whether the chosen bandwidth is still the widest searched.
     pub bandwidth_at_upper_edge: bool,
+    /// Whether the chosen bandwidth is the narrowest searched (a bound of
+    /// the grid too: a narrower one might score better).
+    #[serde(default)]
+    pub bandwidth_at_lower_edge: bool,
+    /// What LOOCV left out (`point` in reports that predate this field).
+    #[serde(default = "point_unit")]
+    pub loocv_unit: LoocvUnit,
     /// `fps` and `dwl`: each sub-policy's fit, in the policy's order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sub_policies: Vec<SubPolicyFit>,
@@ -117,6 +136,42 @@ pub struct SubPolicyFit {
     pub loocv: Vec<LoocvReport>,
 }
 
+/// What one LOOCV fold leaves out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoocvUnit {
+    /// One point (the classic leave-one-out; what reports before this
+    /// field used).
+    Point,
+    /// One episode: every point of one log's episode.
+    #[default]
+    Episode,
+}
+
+impl std::str::FromStr for LoocvUnit {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "point" => Ok(Self::Point),
+            "episode" => Ok(Self::Episode),
+            _ => Err(format!("unknown LOOCV unit `{s}` (known: episode, point)")),
+        }
+    }
+}
+
+impl std::fmt::Display for LoocvUnit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Point => "point",
+            Self::Episode => "episode",
+        })
+    }
+}
+
+fn point_unit() -> LoocvUnit {
+    LoocvUnit::Point
+}
+
 /// What to fit.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FitOptions {
@@ -125,6 +180,8 @@ pub struct FitOptions {
     /// `dwl`: the selection bandwidth (default
     /// [`DEFAULT_DWL_SELECTION_BANDWIDTH`]).
     pub dwl_selection_bandwidth: Option<f64>,
+    /// What LOOCV leaves out (default: an episode).
+    pub loocv: LoocvUnit,
 }
 
 fn lwr_kind() -> PolicyKind {
@@ -142,8 +199,32 @@ pub fn fit_training_set(
     let support = SupportReport::compute(d, &scales)
         .map_err(|e| Error::policy(path, "support", e))?
         .stats;
-    let reports = search_bandwidth(d, &scales, &support, path)?;
+    let reports = search_bandwidth(d, &scales, &support, path, None)?;
     Ok((scales, support, reports))
+}
+
+/// The LOOCV groups of a training set's points for `unit` (`None`: point
+/// LOOCV), and the unit used: an episode is a (log, episode) pair; with
+/// fewer than two episodes, points.
+pub fn loocv_groups(set: &TrainingSet, unit: LoocvUnit) -> (Option<Vec<u64>>, LoocvUnit) {
+    if unit == LoocvUnit::Point {
+        return (None, LoocvUnit::Point);
+    }
+    let mut ids: std::collections::BTreeMap<(&str, u64), u64> = Default::default();
+    let groups: Vec<u64> = set
+        .origins
+        .iter()
+        .map(|o| {
+            let next = ids.len() as u64;
+            *ids.entry((o.log_sha256.as_str(), o.episode_id))
+                .or_insert(next)
+        })
+        .collect();
+    if ids.len() < 2 {
+        (None, LoocvUnit::Point)
+    } else {
+        (Some(groups), LoocvUnit::Episode)
+    }
 }
 
 /// The ascending LOOCV bandwidth search on one dataset.
@@ -152,7 +233,12 @@ pub fn search_bandwidth(
     scales: &KernelScales,
     support: &SupportStats,
     path: &Path,
+    groups: Option<&[u64]>,
 ) -> Result<Vec<LoocvReport>, Error> {
+    let score = |grid: &[f64]| match groups {
+        Some(g) => loocv_grouped(d, scales, grid, g),
+        None => loocv(d, scales, grid),
+    };
     let grid = default_bandwidth_grid(support);
     let mut reports = Vec::new();
     let mut evaluated = 0;
@@ -177,11 +263,19 @@ pub fn search_bandwidth(
     }
     if evaluated == grid.len() && best_bandwidth(&reports).1 {
         let (lo, hi, n) = WIDER_GRID;
-        let wider = loocv(d, scales, &log_spaced(lo, hi, n))
+        let wider = score(&log_spaced(lo, hi, n))
             .map_err(|e| Error::policy(path, "LOOCV (wider grid)", e))?;
         reports.push(wider);
     }
     Ok(reports)
+}
+
+/// The narrowest bandwidth searched.
+fn narrowest(reports: &[LoocvReport]) -> f64 {
+    reports
+        .iter()
+        .flat_map(|r| r.candidates.iter().map(|c| c.bandwidth))
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The best bandwidth over all searched grids (the smaller on a tie).
@@ -259,16 +353,18 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
     let support = SupportReport::compute(d, &scales)
         .map_err(|e| Error::policy(train, "support", e))?
         .stats;
+    let (groups, loocv_unit) = loocv_groups(set, opts.loocv);
     let loocv = if kind == PolicyKind::Bc {
         Vec::new()
     } else {
-        search_bandwidth(d, &scales, &support, train)?
+        search_bandwidth(d, &scales, &support, train, groups.as_deref())?
     };
     let (bandwidth, at_edge) = if loocv.is_empty() {
         (0.0, false)
     } else {
         best_bandwidth(&loocv)
     };
+    let at_lower_edge = !loocv.is_empty() && narrowest(&loocv) >= bandwidth;
     let mut sub_policies = Vec::new();
     let mut fps_selection = None;
     let mut dwl = None;
@@ -278,9 +374,21 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
             let sub_support = SupportReport::compute(&part.dataset, &scales)
                 .map_err(|e| Error::policy(train, "sub-policy support", e))?
                 .stats;
+            let part_groups = groups
+                .as_ref()
+                .map(|g| part.members.iter().map(|&i| g[i]).collect::<Vec<u64>>());
+            let grouped = part_groups
+                .as_ref()
+                .filter(|g| g.iter().collect::<std::collections::BTreeSet<_>>().len() >= 2);
             let own = part.dataset.len() >= SUB_POLICY_LOOCV_MIN_POINTS;
             let (sub_loocv, sub_bw) = if own {
-                let r = search_bandwidth(&part.dataset, &scales, &sub_support, train)?;
+                let r = search_bandwidth(
+                    &part.dataset,
+                    &scales,
+                    &sub_support,
+                    train,
+                    grouped.map(Vec::as_slice),
+                )?;
                 let bw = best_bandwidth(&r).0;
                 (r, bw)
             } else {
@@ -324,6 +432,8 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
         bandwidth,
         loocv,
         bandwidth_at_upper_edge: at_edge,
+        bandwidth_at_lower_edge: at_lower_edge,
+        loocv_unit,
         sub_policies,
         fps_selection,
         dwl,

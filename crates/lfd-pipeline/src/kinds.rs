@@ -161,6 +161,8 @@ pub struct Part {
     pub role: SubPolicyRole,
     /// Its points, in training-set order.
     pub dataset: Dataset,
+    /// Their indices in the training set.
+    pub members: Vec<usize>,
 }
 
 /// Splits a training set into the sub-policy datasets of `kind`, in the
@@ -179,6 +181,7 @@ pub fn partition(set: &TrainingSet, kind: PolicyKind, path: &Path) -> Result<Vec
             name: name.to_owned(),
             role: SubPolicyRole::Single,
             dataset: d.clone(),
+            members: (0..d.len()).collect(),
         }]);
     }
     let mut names: Vec<String> = Vec::with_capacity(d.len());
@@ -233,10 +236,12 @@ pub fn partition(set: &TrainingSet, kind: PolicyKind, path: &Path) -> Result<Vec
     let mut parts = Vec::with_capacity(order.len());
     for name in &order {
         let dataset = filter_by_name(d, &names, name);
+        let members = (0..names.len()).filter(|&i| names[i] == *name).collect();
         parts.push(Part {
             name: name.clone(),
             role: SubPolicyRole::Source,
             dataset,
+            members,
         });
     }
     if kind == PolicyKind::Fps {

@@ -475,20 +475,28 @@ fn dwl_weights_follow_reward_and_change_which_source_runs_select() {
         "weights {w:?} against summed scaled rewards {totals:?}"
     );
     assert!(w[0] != w[1], "no update moved the weights apart: {w:?}");
-    // Higher weight, more selections: the same episode (same seeds) run by
-    // the first and the last bundle.
+    // Higher weight, selected more often at the same states: over the
+    // observations of one run, the favoured source's selection probability
+    // (the share of evenly spaced draws that select it) rises.
     let favoured = usize::from(w[1] > w[0]);
-    let count = |b: &Path, name: &str| {
-        let (r, _, _) = s.execute(b, name, 200, goal(2.2, 1.0, 0.6));
-        r.steps
-            .iter()
-            .filter(|st| st.prediction.as_ref().and_then(|p| p.sub_policy_index) == Some(favoured))
-            .count()
+    let (probe, _, _) = s.execute(&b1, "dwl-probe", 200, goal(2.2, 1.0, 0.6));
+    let share = |policy: &lfd_policy::Policy| {
+        let mut hits = 0usize;
+        let mut total = 0usize;
+        for st in &probe.steps {
+            for k in 0..100 {
+                let draw = (f64::from(k) + 0.5) / 100.0;
+                let (i, _) = policy.select(&st.z, Some(draw)).expect("select");
+                hits += usize::from(i == favoured);
+                total += 1;
+            }
+        }
+        hits as f64 / total as f64
     };
-    let (first_count, last_count) = (count(&b1, "dwl-c0"), count(&bundle, "dwl-c4"));
+    let (before, after) = (share(&p1), share(&last.policy));
     assert!(
-        last_count > first_count,
-        "source {favoured} selected on {first_count} steps before the updates, {last_count} after"
+        after > before,
+        "source {favoured} takes {before:.3} of the draws before the updates, {after:.3} after"
     );
     // Each run counts once.
     let again = lfd_pipeline::dwl::dwl_update(&bundle, &logs[3..], &s.path("twice.lfdb"))

@@ -392,7 +392,7 @@ impl Runner<'_> {
             &Step {
                 id: format!("{id}/fit"),
                 kind: "fit",
-                params: serde_json::json!({ "policy": policy }),
+                params: serde_json::json!({ "policy": policy, "loocv": FitOptions::default().loocv }),
                 inputs: std::slice::from_ref(&train),
             },
             || {
@@ -401,7 +401,7 @@ impl Runner<'_> {
                     &fit_path,
                     &FitOptions {
                         policy: Some(policy),
-                        dwl_selection_bandwidth: None,
+                        ..FitOptions::default()
                     },
                 )?;
                 Ok(vec![fit_path.clone()])
