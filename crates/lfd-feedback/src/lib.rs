@@ -2,9 +2,9 @@
 //! advice-operator language, and what feedback does to the training data.
 //!
 //! In: annotation files as text ([`AnnotationFile::parse`]), operator-set
-//! files as text compiled against a task's action spec
-//! ([`OperatorSet::parse`], or the shipped Tables 5.1 and 5.3 through
-//! [`shipped_operator_set`] / [`default_operator_set`]), and executed
+//! files as text compiled against a task's action spec, each stating its
+//! [`Constraint`] ([`OperatorSet::parse`], or the shipped Tables 5.1 and
+//! 5.3 through [`shipped_operator_set`] / [`default_operator_set`]), and executed
 //! episodes ([`ExecutionTrace`]: per step the state, `z`, `a` and the
 //! runtime's prediction record). Out: a [`FeedbackBatch`] per annotation,
 //! holding critique-scale updates of the predicting points (Binary
@@ -53,8 +53,8 @@ pub use apply::{CritiqueUpdate, FeedbackBatch, FeedbackSession, NewPoint, PointO
 pub use error::{Error, Location};
 pub use ids::{demonstration_point_id, feedback_point_id, sha256_hex};
 pub use operators::{
-    ALPHA, BETA, BaselineKind, OPERATOR_SET_VERSION, OperatorInfo, OperatorKind, OperatorSet,
-    constrain_action,
+    ALPHA, BETA, BaselineKind, Constraint, OPERATOR_SET_VERSION, OperatorInfo, OperatorKind,
+    OperatorSet, constrain_action,
 };
 pub use routing::{
     DWL_CORRECTION, DWL_DEMONSTRATION, DWL_POSITIVE_CREDIT, DwlSource, FPS_FEEDBACK_PREFIX,

@@ -2,8 +2,9 @@
 //!
 //! # Baseline operators
 //!
-//! For every action dimension `d` of a task's [`ActionSpec`] four operators
-//! exist without being written down (thesis 4.2.1):
+//! For every action dimension `d` of a task's [`ActionSpec`] five operators
+//! exist without being written down (thesis 4.2.1, plus two this language
+//! adds for the hand-made tables):
 //!
 //! | name                         | result for executed value `a_i`         | parameters        |
 //! |------------------------------|-----------------------------------------|-------------------|
@@ -11,6 +12,7 @@
 //! | `fractional.<d>`             | `a_i + s * alpha * a_i`                 | `dec` `inc` `zero`|
 //! | `incremental_fractional.<d>` | `a_i + s * (i / n) * beta * a_i`        | `dec` `inc`       |
 //! | `zero.<d>`                   | `0`                                     | none              |
+//! | `ramp.<d>`                   | `inc`: `a_i + sgn(a_i) * i * delta_d`; `dec`: `sgn(a_i) * max(abs(a_i) - i * delta_d, 0)` | `dec` `inc` |
 //!
 //! `s` is -1 for `dec` and +1 for `inc`; `zero` sets the value to 0 (the
 //! racetrack tables' third parameter, thesis Tables 6.1 and 7.1).
@@ -20,6 +22,16 @@
 //! counter-clockwise-positive turn rate `inc` turns counter-clockwise) and
 //! change the magnitude for the two fractional operators (`dec` moves the
 //! value towards 0), exactly as the thesis's formulas do.
+//!
+//! `ramp` is not one of the thesis's baseline operators: it is a speed
+//! change at the dimension's standard acceleration along the segment (the
+//! `i`-th point is `i` control steps into the change), written for Table
+//! 5.3's hand-made "Translational [ac/de]celeration", which must be able to
+//! start a translation from rest. Like the fractional operators it works on
+//! the magnitude: `inc` speeds up away from 0 in the direction of the
+//! executed value (`sgn(0) = +1`: from rest it starts forwards or
+//! counter-clockwise), `dec` slows down towards 0 and stops there, never
+//! reversing.
 //!
 //! # Scaffolded operators
 //!
@@ -38,10 +50,19 @@
 //!
 //! # Constraints (thesis 4.2.2.1)
 //!
-//! The composed result, per dimension, is clamped to within
+//! Every set file states its [`Constraint`] (`constraint = "eta"` or
+//! `"limits"`; a file without one is refused at its `version` line, since
+//! the choice changes every synthesized point and has no neutral default).
+//! Under [`Constraint::Eta`], for sets made by the principled approach of
+//! thesis 4.2, the composed result, per dimension, is clamped to within
 //! `eta_d = max_accel_d * dt` of the *executed* value (reachable in one
 //! control step), then to the dimension's limits ([`ActionSpec::clamp`]).
-//! Only the final result is constrained, not each intermediate step.
+//! Under [`Constraint::Limits`], for hand-made sets such as Table 5.3
+//! (which the thesis says were "developed by hand, and not with our
+//! principled development approach"), only the limits apply: "stop all
+//! motion" gives exactly 0. Either way only the final result is
+//! constrained, not each intermediate step, and a non-finite value falls
+//! back to the executed one. [`OperatorSet::baseline`] uses `Eta`.
 //!
 //! # The observation-modifying operator
 //!
@@ -70,7 +91,7 @@ pub const OPERATOR_SET_VERSION: i64 = 1;
 /// for an unbounded time.
 pub const MAX_EXPANSION: u64 = 4096;
 
-/// The four baseline operator kinds.
+/// The baseline operator kinds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum BaselineKind {
     /// `a + s * delta`.
@@ -81,15 +102,19 @@ pub enum BaselineKind {
     IncrementalFractional,
     /// `0`.
     Zero,
+    /// A speed change of `i * delta` in magnitude at the `i`-th point
+    /// (module documentation).
+    Ramp,
 }
 
 impl BaselineKind {
     /// All kinds, in the order their operators are listed.
-    pub const ALL: [Self; 4] = [
+    pub const ALL: [Self; 5] = [
         Self::Static,
         Self::Fractional,
         Self::IncrementalFractional,
         Self::Zero,
+        Self::Ramp,
     ];
 
     /// The name prefix (`static` in `static.v`).
@@ -99,6 +124,7 @@ impl BaselineKind {
             Self::Fractional => "fractional",
             Self::IncrementalFractional => "incremental_fractional",
             Self::Zero => "zero",
+            Self::Ramp => "ramp",
         }
     }
 
@@ -106,13 +132,58 @@ impl BaselineKind {
     pub fn params(self) -> &'static [&'static str] {
         match self {
             Self::Static | Self::Fractional => &["dec", "inc", "zero"],
-            Self::IncrementalFractional => &["dec", "inc"],
+            Self::IncrementalFractional | Self::Ramp => &["dec", "inc"],
             Self::Zero => &[],
         }
     }
 
     fn from_prefix(prefix: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.prefix() == prefix)
+    }
+}
+
+/// What bounds a synthesized action (thesis 4.2.2.1; module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Constraint {
+    /// Within `eta = max_accel * dt` of the executed action, then within the
+    /// limits: sets made by the principled approach of thesis 4.2.
+    Eta,
+    /// Within the limits only: hand-made sets (thesis Tables 5.1 and 5.3).
+    Limits,
+}
+
+impl Constraint {
+    /// Both constraints, in the order errors list them.
+    pub const ALL: [Self; 2] = [Self::Eta, Self::Limits];
+
+    /// The name a set file writes (`eta`, `limits`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Eta => "eta",
+            Self::Limits => "limits",
+        }
+    }
+
+    /// The constraint a set file names, if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.as_str() == name)
+    }
+
+    /// Constrains `proposed` (the operator's result for one step) given the
+    /// `executed` action of that step. Values beyond the spec's dimensions
+    /// are left alone.
+    pub fn apply(self, spec: &ActionSpec, executed: &[f64], proposed: &mut [f64]) {
+        match self {
+            Self::Eta => constrain_action(spec, executed, proposed),
+            Self::Limits => {
+                for (value, exec) in proposed.iter_mut().zip(executed) {
+                    if !value.is_finite() {
+                        *value = *exec;
+                    }
+                }
+                spec.clamp(proposed);
+            }
+        }
     }
 }
 
@@ -214,6 +285,7 @@ pub struct OperatorSet {
     file: String,
     file_sha256: String,
     spec: ActionSpec,
+    constraint: Constraint,
     ops: Vec<OperatorDef>,
     by_name: BTreeMap<String, usize>,
 }
@@ -228,6 +300,8 @@ struct RawSet {
     name: Spanned<String>,
     #[serde(default)]
     title: Option<Spanned<String>>,
+    #[serde(default)]
+    constraint: Option<Spanned<String>>,
     #[serde(default)]
     offer_baseline: Option<Spanned<bool>>,
     #[serde(default)]
@@ -301,6 +375,11 @@ fn check_spec(spec: &ActionSpec) -> Result<(), Error> {
     })
 }
 
+/// What a set file's `constraint` may say, for errors.
+const CONSTRAINT_HELP: &str = "use `eta` (a set made by the approach of thesis 4.2: each \
+     corrected action within max_accel * dt of the executed one, then within the limits) or \
+     `limits` (a hand-made set such as thesis Table 5.3: the limits only)";
+
 /// Positions `lo..hi` of an `n`-point segment covered by `[from, to]` percent.
 fn sub_range(from_percent: u32, to_percent: u32, n: usize) -> (usize, usize) {
     let n64 = n as u64;
@@ -309,7 +388,8 @@ fn sub_range(from_percent: u32, to_percent: u32, n: usize) -> (usize, usize) {
 }
 
 /// Clamps `proposed` to within `eta = max_accel * dt` of `executed`, per
-/// dimension, then into the dimension's limits (thesis 4.2.2.1). A
+/// dimension, then into the dimension's limits (thesis 4.2.2.1): the
+/// [`Constraint::Eta`] of a set. A
 /// non-finite proposal falls back to the executed value first. Values
 /// beyond the spec's dimensions are left alone.
 pub fn constrain_action(spec: &ActionSpec, executed: &[f64], proposed: &mut [f64]) {
@@ -333,6 +413,7 @@ impl OperatorSet {
             file: "<baseline>".to_owned(),
             file_sha256: String::new(),
             spec: spec.clone(),
+            constraint: Constraint::Eta,
             ops: Vec::new(),
             by_name: BTreeMap::new(),
         };
@@ -351,6 +432,7 @@ impl OperatorSet {
                         format!("Incremental fractional {}", d.name)
                     }
                     BaselineKind::Zero => format!("Zero {}", d.name),
+                    BaselineKind::Ramp => format!("Ramp {}", d.name),
                 };
                 self.by_name.insert(name.clone(), self.ops.len());
                 self.ops.push(OperatorDef {
@@ -387,6 +469,20 @@ impl OperatorSet {
                 reason: "use lowercase letters, digits, `_` and `-`".to_owned(),
             });
         }
+        let constraint = match &raw.constraint {
+            None => {
+                return Err(Error::InvalidValue {
+                    at: at(raw.version.span()),
+                    field: "constraint",
+                    reason: format!("the set states no constraint; {CONSTRAINT_HELP}"),
+                });
+            }
+            Some(c) => Constraint::from_name(c.get_ref()).ok_or_else(|| Error::InvalidValue {
+                at: at(c.span()),
+                field: "constraint",
+                reason: format!("`{}` is not a constraint; {CONSTRAINT_HELP}", c.get_ref()),
+            })?,
+        };
         let mut set = Self {
             name: raw.name.get_ref().clone(),
             title: raw
@@ -396,6 +492,7 @@ impl OperatorSet {
             file: file.to_owned(),
             file_sha256: sha256_hex(text.as_bytes()),
             spec: spec.clone(),
+            constraint,
             ops: Vec::new(),
             by_name: BTreeMap::new(),
         };
@@ -807,6 +904,12 @@ impl OperatorSet {
         &self.file_sha256
     }
 
+    /// The constraint the set file states ([`Constraint::Eta`] for
+    /// [`Self::baseline`]).
+    pub fn constraint(&self) -> Constraint {
+        self.constraint
+    }
+
     /// The action spec the set was compiled against.
     pub fn action_spec(&self) -> &ActionSpec {
         &self.spec
@@ -842,7 +945,8 @@ impl OperatorSet {
             .collect()
     }
 
-    /// Per action dimension, the reachability bound `eta = max_accel * dt`.
+    /// Per action dimension, the reachability bound `eta = max_accel * dt`
+    /// (applied only under [`Constraint::Eta`]).
     pub fn eta(&self) -> Vec<f64> {
         self.spec
             .dims
@@ -917,7 +1021,7 @@ impl OperatorSet {
 
     /// The corrected actions of a segment: operator `name` with `param`
     /// applied to the executed actions (one vector per step, in order),
-    /// then constrained by [`constrain_action`]. Errors for an operator that
+    /// then constrained by the set's [`Constraint`]. Errors for an operator that
     /// is not offered, a wrong parameter, an observation-modifying operator,
     /// or an action of the wrong length.
     pub fn correct_actions(
@@ -961,7 +1065,7 @@ impl OperatorSet {
         let mut actions = executed.to_vec();
         self.apply(r.op, r.param, &mut actions);
         for (proposed, exec) in actions.iter_mut().zip(executed) {
-            constrain_action(&self.spec, exec, proposed);
+            self.constraint.apply(&self.spec, exec, proposed);
         }
         actions
     }
@@ -990,6 +1094,15 @@ impl OperatorSet {
                             *v + sign * ramp * BETA * *v
                         }
                         BaselineKind::Zero => 0.0,
+                        BaselineKind::Ramp => {
+                            let step = (i + 1) as f64 * delta;
+                            let direction = if *v < 0.0 { -1.0 } else { 1.0 };
+                            if sign > 0.0 {
+                                *v + direction * step
+                            } else {
+                                direction * (v.abs() - step).max(0.0)
+                            }
+                        }
                     };
                 }
             }
@@ -1095,6 +1208,112 @@ mod tests {
     }
 
     #[test]
+    fn limits_constraint_holds_only_the_limits() {
+        let s = spec();
+        let mut a = vec![0.0, -0.0];
+        Constraint::Limits.apply(&s, &[0.8, 0.5], &mut a);
+        assert_eq!(a, vec![0.0, 0.0]);
+        let mut a = vec![5.0, f64::NAN];
+        Constraint::Limits.apply(&s, &[0.8, 0.2], &mut a);
+        assert_eq!(a, vec![1.2, 0.2]);
+        let mut a = vec![-5.0, f64::INFINITY];
+        Constraint::Limits.apply(&s, &[0.0, -0.3], &mut a);
+        assert_eq!(a, vec![-1.2, -0.3]);
+        // Eta on the same stop: one reachable step.
+        let mut a = vec![0.0, 0.0];
+        Constraint::Eta.apply(&s, &[0.8, 0.5], &mut a);
+        assert!(
+            close(a[0], 0.8 - 1.0 / 30.0) && close(a[1], 0.5 - 0.1),
+            "{a:?}"
+        );
+        for c in Constraint::ALL {
+            assert_eq!(Constraint::from_name(c.as_str()), Some(c));
+        }
+        assert_eq!(Constraint::from_name("ETA"), None);
+    }
+
+    #[test]
+    fn ramp_changes_speed_at_the_standard_acceleration() {
+        let set = OperatorSet::baseline(&spec()).expect("valid");
+        let delta = 0.5 / 30.0;
+        // From rest, inc ramps forwards: i * delta (within eta for i = 1, 2).
+        let rest = vec![vec![0.0, 0.0]; 2];
+        let out = set
+            .correct_actions("ramp.v", Some("inc"), &rest)
+            .expect("ok");
+        assert!(
+            close(out[0][0], delta) && close(out[1][0], 2.0 * delta),
+            "{out:?}"
+        );
+        assert!(out.iter().all(|a| a[1] == 0.0));
+        // Backwards motion speeds up backwards; dec slows towards 0 and stops.
+        let back = vec![vec![-0.02, 0.0]; 2];
+        let out = set
+            .correct_actions("ramp.v", Some("inc"), &back)
+            .expect("ok");
+        assert!(close(out[0][0], -0.02 - delta) && close(out[1][0], -0.02 - 2.0 * delta));
+        let out = set
+            .correct_actions("ramp.v", Some("dec"), &back)
+            .expect("ok");
+        assert!(
+            close(out[0][0], -0.02 + delta) && out[1][0] == 0.0,
+            "{out:?}"
+        );
+        let out = set
+            .correct_actions("ramp.v", Some("dec"), &rest)
+            .expect("ok");
+        assert!(out.iter().all(|a| a[0] == 0.0));
+        // Under eta a longer ramp is held to one reachable step.
+        let out = set
+            .correct_actions("ramp.v", Some("inc"), &vec![vec![0.0, 0.0]; 5])
+            .expect("ok");
+        assert!(close(out[4][0], 1.0 / 30.0), "{out:?}");
+        assert_eq!(
+            set.get("ramp.omega").expect("baseline").params,
+            ["dec", "inc"]
+        );
+    }
+
+    #[test]
+    fn the_constraint_key_is_required_and_checked() {
+        let ops = "\n[[operator]]\nname = \"stop\"\nchildren = [{ operator = \"zero.v\" }]\n";
+        let exec = vec![vec![0.8, 0.0]];
+        for (name, want) in [("eta", 0.8 - 1.0 / 30.0), ("limits", 0.0)] {
+            let set = parse(&format!(
+                "version = 1\nname = \"t\"\nconstraint = \"{name}\"\n{ops}"
+            ))
+            .expect("valid");
+            assert_eq!(set.constraint().as_str(), name);
+            let out = set.correct_actions("stop", None, &exec).expect("ok");
+            assert!(close(out[0][0], want), "{name}: {out:?}");
+        }
+        assert_eq!(
+            OperatorSet::baseline(&spec()).expect("valid").constraint(),
+            Constraint::Eta
+        );
+        // Missing: refused at the version line, naming both choices.
+        let (line, text) = err_line(&format!("# a comment\nversion = 1\nname = \"t\"\n{ops}"));
+        assert_eq!(line, 2, "{text}");
+        assert!(
+            text.starts_with("ops.toml:2: `constraint`: the set states no constraint"),
+            "{text}"
+        );
+        assert!(
+            text.contains("`eta`") && text.contains("`limits`"),
+            "{text}"
+        );
+        // Unknown value: refused at its line.
+        let (line, text) = err_line(&format!(
+            "version = 1\nname = \"t\"\n\nconstraint = \"none\"\n{ops}"
+        ));
+        assert_eq!(line, 4, "{text}");
+        assert!(text.contains("`none` is not a constraint"), "{text}");
+        // Not a string: a parse error at its line.
+        let (line, text) = err_line(&format!("version = 1\nname = \"t\"\nconstraint = 1\n{ops}"));
+        assert_eq!(line, 3, "{text}");
+    }
+
+    #[test]
     fn wrong_calls_are_errors() {
         let set = OperatorSet::baseline(&spec()).expect("valid");
         let exec = vec![vec![0.0, 0.0]];
@@ -1134,6 +1353,7 @@ mod tests {
             r#"
 version = 1
 name = "test"
+constraint = "eta"
 
 [[operator]]
 name = "adjust_turn"
@@ -1186,7 +1406,7 @@ children = [{ operator = "adjust_turn", param = "tighten", percent = [50, 100] }
         assert!(close(out[3][1], 0.06 * (1.0 + ALPHA)));
         let info = set.get("adjust_turn").expect("defined");
         assert_eq!(info.params, ["tighten", "loosen"]);
-        assert_eq!(info.line, 5);
+        assert_eq!(info.line, 6);
         assert!(set.offered().iter().all(|o| !o.name.contains('.')));
     }
 
@@ -1218,84 +1438,84 @@ children = [{ operator = "adjust_turn", param = "tighten", percent = [50, 100] }
 
     #[test]
     fn bad_sets_are_errors_at_file_and_line() {
-        let head = "version = 1\nname = \"t\"\n";
+        let head = "version = 1\nname = \"t\"\nconstraint = \"eta\"\n";
         let cases: &[(&str, usize, &str)] = &[
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"b\" }]\n",
-                5,
+                6,
                 "unknown operator `b`",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"static.heading\", param = \"inc\" }]\n",
-                5,
+                6,
                 "dimension `heading`",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"b\" }]\n\n[[operator]]\nname = \"b\"\nchildren = [{ operator = \"a\" }]\n",
-                9,
+                10,
                 "a -> b -> a",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"a\" }]\n",
-                5,
+                6,
                 "a -> a",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"static.v\", param = \"up\" }]\n",
-                5,
+                6,
                 "no parameter `up`",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"static.v\" }]\n",
-                5,
+                6,
                 "needs a parameter",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"zero.v\" }]\nparams = [{ name = \"p\", children = [\"inc\"] }]\n",
-                6,
+                7,
                 "takes no parameter",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"static.v\" }]\nparams = [{ name = \"p\", children = [\"inc\", \"dec\"] }]\n",
-                6,
+                7,
                 "lists 2 child parameters",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"zero.v\", percent = [50, 50] }]\n",
-                5,
+                6,
                 "percent",
             ),
             (
                 "[[operator]]\nname = \"a\"\nchildren = [{ operator = \"zero.v\" }]\n\n[[operator]]\nname = \"a\"\nobservation = \"reset_goal\"\n",
-                8,
-                "defined twice (first at line 3)",
+                9,
+                "defined twice (first at line 4)",
             ),
             (
                 "[[operator]]\nname = \"r\"\nobservation = \"reset_goal\"\n\n[[operator]]\nname = \"a\"\nchildren = [{ operator = \"r\" }]\n",
-                9,
+                10,
                 "observation-modifying",
             ),
             (
                 "[[operator]]\nname = \"a\"\nobservation = \"reset_heading\"\n",
-                5,
+                6,
                 "unknown observation operator",
             ),
             (
                 "[[operator]]\nname = \"a\"\n",
-                3,
+                4,
                 "exactly one of `children`",
             ),
             (
                 "[[operator]]\nname = \"A.b\"\nobservation = \"reset_goal\"\n",
-                4,
+                5,
                 "lowercase",
             ),
             (
                 "[[operator]]\nname = \"a\"\nobservation = \"reset_goal\"\ncolour = 1\n",
-                6,
+                7,
                 "unknown field `colour`",
             ),
-            ("[[operator]]\nlabel = \"x\"\n", 3, "missing field `name`"),
+            ("[[operator]]\nlabel = \"x\"\n", 4, "missing field `name`"),
         ];
         for (body, line, needle) in cases {
             let (got, text) = err_line(&format!("{head}{body}"));
@@ -1309,7 +1529,7 @@ children = [{ operator = "adjust_turn", param = "tighten", percent = [50, 100] }
 
     #[test]
     fn exponential_nesting_is_refused() {
-        let mut text = String::from("version = 1\nname = \"t\"\n");
+        let mut text = String::from("version = 1\nname = \"t\"\nconstraint = \"eta\"\n");
         text.push_str(
             "[[operator]]\nname = \"l0\"\nchildren = [{ operator = \"zero.v\" }, { operator = \"zero.v\" }]\n",
         );

@@ -136,12 +136,16 @@ pub fn operators_schema() -> Value {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": "https://example.invalid/lfd/schemas/operators.schema.json",
         "title": "lfd advice-operator set",
-        "description": format!("Scaffolded and observation-modifying advice-operators, written as TOML, compiled against a task's action spec (baseline operators static.<dim>, fractional.<dim>, incremental_fractional.<dim> [dec inc zero / dec inc], zero.<dim> exist without being written). Generated from crates/lfd-feedback/src/schema.rs; checked fresh by a test. Validated with file and line by lfd_feedback::OperatorSet::parse (unknown references, cycles, parameters; at most {MAX_EXPANSION} baseline applications per operator)."),
+        "description": format!("Scaffolded and observation-modifying advice-operators, written as TOML, compiled against a task's action spec (baseline operators static.<dim> and fractional.<dim> [dec inc zero], incremental_fractional.<dim> and ramp.<dim> [dec inc], zero.<dim> exist without being written; ramp is a speed change of i * standard_accel * dt at the i-th point, towards or away from 0). Generated from crates/lfd-feedback/src/schema.rs; checked fresh by a test. Validated with file and line by lfd_feedback::OperatorSet::parse (unknown references, cycles, parameters; at most {MAX_EXPANSION} baseline applications per operator)."),
         "type": "object",
         "additionalProperties": false,
-        "required": ["version", "name"],
+        "required": ["version", "name", "constraint"],
         "properties": {
             "version": { "description": "Format version.", "const": OPERATOR_SET_VERSION },
+            "constraint": {
+                "description": "What bounds a synthesized action (thesis 4.2.2.1). eta: a set made by the principled approach of thesis 4.2; each corrected action is clamped to within max_accel * dt of the executed one, then to the action limits. limits: a hand-made set (thesis Tables 5.1 and 5.3); only the action limits apply, so a zero operator gives exactly 0. Required: a file without it is refused at its version line.",
+                "enum": ["eta", "limits"]
+            },
             "name": {
                 "description": "Set name, named by annotations' operator_set.",
                 "type": "string",

@@ -17,8 +17,12 @@ pub struct ShippedOperatorSet {
 }
 
 /// Every shipped set: thesis Table 5.1 (trajectory following) and Table 5.3
-/// (spatial positioning). Tables 6.1 and 7.1 arrive with their tasks.
-pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 2] = [
+/// (spatial positioning), both hand-made and so under
+/// [`crate::Constraint::Limits`], and Table 5.3 under
+/// [`crate::Constraint::Eta`] (`positioning-table-5-3-eta`, meant for the
+/// task `positioning-with-action`, the thesis's 4.2.3 remedy; chosen by
+/// name, never a default). Tables 6.1 and 7.1 arrive with their tasks.
+pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 3] = [
     ShippedOperatorSet {
         name: "trajectory-table-5-1",
         path: "crates/lfd-feedback/operators/trajectory-table-5-1.toml",
@@ -28,6 +32,11 @@ pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 2] = [
         name: "positioning-table-5-3",
         path: "crates/lfd-feedback/operators/positioning-table-5-3.toml",
         text: include_str!("../operators/positioning-table-5-3.toml"),
+    },
+    ShippedOperatorSet {
+        name: "positioning-table-5-3-eta",
+        path: "crates/lfd-feedback/operators/positioning-table-5-3-eta.toml",
+        text: include_str!("../operators/positioning-table-5-3-eta.toml"),
     },
 ];
 

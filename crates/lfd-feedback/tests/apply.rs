@@ -70,7 +70,8 @@ fn each_kind_of_feedback_makes_what_the_method_says() {
     assert_eq!(items, sorted);
 
     // Item 1: turn tightness `more`: omega up by a third, v down by a third,
-    // each within eta of the executed value; z unchanged.
+    // held only to the speed limits (Table 5.3 is a `limits` set); z
+    // unchanged.
     let tight = by_item(1);
     assert_eq!(tight.len(), 20);
     for p in &tight {
@@ -78,8 +79,8 @@ fn each_kind_of_feedback_makes_what_the_method_says() {
         assert_eq!(p.source, SourceKind::Correction);
         assert_eq!(p.observation, step.z);
         let (v, w) = (step.a[0], step.a[1]);
-        let want_v = (v * (1.0 - 1.0 / 3.0)).clamp(v - 1.0 / 30.0, v + 1.0 / 30.0);
-        let want_w = (w * (1.0 + 1.0 / 3.0)).clamp(w - 0.1, w + 0.1);
+        let want_v = (v * (1.0 - 1.0 / 3.0)).clamp(-1.2, 1.2);
+        let want_w = (w * (1.0 + 1.0 / 3.0)).clamp(-1.5, 1.5);
         assert!(
             close(p.action[0], want_v) && close(p.action[1], want_w),
             "{p:?}"
@@ -396,7 +397,8 @@ fn trajectory_table_operators_with_allowed_overlap() {
     );
     for p in batch.points.iter().filter(|p| p.origin.item_index == 0) {
         let e = &run.steps[p.origin.step_index as usize].a;
-        // Twice the static step on v, which equals eta for this spec.
+        // Twice the static step on v (Table 5.1 is a `limits` set; 2 delta
+        // happens to equal eta for this spec).
         assert!(close(p.action[0], e[0] + 1.0 / 30.0), "{p:?}");
         assert_eq!(p.action[1], e[1]);
     }

@@ -1,13 +1,14 @@
-//! The shipped operator sets: their mapping of the thesis tables, and the
-//! reachability and limit constraints on every synthesized action
-//! (property tests over random executions).
+//! The shipped operator sets: their mapping of the thesis tables, what each
+//! Table 5.3 operator gives under the `limits` and `eta` constraints, and
+//! the constraint of each set on every synthesized action (property tests
+//! over random executions).
 
 mod support;
 
 use lfd_feedback::{
-    ALPHA, Annotation, AnnotationFile, BETA, ExecutionRef, ExecutionStep, ExecutionTrace, Feedback,
-    FeedbackSession, Item, OperatorKind, OperatorSet, PredictionInfo, SHIPPED_OPERATOR_SETS,
-    Segment, default_operator_set, shipped_operator_set,
+    ALPHA, Annotation, AnnotationFile, Constraint, ExecutionRef, ExecutionStep, ExecutionTrace,
+    Feedback, FeedbackSession, Item, OperatorKind, OperatorSet, PredictionInfo,
+    SHIPPED_OPERATOR_SETS, Segment, default_operator_set, shipped_operator_set,
 };
 use lfd_task::{ActionSpec, CONTROL_PERIOD_S, Positioning, Task, TaskContext, TrajectoryFollowing};
 use proptest::prelude::*;
@@ -17,20 +18,59 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-12
 }
 
-/// Every shipped set with a task it is for.
+/// Every shipped set with a task it is for: each task's default, and the
+/// eta variant of Table 5.3 with the task it is meant for.
 fn shipped() -> Vec<(Box<dyn Task>, OperatorSet)> {
     let tasks: Vec<Box<dyn Task>> = vec![
         Box::new(Positioning::new()),
         Box::new(Positioning::with_current_action()),
         Box::new(TrajectoryFollowing::new()),
     ];
-    tasks
+    let mut out: Vec<(Box<dyn Task>, OperatorSet)> = tasks
         .into_iter()
         .map(|t| {
             let ops = default_operator_set(t.as_ref()).expect("shipped set compiles");
             (t, ops)
         })
-        .collect()
+        .collect();
+    let task = Positioning::with_current_action();
+    let eta = shipped_operator_set("positioning-table-5-3-eta", &task.action_spec())
+        .expect("shipped set compiles");
+    out.push((Box::new(task), eta));
+    out
+}
+
+#[test]
+fn shipped_sets_state_the_constraint_the_thesis_gives_them() {
+    let spec = Positioning::new().action_spec();
+    let constraint = |name: &str| {
+        shipped_operator_set(name, &spec)
+            .expect("compiles")
+            .constraint()
+    };
+    // Both tables were made by hand (thesis lines 1063 and 1152-1153).
+    assert_eq!(constraint("positioning-table-5-3"), Constraint::Limits);
+    assert_eq!(constraint("trajectory-table-5-1"), Constraint::Limits);
+    // The declared second variant keeps eta (thesis 4.2.2.1, 4.2.3).
+    assert_eq!(constraint("positioning-table-5-3-eta"), Constraint::Eta);
+    // The default for both positioning tasks stays the thesis's table.
+    for task in [Positioning::new(), Positioning::with_current_action()] {
+        let set = default_operator_set(&task).expect("compiles");
+        assert_eq!(set.name(), "positioning-table-5-3");
+    }
+    // The eta variant offers exactly Table 5.3's operators.
+    let names = |name: &str| -> Vec<(Option<u32>, String, Vec<String>)> {
+        shipped_operator_set(name, &spec)
+            .expect("compiles")
+            .offered()
+            .into_iter()
+            .map(|o| (o.number, o.name, o.params))
+            .collect()
+    };
+    assert_eq!(
+        names("positioning-table-5-3"),
+        names("positioning-table-5-3-eta")
+    );
 }
 
 #[test]
@@ -139,7 +179,7 @@ fn table_5_3_operators_as_the_thesis_lists_them() {
             .all(|o| o.kind == OperatorKind::ActionModifying)
     );
 
-    // Small executed values, so that no result needs the eta clamp.
+    // Small executed values (the results would be the same under eta).
     let exec = vec![vec![0.03, 0.06]; 4];
     let d = set.delta();
     let run = |op: &str, p: Option<&str>| set.correct_actions(op, p, &exec).expect("ok");
@@ -166,7 +206,7 @@ fn table_5_3_operators_as_the_thesis_lists_them() {
     ));
     assert!(all(
         run("translational_acceleration", Some("inc")),
-        &|i, a| { close(a[0], 0.03 * (1.0 + (i + 1) as f64 / 4.0 * BETA)) }
+        &|i, a| { close(a[0], 0.03 + (i + 1) as f64 * d[0]) && a[1] == 0.06 }
     ));
     assert!(all(run("turn_tightness", Some("more")), &|_, a| {
         close(a[1], 0.06 * (1.0 + ALPHA)) && close(a[0], 0.03 * (1.0 - ALPHA))
@@ -191,10 +231,20 @@ fn choices(set: &OperatorSet) -> Vec<(String, Option<String>, OperatorKind)> {
     out
 }
 
-fn within(spec: &ActionSpec, executed: &[f64], out: &[f64]) -> Result<(), TestCaseError> {
+/// `out` obeys `constraint` for the executed action `executed`: inside the
+/// limits, and within eta of `executed` under [`Constraint::Eta`].
+fn within(
+    spec: &ActionSpec,
+    constraint: Constraint,
+    executed: &[f64],
+    out: &[f64],
+) -> Result<(), TestCaseError> {
     prop_assert_eq!(out.len(), spec.dims.len());
     for ((v, e), d) in out.iter().zip(executed).zip(&spec.dims) {
-        let eta = d.max_accel * spec.control_period_s;
+        let eta = match constraint {
+            Constraint::Eta => d.max_accel * spec.control_period_s,
+            Constraint::Limits => f64::INFINITY,
+        };
         prop_assert!(v.is_finite());
         prop_assert!(
             *v >= e - eta && *v <= e + eta,
@@ -233,7 +283,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     #[test]
-    fn every_synthesized_action_is_reachable_and_inside_the_limits(
+    fn every_synthesized_action_obeys_its_sets_constraint(
         executed in arb_actions(&Positioning::new().action_spec(), 1..60),
     ) {
         for (_, set) in shipped() {
@@ -246,7 +296,7 @@ proptest! {
                     .map_err(|e| TestCaseError::fail(e.to_string()))?;
                 prop_assert_eq!(out.len(), executed.len());
                 for (o, e) in out.iter().zip(&executed) {
-                    within(&spec, e, o)?;
+                    within(&spec, set.constraint(), e, o)?;
                 }
             }
         }
@@ -333,7 +383,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 
     #[test]
-    fn corrections_applied_to_random_traces_hold_eta_and_limits(
+    fn corrections_applied_to_random_traces_hold_the_sets_constraint(
         (task_index, run, choice, a, b) in (0usize..3).prop_flat_map(|t| {
             (Just(t), arb_trace(t), 0usize..64, 0.0f64..1.0, 0.0f64..1.0)
         }),
@@ -341,6 +391,7 @@ proptest! {
         let task = task_for(task_index);
         let set = default_operator_set(task.as_ref()).expect("compiles");
         let spec = set.action_spec().clone();
+        let constraint = set.constraint();
         let all = choices(&set);
         let (op, param, kind) = all[choice % all.len()].clone();
         let n = run.steps.len();
@@ -368,7 +419,7 @@ proptest! {
         prop_assert_eq!(batch.points.len(), hi - lo + 1);
         for p in &batch.points {
             let step = &run.steps[p.origin.step_index as usize];
-            within(&spec, &step.a, &p.action)?;
+            within(&spec, constraint, &step.a, &p.action)?;
             prop_assert!(p.observation.iter().all(|v| v.is_finite()));
             match kind {
                 OperatorKind::ActionModifying => prop_assert_eq!(&p.observation, &step.z),
@@ -377,5 +428,159 @@ proptest! {
         }
         // Applying it again in the same session is an error, not a duplicate.
         prop_assert!(session.apply(&file, &run).is_err());
+    }
+}
+
+/// Every Table 5.3 action operator on a concrete segment driven at
+/// v = 0.8 m/s, omega = 0.5 rad/s (4 steps), under `limits` (the shipped
+/// table) and `eta` (the declared variant). RMP teaching spec: delta_v =
+/// 0.5/30, delta_omega = 1.5/30, eta_v = 1/30, eta_omega = 0.1.
+#[test]
+fn table_5_3_operators_under_limits_and_eta_on_a_moving_robot() {
+    let spec = Positioning::new().action_spec();
+    let limits = shipped_operator_set("positioning-table-5-3", &spec).expect("compiles");
+    let eta = shipped_operator_set("positioning-table-5-3-eta", &spec).expect("compiles");
+    let (dw, ev, ew) = (1.5 / 30.0, 1.0 / 30.0, 0.1);
+    let (v, w) = (0.8, 0.5);
+    let exec = vec![vec![v, w]; 4];
+    type Want = fn(usize) -> [f64; 2];
+    /// Operator, parameter, want under limits, want under eta (every step).
+    type Case<'a> = (&'a str, Option<&'a str>, [f64; 2], [f64; 2]);
+    let cases: Vec<Case> = vec![
+        ("no_turning", None, [v, 0.0], [v, w - ew]),
+        ("no_translation", None, [0.0, w], [v - ev, w]),
+        ("stop_all_motion", None, [0.0, 0.0], [v - ev, w - ew]),
+        ("start_turning", Some("ccw"), [v, w + dw], [v, w + dw]),
+        ("start_turning", Some("cw"), [v, w - dw], [v, w - dw]),
+        (
+            "smooth_rotational_speed",
+            Some("dec"),
+            [v, w * 2.0 / 3.0],
+            [v, w - ew],
+        ),
+        (
+            "smooth_rotational_speed",
+            Some("inc"),
+            [v, w * 4.0 / 3.0],
+            [v, w + ew],
+        ),
+        (
+            "smooth_translational_speed",
+            Some("dec"),
+            [v * 2.0 / 3.0, w],
+            [v - ev, w],
+        ),
+        (
+            "smooth_translational_speed",
+            Some("inc"),
+            [v * 4.0 / 3.0, w],
+            [v + ev, w],
+        ),
+        (
+            "turn_tightness",
+            Some("more"),
+            [v * 2.0 / 3.0, w * 4.0 / 3.0],
+            [v - ev, w + ew],
+        ),
+        (
+            "turn_tightness",
+            Some("less"),
+            [v * 4.0 / 3.0, w * 2.0 / 3.0],
+            [v + ev, w - ew],
+        ),
+    ];
+    for (op, p, want_limits, want_eta) in cases {
+        for (set, want) in [(&limits, want_limits), (&eta, want_eta)] {
+            let out = set.correct_actions(op, p, &exec).expect("ok");
+            assert!(
+                out.iter()
+                    .all(|a| close(a[0], want[0]) && close(a[1], want[1])),
+                "{op} {p:?} under {:?}: {out:?}, want {want:?}",
+                set.constraint()
+            );
+        }
+    }
+    // "Stop all motion" under limits is exactly zero, not merely close.
+    let out = limits
+        .correct_actions("stop_all_motion", None, &exec)
+        .expect("ok");
+    assert!(out.iter().all(|a| a[0] == 0.0 && a[1] == 0.0), "{out:?}");
+    // Operator 6 ramps at the standard acceleration: i * delta_v at step i.
+    let ramps: [(&OperatorSet, &str, Want); 4] = [
+        (&limits, "inc", |i| [0.8 + (i + 1) as f64 * 0.5 / 30.0, 0.5]),
+        (&limits, "dec", |i| [0.8 - (i + 1) as f64 * 0.5 / 30.0, 0.5]),
+        (&eta, "inc", |i| {
+            [0.8 + (0.5 / 30.0 * (i + 1) as f64).min(1.0 / 30.0), 0.5]
+        }),
+        (&eta, "dec", |i| {
+            [0.8 - (0.5 / 30.0 * (i + 1) as f64).min(1.0 / 30.0), 0.5]
+        }),
+    ];
+    for (set, p, want) in ramps {
+        let out = set
+            .correct_actions("translational_acceleration", Some(p), &exec)
+            .expect("ok");
+        for (i, a) in out.iter().enumerate() {
+            let w = want(i);
+            assert!(
+                close(a[0], w[0]) && close(a[1], w[1]),
+                "{p} under {:?}, step {i}: {a:?}, want {w:?}",
+                set.constraint()
+            );
+        }
+    }
+}
+
+/// From rest (3 s at v = 0, omega = 0), "translational acceleration inc"
+/// starts a translation: v_i = i * delta_v up to the speed limit under
+/// `limits`; one reachable step (delta_v, then eta_v) under `eta`. Nothing
+/// else of the table moves a zero v, and "dec" keeps it at rest.
+#[test]
+fn table_5_3_starts_a_translation_from_rest() {
+    let spec = Positioning::new().action_spec();
+    let limits = shipped_operator_set("positioning-table-5-3", &spec).expect("compiles");
+    let eta = shipped_operator_set("positioning-table-5-3-eta", &spec).expect("compiles");
+    let dv = 0.5 / 30.0;
+    let rest = vec![vec![0.0, 0.0]; 90];
+    let out = limits
+        .correct_actions("translational_acceleration", Some("inc"), &rest)
+        .expect("ok");
+    for (i, a) in out.iter().enumerate() {
+        let want = ((i + 1) as f64 * dv).min(1.2);
+        assert!(
+            close(a[0], want) && a[1] == 0.0,
+            "step {i}: {a:?}, want {want}"
+        );
+    }
+    assert!(
+        close(out[29][0], 0.5),
+        "after 1 s at 0.5 m/s^2: {:?}",
+        out[29]
+    );
+    assert_eq!(out[89][0], 1.2, "held to the speed limit");
+    let out = eta
+        .correct_actions("translational_acceleration", Some("inc"), &rest)
+        .expect("ok");
+    assert!(close(out[0][0], dv));
+    assert!(
+        out[1..].iter().all(|a| close(a[0], 1.0 / 30.0)),
+        "{:?}",
+        &out[..3]
+    );
+    for set in [&limits, &eta] {
+        let out = set
+            .correct_actions("translational_acceleration", Some("dec"), &rest)
+            .expect("ok");
+        assert!(out.iter().all(|a| a[0] == 0.0), "dec never reverses");
+        for (op, p) in [
+            ("smooth_translational_speed", Some("inc")),
+            ("turn_tightness", Some("less")),
+        ] {
+            let out = set.correct_actions(op, p, &rest).expect("ok");
+            assert!(
+                out.iter().all(|a| a[0] == 0.0),
+                "{op}: fractional of 0 is 0"
+            );
+        }
     }
 }

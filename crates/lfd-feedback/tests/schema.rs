@@ -107,12 +107,30 @@ fn the_schemas_refuse_what_the_parsers_refuse() {
     }
     assert!(!errors(&schema, "version = 1\nteacher = \"t\"\n").is_empty());
     let ops = operators_schema();
+    let spec = lfd_task::Task::action_spec(&lfd_task::Positioning::new());
+    let c = "constraint = \"eta\"\n";
     for text in [
-        "version = 1\nname = \"a.b\"\n",
-        "version = 1\nname = \"t\"\n[[operator]]\nname = \"x\"\n",
-        "version = 1\nname = \"t\"\n[[operator]]\nname = \"x\"\nobservation = \"reset_goal\"\nchildren = [{ operator = \"zero.v\" }]\n",
-        "version = 1\nname = \"t\"\n[[operator]]\nname = \"x\"\nchildren = [{ operator = \"zero.v\", percent = [0, 101] }]\n",
+        format!("version = 1\nname = \"a.b\"\n{c}"),
+        format!("version = 1\nname = \"t\"\n{c}[[operator]]\nname = \"x\"\n"),
+        format!(
+            "version = 1\nname = \"t\"\n{c}[[operator]]\nname = \"x\"\nobservation = \"reset_goal\"\nchildren = [{{ operator = \"zero.v\" }}]\n"
+        ),
+        format!(
+            "version = 1\nname = \"t\"\n{c}[[operator]]\nname = \"x\"\nchildren = [{{ operator = \"zero.v\", percent = [0, 101] }}]\n"
+        ),
+        // The constraint: missing, or not one of the two.
+        "version = 1\nname = \"t\"\n".to_owned(),
+        "version = 1\nname = \"t\"\nconstraint = \"none\"\n".to_owned(),
     ] {
-        assert!(!errors(&ops, text).is_empty(), "schema accepts:\n{text}");
+        assert!(!errors(&ops, &text).is_empty(), "schema accepts:\n{text}");
+        assert!(
+            lfd_feedback::OperatorSet::parse("x.toml", &text, &spec).is_err(),
+            "parser accepts:\n{text}"
+        );
+    }
+    for constraint in ["eta", "limits"] {
+        let text = format!("version = 1\nname = \"t\"\nconstraint = \"{constraint}\"\n");
+        assert_eq!(errors(&ops, &text), Vec::<String>::new(), "{text}");
+        assert!(lfd_feedback::OperatorSet::parse("x.toml", &text, &spec).is_ok());
     }
 }
