@@ -5,7 +5,9 @@
 //! saved file validates, applies through `FeedbackSession` to exactly the
 //! expected points, and `lfd apply` (its library half) takes it. Then the
 //! file is reopened and edited, and a malformed file is shown and not
-//! overwritten. Screenshots: `target/review-artifacts/*.png`.
+//! overwritten. A `dwl` review offers only corrections and credit, each
+//! naming the source it goes to, keys its sources and colours the path by
+//! them. Screenshots: `target/review-artifacts/*.png`.
 //!
 //! Skips (saying so) when chromium or chromedriver is missing, unless
 //! `LFD_REQUIRE_BROWSER=1`, when that is a failure.
@@ -74,6 +76,14 @@ fn select_apply_save_reopen_in_chromium() {
     let b = Browser::start(1400, 1200);
     open_page(&b, &server);
     b.screenshot(&art.join("01-loaded.png"));
+    // An LWR policy reads no critique scale: the page offers no critique.
+    assert_eq!(
+        b.js(
+            "return document.querySelectorAll('input[name=choice][data-feedback=critique]').length;",
+            json!([])
+        ),
+        json!(0)
+    );
 
     // Interactive tagging: play, tag a start and an end, pause.
     b.click("#speed");
