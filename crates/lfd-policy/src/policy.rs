@@ -4,6 +4,7 @@ use lfd_task::{ActionSpec, ObservationSpec, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::index::PointIndex;
+use crate::selection::FpsUnion;
 use crate::support::SupportStats;
 use crate::{
     BcPolicy, Dataset, DwlSelector, Error, FpsSelector, KernelScales, LwrPolicy, SubPolicyRole,
@@ -272,6 +273,9 @@ pub struct Policy {
     scales: KernelScales,
     sub_policies: Vec<SubPolicy>,
     selector: Selector,
+    /// FPS only: every sub-policy's points in one tree (one query per step
+    /// instead of one per sub-policy; see `selection`).
+    fps_union: Option<FpsUnion>,
 }
 
 impl Policy {
@@ -380,6 +384,10 @@ impl Policy {
                 ));
             }
         }
+        let fps_union = match selector {
+            Selector::Fps(_) if sub_policies.len() > 1 => Some(FpsUnion::new(&sub_policies)?),
+            _ => None,
+        };
         Ok(Self {
             task_name,
             task_version,
@@ -388,7 +396,12 @@ impl Policy {
             scales,
             sub_policies,
             selector,
+            fps_union,
         })
+    }
+
+    pub(crate) fn fps_union(&self) -> Option<&FpsUnion> {
+        self.fps_union.as_ref()
     }
 
     /// Task name.
