@@ -593,3 +593,43 @@ fn policy_kinds_through_fit_export_and_dwl_update() {
     );
     assert!(!t.path("w.lfdb").exists());
 }
+
+#[test]
+fn loocv_leaves_out_episodes_by_default_and_points_on_request() {
+    let t = TempDir::new("loocv-unit");
+    let train = t.path("demos.parquet");
+    ok(&lfd(&["apply", &demo(), "--out", p(&train)]));
+    let fit = |unit: Option<&str>, name: &str| -> serde_json::Value {
+        let out = t.path(name);
+        let mut args = vec!["fit", p(&train), "--out", p(&out), "--json"];
+        if let Some(u) = unit {
+            args.extend(["--loocv", u]);
+        }
+        serde_json::from_str(&ok(&lfd(&args))).expect("JSON")
+    };
+    let episode = fit(None, "episode.json");
+    let point = fit(Some("point"), "point.json");
+    assert_eq!(episode["loocv_unit"], "episode");
+    assert_eq!(point["loocv_unit"], "point");
+    let (he, hp) = (
+        episode["bandwidth"].as_f64().expect("h"),
+        point["bandwidth"].as_f64().expect("h"),
+    );
+    // Leaving a whole demonstration out cannot reward memorizing one's
+    // 30 Hz neighbours: the kernel it picks is wider.
+    assert!(he > hp, "episode h {he}, point h {hp}");
+    let out = lfd(&[
+        "fit",
+        p(&train),
+        "--loocv",
+        "segment",
+        "--out",
+        p(&t.path("x.json")),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("known: episode, point"),
+        "{}",
+        text(&out.stderr)
+    );
+}

@@ -247,8 +247,7 @@ pub fn search_bandwidth(
     // of the grid is scored only while the best is near the widest scored.
     while evaluated < grid.len() {
         let end = (evaluated + LOOCV_CHUNK).min(grid.len());
-        let r =
-            loocv(d, scales, &grid[evaluated..end]).map_err(|e| Error::policy(path, "LOOCV", e))?;
+        let r = score(&grid[evaluated..end]).map_err(|e| Error::policy(path, "LOOCV", e))?;
         reports.push(r);
         evaluated = end;
         let scored: Vec<f64> = reports
