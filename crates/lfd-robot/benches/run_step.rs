@@ -25,6 +25,16 @@
 //!    `getrusage` over wall time; baseline: the same with the constant
 //!    predictor. The plant's own work (100 Hz cycles) is included in both.
 //! 3. Memory: the child's peak resident set (`VmHWM`) after both.
+//! 4. Per policy kind (a third child; `-- --kinds-only` runs just this): the
+//!    same 15,000 points as an `lwr`, a `bc`, an `fps` (primitives by the
+//!    goal's side, a feedback sub-policy from the last 10 demonstrations)
+//!    and a `dwl` policy (three interleaved sources), each run through
+//!    `lfd_control::PolicyPredictor` as `lfd-run` runs it (dwl draws its
+//!    source every step); step latency of the closed loop as in 1, and the
+//!    prediction alone (`predict_sampled`) on the same observations. Twice:
+//!    on the positioning task (3-D), and on a bench task that appends the
+//!    measured speeds and the bearing's sine (6-D, the policy core bench's
+//!    dimension; the same demonstrations lifted to it).
 //!
 //! Not in these numbers: the SocketCAN syscalls (this machine has no CAN;
 //! the vcan suite runs the binary).
@@ -37,14 +47,14 @@ use lfd_control::{ControlConfig, ControlSetup, PolicyPredictor, Predictor};
 use lfd_log::Goal;
 use lfd_policy::synthetic::{SplitMix64, positioning_demonstrations};
 use lfd_policy::{
-    BundleInfo, KernelScales, LwrPolicy, Policy, Prediction, Selector, SubPolicy, SubPolicyRole,
-    SupportReport, default_bandwidth_grid, loocv,
+    BundleInfo, KernelScales, LwrPolicy, Policy, PolicyKind, Prediction, Selector, SubPolicy,
+    SubPolicyRole, SupportReport, default_bandwidth_grid, loocv,
 };
 use lfd_rmp::{CanFrame, RobotProfile};
 use lfd_rmp_sim::PlantBus;
 use lfd_rmp_sim::{NoiseConfig, PlantConfig, RmpPlant};
 use lfd_robot::run::{RunConfig, load_bundle};
-use lfd_task::{Positioning, TaskContext};
+use lfd_task::{Positioning, Task, TaskContext};
 
 const T0_NS: u64 = 1_700_000_000_000_000_000;
 const STEPS: usize = 6_000;
@@ -141,8 +151,16 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 fn setup(goal: (f64, f64, f64), spec: &lfd_task::ActionSpec) -> ControlSetup {
+    setup_for(Box::new(Positioning::new()), goal, spec)
+}
+
+fn setup_for(
+    task: Box<dyn Task>,
+    goal: (f64, f64, f64),
+    spec: &lfd_task::ActionSpec,
+) -> ControlSetup {
     ControlSetup::new(
-        Box::new(Positioning::new()),
+        task,
         TaskContext::goal_pose(goal.0, goal.1, goal.2),
         RobotProfile::rmp200(),
         spec,
@@ -175,7 +193,13 @@ struct Latencies {
 
 /// Closed-loop step latencies, the observations queried, and the episodes
 /// run.
-fn closed_loop<P: Predictor>(
+fn closed_loop<P: Predictor>(make: impl FnMut() -> P, spec: &lfd_task::ActionSpec) -> Latencies {
+    closed_loop_on(&|| Box::new(Positioning::new()), make, spec)
+}
+
+/// [`closed_loop`] with the task `task` makes (the 6-D bench task).
+fn closed_loop_on<P: Predictor>(
+    task: &dyn Fn() -> Box<dyn Task>,
     mut make: impl FnMut() -> P,
     spec: &lfd_task::ActionSpec,
 ) -> Latencies {
@@ -195,7 +219,7 @@ fn closed_loop<P: Predictor>(
     while lat.len() < STEPS + WARMUP {
         let goal = targets[episodes % targets.len()];
         episodes += 1;
-        let mut core = setup(goal, spec).start(make(), t_step);
+        let mut core = setup_for(task(), goal, spec).start(make(), t_step);
         let mut steps_this_episode = 0;
         loop {
             t_step += period_ns;
@@ -370,7 +394,8 @@ fn child(bundle_path: &Path) {
     predict_only.sort_by(f64::total_cmp);
 
     let log = out_dir().join("run-step-cpu.mcap");
-    let (cpu_policy, steps_policy) = cpu_at_30hz(PolicyPredictor::new(&policy, 1), &spec, &file, &log);
+    let (cpu_policy, steps_policy) =
+        cpu_at_30hz(PolicyPredictor::new(&policy, 1), &spec, &file, &log);
     let (cpu_const, steps_const) = cpu_at_30hz(Constant, &spec, &file, &log);
     let _ = std::fs::remove_file(&log);
     let hwm_kb = proc_status_kb("VmHWM:");
@@ -448,8 +473,227 @@ fn child(bundle_path: &Path) {
     println!("targets met: {ok}");
 }
 
+/// The 15,000 points relabelled into the datasets of a kind: goals
+/// `0..100` of [`fit_bundles`]'s demonstrations.
+fn kind_policies(task: &dyn Task, demos: &lfd_policy::Dataset) -> Vec<(PolicyKind, Policy)> {
+    use lfd_policy::SourceKind;
+    use lfd_testkit::bundles::{bc_policy, dwl_policy, fps_policy, lwr_policy, relabel};
+    let g = goals(100, 77);
+    // FPS: primitives by the goal's side (goals 0-89), feedback on the
+    // left primitive from goals 90-99.
+    let (mut left, mut right) = (Vec::new(), Vec::new());
+    for (i, goal) in g.iter().enumerate().take(90) {
+        if goal.1 > 0.0 { &mut left } else { &mut right }.push(i);
+    }
+    let feedback: Vec<usize> = (90..100).collect();
+    // DWL: three interleaved sources (goal index mod 3), overlapping.
+    let source = |r: usize| -> Vec<usize> { (0..100).filter(|i| i % 3 == r).collect() };
+    vec![
+        (PolicyKind::Lwr, lwr_policy(task, "demo", demos.clone())),
+        (PolicyKind::Bc, bc_policy(task, demos.clone())),
+        (
+            PolicyKind::Fps,
+            fps_policy(
+                task,
+                relabel(demos, &left, SourceKind::Demonstration, "left"),
+                relabel(demos, &right, SourceKind::Demonstration, "right"),
+                relabel(demos, &feedback, SourceKind::Correction, "left"),
+            ),
+        ),
+        (
+            PolicyKind::Dwl,
+            dwl_policy(
+                task,
+                [
+                    (
+                        "demo",
+                        relabel(demos, &source(0), SourceKind::Demonstration, "demo"),
+                    ),
+                    (
+                        "feedback_p",
+                        relabel(demos, &source(1), SourceKind::PositiveCredit, "feedback_p"),
+                    ),
+                    (
+                        "feedback_c",
+                        relabel(demos, &source(2), SourceKind::Correction, "feedback_c"),
+                    ),
+                ],
+            ),
+        ),
+    ]
+}
+
+/// The positioning task with the measured speeds and the sine of the
+/// bearing appended: six dimensions, `[goal_distance_sq, goal_bearing,
+/// heading_error, current_v, current_omega, sin_bearing]`, so the runtime
+/// step is measured at the 15,000 points x 6-D of the policy core's bench.
+/// The first five are `Positioning::with_current_action`'s own.
+#[derive(Debug, Clone, Copy)]
+struct Positioning6 {
+    inner: Positioning,
+}
+
+impl Positioning6 {
+    fn new() -> Self {
+        Self {
+            inner: Positioning::with_current_action(),
+        }
+    }
+
+    /// The 6-D points of `demos` (positioning's 3-D demonstrations, each
+    /// demonstration's points in order, as `positioning_demonstrations`
+    /// writes them): the speeds at a step are the previous step's command
+    /// (zero at each demonstration's start), as the synthetic teacher's
+    /// unicycle integrates them.
+    fn lift(demos: &lfd_policy::Dataset) -> lfd_policy::Dataset {
+        let mut out = lfd_policy::Dataset::new(6, demos.action_dim()).expect("dataset");
+        let mut prev: Option<(&Option<String>, [f64; 2])> = None;
+        for i in 0..demos.len() {
+            let m = demos.meta(i);
+            let speeds = match prev {
+                Some((label, a)) if *label == m.primitive => a,
+                _ => [0.0, 0.0],
+            };
+            let z = demos.observation(i);
+            let z6 = [z[0], z[1], z[2], speeds[0], speeds[1], z[1].sin()];
+            out.push(m.clone(), &z6, demos.action(i)).expect("point");
+            let a = demos.action(i);
+            prev = Some((&m.primitive, [a[0], a[1]]));
+        }
+        out
+    }
+}
+
+impl Task for Positioning6 {
+    fn name(&self) -> &'static str {
+        "positioning-6d-bench"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn observation_spec(&self) -> lfd_task::ObservationSpec {
+        lfd_task::ObservationSpec::from_pairs(&[
+            ("goal_distance_sq", "m^2"),
+            ("goal_bearing", "rad"),
+            ("heading_error", "rad"),
+            ("current_v", "m/s"),
+            ("current_omega", "rad/s"),
+            ("sin_bearing", "1"),
+        ])
+    }
+    fn action_spec(&self) -> lfd_task::ActionSpec {
+        self.inner.action_spec()
+    }
+    fn observation(
+        &self,
+        state: &lfd_task::RobotState,
+        context: &TaskContext,
+    ) -> Result<Vec<f64>, lfd_task::Error> {
+        let mut z = self.inner.observation(state, context)?;
+        z.push(z[1].sin());
+        Ok(z)
+    }
+    fn is_success(
+        &self,
+        state: &lfd_task::RobotState,
+        context: &TaskContext,
+    ) -> Result<bool, lfd_task::Error> {
+        self.inner.is_success(state, context)
+    }
+    fn metrics(
+        &self,
+        trace: &[lfd_task::TraceStep],
+        context: &TaskContext,
+    ) -> Result<lfd_task::TaskMetrics, lfd_task::Error> {
+        self.inner.metrics(trace, context)
+    }
+}
+
+/// Step latency per policy kind (lwr, bc, fps, dwl) on the same 15,000
+/// points, each through `lfd_control::PolicyPredictor` as `lfd-run` runs
+/// it (a dwl policy draws its source at every step): on the positioning
+/// task (3-D) and on [`Positioning6`] (6-D).
+fn child_kinds() {
+    let task3 = Positioning::new();
+    let demos3 = positioning_demonstrations(&task3, &goals(100, 77), 150, 3).expect("demos");
+    assert_eq!(demos3.len(), 15_000);
+    let demos6 = Positioning6::lift(&demos3);
+    let make3 = || -> Box<dyn Task> { Box::new(Positioning::new()) };
+    let make6 = || -> Box<dyn Task> { Box::new(Positioning6::new()) };
+    let cases: [(&dyn Task, &lfd_policy::Dataset, &dyn Fn() -> Box<dyn Task>); 2] = [
+        (&task3, &demos3, &make3),
+        (&Positioning6::new(), &demos6, &make6),
+    ];
+    let mut ok = true;
+    for (task, demos, make) in cases {
+        let t = Instant::now();
+        let policies = kind_policies(task, demos);
+        println!(
+            "\nper kind, 15,000 points x {}-D, task {} ({} fits took {:.1} s)\n",
+            task.obs_dim(),
+            task.name(),
+            policies.len(),
+            t.elapsed().as_secs_f64()
+        );
+        println!(
+            "| kind | sub-policies (points) | step p50 / p99 / max, wall | step p99, thread CPU | prediction alone p50 / p99 | target |"
+        );
+        println!("|---|---|---|---|---|---|");
+        let us = |v: &[f64], p: f64| format!("{:.1} us", percentile(v, p));
+        for (kind, policy) in &policies {
+            let spec = policy.action_spec().clone();
+            let l = closed_loop_on(make, || PolicyPredictor::new(policy, 1), &spec);
+            let mut draws = lfd_control::SelectionStream::new(1);
+            let mut predict_only: Vec<f64> = l
+                .queries
+                .iter()
+                .skip(WARMUP)
+                .take(STEPS)
+                .map(|z| {
+                    let d = draws.next_draw();
+                    let t = Instant::now();
+                    black_box(policy.predict_sampled(z, d).expect("prediction"));
+                    t.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            predict_only.sort_by(f64::total_cmp);
+            let subs: Vec<String> = policy
+                .sub_policies()
+                .iter()
+                .map(|s| format!("{} ({})", s.name(), s.dataset().len()))
+                .collect();
+            println!(
+                "| {kind} | {} | {} / {} / {} | {} | {} / {} | <= 200 us (p99) |",
+                subs.join(", "),
+                us(&l.wall, 0.5),
+                us(&l.wall, 0.99),
+                us(&l.wall, 1.0),
+                us(&l.cpu, 0.99),
+                us(&predict_only, 0.5),
+                us(&predict_only, 0.99),
+            );
+            ok &= percentile(&l.wall, 0.99) <= 200.0;
+        }
+    }
+    println!("\nper-kind target met (wall p99 <= 200 us for every kind and both tasks): {ok}");
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--child-kinds") {
+        child_kinds();
+        return;
+    }
+    // `--kinds-only`: just the per-kind table (its own child process).
+    if args.iter().any(|a| a == "--kinds-only") {
+        let exe = std::env::current_exe().expect("own path");
+        let status = std::process::Command::new(&exe)
+            .arg("--child-kinds")
+            .status()
+            .expect("child runs");
+        assert!(status.success(), "child --child-kinds failed: {status}");
+        return;
+    }
     if let Some(i) = args.iter().position(|a| a == "--child") {
         child(Path::new(args.get(i + 1).expect("--child BUNDLE")));
         return;
@@ -470,4 +714,9 @@ fn main() {
             .expect("child runs");
         assert!(status.success(), "child {flag} failed: {status}");
     }
+    let status = std::process::Command::new(&exe)
+        .arg("--child-kinds")
+        .status()
+        .expect("child runs");
+    assert!(status.success(), "child --child-kinds failed: {status}");
 }
