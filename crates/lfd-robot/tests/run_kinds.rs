@@ -272,3 +272,110 @@ fn a_bundle_the_runtime_cannot_load_is_refused_before_any_frame_is_sent() {
         assert!(!out.exists() && !dir.path(&format!("{name}.mcap.partial")).exists());
     }
 }
+
+/// The log at `from` rewritten to `to` as a build before issue 11 wrote
+/// it: `/policy/step` records without `support_class` and
+/// `selection_draw`, `lfd.run` without `policy` and `selection_seed`.
+fn rewrite_as_older_build(from: &Path, to: &Path) {
+    let records: Vec<LogRecord> = LogReader::open(from)
+        .expect("log opens")
+        .map(|r| r.expect("record"))
+        .collect();
+    let meta = records
+        .iter()
+        .find_map(|r| match r {
+            LogRecord::Metadata { name, map } if name == lfd_log::LFD_METADATA_NAME => {
+                Some(lfd_log::LogMetadata::from_map(map, from).expect("lfd record"))
+            }
+            _ => None,
+        })
+        .expect("an lfd record");
+    let mut w =
+        lfd_log::LogWriter::create(to, &meta, lfd_log::WriterOptions::default()).expect("writer");
+    let iface = w.add_interface("sim0");
+    for rec in records {
+        match rec {
+            LogRecord::Metadata { name, mut map } if name == RUN_METADATA_NAME => {
+                map.remove("policy");
+                map.remove("selection_seed");
+                w.write_metadata(RUN_METADATA_NAME, map).expect("lfd.run");
+            }
+            LogRecord::Metadata { name, map } if name == "run_summary" => {
+                w.write_metadata(&name, map).expect("summary");
+            }
+            LogRecord::Attachment {
+                name,
+                media_type,
+                data,
+            } => w
+                .attach(&name, &media_type, T0_NS, &data)
+                .expect("attachment"),
+            LogRecord::Can {
+                dir,
+                time_ns,
+                frame,
+                ..
+            } => w.write_can(dir, iface, time_ns, &frame).expect("frame"),
+            LogRecord::Status { time_ns, rec } => w.write_status(time_ns, &rec).expect("status"),
+            LogRecord::Episode { time_ns, ev } => w.write_episode(time_ns, &ev).expect("episode"),
+            LogRecord::Json {
+                channel,
+                time_ns,
+                mut value,
+            } => {
+                let (schema_name, schema) = if channel == POLICY_STEP_TOPIC {
+                    let o = value.as_object_mut().expect("a step is an object");
+                    o.remove("support_class");
+                    o.remove("selection_draw");
+                    (
+                        lfd_log::execution::POLICY_STEP_SCHEMA_NAME,
+                        lfd_log::execution::POLICY_STEP_SCHEMA_JSON,
+                    )
+                } else {
+                    (
+                        lfd_log::execution::RUN_EVENT_SCHEMA_NAME,
+                        lfd_log::execution::RUN_EVENT_SCHEMA_JSON,
+                    )
+                };
+                w.write_json(&channel, schema_name, schema, time_ns, &value)
+                    .expect("json")
+            }
+            _ => {}
+        }
+    }
+    w.finish().expect("finished");
+}
+
+#[test]
+fn a_log_written_before_support_class_and_selection_draw_still_replays_exactly() {
+    let dir = ScratchDir::new("run-old-log");
+    let l = run_kind(&dir, "lwr", &synthetic_positioning_policy(60, 3), &[]);
+    assert!(
+        l.steps
+            .iter()
+            .all(|s| s["support_class"].is_string() || s["mode"] != "drive")
+    );
+    let old = dir.path("old.mcap");
+    rewrite_as_older_build(&dir.path("lwr.mcap"), &old);
+    let o = read_log(&old);
+    assert!(!o.run.contains_key("selection_seed") && !o.run.contains_key("policy"));
+    assert!(o.steps.iter().all(|s| s.get("selection_draw").is_none()));
+    assert_eq!(o.tx, l.tx);
+    // Compared without the fields the older build did not write; an lwr
+    // run needs no seed.
+    let r = replay(&old).expect("replays");
+    assert!(r.is_exact(), "{r:?}");
+    assert!(r.commands_compared > 30);
+    // A dwl log that lost its seed is refused, not replayed on a guess.
+    let d = run_kind(
+        &dir,
+        "dwl",
+        &dwl_positioning_policy(30, 3),
+        &["--selection-seed", "9"],
+    );
+    assert!(!d.steps.is_empty());
+    let old_dwl = dir.path("old-dwl.mcap");
+    rewrite_as_older_build(&dir.path("dwl.mcap"), &old_dwl);
+    let e = replay(&old_dwl).expect_err("no seed");
+    assert!(e.to_string().contains("selection_seed"), "{e}");
+}
