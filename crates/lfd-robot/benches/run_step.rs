@@ -609,6 +609,13 @@ impl Task for Positioning6 {
     }
 }
 
+/// A task, its 15,000 points, and how to make the task for each episode.
+type KindCase<'a> = (
+    &'a dyn Task,
+    &'a lfd_policy::Dataset,
+    &'a dyn Fn() -> Box<dyn Task>,
+);
+
 /// Step latency per policy kind (lwr, bc, fps, dwl) on the same 15,000
 /// points, each through `lfd_control::PolicyPredictor` as `lfd-run` runs
 /// it (a dwl policy draws its source at every step): on the positioning
@@ -620,7 +627,7 @@ fn child_kinds() {
     let demos6 = Positioning6::lift(&demos3);
     let make3 = || -> Box<dyn Task> { Box::new(Positioning::new()) };
     let make6 = || -> Box<dyn Task> { Box::new(Positioning6::new()) };
-    let cases: [(&dyn Task, &lfd_policy::Dataset, &dyn Fn() -> Box<dyn Task>); 2] = [
+    let cases: [KindCase<'_>; 2] = [
         (&task3, &demos3, &make3),
         (&Positioning6::new(), &demos6, &make6),
     ];
