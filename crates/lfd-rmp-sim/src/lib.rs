@@ -42,8 +42,8 @@ pub use noise::NoiseConfig;
 pub use plant::{
     AfterShutdown, BATTERY_DRAIN_V_PER_H, BATTERY_SAG_V_PER_NM, CYCLE_NS, CommandOutcome,
     CommandStats, ConfigOutcome, ConfigRejection, IgnoreReason, Integrators, MAX_STATUS_FRAMES,
-    PlantConfig, PlantState, ROLLING_TORQUE_NM, RmpPlant, SCALE_FULL, SIM_BUILD_ID, StatusFrames,
-    TORQUE_NM_PER_MPS2, WireIntegrators,
+    PlantConfig, PlantState, ROLLING_TORQUE_NM, RmpPlant, RotationalDrift, SCALE_FULL,
+    SIM_BUILD_ID, StatusFrames, TORQUE_NM_PER_MPS2, WireIntegrators,
 };
 pub use plant_bus::{FRAME_SPACING_NS, PlantBus, PlantBusError, SentFrame};
 pub use seeded::{SeededRng, derive_seed};

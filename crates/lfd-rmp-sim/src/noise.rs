@@ -1,7 +1,9 @@
 //! Seeded noise: the simulator's only source of randomness.
 //!
-//! Two independent ChaCha8 streams come from one seed: one perturbs the
-//! physics (wheel slip), the other the sensors (attitude, gyro, torque). So
+//! Three independent ChaCha8 streams come from one seed: one perturbs the
+//! physics (wheel slip), one the sensors (attitude, gyro, torque), and one
+//! draws the rotational dead-reckoning drift (the per-plant wheel mismatch
+//! and turn scale, then the turn random walk). So
 //! whether or how often status frames are produced never changes the true
 //! trajectory, and the same seed with the same commands gives the same
 //! frames bit for bit.
@@ -30,6 +32,28 @@ pub struct NoiseConfig {
     pub rate_degps: f64,
     /// Motor torque sensor noise (N m). Level 1: 0.01.
     pub torque_nm: f64,
+    /// Rotational dead reckoning, systematic part 1 (unequal effective
+    /// wheel diameters): standard deviation of the relative difference
+    /// right minus left, drawn once per plant (one plant per episode, from
+    /// the episode's seed). Driving straight, the true heading then turns
+    /// away from the encoders' by `mismatch / track_width` rad per metre.
+    /// Level 1: 0.005 (0.0093 rad/m on the RMP 200's 0.54 m track).
+    /// Missing in a file: 0.
+    #[serde(default)]
+    pub wheel_mismatch_frac: f64,
+    /// Rotational dead reckoning, systematic part 2 (effective track width
+    /// differs from the nominal one the odometry uses: tyre scrub): the
+    /// true rotation is the encoders' times `1 + e`, `e` normal with this
+    /// deviation, drawn once per plant. Level 1: 0.04 (0.04 rad per rad
+    /// turned). Missing in a file: 0.
+    #[serde(default)]
+    pub turn_scale_frac: f64,
+    /// Rotational dead reckoning, random part: the true rotation takes a
+    /// random walk whose deviation grows with the square root of the angle
+    /// turned (rad per sqrt(rad) of encoder rotation). Level 1: 0.02.
+    /// Missing in a file: 0.
+    #[serde(default)]
+    pub turn_walk_rad_per_sqrt_rad: f64,
 }
 
 impl NoiseConfig {
@@ -39,6 +63,9 @@ impl NoiseConfig {
         attitude_deg: 0.0,
         rate_degps: 0.0,
         torque_nm: 0.0,
+        wheel_mismatch_frac: 0.0,
+        turn_scale_frac: 0.0,
+        turn_walk_rad_per_sqrt_rad: 0.0,
     };
 
     /// The defaults scaled by `level` (0 = off, 1 = the documented
@@ -54,6 +81,9 @@ impl NoiseConfig {
             attitude_deg: 0.1 * l,
             rate_degps: 0.3 * l,
             torque_nm: 0.01 * l,
+            wheel_mismatch_frac: 0.005 * l,
+            turn_scale_frac: 0.04 * l,
+            turn_walk_rad_per_sqrt_rad: 0.02 * l,
         }
     }
 
@@ -63,6 +93,20 @@ impl NoiseConfig {
             && self.attitude_deg == 0.0
             && self.rate_degps == 0.0
             && self.torque_nm == 0.0
+            && self.wheel_mismatch_frac == 0.0
+            && self.turn_scale_frac == 0.0
+            && self.turn_walk_rad_per_sqrt_rad == 0.0
+    }
+
+    /// The same without the rotational dead-reckoning drift (wheel slip
+    /// and sensor noise only).
+    pub fn without_rotational_drift(self) -> Self {
+        Self {
+            wheel_mismatch_frac: 0.0,
+            turn_scale_frac: 0.0,
+            turn_walk_rad_per_sqrt_rad: 0.0,
+            ..self
+        }
     }
 
     /// The first field that is negative or not finite, if any.
@@ -72,6 +116,12 @@ impl NoiseConfig {
             ("noise.attitude_deg", self.attitude_deg),
             ("noise.rate_degps", self.rate_degps),
             ("noise.torque_nm", self.torque_nm),
+            ("noise.wheel_mismatch_frac", self.wheel_mismatch_frac),
+            ("noise.turn_scale_frac", self.turn_scale_frac),
+            (
+                "noise.turn_walk_rad_per_sqrt_rad",
+                self.turn_walk_rad_per_sqrt_rad,
+            ),
         ]
         .into_iter()
         .find(|(_, v)| !(v.is_finite() && *v >= 0.0))

@@ -9,7 +9,12 @@
 //! travel times `1 + slip` (seeded noise), and the true pose integrates the
 //! ground motion along exact arcs. So with the noise off the odometry a host
 //! computes from 0x404 equals the true pose up to count quantization; with it
-//! on the two drift apart the way a real robot's do.
+//! on the two drift apart the way a real robot's do. The drift is mostly
+//! rotational, as the thesis found on this platform ("highly sensitive to
+//! rotational dead reckoning error accumulation", 5.3.2.1): per plant, a
+//! wheel-diameter mismatch (heading drift per metre driven) and a turn
+//! scale error (per radian turned) are drawn from the seed, and the true
+//! rotation also takes a random walk ([`NoiseConfig`]).
 
 use lfd_rmp::{
     CanFrame, ConfigCommand, GainSchedule, IntegratorMask, MotionCounts, OperationalMode, Pose2,
@@ -446,6 +451,21 @@ pub struct RmpPlant {
     slip: Gaussian,
     /// Sensor noise (attitude, gyro, torque).
     sensor: Gaussian,
+    /// Rotational drift random walk (after the per-plant draws).
+    drift: Gaussian,
+    /// The per-plant rotational dead-reckoning errors.
+    rotational_drift: RotationalDrift,
+}
+
+/// The systematic rotational dead-reckoning errors of one plant, drawn from
+/// its seed ([`NoiseConfig::wheel_mismatch_frac`],
+/// [`NoiseConfig::turn_scale_frac`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RotationalDrift {
+    /// Right minus left effective wheel diameter, relative.
+    pub wheel_mismatch_frac: f64,
+    /// True rotation per encoder rotation, minus 1.
+    pub turn_scale_frac: f64,
 }
 
 fn sat_i16(x: f64) -> i16 {
@@ -517,12 +537,24 @@ impl RmpPlant {
             cycles_emitted: 0,
             commands: CommandStats::default(),
         };
+        let mut drift = Gaussian::new(config.seed, 2);
+        let rotational_drift = RotationalDrift {
+            wheel_mismatch_frac: drift.sample(config.noise.wheel_mismatch_frac),
+            turn_scale_frac: drift.sample(config.noise.turn_scale_frac),
+        };
         Ok(Self {
             slip: Gaussian::new(config.seed, 0),
             sensor: Gaussian::new(config.seed, 1),
+            drift,
+            rotational_drift,
             config,
             state,
         })
+    }
+
+    /// The rotational dead-reckoning errors drawn for this plant.
+    pub fn rotational_drift(&self) -> RotationalDrift {
+        self.rotational_drift
     }
 
     /// The configuration the plant was built with.
@@ -800,10 +832,18 @@ impl RmpPlant {
 
         // Ground travel: encoder travel times (1 + slip).
         let slip_sigma = self.config.noise.wheel_slip_frac * (CYCLE_NS as f64 / h_ns as f64).sqrt();
-        let g_left = d_left * (1.0 + self.slip.sample(slip_sigma));
-        let g_right = d_right * (1.0 + self.slip.sample(slip_sigma));
+        // Rotational drift: unequal wheel diameters, the turn scale error,
+        // and a random walk growing with the square root of the turn.
+        let rd = self.rotational_drift;
+        let g_left =
+            d_left * (1.0 + self.slip.sample(slip_sigma)) * (1.0 - 0.5 * rd.wheel_mismatch_frac);
+        let g_right =
+            d_right * (1.0 + self.slip.sample(slip_sigma)) * (1.0 + 0.5 * rd.wheel_mismatch_frac);
         let g_center = 0.5 * (g_left + g_right);
-        let g_theta = (g_right - g_left) / p.track_width_m;
+        let walk = self
+            .drift
+            .sample(self.config.noise.turn_walk_rad_per_sqrt_rad * d_theta.abs().sqrt());
+        let g_theta = (g_right - g_left) / p.track_width_m * (1.0 + rd.turn_scale_frac) + walk;
 
         // True pose along the exact arc of that ground motion.
         let half = 0.5 * g_theta;

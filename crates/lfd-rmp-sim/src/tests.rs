@@ -283,13 +283,15 @@ fn odometry_matches_truth_without_noise() {
 
 #[test]
 fn odometry_drifts_boundedly_with_noise() {
-    // Noise level 1 (2 % slip per wheel per cycle): the truth leaves the
+    // Wheel slip at level 1 (2 % per wheel per cycle): the truth leaves the
     // odometry, by a few centimetres over this drive (measured over seeds
     // 0-7: worst 4 cm and 0.019 rad). Stated tolerance: 0.15 m and 0.06 rad
     // on every seed; and the drift is really there.
+    // (Slip only: the rotational drift is tested below.)
     let mut any_drift = false;
     for seed in 0..8 {
-        let (pos_m, yaw_rad) = odometry_errors(NoiseConfig::level(1.0), seed);
+        let (pos_m, yaw_rad) =
+            odometry_errors(NoiseConfig::level(1.0).without_rotational_drift(), seed);
         assert!(pos_m < 0.15, "seed {seed}: position error {pos_m} m");
         assert!(yaw_rad < 0.06, "seed {seed}: heading error {yaw_rad} rad");
         any_drift |= pos_m > 0.005;
@@ -721,6 +723,130 @@ fn invalid_configs_name_the_field() {
     });
     let e = RmpPlant::new(cfg).expect_err("invalid");
     assert!(e.to_string().contains("start_pose.x_m"), "{e}");
+}
+
+/// Drives `seconds` at `(v, w)` (odometry from 0x404 against the truth) and
+/// returns (true heading change, odometry heading change, odometry path
+/// length) in rad, rad, m.
+fn heading_changes(noise: NoiseConfig, seed: u64, v: f64, w: f64, seconds: f64) -> (f64, f64, f64) {
+    let p = RobotProfile::rmp200();
+    let mut plant =
+        RmpPlant::new(PlantConfig::new(p.clone(), seed).with_noise(noise)).expect("valid");
+    let mut odo = Odometry::new(Pose2::default());
+    let mut asm = CycleAssembler::new();
+    let mut path_m = 0.0;
+    for k in 0..(seconds * 100.0).round() as u64 {
+        if k % 5 == 0 {
+            plant.handle_frame(&motion(v, w));
+        }
+        for f in &plant.cycle() {
+            if let Some(cycle) = asm.push_frame(k, f, &p).cycle() {
+                path_m += odo.update(&cycle.displacement.expect("0x404"), &p).0.abs();
+            }
+        }
+    }
+    // Headings unwrapped: the plant's and the odometry's both accumulate.
+    (plant.true_pose().theta_rad, odo.pose().theta_rad, path_m)
+}
+
+fn std_dev(xs: &[f64]) -> f64 {
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+#[test]
+fn turn_scale_drift_makes_true_heading_leave_odometry_per_radian_turned() {
+    // A 6 s spin on the spot at 1 rad/s, turn scale error only: the true
+    // rotation is the odometry's times (1 + e), e the plant's drawn value,
+    // whose spread over seeds is the configured 0.04 (level 1).
+    let noise = NoiseConfig {
+        turn_scale_frac: NoiseConfig::level(1.0).turn_scale_frac,
+        ..NoiseConfig::OFF
+    };
+    assert_eq!(noise.turn_scale_frac, 0.04);
+    let mut drawn = Vec::new();
+    for seed in 0..200 {
+        let e = plant_with(noise, seed).rotational_drift().turn_scale_frac;
+        let (truth, odo, _) = heading_changes(noise, seed, 0.0, 1.0, 6.0);
+        assert!(odo > 5.0, "seed {seed}: turned {odo} rad");
+        let rate = (truth - odo) / odo;
+        assert!(
+            (rate - e).abs() < 1e-3,
+            "seed {seed}: {rate} rad/rad, drawn {e}"
+        );
+        drawn.push(rate);
+    }
+    let sd = std_dev(&drawn);
+    assert!((sd - 0.04).abs() < 0.008, "spread {sd} rad per rad turned");
+}
+
+#[test]
+fn wheel_mismatch_drift_turns_true_heading_per_metre_driven() {
+    // 6 s straight at 0.8 m/s, wheel mismatch only: the odometry sees no
+    // turn, the truth turns mismatch / track width per metre (0.0093 rad/m
+    // at one deviation, level 1).
+    let noise = NoiseConfig {
+        wheel_mismatch_frac: NoiseConfig::level(1.0).wheel_mismatch_frac,
+        ..NoiseConfig::OFF
+    };
+    let track_m = RobotProfile::rmp200().track_width_m;
+    let mut rates = Vec::new();
+    for seed in 0..200 {
+        let m = plant_with(noise, seed)
+            .rotational_drift()
+            .wheel_mismatch_frac;
+        let (truth, odo, path_m) = heading_changes(noise, seed, 0.8, 0.0, 6.0);
+        assert!(
+            odo.abs() < 1e-6 && path_m > 4.0,
+            "seed {seed}: {odo} rad, {path_m} m"
+        );
+        let rate = truth / path_m;
+        assert!(
+            (rate - m / track_m).abs() < 2e-4,
+            "seed {seed}: {rate} rad/m, drawn {m}"
+        );
+        rates.push(rate);
+    }
+    let sd = std_dev(&rates);
+    assert!((sd - 0.005 / track_m).abs() < 0.002, "spread {sd} rad/m");
+}
+
+#[test]
+fn turn_random_walk_grows_with_the_square_root_of_the_turn() {
+    // Random walk only, 0.02 rad per sqrt(rad): over a 6 rad spin the
+    // heading error's spread across seeds is about 0.02 * sqrt(6) = 0.049.
+    let noise = NoiseConfig {
+        turn_walk_rad_per_sqrt_rad: 0.02,
+        ..NoiseConfig::OFF
+    };
+    let errors: Vec<f64> = (0..200)
+        .map(|seed| {
+            let (truth, odo, _) = heading_changes(noise, seed, 0.0, 1.0, 6.0);
+            (truth - odo) / odo.sqrt()
+        })
+        .collect();
+    let sd = std_dev(&errors);
+    assert!((sd - 0.02).abs() < 0.004, "spread {sd} rad per sqrt(rad)");
+}
+
+#[test]
+fn rotational_drift_is_seeded_and_off_when_configured_off() {
+    let a = plant_with(NoiseConfig::level(1.0), 9).rotational_drift();
+    assert_eq!(a, plant_with(NoiseConfig::level(1.0), 9).rotational_drift());
+    assert_ne!(
+        a,
+        plant_with(NoiseConfig::level(1.0), 10).rotational_drift()
+    );
+    let off = plant_with(NoiseConfig::OFF, 9).rotational_drift();
+    assert_eq!((off.wheel_mismatch_frac, off.turn_scale_frac), (0.0, 0.0));
+    let noise = NoiseConfig {
+        wheel_mismatch_frac: -0.1,
+        ..NoiseConfig::OFF
+    };
+    let e = RmpPlant::new(PlantConfig::new(RobotProfile::rmp200(), 1).with_noise(noise))
+        .expect_err("invalid");
+    assert!(e.to_string().contains("noise.wheel_mismatch_frac"), "{e}");
 }
 
 // ---------------------------------------------------------------- determinism
