@@ -39,8 +39,10 @@ fn demonstration_teacher_reaches_practice_goals() {
          {mean_head:.3} rad, {points} points"
     );
     assert!(reached >= 8, "only {reached}/10 goals reached");
+    // Heading at human scale (0.25 rad tolerance, 0.2 rad misjudgement):
+    // stated bound, their sum.
     assert!(
-        mean_pos < 0.4 && mean_head < 0.3,
+        mean_pos < 0.4 && mean_head < 0.45,
         "{mean_pos} m, {mean_head} rad"
     );
     // Teleop-style speeds only: every action is on the key lattice.

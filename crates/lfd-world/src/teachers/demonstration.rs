@@ -6,8 +6,16 @@
 //! down, left, right in fixed increments, space to stop), at most one key
 //! per "look", with 100 to 300 ms between presses. It judges the robot from
 //! what a person in the room sees: the true pose, as it was a reaction
-//! delay ago (150 to 300 ms), with a small jitter on each look and a
-//! constant misjudgement of where the goal mark is. Its strategy is simple
+//! delay ago (150 to 300 ms), with a jitter on each look and a constant
+//! misjudgement of where the goal mark is. Heading is judged at human
+//! scale (issue 12, item 3): the teacher stops the final turn once the
+//! heading looks within 0.25 rad of the goal's, and misjudges the goal
+//! heading by a constant drawn per demonstration (0.2 rad standard
+//! deviation), with 0.05 rad of jitter per look. The thesis gives no number
+//! for its teleoperator's precision; it says heading was the hard part on
+//! this robot and that more demonstration did not improve it (5.3.2.1),
+//! which a person aligning by eye to a few degrees would not explain.
+//! ARCHITECTURE.md, "Teachers and world", gives the reasoning. Its strategy is simple
 //! and suboptimal, as the thesis's teleoperated demonstrations were: turn
 //! on the spot toward the goal if it is far off to the side, drive toward
 //! it steering by the bearing, slow down on the approach, stop near the
@@ -84,16 +92,16 @@ impl Default for DemonstrationTeacherConfig {
             look_interval_s: 0.1,
             reaction_delay_s: [0.15, 0.30],
             look_jitter_m: 0.01,
-            look_jitter_rad: 0.01,
+            look_jitter_rad: 0.05,
             goal_misjudgement_m: 0.04,
-            goal_misjudgement_rad: 0.03,
+            goal_misjudgement_rad: 0.2,
             cruise_speed_mps: [0.7, 1.0],
             steer_gain: [1.2, 1.8],
             max_turn_radps: 1.0,
             braking_mps2: 0.6,
             point_turn_bearing_rad: 1.0,
             arrive_radius_m: 0.2,
-            heading_tolerance_rad: 0.12,
+            heading_tolerance_rad: 0.25,
             spot_turn_radps: [0.2, 1.0],
             settle_s: 0.5,
         }
@@ -454,5 +462,33 @@ impl Controller for DemonstrationTeacher {
             prediction: None,
             done,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn heading_is_judged_at_human_scale() {
+        // Issue 12, item 3: tolerance and misjudgement of about 0.2-0.3 rad.
+        let c = DemonstrationTeacherConfig::default();
+        assert_eq!(c.heading_tolerance_rad, 0.25);
+        assert_eq!(c.goal_misjudgement_rad, 0.2);
+        assert_eq!(c.look_jitter_rad, 0.05);
+        // The per-demonstration misjudgement really has that spread.
+        let p = RobotProfile::rmp200();
+        let biases: Vec<f64> = (0..400)
+            .map(|seed| {
+                DemonstrationTeacher::new(c.clone(), &p, seed)
+                    .expect("teacher")
+                    .goal_bias[2]
+            })
+            .collect();
+        let n = biases.len() as f64;
+        let mean = biases.iter().sum::<f64>() / n;
+        let sd = (biases.iter().map(|b| (b - mean).powi(2)).sum::<f64>() / n).sqrt();
+        assert!(mean.abs() < 0.03, "mean misjudgement {mean} rad");
+        assert!((sd - 0.2).abs() < 0.03, "misjudgement spread {sd} rad");
     }
 }
