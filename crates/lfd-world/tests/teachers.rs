@@ -172,10 +172,11 @@ fn feedback_annotations_are_valid_for_their_executions() {
         );
         assert_eq!(a.execution.episode_id, u64::from(res.episode_id));
         assert_eq!(a.operator_set.as_deref(), Some("positioning-table-5-3"));
+        // Corrections and, by default, credits (issue 12, item 3).
         assert!(
             a.items
                 .iter()
-                .all(|it| matches!(it.feedback, Feedback::Operator { .. }))
+                .all(|it| matches!(it.feedback, Feedback::Operator { .. } | Feedback::Credit))
         );
         // lfd-feedback accepts it against the execution and makes points.
         let batch = session
@@ -317,11 +318,28 @@ fn feedback_teacher_rules_of_thumb() {
         Verdict::WrongHeading,
         &[("start_turning", Some("cw"))],
     );
-    // Stopped 1 m short, goal straight ahead: keep driving.
+    // Stopped 1 m short, goal straight ahead: keep driving; and, as it
+    // then stood there 1.3 s, start again from rest (operator 6).
+    check(
+        &view(goal(2.5, 0.0, 0.0), &straight(1.5, 0.6, 40, 0.0)),
+        Verdict::StoppedShort,
+        &[
+            ("smooth_translational_speed", Some("inc")),
+            ("translational_acceleration", Some("inc")),
+        ],
+    );
+    // Stopped short, the run ending 0.67 s later (less than a second of
+    // standing): no operator 6.
     check(
         &view(goal(2.5, 0.0, 0.0), &straight(1.5, 0.6, 20, 0.0)),
         Verdict::StoppedShort,
         &[("smooth_translational_speed", Some("inc"))],
+    );
+    // Never moved, goal straight ahead: start translating from rest.
+    check(
+        &view(goal(2.0, 0.0, 0.0), &[(0.0, 0.0, 0.0); 90]),
+        Verdict::NotMoving,
+        &[("translational_acceleration", Some("inc"))],
     );
     // A clean drive that ended 1.2 m beside the goal: reset goal, whole run.
     let v = view(goal(1.5, 1.2, 0.0), &straight(1.5, 0.6, 20, 0.0));
@@ -360,6 +378,89 @@ fn feedback_teacher_rules_of_thumb() {
         Verdict::KeptMoving,
         &[("stop_all_motion", None)],
     );
+}
+
+#[test]
+fn feedback_teacher_answers_every_fault_and_credits_good_thin_parts() {
+    // Goal at (3, 0), heading 1.0. The run: stands still 1.5 s (hesitation),
+    // drives off pointing 0.9 rad to the left of the goal for 2 s without
+    // turning (pointing away), turns to face it and drives straight at it,
+    // through it, 0.8 m past, stops and stands with heading 0 (overshoot,
+    // and a wrong final heading inside the success radius). The straight
+    // drive toward the goal is light blue (weakly supported): credit.
+    let mut poses: Vec<(f64, f64, f64)> = vec![(0.0, 0.0, 0.0); 45];
+    let away: f64 = 0.9;
+    let (mut x, mut y) = (0.0, 0.0);
+    for _ in 0..60 {
+        x += 0.02 * away.cos();
+        y += 0.02 * away.sin();
+        poses.push((x, y, away));
+    }
+    // Turn on the spot to face the goal.
+    let face = (0.0 - y).atan2(3.0 - x);
+    for k in 1..=15 {
+        poses.push((x, y, away + (face - away) * f64::from(k) / 15.0));
+    }
+    let toward_start = poses.len();
+    let (dx, dy) = (face.cos(), face.sin());
+    let to_goal = (3.0 - x).hypot(0.0 - y);
+    let steps = ((to_goal + 0.8) / 0.02).round() as usize;
+    for _ in 0..steps {
+        x += 0.02 * dx;
+        y += 0.02 * dy;
+        poses.push((x, y, face));
+    }
+    let last = *poses.last().expect("poses");
+    poses.extend(std::iter::repeat_n(last, 30));
+    let mut v = view(goal(3.0, 0.0, 1.0), &poses);
+    for p in &mut v.path[toward_start..toward_start + 30] {
+        p.support = Some(SupportClass::LightBlue);
+    }
+    let review = teacher(FeedbackStyle::CorrectionsAndCredit).review(&v);
+    assert_eq!(review.verdict, Verdict::Overshoot);
+    let items = review.annotation.expect("annotation").items;
+    let got: Vec<String> = items
+        .iter()
+        .map(|it| match &it.feedback {
+            Feedback::Operator { name, param } => {
+                format!(
+                    "{name}{}",
+                    param.as_ref().map(|p| format!(" {p}")).unwrap_or_default()
+                )
+            }
+            other => format!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(
+        got,
+        [
+            "translational_acceleration inc",
+            "start_turning cw",
+            "Credit",
+            "smooth_translational_speed dec",
+            "stop_all_motion",
+            "start_turning ccw",
+        ],
+        "{items:?}"
+    );
+    // Several segments, none overlapping, in path order.
+    let spans: Vec<(u64, u64)> = items
+        .iter()
+        .map(|it| match it.segment {
+            Segment::Steps { first, last } => (first, last),
+            ref other => panic!("step segments, got {other:?}"),
+        })
+        .collect();
+    assert!(spans.windows(2).all(|w| w[0].1 < w[1].0), "{spans:?}");
+    // The credit is inside the light blue part; the hesitation ramp ends
+    // where the robot first moved.
+    assert!(spans[2].0 >= toward_start as u64 && spans[2].1 < toward_start as u64 + 30);
+    assert!(spans[0].1 >= 44 && spans[0].1 <= 46, "{spans:?}");
+    // Without credit style the same faults, no credit.
+    let plain = teacher(FeedbackStyle::Corrections).review(&v);
+    let items = plain.annotation.expect("annotation").items;
+    assert_eq!(items.len(), 5);
+    assert!(items.iter().all(|it| it.feedback != Feedback::Credit));
 }
 
 #[test]

@@ -8,42 +8,60 @@
 //! set, and it writes no dataset rows: `lfd apply` turns its annotations
 //! into points exactly as it does a person's.
 //!
-//! Rules of thumb, in order (distances on the drawn path, `d` the distance
-//! to the goal):
+//! What it answers (issue 12, item 3; ARCHITECTURE.md "Teachers and
+//! world"): every fault it sees in a run, each over its own segment, and,
+//! with [`FeedbackStyle::CorrectionsAndCredit`] (the default), positive
+//! credit for good parts of the run that the page shows weakly supported
+//! (dark or light blue; thesis 2.3.1.1 and 6.2, lines 424 and 1606). A
+//! good run (stopped within the good position and heading errors) gets no
+//! correction ("if the execution is considered poor, the advisor offers
+//! policy improvement information", line 1163), only its credits.
 //!
-//! 1. The robot hardly moved: if the goal is off to the side, "start
-//!    turning" toward it over the whole run; otherwise nothing (Table 5.3
-//!    has no operator that starts a translation from rest).
-//! 2. Good (stopped within the good position and heading errors): nothing;
-//!    with [`FeedbackStyle::CorrectionsAndCredit`], credit for the runs of
-//!    weakly supported (dark or light blue) steps.
-//! 3. Overshoot (came within 0.5 m, came to rest more than the margin
-//!    further):
-//!    "smooth translational speed dec" from where the goal was 1 m beyond
-//!    the closest point up to it, and "stop all motion" for the second
-//!    after it if the robot was still moving.
-//! 4. Kept moving to the end (no rest): "stop all motion" after the
-//!    closest approach when that was within 0.5 m; otherwise the turn
-//!    correction of rule 7 over the moving part that pointed away from the
-//!    goal.
-//! 5. Position fine, heading wrong: "start turning" ccw or cw (the sign of
-//!    goal heading minus final heading) over the last second of motion and
-//!    the rest after it.
-//! 6. Stopped short, with the goal straight ahead and never closer than at
-//!    the end: "smooth translational speed inc" over the braking part.
-//!    Stopped elsewhere after a smooth path (no reversal, not much longer
-//!    than needed): "reset goal" over the whole run, remembering it as a
-//!    good way to reach where it stopped (thesis 5.4.1.2).
-//! 7. Otherwise (a wandering path that missed to one side): over the
-//!    approach, "turn tightness more" if the robot was already turning
-//!    toward the goal's side, else "start turning" toward it.
+//! Faults of a poor run (distances on the drawn path, `d` the distance to
+//! the goal), each answered when seen:
 //!
-//! With [`FeedbackStyle::Critique`] the segments of rules 3 to 7 are
-//! critiqued instead (Binary Critiquing); rule 6's reset goal has no
-//! critique counterpart and is left out.
+//! 1. The robot hardly moved at all: "start turning" toward the goal over
+//!    the whole run if it is off to the side; else "translational
+//!    acceleration inc" (Table 5.3's operator 6, a ramp that starts a
+//!    translation from rest) over the first `start_ramp_s`. Nothing else.
+//! 2. Hesitation: it stood still for `hesitation_s` or more before it first
+//!    moved: the same two answers over the `start_ramp_s` before it moved.
+//! 3. Pointing away: each run of steps that moved with the goal more than
+//!    0.5 rad off the heading, further than `far_m` from it, and did not
+//!    come around: "turn tightness more" if it was turning toward the
+//!    goal's side, else "start turning" toward it.
+//! 4. How it ended, one of:
+//!    - overshoot (came within 0.5 m, came to rest more than the margin
+//!      further): "smooth translational speed dec" from where the goal was
+//!      `slow_zone_m` beyond the closest point up to it, and "stop all
+//!      motion" for the `tail_s` after it if the robot was still moving;
+//!    - kept moving to the end after coming within 0.5 m: "stop all
+//!      motion" from the closest approach;
+//!    - stopped short, the goal straight ahead and never closer than at
+//!      the end: "smooth translational speed inc" over the braking part
+//!      and, if it then stood still for `hesitation_s` or more,
+//!      "translational acceleration inc" over the first `start_ramp_s` of
+//!      the standing;
+//!    - stopped elsewhere after a smooth path (no reversal, not much longer
+//!      than needed): "reset goal" over the whole run, remembering it as a
+//!      good way to reach where it stopped (thesis 5.4.1.2); this answer
+//!      covers the whole run and is the only one given.
+//! 5. Wrong final heading, at rest within the task's success radius
+//!    (1 m): "start turning" ccw or cw (the sign of goal heading minus
+//!    final heading) over the last `tail_s` of motion and the rest after
+//!    it.
 //!
-//! Action corrections cover at most `max_segment_s` (3 s): a person selects
-//! the part that went wrong. A person's selections are not exact: every segment end moves by a
+//! Segments never overlap: the answers are placed in the order above, each
+//! on the longest part of its segment no earlier answer took; credits come
+//! last. A segment is as long as the fault (thesis 2.3.2.2, line 430:
+//! segment sizes "may range from a single point to all points in the
+//! trajectory"), up to `max_segment_s` (default 60 s, no cap in practice).
+//!
+//! With [`FeedbackStyle::Critique`] the fault segments are critiqued
+//! instead (Binary Critiquing); reset goal has no critique counterpart and
+//! is left out; credits are not given.
+//!
+//! A person's selections are not exact: every segment end moves by a
 //! seeded random number of steps (at most `selection_jitter_steps`). The
 //! seed is mixed with the episode number and the drawn path (its length and
 //! final pose), so the same execution always gets the same answer, whatever
@@ -67,7 +85,8 @@ pub enum FeedbackStyle {
     /// Advice-operators only (A-OPI, the positioning study's Feedback
     /// policies).
     Corrections,
-    /// Advice-operators, and credit for good, weakly supported behaviour.
+    /// Advice-operators, and credit for good, weakly supported behaviour
+    /// (the default).
     CorrectionsAndCredit,
     /// Critiques of bad segments only (Binary Critiquing).
     Critique,
@@ -93,28 +112,39 @@ pub struct FeedbackTeacherConfig {
     pub slow_zone_m: f64,
     /// Length of a "last part of the motion" segment (s).
     pub tail_s: f64,
-    /// Longest segment of an action correction (s): a person selects the
-    /// part that went wrong, not a whole run gone astray.
+    /// Longest segment of an answer (s). The thesis's teacher selects
+    /// segments of any size (line 430); the default, 60 s, is longer than
+    /// any run.
     pub max_segment_s: f64,
     /// Largest shift of a segment end, in steps.
     pub selection_jitter_steps: u32,
     /// Shortest run of weakly supported steps worth a credit.
     pub credit_min_steps: usize,
+    /// Length of a "should have started moving" ramp (s): operator 6 at
+    /// the robot's standard 0.5 m/s^2 reaches 0.75 m/s in 1.5 s.
+    pub start_ramp_s: f64,
+    /// Standing still this long before first moving is a hesitation (s).
+    pub hesitation_s: f64,
+    /// Pointing away from the goal is judged only further than this (m).
+    pub far_m: f64,
 }
 
 impl Default for FeedbackTeacherConfig {
     fn default() -> Self {
         Self {
             name: "sim-advisor".to_owned(),
-            style: FeedbackStyle::Corrections,
+            style: FeedbackStyle::CorrectionsAndCredit,
             good_position_m: 0.25,
             good_heading_rad: 0.3,
             overshoot_margin_m: 0.15,
             slow_zone_m: 1.0,
             tail_s: 1.0,
-            max_segment_s: 3.0,
+            max_segment_s: 60.0,
             selection_jitter_steps: 3,
             credit_min_steps: 8,
+            start_ramp_s: 1.5,
+            hesitation_s: 1.0,
+            far_m: 1.0,
         }
     }
 }
@@ -139,6 +169,9 @@ pub enum Verdict {
     OffTarget,
     /// Missed to one side along a poor path.
     Missed,
+    /// Ended well enough in position and heading for a poor run's end, but
+    /// hesitated or pointed away on the way.
+    PoorPath,
 }
 
 /// The teacher's answer.
@@ -173,10 +206,11 @@ impl Review {
 }
 
 /// Operators (and parameters) the rules use.
-const USED: [(&str, &[&str]); 5] = [
+const USED: [(&str, &[&str]); 6] = [
     ("reset_goal", &[]),
     ("start_turning", &["cw", "ccw"]),
     ("smooth_translational_speed", &["dec", "inc"]),
+    ("translational_acceleration", &["inc"]),
     ("turn_tightness", &["less", "more"]),
     ("stop_all_motion", &[]),
 ];
@@ -229,6 +263,9 @@ impl FeedbackTeacher {
             ("feedback.slow_zone_m", config.slow_zone_m),
             ("feedback.tail_s", config.tail_s),
             ("feedback.max_segment_s", config.max_segment_s),
+            ("feedback.start_ramp_s", config.start_ramp_s),
+            ("feedback.hesitation_s", config.hesitation_s),
+            ("feedback.far_m", config.far_m),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(Error::InvalidConfig {
@@ -253,6 +290,11 @@ impl FeedbackTeacher {
     /// Reviews one execution. Deterministic in (seed, view).
     pub fn review(&self, view: &ReviewView) -> Review {
         let (verdict, drafts) = self.judge(view);
+        let drafts = place(
+            drafts,
+            view.path.len(),
+            steps_in(&view.path, self.config.max_segment_s),
+        );
         let drafts: Vec<Draft> = match self.config.style {
             FeedbackStyle::Corrections => drafts
                 .into_iter()
@@ -362,46 +404,84 @@ impl FeedbackTeacher {
                     |(bi, bd), (i, &d)| if d < bd { (i, d) } else { (bi, bd) },
                 );
         let tail_steps = steps_in(p, c.tail_s);
-        let max_steps = steps_in(p, c.max_segment_s);
+        let ramp_steps = steps_in(p, c.start_ramp_s);
         let moving = |i: usize| speed[i] > 0.05 || turn[i].abs() > 0.1;
+        let first_moving = (0..n).find(|&i| moving(i));
         let last_moving = (0..n).rev().find(|&i| moving(i));
+        // Start moving from rest, toward the goal: turn if it is off to the
+        // side, else accelerate (operator 6).
+        let start_moving = |first: usize, last: usize, note: &'static str| {
+            let b = bearings[first];
+            let feedback = if b.abs() > 0.3 {
+                op("start_turning", Some(turn_dir(b)))
+            } else {
+                op("translational_acceleration", Some("inc"))
+            };
+            Draft {
+                first,
+                last,
+                feedback,
+                note,
+            }
+        };
 
         // 1. Barely moved.
         if path_length < 0.1 {
-            let b = bearing(&p[0]);
-            let drafts = if b.abs() > 0.3 {
-                vec![Draft {
-                    first: 0,
-                    last,
-                    feedback: op("start_turning", Some(turn_dir(b))),
-                    note: "did not move: turn toward the goal",
-                }]
+            let ramp = if bearings[0].abs() > 0.3 {
+                last
             } else {
-                Vec::new()
+                ramp_steps.min(last)
             };
-            return (Verdict::NotMoving, drafts);
+            return (
+                Verdict::NotMoving,
+                vec![start_moving(0, ramp, "did not move: start toward the goal")],
+            );
         }
 
-        // 2. Good.
+        // Good: no corrections, credit for the weakly supported parts.
         if o.at_rest
             && o.position_error_m < c.good_position_m
             && o.heading_error_rad.abs() < c.good_heading_rad
         {
-            return (Verdict::Good, credit_weak_support(p, c.credit_min_steps));
+            let all = vec![true; n];
+            return (
+                Verdict::Good,
+                credit_weak_support(p, &all, c.credit_min_steps),
+            );
         }
 
-        // 3. Overshoot.
+        let mut drafts = Vec::new();
+        let mut verdict = None;
+
+        // 2. Hesitation at the start.
+        if let Some(i0) = first_moving
+            && i0 >= steps_in(p, c.hesitation_s)
+        {
+            drafts.push(start_moving(
+                i0.saturating_sub(ramp_steps),
+                i0,
+                "stood still before starting: start toward the goal",
+            ));
+        }
+
+        // 3. Pointing away, far from the goal.
+        drafts.extend(pointing_away(&bearings, &dist, &speed, &turn, c.far_m));
+
+        // 4. How it ended.
+        let straight = (p[last].x_m - p[0].x_m).hypot(p[last].y_m - p[0].y_m);
+        let smooth = !reverses(p, &speed) && path_length <= 1.5 * straight + 0.5;
+        let short = dist[last] <= d_min + 0.05 && bearings[last].abs() < 0.5;
         if o.at_rest && d_min < 0.5 && dist[last] > d_min + c.overshoot_margin_m && i_min < last {
+            verdict = Some(Verdict::Overshoot);
             let zone = (0..=i_min)
                 .find(|&i| dist[i] <= d_min + c.slow_zone_m)
-                .unwrap_or(i_min)
-                .max(i_min.saturating_sub(max_steps));
-            let mut drafts = vec![Draft {
+                .unwrap_or(i_min);
+            drafts.push(Draft {
                 first: zone,
                 last: i_min,
                 feedback: op("smooth_translational_speed", Some("dec")),
                 note: "overshot the goal: slow down on the approach",
-            }];
+            });
             let after = (i_min + 1).min(last);
             let end = (i_min + tail_steps).min(last);
             if after <= end && (after..=end).any(&moving) {
@@ -412,121 +492,188 @@ impl FeedbackTeacher {
                     note: "should have stopped at the goal",
                 });
             }
-            return (Verdict::Overshoot, drafts);
-        }
-
-        // 4. Still moving at the end.
-        if !o.at_rest {
+        } else if !o.at_rest {
             if d_min < 0.5 {
-                let end = (i_min + tail_steps).min(last);
-                return (
-                    Verdict::KeptMoving,
-                    vec![Draft {
-                        first: i_min,
-                        last: end,
-                        feedback: op("stop_all_motion", None),
-                        note: "reached the goal but kept moving",
-                    }],
-                );
+                verdict = Some(Verdict::KeptMoving);
+                drafts.push(Draft {
+                    first: i_min,
+                    last: (i_min + tail_steps).min(last),
+                    feedback: op("stop_all_motion", None),
+                    note: "reached the goal but kept moving",
+                });
+            } else {
+                verdict = Some(Verdict::Missed);
             }
-            return (
-                Verdict::Missed,
-                self.turn_correction(&bearings, &speed, &turn, max_steps),
-            );
-        }
-
-        // 5. Right place, wrong heading.
-        if o.position_error_m < 2.0 * c.good_position_m
-            && o.heading_error_rad.abs() >= c.good_heading_rad
-        {
-            let stop = last_moving.unwrap_or(last);
-            let first = stop.saturating_sub(tail_steps);
-            return (
-                Verdict::WrongHeading,
-                vec![Draft {
-                    first,
-                    last,
-                    feedback: op("start_turning", Some(turn_dir(o.heading_error_rad))),
-                    note: "right place, wrong heading: turn toward the goal heading",
-                }],
-            );
-        }
-
-        // 6. Stopped in the wrong place.
-        let straight = (p[last].x_m - p[0].x_m).hypot(p[last].y_m - p[0].y_m);
-        let smooth = !reverses(p, &speed) && path_length <= 1.5 * straight + 0.5;
-        let short = dist[last] <= d_min + 0.05 && bearing(&p[last]).abs() < 0.5;
-        if short && let Some(stop) = last_moving {
-            let peak = (0..=stop).map(|i| speed[i]).fold(0.0, f64::max);
-            let brake = (0..=stop)
-                .rev()
-                .find(|&i| speed[i] >= 0.7 * peak)
-                .unwrap_or(0)
-                .max(stop.saturating_sub(max_steps));
-            return (
-                Verdict::StoppedShort,
-                vec![Draft {
+        } else if o.position_error_m >= 2.0 * c.good_position_m {
+            if short && let Some(stop) = last_moving {
+                verdict = Some(Verdict::StoppedShort);
+                let peak = (0..=stop).map(|i| speed[i]).fold(0.0, f64::max);
+                let brake = (0..=stop)
+                    .rev()
+                    .find(|&i| speed[i] >= 0.7 * peak)
+                    .unwrap_or(0);
+                drafts.push(Draft {
                     first: brake,
                     last: stop,
                     feedback: op("smooth_translational_speed", Some("inc")),
                     note: "stopped short of the goal: keep driving",
-                }],
-            );
-        }
-        if smooth {
-            return (
-                Verdict::OffTarget,
-                vec![Draft {
-                    first: 0,
-                    last,
-                    feedback: op("reset_goal", None),
-                    note: "a good drive, to the wrong place: remember where it went",
-                }],
-            );
+                });
+                if last - stop >= steps_in(p, c.hesitation_s) {
+                    drafts.push(Draft {
+                        first: stop + 1,
+                        last: (stop + ramp_steps).min(last),
+                        feedback: op("translational_acceleration", Some("inc")),
+                        note: "stood still short of the goal: drive on",
+                    });
+                }
+            } else if smooth {
+                return (
+                    Verdict::OffTarget,
+                    vec![Draft {
+                        first: 0,
+                        last,
+                        feedback: op("reset_goal", None),
+                        note: "a good drive, to the wrong place: remember where it went",
+                    }],
+                );
+            } else {
+                verdict = Some(Verdict::Missed);
+            }
         }
 
-        // 7. Missed along a poor path.
-        (
-            Verdict::Missed,
-            self.turn_correction(&bearings, &speed, &turn, max_steps),
-        )
-    }
-
-    /// Over the moving part where the goal was off to one side: turn
-    /// tighter if already turning that way, else start turning.
-    fn turn_correction(
-        &self,
-        bearings: &[f64],
-        speed: &[f64],
-        turn: &[f64],
-        max_steps: usize,
-    ) -> Vec<Draft> {
-        let off = |i: usize| speed[i] > 0.05 && bearings[i].abs() > 0.5;
-        let Some(first) = (0..bearings.len()).find(|&i| off(i)) else {
-            return Vec::new();
-        };
-        let side = bearings[first].signum();
-        let mut last = first;
-        while last + 1 < bearings.len()
-            && last - first + 1 < max_steps
-            && off(last + 1)
-            && bearings[last + 1].signum() == side
+        // 5. Wrong final heading near the goal.
+        if o.at_rest
+            && o.position_error_m < SUCCESS_RADIUS_M
+            && o.heading_error_rad.abs() >= c.good_heading_rad
         {
-            last += 1;
+            verdict = verdict.or(Some(Verdict::WrongHeading));
+            let stop = last_moving.unwrap_or(last);
+            drafts.push(Draft {
+                first: stop.saturating_sub(tail_steps),
+                last,
+                feedback: op("start_turning", Some(turn_dir(o.heading_error_rad))),
+                note: "wrong heading at the end: turn toward the goal heading",
+            });
+        }
+
+        // Credit: weakly supported steps that drove toward the goal, before
+        // the closest approach.
+        let good: Vec<bool> = (0..n)
+            .map(|i| {
+                i <= i_min
+                    && speed[i] > 0.05
+                    && bearings[i].abs() < 0.3
+                    && dist[i] > c.good_position_m
+            })
+            .collect();
+        drafts.extend(credit_weak_support(p, &good, c.credit_min_steps));
+        let verdict = verdict.unwrap_or(
+            if drafts
+                .iter()
+                .any(|d| !matches!(d.feedback, Feedback::Credit))
+            {
+                Verdict::PoorPath
+            } else {
+                Verdict::Missed
+            },
+        );
+        (verdict, drafts)
+    }
+}
+
+/// The task's success radius (thesis line 1182: `e_xy < 1.0 m`): within it
+/// a wrong final heading is worth a correction.
+const SUCCESS_RADIUS_M: f64 = 1.0;
+
+/// Runs of steps that moved with the goal more than 0.5 rad to one side,
+/// further than `far_m`, and did not come around (the bearing not at least
+/// 0.1 rad smaller at the run's end): turn tighter if already turning that
+/// way, else start turning.
+fn pointing_away(
+    bearings: &[f64],
+    dist: &[f64],
+    speed: &[f64],
+    turn: &[f64],
+    far_m: f64,
+) -> Vec<Draft> {
+    let off = |i: usize| speed[i] > 0.05 && bearings[i].abs() > 0.5 && dist[i] > far_m;
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < bearings.len() {
+        if !off(i) {
+            i += 1;
+            continue;
+        }
+        let first = i;
+        let side = bearings[first].signum();
+        while i + 1 < bearings.len() && off(i + 1) && bearings[i + 1].signum() == side {
+            i += 1;
+        }
+        let last = i;
+        i += 1;
+        if last - first + 1 < MIN_FAULT_STEPS {
+            continue;
         }
         let mean_turn = turn[first..=last].iter().sum::<f64>() / (last - first + 1) as f64;
-        let feedback = if mean_turn.signum() == side && mean_turn.abs() > 0.05 {
+        let toward = mean_turn.signum() == side && mean_turn.abs() > 0.05;
+        if toward && bearings[last].abs() < bearings[first].abs() - 0.1 {
+            continue;
+        }
+        let feedback = if toward {
             op("turn_tightness", Some("more"))
         } else {
             op("start_turning", Some(turn_dir(side)))
         };
-        vec![Draft {
+        out.push(Draft {
             first,
             last,
             feedback,
-            note: "missed the goal to the side: turn toward it",
-        }]
+            note: "pointed away from the goal: turn toward it",
+        });
     }
+    out
+}
+
+/// A fault shorter than this many steps is not seen.
+const MIN_FAULT_STEPS: usize = 5;
+
+/// Places the drafts without overlap, in order: each keeps the longest part
+/// of its segment (capped at `max_steps`, its end kept) that no earlier
+/// draft took; a draft with nothing left is dropped. Returned in path order.
+fn place(drafts: Vec<Draft>, n: usize, max_steps: usize) -> Vec<Draft> {
+    let mut taken = vec![false; n];
+    let mut out = Vec::with_capacity(drafts.len());
+    for d in drafts {
+        let last = d.last.min(n.saturating_sub(1));
+        let mut best: Option<(usize, usize)> = None;
+        let mut i = d.first;
+        while i <= last {
+            if taken[i] {
+                i += 1;
+                continue;
+            }
+            let a = i;
+            while i < last && !taken[i + 1] {
+                i += 1;
+            }
+            if best.is_none_or(|(b0, b1)| i - a > b1 - b0) {
+                best = Some((a, i));
+            }
+            i += 1;
+        }
+        let Some((a, b)) = best else {
+            continue;
+        };
+        let a = a.max(b.saturating_sub(max_steps.max(1) - 1));
+        taken[a..=b].iter_mut().for_each(|t| *t = true);
+        out.push(Draft {
+            first: a,
+            last: b,
+            ..d
+        });
+    }
+    out.sort_by_key(|d| d.first);
+    out
 }
 
 fn op(name: &str, param: Option<&str>) -> Feedback {
@@ -595,23 +742,24 @@ fn reverses(p: &[ReviewPoint], speed: &[f64]) -> bool {
     })
 }
 
-/// Credits for runs of weakly supported steps.
-fn credit_weak_support(p: &[ReviewPoint], min_steps: usize) -> Vec<Draft> {
-    let weak = |q: &ReviewPoint| {
-        matches!(
-            q.support,
-            Some(SupportClass::DarkBlue | SupportClass::LightBlue)
-        )
+/// Credits for runs of weakly supported steps that were good (`good[i]`).
+fn credit_weak_support(p: &[ReviewPoint], good: &[bool], min_steps: usize) -> Vec<Draft> {
+    let weak = |i: usize| {
+        good[i]
+            && matches!(
+                p[i].support,
+                Some(SupportClass::DarkBlue | SupportClass::LightBlue)
+            )
     };
     let mut out = Vec::new();
     let mut i = 0;
     while i < p.len() {
-        if !weak(&p[i]) {
+        if !weak(i) {
             i += 1;
             continue;
         }
         let start = i;
-        while i < p.len() && weak(&p[i]) {
+        while i < p.len() && weak(i) {
             i += 1;
         }
         if i - start >= min_steps.max(1) {
@@ -624,4 +772,44 @@ fn credit_weak_support(p: &[ReviewPoint], min_steps: usize) -> Vec<Draft> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn draft(first: usize, last: usize, note: &'static str) -> Draft {
+        Draft {
+            first,
+            last,
+            feedback: Feedback::Credit,
+            note,
+        }
+    }
+
+    #[test]
+    fn answers_are_placed_without_overlap_earlier_first() {
+        // b overlaps a's end, c lies inside a, d spans both sides of a.
+        let placed = place(
+            vec![
+                draft(10, 20, "a"),
+                draft(15, 30, "b"),
+                draft(12, 18, "c"),
+                draft(0, 45, "d"),
+            ],
+            50,
+            1000,
+        );
+        let spans: Vec<(usize, usize, &str)> =
+            placed.iter().map(|d| (d.first, d.last, d.note)).collect();
+        // c had nothing left; d keeps its longest free part (31..=45, not
+        // 0..=9).
+        assert_eq!(spans, [(10, 20, "a"), (21, 30, "b"), (31, 45, "d")]);
+        // The cap keeps a segment's end.
+        let capped = place(vec![draft(0, 49, "a")], 50, 10);
+        assert_eq!((capped[0].first, capped[0].last), (40, 49));
+        // An end past the path is cut to it.
+        let cut = place(vec![draft(45, 99, "a")], 50, 1000);
+        assert_eq!((cut[0].first, cut[0].last), (45, 49));
+    }
 }
