@@ -42,8 +42,8 @@ use std::path::Path;
 
 use lfd_policy::{
     Dataset, DwlParams, FpsTuning, KernelScales, LoocvReport, PolicyKind, SubPolicyRole,
-    SupportReport, SupportStats, default_bandwidth_grid, log_spaced, loocv, loocv_grouped,
-    tune_fps_bandwidth,
+    SupportReport, SupportStats, default_bandwidth_grid, log_spaced, loocv,
+    loocv_grouped_subsampled, tune_fps_bandwidth,
 };
 use serde::{Deserialize, Serialize};
 
@@ -56,6 +56,15 @@ use crate::{Error, SOFTWARE_VERSION};
 
 /// Kind tag of a fit report.
 pub const FIT_KIND: &str = "lfd.fit";
+
+/// Episode LOOCV scores at most this many points, evenly spaced in point
+/// order, each predicted from every point of the other episodes. Leaving a
+/// whole episode out makes wide kernels the likely winners, and a wide
+/// kernel's left-out prediction visits a large share of the dataset, so the
+/// full score is O(n^2) per candidate (minutes per fit at 15,000 points,
+/// and a practice stage refits 60 times); 1,500 points estimate the mean
+/// error to about 1/sqrt(1500) of its spread (project choice).
+pub const LOOCV_MAX_QUERIES: usize = 1500;
 
 /// Candidates scored per LOOCV call of the ascending search.
 pub const LOOCV_CHUNK: usize = 4;
@@ -236,7 +245,7 @@ pub fn search_bandwidth(
     groups: Option<&[u64]>,
 ) -> Result<Vec<LoocvReport>, Error> {
     let score = |grid: &[f64]| match groups {
-        Some(g) => loocv_grouped(d, scales, grid, g),
+        Some(g) => loocv_grouped_subsampled(d, scales, grid, g, LOOCV_MAX_QUERIES),
         None => loocv(d, scales, grid),
     };
     let grid = default_bandwidth_grid(support);

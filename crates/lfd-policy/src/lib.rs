@@ -49,7 +49,7 @@ pub use dwl::{DwlParams, DwlSelector, DwlStep, DwlUpdate, RewardBaseline};
 pub use fps::{FPS_K, FpsSelector, FpsTuning, SubPolicyRole, fps_route, tune_fps_bandwidth};
 pub use loocv::{
     LOOCV_TRUNCATION_TOLERANCE, LoocvPoint, LoocvReport, default_bandwidth_grid, log_spaced, loocv,
-    loocv_grouped, loocv_grouped_naive, loocv_naive,
+    loocv_grouped, loocv_grouped_naive, loocv_grouped_subsampled, loocv_naive, query_points,
 };
 pub use lwr::{DEFAULT_TRUNCATION_TOLERANCE, LwrPolicy};
 pub use policy::{

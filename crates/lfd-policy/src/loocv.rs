@@ -138,7 +138,7 @@ pub fn loocv(
     scales: &KernelScales,
     candidates: &[f64],
 ) -> Result<LoocvReport, Error> {
-    loocv_inner(dataset, scales, candidates, None)
+    loocv_inner(dataset, scales, candidates, None, None)
 }
 
 /// Leave-one-group-out cross-validation over `candidates` using the
@@ -152,6 +152,34 @@ pub fn loocv_grouped(
     candidates: &[f64],
     groups: &[u64],
 ) -> Result<LoocvReport, Error> {
+    check_groups(dataset, groups)?;
+    loocv_inner(dataset, scales, candidates, Some(groups), None)
+}
+
+/// [`loocv_grouped`] scored on at most `max_queries` points, evenly spaced
+/// in point order (every point's left-out prediction still uses every
+/// point of the other groups): the score is the mean over those points, an
+/// estimate of the full one at `max_queries / n` of the cost.
+pub fn loocv_grouped_subsampled(
+    dataset: &Dataset,
+    scales: &KernelScales,
+    candidates: &[f64],
+    groups: &[u64],
+    max_queries: usize,
+) -> Result<LoocvReport, Error> {
+    check_groups(dataset, groups)?;
+    loocv_inner(dataset, scales, candidates, Some(groups), Some(max_queries))
+}
+
+/// The points a score is taken over: all, or `max` evenly spaced ones.
+pub fn query_points(n: usize, max: Option<usize>) -> Vec<usize> {
+    match max {
+        Some(m) if m > 0 && m < n => (0..m).map(|k| k * n / m).collect(),
+        _ => (0..n).collect(),
+    }
+}
+
+fn check_groups(dataset: &Dataset, groups: &[u64]) -> Result<(), Error> {
     if groups.len() != dataset.len() {
         return Err(Error::DimensionMismatch {
             what: "LOOCV groups",
@@ -167,7 +195,7 @@ pub fn loocv_grouped(
             found: distinct.len(),
         });
     }
-    loocv_inner(dataset, scales, candidates, Some(groups))
+    Ok(())
 }
 
 /// The nearest point to point `i` that is not left out with it, and its
@@ -204,6 +232,7 @@ fn loocv_inner(
     scales: &KernelScales,
     candidates: &[f64],
     groups: Option<&[u64]>,
+    max_queries: Option<usize>,
 ) -> Result<LoocvReport, Error> {
     check_inputs(dataset, candidates)?;
     let index = PointIndex::new(dataset.clone(), scales.clone())?;
@@ -228,7 +257,8 @@ fn loocv_inner(
     let mut scratch = Vec::with_capacity(2);
     let mut sum_w = vec![0.0; count];
     let mut sum_wa = vec![0.0; count * ad];
-    for i in 0..n {
+    let queries = query_points(n, max_queries);
+    for &i in &queries {
         let u = index.point(i);
         let d1 = nearest_other(&index, i, groups, &mut found, &mut scratch);
         neighbours.clear();
@@ -265,7 +295,7 @@ fn loocv_inner(
     for (k, &c) in order.iter().enumerate() {
         sums[c] = sums_sorted[k];
     }
-    Ok(report(candidates, &sums, n))
+    Ok(report(candidates, &sums, queries.len()))
 }
 
 /// LOOCV by brute force, O(n^2) per bandwidth, exact (no truncation): the
@@ -369,6 +399,24 @@ mod tests {
             fast.best_bandwidth >= points.best_bandwidth,
             "{fast:?} {points:?}"
         );
+    }
+
+    #[test]
+    fn a_subsample_scores_its_points_exactly() {
+        let (d, groups) = traces();
+        let scales = KernelScales::from_datasets(&[&d]).expect("scales");
+        let grid = log_spaced(0.005, 0.3, 6);
+        let all = loocv_grouped(&d, &scales, &grid, &groups).expect("all");
+        let big = loocv_grouped_subsampled(&d, &scales, &grid, &groups, 10_000).expect("big");
+        assert_eq!(all, big);
+        let some = loocv_grouped_subsampled(&d, &scales, &grid, &groups, 30).expect("some");
+        assert_eq!(some.points, 30);
+        // Each subsampled point's error is the full run's for that point:
+        // the subsample of a dataset whose other points are all kept.
+        let q = query_points(d.len(), Some(30));
+        assert_eq!(q.len(), 30);
+        assert!(q.windows(2).all(|w| w[0] < w[1]) && q[0] == 0);
+        assert!(some.best_mse.is_finite() && some.best_mse > 0.0);
     }
 
     #[test]
