@@ -15,7 +15,7 @@
 //! (dark or light blue; thesis 2.3.1.1 and 6.2, lines 424 and 1606). A
 //! good run (stopped within the good position and heading errors) gets no
 //! correction ("if the execution is considered poor, the advisor offers
-//! policy improvement information", line 1163), only its credits.
+//! policy improvement information", line 1172), only its credits.
 //!
 //! Faults of a poor run (distances on the drawn path, `d` the distance to
 //! the goal), each answered when seen:
@@ -581,7 +581,7 @@ impl FeedbackTeacher {
     }
 }
 
-/// The task's success radius (thesis line 1182: `e_xy < 1.0 m`): within it
+/// The task's success radius (thesis line 1188: `e_xy < 1.0 m`): within it
 /// a wrong final heading is worth a correction.
 const SUCCESS_RADIUS_M: f64 = 1.0;
 
