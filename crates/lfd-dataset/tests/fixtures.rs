@@ -22,7 +22,7 @@ use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogReader, LogR
 use lfd_rmp::{
     IncrementalTeleop, MotionCommand, RobotProfile, TeleopIncrements, TeleopScript, encode_motion,
 };
-use lfd_rmp_sim::{PlantConfig, RmpPlant};
+use lfd_rmp_sim::{NoiseConfig, PlantConfig, RmpPlant};
 use lfd_task::{RobotState, TaskContext, task_by_name};
 
 const START_NS: u64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z
@@ -96,7 +96,9 @@ fn secs_ns(s: f64) -> u64 {
 }
 
 fn plant(seed: u64) -> RmpPlant {
-    let mut cfg = PlantConfig::new(RobotProfile::rmp200(), seed);
+    // Slip and sensor noise as the fixtures were made (no rotational drift).
+    let mut cfg = PlantConfig::new(RobotProfile::rmp200(), seed)
+        .with_noise(NoiseConfig::level(1.0).without_rotational_drift());
     cfg.ui_heartbeat = true;
     RmpPlant::new(cfg).expect("plant")
 }
