@@ -102,7 +102,8 @@ pub fn step_offset_ns(k: u64) -> u64 {
 pub struct WorldConfig {
     /// The robot (limits, scales, track width).
     pub profile: RobotProfile,
-    /// Plant noise (wheel slip drifts the odometry away from the truth).
+    /// Plant noise (wheel slip and rotational dead-reckoning drift carry the
+    /// odometry away from the true pose).
     pub noise: NoiseConfig,
     /// Task name (`positioning` or `positioning-with-action`).
     pub task: String,

@@ -407,6 +407,18 @@ fn base_demonstrations(pipeline: &Pipeline, stage: &str) -> usize {
     total
 }
 
+/// `0.0123 (episode)`, with the grid bound it sits on, if any.
+fn bandwidth_cell(f: &crate::fit::FitReport) -> String {
+    let edge = if f.bandwidth_at_upper_edge {
+        ", upper bound"
+    } else if f.bandwidth_at_lower_edge {
+        ", lower bound"
+    } else {
+        ""
+    };
+    format!("{:.4} ({}{edge})", f.bandwidth, f.loocv_unit)
+}
+
 /// Writes `report.md` and its plots into `input.dir`; returns the files.
 pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     let dir = input.dir;
@@ -450,13 +462,13 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     }
     let _ = writeln!(
         md,
-        " mean position error (m) | mean heading error (rad) | mean time (s) | support black / dark / light (%) |"
+        " mean position error (m) | mean heading error (rad) | mean time (s) | support black / dark / light (%) | LOOCV h |"
     );
     let _ = write!(md, "|---|---:|---:|---:|---:|---:|---:|");
     if has_thesis {
         let _ = write!(md, "---:|");
     }
-    let _ = writeln!(md, "---:|---:|---:|---|");
+    let _ = writeln!(md, "---:|---:|---:|---|---:|");
     for e in &finals {
         let out = input
             .stages
@@ -488,9 +500,14 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
                 }
             }
         }
+        let bandwidth = out
+            .and_then(|o| o.bundle.as_ref())
+            .and_then(|b| b.parent())
+            .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
+            .map_or_else(|| "?".to_owned(), |f| bandwidth_cell(&f));
         let _ = writeln!(
             md,
-            " {:.3} | {:.3} | {:.1} | {:.0} / {:.0} / {:.0} |",
+            " {:.3} | {:.3} | {:.1} | {:.0} / {:.0} / {:.0} | {bandwidth} |",
             s.mean_position_error_m,
             s.mean_heading_error_rad,
             s.mean_duration_s,
@@ -502,6 +519,13 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     if has_thesis && !input.thesis.source.is_empty() {
         let _ = writeln!(md, "\nThesis figures: {}.", input.thesis.source);
     }
+    let _ = writeln!(
+        md,
+        "\nLOOCV h: the final policy's kernel bandwidth (scaled units) and what its \
+         cross-validation left out (`episode`: a whole demonstration or one execution's \
+         feedback; `point`: one point); \"lower bound\" or \"upper bound\" marks a bandwidth at \
+         an end of the searched grid, where a narrower or wider one might have scored better."
+    );
     let _ = writeln!(
         md,
         "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
