@@ -411,12 +411,39 @@ mod tests {
         assert_eq!(all, big);
         let some = loocv_grouped_subsampled(&d, &scales, &grid, &groups, 30).expect("some");
         assert_eq!(some.points, 30);
-        // Each subsampled point's error is the full run's for that point:
-        // the subsample of a dataset whose other points are all kept.
+        // The points scored are evenly spaced and start at the first, and
+        // each is predicted from every point of the other groups: the score
+        // is the brute-force mean over exactly those points.
         let q = query_points(d.len(), Some(30));
         assert_eq!(q.len(), 30);
         assert!(q.windows(2).all(|w| w[0] < w[1]) && q[0] == 0);
-        assert!(some.best_mse.is_finite() && some.best_mse > 0.0);
+        let scaled = scales.scale_all(d.observations());
+        let u = |i: usize| &scaled[i * 2..(i + 1) * 2];
+        let range = d.action_ranges()[0];
+        for c in &some.candidates {
+            let inv_h2 = 1.0 / (c.bandwidth * c.bandwidth);
+            let mut sum = 0.0;
+            for &i in &q {
+                let others: Vec<usize> = (0..d.len()).filter(|&j| groups[j] != groups[i]).collect();
+                let d1 = others
+                    .iter()
+                    .map(|&j| sq_dist(u(i), u(j)))
+                    .fold(f64::INFINITY, f64::min);
+                let (mut w, mut wa) = (0.0, 0.0);
+                for &j in &others {
+                    let k = (-(sq_dist(u(i), u(j)) - d1) * inv_h2).exp();
+                    w += k;
+                    wa += k * d.action(j)[0];
+                }
+                let e = (wa / w - d.action(i)[0]) / range;
+                sum += e * e;
+            }
+            let want = sum / q.len() as f64;
+            assert!(
+                (c.mse - want).abs() <= 1e-5 * want.max(1e-9),
+                "{c:?}: brute force {want}"
+            );
+        }
     }
 
     #[test]
