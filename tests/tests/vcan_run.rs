@@ -311,6 +311,92 @@ fn paths(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join("run.mcap"), dir.join("summary.json"))
 }
 
+/// A small study: two simulated demonstrations, then two practice runs
+/// whose feedback teacher's corrections go through `lfd apply` (the
+/// operator sets as shipped) and `lfd fit` (leave-one-episode-out LOOCV).
+const STUDY: &str = r#"
+version = 1
+name = "vcan-study"
+out_dir = "out"
+threads = 2
+
+[world]
+profile = "rmp200"
+noise_level = 1.0
+
+[[stage]]
+name = "demos"
+kind = "demonstrate"
+goals = [[2.0, 0.5, 0.4], [1.5, -1.0, -0.5], [2.4, 0.1, 0.3]]
+seed = 1
+
+[[stage]]
+name = "steps"
+kind = "convert"
+inputs = ["demos"]
+
+[[stage]]
+name = "base"
+kind = "train"
+inputs = ["steps"]
+
+[[stage]]
+name = "fb"
+kind = "practice"
+inputs = ["base"]
+improvement = "feedback"
+runs = 3
+practice_seed = 7
+first_episode = 100
+"#;
+
+#[test]
+#[ignore = "needs vcan0/vcan1: run through tests/vcan/cargo-test.sh"]
+fn a_bundle_from_the_pipelines_fit_and_corrections_reaches_its_goal() {
+    let dir = scratch("run-study");
+    let file = dir.join("study.toml");
+    std::fs::write(&file, STUDY).expect("study file");
+    let out = run_ok("lfd", &["pipeline", "run", file.to_str().expect("utf-8")]).expect("study");
+    let bundle = out
+        .lines()
+        .find_map(|l| l.strip_prefix("bundle (fb): "))
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("no fb bundle in: {out}"));
+    let bundle = if bundle.is_absolute() {
+        bundle
+    } else {
+        dir.join(bundle)
+    };
+    // The bundle is what the new fit makes: episode LOOCV, and feedback
+    // applied with the shipped (limits-constrained) operator set.
+    let fit = read_json(&bundle.with_file_name("fit.json")).expect("fit report");
+    assert_eq!(fit["loocv_unit"], "episode", "{fit}");
+    let history = read_json(&dir.join("out/fb/history.json")).expect("practice history");
+    let annotations = history["runs"]
+        .as_array()
+        .and_then(|r| r.last())
+        .and_then(|r| r["annotations"].as_u64())
+        .unwrap_or(0);
+    assert!(annotations > 0, "the teacher corrected nothing: {history}");
+    let (log, summary) = paths(&dir);
+    let sim = start_sim(&dir, &[]);
+    let goal = "2.0,0.5,0.4";
+    let mut args = run_args(
+        bundle.to_str().expect("utf-8 path"),
+        log.to_str().expect("utf-8 path"),
+        goal,
+        summary.to_str().expect("utf-8 path"),
+    );
+    args.extend(["--max-duration-s", "40", "--end-on", "success"]);
+    let mut run = start_run(&dir, &args);
+    let code = exit_code(&mut run, "lfd-run", Duration::from_secs(120));
+    stop_sim(sim);
+    assert_eq!(code, 0, "lfd-run exit: see {}", dir.display());
+    let s = read_json(&summary).expect("summary");
+    assert_eq!(s["end_reason"], "goal_reached", "{s}");
+    assert_eq!(s["success"], true, "{s}");
+}
+
 #[test]
 #[ignore = "needs vcan0/vcan1: run through tests/vcan/cargo-test.sh"]
 fn a_fitted_bundle_reaches_its_positioning_goal() {
