@@ -106,6 +106,19 @@ pub enum Feedback {
 }
 
 impl Feedback {
+    /// The policy kinds that use this feedback: a critique only `bc`
+    /// (Binary Critiquing raises critique scales), credit and corrections
+    /// every kind but `bc` (they add points).
+    pub fn policy_kinds(&self) -> Vec<lfd_policy::PolicyKind> {
+        lfd_policy::PolicyKind::ALL
+            .into_iter()
+            .filter(|k| match self {
+                Self::Critique => k.uses_critique(),
+                Self::Credit | Self::Operator { .. } => k.uses_points(),
+            })
+            .collect()
+    }
+
     /// `critique`, `credit` or `operator`.
     pub fn kind_name(&self) -> &'static str {
         match self {
@@ -569,6 +582,22 @@ impl Annotation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn critiques_are_bc_only_and_points_are_everything_else() {
+        use lfd_policy::PolicyKind;
+        assert_eq!(Feedback::Critique.policy_kinds(), [PolicyKind::Bc]);
+        let op = Feedback::Operator {
+            name: "turn_tightness".into(),
+            param: None,
+        };
+        for f in [Feedback::Credit, op] {
+            assert_eq!(
+                f.policy_kinds(),
+                [PolicyKind::Lwr, PolicyKind::Fps, PolicyKind::Dwl]
+            );
+        }
+    }
     use proptest::prelude::*;
 
     const HASH: &str = "9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08";

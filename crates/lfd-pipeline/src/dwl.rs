@@ -98,9 +98,13 @@ pub fn dwl_update(
     let task = bundle.policy.task_name().to_owned();
     convert(&ConvertOptions::new(logs.to_vec(), &task, &steps_path))?;
     let (manifest, rows) = read_steps(&steps_path)?;
+    // The converter lists the logs in the order given.
     let log_path = |sha: &str| -> (PathBuf, String) {
-        let i = manifest.inputs.iter().position(|l| l.sha256 == sha);
-        let path = i.and_then(|i| logs.get(i)).cloned().unwrap_or_default();
+        let input = manifest.inputs.iter().position(|l| l.sha256 == sha);
+        let path = input
+            .and_then(|i| logs.get(i))
+            .cloned()
+            .unwrap_or_else(|| PathBuf::from(format!("log sha256 {sha}")));
         (path, sha.to_owned())
     };
     let mut updates = Vec::new();
@@ -199,9 +203,15 @@ pub fn dwl_update(
     }
     drop(scratch);
     if updates.is_empty() {
+        let names: Vec<String> = logs.iter().map(|l| l.display().to_string()).collect();
         return Err(Error::bad(
             &logs[0],
-            "no execution episode in the logs given: nothing to update the weights from",
+            format!(
+                "none of the {} log(s) given ({}) holds an execution episode: nothing to \
+                 update the weights from",
+                logs.len(),
+                names.join(", ")
+            ),
         ));
     }
     bundle

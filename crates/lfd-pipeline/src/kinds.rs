@@ -21,7 +21,7 @@
 
 use std::path::Path;
 
-use lfd_feedback::{AnnotationFile, DwlSource, FPS_FEEDBACK_PREFIX, Feedback};
+use lfd_feedback::{AnnotationFile, DwlSource, FPS_FEEDBACK_PREFIX};
 use lfd_policy::{
     BcPolicy, Dataset, DwlParams, DwlSelector, FpsSelector, LwrPolicy, PointMeta, Policy,
     PolicyKind, Selector, SubPolicy, SubPolicyRole,
@@ -48,37 +48,6 @@ pub const SUB_POLICY_LOOCV_MIN_POINTS: usize = 10;
 /// ALGORITHMS section 9).
 pub const DEFAULT_DWL_SELECTION_BANDWIDTH: f64 = 1.0;
 
-/// The kinds that use this feedback.
-pub fn kinds_using(feedback: &Feedback) -> Vec<PolicyKind> {
-    PolicyKind::ALL
-        .into_iter()
-        .filter(|k| match feedback {
-            Feedback::Critique => k.uses_critique(),
-            Feedback::Credit | Feedback::Operator { .. } => k.uses_points(),
-        })
-        .collect()
-}
-
-/// What this feedback will do to a policy of this kind, in one line (the
-/// review page and `lfd apply` say it), or `None` if the kind does not use it.
-pub fn feedback_effect(kind: PolicyKind, feedback: &Feedback) -> Option<&'static str> {
-    Some(match (kind, feedback) {
-        (PolicyKind::Bc, Feedback::Critique) => {
-            "raises the critique scale m of the points that predicted these steps: they look farther away next time"
-        }
-        (PolicyKind::Lwr, Feedback::Credit) => "adds these steps' points unchanged",
-        (PolicyKind::Lwr, Feedback::Operator { .. }) => "adds the corrected points",
-        (PolicyKind::Fps, Feedback::Credit | Feedback::Operator { .. }) => {
-            "adds points to the dataset of the sub-policy that predicted each step, or to its feedback dataset where that prediction was weakly supported (mu + 5 sigma)"
-        }
-        (PolicyKind::Dwl, Feedback::Credit) => "adds these steps' points to the feedback_p source",
-        (PolicyKind::Dwl, Feedback::Operator { .. }) => {
-            "adds the corrected points to the feedback_c source"
-        }
-        _ => return None,
-    })
-}
-
 fn kinds_text(kinds: &[PolicyKind]) -> String {
     kinds
         .iter()
@@ -97,7 +66,7 @@ pub fn check_annotation_kinds(
     set_kind: PolicyKind,
 ) -> Result<(), Error> {
     for (i, item) in file.annotation().items.iter().enumerate() {
-        let users = kinds_using(&item.feedback);
+        let users = item.feedback.policy_kinds();
         let what = item.feedback.kind_name();
         let refused = if !users.contains(&execution_kind) {
             Some(format!(
@@ -396,23 +365,5 @@ mod tests {
             err.contains("no primitive label") && err.contains("episode 3 step 17"),
             "{err}"
         );
-    }
-
-    #[test]
-    fn critiques_are_bc_only_and_points_are_everything_else() {
-        assert_eq!(kinds_using(&Feedback::Critique), [PolicyKind::Bc]);
-        let op = Feedback::Operator {
-            name: "turn_tightness".into(),
-            param: None,
-        };
-        for f in [Feedback::Credit, op] {
-            assert_eq!(
-                kinds_using(&f),
-                [PolicyKind::Lwr, PolicyKind::Fps, PolicyKind::Dwl]
-            );
-            assert!(feedback_effect(PolicyKind::Bc, &f).is_none());
-        }
-        assert!(feedback_effect(PolicyKind::Lwr, &Feedback::Critique).is_none());
-        assert!(feedback_effect(PolicyKind::Bc, &Feedback::Critique).is_some());
     }
 }

@@ -191,20 +191,9 @@ pub fn offered(kind: PolicyKind) -> Vec<FeedbackOffer> {
     }
 }
 
-/// The kinds that use this feedback.
-pub fn kinds_using(feedback: &Feedback) -> Vec<PolicyKind> {
-    PolicyKind::ALL
-        .into_iter()
-        .filter(|k| match feedback {
-            Feedback::Critique => k.uses_critique(),
-            Feedback::Credit | Feedback::Operator { .. } => k.uses_points(),
-        })
-        .collect()
-}
-
 /// Why a policy of `kind` cannot use this feedback, or `None` when it can.
 pub fn refusal(kind: PolicyKind, feedback: &Feedback) -> Option<String> {
-    let users = kinds_using(feedback);
+    let users = feedback.policy_kinds();
     if users.contains(&kind) {
         return None;
     }
