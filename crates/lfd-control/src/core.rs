@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::Error;
 use crate::limits::CommandLimits;
 use crate::record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
+use crate::teacher::{RuntimeNotice, TeacherRequest, decode_heartbeat};
 
 /// Default control rate (Hz): the rate every task of this project is fitted at.
 pub const DEFAULT_RATE_HZ: f64 = 30.0;
@@ -225,6 +226,13 @@ pub struct ControlConfig {
     /// written before the rule existed ran it, and keep their bytes.
     #[serde(default, skip_serializing_if = "EndRule::is_on_success")]
     pub end_rule: EndRule,
+    /// Dead-man mode (`lfd-run --deadman`): motion only while the teacher's
+    /// heartbeat ([`crate::DEADMAN_HEARTBEAT_ID`]) says the enable key is
+    /// held and is at most this old (ns; default
+    /// [`crate::DEFAULT_DEADMAN_TIMEOUT_NS`]). `None` (the default, left out
+    /// of the JSON): no dead-man.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadman_timeout_ns: Option<u64>,
 }
 
 impl Default for ControlConfig {
@@ -240,6 +248,7 @@ impl Default for ControlConfig {
             max_consecutive_overruns: DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
             max_duration_ns: None,
             end_rule: EndRule::OnSuccess,
+            deadman_timeout_ns: None,
         }
     }
 }
@@ -292,6 +301,9 @@ impl ControlConfig {
         }
         if self.max_duration_ns == Some(0) {
             return bad("max_duration_ns", 0, "must be positive");
+        }
+        if self.deadman_timeout_ns == Some(0) {
+            return bad("deadman_timeout_ns", 0, "must be positive");
         }
         self.end_rule.validate()
     }
@@ -379,6 +391,13 @@ impl ControlSetup {
             still_run: 0,
             last_step_predicted: false,
             stats: CoreStats::default(),
+            enable_held: false,
+            last_heartbeat_ns: None,
+            deadman_hold_since_ns: None,
+            takeover: None,
+            notice: None,
+            teacher_seen: false,
+            ended_noticed: false,
         }
     }
 }
@@ -411,6 +430,15 @@ pub struct CoreStats {
     pub max_compute_ns: u64,
     /// Status word 1 faults seen (frames).
     pub fault_frames: u64,
+    /// Dead-man holds begun (enable key released or heartbeat too old).
+    #[serde(default)]
+    pub deadman_holds: u64,
+    /// Takeovers begun (acknowledged to the teacher).
+    #[serde(default)]
+    pub takeovers: u64,
+    /// Steps during which a teacher drove (the runtime sent no motion).
+    #[serde(default)]
+    pub takeover_steps: u64,
 }
 
 /// A status cycle closed by a frame, with the odometry pose after it (what
@@ -433,6 +461,9 @@ pub struct FrameOutput {
     /// A stop or hold began: the runtime should tick now (within the
     /// protocol's 10 ms minimum gap) rather than wait for the next period.
     pub urgent: bool,
+    /// The frame was the teacher's 0x413 during a takeover: what the
+    /// runtime logs on `/teleop/command`.
+    pub teacher_command: Option<MotionCounts>,
 }
 
 /// One command and everything about it.
@@ -440,8 +471,16 @@ pub struct FrameOutput {
 pub struct StepOutput {
     /// The time the step was taken at (the tick's time).
     pub time_ns: u64,
-    /// The 0x413 frame to send.
+    /// The 0x413 frame of this step: sent when [`StepOutput::send_motion`]
+    /// is set.
     pub frame: CanFrame,
+    /// Whether the runtime sends [`StepOutput::frame`]: false while a
+    /// teacher drives (every takeover step but the first, which sends the
+    /// zero command; and an end during a takeover).
+    pub send_motion: bool,
+    /// A notice to the teacher's `lfd-teleop` ([`crate::RUNTIME_NOTICE_ID`]),
+    /// sent after the motion frame.
+    pub notice: Option<CanFrame>,
     /// The `/policy/step` record.
     pub record: StepRecord,
     /// Safety transitions of this step.
@@ -457,6 +496,17 @@ struct Latest {
     pose: Pose2,
     v_mps: f64,
     omega_radps: f64,
+}
+
+/// A teacher's takeover in progress.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Takeover {
+    /// Whether the runtime has sent its zero command and the notice.
+    acked: bool,
+    /// Time of the takeover step (ns), once acknowledged.
+    since_ns: u64,
+    /// The teacher's latest 0x413 counts.
+    teacher: Option<(i16, i16)>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -485,7 +535,19 @@ struct Hold {
 ///    complete cycle older than the status timeout holds it (event). A hold
 ///    sends zero and ends after [`ControlConfig::resume_after_cycles`]
 ///    consecutive complete, gap-free cycles (event).
-/// 3. The episode's end rule ([`ControlConfig::end_rule`]):
+/// 3. A takeover ([`crate::TeacherRequest::TakeOver`], see
+///    [`crate::teacher`]): the first step after the request sends the zero
+///    command and the [`crate::RuntimeNotice::TakenOver`] notice (event
+///    `takeover_started`); every later step until the handback sends no
+///    0x413 ([`StepOutput::send_motion`] false) and records the teacher's
+///    latest 0x413 as `a` ([`StepMode::Takeover`]); an end then sends no
+///    motion either, only the [`crate::RuntimeNotice::Ended`] notice. The
+///    handback (event `takeover_ended`) lets the policy drive from the next
+///    step, ramping up from zero. Then, in dead-man mode
+///    ([`ControlConfig::deadman_timeout_ns`]): no "held" heartbeat within
+///    the timeout, or a release, holds the robot (event `deadman_released`)
+///    until the key is held again (event `deadman_engaged`).
+/// 4. The episode's end rule ([`ControlConfig::end_rule`]):
 ///    [`EndRule::OnSuccess`] ends it as soon as the task's success criterion
 ///    holds ([`EndReason::GoalReached`]); [`EndRule::AtRest`] ends it once
 ///    the measured speeds have been still for its run of steps after its
@@ -494,10 +556,10 @@ struct Hold {
 ///    while the robot still moves ends nothing). Under either rule a
 ///    criterion that cannot be evaluated stops
 ///    ([`EndReason::NonFiniteObservation`]).
-/// 4. The observation (the task's own function, from odometry and the
+/// 5. The observation (the task's own function, from odometry and the
 ///    measured speeds); a non-finite one stops.
-/// 5. The prediction; an error, a non-finite action or a wrong length stops.
-/// 6. Limits (see [`CommandLimits`]); the acceleration budget is the time
+/// 6. The prediction; an error, a non-finite action or a wrong length stops.
+/// 7. Limits (see [`CommandLimits`]); the acceleration budget is the time
 ///    since the previous command, at most two control periods, from that
 ///    command (zero if it is older than the robot's command timeout).
 ///
@@ -527,6 +589,19 @@ pub struct ControlCore<P> {
     still_run: u32,
     last_step_predicted: bool,
     stats: CoreStats,
+    /// Dead-man: the latest heartbeat said "held".
+    enable_held: bool,
+    /// Dead-man: receive time of the latest "held" heartbeat.
+    last_heartbeat_ns: Option<u64>,
+    /// Dead-man: holding since (ns).
+    deadman_hold_since_ns: Option<u64>,
+    takeover: Option<Takeover>,
+    /// The notice the next step sends.
+    notice: Option<RuntimeNotice>,
+    /// A teacher request arrived: the end is announced to teleop.
+    teacher_seen: bool,
+    /// The end's notice went out.
+    ended_noticed: bool,
 }
 
 impl<P: Predictor> ControlCore<P> {
@@ -584,10 +659,43 @@ impl<P: Predictor> ControlCore<P> {
             .ok()
     }
 
+    /// Whether a teacher drives now (a takeover acknowledged and not
+    /// handed back).
+    pub fn teacher_drives(&self) -> bool {
+        self.takeover.is_some_and(|t| t.acked)
+    }
+
     /// Feeds one received frame (its receive time). Status frames are
-    /// assembled into cycles here.
+    /// assembled into cycles here; the teacher's frames
+    /// ([`crate::teacher`]) drive the dead-man and the takeover.
     pub fn on_frame(&mut self, time_ns: u64, frame: &CanFrame) -> FrameOutput {
         let mut out = FrameOutput::default();
+        if let Some(held) = decode_heartbeat(frame) {
+            if self.setup.config.deadman_timeout_ns.is_some() {
+                if held {
+                    self.last_heartbeat_ns = Some(time_ns);
+                } else if self.enable_held && self.ended.is_none() {
+                    // A release holds at the next command, not after the
+                    // timeout.
+                    out.urgent = true;
+                }
+                self.enable_held = held;
+            }
+            return out;
+        }
+        if let Some(request) = TeacherRequest::decode(frame) {
+            self.on_teacher_request(time_ns, request, &mut out);
+            return out;
+        }
+        if frame.id == id::COMMAND && self.teacher_drives() {
+            if let Ok(RmpMessage::Command(c)) = decode(frame, &self.setup.profile)
+                && let Some(t) = self.takeover.as_mut()
+            {
+                t.teacher = Some((c.velocity_counts, c.turn_counts));
+                out.teacher_command = Some(c);
+            }
+            return out;
+        }
         if frame.id == id::CU_STATUS
             && let Ok(RmpMessage::CuStatus(c)) = decode(frame, &self.setup.profile)
             && c.status_word_1.is_fault()
@@ -627,6 +735,46 @@ impl<P: Predictor> ControlCore<P> {
         let mut out = FrameOutput::default();
         self.cycle_closed(cycle, &mut out);
         out
+    }
+
+    fn on_teacher_request(&mut self, time_ns: u64, request: TeacherRequest, out: &mut FrameOutput) {
+        self.teacher_seen = true;
+        if self.ended.is_some() {
+            // Whatever was asked, the answer is that the episode is over.
+            self.notice = Some(RuntimeNotice::Ended);
+            out.urgent = true;
+            return;
+        }
+        match request {
+            TeacherRequest::TakeOver => match self.takeover {
+                Some(t) if t.acked => self.notice = Some(RuntimeNotice::TakenOver),
+                Some(_) => {}
+                None => {
+                    self.takeover = Some(Takeover {
+                        acked: false,
+                        since_ns: time_ns,
+                        teacher: None,
+                    });
+                    out.urgent = true;
+                }
+            },
+            TeacherRequest::HandBack => {
+                if let Some(t) = self.takeover.take()
+                    && t.acked
+                {
+                    out.events.push(CoreEvent::TakeoverEnded {
+                        duration_ns: time_ns.saturating_sub(t.since_ns),
+                        pose: self.latest.map(|l| l.pose),
+                    });
+                }
+                self.notice = Some(RuntimeNotice::HandedBack);
+                out.urgent = true;
+            }
+            TeacherRequest::EndEpisode => {
+                self.end(EndReason::TeacherEnded, self.step, &mut out.events);
+                out.urgent = true;
+            }
+        }
     }
 
     fn fault(&mut self, status_word_1: u16, out: &mut FrameOutput) {
@@ -795,7 +943,52 @@ impl<P: Predictor> ControlCore<P> {
         if self.ended.is_some() {
             return self.finish(draft, events);
         }
-        let latest = match (self.holding(), self.latest) {
+        if let Some(t) = self.takeover.as_mut() {
+            // The teacher drives: no end by rest, no dead-man, no prediction.
+            self.still_run = 0;
+            draft.mode = StepMode::Takeover;
+            draft.reason = Some("takeover".to_owned());
+            if t.acked {
+                draft.counts = t.teacher.unwrap_or((0, 0));
+                draft.sends_motion = false;
+            } else {
+                t.acked = true;
+                t.since_ns = time_ns;
+                self.stats.takeovers += 1;
+                self.notice = Some(RuntimeNotice::TakenOver);
+                events.push(CoreEvent::TakeoverStarted {
+                    step,
+                    pose: self.latest.map(|l| l.pose),
+                });
+            }
+            return self.finish(draft, events);
+        }
+        if let Some(timeout_ns) = cfg.deadman_timeout_ns {
+            let enabled = self.enable_held
+                && self
+                    .last_heartbeat_ns
+                    .is_some_and(|h| time_ns.saturating_sub(h) <= timeout_ns);
+            match (enabled, self.deadman_hold_since_ns) {
+                (false, None) => {
+                    self.deadman_hold_since_ns = Some(time_ns);
+                    self.stats.deadman_holds += 1;
+                    events.push(CoreEvent::DeadmanReleased {
+                        last_heartbeat_ns: self.last_heartbeat_ns,
+                    });
+                }
+                (true, Some(since)) => {
+                    self.deadman_hold_since_ns = None;
+                    events.push(CoreEvent::DeadmanEngaged {
+                        held_ns: time_ns.saturating_sub(since),
+                    });
+                }
+                _ => {}
+            }
+        }
+        let deadman = self
+            .deadman_hold_since_ns
+            .map(|_| HoldReason::DeadmanReleased);
+        let latest = match (self.holding().or(deadman), self.latest) {
             (None, Some(l)) => l,
             (reason, _) => {
                 // Stale or missing status says nothing about rest.
@@ -932,12 +1125,17 @@ impl<P: Predictor> ControlCore<P> {
 
     fn finish(&mut self, mut draft: Draft, events: Vec<CoreEvent>) -> StepOutput {
         self.last_step_predicted = draft.predicted;
+        // While a teacher drives, the runtime sends no motion, not even at
+        // the end: its zero would race the teacher's commands.
+        let send_motion = draft.sends_motion && !(self.ended.is_some() && self.teacher_drives());
         if let Some(reason) = self.ended {
             draft.mode = StepMode::Stop;
             draft.reason = Some(reason.as_str().to_owned());
         }
-        if draft.mode != StepMode::Drive {
+        if !matches!(draft.mode, StepMode::Drive | StepMode::Takeover) {
             draft.counts = (0, 0);
+        }
+        if draft.mode != StepMode::Drive {
             draft.limited = false;
         }
         match draft.mode {
@@ -947,10 +1145,21 @@ impl<P: Predictor> ControlCore<P> {
             }
             StepMode::Hold => self.stats.hold_steps += 1,
             StepMode::Stop => self.stats.stop_steps += 1,
+            StepMode::Takeover => self.stats.takeover_steps += 1,
         }
         self.stats.steps += 1;
-        self.prev_counts = draft.counts;
-        self.last_command_ns = Some(draft.time_ns);
+        if send_motion {
+            self.prev_counts = draft.counts;
+            self.last_command_ns = Some(draft.time_ns);
+        } else {
+            // After the handback the policy ramps up from zero.
+            self.prev_counts = (0, 0);
+        }
+        if self.ended.is_some() && self.teacher_seen && !self.ended_noticed {
+            self.ended_noticed = true;
+            self.notice = Some(RuntimeNotice::Ended);
+        }
+        let notice = self.notice.take().map(RuntimeNotice::to_frame);
         let limits = &self.setup.limits;
         let counts = MotionCounts {
             velocity_counts: draft.counts.0,
@@ -991,6 +1200,8 @@ impl<P: Predictor> ControlCore<P> {
         StepOutput {
             time_ns: draft.time_ns,
             frame: counts.to_frame(),
+            send_motion,
+            notice,
             record,
             events,
             ended: self.ended,
@@ -1011,6 +1222,9 @@ fn robot_state(l: &Latest) -> RobotState {
 /// A step record being filled in.
 struct Draft {
     predicted: bool,
+    /// Whether the runtime sends this step's 0x413 (false while a teacher
+    /// drives).
+    sends_motion: bool,
     step: u64,
     trigger: Trigger,
     time_ns: u64,
@@ -1060,6 +1274,7 @@ impl Draft {
             });
         Self {
             predicted: false,
+            sends_motion: true,
             step,
             trigger,
             time_ns,

@@ -31,6 +31,19 @@
 //! the robot about a metre short of the goal; at rest, the policy finishes
 //! its approach.
 //!
+//! Two teacher features ride on the same bus ([`teacher`]): dead-man mode
+//! ([`ControlConfig::deadman_timeout_ns`], `lfd-run --deadman`) holds the
+//! robot (zero commands, a `deadman_released` event) whenever the
+//! teacher's heartbeat says the enable key is up or is older than the
+//! timeout (200 ms by default, on the runtime's clock), and drives again,
+//! ramping from zero, once it is held; a takeover
+//! ([`TeacherRequest::TakeOver`]) makes the next step send the zero command
+//! and the [`RuntimeNotice::TakenOver`] notice, after which the core sends
+//! no motion at all ([`StepMode::Takeover`] records the teacher's 0x413 as
+//! `a`) until the handback ([`TeacherRequest::HandBack`], sent by teleop
+//! after its own last command) or the episode's end. So the two senders
+//! never command the robot at once.
+//!
 //! Called by `lfd-run` (crate `lfd-robot`) on the robot, by its replay of an
 //! execution log (which reproduces the logged commands bit for bit, since
 //! the core is deterministic and every input is in the log), and by tests
@@ -48,6 +61,7 @@ mod core;
 mod limits;
 mod record;
 mod selection;
+pub mod teacher;
 
 pub use crate::core::{
     ControlConfig, ControlCore, ControlSetup, CoreStats, CycleReport, DEFAULT_DROPPED_CYCLES_BURST,
@@ -59,6 +73,10 @@ pub use crate::core::{
 pub use limits::{AxisLimits, CommandLimits};
 pub use record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
 pub use selection::{PolicyPredictor, SelectionStream, seed_from_time_ns};
+pub use teacher::{
+    DEADMAN_HEARTBEAT_ID, DEADMAN_HEARTBEAT_PERIOD_NS, DEFAULT_DEADMAN_TIMEOUT_NS,
+    RUNTIME_NOTICE_ID, RuntimeNotice, TEACHER_REQUEST_ID, TeacherRequest,
+};
 
 /// Why a core could not be set up. Each variant says what to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -39,6 +39,9 @@ pub enum EndReason {
     RobotReset,
     /// One cycle's odometry step was faster than the robot can move.
     OdometryJump,
+    /// The teacher ended the episode from `lfd-teleop`
+    /// ([`crate::TeacherRequest::EndEpisode`]). A normal end.
+    TeacherEnded,
 }
 
 impl EndReason {
@@ -57,15 +60,20 @@ impl EndReason {
             Self::DeadlineOverrun => "deadline_overrun",
             Self::RobotReset => "robot_reset",
             Self::OdometryJump => "odometry_jump",
+            Self::TeacherEnded => "teacher_ended",
         }
     }
 
     /// Whether the end was a safety stop rather than a normal end (goal,
-    /// at rest short of it, duration, operator).
+    /// at rest short of it, duration, operator, teacher).
     pub fn is_safety_stop(self) -> bool {
         !matches!(
             self,
-            Self::GoalReached | Self::AtRestNotAtGoal | Self::MaxDuration | Self::StopRequest
+            Self::GoalReached
+                | Self::AtRestNotAtGoal
+                | Self::MaxDuration
+                | Self::StopRequest
+                | Self::TeacherEnded
         )
     }
 }
@@ -83,6 +91,10 @@ pub enum HoldReason {
     /// The CAN controller reported bus-off or error-passive
     /// ([`crate::ControlCore::on_bus_error`]): commands may not reach the robot.
     BusError,
+    /// Dead-man mode ([`crate::ControlConfig::deadman_timeout_ns`]): the
+    /// teacher's enable key is released, or its heartbeat is older than the
+    /// timeout.
+    DeadmanReleased,
 }
 
 impl HoldReason {
@@ -93,6 +105,7 @@ impl HoldReason {
             Self::StatusSilent => "status_silent",
             Self::DroppedCycles => "dropped_cycles",
             Self::BusError => "bus_error",
+            Self::DeadmanReleased => "deadman_released",
         }
     }
 }
@@ -117,6 +130,11 @@ pub enum StepMode {
     Hold,
     /// Zero motion: the episode has ended.
     Stop,
+    /// A teacher has taken over ([`crate::TeacherRequest::TakeOver`]): the
+    /// first such step sends the zero command, the later ones send nothing
+    /// and record the teacher's latest 0x413 as `a` (what the robot
+    /// receives), with no prediction.
+    Takeover,
 }
 
 /// The robot state a step was computed from.
@@ -231,6 +249,33 @@ pub enum CoreEvent {
     Fault {
         /// Status word 1 as received.
         status_word_1: u16,
+    },
+    /// Dead-man mode: the enable key was released or its heartbeat is older
+    /// than the timeout; the robot is held (zero commands).
+    DeadmanReleased {
+        /// Receive time of the last heartbeat that said "held" (ns), if any.
+        last_heartbeat_ns: Option<u64>,
+    },
+    /// Dead-man mode: the enable key is held again; the policy drives from
+    /// this step, ramping up from zero.
+    DeadmanEngaged {
+        /// How long the dead-man held the robot (ns).
+        held_ns: u64,
+    },
+    /// A teacher took over: the runtime sent its last command (zero) and
+    /// its notice, and sends no motion until the handback.
+    TakeoverStarted {
+        /// Step number of that zero command.
+        step: u64,
+        /// Odometry pose then, if any status arrived.
+        pose: Option<Pose2>,
+    },
+    /// The teacher handed back: the policy drives from the next step.
+    TakeoverEnded {
+        /// How long the teacher drove (ns, from the takeover step).
+        duration_ns: u64,
+        /// Odometry pose then, if any status arrived.
+        pose: Option<Pose2>,
     },
     /// The episode ended.
     EpisodeEnded {
