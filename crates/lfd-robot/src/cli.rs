@@ -7,12 +7,15 @@ use std::path::{Path, PathBuf};
 
 use clap::{Parser, ValueEnum};
 use lfd_log::{EpisodeKind, Goal, WriterOptions};
-use lfd_rmp::{IncrementalTeleop, MotionCommand, RobotProfile, TeleopIncrements, TeleopScript};
+use lfd_rmp::{IncrementalTeleop, MotionCommand, RobotProfile, TeleopIncrements};
 
 use crate::Error;
 use crate::bus::SocketBus;
 use crate::record::{EpisodeInfo, LiveStatus, RecordConfig, RecordEnd, RecordSummary};
-use crate::teleop::{InputSource, KeyboardSource, ScriptSource, TeleopConfig, TeleopSummary};
+use crate::teleop::{
+    InputSource, KeyboardSource, ScriptSource, TeacherConfig, TeleopConfig, TeleopSummary,
+    parse_teacher_script,
+};
 
 /// Loads `rmp200`, `rmp100` or a TOML file (a value ending in `.toml` or
 /// containing a `/`).
@@ -258,11 +261,23 @@ fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Error> 
     name = "lfd-teleop",
     version,
     about = "Teleoperate a Segway RMP over CAN: keyboard increments or a script of timed inputs",
-    after_help = "Examples:\n  lfd-teleop --iface can0 --keyboard\n  lfd-teleop --iface vcan0 --script drive.txt --summary-out sent.json\n\n\
+    after_help = "Examples:\n  lfd-teleop --iface can0 --keyboard\n  lfd-teleop --iface vcan0 --script drive.txt --summary-out sent.json\n  \
+lfd-teleop --iface can0 --keyboard --standby      # beside lfd-run: t takes over\n  \
+lfd-teleop --iface can0 --keyboard --deadman      # with lfd-run --deadman: hold g\n\n\
 Keyboard: up/down arrows raise/lower the speed by --dv-mps, left/right the \
 turn rate by --domega-radps, space stops, q quits. Script lines: `t_s key \
 up|down|left|right|space`, `t_s set v_mps omega_radps`, `t_s end`; # comments. \
-Every exit (end, q, --duration-s, SIGINT, SIGTERM) sends a zero command last."
+Every exit (end, q, --duration-s, SIGINT, SIGTERM) that commanded sends a \
+zero command last.\n\n\
+Beside a running lfd-run (--standby, or --deadman): nothing moves the robot \
+from here until you take over. t: take over (lfd-run sends a zero command \
+and acknowledges; then you drive from standstill); t again: hand back (a \
+zero command, then lfd-run drives again); e: end the run's episode; q or a \
+signal while driving also ends it. --deadman: lfd-run --deadman drives only \
+while you hold g (a terminal reports key presses, not releases: a first \
+press counts 0.7 s, the key's auto-repeat 0.15 s each; lfd-run holds the \
+robot 200 ms after the last heartbeat). Script lines for the same: `t_s \
+takeover`, `t_s handback`, `t_s end-episode`, `t_s deadman down|up`."
 )]
 pub struct TeleopArgs {
     /// CAN interface to send on.
@@ -295,6 +310,15 @@ pub struct TeleopArgs {
     /// No summary on standard output.
     #[arg(long)]
     pub quiet: bool,
+    /// Beside a running `lfd-run`: send no motion until a takeover (key t,
+    /// script `takeover`) was acknowledged.
+    #[arg(long)]
+    pub standby: bool,
+    /// Dead-man mode (implies --standby): send the heartbeat that lets
+    /// `lfd-run --deadman` drive while the enable key g is held (script
+    /// `deadman down|up`).
+    #[arg(long)]
+    pub deadman: bool,
 }
 
 /// The setpoint line of the keyboard display.
@@ -325,13 +349,17 @@ pub fn run_teleop(args: &TeleopArgs) -> Result<TeleopSummary, Error> {
                 what: "reading the teleop script",
                 source,
             })?;
-            Some(TeleopScript::parse(&text, &path.display().to_string())?)
+            Some(parse_teacher_script(&text, &path.display().to_string())?)
         }
         None => None,
     };
     let mut source: Box<dyn InputSource> = match script {
-        Some(s) => Box::new(ScriptSource::new(s)),
+        Some((s, teacher)) => Box::new(ScriptSource::with_teacher(s, teacher)),
         None => Box::new(KeyboardSource::stdin()?),
+    };
+    let teacher = TeacherConfig {
+        standby: args.standby,
+        deadman: args.deadman,
     };
     let mut bus = SocketBus::open(std::slice::from_ref(&args.iface))?;
     let stop = lfd_can::StopFlag::install().map_err(|source| Error::Signals { source })?;
@@ -349,13 +377,25 @@ pub fn run_teleop(args: &TeleopArgs) -> Result<TeleopSummary, Error> {
             let _ = err.flush();
         }
     };
-    let result = crate::teleop::drive(
+    let quiet = args.quiet;
+    let mut on_teacher = |what: &str| {
+        if show {
+            let mut err = std::io::stderr().lock();
+            let _ = write!(err, "\r{what}\x1b[K\n");
+            let _ = err.flush();
+        } else if !quiet {
+            eprintln!("lfd-teleop: {what}");
+        }
+    };
+    let result = crate::teleop::drive_with_teacher(
         &mut bus,
         source.as_mut(),
         &mut teleop,
         &cfg,
+        teacher,
         &|| stop.is_set(),
         &mut on_setpoint,
+        &mut on_teacher,
     );
     // Restore the terminal before printing anything else.
     drop(source);
@@ -386,6 +426,7 @@ pub fn run_teleop(args: &TeleopArgs) -> Result<TeleopSummary, Error> {
 mod tests {
     use super::*;
     use clap::CommandFactory;
+    use lfd_rmp::TeleopScript;
 
     #[test]
     fn command_lines_are_consistent() {

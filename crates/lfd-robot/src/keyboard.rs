@@ -3,7 +3,11 @@
 //! terminal sends to teleoperation inputs.
 //!
 //! Keys: the arrow keys (or w/s/a/d) raise and lower the speeds, space
-//! stops, `q`, `Q` or Ctrl-D quits. Signals stay enabled (ISIG is kept), so
+//! stops, `q`, `Q` or Ctrl-D quits. Beside a running `lfd-run`
+//! (`lfd-teleop --standby` or `--deadman`): `t` takes over and hands back,
+//! `e` ends the run's episode, and holding `g` is the dead-man's enable key
+//! (a terminal reports presses, not releases: see
+//! [`crate::teleop::EnableKey`]). Signals stay enabled (ISIG is kept), so
 //! Ctrl-C arrives as SIGINT and is handled by the stop flag like anywhere
 //! else (a 0x03 byte, should one arrive, also quits).
 
@@ -13,6 +17,16 @@ use std::os::fd::RawFd;
 use lfd_rmp::{TeleopInput, TeleopKey};
 
 use crate::Error;
+use crate::teleop::TeacherInput;
+
+/// One decoded key: a teleoperation input or a teacher's key.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Key {
+    /// Speeds, stop, quit.
+    Teleop(TeleopInput),
+    /// Takeover, end of episode, dead-man enable.
+    Teacher(TeacherInput),
+}
 
 /// Decodes terminal bytes into inputs, keeping an escape sequence split
 /// across two reads.
@@ -28,20 +42,28 @@ impl KeyDecoder {
         Self::default()
     }
 
-    /// Feeds bytes; appends the inputs they complete to `out`. Unknown bytes
-    /// and sequences are ignored.
+    /// Feeds bytes; appends the teleoperation inputs they complete to
+    /// `out`. Unknown bytes and sequences, and the teacher's keys, are
+    /// ignored.
     pub fn feed(&mut self, bytes: &[u8], out: &mut Vec<TeleopInput>) {
+        let mut keys = Vec::new();
+        self.feed_keys(bytes, &mut keys);
+        out.extend(keys.into_iter().filter_map(|k| match k {
+            Key::Teleop(i) => Some(i),
+            Key::Teacher(_) => None,
+        }));
+    }
+
+    /// Feeds bytes; appends every key they complete to `out`, the teacher's
+    /// keys included. Unknown bytes and sequences are ignored.
+    pub fn feed_keys(&mut self, bytes: &[u8], out: &mut Vec<Key>) {
         for &b in bytes {
             match (self.pending_len, b) {
                 (0, 0x1B) => {
                     self.pending[0] = b;
                     self.pending_len = 1;
                 }
-                (0, _) => {
-                    if let Some(input) = plain_key(b) {
-                        out.push(input);
-                    }
-                }
+                (0, _) => out.extend(plain_key(b)),
                 // CSI (ESC [) and SS3 (ESC O, application cursor mode).
                 (1, b'[' | b'O') => {
                     self.pending[1] = b;
@@ -50,9 +72,7 @@ impl KeyDecoder {
                 (1, 0x1B) => {} // a lone Esc followed by another: keep waiting
                 (1, _) => {
                     self.pending_len = 0;
-                    if let Some(input) = plain_key(b) {
-                        out.push(input);
-                    }
+                    out.extend(plain_key(b));
                 }
                 (_, _) => {
                     self.pending_len = 0;
@@ -63,15 +83,24 @@ impl KeyDecoder {
                         b'D' => Some(TeleopKey::Left),
                         _ => None,
                     };
-                    out.extend(key.map(TeleopInput::Key));
+                    out.extend(key.map(|k| Key::Teleop(TeleopInput::Key(k))));
                 }
             }
         }
     }
 }
 
-fn plain_key(b: u8) -> Option<TeleopInput> {
-    Some(match b {
+fn plain_key(b: u8) -> Option<Key> {
+    let teacher = match b {
+        b't' | b'T' => Some(TeacherInput::Toggle),
+        b'e' | b'E' => Some(TeacherInput::EndEpisode),
+        b'g' | b'G' => Some(TeacherInput::EnablePress),
+        _ => None,
+    };
+    if let Some(t) = teacher {
+        return Some(Key::Teacher(t));
+    }
+    Some(Key::Teleop(match b {
         b' ' => TeleopInput::Key(TeleopKey::Space),
         b'w' | b'W' => TeleopInput::Key(TeleopKey::Up),
         b's' | b'S' => TeleopInput::Key(TeleopKey::Down),
@@ -79,7 +108,7 @@ fn plain_key(b: u8) -> Option<TeleopInput> {
         b'd' | b'D' => TeleopInput::Key(TeleopKey::Right),
         b'q' | b'Q' | 0x03 | 0x04 => TeleopInput::End,
         _ => return None,
-    })
+    }))
 }
 
 /// A terminal switched to non-canonical, no-echo input; restored on drop
@@ -261,5 +290,26 @@ mod tests {
         // Unknown sequences and bytes are ignored; a lone Esc then a key.
         check(&[b"\x1b[Zx\x1b\x1b[A"], &[Key(Up)]);
         check(&[b"\x1b "], &[Key(Space)]);
+        // The teacher's keys are not teleoperation inputs.
+        check(&[b"tge"], &[]);
+    }
+
+    #[test]
+    fn decodes_the_teachers_keys() {
+        let mut d = KeyDecoder::new();
+        let mut out = Vec::new();
+        d.feed_keys(b"t\x1b[Agge q", &mut out);
+        assert_eq!(
+            out,
+            [
+                super::Key::Teacher(TeacherInput::Toggle),
+                super::Key::Teleop(TeleopInput::Key(Up)),
+                super::Key::Teacher(TeacherInput::EnablePress),
+                super::Key::Teacher(TeacherInput::EnablePress),
+                super::Key::Teacher(TeacherInput::EndEpisode),
+                super::Key::Teleop(TeleopInput::Key(Space)),
+                super::Key::Teleop(TeleopInput::End),
+            ]
+        );
     }
 }

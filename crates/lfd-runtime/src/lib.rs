@@ -33,6 +33,13 @@
 //! draws ([`lfd_control::PolicyPredictor`]), so the log alone is enough to
 //! replay the run, sampled sources included ([`replay`]).
 //!
+//! The teacher's frames ([`lfd_control::teacher`]) are received and logged
+//! like any other; the core decides. While a teacher has taken over, a
+//! step may send no 0x413 ([`lfd_control::StepOutput::send_motion`]), a
+//! step's notice to teleop goes out right after its command, and every
+//! 0x413 the teacher sends is logged on `/teleop/command` (source
+//! `bus:0x413:IFACE`, as the recorder names it) at its receive time.
+//!
 //! CAN error frames ([`lfd_rmp::Bus::take_error_frame`], taken after every
 //! receive) of the run's interface go on `/can/error`; bus-off and
 //! error-passive ([`lfd_rmp::ErrorFrame::holds_robot`]) hold the robot
@@ -41,8 +48,9 @@
 //! and it resumes as after silence.
 //!
 //! Order of writes, which [`replay`] relies on: a frame's `/can/rx`, then its
-//! `/rmp/status`, then its events; a step's `/policy/step`, then its
-//! `/can/tx`, then its events.
+//! `/rmp/status` (or `/teleop/command`), then its events; a step's
+//! `/policy/step`, then its `/can/tx` (command, then notice), then its
+//! events.
 //!
 //! Reads no clock but the bus's, opens no socket, starts no thread; the only
 //! file it opens is the bundle ([`load_bundle`]) and the log it is asked to
@@ -62,7 +70,7 @@ use lfd_control::{
 use lfd_log::{
     CAN_ERROR_SCHEMA_JSON, CAN_ERROR_SCHEMA_NAME, CAN_ERROR_TOPIC, CanErrorRecord, Direction,
     EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter, StatusRecord,
-    WriterOptions,
+    TeleopCommand, WriterOptions,
 };
 use lfd_policy::{BundleCheck, PolicyBundle};
 use lfd_rmp::{CycleStats, Pose2, RobotProfile};
@@ -503,37 +511,69 @@ fn emit_step<B: Bus, W: Write + Seek>(
         out.time_ns,
         &out.record,
     )?;
-    let sent_ok = match bus.send(iface, &out.frame) {
-        Ok(()) => {
-            let t = bus.now_ns();
-            log.write_can(Direction::Tx, log_iface, t, &out.frame)?;
-            if let Some(last) = sent.last_ns {
-                sent.max_gap_ns = sent.max_gap_ns.max(out.time_ns.saturating_sub(last));
+    let mut sent_ok = Ok(());
+    if out.send_motion {
+        sent_ok = match bus.send(iface, &out.frame) {
+            Ok(()) => {
+                let t = bus.now_ns();
+                log.write_can(Direction::Tx, log_iface, t, &out.frame)?;
+                if let Some(last) = sent.last_ns {
+                    sent.max_gap_ns = sent.max_gap_ns.max(out.time_ns.saturating_sub(last));
+                }
+                sent.last_ns = Some(out.time_ns);
+                sent.frames += 1;
+                sent.moving += u64::from(out.frame.data[..4] != [0; 4]);
+                Ok(())
             }
-            sent.last_ns = Some(out.time_ns);
-            sent.frames += 1;
-            sent.moving += u64::from(out.frame.data[..4] != [0; 4]);
-            Ok(())
-        }
-        Err(e) => Err(e.to_string()),
-    };
+            Err(e) => Err(e.to_string()),
+        };
+    } else {
+        // A teacher drives: the takeover is no gap in the runtime's
+        // commands.
+        sent.last_ns = None;
+    }
+    if let (Ok(()), Some(notice)) = (&sent_ok, &out.notice) {
+        sent_ok = match bus.send(iface, notice) {
+            Ok(()) => {
+                let t = bus.now_ns();
+                log.write_can(Direction::Tx, log_iface, t, notice)?;
+                Ok(())
+            }
+            Err(e) => Err(e.to_string()),
+        };
+    }
     write_events(log, out.time_ns, &out.events)?;
     Ok(sent_ok)
 }
 
 /// Logs a received frame, feeds it to the core, logs the cycle it closed
 /// (when its odometry pose is finite: a broken profile's infinite pose has
-/// no JSON form; the raw frames stay on `/can/rx`) and the events. Returns
-/// whether the core wants a command now.
+/// no JSON form; the raw frames stay on `/can/rx`), the teacher's command
+/// during a takeover on `/teleop/command`, and the events. Returns whether
+/// the core wants a command now.
 fn on_frame<W: Write + Seek, P: Predictor>(
     log: &mut LogWriter<W>,
     core: &mut ControlCore<P>,
     status: &mut StatusRecord,
     log_iface: u8,
+    teacher_source: &str,
     rx: &BusFrame,
 ) -> Result<bool, Error> {
     log.write_can(Direction::Rx, log_iface, rx.time_ns, &rx.frame)?;
     let fo = core.on_frame(rx.time_ns, &rx.frame);
+    if let Some(c) = fo.teacher_command {
+        let m = c.motion(core.setup().profile());
+        log.write_teleop(
+            rx.time_ns,
+            &TeleopCommand {
+                velocity_mps: m.velocity_mps,
+                turn_radps: m.turn_radps,
+                velocity_counts: c.velocity_counts,
+                turn_counts: c.turn_counts,
+                source: teacher_source.to_owned(),
+            },
+        )?;
+    }
     if let Some(c) = fo.cycle
         && pose_is_finite(&c.odom_pose)
     {
@@ -638,6 +678,8 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
         odom_pose: Pose2::default(),
     };
     let mut bus_error: Option<String> = None;
+    // What the recorder calls a 0x413 it heard on this interface.
+    let teacher = format!("bus:0x413:{iface_name}");
     let end = loop {
         if observer.stop_requested() {
             let out = core.request_stop(bus.now_ns());
@@ -663,7 +705,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
                         drained += 1;
                         if rx.iface == cfg.iface {
                             frames_received += 1;
-                            on_frame(log, &mut core, &mut status, log_iface, &rx)?;
+                            on_frame(log, &mut core, &mut status, log_iface, &teacher, &rx)?;
                         }
                     }
                     Ok(None) => break,
@@ -703,7 +745,7 @@ pub fn run_into<B: Bus, W: Write + Seek, P: Predictor>(
         match bus.recv(due_ns - now_ns) {
             Ok(Some(rx)) if rx.iface == cfg.iface => {
                 frames_received += 1;
-                urgent |= on_frame(log, &mut core, &mut status, log_iface, &rx)?;
+                urgent |= on_frame(log, &mut core, &mut status, log_iface, &teacher, &rx)?;
             }
             Ok(_) => {}
             Err(e) => break RunEnd::BusError(e.to_string()),
@@ -761,7 +803,19 @@ pub fn summary_metadata(s: &RunSummary) -> BTreeMap<String, String> {
             ("overruns", c.overruns),
             ("max_compute_ns", c.max_compute_ns),
             ("fault_frames", c.fault_frames),
-        ],
+        ]
+        .into_iter()
+        .chain(
+            // Only runs that had them: older summaries keep their bytes.
+            [
+                ("deadman_holds", c.deadman_holds),
+                ("takeovers", c.takeovers),
+                ("takeover_steps", c.takeover_steps),
+            ]
+            .into_iter()
+            .filter(|(_, n)| *n > 0),
+        )
+        .collect(),
     }
     .to_map()
 }

@@ -270,7 +270,12 @@ fn replay_records<R: std::io::Read>(
                     drop_fields_older_logs_lack(&value, &mut step);
                     logged.push(Output::Step(value));
                     replayed.push(Output::Step(step));
-                    replayed.push(Output::Command(out.frame));
+                    if out.send_motion {
+                        replayed.push(Output::Command(out.frame));
+                    }
+                    if let Some(notice) = out.notice {
+                        replayed.push(Output::Command(notice));
+                    }
                     replayed.extend(out.events.iter().map(|e| Output::Event(to_json(e))));
                 } else if channel == RUN_EVENT_TOPIC {
                     logged.push(Output::Event(value));

@@ -100,6 +100,13 @@ prediction deadline, a robot restart, SIGINT or SIGTERM end the episode with \
 a zero command. The log (FILE.partial until finished) holds the raw frames \
 (/can/rx, /can/tx), CAN error frames (/can/error), /rmp/status, \
 /policy/step, /run/event, /episode and the bundle.\n\n\
+Teacher: --deadman drives only while `lfd-teleop --deadman` reports its \
+enable key held (heartbeat older than 200 ms, or released: hold, with an \
+event). At any time `lfd-teleop` on the same bus can take over (key t): this \
+runtime sends one zero command, acknowledges, and sends no motion while the \
+teacher drives (logged on /teleop/command, steps in mode takeover); key t \
+again hands back (the policy drives, ramping up from zero), key e ends the \
+episode (teacher_ended).\n\n\
 Exit status: 0 the episode ended by its goal, at rest away from it, its \
 maximum duration or a stop request; 3 it ended by a safety stop (the log says which); 1 an error (the \
 bundle was refused, the bus failed...); 2 bad arguments."
@@ -167,6 +174,15 @@ pub struct RunArgs {
     /// `selection_seed`).
     #[arg(long, value_name = "N")]
     pub selection_seed: Option<u64>,
+    /// Dead-man mode: send motion only while the teacher holds the enable
+    /// key of `lfd-teleop --deadman` (its heartbeat, CAN id 0x7A0 on this
+    /// interface); a heartbeat older than --deadman-timeout-ms, or a
+    /// release, holds the robot with a `deadman_released` event.
+    #[arg(long)]
+    pub deadman: bool,
+    /// Dead-man timeout (ms), on the bus clock.
+    #[arg(long, default_value_t = 200.0, value_parser = parse_ms, requires = "deadman")]
+    pub deadman_timeout_ms: f64,
 }
 
 impl RunArgs {
@@ -179,6 +195,9 @@ impl RunArgs {
         }
         cfg.status_timeout_ns = (self.status_timeout_ms * 1e6).round() as u64;
         cfg.end_rule = self.end_on.rule();
+        if self.deadman {
+            cfg.deadman_timeout_ns = Some((self.deadman_timeout_ms * 1e6).round() as u64);
+        }
         cfg.validate()?;
         Ok(cfg)
     }
