@@ -40,3 +40,28 @@ if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
 fi
 echo "install-deps: chromium $(/usr/bin/chromium --version 2>/dev/null | awk '{print $2}'), chromedriver present"
 # --- end lfd-review ---
+
+# --- lfd-log: Foxglove's own JSON Schemas (tests that validate the /foxglove/* channels) ---
+# npm's @foxglove/schemas, pinned, unpacked into target/foxglove-schemas/ (never
+# into the repo); each schema of its `jsonschema` module is written out as
+# NAME.json for the Rust tests (lfd_testkit::foxglove). With
+# LFD_REQUIRE_BROWSER=1 or LFD_REQUIRE_PYTHON_INTEROP=1 (.ci/run) missing
+# schemas fail those tests instead of skipping them.
+foxglove_version=2.1.0
+foxglove_dir="$repo/target/foxglove-schemas/$foxglove_version"
+if [ ! -f "$foxglove_dir/PoseInFrame.json" ]; then
+    rm -rf "$foxglove_dir.tmp"
+    mkdir -p "$foxglove_dir.tmp"
+    (cd "$foxglove_dir.tmp" && npm pack --silent "@foxglove/schemas@$foxglove_version" >/dev/null \
+        && tar xzf "foxglove-schemas-$foxglove_version.tgz" \
+        && node -e '
+            const fs = require("fs");
+            const s = require("./package/dist/jsonschema/index.js");
+            for (const [name, schema] of Object.entries(s)) {
+                fs.writeFileSync(name + ".json", JSON.stringify(schema, null, 1) + "\n");
+            }')
+    rm -rf "$foxglove_dir"
+    mv "$foxglove_dir.tmp" "$foxglove_dir"
+fi
+echo "install-deps: @foxglove/schemas $foxglove_version JSON Schemas in $foxglove_dir"
+# --- end lfd-log ---

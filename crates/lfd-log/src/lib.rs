@@ -38,6 +38,7 @@ mod candump;
 mod chunk;
 mod error;
 pub mod execution;
+pub mod foxglove;
 mod info;
 mod metadata;
 mod reader;

@@ -191,7 +191,9 @@ pub struct LogReader<R: Read = File> {
     path: PathBuf,
     reader: LinearReader,
     channels: HashMap<u16, ChannelInfo>,
-    schemas: HashMap<u16, String>,
+    /// Schema name and data by id (the data for copying a log:
+    /// `rebuild_foxglove`).
+    schemas: HashMap<u16, (String, Vec<u8>)>,
     bytes_read: u64,
     /// Records seen so far (to tell "not MCAP" from "damaged MCAP").
     records: u64,
@@ -260,7 +262,18 @@ impl<R: Read> LogReader<R> {
     }
 
     pub(crate) fn schema_name(&self, id: u16) -> Option<&str> {
-        self.schemas.get(&id).map(String::as_str)
+        self.schemas.get(&id).map(|(name, _)| name.as_str())
+    }
+
+    /// The schema name and text of a channel (empty text when the data is
+    /// not UTF-8).
+    pub(crate) fn schema_of(&self, channel_id: u16) -> Option<(String, String)> {
+        let info = self.channels.get(&channel_id)?;
+        let (name, data) = self.schemas.get(&info.schema_id)?;
+        Some((
+            name.clone(),
+            String::from_utf8(data.clone()).unwrap_or_default(),
+        ))
     }
 
     /// The next item, including foreign-channel messages.
@@ -400,7 +413,7 @@ fn bad_message(path: &Path, channel: &str, time_ns: u64, reason: impl ToString) 
 
 fn handle_record(
     channels: &mut HashMap<u16, ChannelInfo>,
-    schemas: &mut HashMap<u16, String>,
+    schemas: &mut HashMap<u16, (String, Vec<u8>)>,
     path: &Path,
     offset: u64,
     opcode: u8,
@@ -417,8 +430,8 @@ fn handle_record(
         }
     };
     let item = match record {
-        Record::Schema { header, .. } => {
-            schemas.insert(header.id, header.name);
+        Record::Schema { header, data } => {
+            schemas.insert(header.id, (header.name, data.into_owned()));
             return None;
         }
         Record::Channel(c) => {

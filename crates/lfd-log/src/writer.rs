@@ -24,6 +24,7 @@ use serde::Serialize;
 use crate::can_record::{
     CAN_ENCODING, CAN_SCHEMA_NAME, CAN_SCHEMA_TEXT, encode_can_record, frame_is_storable,
 };
+use crate::foxglove::{self, Deriver, Sink};
 use crate::metadata::{INTERFACES_METADATA_NAME, LFD_METADATA_NAME, LogMetadata};
 use crate::records::{
     CAN_RX_TOPIC, CAN_TX_TOPIC, Direction, EPISODE_SCHEMA_JSON, EPISODE_SCHEMA_NAME, EPISODE_TOPIC,
@@ -52,6 +53,22 @@ pub struct WriterOptions {
     pub chunk_size_bytes: u64,
     /// zstd-compress chunks. Default on.
     pub compression: bool,
+    /// Derive the Foxglove channels (`crate::foxglove`: pose, transform,
+    /// speeds, scene, log) from what is written. Default off; the
+    /// recorder, the runtime and the simulator turn it on
+    /// ([`WriterOptions::with_foxglove`]).
+    pub foxglove: bool,
+}
+
+impl WriterOptions {
+    /// The defaults with the Foxglove channels on: what `lfd-record`,
+    /// `lfd-run` and the simulator write.
+    pub fn with_foxglove() -> Self {
+        Self {
+            foxglove: true,
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for WriterOptions {
@@ -60,6 +77,7 @@ impl Default for WriterOptions {
             chunk_interval_ns: 1_000_000_000,
             chunk_size_bytes: 1024 * 1024,
             compression: true,
+            foxglove: false,
         }
     }
 }
@@ -107,6 +125,8 @@ pub struct LogWriter<W: Write + Seek = BufWriter<File>> {
     /// An error from a call that cannot return one (`add_interface`),
     /// reported by the next call that can.
     deferred_error: Option<LogError>,
+    /// The Foxglove derivation, when [`WriterOptions::foxglove`] is set.
+    foxglove: Option<Box<Deriver>>,
 }
 
 impl<W: Write + Seek> fmt::Debug for LogWriter<W> {
@@ -258,6 +278,24 @@ impl<W: Write + Seek> LogWriter<W> {
                 sequence: 0,
             });
         }
+        let mut derived = [0usize; 5];
+        if opts.foxglove {
+            for (slot, (topic, schema_name, schema)) in foxglove::CHANNELS.iter().enumerate() {
+                let schema_id = mcap
+                    .add_schema(schema_name, JSON_SCHEMA_ENCODING, schema.as_bytes())
+                    .map_err(write_err)?;
+                let id = mcap
+                    .add_channel(schema_id, topic, JSON_ENCODING, &no_meta)
+                    .map_err(write_err)?;
+                derived[slot] = json_channels.len();
+                json_channels.push(JsonChannel {
+                    topic: topic.to_string(),
+                    schema_name: schema_name.to_string(),
+                    id,
+                    sequence: 0,
+                });
+            }
+        }
         // Channel definitions reach the OS before any message that uses them.
         mcap.flush().map_err(write_err)?;
         Ok(Self {
@@ -272,6 +310,9 @@ impl<W: Write + Seek> LogWriter<W> {
             interfaces: Vec::new(),
             unflushed_since_ns: None,
             deferred_error: None,
+            foxglove: opts
+                .foxglove
+                .then(|| Box::new(Deriver::new(meta.profile.clone(), derived))),
         })
     }
 
@@ -363,12 +404,16 @@ impl<W: Write + Seek> LogWriter<W> {
             return Err(self.write_err(e));
         }
         self.unflushed_since_ns.get_or_insert(time_ns);
+        if let Some(d) = &mut self.foxglove {
+            d.on_frame(iface, frame);
+        }
         Ok(())
     }
 
     /// Logs a decoded status cycle on `/rmp/status`.
     pub fn write_status(&mut self, time_ns: u64, rec: &StatusRecord) -> Result<(), LogError> {
-        self.write_json_at(STATUS, time_ns, rec)
+        self.write_json_at(STATUS, time_ns, rec)?;
+        self.derive(|d, w| foxglove::on_status(d, w, time_ns, rec))
     }
 
     /// Logs a teacher command on `/teleop/command`.
@@ -378,14 +423,31 @@ impl<W: Write + Seek> LogWriter<W> {
 
     /// Logs an episode start or stop on `/episode`.
     pub fn write_episode(&mut self, time_ns: u64, ev: &EpisodeEvent) -> Result<(), LogError> {
-        self.write_json_at(EPISODE, time_ns, ev)
+        self.write_json_at(EPISODE, time_ns, ev)?;
+        self.derive(|d, w| foxglove::on_episode(d, w, time_ns, ev))
+    }
+
+    /// Runs one derivation step with the deriver taken out of `self` (so
+    /// the step can write through `self`), if the Foxglove channels are on.
+    fn derive(
+        &mut self,
+        step: impl FnOnce(&mut Deriver, &mut Self) -> Result<(), LogError>,
+    ) -> Result<(), LogError> {
+        let Some(mut d) = self.foxglove.take() else {
+            return Ok(());
+        };
+        let result = step(&mut d, self);
+        self.foxglove = Some(d);
+        result
     }
 
     /// Logs a value on any other JSON channel (`/policy/step`,
     /// `/recorder/stats`, `/events`...). The channel and its JSON Schema are
     /// registered on first use; the pair (channel, schema name) identifies
     /// it. The CAN, status, teleop and episode channels are refused here: use
-    /// their typed methods.
+    /// their typed methods; so are the derived `/foxglove/` channels (see
+    /// [`WriterOptions::foxglove`]). With the Foxglove channels on, a
+    /// `/run/event` or `/can/error` message is also logged on `/foxglove/log`.
     pub fn write_json<T: Serialize>(
         &mut self,
         channel: &str,
@@ -394,6 +456,15 @@ impl<W: Write + Seek> LogWriter<W> {
         time_ns: u64,
         value: &T,
     ) -> Result<(), LogError> {
+        if foxglove::is_foxglove_topic(channel) {
+            return Err(LogError::usage(
+                &self.path,
+                format!(
+                    "channel {channel} is derived by the writer (WriterOptions::foxglove), not \
+                     written by write_json"
+                ),
+            ));
+        }
         let index = match self
             .json_channels
             .iter()
@@ -402,7 +473,14 @@ impl<W: Write + Seek> LogWriter<W> {
             Some(i) => i,
             None => self.register_json_channel(channel, schema_name, schema_json)?,
         };
-        self.write_json_at(index, time_ns, value)
+        self.write_json_at(index, time_ns, value)?;
+        if self.foxglove.is_some() && foxglove::derives_from_json(channel) {
+            let json = std::mem::take(&mut self.json_buf);
+            let result = self.derive(|d, w| foxglove::on_json(d, w, channel, time_ns, &json));
+            self.json_buf = json;
+            result?;
+        }
+        Ok(())
     }
 
     fn register_json_channel(
@@ -551,7 +629,14 @@ impl<W: Write + Seek> LogWriter<W> {
     /// use [`LogWriter::finish`], which also renames the file into place.
     pub fn finish_into_inner(mut self) -> Result<W, LogError> {
         self.check_deferred()?;
+        self.derive(foxglove::flush_track)?;
         self.mcap.finish().map_err(|e| self.write_err(e))?;
         Ok(self.mcap.into_inner())
+    }
+}
+
+impl<W: Write + Seek> Sink for LogWriter<W> {
+    fn put<T: Serialize>(&mut self, index: usize, time_ns: u64, value: &T) -> Result<(), LogError> {
+        self.write_json_at(index, time_ns, value)
     }
 }

@@ -10,6 +10,7 @@
 //! the crate's network and file resolvers are compiled out.
 
 pub mod bundles;
+pub mod foxglove;
 mod scratch;
 
 pub use scratch::ScratchDir;
