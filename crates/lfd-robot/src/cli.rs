@@ -216,7 +216,7 @@ pub fn run_record(args: &RecordArgs) -> Result<RecordSummary, Error> {
         },
         profile,
         duration_ns: args.duration_s.map(|s| (s * 1e9) as u64),
-        writer: WriterOptions::default(),
+        writer: WriterOptions::with_foxglove(),
     };
     let live_line = !args.quiet && std::io::stderr().is_terminal();
     let mut on_live = |s: &LiveStatus| {

@@ -233,15 +233,15 @@ pub struct RunConfig {
 pub const RUNTIME_NAME: &str = "lfd-run";
 
 impl RunConfig {
-    /// An episode on interface 0 with default writer options, run by
-    /// [`RUNTIME_NAME`].
+    /// An episode on interface 0 with default writer options and the
+    /// Foxglove channels on, run by [`RUNTIME_NAME`].
     pub fn new(out: PathBuf, episode_id: u32, goal: Goal) -> Self {
         Self {
             out,
             iface: 0,
             episode_id,
             goal,
-            writer: WriterOptions::default(),
+            writer: WriterOptions::with_foxglove(),
             runtime: RUNTIME_NAME.to_owned(),
             primitive: None,
         }

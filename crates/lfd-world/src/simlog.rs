@@ -3,7 +3,8 @@
 //! frame the host receives on `/can/rx` (status frames and the teleop
 //! program's 0x413 commands), each assembled status cycle with the odometry
 //! pose on `/rmp/status`, a `/teleop/command` derived from every 0x413,
-//! `/episode` start and stop events, the `lfd` metadata record (robot
+//! `/episode` start and stop events, the Foxglove channels the log writer
+//! derives from them (`lfd_log::foxglove`), the `lfd` metadata record (robot
 //! profile, software version and git hash, episode extras) and a final
 //! `recorder_stats` metadata record. (Executions are logged by the runtime's
 //! own loop, `lfd-runtime`, as on the robot.)
@@ -58,7 +59,7 @@ impl SimLog {
             Cursor::new(Vec::with_capacity(256 * 1024)),
             Path::new(label),
             meta,
-            WriterOptions::default(),
+            WriterOptions::with_foxglove(),
         )
         .map_err(log_err("starting the log"))?;
         let iface = writer.add_interface(SIM_IFACE);
