@@ -1,4 +1,5 @@
-//! `lfd log ...`: inspect, decode, recover, import and export MCAP logs.
+//! `lfd log ...`: inspect, decode, recover, import and export MCAP logs, and
+//! rebuild a log's Foxglove channels (`lfd log foxglove`).
 //!
 //! Reports go to stdout (JSON with `--json`); a closed stdout (`lfd log
 //! info F | head`) ends the command quietly with exit 0.
@@ -89,6 +90,19 @@ pub enum LogCommand {
         /// Who drove in the marked episodes.
         #[arg(long, value_enum, default_value = "demonstration")]
         kind: KindArg,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Copy a log with its Foxglove channels (pose, odom -> base_link, speeds, goal and track, events) rebuilt from its records.
+    #[command(
+        after_help = "Examples:\n  lfd log foxglove logs/old-run.mcap logs/old-run.foxglove.mcap\n  lfd log foxglove --json logs/demo.mcap /tmp/demo.mcap\n\nFor logs written before lfd-record, lfd-run and the simulator wrote the channels themselves; a log that already has them gets them rebuilt, not twice. Raw frames, every lfd channel, metadata and attachments are copied; the output must not be the input. Open the output in Foxglove with deploy/foxglove/lfd-layout.json.\n\nExit code 3: messages of foreign channels, or that did not decode, were not copied (the report counts them)."
+    )]
+    Foxglove {
+        /// The log to read.
+        input: PathBuf,
+        /// The log to write.
+        output: PathBuf,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -253,6 +267,19 @@ pub fn run(args: LogArgs) -> anyhow::Result<Exit> {
             let report = import_candump_with_episodes(&input, &output, &meta, &marks)?;
             print_report(&report, json)?;
             Ok(if report.garbage_lines > 0 {
+                Exit::Incomplete
+            } else {
+                Exit::Success
+            })
+        }
+        LogCommand::Foxglove {
+            input,
+            output,
+            json,
+        } => {
+            let report = lfd_log::foxglove::rebuild_foxglove(&input, &output)?;
+            print_report(&report, json)?;
+            Ok(if report.messages_dropped > 0 {
                 Exit::Incomplete
             } else {
                 Exit::Success

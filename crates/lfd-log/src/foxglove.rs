@@ -799,6 +799,35 @@ pub struct FoxgloveReport {
     pub records_copied: u64,
 }
 
+impl std::fmt::Display for FoxgloveReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} -> {}: {} messages and {} metadata records or attachments copied, Foxglove \
+             channels rebuilt",
+            self.input.display(),
+            self.output.display(),
+            self.messages_copied,
+            self.records_copied
+        )?;
+        if self.foxglove_messages_replaced > 0 {
+            write!(
+                f,
+                " ({} messages of the input's own replaced)",
+                self.foxglove_messages_replaced
+            )?;
+        }
+        if self.messages_dropped > 0 {
+            write!(
+                f,
+                "; {} messages of foreign channels or that did not decode were not copied",
+                self.messages_dropped
+            )?;
+        }
+        Ok(())
+    }
+}
+
 /// `lfd log foxglove IN OUT`: writes `output`, a copy of `input` with the
 /// Foxglove channels rebuilt by the same derivation the live writers use
 /// (channels of an input that already has them are replaced, not

@@ -655,6 +655,8 @@ mod tests {
         teleop: Vec<(u64, TeleopCommand)>,
         episodes: Vec<EpisodeEvent>,
         stats: Vec<serde_json::Value>,
+        /// Messages on the derived Foxglove channels.
+        foxglove: usize,
         metadata: BTreeMap<String, BTreeMap<String, String>>,
     }
 
@@ -674,6 +676,11 @@ mod tests {
                 LogRecord::Status { time_ns, rec } => r.status.push((time_ns, rec)),
                 LogRecord::Teleop { time_ns, cmd } => r.teleop.push((time_ns, cmd)),
                 LogRecord::Episode { ev, .. } => r.episodes.push(ev),
+                LogRecord::Json { channel, .. }
+                    if lfd_log::foxglove::is_foxglove_topic(&channel) =>
+                {
+                    r.foxglove += 1;
+                }
                 LogRecord::Json { channel, value, .. } => {
                     assert_eq!(channel, RECORDER_STATS_TOPIC);
                     r.stats.push(value);
@@ -1136,5 +1143,98 @@ mod tests {
             b"crashed"
         );
         std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    /// With the Foxglove channels on (as `lfd-record` runs), the log carries
+    /// them, every message valid against Foxglove's schemas: one pose,
+    /// transform and speeds record per status cycle of the first interface
+    /// (the second interface's cycles are not derived), the commanded speeds
+    /// of the last 0x413, the goal, the episode's start and stop; and
+    /// `lfd log foxglove` on the same recording made without them writes the
+    /// same messages.
+    #[test]
+    fn the_recorder_writes_the_foxglove_channels_and_a_rebuild_matches_them() {
+        let dir = temp_dir("foxglove");
+        let traffic = || {
+            let mut frames = Vec::new();
+            let t0 = T0_NS + 5 * MS;
+            queue_cycles(&mut frames, 0, t0, 200, &[], false);
+            queue_cycles(&mut frames, 1, t0 + MS, 50, &[], false);
+            for k in 0..60u64 {
+                let c = MotionCounts {
+                    velocity_counts: 100 + k as i16,
+                    turn_counts: 20,
+                    config_id: 0,
+                    config_param: 0,
+                };
+                frames.push((t0 + 3 * MS + k * 33_333_333, 0, c.to_frame(), 0));
+            }
+            bus_from(frames, &["vcan0", "vcan1"])
+        };
+        let live = dir.join("live.mcap");
+        let cfg = RecordConfig {
+            writer: WriterOptions::with_foxglove(),
+            ..config(&live, 2.1)
+        };
+        let summary = record(&mut traffic(), &cfg, &|| false, &mut |_| {}).expect("records");
+        assert_eq!(summary.stats.interfaces[0].cycles.cycles, 200);
+        let got =
+            lfd_testkit::foxglove::check_foxglove_channels(LogReader::open(&live).expect("opens"));
+        let r = read_back(&live);
+        let iface0 = r.status.iter().filter(|(_, s)| s.iface == 0).count();
+        assert_eq!(iface0, 200);
+        for topic in [
+            lfd_log::foxglove::POSE_TOPIC,
+            lfd_log::foxglove::TRANSFORM_TOPIC,
+            lfd_log::foxglove::SPEEDS_TOPIC,
+        ] {
+            assert_eq!(got[topic].len(), iface0, "{topic}");
+        }
+        let last_pose = r
+            .status
+            .iter()
+            .rev()
+            .find(|(_, s)| s.iface == 0)
+            .expect("a pose");
+        let last_tf = got[lfd_log::foxglove::TRANSFORM_TOPIC].last().expect("tf");
+        assert_eq!(
+            last_tf["translation"]["x"].as_f64(),
+            Some(last_pose.1.odom_pose.x_m)
+        );
+        let last_cmd = r.teleop.last().expect("a command");
+        let last_speeds = got[lfd_log::foxglove::SPEEDS_TOPIC].last().expect("speeds");
+        assert_eq!(
+            last_speeds["commanded_velocity_mps"].as_f64(),
+            Some(last_cmd.1.velocity_mps)
+        );
+        let logs: Vec<&str> = got[lfd_log::foxglove::LOG_TOPIC]
+            .iter()
+            .filter_map(|m| m["message"].as_str())
+            .collect();
+        assert_eq!(logs.len(), 2, "{logs:?}");
+        assert!(
+            logs[0].starts_with("episode 7 start: demonstration of reach"),
+            "{logs:?}"
+        );
+        assert!(logs[1].contains("ended by duration"), "{logs:?}");
+        let scene = &got[lfd_log::foxglove::SCENE_TOPIC];
+        assert_eq!(scene[0]["entities"][0]["id"], "goal/7");
+        assert!(
+            scene.len() >= 3,
+            "goal and two seconds of track: {}",
+            scene.len()
+        );
+
+        // The same recording without the channels, rebuilt.
+        let old = dir.join("old.mcap");
+        record(&mut traffic(), &config(&old, 2.1), &|| false, &mut |_| {}).expect("records");
+        assert_eq!(read_back(&old).foxglove, 0);
+        let rebuilt = dir.join("rebuilt.mcap");
+        lfd_log::foxglove::rebuild_foxglove(&old, &rebuilt).expect("rebuilds");
+        let again = lfd_testkit::foxglove::check_foxglove_channels(
+            LogReader::open(&rebuilt).expect("opens"),
+        );
+        assert_eq!(again, got);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -116,6 +116,8 @@ fn read_log(path: &Path) -> Contents {
                 c.events.push(value)
             }
             LogRecord::Episode { ev, .. } => c.episodes.push(ev),
+            // Derived from the records above (lfd-log's foxglove tests).
+            LogRecord::Json { channel, .. } if lfd_log::foxglove::is_foxglove_topic(&channel) => {}
             LogRecord::Attachment { name, data, .. } => c.attachments.push((name, data)),
             LogRecord::Metadata { name, map } => {
                 c.metadata.insert(name, map);

@@ -318,6 +318,8 @@ fn rewrite_as_older_build(from: &Path, to: &Path) {
             } => w.write_can(dir, iface, time_ns, &frame).expect("frame"),
             LogRecord::Status { time_ns, rec } => w.write_status(time_ns, &rec).expect("status"),
             LogRecord::Episode { time_ns, ev } => w.write_episode(time_ns, &ev).expect("episode"),
+            // Derived channels: the old log had none.
+            LogRecord::Json { channel, .. } if lfd_log::foxglove::is_foxglove_topic(&channel) => {}
             LogRecord::Json {
                 channel,
                 time_ns,
