@@ -1,12 +1,13 @@
 //! `lfd pipeline run`: a declarative pipeline, recomputing only what
 //! changed, with progress bars, ending in a report.
 
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lfd_pipeline::pipeline::{Pipeline, Progress, run_pipeline};
 
 use crate::Exit;
@@ -42,34 +43,45 @@ run ends by printing where the report and the bundles are."
     },
 }
 
+/// One bar per running stage (stages that do not read each other run side
+/// by side), and a line per finished stage.
 struct Bars {
-    bar: std::sync::Mutex<Option<ProgressBar>>,
+    multi: MultiProgress,
+    running: std::sync::Mutex<BTreeMap<String, (ProgressBar, Instant)>>,
     quiet: bool,
-    started: std::sync::Mutex<Instant>,
+}
+
+impl Bars {
+    fn new(quiet: bool) -> Self {
+        Self {
+            multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
+            running: std::sync::Mutex::new(BTreeMap::new()),
+            quiet,
+        }
+    }
 }
 
 impl Progress for Bars {
     fn stage_start(&self, name: &str, kind: &str, steps: u64) {
-        if let Ok(mut t) = self.started.lock() {
-            *t = Instant::now();
-        }
-        if self.quiet {
-            return;
-        }
-        let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
-        let style = ProgressStyle::with_template("{prefix:>22} [{bar:30}] {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> ");
-        bar.set_style(style);
-        bar.set_prefix(format!("{name} ({kind})"));
-        if let Ok(mut b) = self.bar.lock() {
-            *b = Some(bar);
+        let bar = if self.quiet {
+            ProgressBar::hidden()
+        } else {
+            let bar = self.multi.add(ProgressBar::new(steps));
+            let style = ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> ");
+            bar.set_style(style);
+            bar.set_prefix(format!("{name} ({kind})"));
+            bar
+        };
+        if let Ok(mut r) = self.running.lock() {
+            r.insert(name.to_owned(), (bar, Instant::now()));
         }
     }
 
-    fn step(&self, _stage: &str, what: &str, ran: bool) {
-        if let Ok(b) = self.bar.lock()
-            && let Some(bar) = b.as_ref()
+    fn step(&self, stage: &str, what: &str, ran: bool) {
+        if let Ok(r) = self.running.lock()
+            && let Some((bar, _)) = r.get(stage)
         {
             bar.set_message(format!("{}{}", if ran { "" } else { "up to date: " }, what));
             bar.inc(1);
@@ -77,17 +89,17 @@ impl Progress for Bars {
     }
 
     fn stage_end(&self, name: &str, summary: &str) {
-        let secs = self
-            .started
-            .lock()
-            .map_or(0.0, |t| t.elapsed().as_secs_f64());
-        if let Ok(mut b) = self.bar.lock()
-            && let Some(bar) = b.take()
-        {
-            bar.finish_and_clear();
-        }
+        let Some((bar, started)) = self.running.lock().ok().and_then(|mut r| r.remove(name)) else {
+            return;
+        };
+        let secs = started.elapsed().as_secs_f64();
+        bar.finish_and_clear();
+        self.multi.remove(&bar);
         // Progress only: a closed stderr must not stop the run.
-        let _ = writeln!(std::io::stderr(), "{name}: {summary} ({secs:.1} s)");
+        let line = format!("{name}: {summary} ({secs:.1} s)");
+        if self.quiet || self.multi.is_hidden() || self.multi.println(&line).is_err() {
+            let _ = writeln!(std::io::stderr(), "{line}");
+        }
     }
 }
 
@@ -101,11 +113,7 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<Exit> {
         } => {
             let start = Instant::now();
             let pipeline = Pipeline::read(&file)?;
-            let bars = Bars {
-                bar: std::sync::Mutex::new(None),
-                quiet,
-                started: std::sync::Mutex::new(Instant::now()),
-            };
+            let bars = Bars::new(quiet);
             let summary = run_pipeline(&pipeline, out_dir.as_deref(), &bars)?;
             let mut text = format!(
                 "pipeline {}: {} steps computed, {} up to date, {:.1} s\n",
@@ -114,6 +122,14 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<Exit> {
                 summary.steps_skipped,
                 start.elapsed().as_secs_f64()
             );
+            if !summary.seconds_by_kind.is_empty() {
+                let parts: Vec<String> = summary
+                    .seconds_by_kind
+                    .iter()
+                    .map(|(kind, (n, secs))| format!("{kind} {secs:.1} s ({n})"))
+                    .collect();
+                text.push_str(&format!("computed steps by kind: {}\n", parts.join(", ")));
+            }
             for (stage, bundle) in &summary.bundles {
                 text.push_str(&format!("bundle ({stage}): {}\n", bundle.display()));
             }

@@ -12,7 +12,10 @@ use std::path::{Path, PathBuf};
 
 use lfd_log::Goal;
 use lfd_policy::Policy;
-use lfd_world::{GoalBounds, GoalSetKind, PositioningWorld, derive_seed};
+use lfd_runtime::BundleFile;
+use lfd_world::{
+    EpisodeSpec, GoalBounds, GoalSetKind, PositioningWorld, ReferencePolicy, derive_seed,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::export::read_bundle;
@@ -36,6 +39,18 @@ pub struct TestSet {
     pub bounds: GoalBounds,
     /// Episode id of the first test execution (the rest follow).
     pub first_episode: u32,
+    /// Which stream the goals come from: `test` (the default), or `dev`,
+    /// the only set a study may calibrate on.
+    #[serde(default = "test_kind", skip_serializing_if = "is_test_kind")]
+    pub kind: GoalSetKind,
+}
+
+fn test_kind() -> GoalSetKind {
+    GoalSetKind::Test
+}
+
+fn is_test_kind(k: &GoalSetKind) -> bool {
+    *k == GoalSetKind::Test
 }
 
 impl TestSet {
@@ -46,12 +61,13 @@ impl TestSet {
             goals: lfd_world::TEST_SET_SIZE,
             bounds: GoalBounds::POSITIONING,
             first_episode: 10_000,
+            kind: GoalSetKind::Test,
         }
     }
 
     /// The goals.
     pub fn goal_list(&self) -> Vec<Goal> {
-        self.bounds.sample(GoalSetKind::Test, self.seed, self.goals)
+        self.bounds.sample(self.kind, self.seed, self.goals)
     }
 }
 
@@ -110,6 +126,11 @@ pub struct EvalReport {
     /// Its kind (`lwr` in reports that predate kinds).
     #[serde(default)]
     pub policy: lfd_policy::PolicyKind,
+    /// Set when a programmed reference controller was evaluated instead of a
+    /// bundle (then `bundle` names the reference, `points` is 0 and `policy`
+    /// means nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferencePolicy>,
     /// The world.
     pub world: WorldSettings,
     /// The test set.
@@ -136,13 +157,44 @@ pub fn evaluate_policy(
     test: &TestSet,
     threads: usize,
 ) -> Result<Vec<EvalEpisode>, Error> {
+    evaluate_with(test, threads, |episode, goal, seed| {
+        execute(world, policy, None, episode, goal, seed)
+    })
+}
+
+/// Runs a reference controller on every goal of `test` in `world`, as
+/// [`evaluate_policy`] runs a policy (same goals, same noise seeds).
+pub fn evaluate_reference(
+    world: &PositioningWorld,
+    reference: ReferencePolicy,
+    test: &TestSet,
+    threads: usize,
+) -> Result<Vec<EvalEpisode>, Error> {
+    evaluate_with(test, threads, |episode, goal, seed| {
+        let spec = EpisodeSpec::execution(episode, goal, seed).without_log();
+        let file = BundleFile {
+            bytes: Vec::new(),
+            name: format!("{}.reference", reference.name()),
+            sha256: String::new(),
+        };
+        world
+            .run_execution_with(&spec, reference.predictor(goal), None, &file)
+            .map_err(|e| Error::Sim(e.to_string()))
+    })
+}
+
+fn evaluate_with(
+    test: &TestSet,
+    threads: usize,
+    run: impl Fn(u32, Goal, u64) -> Result<lfd_world::EpisodeResult, Error> + Sync,
+) -> Result<Vec<EvalEpisode>, Error> {
     let goals = test.goal_list();
     let run_one = |i: usize, goal: Goal| -> Result<EvalEpisode, Error> {
         let seed = derive_seed(test.seed, "test-episode", i as u64);
         let episode = test
             .first_episode
             .saturating_add(u32::try_from(i).unwrap_or(u32::MAX));
-        let r = execute(world, policy, None, episode, goal, seed)?;
+        let r = run(episode, goal, seed)?;
         Ok(EvalEpisode {
             goal,
             success: r.success(),
@@ -279,6 +331,7 @@ pub fn eval_bundle(
         },
         points,
         policy: b.policy.kind(),
+        reference: None,
         world: world_settings.clone(),
         test: *test,
         summary: summarize(&episodes),

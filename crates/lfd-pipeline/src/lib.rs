@@ -31,6 +31,7 @@ pub mod fit;
 pub mod kinds;
 pub mod pipeline;
 pub mod sim;
+pub mod stats;
 pub mod trainset;
 
 pub use error::Error;

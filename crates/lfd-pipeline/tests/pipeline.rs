@@ -45,7 +45,9 @@ fn skips_what_is_unchanged_and_recomputes_what_changed() {
     let text = tiny_text();
     let first = run(&tmp.0, &text);
     assert!(first.steps_run > 20, "{first:?}");
-    for stage in ["demos", "steps", "base", "fb", "more", "test", "report"] {
+    for stage in [
+        "demos", "steps", "base", "fb", "more", "test", "wide", "report",
+    ] {
         assert!(ran(&first, stage) > 0, "{stage} ran nothing the first time");
     }
     let report = first.report.clone().expect("a report");
@@ -119,8 +121,33 @@ fn the_report_renders_with_its_plots() {
             svgs += 1;
         }
     }
-    // Four curves, three path plots.
-    assert_eq!(svgs, 7, "{md}");
+    // Seven curves (three over practice runs, three over dataset points,
+    // the dataset size), five path plots (three policies, two references).
+    assert_eq!(svgs, 12, "{md}");
+    // Both evaluate stages have a table; the references are rows of the
+    // first only; each table compares every pair of learned policies.
+    assert!(
+        md.contains("## Final policies on the 2 test goals of seed 9 (`test`)"),
+        "{md}"
+    );
+    assert!(
+        md.contains("## Final policies on the 4 test goals of seed 10 (`wide`)"),
+        "{md}"
+    );
+    assert_eq!(
+        md.matches("| Reference: drive straight 1.7 m and stop (ignores the goal) | - | - | - | - |")
+            .count(),
+        1,
+        "{md}"
+    );
+    assert_eq!(
+        md.matches("| Reference: drive to the goal position, ignore its heading |")
+            .count(),
+        1
+    );
+    assert_eq!(md.matches("McNemar p |").count(), 2, "{md}");
+    assert_eq!(md.matches("\n| Base | Feedback | ").count(), 2, "{md}");
+    assert!(dir.join("paths-reference-straight-and-stop.svg").exists());
     let paths = std::fs::read_to_string(dir.join("paths-fb.svg")).expect("paths");
     // Path segments coloured by support class, goal markers, the start.
     assert!(paths.matches("<line").count() > 50);

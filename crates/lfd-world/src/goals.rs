@@ -16,8 +16,10 @@
 //! those "of the demonstration dataset" by construction.
 //!
 //! Goal sets are drawn from a seed and a [`GoalSetKind`]: the kind selects
-//! an independent stream, so a practice set and a test set never coincide,
-//! even when a pipeline gives both the same seed number.
+//! an independent stream, so a practice set, a development set and a test
+//! set never coincide, even when a pipeline gives them the same seed number.
+//! Only a development set may be used to calibrate a choice; a test set
+//! chooses nothing.
 
 use lfd_log::Goal;
 use serde::{Deserialize, Serialize};
@@ -92,8 +94,11 @@ pub enum GoalSetKind {
     /// Goals of practice runs (executions that receive feedback, or extra
     /// demonstrations).
     Practice,
-    /// Goals of the test set (never advised).
+    /// Goals of the test set (never advised, never used to choose anything).
     Test,
+    /// Goals of a development set: the only goals a study may calibrate a
+    /// set-up choice on (issue 12, item 5). Neither practice nor test.
+    Dev,
 }
 
 impl GoalSetKind {
@@ -101,6 +106,7 @@ impl GoalSetKind {
         match self {
             Self::Practice => 0x7072_6163, // "prac"
             Self::Test => 0x7465_7374,     // "test"
+            Self::Dev => 0x6465_7673,      // "devs"
         }
     }
 }
@@ -173,9 +179,20 @@ mod tests {
         let b = GoalBounds::POSITIONING;
         let practice = b.sample(GoalSetKind::Practice, 7, 50);
         let test = b.sample(GoalSetKind::Test, 7, 25);
+        let dev = b.sample(GoalSetKind::Dev, 7, 25);
         assert_eq!(practice, b.sample(GoalSetKind::Practice, 7, 50));
-        assert!(practice.iter().chain(&test).all(|g| b.contains(g)));
+        assert!(
+            practice
+                .iter()
+                .chain(&test)
+                .chain(&dev)
+                .all(|g| b.contains(g))
+        );
         assert!(practice.iter().all(|p| !test.contains(p)));
+        assert!(
+            dev.iter()
+                .all(|d| !test.contains(d) && !practice.contains(d))
+        );
         assert_ne!(practice, b.sample(GoalSetKind::Practice, 8, 50));
         // The first 25 of 50 are the 25 of a smaller draw.
         assert_eq!(b.sample(GoalSetKind::Practice, 7, 25)[..], practice[..25]);

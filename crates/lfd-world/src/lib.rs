@@ -32,6 +32,7 @@
 mod files;
 mod goals;
 mod records;
+mod reference;
 mod simlog;
 pub mod teachers;
 mod world;
@@ -43,6 +44,10 @@ pub use goals::{
 };
 pub use lfd_rmp_sim::{NoiseConfig, SeededRng, derive_seed};
 pub use records::PredictionRecord;
+pub use reference::{
+    POSITION_ONLY_STOP_M, REFERENCE_BRAKING_MPS2, REFERENCE_CRUISE_MPS, ReferencePolicy,
+    ReferencePredictor, STRAIGHT_DISTANCE_M,
+};
 pub use simlog::SIM_IFACE;
 pub use teachers::demonstration::{
     DemonstrationPhase, DemonstrationTeacher, DemonstrationTeacherConfig, KeyPress,

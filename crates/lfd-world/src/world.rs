@@ -46,7 +46,8 @@ use std::collections::BTreeMap;
 use std::io::{Cursor, Seek, SeekFrom, Write};
 
 use lfd_control::{
-    ControlConfig, ControlSetup, EndReason, EndRule, PolicyPredictor, StepMode, StepOutput,
+    ControlConfig, ControlSetup, EndReason, EndRule, PolicyPredictor, Predictor, StepMode,
+    StepOutput,
 };
 use lfd_log::{EpisodeEvent, EpisodeEventKind, EpisodeKind, Goal, LogMetadata, LogWriter};
 use lfd_policy::{Policy, SupportClass};
@@ -943,6 +944,27 @@ impl PositioningWorld {
         policy: &Policy,
         bundle: &BundleFile,
     ) -> Result<EpisodeResult, Error> {
+        self.run_execution_with(
+            spec,
+            PolicyPredictor::new(policy, spec.selection_seed),
+            Some(policy),
+            bundle,
+        )
+    }
+
+    /// [`Self::run_execution`] with any predictor, such as a
+    /// [`crate::ReferencePolicy`]'s controller. `policy`, when given, is the
+    /// predictor's policy: its action spec bounds the commands and its
+    /// support statistics classify the steps; without one the task's action
+    /// spec applies and the steps carry no prediction record (a programmed
+    /// controller has no dataset to be supported by).
+    pub fn run_execution_with<P: Predictor>(
+        &self,
+        spec: &EpisodeSpec,
+        predictor: P,
+        policy: Option<&Policy>,
+        bundle: &BundleFile,
+    ) -> Result<EpisodeResult, Error> {
         spec.validate()?;
         if spec.kind != EpisodeKind::Execution {
             return Err(Error::WrongKind {
@@ -969,17 +991,13 @@ impl PositioningWorld {
         cfg.writer.compression = spec.record_log;
         let mut meta = lfd_runtime::log_metadata(profile, task.as_ref(), &cfg, SIM_IFACE, bundle);
         self.put_sim_extras(&mut meta, spec);
-        let setup = ControlSetup::new(
-            task,
-            spec.context(),
-            profile.clone(),
-            policy.action_spec(),
-            control,
-        )
-        .map_err(|source| Error::Control { source })?;
+        let action_spec = policy.map_or_else(|| task.action_spec(), |p| p.action_spec().clone());
+        let setup = ControlSetup::new(task, spec.context(), profile.clone(), &action_spec, control)
+            .map_err(|source| Error::Control { source })?;
         let mut bus = self.plant_bus(spec)?;
         let mut trace = StepTrace::default();
         let label = cfg.out.clone();
+        let mut predictor = Some(predictor);
         let (summary, log) = if spec.record_log {
             let mut w = LogWriter::from_writer(
                 Cursor::new(Vec::with_capacity(256 * 1024)),
@@ -995,7 +1013,9 @@ impl PositioningWorld {
                 &mut bus,
                 &mut w,
                 setup,
-                PolicyPredictor::new(policy, spec.selection_seed),
+                predictor.take().ok_or(Error::WrongKind {
+                    expected: "one run per predictor",
+                })?,
                 bundle,
                 &cfg,
                 &mut trace,
@@ -1019,7 +1039,9 @@ impl PositioningWorld {
                 &mut bus,
                 &mut w,
                 setup,
-                PolicyPredictor::new(policy, spec.selection_seed),
+                predictor.take().ok_or(Error::WrongKind {
+                    expected: "one run per predictor",
+                })?,
                 bundle,
                 &cfg,
                 &mut trace,
@@ -1123,7 +1145,7 @@ impl PositioningWorld {
 /// A step the core did not drive (its stop) has no `z` of the core's; it
 /// gets the task's observation of the same state, as the converter does.
 fn execution_steps(
-    policy: &Policy,
+    policy: Option<&Policy>,
     task: &dyn Task,
     context: &TaskContext,
     outs: &[StepOutput],
@@ -1143,8 +1165,8 @@ fn execution_steps(
     for (k, (out, sent)) in outs.iter().zip(&bus.sent).enumerate() {
         let r = &out.record;
         let Some(state) = r.state else { continue };
-        let prediction = match (r.mode, r.support_distance) {
-            (StepMode::Drive, Some(d)) => Some(PredictionRecord {
+        let prediction = match (r.mode, r.support_distance, policy) {
+            (StepMode::Drive, Some(d), Some(policy)) => Some(PredictionRecord {
                 support_distance: d,
                 // The runtime's own class; computed here only for a record
                 // without one.

@@ -8,7 +8,7 @@
 //! key and every output is still there with the recorded hash; otherwise it
 //! runs again (a deleted or edited output is remade).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -54,6 +54,10 @@ pub struct Cache {
     out_dir: PathBuf,
     hashes: Mutex<HashMap<PathBuf, String>>,
     counts: Mutex<(u64, u64)>,
+    /// Steps computed, by stage (the step id's first segment).
+    ran_by_stage: Mutex<BTreeMap<String, u64>>,
+    /// Steps computed and their seconds, by step kind.
+    seconds_by_kind: Mutex<BTreeMap<&'static str, (u64, f64)>>,
 }
 
 impl Cache {
@@ -63,6 +67,8 @@ impl Cache {
             out_dir: out_dir.to_path_buf(),
             hashes: Mutex::new(HashMap::new()),
             counts: Mutex::new((0, 0)),
+            ran_by_stage: Mutex::new(BTreeMap::new()),
+            seconds_by_kind: Mutex::new(BTreeMap::new()),
         }
     }
 
@@ -74,6 +80,20 @@ impl Cache {
     /// Steps (run, skipped) so far.
     pub fn counts(&self) -> (u64, u64) {
         self.counts.lock().map_or((0, 0), |c| *c)
+    }
+
+    /// Steps computed so far, by stage.
+    pub fn ran_by_stage(&self) -> BTreeMap<String, u64> {
+        self.ran_by_stage
+            .lock()
+            .map_or_else(|_| BTreeMap::new(), |m| m.clone())
+    }
+
+    /// Steps computed so far and the seconds they took, by step kind.
+    pub fn seconds_by_kind(&self) -> BTreeMap<&'static str, (u64, f64)> {
+        self.seconds_by_kind
+            .lock()
+            .map_or_else(|_| BTreeMap::new(), |m| m.clone())
     }
 
     /// SHA-256 of a file, remembered for this run (outputs of steps are
@@ -142,7 +162,14 @@ impl Cache {
             std::fs::remove_file(&stamp_path)
                 .map_err(|e| Error::io(&stamp_path, "remove stale stamp", e))?;
         }
+        let started = std::time::Instant::now();
         let outputs = compute()?;
+        let seconds = started.elapsed().as_secs_f64();
+        if let Ok(mut m) = self.seconds_by_kind.lock() {
+            let e = m.entry(step.kind).or_insert((0, 0.0));
+            e.0 += 1;
+            e.1 += seconds;
+        }
         let mut recorded = Vec::with_capacity(outputs.len());
         for o in &outputs {
             self.forget(o);
@@ -162,6 +189,10 @@ impl Cache {
         write_atomically(&stamp_path, text.as_bytes())?;
         if let Ok(mut c) = self.counts.lock() {
             c.0 += 1;
+        }
+        if let Ok(mut m) = self.ran_by_stage.lock() {
+            let stage = step.id.split('/').next().unwrap_or_default();
+            *m.entry(stage.to_owned()).or_insert(0) += 1;
         }
         Ok((outputs, true))
     }

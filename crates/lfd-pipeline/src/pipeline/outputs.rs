@@ -75,6 +75,10 @@ pub struct EvalEntry {
     pub report: String,
     /// Its summary.
     pub summary: EvalSummary,
+    /// Set for a programmed reference controller (then `stage` is
+    /// `reference:NAME`, which no stage can be named).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<lfd_world::ReferencePolicy>,
 }
 
 /// What a stage produced.

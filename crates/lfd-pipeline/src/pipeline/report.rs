@@ -28,8 +28,9 @@ pub struct ReportInput<'a> {
     pub out_dir: &'a Path,
     /// Where the report goes.
     pub dir: &'a Path,
-    /// Every evaluation.
-    pub evals: &'a [EvalEntry],
+    /// Every evaluation, by evaluate stage (name, entries), in the report
+    /// stage's input order: the first gives the curves and the paths.
+    pub tables: &'a [(String, Vec<EvalEntry>)],
     /// The evaluated stages, in order.
     pub stages: &'a [(String, &'a StageOutput)],
     /// Published figures.
@@ -364,6 +365,12 @@ fn wilson_percent(k: usize, n: usize) -> (f64, f64) {
 }
 
 fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
+    if let Some(r) = stage
+        .strip_prefix("reference:")
+        .and_then(|n| n.parse::<lfd_world::ReferencePolicy>().ok())
+    {
+        return format!("Reference: {}", r.description());
+    }
     thesis
         .labels
         .get(stage)
@@ -419,6 +426,181 @@ fn bandwidth_cell(f: &crate::fit::FitReport) -> String {
     format!("{:.4} ({}{edge})", f.bandwidth, f.loocv_unit)
 }
 
+fn has_thesis_source(t: &ThesisFigures) -> bool {
+    !t.success_percent.is_empty() && !t.source.is_empty()
+}
+
+/// One evaluate stage's table of final policies (and references), and the
+/// paired comparisons of its learned policies.
+fn final_table(
+    md: &mut String,
+    input: &ReportInput<'_>,
+    stage_name: &str,
+    entries: &[EvalEntry],
+) -> Result<(), Error> {
+    let p = input.pipeline;
+    let finals: Vec<&EvalEntry> = entries.iter().filter(|e| e.final_policy).collect();
+    let Some(first) = finals.first() else {
+        return Ok(());
+    };
+    let t = read_eval(&input.out_dir.join(&first.report))?.test;
+    let set = match t.kind {
+        lfd_world::GoalSetKind::Dev => "development",
+        _ => "test",
+    };
+    let _ = writeln!(
+        md,
+        "## Final policies on the {} {set} goals of seed {} (`{stage_name}`)\n",
+        t.goals, t.seed
+    );
+    let has_thesis = !input.thesis.success_percent.is_empty();
+    let _ = write!(
+        *md,
+        "| policy | practice runs | demonstrations | annotations | points | success | 95 % interval |"
+    );
+    if has_thesis {
+        let _ = write!(*md, " thesis success |");
+    }
+    let _ = writeln!(
+        *md,
+        " mean position error (m) | mean heading error (rad) | mean time (s) | support black / dark / light (%) | LOOCV h |"
+    );
+    let _ = write!(*md, "|---|---:|---:|---:|---:|---:|---:|");
+    if has_thesis {
+        let _ = write!(*md, "---:|");
+    }
+    let _ = writeln!(*md, "---:|---:|---:|---|---:|");
+    for e in &finals {
+        let out = input
+            .stages
+            .iter()
+            .find(|(n, _)| *n == e.stage)
+            .map(|(_, o)| *o);
+        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
+        let s = &e.summary;
+        let (lo, hi) = wilson_percent(s.successes, s.episodes);
+        let cells = if e.reference.is_some() {
+            "- | - | - | -".to_owned()
+        } else {
+            format!("{runs} | {demos} | {anns} | {}", e.points)
+        };
+        let _ = write!(
+            *md,
+            "| {} | {cells} | {:.0} % ({}/{}) | {lo:.0}-{hi:.0} % |",
+            label_of(input.thesis, &e.stage),
+            s.success_percent,
+            s.successes,
+            s.episodes
+        );
+        if has_thesis {
+            match input.thesis.success_percent.get(&e.stage) {
+                Some(v) => {
+                    let _ = write!(*md, " {v:.0} % |");
+                }
+                None => {
+                    let _ = write!(*md, " |");
+                }
+            }
+        }
+        let bandwidth = out
+            .and_then(|o| o.bundle.as_ref())
+            .and_then(|b| b.parent())
+            .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
+            .map_or_else(|| "-".to_owned(), |f| bandwidth_cell(&f));
+        let support = if e.reference.is_some() {
+            "-".to_owned()
+        } else {
+            format!(
+                "{:.0} / {:.0} / {:.0}",
+                100.0 * s.support_fractions[0],
+                100.0 * s.support_fractions[1],
+                100.0 * s.support_fractions[2]
+            )
+        };
+        let _ = writeln!(
+            *md,
+            " {:.3} | {:.3} | {:.1} | {support} | {bandwidth} |",
+            s.mean_position_error_m, s.mean_heading_error_rad, s.mean_duration_s,
+        );
+    }
+    let _ = writeln!(*md);
+    paired_comparisons(md, input, &finals)?;
+    Ok(())
+}
+
+/// Successes of two evaluations goal by goal: (both, first only, second
+/// only, neither). `None` when they did not run the same goals.
+pub(crate) fn paired_counts(
+    a: &crate::eval::EvalReport,
+    b: &crate::eval::EvalReport,
+) -> Option<[u64; 4]> {
+    if a.test != b.test || a.episodes.len() != b.episodes.len() {
+        return None;
+    }
+    let mut c = [0u64; 4];
+    for (x, y) in a.episodes.iter().zip(&b.episodes) {
+        if x.goal != y.goal {
+            return None;
+        }
+        c[match (x.success, y.success) {
+            (true, true) => 0,
+            (true, false) => 1,
+            (false, true) => 2,
+            (false, false) => 3,
+        }] += 1;
+    }
+    Some(c)
+}
+
+/// Every pair of learned final policies on the same goals: who succeeded
+/// where the other failed, and McNemar's exact p-value.
+fn paired_comparisons(
+    md: &mut String,
+    input: &ReportInput<'_>,
+    finals: &[&EvalEntry],
+) -> Result<(), Error> {
+    let learned: Vec<&EvalEntry> = finals
+        .iter()
+        .copied()
+        .filter(|e| e.reference.is_none())
+        .collect();
+    if learned.len() < 2 {
+        return Ok(());
+    }
+    let reports = learned
+        .iter()
+        .map(|e| read_eval(&input.out_dir.join(&e.report)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let _ = writeln!(
+        md,
+        "Paired on the same goals: \"A only\" counts goals A reached and B missed.\n\n\
+         | A | B | both | A only | B only | neither | A - B (points of %) | McNemar p |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|"
+    );
+    for i in 0..learned.len() {
+        for j in i + 1..learned.len() {
+            let Some(c) = paired_counts(&reports[i], &reports[j]) else {
+                continue;
+            };
+            let n = c.iter().sum::<u64>().max(1) as f64;
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {:+.1} | {:.3} |",
+                label_of(input.thesis, &learned[i].stage),
+                label_of(input.thesis, &learned[j].stage),
+                c[0],
+                c[1],
+                c[2],
+                c[3],
+                100.0 * (c[1] as f64 - c[2] as f64) / n,
+                crate::stats::mcnemar_exact(c[1], c[2])
+            );
+        }
+    }
+    let _ = writeln!(md);
+    Ok(())
+}
+
 /// Writes `report.md` and its plots into `input.dir`; returns the files.
 pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     let dir = input.dir;
@@ -426,8 +608,8 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     let mut md = String::new();
     let p = input.pipeline;
     let _ = writeln!(md, "# {}\n", input.title);
-    let test = input
-        .evals
+    let evals: &[EvalEntry] = input.tables.first().map_or(&[], |(_, e)| e.as_slice());
+    let test = evals
         .first()
         .and_then(|e| read_eval(&input.out_dir.join(&e.report)).ok());
     let _ = writeln!(
@@ -444,84 +626,19 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         p.world.profile,
         p.world.noise_level,
         test.as_ref().map_or_else(String::new, |t| format!(
-            " Test set: {} goals from seed {} (never used for feedback).",
+            " Test set of the curves and paths: {} goals from seed {} (never used for feedback \
+             or for any choice).",
             t.test.goals, t.test.seed
         ))
     );
 
-    // The table of final policies.
-    let finals: Vec<&EvalEntry> = input.evals.iter().filter(|e| e.final_policy).collect();
-    let _ = writeln!(md, "## Final policies on the test set\n");
-    let has_thesis = !input.thesis.success_percent.is_empty();
-    let _ = write!(
-        md,
-        "| policy | practice runs | demonstrations | annotations | points | success | 95 % interval |"
-    );
-    if has_thesis {
-        let _ = write!(md, " thesis success |");
+    // A table of final policies per evaluate stage, then paired comparisons.
+    for (stage_name, entries) in input.tables {
+        final_table(&mut md, input, stage_name, entries)?;
     }
     let _ = writeln!(
         md,
-        " mean position error (m) | mean heading error (rad) | mean time (s) | support black / dark / light (%) | LOOCV h |"
-    );
-    let _ = write!(md, "|---|---:|---:|---:|---:|---:|---:|");
-    if has_thesis {
-        let _ = write!(md, "---:|");
-    }
-    let _ = writeln!(md, "---:|---:|---:|---|---:|");
-    for e in &finals {
-        let out = input
-            .stages
-            .iter()
-            .find(|(n, _)| *n == e.stage)
-            .map(|(_, o)| *o);
-        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
-        let s = &e.summary;
-        let (lo, hi) = wilson_percent(s.successes, s.episodes);
-        let _ = write!(
-            md,
-            "| {} | {} | {} | {} | {} | {:.0} % ({}/{}) | {lo:.0}-{hi:.0} % |",
-            label_of(input.thesis, &e.stage),
-            runs,
-            demos,
-            anns,
-            e.points,
-            s.success_percent,
-            s.successes,
-            s.episodes
-        );
-        if has_thesis {
-            match input.thesis.success_percent.get(&e.stage) {
-                Some(v) => {
-                    let _ = write!(md, " {v:.0} % |");
-                }
-                None => {
-                    let _ = write!(md, " |");
-                }
-            }
-        }
-        let bandwidth = out
-            .and_then(|o| o.bundle.as_ref())
-            .and_then(|b| b.parent())
-            .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
-            .map_or_else(|| "?".to_owned(), |f| bandwidth_cell(&f));
-        let _ = writeln!(
-            md,
-            " {:.3} | {:.3} | {:.1} | {:.0} / {:.0} / {:.0} | {bandwidth} |",
-            s.mean_position_error_m,
-            s.mean_heading_error_rad,
-            s.mean_duration_s,
-            100.0 * s.support_fractions[0],
-            100.0 * s.support_fractions[1],
-            100.0 * s.support_fractions[2]
-        );
-    }
-    if has_thesis && !input.thesis.source.is_empty() {
-        let _ = writeln!(md, "\nThesis figures: {}.", input.thesis.source);
-    }
-    let _ = writeln!(
-        md,
-        "\nLOOCV h: the final policy's kernel bandwidth (scaled units) and what its \
+        "LOOCV h: the final policy's kernel bandwidth (scaled units) and what its \
          cross-validation left out (`episode`: a whole demonstration or one execution's \
          feedback; `point`: one point); \"lower bound\" or \"upper bound\" marks a bandwidth at \
          an end of the searched grid, where a narrower or wider one might have scored better."
@@ -530,27 +647,37 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         md,
         "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
          true pose; the interval is the Wilson 95 % score interval of the success count (a \
-         25-goal test set cannot tell apart rates a few goals apart). These are the numbers \
-         this run produced; nothing was tuned against the test set.\n"
+         25-goal test set cannot tell apart rates a few goals apart). Reference rows are \
+         programmed controllers on the same goals (`lfd_world::ReferencePolicy`): they show \
+         how lenient the success test is. Paired comparisons use the same goals and noise \
+         seeds for both policies: McNemar's exact test counts only the goals where exactly \
+         one of the two succeeded. These are the numbers this run produced; nothing was tuned \
+         against a test set, and no calibration was needed, so no development-set (`dev`) \
+         goals were drawn.\n"
     );
+    if has_thesis_source(input.thesis) {
+        let _ = writeln!(md, "Thesis figures: {}.\n", input.thesis.source);
+    }
 
     // Learning curves.
+    let finals: Vec<&EvalEntry> = evals.iter().filter(|e| e.final_policy).collect();
     let mut stages: Vec<&str> = Vec::new();
-    for e in input.evals {
-        if !stages.contains(&e.stage.as_str()) {
+    for e in evals {
+        if e.reference.is_none() && !stages.contains(&e.stage.as_str()) {
             stages.push(&e.stage);
         }
     }
-    let curve = |f: &dyn Fn(&EvalEntry) -> f64| -> Vec<Series> {
+    let by_runs = |e: &EvalEntry| e.run as f64;
+    let by_points = |e: &EvalEntry| e.points as f64;
+    let curve = |x: &dyn Fn(&EvalEntry) -> f64, f: &dyn Fn(&EvalEntry) -> f64| -> Vec<Series> {
         stages
             .iter()
             .enumerate()
             .filter_map(|(i, st)| {
-                let mut pts: Vec<(f64, f64)> = input
-                    .evals
+                let mut pts: Vec<(f64, f64)> = evals
                     .iter()
                     .filter(|e| e.stage == *st)
-                    .map(|e| (e.run as f64, f(e)))
+                    .map(|e| (x(e), f(e)))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                 (pts.len() > 1).then(|| Series {
@@ -565,24 +692,49 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         (
             "curve-success.svg",
             "Test-set success over practice runs",
+            "practice runs",
             "success (%)",
-            curve(&|e| e.summary.success_percent),
+            curve(&by_runs, &|e| e.summary.success_percent),
         ),
         (
             "curve-position-error.svg",
-            "Test-set mean position error",
+            "Test-set mean position error (thesis Fig. 5.8, left)",
+            "practice runs",
             "position error (m)",
-            curve(&|e| e.summary.mean_position_error_m),
+            curve(&by_runs, &|e| e.summary.mean_position_error_m),
         ),
         (
             "curve-heading-error.svg",
-            "Test-set mean heading error",
+            "Test-set mean heading error (thesis Fig. 5.8, right)",
+            "practice runs",
             "heading error (rad)",
-            curve(&|e| e.summary.mean_heading_error_rad),
+            curve(&by_runs, &|e| e.summary.mean_heading_error_rad),
+        ),
+        (
+            "curve-success-points.svg",
+            "Test-set success against dataset size",
+            "dataset points",
+            "success (%)",
+            curve(&by_points, &|e| e.summary.success_percent),
+        ),
+        (
+            "curve-position-error-points.svg",
+            "Test-set mean position error against dataset size",
+            "dataset points",
+            "position error (m)",
+            curve(&by_points, &|e| e.summary.mean_position_error_m),
+        ),
+        (
+            "curve-heading-error-points.svg",
+            "Test-set mean heading error against dataset size",
+            "dataset points",
+            "heading error (rad)",
+            curve(&by_points, &|e| e.summary.mean_heading_error_rad),
         ),
         (
             "curve-dataset-size.svg",
-            "Dataset size over practice runs",
+            "Dataset size over practice runs (thesis Fig. 5.9)",
+            "practice runs",
             "points",
             stages
                 .iter()
@@ -605,7 +757,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         ),
     ];
     let mut any_curve = false;
-    for (file, title, y, series) in charts {
+    for (file, title, x, y, series) in charts {
         if series.is_empty() {
             continue;
         }
@@ -613,12 +765,16 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             let _ = writeln!(md, "## Learning curves\n");
             let _ = writeln!(
                 md,
-                "Policies kept during practice, each on the whole test set; x is the number of \
-                 practice runs (execute-feedback-update or demonstrate-update cycles) behind the policy.\n"
+                "Policies kept during practice, each on the whole test set of the first table. The \
+                 first three plots put them against the number of practice runs \
+                 (execute-feedback-update or demonstrate-update cycles) behind the policy, as \
+                 thesis Fig. 5.8 does; the next three against the points in the policy's \
+                 dataset, the axis on which \"feedback improves more per added point\" is a \
+                 claim.\n"
             );
             any_curve = true;
         }
-        let svg = line_chart(title, "practice runs", y, &series, true);
+        let svg = line_chart(title, x, y, &series, true);
         let path = dir.join(file);
         write_atomically(&path, svg.as_bytes())?;
         files.push(path);
@@ -684,7 +840,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     );
     for e in &finals {
         let report = read_eval(&input.out_dir.join(&e.report))?;
-        let file = format!("paths-{}.svg", e.stage);
+        let file = format!("paths-{}.svg", e.stage.replace(':', "-"));
         let title = format!(
             "{}: {:.0} % success",
             label_of(input.thesis, &e.stage),

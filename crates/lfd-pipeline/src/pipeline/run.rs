@@ -19,7 +19,7 @@ use lfd_policy::{PolicyBundle, PolicyKind};
 use lfd_task::task_by_name;
 use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
-    ReviewPoint, ReviewView, derive_seed,
+    ReferencePolicy, ReviewPoint, ReviewView, derive_seed,
 };
 use serde::Serialize;
 
@@ -70,6 +70,8 @@ pub struct RunSummary {
     pub report: Option<PathBuf>,
     /// Final bundle of each train and practice stage.
     pub bundles: Vec<(String, PathBuf)>,
+    /// Steps computed and their seconds, by step kind (`fit`, `execute`, ...).
+    pub seconds_by_kind: BTreeMap<String, (u64, f64)>,
 }
 
 /// Where a practice stage stands after the runs so far: what its policy is
@@ -98,7 +100,7 @@ struct Runner<'a> {
     pipeline: &'a Pipeline,
     cache: Cache,
     progress: &'a dyn Progress,
-    outputs: BTreeMap<String, StageOutput>,
+    outputs: std::sync::Mutex<BTreeMap<String, StageOutput>>,
     world: lfd_world::PositioningWorld,
 }
 
@@ -111,6 +113,13 @@ fn json<T: Serialize>(v: &T) -> serde_json::Value {
 }
 
 /// Runs a pipeline file. `out_dir` overrides the file's output directory.
+///
+/// Stages run as soon as the stages they read are done, up to the file's
+/// `threads` at a time (a practice stage and another that does not read it
+/// run side by side); each stage's outputs depend only on its inputs and
+/// parameters, so the results do not depend on the order or the thread
+/// count. The first failing stage stops the run: stages already started
+/// finish, none is started after it.
 pub fn run_pipeline(
     pipeline: &Pipeline,
     out_dir: Option<&Path>,
@@ -118,33 +127,123 @@ pub fn run_pipeline(
 ) -> Result<RunSummary, Error> {
     let out = out_dir.map_or_else(|| pipeline.out_dir.clone(), Path::to_path_buf);
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "create directory", e))?;
-    let mut runner = Runner {
+    let runner = Runner {
         pipeline,
         cache: Cache::new(&out),
         progress,
-        outputs: BTreeMap::new(),
+        outputs: std::sync::Mutex::new(BTreeMap::new()),
         world: pipeline.world.world()?,
     };
+    let stages = &pipeline.stages;
+    // Scheduling state: which stages are taken, which are done, the first error.
+    struct Sched {
+        taken: Vec<bool>,
+        done: Vec<bool>,
+        failed: Option<Error>,
+    }
+    let sched = std::sync::Mutex::new(Sched {
+        taken: vec![false; stages.len()],
+        done: vec![false; stages.len()],
+        failed: None,
+    });
+    let wake = std::sync::Condvar::new();
+    let ready = |st: &Sched, i: usize| -> bool {
+        !st.taken[i]
+            && stages[i].inputs().iter().all(|n| {
+                stages
+                    .iter()
+                    .position(|s| s.name() == *n)
+                    .is_some_and(|k| st.done[k])
+            })
+    };
+    let worker = || {
+        loop {
+            let next = {
+                let Ok(mut st) = sched.lock() else { return };
+                loop {
+                    if st.failed.is_some() || st.taken.iter().all(|t| *t) {
+                        break None;
+                    }
+                    if let Some(i) = (0..stages.len()).find(|&i| ready(&st, i)) {
+                        st.taken[i] = true;
+                        break Some(i);
+                    }
+                    match wake.wait(st) {
+                        Ok(g) => st = g,
+                        Err(_) => return,
+                    }
+                }
+            };
+            let Some(i) = next else {
+                wake.notify_all();
+                return;
+            };
+            let result = runner.stage(&stages[i]);
+            if let Ok(mut st) = sched.lock() {
+                match result {
+                    Ok(output) => {
+                        if let Ok(mut o) = runner.outputs.lock() {
+                            o.insert(stages[i].name().to_owned(), output);
+                        }
+                        st.done[i] = true;
+                    }
+                    Err(e) => {
+                        if st.failed.is_none() {
+                            st.failed = Some(e);
+                        }
+                    }
+                }
+            }
+            wake.notify_all();
+        }
+    };
+    let threads = pipeline.threads.clamp(1, stages.len().max(1));
+    std::thread::scope(|scope| {
+        for _ in 1..threads {
+            scope.spawn(worker);
+        }
+        worker();
+    });
+    let st = sched
+        .into_inner()
+        .map_err(|_| Error::Sim("a pipeline thread stopped".into()))?;
+    if let Some(e) = st.failed {
+        return Err(e);
+    }
+    let outputs = runner
+        .outputs
+        .into_inner()
+        .map_err(|_| Error::Sim("a pipeline thread stopped".into()))?;
     let mut summary = RunSummary::default();
-    for stage in &pipeline.stages {
-        let before = runner.cache.counts().0;
-        let output = runner.stage(stage)?;
-        let ran = runner.cache.counts().0 - before;
-        summary.ran_by_stage.insert(stage.name().to_owned(), ran);
+    let ran_by_stage = runner.cache.ran_by_stage();
+    for stage in stages {
+        let name = stage.name();
+        summary.ran_by_stage.insert(
+            name.to_owned(),
+            ran_by_stage.get(name).copied().unwrap_or(0),
+        );
+        let Some(output) = outputs.get(name) else {
+            continue;
+        };
         if let Some(r) = &output.report {
             summary.report = Some(r.clone());
         }
         if matches!(stage, StageSpec::Train { .. } | StageSpec::Practice { .. })
             && let Some(b) = &output.bundle
         {
-            summary.bundles.push((stage.name().to_owned(), b.clone()));
+            summary.bundles.push((name.to_owned(), b.clone()));
         }
-        runner.outputs.insert(stage.name().to_owned(), output);
     }
     let (ran, skipped) = runner.cache.counts();
     summary.steps_run = ran;
     summary.steps_skipped = skipped;
-    summary.outputs = runner.outputs;
+    summary.seconds_by_kind = runner
+        .cache
+        .seconds_by_kind()
+        .into_iter()
+        .map(|(k, v)| (k.to_owned(), v))
+        .collect();
+    summary.outputs = outputs;
     Ok(summary)
 }
 
@@ -153,8 +252,12 @@ impl Runner<'_> {
         self.cache.out_dir()
     }
 
-    fn input(&self, name: &str) -> Result<&StageOutput, Error> {
-        self.outputs.get(name).ok_or_else(|| Error::Pipeline {
+    fn input(&self, name: &str) -> Result<StageOutput, Error> {
+        let outputs = self
+            .outputs
+            .lock()
+            .map_err(|_| Error::Sim("a pipeline thread stopped".into()))?;
+        outputs.get(name).cloned().ok_or_else(|| Error::Pipeline {
             at: self.pipeline.stage_at(name),
             reason: format!("stage `{name}` has no output"),
         })
@@ -465,7 +568,7 @@ impl Runner<'_> {
         );
 
         let mut st = self.practice_start(
-            base,
+            &base,
             &inputs[0],
             start_from.as_deref(),
             *start_run,
@@ -798,6 +901,8 @@ impl Runner<'_> {
             goals,
             first_episode,
             curves,
+            references,
+            goal_set,
         } = stage
         else {
             return Err(Error::Sim("internal: not an evaluate stage".into()));
@@ -807,6 +912,7 @@ impl Runner<'_> {
             goals: *goals,
             bounds: GoalBounds::POSITIONING,
             first_episode: *first_episode,
+            kind: *goal_set,
         };
         let mut todo: Vec<(String, Snapshot, bool)> = Vec::new();
         for i in inputs {
@@ -818,8 +924,16 @@ impl Runner<'_> {
                 }
             }
         }
-        self.progress
-            .stage_start(name, stage.kind(), todo.len() as u64);
+        let reference_list: &[ReferencePolicy] = if *references {
+            &ReferencePolicy::ALL
+        } else {
+            &[]
+        };
+        self.progress.stage_start(
+            name,
+            stage.kind(),
+            (todo.len() + reference_list.len()) as u64,
+        );
         let mut evals = Vec::new();
         for (input, snap, final_policy) in todo {
             let bundle = self.out().join(&snap.bundle);
@@ -860,6 +974,7 @@ impl Runner<'_> {
                         },
                         points: snap.points,
                         policy: b.policy.kind(),
+                        reference: None,
                         world: self.pipeline.world.clone(),
                         test,
                         summary: summarize(&episodes),
@@ -877,6 +992,61 @@ impl Runner<'_> {
                 final_policy,
                 report: rel(self.out(), &report),
                 summary: r.summary,
+                reference: None,
+            });
+        }
+        for &reference in reference_list {
+            let report = self
+                .out()
+                .join(name)
+                .join(format!("reference-{}.json", reference.name()));
+            self.step(
+                name,
+                &Step {
+                    id: format!("{name}/reference-{}", reference.name()),
+                    kind: "evaluate-reference",
+                    params: serde_json::json!({
+                        "world": json(&self.pipeline.world),
+                        "test": json(&test),
+                        "reference": reference,
+                    }),
+                    inputs: &[],
+                },
+                || {
+                    let episodes = crate::eval::evaluate_reference(
+                        &self.world,
+                        reference,
+                        &test,
+                        self.pipeline.threads,
+                    )?;
+                    let r = EvalReport {
+                        kind: crate::eval::EVAL_KIND.to_owned(),
+                        software: SOFTWARE_VERSION.to_owned(),
+                        bundle: crate::trainset::InputFile {
+                            name: format!("{}.reference", reference.name()),
+                            sha256: String::new(),
+                        },
+                        points: 0,
+                        policy: PolicyKind::default(),
+                        reference: Some(reference),
+                        world: self.pipeline.world.clone(),
+                        test,
+                        summary: summarize(&episodes),
+                        episodes,
+                    };
+                    write_json(&report, &r)?;
+                    Ok(vec![report.clone()])
+                },
+            )?;
+            let r = read_eval(&report)?;
+            evals.push(EvalEntry {
+                stage: format!("reference:{}", reference.name()),
+                run: 0,
+                points: 0,
+                final_policy: true,
+                report: rel(self.out(), &report),
+                summary: r.summary,
+                reference: Some(reference),
             });
         }
         let summary_file = self.out().join(name).join("summary.json");
@@ -908,21 +1078,28 @@ impl Runner<'_> {
             return Err(Error::Sim("internal: not a report stage".into()));
         };
         self.progress.stage_start(name, stage.kind(), 1);
-        let eval_stage = self.input(&inputs[0])?;
-        // Inputs: the evaluation summary (every figure of every policy), the
-        // final evaluations (their paths), and each practice history.
-        let mut files: Vec<PathBuf> = eval_stage.summary_file.iter().cloned().collect();
-        let mut practice: Vec<(String, &StageOutput)> = Vec::new();
-        for e in &eval_stage.evals {
-            if !practice.iter().any(|(n, _)| *n == e.stage) {
-                let o = self.input(&e.stage)?;
-                files.extend(o.summary_file.iter().cloned());
-                practice.push((e.stage.clone(), o));
+        // Inputs: each evaluation summary (every figure of every policy),
+        // the final evaluations (their paths), and each practice history.
+        let mut files: Vec<PathBuf> = Vec::new();
+        let mut owned: Vec<(String, StageOutput)> = Vec::new();
+        let mut tables: Vec<(String, Vec<EvalEntry>)> = Vec::new();
+        for input in inputs {
+            let eval_stage = self.input(input)?;
+            files.extend(eval_stage.summary_file.iter().cloned());
+            for e in &eval_stage.evals {
+                if e.reference.is_none() && !owned.iter().any(|(n, _)| *n == e.stage) {
+                    let o = self.input(&e.stage)?;
+                    files.extend(o.summary_file.iter().cloned());
+                    owned.push((e.stage.clone(), o));
+                }
+                if e.final_policy {
+                    files.push(self.out().join(&e.report));
+                }
             }
-            if e.final_policy {
-                files.push(self.out().join(&e.report));
-            }
+            tables.push((input.clone(), eval_stage.evals));
         }
+        let practice: Vec<(String, &StageOutput)> =
+            owned.iter().map(|(n, o)| (n.clone(), o)).collect();
         let dir = self.out().join(name);
         let report_path = dir.join("report.md");
         let title = title
@@ -943,7 +1120,7 @@ impl Runner<'_> {
                     pipeline: self.pipeline,
                     out_dir: self.out(),
                     dir: &dir,
-                    evals: &eval_stage.evals,
+                    tables: &tables,
                     stages: &practice,
                     thesis,
                 })

@@ -123,7 +123,9 @@ pub fn pipeline_schema() -> Value {
                 "test_seed": uint("Seed of the test goals and their noise."),
                 "goals": { "description": "Test goals (default 25).", "type": "integer", "minimum": 1 },
                 "first_episode": uint("Episode id of the first test execution (default 10000)."),
-                "curves": { "description": "Evaluate the kept intermediate policies too (default true).", "type": "boolean" }
+                "curves": { "description": "Evaluate the kept intermediate policies too (default true).", "type": "boolean" },
+                "references": { "description": "Also evaluate the programmed reference controllers (drive straight 1.7 m and stop; reach the goal position ignoring heading) on the same goals (default false).", "type": "boolean" },
+                "goal_set": { "description": "Goal stream: `test` (default) or `dev`, a development set, the only one a set-up choice may be calibrated on.", "enum": ["test", "dev"] }
             }),
         ),
         stage(
@@ -131,7 +133,7 @@ pub fn pipeline_schema() -> Value {
             "Markdown report with SVG plots: final policies beside published figures, learning curves, ground paths coloured by support.",
             &["inputs"],
             json!({
-                "inputs": inputs("exactly one evaluate stage"),
+                "inputs": inputs("evaluate stages: the first gives the learning curves and paths, each a table of final policies with paired comparisons"),
                 "title": { "type": "string" },
                 "thesis": {
                     "description": "Published figures shown beside ours.",

@@ -173,12 +173,21 @@ pub enum StageSpec {
         /// Evaluate the kept intermediate policies too.
         #[serde(default = "default_true")]
         curves: bool,
+        /// Also evaluate the programmed reference controllers
+        /// (`lfd_world::ReferencePolicy`) on the same goals.
+        #[serde(default)]
+        references: bool,
+        /// The goal stream: `test` (default), or `dev` for a development
+        /// set, the only one a set-up choice may be calibrated on.
+        #[serde(default = "default_goal_set")]
+        goal_set: lfd_world::GoalSetKind,
     },
     /// The report: Markdown with SVG plots.
     Report {
         /// Stage name.
         name: String,
-        /// The `evaluate` stage.
+        /// The `evaluate` stages: the first gives the learning curves and
+        /// the paths, each gives a table of final policies.
         inputs: Vec<String>,
         /// Report title.
         #[serde(default)]
@@ -200,6 +209,9 @@ fn default_test_episode() -> u32 {
 }
 fn default_true() -> bool {
     true
+}
+fn default_goal_set() -> lfd_world::GoalSetKind {
+    lfd_world::GoalSetKind::Test
 }
 
 impl StageSpec {
@@ -463,9 +475,18 @@ impl Pipeline {
                         "an evaluate stage needs inputs and at least one goal".into(),
                     ));
                 }
-                StageSpec::Report { inputs, .. } if inputs.len() != 1 => {
+                StageSpec::Evaluate { goal_set, .. }
+                    if *goal_set == lfd_world::GoalSetKind::Practice =>
+                {
                     return Err(fail(
-                        "a report stage reads exactly one evaluate stage".into(),
+                        "goal_set = \"practice\": an evaluate stage draws `test` or `dev` goals, \
+                         never the goals practice runs learn from"
+                            .into(),
+                    ));
+                }
+                StageSpec::Report { inputs, .. } if inputs.is_empty() => {
+                    return Err(fail(
+                        "a report stage reads at least one evaluate stage".into(),
                     ));
                 }
                 _ => {}
