@@ -267,6 +267,9 @@ struct LogPass<'a> {
     last_time_ns: Option<u64>,
     /// What the log's `lfd.run` metadata says of the policy that ran.
     run: RunPolicy,
+    /// Time of the first `/policy/step` of the takeover in progress, if a
+    /// teacher has taken over.
+    takeover_since_ns: Option<u64>,
 }
 
 /// The `lfd.run` keys the manifest carries per input log.
@@ -414,7 +417,13 @@ impl LogPass<'_> {
             } if channel == POLICY_STEP_TOPIC => {
                 self.report.policy_steps += 1;
                 self.last_time_ns = Some(time_ns);
-                self.resampler.policy(policy_step(time_ns, &value));
+                let mut step = policy_step(time_ns, &value);
+                // A takeover's steps are the teacher's, from its first step.
+                self.takeover_since_ns = step
+                    .takeover_since_ns
+                    .map(|t| self.takeover_since_ns.unwrap_or(t));
+                step.takeover_since_ns = self.takeover_since_ns;
+                self.resampler.policy(step);
             }
             LogRecord::Episode { time_ns, ev } => {
                 self.last_time_ns = Some(time_ns);
@@ -537,6 +546,9 @@ pub fn policy_step(time_ns: u64, v: &serde_json::Value) -> PolicyStep {
         selection_probability: num("selection_probability"),
         selection_draw: num("selection_draw"),
         support_class: text("support_class"),
+        // `mode` = `takeover`: a teacher drove this step (the converter
+        // widens this to the takeover's first step).
+        takeover_since_ns: (text("mode").as_deref() == Some("takeover")).then_some(time_ns),
     }
 }
 
@@ -770,6 +782,7 @@ fn convert_one(
         v_mps: 0.0,
         omega_radps: 0.0,
         resampler: Resampler::new(cfg),
+        takeover_since_ns: None,
         report: InputReport {
             log_index,
             path: path.display().to_string(),

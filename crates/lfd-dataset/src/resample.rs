@@ -118,6 +118,9 @@ pub struct PolicyStep {
     /// The support class of `support_distance` under the predicting
     /// sub-policy's support statistics (`black`, `dark_blue`, `light_blue`).
     pub support_class: Option<String>,
+    /// Set while a teacher has taken over (`mode` = `takeover`): the time of
+    /// the takeover's first step. Such steps' action is the teacher's.
+    pub takeover_since_ns: Option<u64>,
 }
 
 /// Demonstration or execution.
@@ -463,10 +466,20 @@ impl Resampler {
                 EpisodeKind::Demonstration => {
                     self.teleop.map(|(a, at)| (a, ActionSource::Teleop, at))
                 }
-                EpisodeKind::Execution => self
-                    .policy
-                    .as_ref()
-                    .and_then(|p| p.a.map(|a| (a, ActionSource::Policy, p.time_ns))),
+                EpisodeKind::Execution => {
+                    self.policy
+                        .as_ref()
+                        .and_then(|p| match p.takeover_since_ns {
+                            // A takeover: the teacher's latest command since it
+                            // began, else the runtime's zero that began it.
+                            Some(since) => self
+                                .teleop
+                                .filter(|(_, at)| *at >= since)
+                                .map(|(a, at)| (a, ActionSource::Teleop, at))
+                                .or_else(|| p.a.map(|a| (a, ActionSource::Teleop, p.time_ns))),
+                            None => p.a.map(|a| (a, ActionSource::Policy, p.time_ns)),
+                        })
+                }
             }
             .filter(|(_, _, at)| step_t.saturating_sub(*at) <= self.cfg.action_timeout_ns);
             let policy = match ep.info.kind {

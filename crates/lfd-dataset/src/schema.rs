@@ -11,8 +11,11 @@ use arrow_schema::{DataType, Field, Schema};
 /// Version of the steps table layout and of the manifest. Bumped whenever a
 /// column is added, removed, renamed, retyped or changes meaning. Version 2
 /// added `selection_probability`, `selection_draw`, `support_class` and the
-/// manifest's `inputs[].policy` / `inputs[].selection_seed`.
-pub const SCHEMA_VERSION: u32 = 2;
+/// manifest's `inputs[].policy` / `inputs[].selection_seed`. Version 3:
+/// execution rows of a teacher's takeover have `action_source` = `teleop`
+/// and the teacher's command as `a` (versions 1 and 2 had no takeovers, so
+/// they read the same).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The oldest version this build still reads: a version 1 file reads with
 /// the columns it lacks as nulls and its inputs without a policy.
@@ -261,8 +264,9 @@ pub const COLUMNS: &[Column] = &[
         true,
         "",
         "Action (v m/s, omega rad/s): what was commanded, the latest command at or \
-         before time_ns (teleop for demonstrations, the runtime's /policy/step for \
-         executions); null when there was none within the manifest's \
+         before time_ns (teleop for demonstrations and an execution's takeover steps, \
+         the runtime's /policy/step for the rest of an execution); null when there was \
+         none within the manifest's \
          `action_timeout_ns`.",
     ),
     col(
@@ -270,7 +274,9 @@ pub const COLUMNS: &[Column] = &[
         Utf8,
         true,
         "",
-        "`teleop` or `policy`; null when `a` is null.",
+        "`teleop` (demonstrations, and the steps of an execution during which a \
+         teacher had taken over from the runtime: `a` is then the teacher's latest \
+         /teleop/command since the takeover began) or `policy`; null when `a` is null.",
     ),
     col(
         "action_time_ns",
