@@ -303,3 +303,47 @@ fn rebuild_refuses_its_input_as_output_and_names_a_missing_input() {
         CYCLES as usize
     );
 }
+
+/// `deploy/foxglove/lfd-layout.json` names only what the logs carry: each
+/// topic is a derived channel, each plotted field a property of its
+/// channel's schema, the 3D panel follows base_link, the log panel shows
+/// `/foxglove/log`.
+#[test]
+fn the_shipped_layout_names_only_derived_channels_and_fields() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/foxglove/lfd-layout.json");
+    let text = std::fs::read_to_string(&path).expect("layout");
+    let layout: Value = serde_json::from_str(&text).expect("layout is JSON");
+    let panels = layout["configById"].as_object().expect("panels");
+    let schema_of = |topic: &str| -> Value {
+        let (_, _, text) = foxglove::CHANNELS
+            .iter()
+            .find(|(t, _, _)| *t == topic)
+            .unwrap_or_else(|| panic!("{topic} is not a derived channel"));
+        serde_json::from_str(text).expect("schema")
+    };
+    let mut plotted = 0;
+    for (id, config) in panels {
+        if id.starts_with("3D!") {
+            assert_eq!(config["followTf"], foxglove::BASE_FRAME);
+            for topic in config["topics"].as_object().expect("topics").keys() {
+                schema_of(topic);
+            }
+        } else if id.starts_with("Plot!") {
+            for p in config["paths"].as_array().expect("paths") {
+                let value = p["value"].as_str().expect("path");
+                let (topic, field) = value.split_once('.').expect("topic.field");
+                assert!(
+                    schema_of(topic)["properties"].get(field).is_some(),
+                    "{value}: no such field"
+                );
+                plotted += 1;
+            }
+        } else if id.starts_with("RosOut!") {
+            assert_eq!(config["topicToRender"], LOG_TOPIC);
+        } else {
+            panic!("unexpected panel {id}");
+        }
+    }
+    assert_eq!(plotted, 4, "commanded and measured v and omega");
+    assert!(text.contains(SPEEDS_TOPIC) && text.contains(SCENE_TOPIC) && text.contains(POSE_TOPIC));
+}
