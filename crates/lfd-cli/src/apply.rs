@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use lfd_pipeline::apply::{ApplyOptions, OperatorChoice, apply};
+use lfd_pipeline::apply::{ApplyExtras, ApplyOptions, OperatorChoice, apply_with};
 
 use crate::Exit;
 
@@ -21,7 +21,10 @@ Policy kinds: feedback is routed for --policy (default: the kind that ran the an
 executions, else lwr). lwr, fps and dwl use corrections and credit, bc uses critiques; an item \
 that the execution's kind or the training set's kind cannot use is refused. fps puts each point \
 in the dataset of the sub-policy that predicted its step, or in that primitive's feedback dataset \
-when the prediction was weakly supported; dwl puts it in its source's dataset.")]
+when the prediction was weakly supported; dwl puts it in its source's dataset.\n\n\
+Takeovers: with --takeover-as-demonstration, the steps of an execution during which a teacher \
+took over from lfd-run (lfd-teleop, key t; action_source teleop in the dataset) become \
+demonstration points (teacher `takeover`): demonstrations from the states the policy reached.")]
 pub struct ApplyArgs {
     /// Steps datasets (from `lfd convert`): demonstrations and the executions
     /// annotated. A fleet directory (`lfd convert --out-dir`) stands for its
@@ -54,6 +57,10 @@ pub struct ApplyArgs {
     /// point's scale by kappa / l_t (default 0.1, thesis Algorithm 2).
     #[arg(long, value_name = "KAPPA")]
     pub kappa: Option<f64>,
+    /// The executions' takeover steps (a teacher drove from the learner's
+    /// own states) become demonstration points.
+    #[arg(long)]
+    pub takeover_as_demonstration: bool,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -105,15 +112,20 @@ pub fn run(args: ApplyArgs) -> anyhow::Result<Exit> {
         (None, None) => OperatorChoice::TaskDefault,
     };
     let datasets = expand_fleet_dirs(&args.datasets, &args.filters)?;
-    let report = apply(&ApplyOptions {
-        datasets,
-        annotations: args.annotations,
-        task: args.task,
-        operators,
-        policy: args.policy,
-        kappa: args.kappa,
-        out: args.out,
-    })?;
+    let report = apply_with(
+        &ApplyOptions {
+            datasets,
+            annotations: args.annotations,
+            task: args.task,
+            operators,
+            policy: args.policy,
+            kappa: args.kappa,
+            out: args.out,
+        },
+        ApplyExtras {
+            takeover_as_demonstration: args.takeover_as_demonstration,
+        },
+    )?;
     crate::stdout::print_report(&report, args.json)?;
     Ok(Exit::Success)
 }

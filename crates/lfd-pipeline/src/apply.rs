@@ -19,6 +19,13 @@
 //! carried by the converter); an item that the execution's kind or the
 //! training set's kind cannot use is refused, naming the file, the item and
 //! the kinds that would use it.
+//!
+//! Takeovers ([`ApplyExtras::takeover_as_demonstration`], `lfd apply
+//! --takeover-as-demonstration`): the steps of an execution during which
+//! a teacher had taken over from the runtime (`action_source` = `teleop`
+//! in an execution episode, steps schema v3) become demonstration points
+//! too, teacher [`TAKEOVER_TEACHER`]: demonstrations from the states the
+//! learner's own policy reached, where it went wrong (thesis line 1256).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -73,6 +80,23 @@ pub struct ApplyOptions {
     pub out: PathBuf,
 }
 
+/// Options of an apply that older callers do not set (their default keeps
+/// what [`apply`] always did).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ApplyExtras {
+    /// The takeover steps of the executions become demonstration points
+    /// (see the module documentation).
+    pub takeover_as_demonstration: bool,
+}
+
+/// The `teacher` of a demonstration point made from a takeover step.
+pub const TAKEOVER_TEACHER: &str = "takeover";
+
+/// Whether a steps row is a teacher's takeover step of an execution.
+fn is_takeover_row(kind: &str, r: &lfd_dataset::StepRecord) -> bool {
+    kind == "execution" && r.action_source.as_deref() == Some("teleop")
+}
+
 /// What an apply did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ApplyReport {
@@ -96,6 +120,8 @@ pub struct ApplyReport {
     pub critiqued_points: u64,
     /// The policy kind the feedback was routed for.
     pub policy: PolicyKind,
+    /// Demonstration points made from takeover steps (included in `rows`).
+    pub takeover_points: u64,
 }
 
 /// One episode of one dataset (its index in the inputs, and its rows).
@@ -271,6 +297,14 @@ pub fn operator_set(
 
 /// Builds the training set in memory (no file is written).
 pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyReport), Error> {
+    build_training_set_with(opts, ApplyExtras::default())
+}
+
+/// [`build_training_set`] with the extras.
+pub fn build_training_set_with(
+    opts: &ApplyOptions,
+    extras: ApplyExtras,
+) -> Result<(TrainingSet, ApplyReport), Error> {
     let first = opts
         .datasets
         .first()
@@ -291,6 +325,7 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
         .map_err(|e| Error::policy(first, "dataset", e))?;
     let mut origins = Vec::new();
     let mut without_action = 0u64;
+    let mut takeover_points = 0u64;
     let mut traces: BTreeMap<(String, u64), usize> = BTreeMap::new();
     let mut trace_list = Vec::new();
     for e in &episodes {
@@ -320,6 +355,26 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
                 });
             }
         } else {
+            if extras.takeover_as_demonstration {
+                for r in e.rows.iter().filter(|r| is_takeover_row(&e.kind, r)) {
+                    let Some(a) = &r.a else { continue };
+                    let step = u64_of(r.step_index);
+                    let id = demonstration_point_id(&e.log_sha256, e.episode_id, step);
+                    let mut meta = PointMeta::new(id, SourceKind::Demonstration, TAKEOVER_TEACHER);
+                    meta.primitive = r.primitive.clone();
+                    dataset.push(meta, &r.z, a).map_err(|err| {
+                        Error::policy(&opts.datasets[e.dataset], "takeover point", err)
+                    })?;
+                    origins.push(PointOrigin {
+                        log_sha256: e.log_sha256.clone(),
+                        episode_id: e.episode_id,
+                        step_index: step,
+                        annotation: None,
+                        sub_policy: None,
+                    });
+                    takeover_points += 1;
+                }
+            }
             traces.insert((e.log_sha256.clone(), e.episode_id), trace_list.len());
             trace_list.push(trace_of(e));
         }
@@ -464,6 +519,7 @@ pub fn build_training_set(opts: &ApplyOptions) -> Result<(TrainingSet, ApplyRepo
         annotations: set.manifest.annotations.clone(),
         critiqued_points: set.manifest.critiqued_points,
         policy: set_kind,
+        takeover_points,
     };
     Ok((set, report))
 }
@@ -513,13 +569,19 @@ fn fps_routes(
 /// Runs `apply`: builds the training set and writes it (temporary name,
 /// then rename). On any error nothing is written.
 pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport, Error> {
+    apply_with(opts, ApplyExtras::default())
+}
+
+/// [`apply`] with the extras (`lfd apply --takeover-as-demonstration`, and
+/// what a pipeline arm option calls).
+pub fn apply_with(opts: &ApplyOptions, extras: ApplyExtras) -> Result<ApplyReport, Error> {
     let mut inputs: Vec<&std::path::Path> = opts.datasets.iter().map(PathBuf::as_path).collect();
     inputs.extend(opts.annotations.iter().map(PathBuf::as_path));
     if let OperatorChoice::File(path) = &opts.operators {
         inputs.push(path);
     }
     crate::files::check_output(&opts.out, &inputs)?;
-    let (set, mut report) = build_training_set(opts)?;
+    let (set, mut report) = build_training_set_with(opts, extras)?;
     if set.dataset.is_empty() {
         return Err(Error::bad(
             &opts.out,
@@ -561,6 +623,13 @@ impl std::fmt::Display for ApplyReport {
                 a.critique_steps,
                 &a.log_sha256[..a.log_sha256.len().min(12)],
                 a.episode_id
+            )?;
+        }
+        if self.takeover_points > 0 {
+            writeln!(
+                f,
+                "  demonstration points from takeovers: {}",
+                self.takeover_points
             )?;
         }
         if self.critiqued_points > 0 {

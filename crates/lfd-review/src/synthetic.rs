@@ -143,6 +143,7 @@ pub fn write_execution_of(
                 }),
                 selection_draw: dwl.then(|| ((i * 37) % 100) as f64 / 100.0),
                 support_class: None,
+                takeover_since_ns: None,
             }),
         };
         writer.push(0, &episode, &step, &z)?;
