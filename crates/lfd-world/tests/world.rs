@@ -103,6 +103,8 @@ fn read(bytes: &[u8]) -> Readback {
                 time_ns,
                 value,
             } if channel == POLICY_STEP_TOPIC => r.policy.push((time_ns, value)),
+            // Derived from the records above (tests/foxglove.rs).
+            LogRecord::Json { channel, .. } if lfd_log::foxglove::is_foxglove_topic(&channel) => {}
             LogRecord::Json {
                 channel,
                 time_ns,
