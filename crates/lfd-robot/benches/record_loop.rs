@@ -2,7 +2,7 @@
 //!
 //! `cargo bench -p lfd-robot --bench record_loop`
 //!
-//! Three runs over the same simulated traffic rate (8,000 frames/s, the
+//! Four runs over the same simulated traffic rate (8,000 frames/s, the
 //! ceiling of a 1 Mbit/s bus; chunks close by time every simulated second):
 //! 1. baseline: `LogWriter::write_can` + `tick` alone, the floor set by
 //!    lfd-log;
@@ -10,7 +10,12 @@
 //!    cycle assembler, counters, stats);
 //! 3. the full loop on RMP traffic: 100 Hz status cycles (0x400-0x407,
 //!    0x680, 0x688) and 0x413 at about 33 Hz, so `/rmp/status` JSON and
-//!    `/teleop/command` JSON are in the cost.
+//!    `/teleop/command` JSON are in the cost;
+//! 4. the same RMP traffic with the Foxglove channels on (as `lfd-record`
+//!    runs: `WriterOptions::with_foxglove`), so per status cycle a pose, a
+//!    transform and a speeds record more, and the track once a second; the
+//!    cost of the channels is printed as the ratio of 4 to 3, measured in
+//!    the same run (best of `LFD_BENCH_REPEATS`, default 3, of each).
 //!
 //! The socket's `recvmsg` (one syscall per frame) is not in these numbers:
 //! this machine has no CAN; the vcan suite measures it.
@@ -74,7 +79,7 @@ fn rmp_frames(n: u64) -> Vec<(u64, CanFrame)> {
     out
 }
 
-fn config(out: &std::path::Path, span_ns: u64) -> RecordConfig {
+fn config(out: &std::path::Path, span_ns: u64, writer: WriterOptions) -> RecordConfig {
     RecordConfig {
         out: out.to_path_buf(),
         episode: EpisodeInfo {
@@ -87,7 +92,7 @@ fn config(out: &std::path::Path, span_ns: u64) -> RecordConfig {
         },
         profile: RobotProfile::rmp200(),
         duration_ns: Some(span_ns + 1),
-        writer: WriterOptions::default(),
+        writer,
     }
 }
 
@@ -134,25 +139,52 @@ fn main() {
     report("baseline write_can+tick", n, secs, bytes);
     std::fs::remove_file(&path).expect("cleanup");
 
-    // 2. and 3. The recorder loop.
-    for (label, frames) in [
-        ("recorder loop, raw frames", frames),
-        ("recorder loop, RMP traffic", rmp_frames(n)),
+    // 2. and 3. The recorder loop; 4. with the Foxglove channels.
+    let repeats: usize = std::env::var("LFD_BENCH_REPEATS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let rmp = rmp_frames(n);
+    let mut best = Vec::new();
+    for (label, frames, writer) in [
+        (
+            "recorder loop, raw frames",
+            &frames,
+            WriterOptions::default(),
+        ),
+        ("recorder loop, RMP traffic", &rmp, WriterOptions::default()),
+        (
+            "recorder loop, RMP + Foxglove",
+            &rmp,
+            WriterOptions::with_foxglove(),
+        ),
     ] {
-        let mut bus = MemoryBus::new(&["vcan0"], T0_NS);
-        for (t, f) in &frames {
-            bus.push_rx(0, *t, *f, 0);
+        let mut best_secs = f64::INFINITY;
+        let mut bytes = 0;
+        for _ in 0..repeats {
+            let mut bus = MemoryBus::new(&["vcan0"], T0_NS);
+            for (t, f) in frames {
+                bus.push_rx(0, *t, *f, 0);
+            }
+            let path = dir.join("loop.mcap");
+            let cfg = config(&path, span_ns, writer);
+            let start = Instant::now();
+            let summary = record(&mut bus, &cfg, &|| false, &mut |_| {}).expect("records");
+            let secs = start.elapsed().as_secs_f64();
+            assert_eq!(summary.stats.frames_total, n, "every frame recorded");
+            bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+            std::fs::remove_file(&path).expect("cleanup");
+            best_secs = best_secs.min(secs);
         }
-        drop(frames);
-        let path = dir.join("loop.mcap");
-        let cfg = config(&path, span_ns);
-        let start = Instant::now();
-        let summary = record(&mut bus, &cfg, &|| false, &mut |_| {}).expect("records");
-        let secs = start.elapsed().as_secs_f64();
-        assert_eq!(summary.stats.frames_total, n, "every frame recorded");
-        let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
-        report(label, n, secs, bytes);
-        std::fs::remove_file(&path).expect("cleanup");
+        report(label, n, best_secs, bytes);
+        best.push((best_secs, bytes));
     }
+    let (plain, fox) = (best[1], best[2]);
+    println!(
+        "Foxglove channels: CPU x{:.3} of the RMP-traffic loop ({:+.1} ns/frame), file x{:.3}",
+        fox.0 / plain.0,
+        (fox.0 - plain.0) * 1e9 / n as f64,
+        fox.1 as f64 / plain.1 as f64
+    );
     std::fs::remove_dir_all(&dir).expect("cleanup");
 }
