@@ -40,6 +40,28 @@ run ends by printing where the report and the bundles are."
         /// No progress bars (one line per stage on stderr instead).
         #[arg(long)]
         quiet: bool,
+        /// Run only the I-th of N disjoint parts of a multi-seed study (seed
+        /// sets k with k mod N = I - 1), for a job array; merge with `lfd
+        /// pipeline report`.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<lfd_pipeline::pipeline::Shard>,
+    },
+    /// Write the report across the seed sets of a multi-seed study from the
+    /// seed sets' outputs (after `run --shard I/N` for every I).
+    #[command(
+        after_help = "Examples:\n  for i in 1 2 3; do lfd pipeline run pipelines/positioning-seeds.toml --shard $i/3; done\n  lfd pipeline report pipelines/positioning-seeds.toml\n\n\
+A Slurm array: `#SBATCH --array=1-10` and `lfd pipeline run FILE --shard $SLURM_ARRAY_TASK_ID/10`; \
+a Kubernetes indexed job: `--shard $((JOB_COMPLETION_INDEX + 1))/N`; GNU parallel: \
+`parallel lfd pipeline run FILE --quiet --shard {}/4 ::: 1 2 3 4`. The shards must share one \
+output directory. The merged report is the same bytes as an unsharded run's."
+    )]
+    Report {
+        /// The multi-seed pipeline file (with `[seed_sets]`).
+        #[arg(value_name = "FILE")]
+        file: PathBuf,
+        /// Output directory the seed sets ran into (default: the file's `out_dir`).
+        #[arg(long, value_name = "DIR")]
+        out_dir: Option<PathBuf>,
     },
 }
 
@@ -106,15 +128,30 @@ impl Progress for Bars {
 /// Runs `lfd pipeline ...`.
 pub fn run(args: PipelineArgs) -> anyhow::Result<Exit> {
     match args.command {
+        PipelineCommand::Report { file, out_dir } => {
+            let pipeline = Pipeline::read(&file)?;
+            let report = lfd_pipeline::pipeline::report_seed_sets(&pipeline, out_dir.as_deref())?;
+            crate::stdout::print(&format!("report: {}\n", report.display()))?;
+            Ok(Exit::Success)
+        }
         PipelineCommand::Run {
             file,
             out_dir,
             quiet,
+            shard,
         } => {
             let start = Instant::now();
             let pipeline = Pipeline::read(&file)?;
             let bars = Bars::new(quiet);
-            let summary = run_pipeline(&pipeline, out_dir.as_deref(), &bars)?;
+            let summary = match shard {
+                Some(shard) => lfd_pipeline::pipeline::run_seed_sets(
+                    &pipeline,
+                    out_dir.as_deref(),
+                    &bars,
+                    Some(shard),
+                )?,
+                None => run_pipeline(&pipeline, out_dir.as_deref(), &bars)?,
+            };
             let mut text = format!(
                 "pipeline {}: {} steps computed, {} up to date, {:.1} s\n",
                 pipeline.name,

@@ -9,13 +9,17 @@
 //! - [`outputs`]: what stages produce (the records `run` writes and
 //!   `report` reads);
 //! - [`report`]: Markdown and SVG.
+//! - [`seeds`]: multi-seed studies (a study run once per seed set, side by
+//!   side or sharded across jobs) and their report across seed sets.
 
 pub mod cache;
 pub mod outputs;
 pub mod report;
 pub mod run;
 pub mod schema;
+pub mod seeds;
 pub mod spec;
 
 pub use run::{NoProgress, Progress, RunSummary, StageOutput, review_view, run_pipeline};
+pub use seeds::{Shard, report_seed_sets, run_seed_sets};
 pub use spec::{Pipeline, StageSpec};

@@ -113,6 +113,8 @@ fn json<T: Serialize>(v: &T) -> serde_json::Value {
 }
 
 /// Runs a pipeline file. `out_dir` overrides the file's output directory.
+/// A multi-seed study (a file with `[seed_sets]`) runs every seed set and
+/// its report across them ([`super::seeds`]).
 ///
 /// Stages run as soon as the stages they read are done, up to the file's
 /// `threads` at a time (a practice stage and another that does not read it
@@ -125,6 +127,9 @@ pub fn run_pipeline(
     out_dir: Option<&Path>,
     progress: &dyn Progress,
 ) -> Result<RunSummary, Error> {
+    if pipeline.seed_sets.is_some() {
+        return super::seeds::run_seed_sets(pipeline, out_dir, progress, None);
+    }
     let out = out_dir.map_or_else(|| pipeline.out_dir.clone(), Path::to_path_buf);
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, "create directory", e))?;
     let runner = Runner {

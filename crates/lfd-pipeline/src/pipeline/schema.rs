@@ -4,7 +4,7 @@
 
 use serde_json::{Value, json};
 
-use super::spec::PIPELINE_VERSION;
+use super::spec::{MAX_SEED_SETS, PIPELINE_VERSION};
 
 /// Where the schema is committed, relative to the repository root.
 pub const PIPELINE_SCHEMA_PATH: &str = "schemas/pipeline.schema.json";
@@ -176,6 +176,32 @@ pub fn pipeline_schema() -> Value {
                 "description": "The stages, in order.",
                 "type": "array",
                 "items": { "oneOf": stages }
+            },
+            "seed_sets": {
+                "description": "A multi-seed study: the study file run once per seed set (set 0 with its own seeds, set k with every seed s replaced by derive_seed(s, \"seed-set\", k)), `threads` sets at a time, then a report across seed sets. A file with seed_sets has no stage or world of its own.",
+                "type": "object",
+                "additionalProperties": false,
+                "required": ["study", "count"],
+                "properties": {
+                    "study": { "description": "The study: a pipeline file with stages, relative to this file.", "type": "string" },
+                    "count": { "description": "Seed sets (2 to 1000).", "type": "integer", "minimum": 2, "maximum": MAX_SEED_SETS },
+                    "claim": {
+                        "description": "Published findings the report checks across seed sets.",
+                        "type": "array",
+                        "items": {
+                            "type": "object",
+                            "additionalProperties": false,
+                            "required": ["text", "metric", "better", "worse"],
+                            "properties": {
+                                "text": { "description": "The finding in words, with where it is published.", "type": "string" },
+                                "metric": { "description": "success (higher is better), heading_error, position_error (lower is better) or points (fewer is better).", "enum": ["success", "heading_error", "position_error", "points"] },
+                                "better": { "description": "The study stage the finding says is better.", "type": "string" },
+                                "worse": { "description": "The study stage the finding says is worse.", "type": "string" },
+                                "evaluate": { "description": "The study's evaluate stage compared (not needed for points).", "type": "string" }
+                            }
+                        }
+                    }
+                }
             }
         }
     })

@@ -272,10 +272,69 @@ struct RawPipeline {
     #[serde(default)]
     threads: Option<usize>,
     #[serde(default)]
-    world: WorldSettings,
+    world: Option<WorldSettings>,
     #[serde(default)]
     stage: Vec<StageSpec>,
+    #[serde(default)]
+    seed_sets: Option<RawSeedSets>,
 }
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSeedSets {
+    study: String,
+    count: usize,
+    #[serde(default)]
+    claim: Vec<Claim>,
+}
+
+/// What a claim compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClaimMetric {
+    /// Test-set success (percent); higher is better.
+    Success,
+    /// Mean final heading error (rad); lower is better.
+    HeadingError,
+    /// Mean final position error (m); lower is better.
+    PositionError,
+    /// Points in the final policy's dataset; fewer is "more focused".
+    Points,
+}
+
+/// A published finding, checked across seed sets: `better` beats `worse`
+/// on `metric` (higher success; lower error or fewer points).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Claim {
+    /// The finding in words, with where the thesis says it.
+    pub text: String,
+    /// What is compared.
+    pub metric: ClaimMetric,
+    /// The stage the thesis found better.
+    pub better: String,
+    /// The stage the thesis found worse.
+    pub worse: String,
+    /// The evaluate stage whose final evaluations are compared (not needed
+    /// for `points`).
+    #[serde(default)]
+    pub evaluate: Option<String>,
+}
+
+/// A multi-seed study: one study file run once per seed set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedSets {
+    /// The study (a pipeline file with stages).
+    pub study: Box<Pipeline>,
+    /// Seed sets (at least 2). Set 0 keeps the study's own seeds; set `k`
+    /// replaces every seed `s` of the study by `derive_seed(s, "seed-set", k)`.
+    pub count: usize,
+    /// Findings to check across the seed sets.
+    pub claims: Vec<Claim>,
+}
+
+/// Most seed sets one file may ask for.
+pub const MAX_SEED_SETS: usize = 1000;
 
 /// A parsed, checked pipeline.
 #[derive(Debug, Clone, PartialEq)]
@@ -296,6 +355,8 @@ pub struct Pipeline {
     pub world: WorldSettings,
     /// Stages in order.
     pub stages: Vec<StageSpec>,
+    /// A multi-seed study's seed sets (then `stages` is empty).
+    pub seed_sets: Option<SeedSets>,
     text: String,
 }
 
@@ -329,15 +390,16 @@ impl Pipeline {
                     .unwrap_or_else(|| format!("../target/lfd/{}", raw.name)),
             ),
         );
-        let p = Self {
+        let mut p = Self {
             file: path.to_path_buf(),
             base_dir,
             name: raw.name,
             title: raw.title,
             out_dir,
             threads: raw.threads.unwrap_or(2).max(1),
-            world: raw.world,
+            world: raw.world.clone().unwrap_or_default(),
             stages: raw.stage,
+            seed_sets: None,
             text: text.to_owned(),
         };
         if raw.version != PIPELINE_VERSION {
@@ -349,8 +411,91 @@ impl Pipeline {
                 ),
             ));
         }
+        if let Some(sets) = raw.seed_sets {
+            if !p.stages.is_empty() || raw.world.is_some() {
+                return Err(p.error_at(
+                    "seed_sets",
+                    "a file with [seed_sets] takes its stages and world from its study; \
+                     it has no [[stage]] or [world] of its own"
+                        .into(),
+                ));
+            }
+            if !(2..=MAX_SEED_SETS).contains(&sets.count) {
+                return Err(p.error_at(
+                    "count",
+                    format!(
+                        "count = {}: a multi-seed study has 2 to {MAX_SEED_SETS} seed sets",
+                        sets.count
+                    ),
+                ));
+            }
+            let study_path = p.resolve(&sets.study);
+            if normalize(&study_path) == normalize(path) {
+                return Err(p.error_at("study", "a study cannot be its own study".into()));
+            }
+            let study = Self::read(&study_path)?;
+            if study.seed_sets.is_some() {
+                return Err(p.error_at(
+                    "study",
+                    format!(
+                        "study `{}` is itself a multi-seed study; name a file with stages",
+                        study_path.display()
+                    ),
+                ));
+            }
+            for c in &sets.claim {
+                let known = |n: &str| study.stages.iter().any(|s| s.name() == n);
+                let evaluate_ok = match (&c.evaluate, c.metric) {
+                    (None, ClaimMetric::Points) => true,
+                    (None, _) => false,
+                    (Some(e), _) => study
+                        .stages
+                        .iter()
+                        .any(|s| s.name() == e && s.kind() == "evaluate"),
+                };
+                if !known(&c.better) || !known(&c.worse) || !evaluate_ok {
+                    return Err(p.error_at(
+                        "claim",
+                        format!(
+                            "claim \"{}\": `better`, `worse` must name stages of `{}`, and \
+                             `evaluate` one of its evaluate stages (needed unless metric = \"points\")",
+                            c.text, sets.study
+                        ),
+                    ));
+                }
+            }
+            p.world = study.world.clone();
+            p.seed_sets = Some(SeedSets {
+                study: Box::new(study),
+                count: sets.count,
+                claims: sets.claim,
+            });
+            return Ok(p);
+        }
         p.check()?;
         Ok(p)
+    }
+
+    /// Seed set `k` of a study: the same stages with every seed replaced
+    /// (set 0 is the study itself), run with one thread (seed sets run side
+    /// by side instead).
+    pub fn seed_set(&self, k: usize) -> Self {
+        let mut p = self.clone();
+        p.threads = 1;
+        p.seed_sets = None;
+        if k == 0 {
+            return p;
+        }
+        let remap = |s: &mut u64| *s = lfd_world::derive_seed(*s, "seed-set", k as u64);
+        for stage in &mut p.stages {
+            match stage {
+                StageSpec::Demonstrate { seed, .. } => remap(seed),
+                StageSpec::Practice { practice_seed, .. } => remap(practice_seed),
+                StageSpec::Evaluate { test_seed, .. } => remap(test_seed),
+                StageSpec::Convert { .. } | StageSpec::Train { .. } | StageSpec::Report { .. } => {}
+            }
+        }
+        p
     }
 
     /// `file:line` of the line naming stage `name` (or the file).
