@@ -1,7 +1,8 @@
 // lfd review page: draws one execution's ground path coloured by support or
 // by the sub-policy (source) that predicted each step, plays it back with
 // interactive tagging, selects segments on the path or on the speed
-// timeline, offers the feedback the reviewed policy's kind uses (each with
+// timeline (with a teacher's takeovers banded on both and marked T on the
+// path), offers the feedback the reviewed policy's kind uses (each with
 // what it will do), previews an item, and saves the annotation file through
 // the server's JSON API. No library, no
 // network beyond this server (the Content-Security-Policy enforces it).
@@ -12,6 +13,8 @@
   const NONE_COLOR = '#a3a3a3';
   const KIND_COLORS = { critique: '#dc2626', credit: '#16a34a', operator: '#9333ea' };
   const SELECT_COLOR = 'rgba(245, 158, 11, 0.55)';
+  // Where a teacher took over from the runtime (lfd-teleop, key t).
+  const TAKEOVER_COLOR = '#ea580c';
   const SUB_COLORS = ['#0d9488', '#db2777', '#65a30d', '#7c3aed', '#0284c7', '#a16207'];
   const CHUNK = 512;
   const PICK_PX = 12;
@@ -145,6 +148,8 @@
       if (!it.range || k === S.editing) return;
       strokeRange(ctx, it.range[0], Math.max(it.range[1], it.range[0] + 1), () => KIND_COLORS[it.feedback], 11, 0.28);
     });
+    // Takeovers underneath the path: a wide band, and a `T` where each began.
+    for (const tk of d.takeovers) strokeRange(ctx, tk.first, Math.max(tk.last, tk.first + 1), () => TAKEOVER_COLOR, 8, 0.3);
     const played = S.playhead > 0 || S.playing;
     strokeRange(ctx, 0, S.n - 1, pathColor, 2.5, played ? 0.3 : 1);
     if ($('show-ticks').checked) {
@@ -176,6 +181,7 @@
     // Tags.
     ctx.fillStyle = '#f59e0b';
     for (const t of S.tags) { const x = X(st.x[t]), y = Y(st.y[t]); ctx.beginPath(); ctx.moveTo(x, y - 9); ctx.lineTo(x - 4, y - 16); ctx.lineTo(x + 4, y - 16); ctx.closePath(); ctx.fill(); }
+    for (const tk of d.takeovers) marker(ctx, X(st.x[tk.first]), Y(st.y[tk.first]), TAKEOVER_COLOR, 'T');
     // Start, end and goal.
     marker(ctx, X(st.x[0]), Y(st.y[0]), '#16a34a', 'S');
     marker(ctx, X(st.x[S.n - 1]), Y(st.y[S.n - 1]), '#334155', 'E');
@@ -278,6 +284,13 @@
       const x0 = tlX(it.range[0], w), x1 = tlX(it.range[1], w);
       ctx.fillStyle = KIND_COLORS[it.feedback]; ctx.globalAlpha = 0.15; ctx.fillRect(x0, TL.top, Math.max(x1 - x0, 2), L[1].top + L[1].h - TL.top); ctx.globalAlpha = 1;
     });
+    // Takeovers: a band over both lanes, labelled.
+    for (const tk of d.takeovers) {
+      const x0 = tlX(tk.first, w), x1 = tlX(tk.last, w);
+      ctx.fillStyle = TAKEOVER_COLOR; ctx.globalAlpha = 0.14; ctx.fillRect(x0, TL.top, Math.max(x1 - x0, 2), L[1].top + L[1].h - TL.top); ctx.globalAlpha = 1;
+      ctx.fillRect(x0, TL.top, Math.max(x1 - x0, 2), 3);
+      ctx.font = '10px sans-serif'; ctx.fillText('takeover', x0 + 3, TL.top + 13);
+    }
     for (let dim = 0; dim < Math.min(2, st.a.length); dim++) {
       const lane = L[dim], col = st.a[dim]; const r = range(col);
       lane.lo = r[0]; lane.hi = r[1];
@@ -716,7 +729,9 @@
     if (!d || d.status !== 200) { $('runinfo').textContent = 'could not load the review: ' + (d && d.error); return; }
     S.data = d; S.n = d.steps.t_s.length;
     const thr = { bundle: 'bundle thresholds', log: 'logged thresholds', recorded: 'recorded thresholds' }[d.support.source] || 'no support';
-    $('runinfo').textContent = `${d.input} · ${d.task} · episode ${d.episode} · log ${d.log_sha256.slice(0, 12)} · ${S.n} steps · ${d.policy.kind} policy · ${thr}`;
+    const tks = d.takeovers.length ? ` · ${d.takeovers.length} takeover${d.takeovers.length > 1 ? 's' : ''}` : '';
+    $('runinfo').textContent = `${d.input} · ${d.task} · episode ${d.episode} · log ${d.log_sha256.slice(0, 12)} · ${S.n} steps · ${d.policy.kind} policy · ${thr}${tks}`;
+    $('takeover-key').hidden = !d.takeovers.length;
     $('policy-note').textContent = d.policy.description;
     $('support-note').textContent = d.support.description;
     // The colour key of sub-policies (sources for DWL): one swatch each,

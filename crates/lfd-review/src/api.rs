@@ -306,7 +306,16 @@ fn review_json(state: &ReviewState) -> Value {
                 None => json!(-1),
             }),
             "sub_policy": col(&|s| s.sub_policy.as_ref().and_then(|n| sub_policies.iter().position(|m| m == n)).map_or(json!(-1), |i| json!(i))),
+            "takeover": col(&|s| json!(u8::from(s.takeover))),
         },
+        // Where a teacher drove instead of the policy (positions into the
+        // steps, and their times).
+        "takeovers": crate::load::takeover_spans(&r.steps).iter().map(|&[a, b]| json!({
+            "first": a,
+            "last": b,
+            "t_start_s": num(r.steps[a].t_s),
+            "t_end_s": num(r.steps[b].t_s),
+        })).collect::<Vec<_>>(),
         "demos": r.demos.iter().map(|d| json!({
             "label": d.label,
             "x": d.xy.iter().map(|p| num(p[0])).collect::<Vec<_>>(),

@@ -100,6 +100,26 @@ pub struct StepView {
     pub class: Option<SupportClass>,
     /// The sub-policy that predicted the step.
     pub sub_policy: Option<String>,
+    /// A teacher had taken over from the runtime at this step (an
+    /// execution row whose `action_source` is `teleop`): `a` is the
+    /// teacher's command, and nothing was predicted.
+    pub takeover: bool,
+}
+
+/// A run of consecutive takeover steps: positions `[first, last]` into the
+/// displayed steps.
+pub fn takeover_spans(steps: &[StepView]) -> Vec<[usize; 2]> {
+    let mut spans: Vec<[usize; 2]> = Vec::new();
+    for (i, s) in steps.iter().enumerate() {
+        if !s.takeover {
+            continue;
+        }
+        match spans.last_mut() {
+            Some(span) if span[1] + 1 == i => span[1] = i,
+            _ => spans.push([i, i]),
+        }
+    }
+    spans
 }
 
 /// Where the colour thresholds come from.
@@ -336,6 +356,7 @@ fn trace_of(e: &EpisodeRows) -> (ExecutionTrace, Vec<StepView>) {
             support_distance: r.support_distance,
             class: None,
             sub_policy: r.sub_policy.clone(),
+            takeover: e.kind == "execution" && r.action_source.as_deref() == Some("teleop"),
         });
         steps.push(ExecutionStep::from_pose(
             u64_of(r.step_index),

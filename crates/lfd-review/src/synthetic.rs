@@ -58,6 +58,18 @@ pub fn write_execution_of(
     points: usize,
     policy: Option<&serde_json::Value>,
 ) -> Result<String, Error> {
+    write_execution_with(path, points, policy, None)
+}
+
+/// [`write_execution_of`] where a teacher took over for steps
+/// `first..=last` of `takeover`: those rows have `action_source` `teleop`
+/// and no prediction, as `lfd convert` writes a takeover.
+pub fn write_execution_with(
+    path: &Path,
+    points: usize,
+    policy: Option<&serde_json::Value>,
+    takeover: Option<(usize, usize)>,
+) -> Result<String, Error> {
     let names: Vec<String> = policy
         .and_then(|p| p.get("sub_policies"))
         .and_then(serde_json::Value::as_array)
@@ -111,6 +123,7 @@ pub fn write_execution_of(
                 source,
             })?;
         let d = support_distance(i);
+        let taken_over = takeover.is_some_and(|(first, last)| (first..=last).contains(&i));
         let step = Step {
             segment: 0,
             step_index: i as u64,
@@ -123,27 +136,44 @@ pub fn write_execution_of(
                 v_mps: a[0],
                 omega_radps: a[1],
             },
-            action: Some((*a, ActionSource::Policy, time_ns)),
-            policy: Some(PolicyStep {
+            action: Some((
+                *a,
+                if taken_over {
+                    ActionSource::Teleop
+                } else {
+                    ActionSource::Policy
+                },
                 time_ns,
-                a: Some(*a),
-                support_distance: Some(d),
-                predicting_point_id: Some((i % 997) as i64),
-                predicting_sq_distance: Some(d * d),
-                critique_scale: Some(1.0),
-                sub_policy: Some(if names.is_empty() {
-                    if a[1] >= 0.0 { "left" } else { "right" }.to_owned()
-                } else {
-                    names[(i / 90) % names.len()].clone()
-                }),
-                selection_probability: Some(if dwl {
-                    1.0 / names.len().max(1) as f64
-                } else {
-                    1.0
-                }),
-                selection_draw: dwl.then(|| ((i * 37) % 100) as f64 / 100.0),
-                support_class: None,
-                takeover_since_ns: None,
+            )),
+            policy: Some(if taken_over {
+                PolicyStep {
+                    time_ns,
+                    a: Some(*a),
+                    takeover_since_ns: Some(START_NS),
+                    ..PolicyStep::default()
+                }
+            } else {
+                PolicyStep {
+                    time_ns,
+                    a: Some(*a),
+                    support_distance: Some(d),
+                    predicting_point_id: Some((i % 997) as i64),
+                    predicting_sq_distance: Some(d * d),
+                    critique_scale: Some(1.0),
+                    sub_policy: Some(if names.is_empty() {
+                        if a[1] >= 0.0 { "left" } else { "right" }.to_owned()
+                    } else {
+                        names[(i / 90) % names.len()].clone()
+                    }),
+                    selection_probability: Some(if dwl {
+                        1.0 / names.len().max(1) as f64
+                    } else {
+                        1.0
+                    }),
+                    selection_draw: dwl.then(|| ((i * 37) % 100) as f64 / 100.0),
+                    support_class: None,
+                    takeover_since_ns: None,
+                }
             }),
         };
         writer.push(0, &episode, &step, &z)?;
