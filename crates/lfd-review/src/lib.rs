@@ -14,7 +14,10 @@
 //! ground path, plays it back with interactive tagging, lets the teacher
 //! select segments on the path or on a speed timeline, shows which
 //! sub-policy or source predicted each step (a colour key, a timeline strip,
-//! and the path coloured by it as a mode beside the support colours), offers
+//! and the path coloured by it as a mode beside the support colours), marks
+//! where a teacher took over from the runtime (steps whose action source is
+//! `teleop`: a band on the timeline and the path, a `T` where each began),
+//! offers
 //! exactly the feedback the reviewed policy's kind uses ([`kinds`]: the
 //! kind from the log's `lfd.run` policy, else the bundle, else `lwr`;
 //! corrections by the operator set's operators and credit for `lwr`, `fps`
