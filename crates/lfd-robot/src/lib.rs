@@ -26,11 +26,20 @@
 //! frame (the source is `bus:0x413:<iface>`); the teacher is named in the
 //! `/episode` event instead.
 //!
+//! A teacher beside a running `lfd-run`: `lfd-run --deadman` drives only
+//! while `lfd-teleop --deadman` reports its enable key held, and
+//! `lfd-teleop --standby` can take over mid-run and hand back
+//! ([`teleop::drive_with_teacher`]; the frames and the core's rules are in
+//! `lfd_control::teacher`). During a takeover the runtime logs the
+//! teacher's 0x413 frames on `/teleop/command` itself, as the recorder
+//! would.
+//!
 //! This crate never links arrow, parquet or a web server (a test reads
 //! `cargo tree`), never allocates per received frame in the recorder's loop,
 //! and never leaves the robot with a non-zero command when `lfd-teleop` or
-//! `lfd-run` ends by any path it controls; `lfd-run` sends nothing before
-//! its bundle is verified.
+//! `lfd-run` ends by any path it controls (a teleop beside `lfd-run` that
+//! never took over sends no command at all); `lfd-run` sends nothing before
+//! its bundle is verified, and no motion while a teacher drives.
 
 pub mod bus;
 pub mod check;
