@@ -135,8 +135,10 @@ fn the_report_renders_with_its_plots() {
         "{md}"
     );
     assert_eq!(
-        md.matches("| Reference: drive straight 1.7 m and stop (ignores the goal) | - | - | - | - |")
-            .count(),
+        md.matches(
+            "| Reference: drive straight 1.7 m and stop (ignores the goal) | - | - | - | - |"
+        )
+        .count(),
         1,
         "{md}"
     );
@@ -209,4 +211,15 @@ fn bad_pipeline_files_name_the_file_and_line() {
     assert!(e.contains("cannot read `steps`"), "{e}");
     let e = parse_err(&base.replace("name = \"more\"", "name = \"fb\""));
     assert!(e.contains("defined twice"), "{e}");
+    // An evaluation never draws the goals practice runs learn from.
+    let e = parse_err(&base.replace("references = true", "goal_set = \"practice\""));
+    assert!(
+        e.starts_with("p.toml:") && e.contains("never the goals practice"),
+        "{e}"
+    );
+    let e = parse_err(&base.replace("references = true", "goal_set = \"training\""));
+    assert!(e.contains("goal_set") || e.contains("training"), "{e}");
+    // A shipped operator set that does not exist is named.
+    let e = parse_err(&format!("operators = \"no-such-set\"\n{base}"));
+    assert!(e.contains("no-such-set"), "{e}");
 }

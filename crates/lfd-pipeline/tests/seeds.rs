@@ -166,3 +166,58 @@ fn bad_seed_set_tables_are_refused_with_the_file() {
     .expect_err("not a multi-seed study");
     assert!(err.to_string().contains("no [seed_sets]"), "{err}");
 }
+
+/// Issue 12, item 5: in every seed set of the shipped multi-seed study (and
+/// so in the main job, its set 0) no practice goal and no development goal
+/// drawn with a practice or test seed is a test goal.
+#[test]
+fn practice_and_dev_goals_never_hit_a_test_goal_in_the_shipped_seed_sets() {
+    use lfd_pipeline::pipeline::StageSpec;
+    use lfd_world::{GoalBounds, GoalSetKind};
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipelines/positioning-seeds.toml");
+    let p = Pipeline::read(&file).expect("shipped seeds pipeline");
+    let sets = p.seed_sets.as_ref().expect("seed sets");
+    assert!(sets.count >= 10);
+    let b = GoalBounds::POSITIONING;
+    for k in 0..sets.count {
+        let study = sets.study.seed_set(k);
+        let (mut practice, mut test, mut seeds) = (Vec::new(), Vec::new(), Vec::new());
+        for s in &study.stages {
+            match s {
+                StageSpec::Practice {
+                    practice_seed,
+                    runs,
+                    ..
+                } => {
+                    practice.extend(b.sample(GoalSetKind::Practice, *practice_seed, *runs));
+                    seeds.push(*practice_seed);
+                }
+                StageSpec::Evaluate {
+                    test_seed,
+                    goals,
+                    goal_set,
+                    ..
+                } => {
+                    assert_eq!(*goal_set, GoalSetKind::Test);
+                    test.extend(b.sample(GoalSetKind::Test, *test_seed, *goals));
+                    seeds.push(*test_seed);
+                }
+                _ => {}
+            }
+        }
+        assert!(!practice.is_empty() && test.len() >= 225, "set {k}");
+        let dev: Vec<_> = seeds
+            .iter()
+            .flat_map(|s| b.sample(GoalSetKind::Dev, *s, 200))
+            .collect();
+        let near = |a: &lfd_log::Goal, t: &lfd_log::Goal| {
+            (a.x_m - t.x_m).abs() < 1e-9 && (a.y_m - t.y_m).abs() < 1e-9
+        };
+        for g in practice.iter().chain(&dev) {
+            assert!(
+                !test.iter().any(|t| near(g, t)),
+                "set {k}: {g:?} is a test goal"
+            );
+        }
+    }
+}

@@ -477,7 +477,7 @@ impl Runner<'_> {
                 params: serde_json::json!({
                     "task": task,
                     "datasets": datasets.len(),
-                    "operators": "task-default",
+                    "operators": self.pipeline.operators.as_deref().unwrap_or("task-default"),
                     "policy": policy,
                 }),
                 inputs: &inputs,
@@ -487,7 +487,11 @@ impl Runner<'_> {
                     datasets: datasets.to_vec(),
                     annotations: annotations.to_vec(),
                     task: Some(task.clone()),
-                    operators: OperatorChoice::TaskDefault,
+                    operators: self
+                        .pipeline
+                        .operators
+                        .clone()
+                        .map_or(OperatorChoice::TaskDefault, OperatorChoice::Shipped),
                     policy: Some(policy),
                     kappa: None,
                     out: train.clone(),
@@ -564,7 +568,10 @@ impl Runner<'_> {
             path: self.pipeline.file.clone(),
             source,
         })?;
-        let operators = default_operator_set(task.as_ref())?;
+        let operators = match &self.pipeline.operators {
+            Some(name) => lfd_feedback::shipped_operator_set(name, &task.action_spec())?,
+            None => default_operator_set(task.as_ref())?,
+        };
         let advisor_seed = derive_seed(*practice_seed, "feedback-teacher", 0);
         let advisor = (
             FeedbackTeacher::new(feedback_config.clone(), &operators, advisor_seed)

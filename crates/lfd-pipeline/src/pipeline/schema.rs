@@ -148,6 +148,32 @@ pub fn pipeline_schema() -> Value {
             }),
         ),
     ];
+    let seed_sets = json!({
+        "description": "A multi-seed study: the study file run once per seed set (set 0 with its own seeds, set k with every seed s replaced by derive_seed(s, \"seed-set\", k)), `threads` sets at a time, then a report across seed sets. A file with seed_sets has no stage or world of its own.",
+        "type": "object",
+        "additionalProperties": false,
+        "required": ["study", "count"],
+        "properties": {
+            "study": { "description": "The study: a pipeline file with stages, relative to this file.", "type": "string" },
+            "count": { "description": "Seed sets (2 to 1000).", "type": "integer", "minimum": 2, "maximum": MAX_SEED_SETS },
+            "claim": {
+                "description": "Published findings the report checks across seed sets.",
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "additionalProperties": false,
+                    "required": ["text", "metric", "better", "worse"],
+                    "properties": {
+                        "text": { "description": "The finding in words, with where it is published.", "type": "string" },
+                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better) or points (fewer is better).", "enum": ["success", "heading_error", "position_error", "points"] },
+                        "better": { "description": "The study stage the finding says is better.", "type": "string" },
+                        "worse": { "description": "The study stage the finding says is worse.", "type": "string" },
+                        "evaluate": { "description": "The study's evaluate stage compared (not needed for points).", "type": "string" }
+                    }
+                }
+            }
+        }
+    });
     json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": "https://example.invalid/lfd/schemas/pipeline.schema.json",
@@ -177,32 +203,9 @@ pub fn pipeline_schema() -> Value {
                 "type": "array",
                 "items": { "oneOf": stages }
             },
-            "seed_sets": {
-                "description": "A multi-seed study: the study file run once per seed set (set 0 with its own seeds, set k with every seed s replaced by derive_seed(s, \"seed-set\", k)), `threads` sets at a time, then a report across seed sets. A file with seed_sets has no stage or world of its own.",
-                "type": "object",
-                "additionalProperties": false,
-                "required": ["study", "count"],
-                "properties": {
-                    "study": { "description": "The study: a pipeline file with stages, relative to this file.", "type": "string" },
-                    "count": { "description": "Seed sets (2 to 1000).", "type": "integer", "minimum": 2, "maximum": MAX_SEED_SETS },
-                    "claim": {
-                        "description": "Published findings the report checks across seed sets.",
-                        "type": "array",
-                        "items": {
-                            "type": "object",
-                            "additionalProperties": false,
-                            "required": ["text", "metric", "better", "worse"],
-                            "properties": {
-                                "text": { "description": "The finding in words, with where it is published.", "type": "string" },
-                                "metric": { "description": "success (higher is better), heading_error, position_error (lower is better) or points (fewer is better).", "enum": ["success", "heading_error", "position_error", "points"] },
-                                "better": { "description": "The study stage the finding says is better.", "type": "string" },
-                                "worse": { "description": "The study stage the finding says is worse.", "type": "string" },
-                                "evaluate": { "description": "The study's evaluate stage compared (not needed for points).", "type": "string" }
-                            }
-                        }
-                    }
-                }
-            }
+            "extends": { "description": "Another pipeline file (relative to this one) whose stages this file runs, with this file's name, title, out_dir and, where given, threads, world and operators.", "type": "string" },
+            "operators": { "description": "The shipped operator set feedback is given and applied with (default: the task's; positioning: positioning-table-5-3).", "type": "string" },
+            "seed_sets": seed_sets
         }
     })
 }

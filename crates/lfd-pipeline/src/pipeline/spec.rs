@@ -277,6 +277,10 @@ struct RawPipeline {
     stage: Vec<StageSpec>,
     #[serde(default)]
     seed_sets: Option<RawSeedSets>,
+    #[serde(default)]
+    extends: Option<String>,
+    #[serde(default)]
+    operators: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -357,7 +361,13 @@ pub struct Pipeline {
     pub stages: Vec<StageSpec>,
     /// A multi-seed study's seed sets (then `stages` is empty).
     pub seed_sets: Option<SeedSets>,
+    /// The shipped operator set that feedback is given and applied with
+    /// (default: the task's, Table 5.3 for positioning).
+    pub operators: Option<String>,
+    /// The file the stages were read from (`file`, or the file it extends).
+    pub stages_file: PathBuf,
     text: String,
+    stages_text: String,
 }
 
 impl Pipeline {
@@ -400,7 +410,10 @@ impl Pipeline {
             world: raw.world.clone().unwrap_or_default(),
             stages: raw.stage,
             seed_sets: None,
+            operators: raw.operators.clone(),
+            stages_file: path.to_path_buf(),
             text: text.to_owned(),
+            stages_text: text.to_owned(),
         };
         if raw.version != PIPELINE_VERSION {
             return Err(p.error_at(
@@ -410,6 +423,49 @@ impl Pipeline {
                     raw.version
                 ),
             ));
+        }
+        if let Some(base) = &raw.extends {
+            if !p.stages.is_empty() || raw.seed_sets.is_some() {
+                return Err(p.error_at(
+                    "extends",
+                    "a file that extends another takes its stages from it; it has no [[stage]] \
+                     or [seed_sets] of its own"
+                        .into(),
+                ));
+            }
+            let base_path = p.resolve(base);
+            if normalize(&base_path) == normalize(path) {
+                return Err(p.error_at("extends", "a file cannot extend itself".into()));
+            }
+            let b = Self::read(&base_path)?;
+            if b.seed_sets.is_some() {
+                return Err(p.error_at(
+                    "extends",
+                    format!(
+                        "`{}` is a multi-seed study; extend a file with stages",
+                        base_path.display()
+                    ),
+                ));
+            }
+            p.stages = b.stages;
+            p.stages_file = b.stages_file;
+            p.stages_text = b.stages_text;
+            if raw.world.is_none() {
+                p.world = b.world;
+            }
+            if p.operators.is_none() {
+                p.operators = b.operators;
+            }
+            if raw.threads.is_none() {
+                p.threads = b.threads;
+            }
+        }
+        if let Some(name) = &p.operators {
+            let task = lfd_task::task_by_name(&p.world.task)
+                .map_err(|e| p.error_at("task", e.to_string()))?;
+            if let Err(e) = lfd_feedback::shipped_operator_set(name, &task.action_spec()) {
+                return Err(p.error_at("operators", format!("operators = \"{name}\": {e}")));
+            }
         }
         if let Some(sets) = raw.seed_sets {
             if !p.stages.is_empty() || raw.world.is_some() {
@@ -502,14 +558,14 @@ impl Pipeline {
     pub fn stage_at(&self, name: &str) -> String {
         let needle = format!("\"{name}\"");
         let line = self
-            .text
+            .stages_text
             .lines()
             .position(|l| {
                 let t = l.trim_start();
                 t.starts_with("name") && t.contains(&needle)
             })
             .map_or(0, |i| i + 1);
-        format!("{}:{line}", self.file.display())
+        format!("{}:{line}", self.stages_file.display())
     }
 
     fn error_at(&self, key: &str, reason: String) -> Error {
