@@ -25,7 +25,9 @@ pub struct PipelineArgs {
 pub enum PipelineCommand {
     /// Run a pipeline file: every stage whose inputs, parameters or software changed.
     #[command(
-        after_help = "Examples:\n  lfd pipeline run pipelines/positioning.toml\n  lfd pipeline run pipelines/positioning.toml --out-dir /tmp/study\n\n\
+        after_help = "Examples:\n  lfd pipeline run pipelines/positioning.toml\n  lfd pipeline run pipelines/positioning.toml --out-dir /tmp/study\n  lfd pipeline run pipelines/positioning-seeds.toml              (10 seed sets, 2 at a time)\n  lfd pipeline run pipelines/positioning-seeds.toml --shard 2/3  (a third; then `lfd pipeline report`)\n\n\
+Stages that do not read each other run side by side on the file's `threads`; a multi-seed \
+study runs whole seed sets side by side. \
 Every output is stamped with the hashes of its inputs, its parameters and the software version \
 (<out_dir>/.stamps); a step whose stamp matches and whose outputs are intact is skipped. The \
 run ends by printing where the report and the bundles are."

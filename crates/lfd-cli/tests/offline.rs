@@ -452,6 +452,28 @@ fn pipeline_run_prints_where_the_report_and_bundles_are() {
         "{}",
         text(&r.stderr)
     );
+    // The first run printed the time by step kind.
+    assert!(first.contains("computed steps by kind: "), "{first}");
+    // Shards and merged reports are for multi-seed studies only.
+    for args in [
+        vec!["pipeline", "run", p(&file), "--shard", "1/2"],
+        vec!["pipeline", "report", p(&file), "--out-dir", p(&out_dir)],
+    ] {
+        let r = lfd(&args);
+        assert_eq!(r.status.code(), Some(1), "{args:?}");
+        assert!(
+            text(&r.stderr).contains("no [seed_sets]"),
+            "{}",
+            text(&r.stderr)
+        );
+    }
+    let r = lfd(&["pipeline", "run", p(&file), "--shard", "0/2"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(
+        text(&r.stderr).contains("1 <= I <= N"),
+        "{}",
+        text(&r.stderr)
+    );
 }
 
 #[test]
@@ -464,6 +486,12 @@ fn every_offline_command_has_help_with_an_example() {
     let out = ok(&lfd(&["pipeline", "run", "--help"]));
     assert!(
         out.contains("lfd pipeline run pipelines/positioning.toml"),
+        "{out}"
+    );
+    assert!(out.contains("--shard 2/3"), "{out}");
+    let out = ok(&lfd(&["pipeline", "report", "--help"]));
+    assert!(
+        out.contains("lfd pipeline report pipelines/positioning-seeds.toml"),
         "{out}"
     );
 }

@@ -33,6 +33,17 @@ pub fn mcnemar_exact(b: u64, c: u64) -> f64 {
     (2.0 * tail).min(1.0)
 }
 
+/// A p-value for a report: three decimals, or `< 0.001` (`< 1e-6`) below.
+pub fn format_p(p: f64) -> String {
+    if p >= 0.001 {
+        format!("{p:.3}")
+    } else if p >= 1e-6 {
+        "< 0.001".to_owned()
+    } else {
+        "< 1e-6".to_owned()
+    }
+}
+
 /// Mean and sample standard deviation (0 for fewer than two values).
 pub fn mean_sd(values: &[f64]) -> (f64, f64) {
     let n = values.len();
@@ -99,6 +110,13 @@ mod tests {
         // Large counts stay finite and small.
         let p = mcnemar_exact(100, 200);
         assert!(p > 0.0 && p < 1e-7, "{p}");
+    }
+
+    #[test]
+    fn p_values_are_printed_without_false_zeros() {
+        assert_eq!(format_p(0.5), "0.500");
+        assert_eq!(format_p(0.0004), "< 0.001");
+        assert_eq!(format_p(1e-12), "< 1e-6");
     }
 
     #[test]

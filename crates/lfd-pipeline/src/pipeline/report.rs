@@ -331,6 +331,7 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
         ("#2ca02c", "goal (heading tick), reached"),
         ("#d62728", "goal, missed"),
         ("#ff7f0e", "start square, end dots"),
+        (SUPPORT[3], "grey: no prediction (reference)"),
     ];
     for (i, (c, label)) in legend.iter().enumerate() {
         let y = 40.0 + 16.0 * i as f64;
@@ -585,7 +586,7 @@ fn paired_comparisons(
             let n = c.iter().sum::<u64>().max(1) as f64;
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {:+.1} | {:.3} |",
+                "| {} | {} | {} | {} | {} | {} | {:+.1} | {} |",
                 label_of(input.thesis, &learned[i].stage),
                 label_of(input.thesis, &learned[j].stage),
                 c[0],
@@ -593,7 +594,7 @@ fn paired_comparisons(
                 c[2],
                 c[3],
                 100.0 * (c[1] as f64 - c[2] as f64) / n,
-                crate::stats::mcnemar_exact(c[1], c[2])
+                crate::stats::format_p(crate::stats::mcnemar_exact(c[1], c[2]))
             );
         }
     }

@@ -514,11 +514,11 @@ fn paired_across_sets(
             let tied = diffs.iter().filter(|d| **d == 0.0).count();
             let _ = writeln!(
                 md,
-                "| {} | {} | {mean:+.1} | {ci} | {won} / {tied} / {} | {a_only} | {b_only} | {:.2e} |",
+                "| {} | {} | {mean:+.1} | {ci} | {won} / {tied} / {} | {a_only} | {b_only} | {} |",
                 label(sets, a),
                 label(sets, b),
                 diffs.len() - won - tied,
-                mcnemar_exact(a_only, b_only)
+                crate::stats::format_p(mcnemar_exact(a_only, b_only))
             );
         }
     }
