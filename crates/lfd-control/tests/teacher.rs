@@ -66,7 +66,7 @@ fn run(
             events.extend(core.on_frame(*at, &frame).events);
             inputs.next();
         }
-        if t % (10 * MS) == 0 {
+        if t.is_multiple_of(10 * MS) {
             events.extend(feed_cycle(core, t, &CycleSpec::at_rest(*servo)).1);
             *servo = servo.wrapping_add(1);
         }

@@ -12,7 +12,7 @@ use clap::Parser;
 use lfd_control::TeacherRequest;
 use lfd_control::teacher::heartbeat_frame;
 use lfd_log::execution::{POLICY_STEP_TOPIC, RUN_EVENT_TOPIC};
-use lfd_log::{Direction, LogReader, LogRecord, TELEOP_TOPIC};
+use lfd_log::{Direction, LogReader, LogRecord};
 use lfd_rmp::{Bus, BusFrame, CanFrame, MotionCounts, RobotProfile, id};
 use lfd_rmp_sim::{NoiseConfig, PlantBus, PlantConfig, RmpPlant};
 use lfd_robot::run::{RunArgs, RunSummary, prepare, replay};
