@@ -109,6 +109,9 @@ pub fn run_seed_sets(
     let todo: Vec<usize> = (0..sets.count)
         .filter(|k| shard.is_none_or(|s| s.holds(*k)))
         .collect();
+    // One bar for the whole study: a step per finished seed set.
+    let overall = format!("{} seed sets", pipeline.name);
+    progress.stage_start(&overall, "seed sets", todo.len() as u64);
     let next = std::sync::Mutex::new(0usize);
     let results: std::sync::Mutex<Vec<(usize, Result<RunSummary, Error>)>> =
         std::sync::Mutex::new(Vec::new());
@@ -128,6 +131,7 @@ pub fn run_seed_sets(
             };
             let r = run_pipeline(&study, Some(&seed_set_dir(&out, k)), &prefixed);
             let failed = r.is_err();
+            progress.step(&overall, &format!("seed-{k:02}"), !failed);
             if let Ok(mut v) = results.lock() {
                 v.push((k, r));
             }
@@ -151,6 +155,10 @@ pub fn run_seed_sets(
         .into_inner()
         .map_err(|_| Error::Sim("a seed-set thread stopped".into()))?;
     results.sort_by_key(|(k, _)| *k);
+    progress.stage_end(
+        &overall,
+        &format!("{} of {} seed sets run", results.len(), sets.count),
+    );
     let mut summary = RunSummary::default();
     for (k, r) in results {
         let r = r.map_err(|e| Error::Sim(format!("seed set {k}: {e}")))?;
