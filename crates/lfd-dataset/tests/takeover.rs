@@ -54,7 +54,7 @@ fn write_log(path: &std::path::Path) {
     let mut step = 0u64;
     for c in 0..300u64 {
         let t = T0_NS + c * 10 * MS;
-        let taken_over = t >= T0_NS + 1_000 * MS && t < T0_NS + 2_000 * MS;
+        let taken_over = (T0_NS + 1_000 * MS..T0_NS + 2_000 * MS).contains(&t);
         if taken_over && t >= next_teacher {
             let cmd = TeleopCommand {
                 velocity_mps: 0.4,

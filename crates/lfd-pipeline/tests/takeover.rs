@@ -57,7 +57,7 @@ fn write_log(path: &Path, kind: EpisodeKind) {
     let mut step = 0u64;
     for c in 0..300u64 {
         let t = T0_NS + c * 10 * MS;
-        let taken_over = t >= T0_NS + 1_000 * MS && t < T0_NS + 2_000 * MS;
+        let taken_over = (T0_NS + 1_000 * MS..T0_NS + 2_000 * MS).contains(&t);
         let v = if taken_over { 0.4 } else { 0.2 };
         if t >= next_step {
             if kind == EpisodeKind::Execution {
