@@ -147,6 +147,25 @@ fn read_log(path: &Path) -> Contents {
     c
 }
 
+/// Every step record and event of the log matches its JSON Schema (the
+/// files under `schemas/`, embedded by `lfd-log`).
+fn assert_schemas(c: &Contents) {
+    use lfd_log::execution::{POLICY_STEP_SCHEMA_JSON, RUN_EVENT_SCHEMA_JSON};
+    let schema = |t: &str| serde_json::from_str::<serde_json::Value>(t).expect("schema JSON");
+    let (steps, events) = (
+        schema(POLICY_STEP_SCHEMA_JSON),
+        schema(RUN_EVENT_SCHEMA_JSON),
+    );
+    for (_, s) in &c.steps {
+        let e = lfd_testkit::errors(&steps, s);
+        assert!(e.is_empty(), "{s}: {e:?}");
+    }
+    for (_, ev) in &c.events {
+        let e = lfd_testkit::errors(&events, ev);
+        assert!(e.is_empty(), "{ev}: {e:?}");
+    }
+}
+
 fn command(v: i16) -> CanFrame {
     MotionCounts {
         velocity_counts: v,
@@ -212,6 +231,7 @@ fn deadman_released_mid_run_holds_the_robot() {
     assert!(released[0]["last_heartbeat_ns"].is_null());
     assert_eq!(released[1]["last_heartbeat_ns"], last_beat);
     assert_eq!(summary.core.deadman_holds, 2);
+    assert_schemas(&c);
     assert_eq!(summary.end_reason, "max_duration");
     let report = replay(&out).expect("replays");
     assert!(report.is_exact(), "{report:?}");
@@ -293,6 +313,7 @@ fn takeover_mid_run_and_handback() {
         .collect();
     assert_eq!(kinds, ["takeover_started", "takeover_ended"]);
     assert_eq!(summary.core.takeovers, 1);
+    assert_schemas(&c);
     assert_eq!(summary.end_reason, "max_duration");
     let report = replay(&out).expect("replays");
     assert!(report.is_exact(), "{report:?}");
