@@ -144,11 +144,35 @@ fn corrupt_text(path: &std::path::Path, offset: u64, reason: &str) -> String {
     }
 }
 
+/// Whether an I/O error from the MCAP writer is a full disk: the OS error
+/// itself, one wrapped as an inner `io::Error`, or one the writer passed on
+/// only as text (an `Other` error whose message ends in the OS error
+/// number of ENOSPC or EDQUOT), as happens when the disk fills while a
+/// chunk is written.
+fn wrapped_disk_full(e: &io::Error) -> bool {
+    if lfd_fs::is_disk_full(e) {
+        return true;
+    }
+    if let Some(inner) = e.get_ref() {
+        if let Some(io) = inner.downcast_ref::<io::Error>() {
+            return lfd_fs::is_disk_full(io);
+        }
+        let text = inner.to_string();
+        return [libc::ENOSPC, libc::EDQUOT]
+            .iter()
+            .any(|code| text.ends_with(&format!("(os error {code})")));
+    }
+    false
+}
+
 /// An MCAP library error in words; an I/O error (also one inside a
 /// compression stream) without "(os error N)" and a full disk said plainly.
 fn describe_mcap(e: &mcap::McapError) -> String {
     use std::error::Error as _;
     match e {
+        mcap::McapError::Io(io) if wrapped_disk_full(io) => {
+            lfd_fs::describe_io(&io::Error::from(io::ErrorKind::StorageFull))
+        }
         mcap::McapError::Io(io) => {
             // The compressor wraps the OS error: describe the innermost.
             let inner = io
@@ -172,7 +196,7 @@ impl LogError {
             Self::Write {
                 source: mcap::McapError::Io(source),
                 ..
-            } => lfd_fs::is_disk_full(source),
+            } => wrapped_disk_full(source),
             Self::File(e) => e.is_disk_full(),
             _ => false,
         }

@@ -4,6 +4,8 @@
 use lfd_rmp::{ErrorFrame, Pose2, StatusCycle};
 use serde::{Deserialize, Serialize};
 
+use crate::foxglove::Time;
+
 /// Channel of frames received.
 pub const CAN_RX_TOPIC: &str = "/can/rx";
 /// Channel of frames this host sent.
@@ -63,8 +65,14 @@ impl Direction {
 }
 
 /// One decoded status cycle and the odometry pose after it (`/rmp/status`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+///
+/// Written with `start_time` and `end_time` beside the cycle: its
+/// `start_time_ns` and `end_time_ns` as `{sec, nsec}` ([`Time`]), which a
+/// JavaScript reader gets exactly (a u64 of ns above 2^53 it does not).
+/// They are derived, so reading ignores them and accepts records without
+/// them (logs written before they existed).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, from = "StatusRecordIn")]
 pub struct StatusRecord {
     /// Interface index the frames came in on.
     pub iface: u8,
@@ -72,6 +80,51 @@ pub struct StatusRecord {
     pub cycle: StatusCycle,
     /// Odometry pose after integrating this cycle's 0x404.
     pub odom_pose: Pose2,
+}
+
+impl Serialize for StatusRecord {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            iface: u8,
+            cycle: &'a StatusCycle,
+            odom_pose: &'a Pose2,
+            start_time: Time,
+            end_time: Time,
+        }
+        Out {
+            iface: self.iface,
+            cycle: &self.cycle,
+            odom_pose: &self.odom_pose,
+            start_time: Time::from_ns(self.cycle.start_time_ns),
+            end_time: Time::from_ns(self.cycle.end_time_ns),
+        }
+        .serialize(s)
+    }
+}
+
+/// A `/rmp/status` record as read: the derived times are optional and not
+/// kept.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StatusRecordIn {
+    iface: u8,
+    cycle: StatusCycle,
+    odom_pose: Pose2,
+    #[serde(default, rename = "start_time")]
+    _start_time: Option<serde::de::IgnoredAny>,
+    #[serde(default, rename = "end_time")]
+    _end_time: Option<serde::de::IgnoredAny>,
+}
+
+impl From<StatusRecordIn> for StatusRecord {
+    fn from(r: StatusRecordIn) -> Self {
+        Self {
+            iface: r.iface,
+            cycle: r.cycle,
+            odom_pose: r.odom_pose,
+        }
+    }
 }
 
 /// What the teacher commanded (`/teleop/command`).

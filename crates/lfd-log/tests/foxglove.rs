@@ -347,3 +347,44 @@ fn the_shipped_layout_names_only_derived_channels_and_fields() {
     assert_eq!(plotted, 4, "commanded and measured v and omega");
     assert!(text.contains(SPEEDS_TOPIC) && text.contains(SCENE_TOPIC) && text.contains(POSE_TOPIC));
 }
+
+/// `/rmp/status` carries its cycle's times as `{sec, nsec}` beside the ns
+/// integers (exact in JavaScript), and a record written before them still
+/// reads.
+#[test]
+fn status_records_carry_exact_times_and_old_records_still_read() {
+    let rec = status(7);
+    let v = serde_json::to_value(&rec).expect("serializes");
+    assert_eq!(
+        v["start_time"],
+        json!({"sec": 1_767_225_600, "nsec": 70_000_123})
+    );
+    assert_eq!(
+        v["end_time"],
+        json!({"sec": 1_767_225_600, "nsec": 70_900_123})
+    );
+    assert_eq!(
+        v["cycle"]["end_time_ns"].as_u64(),
+        Some(rec.cycle.end_time_ns)
+    );
+    let errors = lfd_testkit::errors(
+        &serde_json::from_str(lfd_log::STATUS_SCHEMA_JSON).expect("schema"),
+        &v,
+    );
+    assert!(errors.is_empty(), "{errors:?}");
+    let back: StatusRecord = serde_json::from_value(v.clone()).expect("reads");
+    assert_eq!(back, rec);
+    let mut old = v;
+    let o = old.as_object_mut().expect("object");
+    o.remove("start_time");
+    o.remove("end_time");
+    let back: StatusRecord = serde_json::from_value(old.clone()).expect("an old record reads");
+    assert_eq!(back, rec);
+    old.as_object_mut()
+        .expect("object")
+        .insert("extra".into(), json!(1));
+    assert!(
+        serde_json::from_value::<StatusRecord>(old).is_err(),
+        "unknown fields refused"
+    );
+}
