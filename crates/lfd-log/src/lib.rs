@@ -14,7 +14,12 @@
 //! `/teleop/command` and `/episode` as JSON with JSON Schemas; Metadata
 //! record `lfd` (robot model, profile as TOML, software version, git hash)
 //! and `lfd.interfaces` (interface index to name). Log time is the frame's
-//! receive time, ns since the Unix epoch.
+//! receive time, ns since the Unix epoch. With [`WriterOptions::foxglove`]
+//! the writer also derives the Foxglove channels ([`foxglove`]: pose,
+//! odom -> base_link, speeds, goal and track, events, in Foxglove's schemas)
+//! from what it is given, and [`foxglove::rebuild_foxglove`] rebuilds them
+//! for an older log; times inside those messages, and `/rmp/status`'s
+//! `start_time` / `end_time`, are `{sec, nsec}`, exact in JavaScript.
 //!
 //! Guarantees: [`LogWriter`] writes `<path>.partial` (created exclusively,
 //! never through a link) and renames it on [`LogWriter::finish`]; chunks end

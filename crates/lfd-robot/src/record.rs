@@ -8,12 +8,17 @@
 //! command comes from the bus). Once per second `/recorder/stats` with the
 //! counters; at the start and end an `/episode` event; at the end the
 //! metadata record `recorder_stats` with the final numbers, then the log is
-//! finished (renamed from `.partial` into place).
+//! finished (renamed from `.partial` into place). With
+//! `WriterOptions::foxglove` (what `lfd-record` runs) the log writer derives
+//! the Foxglove channels from these records itself (`lfd_log::foxglove`:
+//! pose, transform, speeds, goal and track, episode events), so nothing here
+//! knows them.
 //!
 //! No heap allocation per frame: the frame record is written by value, the
 //! JSON of status cycles and teleop commands is serialised by `lfd-log` into
 //! a buffer it reuses, the teleop record's `source` string is built once per
-//! interface, and the per-interface state is allocated before the loop. The
+//! interface, and the per-interface state is allocated before the loop
+//! (the Foxglove channels add none: `tests/no_per_frame_allocation_foxglove.rs`). The
 //! per-second statistics and the status line allocate (a few small strings),
 //! at 1 Hz and 4 Hz. A test with a counting allocator holds this.
 //!
