@@ -314,6 +314,11 @@ fn takeover_mid_run_and_handback() {
     assert_eq!(kinds, ["takeover_started", "takeover_ended"]);
     assert_eq!(summary.core.takeovers, 1);
     assert_schemas(&c);
+    assert!(
+        summary.text().contains("1 takeovers (") && summary.text().contains("0 dead-man holds"),
+        "{}",
+        summary.text()
+    );
     assert_eq!(summary.end_reason, "max_duration");
     let report = replay(&out).expect("replays");
     assert!(report.is_exact(), "{report:?}");

@@ -315,6 +315,18 @@ impl RunSummary {
     /// One human-readable line per fact.
     pub fn text(&self) -> String {
         let c = &self.core;
+        let mut text = self.counters_text();
+        if c.takeovers > 0 || c.deadman_holds > 0 {
+            text.push_str(&format!(
+                "  {} takeovers ({} steps driven by the teacher), {} dead-man holds\n",
+                c.takeovers, c.takeover_steps, c.deadman_holds
+            ));
+        }
+        text
+    }
+
+    fn counters_text(&self) -> String {
+        let c = &self.core;
         format!(
             "{}: episode ended by {} after {:.1} s, success {}, {:.2} m from the goal\n  \
              {} commands ({} moving, {} driving steps, {} limited, {} held, {} stop), longest gap {:.1} ms\n  \
