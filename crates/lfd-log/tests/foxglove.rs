@@ -388,3 +388,20 @@ fn status_records_carry_exact_times_and_old_records_still_read() {
         "unknown fields refused"
     );
 }
+
+/// The check against Foxglove's schemas has teeth: a pose whose timestamp
+/// is an integer of ns (what our other channels write) is refused by
+/// Foxglove's `foxglove.PoseInFrame`, ours as written is accepted.
+#[test]
+fn foxglove_schemas_refuse_an_integer_ns_timestamp() {
+    let Some(schemas) = lfd_testkit::foxglove::foxglove_schemas() else {
+        return; // the reason is printed; under CI this fails instead
+    };
+    let pose = &schemas["foxglove.PoseInFrame"];
+    let ours = serde_json::to_value(foxglove::pose_in_frame(T0_NS, status(3).odom_pose))
+        .expect("serializes");
+    assert!(pose.errors(&ours).is_empty(), "{:?}", pose.errors(&ours));
+    let mut ns = ours.clone();
+    ns["timestamp"] = json!(T0_NS);
+    assert!(!pose.errors(&ns).is_empty(), "an integer timestamp passed");
+}
