@@ -55,7 +55,7 @@ fn write_files(dir: &Path) -> PathBuf {
     std::fs::write(
         &seeds,
         format!(
-            "version = 1\nname = \"tiny-seeds\"\nthreads = 2\n\n[seed_sets]\nstudy = \"study.toml\"\ncount = 3\n{CLAIMS}"
+            "version = 1\nname = \"tiny-seeds\"\nthreads = 2\n\n[seed_sets]\nstudy = \"study.toml\"\ncount = 3\ncurves = false\n{CLAIMS}"
         ),
     )
     .expect("seeds");
@@ -92,6 +92,13 @@ fn shards_merged_give_the_unsharded_report_byte_for_byte() {
     let r0 = std::fs::read_to_string(whole.join("seed-00/report/report.md")).expect("set 0");
     let r1 = std::fs::read_to_string(whole.join("seed-01/report/report.md")).expect("set 1");
     assert_ne!(r0, r1);
+    // `curves = false`: the seed sets evaluate final policies only.
+    let summary =
+        std::fs::read_to_string(whole.join("seed-00/test/summary.json")).expect("summary");
+    let v: serde_json::Value = serde_json::from_str(&summary).expect("json");
+    let evals = v["evaluations"].as_array().expect("evaluations");
+    assert!(!evals.is_empty());
+    assert!(evals.iter().all(|e| e["final_policy"] == true), "{summary}");
 
     let sharded = tmp.0.join("sharded");
     // Shard 2 first: the order of shards does not matter.

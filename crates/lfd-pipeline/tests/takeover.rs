@@ -145,3 +145,38 @@ fn takeover_steps_become_demonstration_points_only_when_asked() {
     }
     std::fs::remove_dir_all(&dir).expect("cleanup");
 }
+
+/// The pipeline arm option: a train stage with `takeover_as_demonstration`
+/// gives the same training set as `lfd apply --takeover-as-demonstration`
+/// on the same logs; without it the takeover steps stay out.
+#[test]
+fn a_pipeline_train_stage_takes_takeovers_when_its_option_says_so() {
+    use lfd_pipeline::pipeline::{NoProgress, Pipeline, run_pipeline};
+    let dir = scratch("pipeline");
+    write_log(&dir.join("demo.mcap"), EpisodeKind::Demonstration);
+    write_log(&dir.join("exec.mcap"), EpisodeKind::Execution);
+    let text = |on: bool| {
+        format!(
+            "version = 1\nname = \"takeover\"\n\n[[stage]]\nname = \"steps\"\nkind = \"convert\"\n\
+             files = [\"demo.mcap\", \"exec.mcap\"]\n\n[[stage]]\nname = \"train\"\nkind = \"train\"\n\
+             inputs = [\"steps\"]\ntakeover_as_demonstration = {on}\n"
+        )
+    };
+    let mut rows = Vec::new();
+    for on in [false, true] {
+        let file = dir.join(format!("p-{on}.toml"));
+        std::fs::write(&file, text(on)).expect("pipeline");
+        let p = Pipeline::read(&file).expect("valid");
+        let out = dir.join(format!("out-{on}"));
+        run_pipeline(&p, Some(&out), &NoProgress).expect("runs");
+        let set = TrainingSet::read(&out.join("train/train.parquet")).expect("training set");
+        let takeover = (0..set.dataset.len())
+            .filter(|&i| set.dataset.meta(i).teacher == TAKEOVER_TEACHER)
+            .count();
+        rows.push((set.dataset.len(), takeover));
+    }
+    assert_eq!(rows[0].1, 0, "{rows:?}");
+    assert!((28..=32).contains(&rows[1].1), "{rows:?}");
+    assert_eq!(rows[1].0, rows[0].0 + rows[1].1);
+    std::fs::remove_dir_all(&dir).expect("cleanup");
+}

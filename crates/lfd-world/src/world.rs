@@ -1030,11 +1030,17 @@ impl PositioningWorld {
             let frames = s.frames_received;
             (s, Some(EpisodeLog::new(bytes, frames, 0)))
         } else {
-            let mut w = LogWriter::from_writer(Discard::default(), &label, &meta, cfg.writer)
-                .map_err(|source| Error::Log {
+            // Nothing is kept, so nothing is derived for a viewer either.
+            let writer = lfd_log::WriterOptions {
+                foxglove: false,
+                ..cfg.writer
+            };
+            let mut w = LogWriter::from_writer(Discard::default(), &label, &meta, writer).map_err(
+                |source| Error::Log {
                     what: "starting the log",
                     source,
-                })?;
+                },
+            )?;
             let s = lfd_runtime::run_into(
                 &mut bus,
                 &mut w,

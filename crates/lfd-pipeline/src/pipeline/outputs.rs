@@ -108,4 +108,7 @@ pub struct StageOutput {
     pub report: Option<PathBuf>,
     /// Policy kind (train and practice).
     pub policy: lfd_policy::PolicyKind,
+    /// Whether takeover steps enter its training sets as demonstration
+    /// points (train and practice).
+    pub takeover_as_demonstration: bool,
 }

@@ -26,7 +26,7 @@ use serde::Serialize;
 use super::cache::{Cache, Step};
 pub use super::outputs::{EvalEntry, PracticeRun, RunOutcome, Snapshot, StageOutput};
 use super::spec::{Improvement, Pipeline, StageSpec};
-use crate::apply::{ApplyOptions, OperatorChoice, apply};
+use crate::apply::{ApplyExtras, ApplyOptions, OperatorChoice, apply_with};
 use crate::eval::{EvalReport, TestSet, evaluate_policy, read_eval, summarize, write_json};
 use crate::export::{export, read_bundle};
 use crate::files::{read_bytes, read_text, write_atomically};
@@ -77,7 +77,7 @@ pub struct RunSummary {
 /// Where a practice stage stands after the runs so far: what its policy is
 /// made of.
 struct PracticeState {
-    policy: PolicyKind,
+    recipe: Recipe,
     datasets: Vec<PathBuf>,
     annotations: Vec<PathBuf>,
     bundle: PathBuf,
@@ -85,6 +85,15 @@ struct PracticeState {
     training_set: Option<PathBuf>,
     history: Vec<PracticeRun>,
     snapshots: Vec<Snapshot>,
+}
+
+/// How a stage makes a training set and its policy.
+#[derive(Debug, Clone, Copy)]
+struct Recipe {
+    policy: PolicyKind,
+    /// `lfd apply --takeover-as-demonstration`: the executions' takeover
+    /// steps become demonstration points.
+    takeover_as_demonstration: bool,
 }
 
 /// What every run of a practice stage shares.
@@ -332,9 +341,14 @@ impl Runner<'_> {
                 inputs,
                 annotations,
                 policy,
+                takeover_as_demonstration,
                 ..
             } => {
                 self.progress.stage_start(name, stage.kind(), 3);
+                let recipe = Recipe {
+                    policy: *policy,
+                    takeover_as_demonstration: *takeover_as_demonstration,
+                };
                 let mut datasets = Vec::new();
                 for i in inputs {
                     datasets.extend(self.input(i)?.datasets.iter().cloned());
@@ -350,10 +364,11 @@ impl Runner<'_> {
                     &dir,
                     &datasets,
                     &annotations,
-                    *policy,
+                    recipe,
                 )?;
                 StageOutput {
                     policy: *policy,
+                    takeover_as_demonstration: *takeover_as_demonstration,
                     datasets,
                     annotations,
                     training_set: Some(train),
@@ -461,41 +476,52 @@ impl Runner<'_> {
         dir: &Path,
         datasets: &[PathBuf],
         annotations: &[PathBuf],
-        policy: PolicyKind,
+        recipe: Recipe,
     ) -> Result<(PathBuf, PathBuf, u64), Error> {
+        let policy = recipe.policy;
         let train = dir.join("train.parquet");
         let fit_path = dir.join("fit.json");
         let bundle = dir.join("policy.lfdb");
         let task = self.pipeline.world.task.clone();
         let mut inputs = datasets.to_vec();
         inputs.extend(annotations.iter().cloned());
+        let mut params = serde_json::json!({
+            "task": task,
+            "datasets": datasets.len(),
+            "operators": self.pipeline.operators.as_deref().unwrap_or("task-default"),
+            "policy": policy,
+        });
+        // Only when on, so the stamps of studies without it stay the same.
+        if recipe.takeover_as_demonstration {
+            params["takeover_as_demonstration"] = serde_json::Value::Bool(true);
+        }
         self.step(
             stage,
             &Step {
                 id: format!("{id}/apply"),
                 kind: "apply",
-                params: serde_json::json!({
-                    "task": task,
-                    "datasets": datasets.len(),
-                    "operators": self.pipeline.operators.as_deref().unwrap_or("task-default"),
-                    "policy": policy,
-                }),
+                params,
                 inputs: &inputs,
             },
             || {
-                apply(&ApplyOptions {
-                    datasets: datasets.to_vec(),
-                    annotations: annotations.to_vec(),
-                    task: Some(task.clone()),
-                    operators: self
-                        .pipeline
-                        .operators
-                        .clone()
-                        .map_or(OperatorChoice::TaskDefault, OperatorChoice::Shipped),
-                    policy: Some(policy),
-                    kappa: None,
-                    out: train.clone(),
-                })?;
+                apply_with(
+                    &ApplyOptions {
+                        datasets: datasets.to_vec(),
+                        annotations: annotations.to_vec(),
+                        task: Some(task.clone()),
+                        operators: self
+                            .pipeline
+                            .operators
+                            .clone()
+                            .map_or(OperatorChoice::TaskDefault, OperatorChoice::Shipped),
+                        policy: Some(policy),
+                        kappa: None,
+                        out: train.clone(),
+                    },
+                    ApplyExtras {
+                        takeover_as_demonstration: recipe.takeover_as_demonstration,
+                    },
+                )?;
                 Ok(vec![train.clone()])
             },
         )?;
@@ -550,6 +576,7 @@ impl Runner<'_> {
             start_run,
             teacher,
             feedback_teacher,
+            takeover_as_demonstration,
         } = stage
         else {
             return Err(Error::Sim("internal: not a practice stage".into()));
@@ -586,6 +613,9 @@ impl Runner<'_> {
             *start_run,
             *snapshot_every,
         )?;
+        if let Some(t) = takeover_as_demonstration {
+            st.recipe.takeover_as_demonstration = *t;
+        }
         let practice = PracticeStage {
             name,
             improvement: *improvement,
@@ -621,7 +651,8 @@ impl Runner<'_> {
             }),
         )?;
         Ok(StageOutput {
-            policy: st.policy,
+            policy: st.recipe.policy,
+            takeover_as_demonstration: st.recipe.takeover_as_demonstration,
             datasets: st.datasets,
             annotations: st.annotations,
             training_set: st.training_set,
@@ -649,7 +680,10 @@ impl Runner<'_> {
             .clone()
             .ok_or_else(|| Error::Sim(format!("stage `{input}` made no bundle")))?;
         let mut st = PracticeState {
-            policy: base.policy,
+            recipe: Recipe {
+                policy: base.policy,
+                takeover_as_demonstration: base.takeover_as_demonstration,
+            },
             datasets: base.datasets.clone(),
             annotations: base.annotations.clone(),
             snapshots: vec![Snapshot {
@@ -767,7 +801,7 @@ impl Runner<'_> {
         };
         if changed {
             let (t, b, points) =
-                self.train(name, &id, &dir, &st.datasets, &st.annotations, st.policy)?;
+                self.train(name, &id, &dir, &st.datasets, &st.annotations, st.recipe)?;
             st.training_set = Some(t);
             st.bundle = b;
             st.points = points;

@@ -94,7 +94,8 @@ pub fn pipeline_schema() -> Value {
             json!({
                 "inputs": inputs("convert stages"),
                 "annotations": { "description": "Annotation files, relative to the pipeline file, applied in order.", "type": "array", "items": { "type": "string" } },
-                "policy": { "description": "Policy kind: lwr (A-OPI, default), bc (Binary Critiquing), fps (policy scaffolding), dwl (demonstration weight learning). Practice stages that start from this stage keep it.", "enum": lfd_policy::PolicyKind::ALL.map(lfd_policy::PolicyKind::as_str) }
+                "policy": { "description": "Policy kind: lwr (A-OPI, default), bc (Binary Critiquing), fps (policy scaffolding), dwl (demonstration weight learning). Practice stages that start from this stage keep it.", "enum": lfd_policy::PolicyKind::ALL.map(lfd_policy::PolicyKind::as_str) },
+                "takeover_as_demonstration": { "description": "Teacher takeovers in the executions enter the training set as demonstration points (lfd apply --takeover-as-demonstration); practice stages from this stage keep it unless they set it (default false).", "type": "boolean" }
             }),
         ),
         stage(
@@ -111,7 +112,8 @@ pub fn pipeline_schema() -> Value {
                 "start_from": { "description": "An earlier practice stage (same train stage and practice seed) whose first start_run runs are taken over.", "type": "string" },
                 "start_run": uint("Runs taken over from start_from (1..=runs)."),
                 "teacher": teacher,
-                "feedback_teacher": feedback_teacher
+                "feedback_teacher": feedback_teacher,
+                "takeover_as_demonstration": { "description": "Takeover steps as demonstration points (default: the train stage's choice).", "type": "boolean" }
             }),
         ),
         stage(
@@ -155,6 +157,7 @@ pub fn pipeline_schema() -> Value {
         "required": ["study", "count"],
         "properties": {
             "study": { "description": "The study: a pipeline file with stages, relative to this file.", "type": "string" },
+            "curves": { "description": "Keep the study's learning curves in every seed set (default true); false evaluates final policies only, all the report across seed sets reads.", "type": "boolean" },
             "count": { "description": "Seed sets (2 to 1000).", "type": "integer", "minimum": 2, "maximum": MAX_SEED_SETS },
             "claim": {
                 "description": "Published findings the report checks across seed sets.",

@@ -124,7 +124,14 @@ pub fn run_seed_sets(
                 i
             };
             let Some(&k) = todo.get(i) else { return };
-            let study = sets.study.seed_set(k);
+            let mut study = sets.study.seed_set(k);
+            if !sets.curves {
+                for s in &mut study.stages {
+                    if let StageSpec::Evaluate { curves, .. } = s {
+                        *curves = false;
+                    }
+                }
+            }
             let prefixed = Prefixed {
                 inner: progress,
                 prefix: format!("seed-{k:02}"),

@@ -121,6 +121,12 @@ pub enum StageSpec {
         /// this stage keep it.
         #[serde(default)]
         policy: lfd_policy::PolicyKind,
+        /// Teacher takeovers in the datasets' executions enter the training
+        /// set as demonstration points (`lfd apply
+        /// --takeover-as-demonstration`); practice stages from this stage
+        /// keep it unless they say otherwise.
+        #[serde(default)]
+        takeover_as_demonstration: bool,
     },
     /// Practice runs: execute-feedback-update (or demonstrate-update) cycles
     /// on practice goals, starting from a trained policy.
@@ -154,6 +160,11 @@ pub enum StageSpec {
         /// Feedback teacher (default: `lfd-world`'s).
         #[serde(default)]
         feedback_teacher: Option<FeedbackTeacherConfig>,
+        /// Takeover steps as demonstration points (default: the train
+        /// stage's choice). The programmed teachers never take over, so in
+        /// a simulated study this matters only for datasets given as files.
+        #[serde(default)]
+        takeover_as_demonstration: Option<bool>,
     },
     /// Policies on a test set (`lfd eval`); with `curves`, every kept
     /// policy of practice stages too.
@@ -288,6 +299,8 @@ struct RawPipeline {
 struct RawSeedSets {
     study: String,
     count: usize,
+    #[serde(default = "default_true")]
+    curves: bool,
     #[serde(default)]
     claim: Vec<Claim>,
 }
@@ -335,6 +348,10 @@ pub struct SeedSets {
     pub count: usize,
     /// Findings to check across the seed sets.
     pub claims: Vec<Claim>,
+    /// Whether the seed sets keep their evaluate stages' learning curves
+    /// (`curves = false` evaluates final policies only, which is all the
+    /// report across seed sets reads).
+    pub curves: bool,
 }
 
 /// Most seed sets one file may ask for.
@@ -525,6 +542,7 @@ impl Pipeline {
                 study: Box::new(study),
                 count: sets.count,
                 claims: sets.claim,
+                curves: sets.curves,
             });
             return Ok(p);
         }
