@@ -223,3 +223,43 @@ fn bad_pipeline_files_name_the_file_and_line() {
     let e = parse_err(&format!("operators = \"no-such-set\"\n{base}"));
     assert!(e.contains("no-such-set"), "{e}");
 }
+
+/// A demonstration stage fits a policy only after the runs something uses
+/// (a learning-curve snapshot, the last run, a run another stage starts
+/// from); the other runs still apply, so the dataset sizes are known.
+#[test]
+fn demonstration_runs_fit_only_the_policies_that_are_used() {
+    let tmp = TempDir::new("demo-fits");
+    let text = tiny_text()
+        .replace(
+            "improvement = \"demonstration\"\nruns = 1\n",
+            "improvement = \"demonstration\"\nruns = 4\nsnapshot_every = 3\n",
+        )
+        .replace(
+            "[[stage]]\nname = \"test\"",
+            "[[stage]]\nname = \"hybrid\"\nkind = \"practice\"\ninputs = [\"base\"]\n\
+             improvement = \"feedback\"\nstart_from = \"more\"\nstart_run = 1\nruns = 2\n\
+             practice_seed = 7\nfirst_episode = 300\n\n[[stage]]\nname = \"test\"",
+        );
+    assert!(text.contains("runs = 4") && text.contains("name = \"hybrid\""));
+    let s = run(&tmp.0, &text);
+    let more = tmp.0.join("out/more");
+    for (run, fitted) in [(1, true), (2, false), (3, true), (4, true)] {
+        let dir = more.join(format!("run-{run:03}"));
+        assert!(dir.join("train.parquet").exists(), "run {run} applies");
+        assert_eq!(dir.join("policy.lfdb").exists(), fitted, "run {run}");
+        assert_eq!(dir.join("fit.json").exists(), fitted, "run {run}");
+    }
+    let runs = &s.outputs["more"].runs;
+    assert_eq!(runs[1].bundle, "", "no policy is kept after run 2");
+    assert!(runs[1].points > runs[0].points && runs[2].points > runs[1].points);
+    assert_eq!(runs[3].bundle, "more/run-004/policy.lfdb");
+    // The snapshot after run 3 and the final policy are kept; the hybrid
+    // started from run 1's policy.
+    let snaps: Vec<usize> = s.outputs["more"].snapshots.iter().map(|x| x.run).collect();
+    assert_eq!(snaps, vec![0, 3, 4]);
+    assert_eq!(
+        s.outputs["hybrid"].runs[0].bundle,
+        "more/run-001/policy.lfdb"
+    );
+}

@@ -8,6 +8,15 @@
 //! annotation file, and `apply`, `fit` and `export` make the next bundle.
 //! The practice stages never see the test seed; the evaluate stage only
 //! reads bundles.
+//!
+//! A demonstration run of a practice stage applies its data (so every run's
+//! dataset size is known) but fits and exports a policy only where one is
+//! used: after a run whose policy a learning curve keeps
+//! (`snapshot_every`), after the last run, and after a run another stage
+//! starts from. Nothing executes the others, and a policy depends only on
+//! its data, so every kept policy is the same bytes as with a fit after
+//! every run. Feedback runs fit after every changed run: the next run
+//! executes that policy.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -99,6 +108,9 @@ struct Recipe {
 /// What every run of a practice stage shares.
 struct PracticeStage<'a> {
     name: &'a str,
+    /// Runs (1-based counts) after which the stage's policy is used: kept
+    /// for a learning curve, the last, or where another stage starts from.
+    policy_needed_after: std::collections::BTreeSet<usize>,
     improvement: Improvement,
     teacher: &'a DemonstrationTeacherConfig,
     advisor: &'a (FeedbackTeacher, u64),
@@ -478,6 +490,25 @@ impl Runner<'_> {
         annotations: &[PathBuf],
         recipe: Recipe,
     ) -> Result<(PathBuf, PathBuf, u64), Error> {
+        let (train, bundle, points) =
+            self.train_steps(stage, id, dir, datasets, annotations, recipe, true)?;
+        let bundle = bundle.ok_or_else(|| Error::Sim("internal: no bundle was made".into()))?;
+        Ok((train, bundle, points))
+    }
+
+    /// apply, and with `with_policy` fit and export, into `dir`; returns
+    /// the training set, the bundle (with `with_policy`) and the points.
+    #[allow(clippy::too_many_arguments)]
+    fn train_steps(
+        &self,
+        stage: &str,
+        id: &str,
+        dir: &Path,
+        datasets: &[PathBuf],
+        annotations: &[PathBuf],
+        recipe: Recipe,
+        with_policy: bool,
+    ) -> Result<(PathBuf, Option<PathBuf>, u64), Error> {
         let policy = recipe.policy;
         let train = dir.join("train.parquet");
         let fit_path = dir.join("fit.json");
@@ -525,6 +556,10 @@ impl Runner<'_> {
                 Ok(vec![train.clone()])
             },
         )?;
+        if !with_policy {
+            let points = TrainingSet::read(&train)?.manifest.rows;
+            return Ok((train, None, points));
+        }
         self.step(
             stage,
             &Step {
@@ -560,7 +595,7 @@ impl Runner<'_> {
             },
         )?;
         let points = TrainingSet::read(&train)?.manifest.rows;
-        Ok((train, bundle, points))
+        Ok((train, Some(bundle), points))
     }
 
     fn practice(&self, stage: &StageSpec) -> Result<StageOutput, Error> {
@@ -616,8 +651,23 @@ impl Runner<'_> {
         if let Some(t) = takeover_as_demonstration {
             st.recipe.takeover_as_demonstration = *t;
         }
+        let mut policy_needed_after: std::collections::BTreeSet<usize> = (1..=*runs)
+            .filter(|k| k % snapshot_every == 0 || k == runs)
+            .collect();
+        for other in &self.pipeline.stages {
+            if let StageSpec::Practice {
+                start_from: Some(from),
+                start_run,
+                ..
+            } = other
+                && from == name
+            {
+                policy_needed_after.insert(*start_run);
+            }
+        }
         let practice = PracticeStage {
             name,
+            policy_needed_after,
             improvement: *improvement,
             teacher: &teacher,
             advisor: &advisor,
@@ -799,17 +849,43 @@ impl Runner<'_> {
                 }
             }
         };
+        // A demonstration run's policy is made only where something uses it
+        // (module documentation); an execution's always is (the next run
+        // executes it).
+        let with_policy =
+            p.improvement == Improvement::Feedback || p.policy_needed_after.contains(&(r + 1));
+        let mut kept = true;
         if changed {
-            let (t, b, points) =
-                self.train(name, &id, &dir, &st.datasets, &st.annotations, st.recipe)?;
+            let (t, b, points) = self.train_steps(
+                name,
+                &id,
+                &dir,
+                &st.datasets,
+                &st.annotations,
+                st.recipe,
+                with_policy,
+            )?;
             st.training_set = Some(t);
-            st.bundle = b;
             st.points = points;
+            match b {
+                Some(b) => st.bundle = b,
+                None => {
+                    kept = false;
+                    for what in ["fit", "export"] {
+                        self.progress
+                            .step(name, &format!("{id}/{what} (no policy needed)"), false);
+                    }
+                }
+            }
         }
         run.points = st.points;
         run.datasets = st.datasets.len();
         run.annotations = st.annotations.len();
-        run.bundle = rel(self.out(), &st.bundle);
+        run.bundle = if kept {
+            rel(self.out(), &st.bundle)
+        } else {
+            String::new()
+        };
         Ok(run)
     }
 
