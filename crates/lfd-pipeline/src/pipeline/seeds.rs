@@ -8,8 +8,8 @@
 //! and so the teachers and plant noise of every run, test goals) by
 //! `derive_seed(s, "seed-set", k)` ([`Pipeline::seed_set`]). Each seed set
 //! runs into `OUT/seed-KK/` exactly as `lfd pipeline run STUDY --out-dir
-//! OUT/seed-KK` would, with one thread; up to the file's `threads` seed sets
-//! run at once.
+//! OUT/seed-KK` would; up to the file's `threads` seed sets run at once,
+//! each with the study's own `threads`.
 //!
 //! `--shard I/N` runs the seed sets `k` with `k mod N = I - 1` only, so N
 //! jobs of a batch scheduler share the work; [`report_seed_sets`] (`lfd

@@ -551,11 +551,11 @@ impl Pipeline {
     }
 
     /// Seed set `k` of a study: the same stages with every seed replaced
-    /// (set 0 is the study itself), run with one thread (seed sets run side
-    /// by side instead).
+    /// (set 0 is the study itself). It keeps the study's threads: with seed
+    /// sets side by side the cores are oversubscribed, which costs little,
+    /// and the last seed sets of a run still use every core.
     pub fn seed_set(&self, k: usize) -> Self {
         let mut p = self.clone();
-        p.threads = 1;
         p.seed_sets = None;
         if k == 0 {
             return p;
