@@ -444,7 +444,13 @@ fn lfd_run_on_vcan_caps_commands_and_holds_on_bus_off() {
                     errors += 1;
                 } else if value["event"] == "inputs_stale" && value["reason"] == "bus_error" {
                     bus_error_holds += 1;
-                } else if value["reason"] == "bus_error" && value["mode"] == "hold" {
+                } else if channel == "/policy/step"
+                    && value["mode"] == "hold"
+                    && (value["reason"] == "bus_error" || bus_error_holds > 0)
+                {
+                    // A hold step after the bus-off: its reason is bus_error,
+                    // or the reason of a hold already running when the
+                    // bus-off came (a status gap in a loaded VM).
                     held_steps += 1;
                 }
             }

@@ -177,6 +177,8 @@ fn read_run_log(path: &Path) -> RunLog {
             } => match channel.as_str() {
                 "/policy/step" => c.steps.push((time_ns, value)),
                 "/run/event" => c.events.push((time_ns, value)),
+                // Derived from the records above (lfd-log's foxglove tests).
+                other if lfd_log::foxglove::is_foxglove_topic(other) => {}
                 other => panic!("unexpected channel {other}"),
             },
             LogRecord::Episode { ev, .. } => c.episodes.push(ev),
