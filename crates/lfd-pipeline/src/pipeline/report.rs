@@ -365,7 +365,9 @@ fn wilson_percent(k: usize, n: usize) -> (f64, f64) {
     )
 }
 
-fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
+/// A stage's label in a report: a reference controller's description, the
+/// thesis table's label, or the stage name.
+pub(crate) fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
     if let Some(r) = stage
         .strip_prefix("reference:")
         .and_then(|n| n.parse::<lfd_world::ReferencePolicy>().ok())

@@ -312,15 +312,8 @@ pub fn report_seed_sets(pipeline: &Pipeline, out_dir: Option<&Path>) -> Result<P
 }
 
 fn label(sets: &SeedSets, stage: &str) -> String {
-    if let Some(r) = stage
-        .strip_prefix("reference:")
-        .and_then(|n| n.parse::<lfd_world::ReferencePolicy>().ok())
-    {
-        return format!("Reference: {}", r.description());
-    }
-    thesis_of(sets)
-        .and_then(|t| t.labels.get(stage).cloned())
-        .unwrap_or_else(|| stage.to_owned())
+    let none = super::spec::ThesisFigures::default();
+    super::report::label_of(thesis_of(sets).unwrap_or(&none), stage)
 }
 
 fn thesis_of(sets: &SeedSets) -> Option<&super::spec::ThesisFigures> {
