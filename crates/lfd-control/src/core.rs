@@ -514,6 +514,10 @@ struct Hold {
     reason: HoldReason,
     since_ns: u64,
     good_run: u32,
+    /// Whether a hold step (a zero command) has gone out: cycles count
+    /// toward the resume only after one has, so a hold always reaches the
+    /// robot, however many fresh cycles were queued behind its cause.
+    stepped: bool,
 }
 
 /// The sans-io control core. Feed it every received frame
@@ -534,7 +538,8 @@ struct Hold {
 ///    (and ends the episode after the first-status timeout); the last
 ///    complete cycle older than the status timeout holds it (event). A hold
 ///    sends zero and ends after [`ControlConfig::resume_after_cycles`]
-///    consecutive complete, gap-free cycles (event).
+///    consecutive complete, gap-free cycles (event), counted from its first
+///    step: every hold sends at least one zero command.
 /// 3. A takeover ([`crate::TeacherRequest::TakeOver`], see
 ///    [`crate::teacher`]): the first step after the request sends the zero
 ///    command and the [`crate::RuntimeNotice::TakenOver`] notice (event
@@ -807,6 +812,7 @@ impl<P: Predictor> ControlCore<P> {
                     reason,
                     since_ns: last_status_ns.unwrap_or(self.start_ns),
                     good_run: 0,
+                    stepped: false,
                 });
                 self.stats.stale_events += 1;
                 events.push(CoreEvent::InputsStale {
@@ -885,7 +891,7 @@ impl<P: Predictor> ControlCore<P> {
             let was_holding = self.hold.is_some();
             self.start_hold(HoldReason::DroppedCycles, gap, &mut out.events);
             out.urgent |= !was_holding && self.ended.is_none();
-        } else if let Some(h) = self.hold.as_mut() {
+        } else if let Some(h) = self.hold.as_mut().filter(|h| h.stepped) {
             h.good_run += 1;
             if h.good_run >= self.setup.config.resume_after_cycles {
                 let held_ns = cycle.end_time_ns.saturating_sub(h.since_ns);
@@ -993,6 +999,9 @@ impl<P: Predictor> ControlCore<P> {
             (reason, _) => {
                 // Stale or missing status says nothing about rest.
                 self.still_run = 0;
+                if let Some(h) = self.hold.as_mut() {
+                    h.stepped = true;
+                }
                 draft.mode = StepMode::Hold;
                 draft.reason = reason.map(|r| r.as_str().to_owned());
                 return self.finish(draft, events);

@@ -677,3 +677,45 @@ fn a_bus_error_holds_with_an_event_and_resumes_after_fresh_cycles() {
     );
     assert_eq!(core.tick(t + 100 * MS, 0).record.mode, StepMode::Drive);
 }
+
+/// A hold always reaches the robot: fresh cycles queued behind a bus-off
+/// (a runtime that lagged drains them before its next step) do not end the
+/// hold before one zero command has gone out; they count from that step.
+/// (The vcan bus-off test saw no hold step when the runtime lagged 30 ms.)
+#[test]
+fn a_hold_sends_a_zero_command_before_queued_fresh_cycles_can_end_it() {
+    let mut core =
+        setup(far_goal(), ControlConfig::default()).start(Constant(vec![0.5, 0.0]), T0_NS);
+    let mut servo = 0;
+    run_at_rest(&mut core, T0_NS, 1_000 * MS, &mut servo);
+    let t = T0_NS + 1_000 * MS;
+    core.on_bus_error();
+    let resume = u64::from(ControlConfig::default().resume_after_cycles);
+    for k in 0..2 * resume {
+        let (_, events) = feed_cycle(&mut core, t + (k + 1) * 10 * MS, &CycleSpec::at_rest(servo));
+        servo = servo.wrapping_add(1);
+        assert!(events.is_empty(), "{events:?}");
+    }
+    assert_eq!(core.holding(), Some(HoldReason::BusError), "still held");
+    let t_step = t + (2 * resume + 1) * 10 * MS;
+    let held = core.tick(t_step, 0);
+    assert_eq!(held.record.mode, StepMode::Hold);
+    assert_eq!(held.frame.data, [0; 8]);
+    let mut events = Vec::new();
+    for k in 0..resume {
+        events.extend(
+            feed_cycle(
+                &mut core,
+                t_step + (k + 1) * 10 * MS,
+                &CycleSpec::at_rest(servo),
+            )
+            .1,
+        );
+        servo = servo.wrapping_add(1);
+    }
+    assert_eq!(core.holding(), None);
+    assert!(
+        matches!(events.as_slice(), [CoreEvent::InputsFresh { .. }]),
+        "{events:?}"
+    );
+}
