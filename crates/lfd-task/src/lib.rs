@@ -12,9 +12,11 @@
 //! with a different observation than it was fitted on.
 //!
 //! Implemented: spatial positioning (thesis 5.3), with and without the
-//! current-action augmentation of thesis 4.2.3, and trajectory following
-//! (thesis 5.2). Ball interception and the racetracks fit the same interface:
-//! their inputs travel in [`RobotState::sensors`] and [`RobotState::previous`].
+//! current-action augmentation of thesis 4.2.3, trajectory following
+//! (thesis 5.2), and ball interception (thesis 3.2, [`BallInterception`],
+//! with its world's kinematics in [`ball::kinematics`]), whose inputs travel
+//! in [`RobotState::sensors`] and [`RobotState::previous`]. The racetracks
+//! fit the same interface.
 //!
 //! This crate does no I/O, reads no clock, starts no thread and never panics
 //! on input: a non-finite state or a missing goal is an [`Error`].
@@ -22,6 +24,7 @@
 #![forbid(unsafe_code)]
 
 mod angle;
+pub mod ball;
 mod path;
 mod positioning;
 mod spec;
@@ -29,6 +32,7 @@ mod state;
 mod trajectory;
 
 pub use angle::{angle_difference, wrap_angle};
+pub use ball::BallInterception;
 pub use path::Trajectory;
 pub use positioning::{
     POSITIONING_HEADING_TOLERANCE_RAD, POSITIONING_POSITION_TOLERANCE_M, Positioning,
@@ -118,10 +122,11 @@ pub trait Task: std::fmt::Debug + Send + Sync {
 }
 
 /// Names accepted by [`task_by_name`].
-pub const TASK_NAMES: [&str; 3] = [
+pub const TASK_NAMES: [&str; 4] = [
     Positioning::NAME,
     Positioning::NAME_WITH_ACTION,
     TrajectoryFollowing::NAME,
+    BallInterception::NAME,
 ];
 
 /// The task with this name, at the version this build implements.
@@ -130,6 +135,7 @@ pub fn task_by_name(name: &str) -> Result<Box<dyn Task>, Error> {
         Positioning::NAME => Ok(Box::new(Positioning::new())),
         Positioning::NAME_WITH_ACTION => Ok(Box::new(Positioning::with_current_action())),
         TrajectoryFollowing::NAME => Ok(Box::new(TrajectoryFollowing::new())),
+        BallInterception::NAME => Ok(Box::new(BallInterception::new())),
         _ => Err(Error::UnknownTask {
             name: name.to_owned(),
             known: TASK_NAMES.join(", "),

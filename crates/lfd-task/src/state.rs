@@ -3,6 +3,7 @@
 use nalgebra::{Isometry2, Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
+use crate::ball::kinematics::Ball;
 use crate::path::Trajectory;
 
 /// The robot as the observation function sees it at one control step.
@@ -89,6 +90,10 @@ pub struct TaskContext {
     pub world_from_goal: Option<Isometry2<f64>>,
     /// Reference path in the world frame (trajectory following).
     pub trajectory: Option<Trajectory>,
+    /// The ball at the first step of the execution (ball interception): its
+    /// metrics replay the ball's motion from it, since a trace step holds
+    /// only the robot.
+    pub ball: Option<Ball>,
 }
 
 impl TaskContext {
@@ -114,6 +119,14 @@ impl TaskContext {
     pub fn trajectory(trajectory: Trajectory) -> Self {
         Self {
             trajectory: Some(trajectory),
+            ..Self::default()
+        }
+    }
+
+    /// The ball at the first step of a ball-interception execution.
+    pub fn ball(ball: Ball) -> Self {
+        Self {
+            ball: Some(ball),
             ..Self::default()
         }
     }
