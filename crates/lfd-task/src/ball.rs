@@ -5,11 +5,12 @@
 //! The observation reads the ball's position from [`Sensors::ball_world`]
 //! now and in [`RobotState::previous`] (one step earlier); the world's
 //! kinematics, bounds and the interception test on the swept distance are
-//! in [`kinematics`] and re-exported from the crate root.
+//! in [`kinematics`], the hand-written demonstration teacher in [`teacher`].
 //!
 //! [`Sensors::ball_world`]: crate::Sensors::ball_world
 
 pub mod kinematics;
+pub mod teacher;
 
 use nalgebra::Point2;
 

@@ -11,7 +11,9 @@
 
 use nalgebra::{Point2, Vector2};
 
+use crate::angle::wrap_angle;
 use crate::spec::CONTROL_PERIOD_S;
+use crate::state::RobotState;
 use crate::{Error, check_finite};
 
 const TASK: &str = "ball-interception";
@@ -262,10 +264,88 @@ pub fn step_outcome(
     Ok((outcome, approach))
 }
 
+/// The robot of the ball-interception world: a differential drive whose
+/// low-level controller takes speed commands (thesis line 625), here driven
+/// by the task's action, a change of speed per step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveState {
+    /// World x, m.
+    pub x_m: f64,
+    /// World y, m.
+    pub y_m: f64,
+    /// Heading in the world frame, rad.
+    pub theta_rad: f64,
+    /// Translational speed, m/s.
+    pub v_mps: f64,
+    /// Rotational speed, rad/s.
+    pub omega_radps: f64,
+}
+
+impl DriveState {
+    /// A robot state; every value must be finite.
+    pub fn new(
+        x_m: f64,
+        y_m: f64,
+        theta_rad: f64,
+        v_mps: f64,
+        omega_radps: f64,
+    ) -> Result<Self, Error> {
+        Ok(Self {
+            x_m: check_finite(TASK, "drive.x_m", x_m)?,
+            y_m: check_finite(TASK, "drive.y_m", y_m)?,
+            theta_rad: check_finite(TASK, "drive.theta_rad", theta_rad)?,
+            v_mps: check_finite(TASK, "drive.v_mps", v_mps)?,
+            omega_radps: check_finite(TASK, "drive.omega_radps", omega_radps)?,
+        })
+    }
+
+    /// Position in the world frame, m.
+    pub fn position_world(&self) -> Point2<f64> {
+        Point2::new(self.x_m, self.y_m)
+    }
+
+    /// The state as a task sees it (no history, no sensors).
+    pub fn robot_state(&self) -> RobotState {
+        RobotState::from_pose(
+            self.x_m,
+            self.y_m,
+            self.theta_rad,
+            self.v_mps,
+            self.omega_radps,
+        )
+    }
+
+    /// One control step of [`CONTROL_PERIOD_S`] under the action `(dv,
+    /// domega)` (thesis Eq. 3.2, lines 627-631, and the bounds of line
+    /// 640). The changes are first clamped to the acceleration bounds times
+    /// the step (`|dv| <= 3 dt`, `|domega| <= 7 dt`), the new speeds to
+    /// `v in [0, 2] m/s` and `omega in [-3, 3] rad/s`; the robot then moves
+    /// at the new speeds from its current heading, `x += v cos(theta) dt`,
+    /// `y += v sin(theta) dt`, `theta += omega dt` (wrapped to (-pi, pi]).
+    /// A non-finite action is an error.
+    pub fn step(&self, dv_mps: f64, domega_radps: f64) -> Result<Self, Error> {
+        let dv_max = DV_MAX_MPS2 * CONTROL_PERIOD_S;
+        let domega_max = DOMEGA_MAX_RADPS2 * CONTROL_PERIOD_S;
+        let dv = check_finite(TASK, "action.dv", dv_mps)?.clamp(-dv_max, dv_max);
+        let domega =
+            check_finite(TASK, "action.domega", domega_radps)?.clamp(-domega_max, domega_max);
+        let v = (self.v_mps + dv).clamp(V_MIN_MPS, V_MAX_MPS);
+        let omega = (self.omega_radps + domega).clamp(-OMEGA_MAX_RADPS, OMEGA_MAX_RADPS);
+        Ok(Self {
+            x_m: self.x_m + v * self.theta_rad.cos() * CONTROL_PERIOD_S,
+            y_m: self.y_m + v * self.theta_rad.sin() * CONTROL_PERIOD_S,
+            theta_rad: wrap_angle(self.theta_rad + omega * CONTROL_PERIOD_S),
+            v_mps: v,
+            omega_radps: omega,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+    use std::f64::consts::FRAC_PI_2;
 
     fn p(x: f64, y: f64) -> Point2<f64> {
         Point2::new(x, y)
@@ -416,6 +496,39 @@ mod tests {
         assert_eq!(hi.velocity_world_mps, Vector2::new(0.0, 0.0));
     }
 
+    #[test]
+    fn drive_step_follows_eq_3_2_within_the_bounds() {
+        let dt = CONTROL_PERIOD_S;
+        let start = DriveState::new(1.0, 1.0, 0.0, 1.0, 0.0).expect("finite");
+        // Within the bounds: speeds change by the action, then the robot moves.
+        let next = start.step(0.05, 0.1).expect("finite");
+        assert!((next.v_mps - 1.05).abs() < 1e-15);
+        assert!((next.omega_radps - 0.1).abs() < 1e-15);
+        assert!((next.x_m - (1.0 + 1.05 * dt)).abs() < 1e-15);
+        assert_eq!(next.y_m, 1.0);
+        assert!((next.theta_rad - 0.1 * dt).abs() < 1e-15);
+        // Changes beyond the accelerations are clamped to 3 dt and 7 dt.
+        let next = start.step(10.0, -10.0).expect("finite");
+        assert!((next.v_mps - (1.0 + 3.0 * dt)).abs() < 1e-15);
+        assert!((next.omega_radps + 7.0 * dt).abs() < 1e-15);
+        // Speeds stay within [0, 2] and [-3, 3].
+        let fast = DriveState::new(1.0, 1.0, FRAC_PI_2, 1.99, 2.99).expect("finite");
+        let next = fast.step(0.1, 0.2).expect("finite");
+        assert_eq!((next.v_mps, next.omega_radps), (2.0, 3.0));
+        assert!((next.y_m - (1.0 + 2.0 * dt)).abs() < 1e-15);
+        let stopped = DriveState::new(1.0, 1.0, 0.0, 0.01, 0.0).expect("finite");
+        let next = stopped.step(-0.1, 0.0).expect("finite");
+        assert_eq!(next.v_mps, 0.0);
+        assert_eq!(next.position_world(), stopped.position_world());
+        // Heading wraps.
+        let turning = DriveState::new(1.0, 1.0, 3.1, 0.0, 3.0).expect("finite");
+        let next = turning.step(0.0, 0.0).expect("finite");
+        assert!((next.theta_rad - (3.1 + 0.1 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
+        assert!(start.step(f64::NAN, 0.0).is_err());
+        assert!(start.step(0.0, f64::INFINITY).is_err());
+        assert!(DriveState::new(0.0, 0.0, f64::NAN, 0.0, 0.0).is_err());
+    }
+
     proptest! {
         #[test]
         fn swept_distance_is_at_most_both_samples_and_never_below_the_true_minimum(
@@ -445,6 +558,26 @@ mod tests {
             let a = closest_approach(r0, r1, b0, b1).map_err(|e| TestCaseError::fail(e.to_string()))?;
             let b = closest_approach(b0, b1, r0, r1).map_err(|e| TestCaseError::fail(e.to_string()))?;
             prop_assert!((a.distance_m - b.distance_m).abs() < 1e-9);
+        }
+
+        #[test]
+        fn drive_step_always_holds_the_speed_and_acceleration_bounds(
+            v in -1.0f64..3.0, omega in -4.0f64..4.0, th in -4.0f64..4.0,
+            dv in -5.0f64..5.0, domega in -5.0f64..5.0,
+        ) {
+            let start = DriveState::new(2.0, 2.0, th, v, omega).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let next = start.step(dv, domega).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            prop_assert!((V_MIN_MPS..=V_MAX_MPS).contains(&next.v_mps));
+            prop_assert!(next.omega_radps.abs() <= OMEGA_MAX_RADPS);
+            let dt = CONTROL_PERIOD_S;
+            if (V_MIN_MPS..=V_MAX_MPS).contains(&v) {
+                prop_assert!((next.v_mps - v).abs() <= DV_MAX_MPS2 * dt + 1e-12);
+            }
+            if omega.abs() <= OMEGA_MAX_RADPS {
+                prop_assert!((next.omega_radps - omega).abs() <= DOMEGA_MAX_RADPS2 * dt + 1e-12);
+            }
+            let moved = (next.position_world() - start.position_world()).norm();
+            prop_assert!((moved - next.v_mps * dt).abs() < 1e-12);
         }
     }
 }
