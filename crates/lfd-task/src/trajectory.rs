@@ -55,6 +55,12 @@ impl TrajectoryFollowing {
     /// a stop while still turning, do not count, short enough that a turn
     /// of a few tens of degrees at the teacher's rates does.
     pub const POINT_TURN_MIN_STEPS: usize = 10;
+    /// Up to this many steps that do not turn on the spot inside a run do
+    /// not end it (1/15 s at 30 Hz): the measured yaw rate is noisy (the
+    /// RMP's 0x402 rate, and the simulator's noise on it), and one reading
+    /// below the turn threshold in the middle of a turn does not make two
+    /// turns of it.
+    pub const POINT_TURN_MAX_GAP_STEPS: usize = 2;
 
     /// Precision as the study defines it: "the mean-squared Euclidean
     /// distance to this path" (thesis line 1065), m^2, over every step of
@@ -93,29 +99,38 @@ impl TrajectoryFollowing {
             && step.omega_radps.abs() > Self::POINT_TURN_MIN_TURN_RADPS
     }
 
-    /// The point turns of a trace: maximal runs of consecutive steps that
-    /// turn on the spot ([`Self::turns_on_the_spot`]), at least
-    /// [`Self::POINT_TURN_MIN_STEPS`] long, as step index ranges
-    /// `start..end` into `trace`.
+    /// The point turns of a trace: maximal runs of steps that turn on the
+    /// spot ([`Self::turns_on_the_spot`]), at least
+    /// [`Self::POINT_TURN_MIN_STEPS`] long from their first to their last
+    /// such step, as step index ranges `start..end` into `trace`. Gaps of at
+    /// most [`Self::POINT_TURN_MAX_GAP_STEPS`] steps inside a run do not
+    /// break it.
     pub fn point_turn_spans(trace: &[TraceStep]) -> Vec<std::ops::Range<usize>> {
         let mut spans = Vec::new();
-        let mut start = None;
-        for (i, step) in trace.iter().enumerate() {
-            match (Self::turns_on_the_spot(step), start) {
-                (true, None) => start = Some(i),
-                (false, Some(s)) => {
-                    if i - s >= Self::POINT_TURN_MIN_STEPS {
-                        spans.push(s..i);
-                    }
-                    start = None;
-                }
-                _ => {}
+        // (first, last) on-the-spot step of the current run.
+        let mut run: Option<(usize, usize)> = None;
+        let close = |first: usize, last: usize, spans: &mut Vec<std::ops::Range<usize>>| {
+            if last + 1 - first >= Self::POINT_TURN_MIN_STEPS {
+                spans.push(first..last + 1);
             }
+        };
+        for (i, step) in trace.iter().enumerate() {
+            if !Self::turns_on_the_spot(step) {
+                continue;
+            }
+            run = match run {
+                Some((first, last)) if i - last - 1 <= Self::POINT_TURN_MAX_GAP_STEPS => {
+                    Some((first, i))
+                }
+                Some((first, last)) => {
+                    close(first, last, &mut spans);
+                    Some((i, i))
+                }
+                None => Some((i, i)),
+            };
         }
-        if let Some(s) = start
-            && trace.len() - s >= Self::POINT_TURN_MIN_STEPS
-        {
-            spans.push(s..trace.len());
+        if let Some((first, last)) = run {
+            close(first, last, &mut spans);
         }
         spans
     }
@@ -390,9 +405,28 @@ mod tests {
             (min - 1, 0.0, -1.0),
         ]);
         assert_eq!(TrajectoryFollowing::point_turns(&none), 0);
-        // A run broken by one driving step is two runs, each counted if long.
-        let broken = speeds(&[(min, 0.0, 0.5), (1, 0.3, 0.5), (min, 0.0, 0.5)]);
+        // A gap of up to two steps (a noisy reading) does not break a run;
+        // three do, and each part counts if it is long enough.
+        let gap = TrajectoryFollowing::POINT_TURN_MAX_GAP_STEPS;
+        let noisy = speeds(&[(min / 2, 0.0, 0.5), (gap, 0.0, 0.05), (min / 2, 0.0, 0.5)]);
+        assert_eq!(
+            TrajectoryFollowing::point_turn_spans(&noisy),
+            vec![0..min + gap]
+        );
+        let broken = speeds(&[(min, 0.0, 0.5), (gap + 1, 0.3, 0.5), (min, 0.0, 0.5)]);
         assert_eq!(TrajectoryFollowing::point_turns(&broken), 2);
+        let halves = speeds(&[
+            (min / 2, 0.0, 0.5),
+            (gap + 1, 0.3, 0.5),
+            (min / 2, 0.0, 0.5),
+        ]);
+        assert_eq!(TrajectoryFollowing::point_turns(&halves), 0);
+        // A trailing gap is not part of the span.
+        let trailing = speeds(&[(min, 0.0, 0.5), (1, 0.0, 0.0)]);
+        assert_eq!(
+            TrajectoryFollowing::point_turn_spans(&trailing),
+            vec![0..min]
+        );
         // NaN speeds never turn on the spot.
         let nan = speeds(&[(2 * min, f64::NAN, 1.0), (2 * min, 0.0, f64::NAN)]);
         assert_eq!(TrajectoryFollowing::point_turns(&nan), 0);
