@@ -5,11 +5,14 @@
 //! The observation reads the ball's position from [`Sensors::ball_world`]
 //! now and in [`RobotState::previous`] (one step earlier); the world's
 //! kinematics, bounds and the interception test on the swept distance are
-//! in [`kinematics`], the hand-written demonstration teacher in [`teacher`].
+//! in [`kinematics`], the hand-written demonstration teacher in [`teacher`],
+//! and the study's success and execution-time figures over many executions
+//! (Tables 3.1 and 3.2) in [`summary`].
 //!
 //! [`Sensors::ball_world`]: crate::Sensors::ball_world
 
 pub mod kinematics;
+pub mod summary;
 pub mod teacher;
 
 use nalgebra::Point2;
