@@ -7,7 +7,7 @@
 //!
 //! Each subcommand group lives in its own module with its own clap `Args`
 //! and a `run` function; adding one (convert, fit, export, apply, eval,
-//! review, pipeline) means a module, a variant of [`Command`] and a match
+//! review, pipeline, track) means a module, a variant of [`Command`] and a match
 //! arm in [`run`]. This crate never panics on input and holds no logic that
 //! a library crate should own: it parses, calls, prints. Reports are
 //! printed through [`stdout`] (a closed pipe ends the command quietly);
@@ -28,6 +28,7 @@ pub mod pipeline;
 pub mod profile;
 pub mod review;
 pub mod stdout;
+pub mod track;
 
 use std::process::ExitCode;
 
@@ -118,6 +119,8 @@ pub enum Command {
     Pipeline(pipeline::PipelineArgs),
     /// Serve the review page for an execution: select segments, give feedback.
     Review(review::ReviewArgs),
+    /// Track files: check them, generate new ones from a seed.
+    Track(track::TrackArgs),
 }
 
 impl Cli {
@@ -142,6 +145,10 @@ impl Cli {
             Command::Eval(args) => args.json,
             Command::Dwl(args) => match &args.command {
                 dwl::DwlCommand::Update { json, .. } => *json,
+            },
+            Command::Track(args) => match &args.command {
+                track::TrackCommand::Check { json, .. }
+                | track::TrackCommand::Generate { json, .. } => *json,
             },
             Command::Pipeline(_) | Command::Review(_) => false,
         }
@@ -205,5 +212,6 @@ pub fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Dwl(args) => dwl::run(args),
         Command::Pipeline(args) => pipeline::run(args),
         Command::Review(args) => review::run(args),
+        Command::Track(args) => track::run(args),
     }
 }

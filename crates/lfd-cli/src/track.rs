@@ -1,0 +1,165 @@
+//! `lfd track`: check track files and generate new ones.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use lfd_track::{GenerateOptions, THESIS_ROBOT_RADIUS_M, Track};
+use serde::Serialize;
+
+use crate::Exit;
+
+/// Track files (tracks/*.toml): check them, generate new ones.
+#[derive(Debug, Args)]
+pub struct TrackArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: TrackCommand,
+}
+
+/// `lfd track` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum TrackCommand {
+    /// Check track files: parse, geometry (no folds, crossings or overlaps)
+    /// and room for the robot; print length and width.
+    #[command(after_help = "Example:\n  lfd track check tracks/*.toml --json\n\n\
+The robot radius defaults to the thesis's 0.3 m (line 1426): a track must be wider than the robot.")]
+    Check {
+        /// Track files.
+        #[arg(value_name = "FILE", required = true)]
+        files: Vec<PathBuf>,
+        /// Radius of the robot that must fit between the borders, m.
+        #[arg(long, value_name = "M", default_value_t = THESIS_ROBOT_RADIUS_M)]
+        robot_radius_m: f64,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Generate an open track from a seed (the same seed and options give
+    /// the same file).
+    #[command(
+        after_help = "Example:\n  lfd track generate --seed 7 --out tracks/generated-7.toml\n\n\
+Straights of 1-3 m and arcs of 1.2-3 m radius turning 30-120 degrees either way are drawn from a \
+ChaCha8 stream of the seed; a piece that would fold, cross or overlap the track is drawn again. \
+The file is written atomically and never replaces an existing track: choose a new name."
+    )]
+    Generate {
+        /// Seed of the track.
+        #[arg(long, value_name = "N")]
+        seed: u64,
+        /// Centreline length, m (1 to 1000).
+        #[arg(long, value_name = "M", default_value_t = GenerateOptions::default().length_m)]
+        length_m: f64,
+        /// Border-to-border width, m.
+        #[arg(long, value_name = "M", default_value_t = GenerateOptions::default().width_m)]
+        width_m: f64,
+        /// The file to write (refused if it exists).
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// One track's facts, as printed.
+#[derive(Debug, Serialize)]
+struct TrackFacts {
+    file: String,
+    name: String,
+    closed: bool,
+    width_m: f64,
+    length_m: f64,
+    points: usize,
+}
+
+impl TrackFacts {
+    fn of(file: &Path, t: &Track) -> Self {
+        Self {
+            file: file.display().to_string(),
+            name: t.name().to_owned(),
+            closed: t.closed(),
+            width_m: t.width_m(),
+            length_m: t.length_m(),
+            points: t.centreline_m().len(),
+        }
+    }
+
+    fn line(&self) -> String {
+        format!(
+            "{}: track `{}`, {} {:.2} m long, {} m wide, {} points\n",
+            self.file,
+            self.name,
+            if self.closed { "closed," } else { "open," },
+            self.length_m,
+            self.width_m,
+            self.points
+        )
+    }
+}
+
+/// Reads and checks one track file.
+pub fn read_track(path: &Path, robot_radius_m: f64) -> anyhow::Result<Track> {
+    let text = lfd_fs::read_text_bounded(path, lfd_fs::TEXT_INPUT_LIMIT_BYTES)
+        .context("reading track file")?;
+    let name = path.display().to_string();
+    let track = Track::parse(&name, &text)?;
+    track.check_robot(&name, robot_radius_m)?;
+    Ok(track)
+}
+
+/// Runs `lfd track`.
+pub fn run(args: TrackArgs) -> anyhow::Result<Exit> {
+    match args.command {
+        TrackCommand::Check {
+            files,
+            robot_radius_m,
+            json,
+        } => {
+            let mut facts = Vec::with_capacity(files.len());
+            for f in &files {
+                facts.push(TrackFacts::of(f, &read_track(f, robot_radius_m)?));
+            }
+            if json {
+                crate::stdout::print_json(&facts)?;
+            } else {
+                crate::stdout::print(&facts.iter().map(TrackFacts::line).collect::<String>())?;
+            }
+            Ok(Exit::Success)
+        }
+        TrackCommand::Generate {
+            seed,
+            length_m,
+            width_m,
+            out,
+            json,
+        } => {
+            let options = GenerateOptions {
+                length_m,
+                width_m,
+                ..GenerateOptions::default()
+            };
+            if out.symlink_metadata().is_ok() {
+                anyhow::bail!(
+                    "{}: the file exists; `lfd track generate` never replaces a file: \
+                     choose another --out (nothing was written)",
+                    out.display()
+                );
+            }
+            let (_, track) = lfd_track::generate(seed, &options)?;
+            let text = track.to_toml(&format!(
+                "Generated by `lfd track generate --seed {seed} --length-m {length_m} \
+                 --width-m {width_m}` (lfd-track {}).",
+                env!("CARGO_PKG_VERSION")
+            ));
+            lfd_fs::write_new(&out, text.as_bytes())?;
+            let facts = TrackFacts::of(&out, &track);
+            if json {
+                crate::stdout::print_json(&facts)?;
+            } else {
+                crate::stdout::print(&facts.line())?;
+            }
+            Ok(Exit::Success)
+        }
+    }
+}
