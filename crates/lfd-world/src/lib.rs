@@ -18,6 +18,12 @@
 //!   teleop keys; [`FeedbackTeacher`] reviews an execution from a
 //!   [`ReviewView`] (the drawn path, its support colours and the visible
 //!   outcome) and answers with an `lfd-feedback` annotation.
+//! - The trajectory-following study (thesis 5.2): the same world with the
+//!   task `trajectory-following` ([`WorldConfig::trajectory_following`]),
+//!   episodes along a path ([`EpisodeSpec::trajectory_execution`]) that end
+//!   at the path's end ([`TRAJECTORY_EXECUTION_END_RULE`]), the advisor's
+//!   subgoals ([`study_subgoals`]) and the go-to-subgoal
+//!   [`SubgoalTeacher`], which also drives only through teleop keys.
 //! - Goal sets for the positioning study: [`GoalBounds`],
 //!   [`DEMONSTRATION_GOALS`], seeded practice and test sets.
 //!
@@ -35,6 +41,7 @@ mod records;
 mod reference;
 mod simlog;
 pub mod teachers;
+mod trajectory;
 mod world;
 
 pub use files::write_file_atomically;
@@ -56,12 +63,17 @@ pub use teachers::feedback::{
     FeedbackStyle, FeedbackTeacher, FeedbackTeacherConfig, Review, Verdict,
 };
 pub use teachers::review::{ReviewPoint, ReviewView, VisibleOutcome};
+pub use teachers::subgoal::{Subgoal, SubgoalTeacher};
+pub use trajectory::{
+    STUDY_SUBGOAL_COUNT, TRAJECTORY_EXECUTION_END_RULE, TRAJECTORY_EXECUTION_MAX_DURATION_S,
+    format_waypoints, study_subgoals,
+};
 pub use world::{
     ControlError, ControlInput, ControlOutput, Controller, DEFAULT_LOG_EPOCH_NS,
     DEMONSTRATION_MAX_DURATION_S, DemonstrationEnd, END_DELAY_NS, EPISODE_TIME_SPACING_NS,
     EXECUTION_END_RULE, EXECUTION_MAX_DURATION_S, EpisodeEnd, EpisodeLog, EpisodeResult,
     EpisodeSpec, PositioningWorld, SIM_RUNTIME_NAME, WorldConfig, WorldStep, goal_context,
-    selection_seed_for, step_offset_ns,
+    selection_seed_for, step_offset_ns, trajectory_end_goal,
 };
 
 /// What can go wrong in the simulator library.

@@ -41,6 +41,16 @@
 //! Metrics are the task's, at the last step, from the true pose (what a
 //! person measuring the floor would find); the same from odometry are kept
 //! too.
+//!
+//! # Trajectory following
+//!
+//! The same world runs the trajectory-following task (thesis 5.2) when its
+//! task is `trajectory-following` and the episode's spec carries a
+//! trajectory ([`EpisodeSpec::trajectory_demonstration`],
+//! [`EpisodeSpec::trajectory_execution`]): the task context is then the
+//! path, not a goal, and the goal the logs record is the path's end.
+//! Executions end by [`crate::TRAJECTORY_EXECUTION_END_RULE`] (module
+//! `trajectory`).
 
 use std::collections::BTreeMap;
 use std::io::{Cursor, Seek, SeekFrom, Write};
@@ -57,7 +67,10 @@ use lfd_rmp::{
 };
 use lfd_rmp_sim::{CYCLE_NS, FRAME_SPACING_NS, PlantBus, PlantConfig, RmpPlant};
 use lfd_runtime::{BundleFile, RunConfig, RunObserver};
-use lfd_task::{CONTROL_PERIOD_S, RobotState, Task, TaskContext, TaskMetrics, TraceStep};
+use lfd_task::{
+    CONTROL_PERIOD_S, RobotState, Task, TaskContext, TaskMetrics, TraceStep, Trajectory,
+    TrajectoryFollowing,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
@@ -156,6 +169,9 @@ pub struct EpisodeSpec {
     /// Keep the MCAP log (off for quick evaluations: the runtime still
     /// writes one, into a sink that keeps nothing).
     pub record_log: bool,
+    /// The path to follow (trajectory following): when given, the task
+    /// context is this path and `goal` is its end. `None` for positioning.
+    pub trajectory: Option<Trajectory>,
 }
 
 impl EpisodeSpec {
@@ -171,6 +187,7 @@ impl EpisodeSpec {
             primitive: None,
             max_duration_s: DEMONSTRATION_MAX_DURATION_S,
             record_log: true,
+            trajectory: None,
         }
     }
 
@@ -186,6 +203,34 @@ impl EpisodeSpec {
             primitive: None,
             max_duration_s: EXECUTION_MAX_DURATION_S,
             record_log: true,
+            trajectory: None,
+        }
+    }
+
+    /// A demonstration by `teacher` along `trajectory`, logged. The goal
+    /// recorded is the path's end ([`trajectory_end_goal`]).
+    pub fn trajectory_demonstration(
+        episode_id: u32,
+        trajectory: Trajectory,
+        seed: u64,
+        teacher: &str,
+    ) -> Self {
+        let goal = trajectory_end_goal(&trajectory);
+        Self {
+            trajectory: Some(trajectory),
+            ..Self::demonstration(episode_id, goal, seed, teacher)
+        }
+    }
+
+    /// An execution along `trajectory`, logged, run by the runtime's loop
+    /// and ended by [`crate::TRAJECTORY_EXECUTION_END_RULE`], at most
+    /// [`crate::TRAJECTORY_EXECUTION_MAX_DURATION_S`].
+    pub fn trajectory_execution(episode_id: u32, trajectory: Trajectory, seed: u64) -> Self {
+        let goal = trajectory_end_goal(&trajectory);
+        Self {
+            trajectory: Some(trajectory),
+            max_duration_s: crate::TRAJECTORY_EXECUTION_MAX_DURATION_S,
+            ..Self::execution(episode_id, goal, seed)
         }
     }
 
@@ -195,9 +240,10 @@ impl EpisodeSpec {
         self
     }
 
-    /// The goal as the task's context.
+    /// The task's context: the trajectory if the spec has one, else the
+    /// goal.
     pub fn context(&self) -> TaskContext {
-        goal_context(&self.goal)
+        episode_context(&self.goal, self.trajectory.as_ref())
     }
 
     fn validate(&self) -> Result<(), Error> {
@@ -230,6 +276,28 @@ impl EpisodeSpec {
 /// A goal as a task context.
 pub fn goal_context(goal: &Goal) -> TaskContext {
     TaskContext::goal_pose(goal.x_m, goal.y_m, goal.theta_rad)
+}
+
+/// An episode's task context: the trajectory when there is one, else the
+/// goal.
+fn episode_context(goal: &Goal, trajectory: Option<&Trajectory>) -> TaskContext {
+    match trajectory {
+        Some(t) => TaskContext::trajectory(t.clone()),
+        None => goal_context(goal),
+    }
+}
+
+/// The goal a trajectory episode records (`/episode`, the `lfd` record):
+/// the path's end, heading along its last piece. The trajectory task judges
+/// the end from it when a context has only the goal (a replay, a
+/// conversion), the same way as from the path.
+pub fn trajectory_end_goal(trajectory: &Trajectory) -> Goal {
+    let end = trajectory.end();
+    Goal {
+        x_m: end.x,
+        y_m: end.y,
+        theta_rad: trajectory.end_heading_rad(),
+    }
 }
 
 /// What a controller is given at one control step.
@@ -434,12 +502,14 @@ pub struct EpisodeResult {
     pub cycle_stats: CycleStats,
     /// The log, if one was recorded.
     pub log: Option<EpisodeLog>,
+    /// The path followed (trajectory following), else `None`.
+    pub trajectory: Option<Trajectory>,
 }
 
 impl EpisodeResult {
-    /// The episode's task context (its goal).
+    /// The episode's task context (its trajectory, else its goal).
     pub fn context(&self) -> TaskContext {
-        goal_context(&self.goal)
+        episode_context(&self.goal, self.trajectory.as_ref())
     }
 
     /// Whether the task's success criterion held at the end (true pose).
@@ -651,6 +721,30 @@ impl PositioningWorld {
         Self::new(WorldConfig::positioning())
     }
 
+    /// The world running the trajectory-following task
+    /// ([`WorldConfig::trajectory_following`]).
+    pub fn trajectory_following() -> Result<Self, Error> {
+        Self::new(WorldConfig::trajectory_following())
+    }
+
+    /// Refuses a spec whose context does not fit the world's task: a
+    /// trajectory-following world runs episodes along a trajectory, every
+    /// other task's episodes have none.
+    fn check_context(&self, spec: &EpisodeSpec) -> Result<(), Error> {
+        let follows = self.config.task == TrajectoryFollowing::NAME;
+        match (follows, spec.trajectory.is_some()) {
+            (true, false) => Err(Error::UnsupportedTask {
+                task: self.config.task.clone(),
+                reason: "an episode of this task needs a trajectory (EpisodeSpec::trajectory_*)",
+            }),
+            (false, true) => Err(Error::UnsupportedTask {
+                task: self.config.task.clone(),
+                reason: "the episode has a trajectory, which only `trajectory-following` follows",
+            }),
+            _ => Ok(()),
+        }
+    }
+
     /// The configuration.
     pub fn config(&self) -> &WorldConfig {
         &self.config
@@ -683,7 +777,16 @@ impl PositioningWorld {
     /// The simulator's own extras of every log: world, seed and noise.
     fn put_sim_extras(&self, meta: &mut LogMetadata, spec: &EpisodeSpec) {
         let n = self.config.noise;
-        meta.extra.insert("sim.world".into(), "positioning".into());
+        let world = if spec.trajectory.is_some() {
+            "trajectory"
+        } else {
+            "positioning"
+        };
+        meta.extra.insert("sim.world".into(), world.into());
+        if let Some(t) = &spec.trajectory {
+            meta.extra
+                .insert("sim.trajectory".into(), crate::format_waypoints(t));
+        }
         meta.extra.insert("sim.seed".into(), spec.seed.to_string());
         meta.extra.insert(
             "sim.noise".into(),
@@ -751,6 +854,7 @@ impl PositioningWorld {
         teacher: &mut dyn Controller,
     ) -> Result<EpisodeResult, Error> {
         spec.validate()?;
+        self.check_context(spec)?;
         if spec.kind != EpisodeKind::Demonstration {
             return Err(Error::WrongKind {
                 expected: "demonstration",
@@ -966,6 +1070,7 @@ impl PositioningWorld {
         bundle: &BundleFile,
     ) -> Result<EpisodeResult, Error> {
         spec.validate()?;
+        self.check_context(spec)?;
         if spec.kind != EpisodeKind::Execution {
             return Err(Error::WrongKind {
                 expected: "execution",
@@ -976,8 +1081,13 @@ impl PositioningWorld {
             what: "choosing the runtime's task",
             source,
         })?;
+        let end_rule = if spec.trajectory.is_some() {
+            crate::TRAJECTORY_EXECUTION_END_RULE
+        } else {
+            EXECUTION_END_RULE
+        };
         let mut control = ControlConfig {
-            end_rule: EXECUTION_END_RULE,
+            end_rule,
             ..ControlConfig::default()
         };
         control.max_duration_ns = Some((spec.max_duration_s * 1e9).round() as u64);
@@ -1098,6 +1208,7 @@ impl PositioningWorld {
             odometry_metrics,
             cycle_stats,
             log,
+            trajectory: spec.trajectory.clone(),
         })
     }
 

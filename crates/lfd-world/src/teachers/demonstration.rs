@@ -356,33 +356,43 @@ impl DemonstrationTeacher {
     /// The one key that moves the setpoint toward `(v, w)`, if it is more
     /// than half an increment away in either dimension (the larger first).
     fn key_toward(&self, sp: MotionCommand, v: f64, w: f64) -> Option<TeleopKey> {
-        let inc = self.config.increments;
-        let nv = (v - sp.velocity_mps) / inc.dv_mps;
-        let nw = (w - sp.turn_radps) / inc.domega_radps;
-        if nv.abs() < 0.5 && nw.abs() < 0.5 {
-            return None;
-        }
-        Some(if nv.abs() >= nw.abs() {
-            if nv > 0.0 {
-                TeleopKey::Up
-            } else {
-                TeleopKey::Down
-            }
-        } else if nw > 0.0 {
-            TeleopKey::Left
-        } else {
-            TeleopKey::Right
-        })
+        key_toward(self.config.increments, sp, v, w)
     }
 }
 
+/// The one key that moves the setpoint `sp` toward `(v, w)`, if it is more
+/// than half an increment away in either dimension (the larger first).
+pub(crate) fn key_toward(
+    inc: TeleopIncrements,
+    sp: MotionCommand,
+    v: f64,
+    w: f64,
+) -> Option<TeleopKey> {
+    let nv = (v - sp.velocity_mps) / inc.dv_mps;
+    let nw = (w - sp.turn_radps) / inc.domega_radps;
+    if nv.abs() < 0.5 && nw.abs() < 0.5 {
+        return None;
+    }
+    Some(if nv.abs() >= nw.abs() {
+        if nv > 0.0 {
+            TeleopKey::Up
+        } else {
+            TeleopKey::Down
+        }
+    } else if nw > 0.0 {
+        TeleopKey::Left
+    } else {
+        TeleopKey::Right
+    })
+}
+
 /// The turn rate of an on-the-spot turn toward an angle error.
-fn spot_turn(error_rad: f64, c: &DemonstrationTeacherConfig) -> f64 {
+pub(crate) fn spot_turn(error_rad: f64, c: &DemonstrationTeacherConfig) -> f64 {
     let [lo, hi] = c.spot_turn_radps;
     error_rad.signum() * (1.2 * error_rad.abs()).clamp(lo, hi)
 }
 
-fn validate(c: &DemonstrationTeacherConfig) -> Result<(), Error> {
+pub(crate) fn validate(c: &DemonstrationTeacherConfig) -> Result<(), Error> {
     let range = |field: &'static str, r: [f64; 2]| {
         if r.iter().all(|v| v.is_finite() && *v >= 0.0) && r[0] <= r[1] {
             Ok(())

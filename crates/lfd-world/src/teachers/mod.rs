@@ -1,8 +1,9 @@
-//! Programmed teachers (ALGORITHMS section 11): a demonstration teacher
-//! that drives through the teleoperation interface a person uses, and a
-//! feedback teacher that answers from what the review page shows. Neither
+//! Programmed teachers (ALGORITHMS section 11): demonstration teachers
+//! that drive through the teleoperation interface a person uses (to a goal,
+//! or through a trajectory study's subgoals), and a feedback teacher that answers from what the review page shows. Neither
 //! is allowed anything a person does not have.
 
 pub mod demonstration;
 pub mod feedback;
 pub mod review;
+pub mod subgoal;
