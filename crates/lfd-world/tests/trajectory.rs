@@ -1,7 +1,7 @@
 //! The trajectory-following study's world (thesis 5.2): the go-to-subgoal
 //! demonstration through the five subgoals, its log in the robot's format,
 //! and an execution of a policy fitted on it, ended at the path's end, with
-//! the study's figures.
+//! the study's figures; the teacher is its key presses.
 
 mod support;
 
@@ -9,7 +9,7 @@ use std::path::Path;
 
 use lfd_control::EndReason;
 use lfd_log::{Direction, EpisodeEventKind, EpisodeKind, LogReader, LogRecord};
-use lfd_rmp::id;
+use lfd_rmp::{IncrementalTeleop, TeleopInput, TeleopScript, id};
 use lfd_task::{RobotState, TaskContext, TraceStep, Trajectory, TrajectoryFollowing};
 use lfd_world::{
     DEMONSTRATION_GOALS, DemonstrationEnd, DemonstrationTeacherConfig, EpisodeEnd, EpisodeResult,
@@ -395,4 +395,43 @@ fn contexts_must_fit_the_worlds_task() {
     );
     assert_eq!(path_spec.goal.x_m, Trajectory::STUDY_LENGTH_M);
     assert!(traj.task().obs_dim() == 3);
+}
+
+#[test]
+fn the_subgoal_teacher_is_its_key_presses() {
+    let w = world();
+    let (demo, teacher) = demonstration(&w, 0);
+    let keys = teacher.keys();
+    assert!(keys.len() >= 5 * STUDY_SUBGOAL_COUNT);
+    // Human pace: at least 100 ms between two presses.
+    for pair in keys.windows(2) {
+        assert!(pair[1].time_s - pair[0].time_s >= 0.1 - 1e-9, "{pair:?}");
+    }
+    // Its script, played through teleop, gives the command of every step.
+    let script = TeleopScript::parse(&teacher.script(), "demo.txt").expect("script parses");
+    let mut replay = IncrementalTeleop::for_profile(
+        &w.config().profile,
+        DemonstrationTeacherConfig::default().increments,
+    )
+    .expect("teleop");
+    let mut cursor = 0;
+    for s in &demo.steps {
+        let due = script.due(&mut cursor, (s.time_s * 1e9).round() as u64 + 1_000_000);
+        for e in due {
+            replay.apply(e.input);
+        }
+        let sp = replay.setpoint();
+        assert!(
+            (sp.velocity_mps - s.a_requested[0]).abs() < 1e-12
+                && (sp.turn_radps - s.a_requested[1]).abs() < 1e-12,
+            "step {}: replay {sp:?}, drove {:?}",
+            s.step_index,
+            s.a_requested
+        );
+    }
+    assert_eq!(
+        script.events().last().map(|e| e.input),
+        Some(TeleopInput::End)
+    );
+    assert!(demo.steps.last().is_some_and(|s| s.a == [0.0, 0.0]));
 }
