@@ -72,6 +72,12 @@ impl Trajectory {
         Ok(Self { waypoints_world })
     }
 
+    /// A path through `(x_m, y_m)` pairs, as [`Self::new`] checks them (for
+    /// callers that do not use nalgebra).
+    pub fn from_xy_m(points: &[(f64, f64)]) -> Result<Self, Error> {
+        Self::new(points.iter().map(|&(x, y)| Point2::new(x, y)).collect())
+    }
+
     /// The sinusoid `y = amplitude * sin(2 pi x / wavelength)` for
     /// `x in [0, length]`, sampled with `segments` straight pieces (at least 1).
     pub fn sinusoid(
@@ -170,6 +176,17 @@ mod tests {
         assert!((t.end_heading_rad() - slope.atan()).abs() < 1e-3);
         // About 5.9 m of arc.
         assert!((5.8..6.0).contains(&t.length_m()), "{}", t.length_m());
+        // From pairs: the same path; too short and non-finite refused.
+        let pairs: Vec<(f64, f64)> = w.iter().map(|p| (p.x, p.y)).collect();
+        assert_eq!(Trajectory::from_xy_m(&pairs).as_ref(), Ok(&t));
+        assert!(matches!(
+            Trajectory::from_xy_m(&[(0.0, 0.0)]),
+            Err(Error::TrajectoryTooShort { found: 1 })
+        ));
+        assert!(matches!(
+            Trajectory::from_xy_m(&[(0.0, 0.0), (f64::INFINITY, 1.0)]),
+            Err(Error::NonFinite { .. })
+        ));
         // The general constructor gives the same path.
         assert_eq!(Trajectory::sinusoid(1.0, 4.0, 4.0, 400).ok(), Some(t));
     }

@@ -66,7 +66,7 @@ pub use teachers::review::{ReviewPoint, ReviewView, VisibleOutcome};
 pub use teachers::subgoal::{Subgoal, SubgoalTeacher};
 pub use trajectory::{
     STUDY_SUBGOAL_COUNT, TRAJECTORY_EXECUTION_END_RULE, TRAJECTORY_EXECUTION_MAX_DURATION_S,
-    format_waypoints, study_subgoals,
+    format_waypoints, parse_waypoints, study_subgoals,
 };
 pub use world::{
     ControlError, ControlInput, ControlOutput, Controller, DEFAULT_LOG_EPOCH_NS,
@@ -184,6 +184,14 @@ pub enum Error {
     Bus {
         /// What failed.
         message: String,
+    },
+    /// A `sim.trajectory` text is not a path.
+    #[error("trajectory waypoints, pair {pair}: {reason}")]
+    TrajectoryText {
+        /// Index of the offending `x,y` pair (0 for a path too short).
+        pair: usize,
+        /// Why.
+        reason: String,
     },
     /// A spec of the wrong kind was handed to a runner.
     #[error("this runner runs {expected} episodes only")]

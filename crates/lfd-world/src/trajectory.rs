@@ -29,6 +29,7 @@
 use lfd_control::EndRule;
 use lfd_task::{Trajectory, TrajectoryFollowing};
 
+use crate::Error;
 use crate::teachers::subgoal::Subgoal;
 use crate::world::{DEFAULT_LOG_EPOCH_NS, EpisodeResult, PositioningWorld, WorldConfig};
 
@@ -90,6 +91,26 @@ pub fn format_waypoints(trajectory: &Trajectory) -> String {
         s.push_str(&format!("{},{}", p.x, p.y));
     }
     s
+}
+
+/// The trajectory a `sim.trajectory` log key names ([`format_waypoints`]),
+/// so that a log alone gives an episode's path back (a converter or an
+/// evaluation scoring a simulated run). Refuses a malformed pair, a
+/// non-finite coordinate and fewer than two waypoints, naming the pair.
+pub fn parse_waypoints(text: &str) -> Result<Trajectory, Error> {
+    let bad = |pair: usize, reason: String| Error::TrajectoryText { pair, reason };
+    let mut points = Vec::new();
+    for (i, item) in text.split(';').enumerate() {
+        let Some((x, y)) = item.split_once(',') else {
+            return Err(bad(i, format!("`{item}` is not `x,y`")));
+        };
+        let num = |w: &str| match w.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(bad(i, format!("`{w}` is not a finite number"))),
+        };
+        points.push((num(x)?, num(y)?));
+    }
+    Trajectory::from_xy_m(&points).map_err(|e| bad(0, e.to_string()))
 }
 
 impl EpisodeResult {

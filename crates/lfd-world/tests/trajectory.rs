@@ -14,7 +14,7 @@ use lfd_task::{RobotState, TaskContext, TraceStep, Trajectory, TrajectoryFollowi
 use lfd_world::{
     DEMONSTRATION_GOALS, DemonstrationEnd, DemonstrationTeacherConfig, EpisodeEnd, EpisodeResult,
     EpisodeSpec, Error, PositioningWorld, STUDY_SUBGOAL_COUNT, SubgoalTeacher,
-    TRAJECTORY_EXECUTION_MAX_DURATION_S, derive_seed, study_subgoals,
+    TRAJECTORY_EXECUTION_MAX_DURATION_S, derive_seed, parse_waypoints, study_subgoals,
 };
 
 const SEED: u64 = 20090502;
@@ -221,16 +221,6 @@ fn lfd_metadata(r: &Readback) -> lfd_log::LogMetadata {
     lfd_log::LogMetadata::from_map(map, Path::new("sim.mcap")).expect("parses")
 }
 
-/// `sim.trajectory` back into waypoints.
-fn parse_waypoints(s: &str) -> Vec<(f64, f64)> {
-    s.split(';')
-        .map(|p| {
-            let (x, y) = p.split_once(',').expect("x,y");
-            (x.parse().expect("x"), y.parse().expect("y"))
-        })
-        .collect()
-}
-
 #[test]
 fn the_demonstration_log_is_the_recorders_mcap_with_the_path_end_as_goal() {
     let w = world();
@@ -269,8 +259,17 @@ fn the_demonstration_log_is_the_recorders_mcap_with_the_path_end_as_goal() {
     assert_eq!(meta.extra["kind"], "demonstration");
     assert_eq!(meta.extra["recorder"], "lfd-sim");
     assert_eq!(meta.extra["sim.world"], "trajectory");
-    let waypoints: Vec<(f64, f64)> = path.waypoints_world().iter().map(|p| (p.x, p.y)).collect();
-    assert_eq!(parse_waypoints(&meta.extra["sim.trajectory"]), waypoints);
+    // The log gives the path back, bit for bit.
+    assert_eq!(
+        parse_waypoints(&meta.extra["sim.trajectory"]).expect("parses"),
+        path
+    );
+    for (text, pair) in [("0,0;1", 1), ("0,0;1,x", 1), ("0,NaN;1,1", 0), ("0,0", 0)] {
+        match parse_waypoints(text) {
+            Err(Error::TrajectoryText { pair: p, .. }) => assert_eq!(p, pair, "{text}"),
+            other => panic!("`{text}` gave {other:?}"),
+        }
+    }
     // Log time never goes backwards.
     assert!(r.rx.windows(2).all(|p| p[0].0 <= p[1].0));
     // lfd-log reads the file as the robot's.
