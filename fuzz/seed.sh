@@ -24,6 +24,11 @@ for f in crates/lfd-feedback/operators/*.toml; do
     seed operator_set "$(basename "$f")" < "$f"
 done
 
+# track_file: the shipped track files.
+for f in tracks/*.toml; do
+    seed track_file "$(basename "$f")" < "$f"
+done
+
 # bundle: the fixture bundles without their trailing 32-byte SHA-256 (the
 # target appends the checksum of what it is given).
 for f in fixtures/bundles/*.lfdb; do

@@ -113,3 +113,26 @@ pub fn bundle(data: &[u8]) {
         }
     }
 }
+
+/// Track files: `Track::parse` on the bytes as text never panics; a track
+/// it accepts has a finite length, borders of one point per centreline
+/// point, and finite projections of points on and beside its centreline.
+pub fn track_file(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let Ok(track) = lfd_track::Track::parse("fuzz.toml", text) else {
+        return;
+    };
+    let _ = track.check_robot("fuzz.toml", lfd_track::THESIS_ROBOT_RADIUS_M);
+    assert!(track.length_m().is_finite() && track.length_m() > 0.0);
+    let (left, right) = track.borders_m();
+    assert_eq!(left.len(), track.centreline_m().len());
+    assert_eq!(right.len(), track.centreline_m().len());
+    for p in track.centreline_m().iter().chain(&left).take(64) {
+        let q = track.project(*p).expect("a finite point projects");
+        assert!(q.progress_m.is_finite() && q.lateral_m.is_finite(), "{q:?}");
+        assert!(q.segment < track.segment_count());
+    }
+    let _ = track.to_toml("fuzz");
+}

@@ -40,6 +40,10 @@ pub const THESIS_ROBOT_RADIUS_M: f64 = 0.3;
 /// The most centreline points a track file may hold.
 pub const MAX_POINTS: usize = 100_000;
 
+/// The largest coordinate and width a track may have, m (1,000 km: every
+/// length and distance computed from a track stays finite).
+pub const MAX_COORDINATE_M: f64 = 1.0e6;
+
 /// What is wrong with a track.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
@@ -109,9 +113,10 @@ impl Track {
         if name.is_empty() {
             return Err(invalid("`name` is empty".into()));
         }
-        if !(width_m.is_finite() && width_m > 0.0) {
+        if !(width_m.is_finite() && width_m > 0.0 && width_m <= MAX_COORDINATE_M) {
             return Err(invalid(format!(
-                "`width_m` = {width_m}: a width is a finite number of metres above 0"
+                "`width_m` = {width_m}: a width is a number of metres above 0 and at most \
+                 {MAX_COORDINATE_M}"
             )));
         }
         let min_points = if closed { 3 } else { 2 };
@@ -132,6 +137,13 @@ impl Track {
             if !(p[0].is_finite() && p[1].is_finite()) {
                 return Err(invalid(format!(
                     "centreline point {i} ({}, {}) is not finite",
+                    p[0], p[1]
+                )));
+            }
+            if p[0].abs() > MAX_COORDINATE_M || p[1].abs() > MAX_COORDINATE_M {
+                return Err(invalid(format!(
+                    "centreline point {i} ({}, {}) is more than {MAX_COORDINATE_M} m from the \
+                     origin along an axis",
                     p[0], p[1]
                 )));
             }

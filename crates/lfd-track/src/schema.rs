@@ -6,7 +6,7 @@
 
 use serde_json::{Value, json};
 
-use crate::{MAX_POINTS, TRACK_FILE_VERSION};
+use crate::{MAX_COORDINATE_M, MAX_POINTS, TRACK_FILE_VERSION};
 
 /// Repository path of the track schema.
 pub const TRACK_SCHEMA_PATH: &str = "schemas/track.schema.json";
@@ -42,7 +42,8 @@ pub fn track_schema() -> Value {
             "width_m": {
                 "description": "Border-to-border width, metres (the thesis's racetrack: 1.5).",
                 "type": "number",
-                "exclusiveMinimum": 0
+                "exclusiveMinimum": 0,
+                "maximum": MAX_COORDINATE_M
             },
             "centreline_m": {
                 "description": "Centreline points [x, y] in the world frame, metres, in driving order; consecutive points distinct.",
@@ -51,7 +52,10 @@ pub fn track_schema() -> Value {
                 "maxItems": MAX_POINTS,
                 "items": {
                     "type": "array",
-                    "prefixItems": [{"type": "number"}, {"type": "number"}],
+                    "prefixItems": [
+                        {"type": "number", "minimum": -MAX_COORDINATE_M, "maximum": MAX_COORDINATE_M},
+                        {"type": "number", "minimum": -MAX_COORDINATE_M, "maximum": MAX_COORDINATE_M}
+                    ],
                     "minItems": 2,
                     "maxItems": 2
                 }
