@@ -23,7 +23,8 @@
 //!   episodes along a path ([`EpisodeSpec::trajectory_execution`]) that end
 //!   at the path's end ([`TRAJECTORY_EXECUTION_END_RULE`]), the advisor's
 //!   subgoals ([`study_subgoals`]) and the go-to-subgoal
-//!   [`SubgoalTeacher`], which also drives only through teleop keys.
+//!   [`SubgoalTeacher`], which also drives only through teleop keys; a
+//!   programmed reference, the pure-pursuit [`PathFollower`].
 //! - Goal sets for the positioning study: [`GoalBounds`],
 //!   [`DEMONSTRATION_GOALS`], seeded practice and test sets.
 //!
@@ -65,8 +66,9 @@ pub use teachers::feedback::{
 pub use teachers::review::{ReviewPoint, ReviewView, VisibleOutcome};
 pub use teachers::subgoal::{Subgoal, SubgoalTeacher};
 pub use trajectory::{
-    STUDY_SUBGOAL_COUNT, TRAJECTORY_EXECUTION_END_RULE, TRAJECTORY_EXECUTION_MAX_DURATION_S,
-    format_waypoints, parse_waypoints, study_subgoals,
+    PATH_FOLLOWER_LOOKAHEAD_M, PATH_FOLLOWER_MAX_TURN_RADPS, PathFollower, STUDY_SUBGOAL_COUNT,
+    TRAJECTORY_EXECUTION_END_RULE, TRAJECTORY_EXECUTION_MAX_DURATION_S, format_waypoints,
+    parse_waypoints, study_subgoals,
 };
 pub use world::{
     ControlError, ControlInput, ControlOutput, Controller, DEFAULT_LOG_EPOCH_NS,

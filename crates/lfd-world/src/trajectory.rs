@@ -25,9 +25,20 @@
 //! learned those pauses would end there. The core ends a run at the step it
 //! first finds the end reached, so the execution time is the time to reach
 //! the end, not to come to rest after it.
+//!
+//! # A reference controller
+//!
+//! [`PathFollower`] is a programmed pure-pursuit controller that follows
+//! the path smoothly, for a report to set beside the learned policies (as
+//! the positioning study's [`crate::ReferencePolicy`]): it never turns on
+//! the spot and never pauses. It sees only the task's observation, the
+//! odometry pose, as a learned policy does.
 
-use lfd_control::EndRule;
-use lfd_task::{Trajectory, TrajectoryFollowing};
+use lfd_control::{EndRule, Predictor};
+use lfd_policy::Prediction;
+use lfd_task::{Trajectory, TrajectoryFollowing, wrap_angle};
+
+use crate::{REFERENCE_BRAKING_MPS2, REFERENCE_CRUISE_MPS};
 
 use crate::Error;
 use crate::teachers::subgoal::Subgoal;
@@ -138,5 +149,174 @@ impl PositioningWorld {
     /// Whether this world runs the trajectory-following task.
     pub fn follows_trajectories(&self) -> bool {
         self.config().task == TrajectoryFollowing::NAME
+    }
+}
+
+/// Look-ahead distance of [`PathFollower`] along the path, m. A choice:
+/// about the robot's length (the RMP 200's 0.54 m track width, rounded
+/// down), short against the 0.41 m radius of the sinusoid's sharpest bends
+/// only by as much as a pure-pursuit follower cuts a corner.
+pub const PATH_FOLLOWER_LOOKAHEAD_M: f64 = 0.5;
+
+/// Largest turn rate [`PathFollower`] asks for, rad/s: the demonstration
+/// teacher's largest turn while driving (its `max_turn_radps` default).
+pub const PATH_FOLLOWER_MAX_TURN_RADPS: f64 = 1.0;
+
+/// How far ahead of its last progress the follower looks for the nearest
+/// point of the path, m (so that it never jumps to a later part of the path
+/// that happens to pass near).
+const PATH_FOLLOWER_SEARCH_M: f64 = 1.0;
+
+/// A pure-pursuit path follower (module documentation): steers toward the
+/// point [`PATH_FOLLOWER_LOOKAHEAD_M`] further along the path than the
+/// nearest one, `omega = 2 v sin(alpha) / L`, at the positioning
+/// references' cruise speed ([`REFERENCE_CRUISE_MPS`]) and braking rule
+/// ([`REFERENCE_BRAKING_MPS2`], `v = sqrt(2 a d)` to the end), slowed so
+/// that the turn stays within [`PATH_FOLLOWER_MAX_TURN_RADPS`]. Its
+/// observation is the trajectory task's `(x, y, theta)`.
+#[derive(Debug, Clone)]
+pub struct PathFollower {
+    waypoints: Vec<(f64, f64)>,
+    /// Arc length at each waypoint, m.
+    arc_m: Vec<f64>,
+    /// Index of the nearest waypoint at the last step (progress).
+    progress: usize,
+}
+
+impl PathFollower {
+    /// A follower of `trajectory`, starting from its beginning.
+    pub fn new(trajectory: &Trajectory) -> Self {
+        let waypoints: Vec<(f64, f64)> = trajectory
+            .waypoints_world()
+            .iter()
+            .map(|p| (p.x, p.y))
+            .collect();
+        let mut arc_m = Vec::with_capacity(waypoints.len());
+        let mut s = 0.0;
+        for (i, p) in waypoints.iter().enumerate() {
+            if i > 0 {
+                let q = waypoints[i - 1];
+                s += (p.0 - q.0).hypot(p.1 - q.1);
+            }
+            arc_m.push(s);
+        }
+        Self {
+            waypoints,
+            arc_m,
+            progress: 0,
+        }
+    }
+
+    /// The command at the odometry pose `(x, y, theta)`.
+    fn action(&mut self, x: f64, y: f64, theta: f64) -> [f64; 2] {
+        let d = |i: usize| {
+            let p = self.waypoints[i];
+            (p.0 - x).hypot(p.1 - y)
+        };
+        let last = self.waypoints.len() - 1;
+        let horizon = self.arc_m[self.progress] + PATH_FOLLOWER_SEARCH_M;
+        let mut nearest = self.progress;
+        for i in self.progress..=last {
+            if self.arc_m[i] > horizon {
+                break;
+            }
+            if d(i) < d(nearest) {
+                nearest = i;
+            }
+        }
+        self.progress = nearest;
+        let target_arc = self.arc_m[nearest] + PATH_FOLLOWER_LOOKAHEAD_M;
+        let target = (nearest..=last)
+            .find(|&i| self.arc_m[i] >= target_arc)
+            .unwrap_or(last);
+        let (tx, ty) = self.waypoints[target];
+        let alpha = wrap_angle((ty - y).atan2(tx - x) - theta);
+        let remaining_m = self.arc_m[last] - self.arc_m[nearest] + d(nearest);
+        let mut v = REFERENCE_CRUISE_MPS.min((2.0 * REFERENCE_BRAKING_MPS2 * remaining_m).sqrt());
+        let bend = 2.0 * alpha.sin().abs() / PATH_FOLLOWER_LOOKAHEAD_M;
+        if bend > 0.0 {
+            v = v.min(PATH_FOLLOWER_MAX_TURN_RADPS / bend);
+        }
+        let omega = (v * 2.0 * alpha.sin() / PATH_FOLLOWER_LOOKAHEAD_M)
+            .clamp(-PATH_FOLLOWER_MAX_TURN_RADPS, PATH_FOLLOWER_MAX_TURN_RADPS);
+        [v, omega]
+    }
+}
+
+impl Predictor for PathFollower {
+    fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
+        if z.len() != 3 || z.iter().any(|v| !v.is_finite()) {
+            return Err(lfd_policy::Error::DimensionMismatch {
+                what: "path follower observation (x, y, theta: 3 finite values)",
+                expected: 3,
+                found: z.len(),
+            });
+        }
+        let a = self.action(z[0], z[1], z[2]);
+        Ok(Prediction {
+            action: a.to_vec(),
+            support_distance: 0.0,
+            nearest_point_id: 0,
+            predicting_point_id: 0,
+            predicting_sq_distance: 0.0,
+            critique_scale: 1.0,
+            sub_policy_index: None,
+            selection_probability: None,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_path_follower_steers_toward_the_path_ahead_and_slows_to_its_end() {
+        let path = Trajectory::study_sinusoid();
+        let mut f = PathFollower::new(&path);
+        // At the start, heading along x: the path climbs at 57 degrees, so
+        // it turns left, slowed so the turn stays within the bound.
+        let [v, w] = f.action(0.0, 0.0, 0.0);
+        assert!(v > 0.0 && v < REFERENCE_CRUISE_MPS, "{v}");
+        assert!((w - PATH_FOLLOWER_MAX_TURN_RADPS).abs() < 1e-9, "{w}");
+        // Driven along the path, heading along it: progress follows, the
+        // speed is cruise where the path is straight enough, it turns right
+        // after the crest, and it brakes toward the end.
+        let mut f = PathFollower::new(&path);
+        let tangent = |x: f64| {
+            let k = std::f64::consts::TAU / Trajectory::STUDY_WAVELENGTH_M;
+            (Trajectory::STUDY_AMPLITUDE_M * k * (k * x).cos()).atan()
+        };
+        let mut at = |x: f64| f.action(x, Trajectory::study_sinusoid_y_m(x), tangent(x));
+        for i in 0..100 {
+            at(i as f64 * 0.01);
+        }
+        let [v, w] = at(1.0);
+        assert!(
+            v > 0.0 && w < 0.0,
+            "the path bends right after the crest: {v} {w}"
+        );
+        let [v, w] = at(2.0);
+        assert!((v - REFERENCE_CRUISE_MPS).abs() < 1e-9, "{v}");
+        assert!(w.abs() < 0.3, "nearly straight at the zero crossing: {w}");
+        for i in 200..390 {
+            at(i as f64 * 0.01);
+        }
+        let [v, _] = at(3.95);
+        assert!(v < REFERENCE_CRUISE_MPS, "brakes toward the end: {v}");
+        assert_eq!(f.progress, 395);
+        // It never jumps back, nor more than its search ahead.
+        let mut f = PathFollower::new(&path);
+        f.action(1.0, 1.0, 0.0);
+        let p = f.progress;
+        assert!(f.arc_m[p] <= PATH_FOLLOWER_SEARCH_M + 1e-9);
+        f.action(3.9, 0.0, 0.0);
+        assert!(f.progress >= p && f.arc_m[f.progress] <= f.arc_m[p] + PATH_FOLLOWER_SEARCH_M);
+        f.action(0.0, 0.0, 0.0);
+        assert!(f.progress >= p);
+        // Only the task's 3-D observation is accepted.
+        assert!(f.predict(&[0.0, 0.0]).is_err());
+        assert!(f.predict(&[0.0, f64::NAN, 0.0]).is_err());
+        assert!(f.predict(&[0.0, 0.0, 0.0]).is_ok());
     }
 }

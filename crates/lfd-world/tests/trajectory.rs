@@ -13,7 +13,7 @@ use lfd_rmp::{IncrementalTeleop, TeleopInput, TeleopScript, id};
 use lfd_task::{RobotState, TaskContext, TraceStep, Trajectory, TrajectoryFollowing};
 use lfd_world::{
     DEMONSTRATION_GOALS, DemonstrationEnd, DemonstrationTeacherConfig, EpisodeEnd, EpisodeResult,
-    EpisodeSpec, Error, PositioningWorld, STUDY_SUBGOAL_COUNT, SubgoalTeacher,
+    EpisodeSpec, Error, PathFollower, PositioningWorld, STUDY_SUBGOAL_COUNT, SubgoalTeacher,
     TRAJECTORY_EXECUTION_MAX_DURATION_S, derive_seed, parse_waypoints, study_subgoals,
 };
 
@@ -433,4 +433,36 @@ fn the_subgoal_teacher_is_its_key_presses() {
         Some(TeleopInput::End)
     );
     assert!(demo.steps.last().is_some_and(|s| s.a == [0.0, 0.0]));
+}
+
+#[test]
+fn the_path_follower_reference_reaches_the_end_without_point_turns() {
+    let w = world();
+    let path = Trajectory::study_sinusoid();
+    let spec = EpisodeSpec::trajectory_execution(20, path.clone(), 9);
+    let file = lfd_runtime::BundleFile {
+        bytes: Vec::new(),
+        name: "path-follower.reference".into(),
+        sha256: String::new(),
+    };
+    let exec = w
+        .run_execution_with(&spec, PathFollower::new(&path), None, &file)
+        .expect("runs");
+    assert_eq!(exec.end, EpisodeEnd::Execution(EndReason::GoalReached));
+    assert_eq!(exec.point_turns(), Some(0));
+    // It keeps to the path: within the corner a 0.5 m look-ahead cuts.
+    assert!(exec.precision_m2() < 0.01, "{}", exec.precision_m2());
+    // Never at rest on the way after its first half second (no pauses).
+    assert!(
+        exec.steps
+            .iter()
+            .skip(15)
+            .all(|s| s.v_mps.abs() > 0.05 || s.omega_radps.abs() > 0.05)
+    );
+    eprintln!(
+        "path follower: {:.2} s, precision {:.4} m^2, {:?} point turns",
+        exec.execution_time_s(),
+        exec.precision_m2(),
+        exec.point_turns()
+    );
 }
