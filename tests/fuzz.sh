@@ -28,7 +28,7 @@ mkdir -p artifacts
 seconds="${LFD_FUZZ_SECONDS:-20}"
 timeout_s="${LFD_FUZZ_TIMEOUT_S:-10}"
 rss_mb="${LFD_FUZZ_RSS_MB:-2048}"
-all=(rmp_decode candump_line mcap_read mcap_recover annotation operator_set bundle review_request)
+all=(rmp_decode candump_line mcap_read mcap_recover annotation operator_set track_file bundle review_request)
 if [ $# -gt 0 ]; then targets=("$@"); else targets=("${all[@]}"); fi
 
 # Coverage for libFuzzer (SanitizerCoverage: 8-bit counters, PC table,

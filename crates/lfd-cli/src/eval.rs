@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use lfd_pipeline::eval::{MAX_TEST_GOALS, TestSet, eval_bundle};
+use lfd_pipeline::eval::{MAX_TEST_GOALS, TestSet, check_world_for, eval_bundle};
+use lfd_pipeline::export::read_bundle;
 use lfd_pipeline::sim::WorldSettings;
 
 use crate::Exit;
@@ -12,9 +13,12 @@ use crate::Exit;
 #[derive(Debug, Args)]
 #[command(
     after_help = "Examples:\n  lfd eval policy.lfdb --test-seed 502\n  lfd eval policy.lfdb --test-seed 502 --goals 25 --json --out eval.json\n\n\
-Goals are drawn from the test seed alone (a stream no practice set uses) within the positioning \
-study's bounds; each goal is one execution from the origin with its own noise seed. Nothing is \
-logged and nothing is learnt: the numbers depend only on the bundle, the seed and the world."
+The world is the bundle's task's. Positioning: goals are drawn from the test seed alone (a stream \
+no practice set uses) within the positioning study's bounds; each goal is one execution from the \
+origin with its own noise seed. Trajectory following: --goals counts runs along the study's \
+sinusoid, each with its own noise seed; the report adds precision and point turns. A bundle of a \
+task no world runs is refused. Nothing is logged and nothing is learnt: the numbers depend only \
+on the bundle, the seed and the world."
 )]
 pub struct EvalArgs {
     /// The policy bundle (.lfdb).
@@ -23,8 +27,8 @@ pub struct EvalArgs {
     /// Seed of the test goals and their noise.
     #[arg(long, value_name = "N")]
     pub test_seed: u64,
-    /// Number of test goals (1 to 10000: each is a simulated execution whose
-    /// path the report keeps).
+    /// Number of test goals, or of runs for a task without goals (1 to
+    /// 10000: each is a simulated execution whose path the report keeps).
     #[arg(long, value_name = "N", default_value_t = 25,
           value_parser = clap::value_parser!(u64).range(1..=MAX_TEST_GOALS as u64))]
     pub goals: u64,
@@ -48,10 +52,13 @@ pub struct EvalArgs {
 
 /// Runs `lfd eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<Exit> {
+    // The world is the bundle's task's.
+    let task = read_bundle(&args.bundle)?.policy.task_name().to_owned();
+    check_world_for(&args.bundle, &task)?;
     let world = WorldSettings {
         profile: args.profile,
         noise_level: args.noise_level,
-        ..WorldSettings::default()
+        task,
     };
     let mut test = TestSet::positioning(args.test_seed);
     // Both fit: clap bounds them far below usize::MAX.

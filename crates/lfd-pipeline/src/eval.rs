@@ -7,12 +7,21 @@
 //! nothing feeds back: an evaluation only reads the bundle. The metrics are
 //! the task's (positioning: success, final position and heading errors,
 //! from the true pose), per goal and summarized.
+//!
+//! The world is the bundle's task's: a trajectory-following bundle runs
+//! along the study's sinusoid ([`lfd_task::Trajectory::study_sinusoid`]),
+//! one execution per test run with its own noise seed (the test set's
+//! "goals" count runs; each run's goal is the path's end), and its report
+//! adds the study's figures: execution time, precision (mean squared
+//! distance to the path) and point turns. A task no world runs is refused
+//! ([`check_world_for`]).
 
 use std::path::{Path, PathBuf};
 
 use lfd_log::Goal;
 use lfd_policy::Policy;
 use lfd_runtime::BundleFile;
+use lfd_task::Trajectory;
 use lfd_world::{
     EpisodeSpec, GoalBounds, GoalSetKind, PositioningWorld, ReferencePolicy, derive_seed,
 };
@@ -20,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::export::read_bundle;
 use crate::files::{check_output, file_name, sha256_file, write_atomically};
-use crate::sim::{WorldSettings, execute, path_of};
+use crate::sim::{WorldSettings, execute, execute_spec, path_of};
 use crate::trainset::InputFile;
 use crate::{Error, SOFTWARE_VERSION};
 
@@ -87,6 +96,14 @@ pub struct EvalEpisode {
     pub duration_s: f64,
     /// Why it ended.
     pub end: String,
+    /// Trajectory following: mean squared distance of the true path to
+    /// the trajectory (m^2, thesis line 1065).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub precision_m2: Option<f64>,
+    /// Trajectory following: point turns (measured speeds, `lfd-task`'s
+    /// definition).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_turns: Option<usize>,
     /// Drawn path: `[x, y, support class code]` (see [`crate::sim::class_code`]).
     pub path: Vec<[f64; 3]>,
 }
@@ -109,6 +126,12 @@ pub struct EvalSummary {
     pub mean_duration_s: f64,
     /// Fraction of all steps whose support was black / dark blue / light blue.
     pub support_fractions: [f64; 3],
+    /// Trajectory following: mean precision (m^2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_precision_m2: Option<f64>,
+    /// Trajectory following: mean point turns per run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_point_turns: Option<f64>,
 }
 
 /// An evaluation.
@@ -150,15 +173,52 @@ pub const MAX_TEST_GOALS: usize = 10_000;
 pub const PATH_STRIDE: usize = 3;
 
 /// Runs `policy` on every goal of `test` in `world`, on up to `threads`
-/// threads (results do not depend on the thread count).
+/// threads (results do not depend on the thread count). In a
+/// trajectory-following world each goal is a run along the study's
+/// sinusoid, whose goal is the path's end.
 pub fn evaluate_policy(
     world: &PositioningWorld,
     policy: &Policy,
     test: &TestSet,
     threads: usize,
 ) -> Result<Vec<EvalEpisode>, Error> {
+    if world.follows_trajectories() {
+        let path = Trajectory::study_sinusoid();
+        let end = EpisodeSpec::trajectory_execution(0, path.clone(), 0).goal;
+        return evaluate_goals(test, vec![end; test.goals], threads, |episode, _, seed| {
+            let spec = EpisodeSpec::trajectory_execution(episode, path.clone(), seed).without_log();
+            execute_spec(world, policy, None, spec)
+        });
+    }
     evaluate_with(test, threads, |episode, goal, seed| {
         execute(world, policy, None, episode, goal, seed)
+    })
+}
+
+/// Refuses a bundle task no simulated world runs, naming the tasks that
+/// have one.
+pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
+    let runs = |t: &str| {
+        PositioningWorld::new(lfd_world::WorldConfig {
+            task: t.to_owned(),
+            ..lfd_world::WorldConfig::positioning()
+        })
+        .is_ok()
+    };
+    if runs(task) {
+        return Ok(());
+    }
+    let worlds: Vec<&str> = lfd_task::TASK_NAMES
+        .iter()
+        .copied()
+        .filter(|t| runs(t))
+        .collect();
+    Err(Error::Mismatch {
+        path: bundle.to_path_buf(),
+        reason: format!(
+            "bundle is for task `{task}`, which no simulated world runs yet (tasks with a world: {})",
+            worlds.join(", ")
+        ),
     })
 }
 
@@ -188,7 +248,15 @@ fn evaluate_with(
     threads: usize,
     run: impl Fn(u32, Goal, u64) -> Result<lfd_world::EpisodeResult, Error> + Sync,
 ) -> Result<Vec<EvalEpisode>, Error> {
-    let goals = test.goal_list();
+    evaluate_goals(test, test.goal_list(), threads, run)
+}
+
+fn evaluate_goals(
+    test: &TestSet,
+    goals: Vec<Goal>,
+    threads: usize,
+    run: impl Fn(u32, Goal, u64) -> Result<lfd_world::EpisodeResult, Error> + Sync,
+) -> Result<Vec<EvalEpisode>, Error> {
     let run_one = |i: usize, goal: Goal| -> Result<EvalEpisode, Error> {
         let seed = derive_seed(test.seed, "test-episode", i as u64);
         let episode = test
@@ -202,6 +270,8 @@ fn evaluate_with(
             heading_error_rad: r.heading_error_rad(),
             duration_s: r.duration_s(),
             end: r.end.as_text(),
+            precision_m2: r.metrics.get("precision_m2"),
+            point_turns: r.point_turns(),
             path: path_of(&r, PATH_STRIDE),
         })
     };
@@ -268,8 +338,18 @@ pub fn summarize(episodes: &[EvalEpisode]) -> EvalSummary {
         mean_position_error_m: mean(&|e| e.position_error_m),
         mean_heading_error_rad: mean(&|e| e.heading_error_rad),
         mean_duration_s: mean(&|e| e.duration_s),
+        mean_precision_m2: mean_of(episodes.iter().map(|e| e.precision_m2)),
+        mean_point_turns: mean_of(episodes.iter().map(|e| e.point_turns.map(|k| k as f64))),
         support_fractions: classes.map(|c| c as f64 / total),
     }
+}
+
+/// The mean of values every episode has (`None` when one lacks it or
+/// there are none).
+fn mean_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let v: Option<Vec<f64>> = values.collect();
+    v.filter(|v| !v.is_empty())
+        .map(|v| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// Runs `eval` on a bundle file; writes the report to `out` when given.
@@ -383,6 +463,13 @@ impl std::fmt::Display for EvalReport {
             s.mean_heading_error_rad,
             s.mean_duration_s
         )?;
+        if let (Some(p), Some(t)) = (s.mean_precision_m2, s.mean_point_turns) {
+            writeln!(
+                f,
+                "  along the sinusoid: mean precision {p:.4} m^2 (mean squared distance to the path), \
+                 {t:.1} point turns per run"
+            )?;
+        }
         writeln!(
             f,
             "  support along the paths: {:.0} % black, {:.0} % dark blue, {:.0} % light blue",

@@ -93,7 +93,22 @@ pub fn execute(
     goal: Goal,
     seed: u64,
 ) -> Result<EpisodeResult, Error> {
-    let mut spec = EpisodeSpec::execution(episode_id, goal, seed);
+    execute_spec(
+        world,
+        policy,
+        bundle,
+        EpisodeSpec::execution(episode_id, goal, seed),
+    )
+}
+
+/// One execution of `policy` as `spec` says (a goal or a trajectory),
+/// logged as [`execute`] logs.
+pub fn execute_spec(
+    world: &PositioningWorld,
+    policy: &Policy,
+    bundle: Option<(&str, &[u8])>,
+    mut spec: EpisodeSpec,
+) -> Result<EpisodeResult, Error> {
     let file = match bundle {
         Some((name, bytes)) => BundleFile {
             bytes: bytes.to_vec(),

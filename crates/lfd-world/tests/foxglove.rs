@@ -19,7 +19,7 @@ use lfd_log::{LogReader, LogRecord};
 use lfd_testkit::foxglove::check_foxglove_channels;
 use lfd_world::{
     DEMONSTRATION_GOALS, DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeSpec,
-    PositioningWorld,
+    PositioningWorld, SubgoalTeacher, study_subgoals,
 };
 use serde_json::Value;
 
@@ -35,6 +35,11 @@ fn status_count(bytes: &[u8]) -> usize {
 
 /// What every simulated log must show, and that a rebuild gives the same.
 fn check_log(bytes: &[u8], kind: &str) -> BTreeMap<String, Vec<Value>> {
+    check_log_of(bytes, kind, "positioning")
+}
+
+/// [`check_log`] for a log of `task`.
+fn check_log_of(bytes: &[u8], kind: &str, task: &str) -> BTreeMap<String, Vec<Value>> {
     let got = derived(bytes);
     let n = status_count(bytes);
     assert!(n > 100, "{kind}: {n} status cycles");
@@ -54,7 +59,7 @@ fn check_log(bytes: &[u8], kind: &str) -> BTreeMap<String, Vec<Value>> {
     assert!(
         logs[0]["message"]
             .as_str()
-            .is_some_and(|m| m.contains(&format!("start: {kind} of positioning"))),
+            .is_some_and(|m| m.contains(&format!("start: {kind} of {task}"))),
         "{kind}: {logs:?}"
     );
     // Commanded speeds appear once the first 0x413 is on the bus.
@@ -106,4 +111,23 @@ fn a_simulated_execution_log_carries_the_foxglove_channels() {
         "{:?}",
         got[LOG_TOPIC]
     );
+}
+
+#[test]
+fn a_trajectory_demonstration_log_carries_the_foxglove_channels() {
+    let world = PositioningWorld::trajectory_following().expect("world");
+    let path = lfd_task::Trajectory::study_sinusoid();
+    let spec = EpisodeSpec::trajectory_demonstration(4, path, 5, "sim-subgoal");
+    let mut teacher = SubgoalTeacher::new(
+        DemonstrationTeacherConfig::default(),
+        &world.config().profile,
+        &study_subgoals(),
+        6,
+    )
+    .expect("teacher");
+    let demo = world.run_demonstration(&spec, &mut teacher).expect("runs");
+    let log = demo.log.as_ref().expect("log");
+    // Valid channels, the goal entity (the path's end), the track, and the
+    // start line naming the task.
+    check_log_of(&log.bytes, "demonstration", "trajectory-following");
 }

@@ -1,0 +1,158 @@
+//! `lfd eval` runs the bundle's task's world: a trajectory-following bundle
+//! runs along the study's sinusoid and reports precision and point turns; a
+//! positioning bundle reports neither; a task with no world is refused with
+//! the bundle's name and the tasks that have one.
+
+use lfd_pipeline::eval::{TestSet, check_world_for, eval_bundle};
+use lfd_pipeline::sim::WorldSettings;
+use lfd_policy::{Dataset, PointMeta, SourceKind};
+use lfd_task::{BallInterception, Task, Trajectory, TrajectoryFollowing};
+use lfd_testkit::ScratchDir;
+use lfd_testkit::bundles::{bundle_bytes, lwr_policy, synthetic_positioning_policy};
+use lfd_world::{
+    DemonstrationTeacherConfig, EpisodeSpec, PositioningWorld, SubgoalTeacher, study_subgoals,
+};
+
+/// A trajectory-following policy fitted on one subgoal demonstration.
+fn trajectory_bundle() -> Vec<u8> {
+    let world = PositioningWorld::trajectory_following().expect("world");
+    let spec =
+        EpisodeSpec::trajectory_demonstration(0, Trajectory::study_sinusoid(), 11, "sim-subgoal");
+    let mut teacher = SubgoalTeacher::new(
+        DemonstrationTeacherConfig::default(),
+        &world.config().profile,
+        &study_subgoals(),
+        12,
+    )
+    .expect("teacher");
+    let demo = world.run_demonstration(&spec, &mut teacher).expect("runs");
+    let mut d = Dataset::new(3, 2).expect("dims");
+    for (i, s) in demo.steps.iter().enumerate() {
+        d.push(
+            PointMeta::new(i as u64, SourceKind::Demonstration, "sim-subgoal"),
+            &s.z,
+            &s.a,
+        )
+        .expect("point");
+    }
+    let policy = lwr_policy(&TrajectoryFollowing::new(), "demonstration", d);
+    bundle_bytes(&policy, "rmp200")
+}
+
+fn settings(task: &str) -> WorldSettings {
+    WorldSettings {
+        task: task.to_owned(),
+        ..WorldSettings::default()
+    }
+}
+
+fn test_set(seed: u64, goals: usize) -> TestSet {
+    TestSet {
+        goals,
+        ..TestSet::positioning(seed)
+    }
+}
+
+#[test]
+fn a_trajectory_bundle_runs_along_the_sinusoid_with_the_studys_figures() {
+    let dir = ScratchDir::new("eval-trajectory");
+    let bundle = dir.path("trajectory.lfdb");
+    std::fs::write(&bundle, trajectory_bundle()).expect("write");
+    check_world_for(&bundle, TrajectoryFollowing::NAME).expect("has a world");
+    let r = eval_bundle(
+        &bundle,
+        &settings(TrajectoryFollowing::NAME),
+        &test_set(3, 3),
+        2,
+        None,
+    )
+    .expect("evaluates");
+    assert_eq!(r.episodes.len(), 3);
+    let end = Trajectory::study_sinusoid().end();
+    let end = (end.x, end.y);
+    for e in &r.episodes {
+        // Every run's goal is the path's end; its figures are finite.
+        assert_eq!((e.goal.x_m, e.goal.y_m), end, "{e:?}");
+        let p = e.precision_m2.expect("precision");
+        assert!(p.is_finite() && p >= 0.0, "{p}");
+        assert!(e.point_turns.is_some());
+    }
+    let s = &r.summary;
+    let mean = r
+        .episodes
+        .iter()
+        .filter_map(|e| e.precision_m2)
+        .sum::<f64>()
+        / 3.0;
+    assert!((s.mean_precision_m2.expect("mean precision") - mean).abs() < 1e-12);
+    assert!(s.mean_point_turns.is_some());
+    // Runs differ by their noise seeds only; the same seed gives the same.
+    let again = eval_bundle(
+        &bundle,
+        &settings(TrajectoryFollowing::NAME),
+        &test_set(3, 3),
+        1,
+        None,
+    )
+    .expect("evaluates");
+    assert_eq!(
+        serde_json::to_string(&r.summary).expect("json"),
+        serde_json::to_string(&again.summary).expect("json")
+    );
+    let text = r.to_string();
+    assert!(text.contains("along the sinusoid"), "{text}");
+}
+
+#[test]
+fn a_positioning_evaluation_reports_no_trajectory_figures() {
+    let dir = ScratchDir::new("eval-positioning");
+    let bundle = dir.path("positioning.lfdb");
+    std::fs::write(
+        &bundle,
+        bundle_bytes(&synthetic_positioning_policy(60, 1), "rmp200"),
+    )
+    .expect("write");
+    let r = eval_bundle(&bundle, &settings("positioning"), &test_set(3, 2), 1, None)
+        .expect("evaluates");
+    assert!(r.episodes.iter().all(|e| e.precision_m2.is_none()));
+    assert!(r.summary.mean_precision_m2.is_none());
+    let json = serde_json::to_string(&r).expect("json");
+    assert!(!json.contains("precision"), "{json}");
+    assert!(!r.to_string().contains("sinusoid"));
+}
+
+#[test]
+fn a_task_with_no_world_is_refused_naming_the_bundle_and_the_worlds() {
+    let task = BallInterception::new();
+    let mut d = Dataset::new(task.obs_dim(), 2).expect("dims");
+    for i in 0..40u64 {
+        let f = i as f64;
+        let z = [
+            f * 0.1,
+            1.0 - f * 0.02,
+            0.3,
+            0.1 * (f * 0.7).sin(),
+            0.2,
+            0.0,
+        ];
+        d.push(
+            PointMeta::new(i, SourceKind::Demonstration, "sim"),
+            &z,
+            &[0.01 * (f * 0.3).cos(), 0.02],
+        )
+        .expect("point");
+    }
+    let policy = lwr_policy(&task, "demonstration", d);
+    let dir = ScratchDir::new("eval-ball");
+    let bundle = dir.path("ball.lfdb");
+    std::fs::write(&bundle, bundle_bytes(&policy, "rmp200")).expect("write");
+    let err = check_world_for(&bundle, BallInterception::NAME)
+        .expect_err("no ball world yet")
+        .to_string();
+    assert!(err.contains("ball.lfdb"), "{err}");
+    assert!(err.contains("ball-interception"), "{err}");
+    assert!(
+        err.contains("positioning") && err.contains("trajectory-following"),
+        "{err}"
+    );
+}
