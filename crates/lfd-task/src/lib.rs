@@ -39,7 +39,7 @@ pub use positioning::{
 };
 pub use spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationDim, ObservationSpec};
 pub use state::{Metric, RobotState, Sensors, TaskContext, TaskMetrics, TraceStep};
-pub use trajectory::TrajectoryFollowing;
+pub use trajectory::{TRAJECTORY_END_TOLERANCE_M, TrajectoryFollowing};
 
 /// Everything that can go wrong computing an observation or a metric.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

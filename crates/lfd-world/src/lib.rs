@@ -57,6 +57,9 @@ pub use reference::{
     ReferencePredictor, STRAIGHT_DISTANCE_M,
 };
 pub use simlog::SIM_IFACE;
+pub use teachers::advisor::{
+    TrajectoryAdvisor, TrajectoryAdvisorConfig, TrajectoryReview, TrajectoryVerdict,
+};
 pub use teachers::demonstration::{
     DemonstrationPhase, DemonstrationTeacher, DemonstrationTeacherConfig, KeyPress,
 };

@@ -8,13 +8,15 @@ mod support;
 use std::path::Path;
 
 use lfd_control::EndReason;
+use lfd_feedback::{Feedback, Segment};
 use lfd_log::{Direction, EpisodeEventKind, EpisodeKind, LogReader, LogRecord};
 use lfd_rmp::{IncrementalTeleop, TeleopInput, TeleopScript, id};
-use lfd_task::{RobotState, TaskContext, TraceStep, Trajectory, TrajectoryFollowing};
+use lfd_task::{RobotState, Task, TaskContext, TraceStep, Trajectory, TrajectoryFollowing};
 use lfd_world::{
     DEMONSTRATION_GOALS, DemonstrationEnd, DemonstrationTeacherConfig, EpisodeEnd, EpisodeResult,
-    EpisodeSpec, Error, PathFollower, PositioningWorld, STUDY_SUBGOAL_COUNT, SubgoalTeacher,
-    TRAJECTORY_EXECUTION_MAX_DURATION_S, derive_seed, parse_waypoints, study_subgoals,
+    EpisodeSpec, Error, PathFollower, PositioningWorld, ReviewView, STUDY_SUBGOAL_COUNT,
+    SubgoalTeacher, TRAJECTORY_EXECUTION_MAX_DURATION_S, TrajectoryAdvisor,
+    TrajectoryAdvisorConfig, derive_seed, parse_waypoints, study_subgoals,
 };
 
 const SEED: u64 = 20090502;
@@ -464,5 +466,100 @@ fn the_path_follower_reference_reaches_the_end_without_point_turns() {
         exec.execution_time_s(),
         exec.precision_m2(),
         exec.point_turns()
+    );
+}
+
+/// The advisor on an execution: its review names only Table 5.1 operators,
+/// passes every check a hand-written annotation gets, and answers every
+/// point turn the execution made with the large translational increase.
+fn advise(exec: &EpisodeResult) -> lfd_world::TrajectoryReview {
+    let task = TrajectoryFollowing::new();
+    let operators = lfd_feedback::shipped_operator_set("trajectory-table-5-1", &task.action_spec())
+        .expect("Table 5.1");
+    let advisor =
+        TrajectoryAdvisor::new(TrajectoryAdvisorConfig::default(), &operators, 3).expect("advisor");
+    let view = ReviewView::from_episode(exec, &task).expect("view");
+    let review = advisor.review(&view, &Trajectory::study_sinusoid());
+    if let Some(a) = &review.annotation {
+        lfd_feedback::AnnotationFile::from_annotation("advice.toml", a).expect("a valid file");
+        for item in &a.items {
+            let Feedback::Operator { name, .. } = &item.feedback else {
+                panic!("advice only: {item:?}")
+            };
+            assert!(name.starts_with("rot_static") || name.starts_with("tr_static"));
+        }
+    }
+    review
+}
+
+#[test]
+fn the_advisor_answers_the_baselines_point_turns_and_leaves_a_smooth_run_alone() {
+    let w = world();
+    let (demo, _) = demonstration(&w, 0);
+    let policy = support::fit_for(
+        TrajectoryFollowing::NAME,
+        support::dataset(std::slice::from_ref(&demo)),
+    );
+    let bundle = support::bundle(&policy);
+    let spec = EpisodeSpec::trajectory_execution(10, Trajectory::study_sinusoid(), 5);
+    let exec = w.run_execution(&spec, &policy, &bundle).expect("runs");
+    let review = advise(&exec);
+    let turns = TrajectoryFollowing::point_turn_spans(&true_trace(&exec));
+    let a = review.annotation.as_ref();
+    let items = a.map_or(&[][..], |a| a.items.as_slice());
+    eprintln!(
+        "baseline: {:?}, {} items, point turns at {turns:?}",
+        review.verdict,
+        items.len()
+    );
+    for span in &turns {
+        let covered = items.iter().any(|it| {
+            let Segment::Steps { first, last } = it.segment else {
+                return false;
+            };
+            let Feedback::Operator { name, param } = &it.feedback else {
+                return false;
+            };
+            name == "tr_static_large"
+                && param.as_deref() == Some("inc")
+                && first <= exec.steps[span.end - 1].step_index
+                && last >= exec.steps[span.start].step_index
+        });
+        assert!(covered, "point turn {span:?} unanswered: {items:?}");
+    }
+    // The segments are apart.
+    for pair in items.windows(2) {
+        let (Segment::Steps { last, .. }, Segment::Steps { first, .. }) =
+            (pair[0].segment, pair[1].segment)
+        else {
+            panic!("step segments")
+        };
+        assert!(first > last);
+    }
+
+    // The path follower drives without pauses or point turns: nothing of
+    // rule 1 to say.
+    let path = Trajectory::study_sinusoid();
+    let file = lfd_runtime::BundleFile {
+        bytes: Vec::new(),
+        name: "path-follower.reference".into(),
+        sha256: String::new(),
+    };
+    let smooth = w
+        .run_execution_with(
+            &EpisodeSpec::trajectory_execution(21, path.clone(), 9),
+            PathFollower::new(&path),
+            None,
+            &file,
+        )
+        .expect("runs");
+    let review = advise(&smooth);
+    let items = review.annotation.map_or(Vec::new(), |a| a.items);
+    assert!(
+        items.iter().all(|it| !matches!(
+            &it.feedback,
+            Feedback::Operator { name, .. } if name == "tr_static_large"
+        )),
+        "{items:?}"
     );
 }

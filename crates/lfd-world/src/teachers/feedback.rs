@@ -224,11 +224,11 @@ pub struct FeedbackTeacher {
 }
 
 /// One item before jitter: path positions `first..=last`.
-struct Draft {
-    first: usize,
-    last: usize,
-    feedback: Feedback,
-    note: &'static str,
+pub(crate) struct Draft {
+    pub(crate) first: usize,
+    pub(crate) last: usize,
+    pub(crate) feedback: Feedback,
+    pub(crate) note: &'static str,
 }
 
 impl FeedbackTeacher {
@@ -318,58 +318,16 @@ impl FeedbackTeacher {
                 annotation: None,
             };
         }
-        // Mixed with what the page shows (episode, path length, final pose),
-        // not with the log hash: the hash covers the build recorded in the
-        // log's metadata, and the answer must not change with it.
-        let mut key = format!("review:{}", view.path.len());
-        if let Some(l) = view.path.last() {
-            key.push_str(&format!(
-                ":{:x}:{:x}:{:x}",
-                l.x_m.to_bits(),
-                l.y_m.to_bits(),
-                l.theta_rad.to_bits()
-            ));
-        }
-        let mut rng = SeededRng::new(derive_seed(self.seed, &key, view.episode_id), 0x6665_6564);
-        let n = view.path.len();
-        let j = i64::from(self.config.selection_jitter_steps);
-        let mut items = Vec::with_capacity(drafts.len());
-        let mut floor = 0usize;
-        for d in drafts {
-            let mut shift = |i: usize| {
-                let s = i as i64 + rng.int_inclusive(-j, j);
-                s.clamp(0, n as i64 - 1) as usize
-            };
-            let mut first = shift(d.first).max(floor);
-            let mut last = shift(d.last).max(first);
-            if first >= n {
-                break;
-            }
-            last = last.min(n - 1);
-            first = first.min(last);
-            floor = last + 1;
-            items.push(Item {
-                segment: Segment::Steps {
-                    first: view.path[first].step_index,
-                    last: view.path[last].step_index,
-                },
-                feedback: d.feedback,
-                note: Some(d.note.to_owned()),
-            });
-        }
         Review {
             verdict,
-            annotation: Some(Annotation {
-                teacher: self.config.name.clone(),
-                task: Some(view.task.clone()),
-                operator_set: Some(self.operator_set.clone()),
-                allow_operator_overlap: false,
-                execution: ExecutionRef {
-                    log_sha256: view.log_sha256.to_ascii_lowercase(),
-                    episode_id: view.episode_id,
-                },
-                items,
-            }),
+            annotation: Some(annotation_of(
+                drafts,
+                view,
+                self.seed,
+                self.config.selection_jitter_steps,
+                &self.config.name,
+                &self.operator_set,
+            )),
         }
     }
 
@@ -581,6 +539,69 @@ impl FeedbackTeacher {
     }
 }
 
+/// The annotation of `drafts` on `view`, every segment end moved by a
+/// seeded number of steps (at most `jitter_steps`) as a person's selection
+/// is, segments kept apart. The seed is mixed with what the page shows
+/// (episode, path length, final pose), not with the log hash: the hash
+/// covers the build recorded in the log's metadata, and the answer must not
+/// change with it.
+pub(crate) fn annotation_of(
+    drafts: Vec<Draft>,
+    view: &ReviewView,
+    seed: u64,
+    jitter_steps: u32,
+    teacher: &str,
+    operator_set: &str,
+) -> Annotation {
+    let mut key = format!("review:{}", view.path.len());
+    if let Some(l) = view.path.last() {
+        key.push_str(&format!(
+            ":{:x}:{:x}:{:x}",
+            l.x_m.to_bits(),
+            l.y_m.to_bits(),
+            l.theta_rad.to_bits()
+        ));
+    }
+    let mut rng = SeededRng::new(derive_seed(seed, &key, view.episode_id), 0x6665_6564);
+    let n = view.path.len();
+    let j = i64::from(jitter_steps);
+    let mut items = Vec::with_capacity(drafts.len());
+    let mut floor = 0usize;
+    for d in drafts {
+        let mut shift = |i: usize| {
+            let s = i as i64 + rng.int_inclusive(-j, j);
+            s.clamp(0, n as i64 - 1) as usize
+        };
+        let mut first = shift(d.first).max(floor);
+        let mut last = shift(d.last).max(first);
+        if first >= n {
+            break;
+        }
+        last = last.min(n - 1);
+        first = first.min(last);
+        floor = last + 1;
+        items.push(Item {
+            segment: Segment::Steps {
+                first: view.path[first].step_index,
+                last: view.path[last].step_index,
+            },
+            feedback: d.feedback,
+            note: Some(d.note.to_owned()),
+        });
+    }
+    Annotation {
+        teacher: teacher.to_owned(),
+        task: Some(view.task.clone()),
+        operator_set: Some(operator_set.to_owned()),
+        allow_operator_overlap: false,
+        execution: ExecutionRef {
+            log_sha256: view.log_sha256.to_ascii_lowercase(),
+            episode_id: view.episode_id,
+        },
+        items,
+    }
+}
+
 /// The task's success radius (thesis line 1188: `e_xy < 1.0 m`): within it
 /// a wrong final heading is worth a correction.
 const SUCCESS_RADIUS_M: f64 = 1.0;
@@ -635,12 +656,12 @@ fn pointing_away(
 }
 
 /// A fault shorter than this many steps is not seen.
-const MIN_FAULT_STEPS: usize = 5;
+pub(crate) const MIN_FAULT_STEPS: usize = 5;
 
 /// Places the drafts without overlap, in order: each keeps the longest part
 /// of its segment (capped at `max_steps`, its end kept) that no earlier
 /// draft took; a draft with nothing left is dropped. Returned in path order.
-fn place(drafts: Vec<Draft>, n: usize, max_steps: usize) -> Vec<Draft> {
+pub(crate) fn place(drafts: Vec<Draft>, n: usize, max_steps: usize) -> Vec<Draft> {
     let mut taken = vec![false; n];
     let mut out = Vec::with_capacity(drafts.len());
     for d in drafts {
@@ -676,7 +697,7 @@ fn place(drafts: Vec<Draft>, n: usize, max_steps: usize) -> Vec<Draft> {
     out
 }
 
-fn op(name: &str, param: Option<&str>) -> Feedback {
+pub(crate) fn op(name: &str, param: Option<&str>) -> Feedback {
     Feedback::Operator {
         name: name.to_owned(),
         param: param.map(str::to_owned),
@@ -684,12 +705,12 @@ fn op(name: &str, param: Option<&str>) -> Feedback {
 }
 
 /// `ccw` for a positive angle to turn through, `cw` otherwise.
-fn turn_dir(angle_rad: f64) -> &'static str {
+pub(crate) fn turn_dir(angle_rad: f64) -> &'static str {
     if angle_rad > 0.0 { "ccw" } else { "cw" }
 }
 
 /// Number of path points spanning `duration_s` (at least 1).
-fn steps_in(p: &[ReviewPoint], duration_s: f64) -> usize {
+pub(crate) fn steps_in(p: &[ReviewPoint], duration_s: f64) -> usize {
     if p.len() < 2 {
         return 1;
     }
@@ -702,7 +723,7 @@ fn steps_in(p: &[ReviewPoint], duration_s: f64) -> usize {
 }
 
 /// Speed along the drawn path (central differences, m/s).
-fn speeds(p: &[ReviewPoint]) -> Vec<f64> {
+pub(crate) fn speeds(p: &[ReviewPoint]) -> Vec<f64> {
     (0..p.len())
         .map(|i| {
             let a = &p[i.saturating_sub(1)];
@@ -718,7 +739,7 @@ fn speeds(p: &[ReviewPoint]) -> Vec<f64> {
 }
 
 /// Turn rate along the drawn path (rad/s).
-fn turn_rates(p: &[ReviewPoint]) -> Vec<f64> {
+pub(crate) fn turn_rates(p: &[ReviewPoint]) -> Vec<f64> {
     (0..p.len())
         .map(|i| {
             let a = &p[i.saturating_sub(1)];
