@@ -1,5 +1,10 @@
 //! The simulator as the offline stages use it: the positioning world of
-//! `lfd-world`, its programmed teachers, and policies run in it.
+//! `lfd-world`, its programmed teachers, and policies run in it. In the
+//! trajectory-following world every episode runs along the study's
+//! sinusoid ([`lfd_task::Trajectory::study_sinusoid`]): a demonstration is
+//! the go-to-subgoal teacher's through the five subgoals, an execution
+//! ends at the path's end, and the goal passed in is not used (the goal
+//! logged is the path's end).
 
 use lfd_log::Goal;
 use lfd_policy::{Policy, SupportClass};
@@ -7,7 +12,7 @@ use lfd_rmp::RobotProfile;
 use lfd_runtime::BundleFile;
 use lfd_world::{
     DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, NoiseConfig,
-    PositioningWorld, WorldConfig,
+    PositioningWorld, SubgoalTeacher, WorldConfig, study_subgoals,
 };
 use serde::{Deserialize, Serialize};
 
@@ -67,7 +72,8 @@ impl WorldSettings {
     }
 }
 
-/// One demonstration by the programmed teacher, logged.
+/// One demonstration by the programmed teacher, logged (to `goal`, or in
+/// the trajectory world along the sinusoid: module documentation).
 pub fn demonstrate(
     world: &PositioningWorld,
     teacher: &DemonstrationTeacherConfig,
@@ -75,16 +81,32 @@ pub fn demonstrate(
     goal: Goal,
     seed: u64,
 ) -> Result<EpisodeResult, Error> {
-    let mut driver = DemonstrationTeacher::new(teacher.clone(), &world.config().profile, seed)
-        .map_err(|e| Error::Sim(e.to_string()))?;
+    let sim = |e: lfd_world::Error| Error::Sim(e.to_string());
+    if world.follows_trajectories() {
+        let mut driver = SubgoalTeacher::new(
+            teacher.clone(),
+            &world.config().profile,
+            &study_subgoals(),
+            seed,
+        )
+        .map_err(sim)?;
+        let spec = EpisodeSpec::trajectory_demonstration(
+            episode_id,
+            lfd_task::Trajectory::study_sinusoid(),
+            seed,
+            &teacher.name,
+        );
+        return world.run_demonstration(&spec, &mut driver).map_err(sim);
+    }
+    let mut driver =
+        DemonstrationTeacher::new(teacher.clone(), &world.config().profile, seed).map_err(sim)?;
     let spec = EpisodeSpec::demonstration(episode_id, goal, seed, &teacher.name);
-    world
-        .run_demonstration(&spec, &mut driver)
-        .map_err(|e| Error::Sim(e.to_string()))
+    world.run_demonstration(&spec, &mut driver).map_err(sim)
 }
 
-/// One execution of `policy`, logged with the bundle attached when
-/// `bundle` is given, without a log otherwise.
+/// One execution of `policy` (to `goal`, or along the sinusoid in the
+/// trajectory world), logged with the bundle attached when `bundle` is
+/// given, without a log otherwise.
 pub fn execute(
     world: &PositioningWorld,
     policy: &Policy,
@@ -93,12 +115,12 @@ pub fn execute(
     goal: Goal,
     seed: u64,
 ) -> Result<EpisodeResult, Error> {
-    execute_spec(
-        world,
-        policy,
-        bundle,
-        EpisodeSpec::execution(episode_id, goal, seed),
-    )
+    let spec = if world.follows_trajectories() {
+        EpisodeSpec::trajectory_execution(episode_id, lfd_task::Trajectory::study_sinusoid(), seed)
+    } else {
+        EpisodeSpec::execution(episode_id, goal, seed)
+    };
+    execute_spec(world, policy, bundle, spec)
 }
 
 /// One execution of `policy` as `spec` says (a goal or a trajectory),

@@ -517,14 +517,26 @@ impl EpisodeResult {
         self.metrics.success
     }
 
-    /// Final position error (m, true pose).
+    /// Final position error (m, true pose): the task's metric, or, for a
+    /// task without one (trajectory following), the distance to the goal
+    /// (there the path's end); NaN without steps.
     pub fn position_error_m(&self) -> f64 {
-        self.metrics.get("position_error_m").unwrap_or(f64::NAN)
+        self.metrics.get("position_error_m").unwrap_or_else(|| {
+            self.steps.last().map_or(f64::NAN, |s| {
+                (self.goal.x_m - s.true_pose.x_m).hypot(self.goal.y_m - s.true_pose.y_m)
+            })
+        })
     }
 
-    /// Final heading error (rad, true pose, in [0, pi]).
+    /// Final heading error (rad, true pose, in [0, pi]): the task's
+    /// metric, or, for a task without one, against the goal's heading
+    /// (there the path's heading at its end); NaN without steps.
     pub fn heading_error_rad(&self) -> f64 {
-        self.metrics.get("heading_error_rad").unwrap_or(f64::NAN)
+        self.metrics.get("heading_error_rad").unwrap_or_else(|| {
+            self.steps.last().map_or(f64::NAN, |s| {
+                lfd_task::angle_difference(self.goal.theta_rad, s.true_pose.theta_rad).abs()
+            })
+        })
     }
 
     /// Duration (s) from the first to the last step.

@@ -214,7 +214,13 @@ fn line_chart(
 }
 
 /// Ground paths of test executions, coloured by support.
-fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
+/// The test paths; `reference` (the target path of trajectory following)
+/// is drawn under them in red, as thesis Fig. 5.5 draws its sinusoid.
+fn paths_svg(
+    title: &str,
+    episodes: &[crate::eval::EvalEpisode],
+    reference: Option<&lfd_task::Trajectory>,
+) -> String {
     // The plot is square on the left; the legend has the right margin.
     let (plot, legend_w, h) = (560.0, 210.0, 560.0);
     let w = plot + legend_w;
@@ -234,6 +240,12 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
         x1 = x1.max(e.goal.x_m);
         y0 = y0.min(e.goal.y_m);
         y1 = y1.max(e.goal.y_m);
+    }
+    for q in reference.map_or(&[][..], |r| r.waypoints_world()) {
+        x0 = x0.min(q.x);
+        x1 = x1.max(q.x);
+        y0 = y0.min(q.y);
+        y1 = y1.max(q.y);
     }
     let pad = 0.3;
     let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
@@ -277,6 +289,18 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
             px(x0) - 4.0,
             py(gy) + 4.0,
             fmt_tick(gy)
+        );
+    }
+    if let Some(r) = reference {
+        let points: Vec<String> = r
+            .waypoints_world()
+            .iter()
+            .map(|q| format!("{:.1},{:.1}", px(q.x), py(q.y)))
+            .collect();
+        let _ = writeln!(
+            s,
+            r##"<polyline points="{}" fill="none" stroke="#d62728" stroke-width="1" stroke-dasharray="4 3"/>"##,
+            points.join(" ")
         );
     }
     for e in episodes {
@@ -333,7 +357,13 @@ fn paths_svg(title: &str, episodes: &[crate::eval::EvalEpisode]) -> String {
         ("#ff7f0e", "start square, end dots"),
         (SUPPORT[3], "grey: no prediction (reference)"),
     ];
-    for (i, (c, label)) in legend.iter().enumerate() {
+    let target = [("#d62728", "dashed red: target path")];
+    let legend = legend.iter().chain(if reference.is_some() {
+        &target[..]
+    } else {
+        &[]
+    });
+    for (i, (c, label)) in legend.enumerate() {
         let y = 40.0 + 16.0 * i as f64;
         let _ = writeln!(
             s,
@@ -446,6 +476,9 @@ fn final_table(
     let Some(first) = finals.first() else {
         return Ok(());
     };
+    if first.summary.mean_precision_m2.is_some() {
+        return trajectory_table(md, input, stage_name, &finals);
+    }
     let t = read_eval(&input.out_dir.join(&first.report))?.test;
     let set = match t.kind {
         lfd_world::GoalSetKind::Dev => "development",
@@ -528,6 +561,135 @@ fn final_table(
     }
     let _ = writeln!(*md);
     paired_comparisons(md, input, &finals)?;
+    Ok(())
+}
+
+/// Mean and sample standard deviation (0 for one value).
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+/// Trajectory following: one evaluate stage's final policies beside the
+/// teacher's demonstration, with thesis Table 5.2's times.
+fn trajectory_table(
+    md: &mut String,
+    input: &ReportInput<'_>,
+    stage_name: &str,
+    finals: &[&EvalEntry],
+) -> Result<(), Error> {
+    let p = input.pipeline;
+    let t = read_eval(&input.out_dir.join(&finals[0].report))?.test;
+    let _ = writeln!(
+        md,
+        "## Final policies along the sinusoid: {} runs each, noise seed {} (`{stage_name}`)\n",
+        t.goals, t.seed
+    );
+    let thesis = &input.thesis.execution_time_s;
+    let _ = writeln!(
+        md,
+        "| policy | practice runs | demonstrations | annotations | points | end reached | \
+         execution time (s), mean ± sd | thesis time (s) | precision (m^2), mean ± sd | \
+         point turns, mean ± sd | support black / dark / light (%) | LOOCV h |"
+    );
+    let _ = writeln!(
+        md,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"
+    );
+    // The teacher's demonstration(s), as the thesis's "Teacher Demo" bar.
+    for s in &p.stages {
+        let super::spec::StageSpec::Demonstrate { name, .. } = s else {
+            continue;
+        };
+        let Some((_, out)) = input.stages.iter().find(|(n, _)| n == name) else {
+            continue;
+        };
+        let mut time = Vec::new();
+        let mut precision = Vec::new();
+        let mut turns = Vec::new();
+        for log in &out.logs {
+            let f = super::run::demo_figures_file(log);
+            let Ok(text) = std::fs::read_to_string(&f) else {
+                continue;
+            };
+            let v: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| Error::bad(&f, e.to_string()))?;
+            let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+            if let (Some(a), Some(b), Some(c)) = (
+                num("execution_time_s"),
+                num("precision_m2"),
+                num("point_turns"),
+            ) {
+                time.push(a);
+                precision.push(b);
+                turns.push(c);
+            }
+        }
+        if time.is_empty() {
+            continue;
+        }
+        let ((tm, ts), (pm, ps), (km, ks)) = (mean_sd(&time), mean_sd(&precision), mean_sd(&turns));
+        let _ = writeln!(
+            md,
+            "| {} | - | {} | - | - | - | {tm:.2} ± {ts:.2} | {} | {pm:.4} ± {ps:.4} | {km:.1} ± {ks:.1} | - | - |",
+            label_of(input.thesis, name),
+            time.len(),
+            thesis
+                .get(name.as_str())
+                .map_or_else(String::new, |v| format!("{v:.2}")),
+        );
+    }
+    for e in finals {
+        let out = input
+            .stages
+            .iter()
+            .find(|(n, _)| *n == e.stage)
+            .map(|(_, o)| *o);
+        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
+        let r = read_eval(&input.out_dir.join(&e.report))?;
+        let time: Vec<f64> = r.episodes.iter().map(|x| x.duration_s).collect();
+        let precision: Vec<f64> = r.episodes.iter().filter_map(|x| x.precision_m2).collect();
+        let turns: Vec<f64> = r
+            .episodes
+            .iter()
+            .filter_map(|x| x.point_turns.map(|k| k as f64))
+            .collect();
+        let ((tm, ts), (pm, ps), (km, ks)) = (mean_sd(&time), mean_sd(&precision), mean_sd(&turns));
+        let s = &e.summary;
+        let bandwidth = out
+            .and_then(|o| o.bundle.as_ref())
+            .and_then(|b| b.parent())
+            .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
+            .map_or_else(|| "-".to_owned(), |f| bandwidth_cell(&f));
+        let _ = writeln!(
+            md,
+            "| {} | {runs} | {demos} | {anns} | {} | {}/{} | {tm:.2} ± {ts:.2} | {} | {pm:.4} ± {ps:.4} | {km:.1} ± {ks:.1} | {:.0} / {:.0} / {:.0} | {bandwidth} |",
+            label_of(input.thesis, &e.stage),
+            e.points,
+            s.successes,
+            s.episodes,
+            thesis
+                .get(e.stage.as_str())
+                .map_or_else(String::new, |v| format!("{v:.2}")),
+            100.0 * s.support_fractions[0],
+            100.0 * s.support_fractions[1],
+            100.0 * s.support_fractions[2],
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nExecution time: from the first to the last step; a run that never reaches the end \
+         of the path stops at the 30 s limit and counts 30 s. End reached: the true pose within \
+         0.3 m of the path's end. Precision: mean squared distance of the true path to the \
+         sinusoid (thesis line 1065). Point turns: runs of at least 10 steps turning on the \
+         spot (|v| < 0.05 m/s, |omega| > 0.1 rad/s, measured speeds).\n"
+    );
     Ok(())
 }
 
@@ -646,9 +808,11 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
          feedback; `point`: one point); \"lower bound\" or \"upper bound\" marks a bandwidth at \
          an end of the searched grid, where a narrower or wider one might have scored better."
     );
-    let _ = writeln!(
-        md,
-        "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
+    let follows = p.world.task == lfd_task::TrajectoryFollowing::NAME;
+    if !follows {
+        let _ = writeln!(
+            md,
+            "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
          true pose; the interval is the Wilson 95 % score interval of the success count (a \
          25-goal test set cannot tell apart rates a few goals apart). Reference rows are \
          programmed controllers on the same goals (`lfd_world::ReferencePolicy`): they show \
@@ -657,7 +821,8 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
          one of the two succeeded. These are the numbers this run produced; nothing was tuned \
          against a test set, and no calibration was needed, so no development-set (`dev`) \
          goals were drawn.\n"
-    );
+        );
+    }
     if has_thesis_source(input.thesis) {
         let _ = writeln!(md, "Thesis figures: {}.\n", input.thesis.source);
     }
@@ -733,6 +898,30 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             "dataset points",
             "heading error (rad)",
             curve(&by_points, &|e| e.summary.mean_heading_error_rad),
+        ),
+        (
+            "curve-precision.svg",
+            "Mean precision along the sinusoid over practice runs (thesis Fig. 5.4)",
+            "practice runs",
+            "precision (m^2)",
+            if follows {
+                curve(&by_runs, &|e| {
+                    e.summary.mean_precision_m2.unwrap_or(f64::NAN)
+                })
+            } else {
+                Vec::new()
+            },
+        ),
+        (
+            "curve-execution-time.svg",
+            "Mean execution time over practice runs (thesis Table 5.2)",
+            "practice runs",
+            "time (s)",
+            if follows {
+                curve(&by_runs, &|e| e.summary.mean_duration_s)
+            } else {
+                Vec::new()
+            },
         ),
         (
             "curve-dataset-size.svg",
@@ -850,7 +1039,12 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             e.summary.success_percent
         );
         let path = dir.join(&file);
-        write_atomically(&path, paths_svg(&title, &report.episodes).as_bytes())?;
+        let reference = (p.world.task == lfd_task::TrajectoryFollowing::NAME)
+            .then(lfd_task::Trajectory::study_sinusoid);
+        write_atomically(
+            &path,
+            paths_svg(&title, &report.episodes, reference.as_ref()).as_bytes(),
+        )?;
         files.push(path);
         let _ = writeln!(md, "![{title}]({file})\n");
     }

@@ -28,7 +28,8 @@ use lfd_policy::{PolicyBundle, PolicyKind};
 use lfd_task::task_by_name;
 use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
-    ReferencePolicy, ReviewPoint, ReviewView, derive_seed,
+    ReferencePolicy, ReviewPoint, ReviewView, TrajectoryAdvisor, TrajectoryAdvisorConfig,
+    derive_seed,
 };
 use serde::Serialize;
 
@@ -113,8 +114,37 @@ struct PracticeStage<'a> {
     policy_needed_after: std::collections::BTreeSet<usize>,
     improvement: Improvement,
     teacher: &'a DemonstrationTeacherConfig,
-    advisor: &'a (FeedbackTeacher, u64),
+    advisor: &'a (Advisor, u64),
     feedback_config: &'a FeedbackTeacherConfig,
+}
+
+/// Who reviews a practice stage's executions: the feedback teacher to a
+/// goal, or the trajectory study's advisor.
+enum Advisor {
+    Goal(FeedbackTeacher),
+    Trajectory(TrajectoryAdvisor, lfd_task::Trajectory),
+}
+
+impl Advisor {
+    /// The verdict's name and the annotation, if any.
+    fn review(&self, view: &ReviewView) -> (serde_json::Value, Option<String>, usize) {
+        let (verdict, annotation) = match self {
+            Self::Goal(t) => {
+                let r = t.review(view);
+                (json(&r.verdict), r.annotation)
+            }
+            Self::Trajectory(t, path) => {
+                let r = t.review(view, path);
+                (json(&r.verdict), r.annotation)
+            }
+        };
+        let items = annotation.as_ref().map_or(0, |a| a.items.len());
+        (
+            verdict,
+            annotation.as_ref().map(lfd_feedback::Annotation::to_toml),
+            items,
+        )
+    }
 }
 
 struct Runner<'a> {
@@ -123,6 +153,11 @@ struct Runner<'a> {
     progress: &'a dyn Progress,
     outputs: std::sync::Mutex<BTreeMap<String, StageOutput>>,
     world: lfd_world::PositioningWorld,
+}
+
+/// The figures file written beside a trajectory demonstration's log.
+pub(crate) fn demo_figures_file(log: &Path) -> PathBuf {
+    log.with_extension("figures.json")
 }
 
 fn rel(out_dir: &Path, p: &Path) -> String {
@@ -442,11 +477,27 @@ impl Runner<'_> {
             },
             || {
                 let r = demonstrate(&self.world, teacher, episode, goal, seed)?;
+                let mut outputs = vec![path.to_path_buf()];
+                // The teacher's own figures (trajectory following reports
+                // the demonstration beside the policies, thesis Table 5.2).
+                if self.world.follows_trajectories() {
+                    let figures = demo_figures_file(path);
+                    write_json(
+                        &figures,
+                        &serde_json::json!({
+                            "execution_time_s": r.execution_time_s(),
+                            "precision_m2": r.precision_m2(),
+                            "point_turns": r.point_turns(),
+                            "end": r.end.as_text(),
+                        }),
+                    )?;
+                    outputs.push(figures);
+                }
                 let log = r
                     .log
                     .ok_or_else(|| Error::Sim("the demonstration wrote no log".into()))?;
                 write_atomically(path, &log.bytes)?;
-                Ok(vec![path.to_path_buf()])
+                Ok(outputs)
             },
         )?;
         Ok(())
@@ -635,11 +686,27 @@ impl Runner<'_> {
             None => default_operator_set(task.as_ref())?,
         };
         let advisor_seed = derive_seed(*practice_seed, "feedback-teacher", 0);
-        let advisor = (
-            FeedbackTeacher::new(feedback_config.clone(), &operators, advisor_seed)
+        let advisor = if self.world.follows_trajectories() {
+            Advisor::Trajectory(
+                TrajectoryAdvisor::new(
+                    TrajectoryAdvisorConfig {
+                        name: feedback_config.name.clone(),
+                        selection_jitter_steps: feedback_config.selection_jitter_steps,
+                        ..TrajectoryAdvisorConfig::default()
+                    },
+                    &operators,
+                    advisor_seed,
+                )
                 .map_err(|e| Error::Sim(e.to_string()))?,
-            advisor_seed,
-        );
+                lfd_task::Trajectory::study_sinusoid(),
+            )
+        } else {
+            Advisor::Goal(
+                FeedbackTeacher::new(feedback_config.clone(), &operators, advisor_seed)
+                    .map_err(|e| Error::Sim(e.to_string()))?,
+            )
+        };
+        let advisor = (advisor, advisor_seed);
 
         let mut st = self.practice_start(
             &base,
@@ -958,7 +1025,7 @@ impl Runner<'_> {
         dir: &Path,
         steps: &Path,
         bundle: &Path,
-        advisor: &(FeedbackTeacher, u64),
+        advisor: &(Advisor, u64),
         config: &FeedbackTeacherConfig,
     ) -> Result<(String, Option<PathBuf>, usize), Error> {
         let (advisor, advisor_seed) = (&advisor.0, advisor.1);
@@ -975,10 +1042,9 @@ impl Runner<'_> {
             },
             || {
                 let view = review_view(steps, bundle, &task_name)?;
-                let review = advisor.review(&view);
-                let items = review.annotation.as_ref().map_or(0, |a| a.items.len());
+                let (verdict, text, items) = advisor.review(&view);
                 let mut outputs = vec![review_file.clone()];
-                if let Some(text) = review.annotation_text() {
+                if let Some(text) = &text {
                     write_atomically(&annotation, text.as_bytes())?;
                     outputs.push(annotation.clone());
                 } else if annotation.exists() {
@@ -988,9 +1054,9 @@ impl Runner<'_> {
                 write_json(
                     &review_file,
                     &serde_json::json!({
-                        "verdict": review.verdict,
+                        "verdict": verdict,
                         "items": items,
-                        "annotation": review.annotation.is_some(),
+                        "annotation": text.is_some(),
                         "outcome_seen": view.outcome,
                     }),
                 )?;
@@ -1219,6 +1285,17 @@ impl Runner<'_> {
                 }
             }
             tables.push((input.clone(), eval_stage.evals));
+        }
+        // Trajectory following: the teacher's demonstrations have their own
+        // row (the evaluations depend on them, so they are done).
+        if self.world.follows_trajectories() {
+            for s in &self.pipeline.stages {
+                if let StageSpec::Demonstrate { name, .. } = s {
+                    let o = self.input(name)?;
+                    files.extend(o.logs.iter().map(|l| demo_figures_file(l)));
+                    owned.push((name.clone(), o));
+                }
+            }
         }
         let practice: Vec<(String, &StageOutput)> =
             owned.iter().map(|(n, o)| (n.clone(), o)).collect();

@@ -44,7 +44,10 @@ pub const PIPELINE_VERSION: u32 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum GoalsSpec {
-    /// A named set: `baseline` (the study's nine demonstrations to five goals).
+    /// A named set: `baseline` (the positioning study's nine demonstrations
+    /// to five goals), or `sinusoid` (the trajectory-following study's one
+    /// demonstration along its sinusoid, thesis 5.2; its goal is the path's
+    /// end).
     Named(String),
     /// Explicit goals `[x_m, y_m, theta_rad]`.
     List(Vec<[f64; 3]>),
@@ -74,6 +77,10 @@ pub struct ThesisFigures {
     /// Label of each stage in the report, by stage name.
     #[serde(default)]
     pub labels: std::collections::BTreeMap<String, String>,
+    /// Mean execution time in seconds, by stage name; `demonstration` for
+    /// the teacher's (trajectory following, thesis Table 5.2).
+    #[serde(default)]
+    pub execution_time_s: std::collections::BTreeMap<String, f64>,
 }
 
 /// One stage.
@@ -645,11 +652,25 @@ impl Pipeline {
             }
             match s {
                 StageSpec::Demonstrate { goals, .. } => {
+                    let follows = self.world.task == lfd_task::TrajectoryFollowing::NAME;
                     if let GoalsSpec::Named(n) = goals
                         && n != "baseline"
+                        && n != "sinusoid"
                     {
                         return Err(fail(format!(
-                            "goals = \"{n}\": the named sets are: baseline"
+                            "goals = \"{n}\": the named sets are: baseline, sinusoid"
+                        )));
+                    }
+                    let sinusoid = matches!(goals, GoalsSpec::Named(n) if n == "sinusoid");
+                    if follows != sinusoid {
+                        return Err(fail(format!(
+                            "goals: the `{}` world demonstrates {}",
+                            self.world.task,
+                            if follows {
+                                "along the study's path only: goals = \"sinusoid\""
+                            } else {
+                                "to goals: goals = \"sinusoid\" is the trajectory-following world's"
+                            }
                         )));
                     }
                     if matches!(goals, GoalsSpec::List(l) if l.is_empty()) {
@@ -692,6 +713,15 @@ impl Pipeline {
                 StageSpec::Evaluate { inputs, goals, .. } if inputs.is_empty() || *goals == 0 => {
                     return Err(fail(
                         "an evaluate stage needs inputs and at least one goal".into(),
+                    ));
+                }
+                StageSpec::Evaluate {
+                    references: true, ..
+                } if self.world.task == lfd_task::TrajectoryFollowing::NAME => {
+                    return Err(fail(
+                        "references = true: the references are the positioning study's \
+                         controllers; the trajectory-following world has none"
+                            .into(),
                     ));
                 }
                 StageSpec::Evaluate { goal_set, .. }
@@ -745,6 +775,14 @@ impl Pipeline {
     /// The goals of a `goals` parameter.
     pub fn goals(spec: &GoalsSpec) -> Vec<Goal> {
         match spec {
+            GoalsSpec::Named(n) if n == "sinusoid" => {
+                let path = lfd_task::Trajectory::study_sinusoid();
+                vec![Goal {
+                    x_m: path.end().x,
+                    y_m: path.end().y,
+                    theta_rad: path.end_heading_rad(),
+                }]
+            }
             GoalsSpec::Named(_) => lfd_world::baseline_demonstration_goals(),
             GoalsSpec::List(l) => l
                 .iter()
