@@ -67,9 +67,9 @@ pub fn pipeline_schema() -> Value {
             &["goals", "seed"],
             json!({
                 "goals": {
-                    "description": "`baseline` (the study's nine demonstrations to five goals) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
+                    "description": "`baseline` (the positioning study's nine demonstrations to five goals), `sinusoid` (the trajectory-following study's one demonstration along its sinusoid; that world's only choice) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
                     "oneOf": [
-                        { "enum": ["baseline"] },
+                        { "enum": ["baseline", "sinusoid"] },
                         { "type": "array", "minItems": 1, "items": { "type": "array", "minItems": 3, "maxItems": 3, "items": { "type": "number" } } }
                     ]
                 },
@@ -144,6 +144,7 @@ pub fn pipeline_schema() -> Value {
                     "properties": {
                         "source": { "type": "string" },
                         "success_percent": { "description": "Test-set success (%) by stage name.", "type": "object", "additionalProperties": { "type": "number" } },
+                        "execution_time_s": { "description": "Mean execution time (s) by stage name, `demonstration` for the teacher's (trajectory following, thesis Table 5.2).", "type": "object", "additionalProperties": { "type": "number" } },
                         "labels": { "description": "Display label by stage name.", "type": "object", "additionalProperties": { "type": "string" } }
                     }
                 }
@@ -198,7 +199,7 @@ pub fn pipeline_schema() -> Value {
                 "properties": {
                     "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100"] },
                     "noise_level": { "description": "Plant noise level, 0 off, 1 default.", "type": "number", "minimum": 0 },
-                    "task": { "description": "Task (default positioning).", "enum": ["positioning", "positioning-with-action"] }
+                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following"] }
                 }
             },
             "stage": {
