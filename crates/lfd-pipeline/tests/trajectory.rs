@@ -118,3 +118,39 @@ fn the_trajectory_world_refuses_goal_demonstrations_and_positioning_references()
     let e = err(&positioning.replace("goals = \"baseline\"", "goals = \"sinusoid\""));
     assert!(e.contains("trajectory-following world's"), "{e}");
 }
+
+#[test]
+fn the_multi_seed_study_checks_the_thesiss_trajectory_findings() {
+    let dir = ScratchDir::new("pipeline-trajectory-seeds");
+    std::fs::write(dir.path("trajectory.toml"), short()).expect("write");
+    let seeds = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipelines/trajectory-seeds.toml"),
+    )
+    .expect("shipped seeds file")
+    .replace("count = 10", "count = 2");
+    let file = dir.path("trajectory-seeds.toml");
+    std::fs::write(&file, seeds).expect("write");
+    let p = Pipeline::read(&file).expect("valid");
+    let s = run_pipeline(&p, Some(&dir.path("out")), &NoProgress).expect("runs");
+    let text = std::fs::read_to_string(s.report.as_ref().expect("report")).expect("text");
+    assert!(text.contains("execution time mean (s)"), "{text}");
+    // Every finding of the file has a row with a verdict: two seed sets
+    // are enough for an interval (of two values).
+    for finding in [
+        "Feedback executes faster than Baseline",
+        "Feedback follows the sinusoid more precisely than More Demonstration",
+        "Feedback makes fewer point turns than More Demonstration",
+    ] {
+        let row = text
+            .lines()
+            .find(|l| l.starts_with(&format!("| {finding}")))
+            .unwrap_or_else(|| panic!("no row for {finding}:\n{text}"));
+        assert!(
+            ["reproduced", "contradicted", "not separated"]
+                .iter()
+                .any(|v| row.contains(&format!("**{v}**"))),
+            "{row}"
+        );
+        assert!(!row.contains("NaN"), "{row}");
+    }
+}

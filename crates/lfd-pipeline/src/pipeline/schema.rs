@@ -169,7 +169,7 @@ pub fn pipeline_schema() -> Value {
                     "required": ["text", "metric", "better", "worse"],
                     "properties": {
                         "text": { "description": "The finding in words, with where it is published.", "type": "string" },
-                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better) or points (fewer is better).", "enum": ["success", "heading_error", "position_error", "points"] },
+                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better), points (fewer is better); trajectory following: execution_time, precision, point_turns (lower is better).", "enum": ["success", "heading_error", "position_error", "points", "execution_time", "precision", "point_turns"] },
                         "better": { "description": "The study stage the finding says is better.", "type": "string" },
                         "worse": { "description": "The study stage the finding says is worse.", "type": "string" },
                         "evaluate": { "description": "The study's evaluate stage compared (not needed for points).", "type": "string" }

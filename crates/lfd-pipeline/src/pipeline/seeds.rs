@@ -329,6 +329,9 @@ fn metric_of(e: &EvalEntry, m: ClaimMetric) -> f64 {
         ClaimMetric::HeadingError => e.summary.mean_heading_error_rad,
         ClaimMetric::PositionError => e.summary.mean_position_error_m,
         ClaimMetric::Points => e.points as f64,
+        ClaimMetric::ExecutionTime => e.summary.mean_duration_s,
+        ClaimMetric::Precision => e.summary.mean_precision_m2.unwrap_or(f64::NAN),
+        ClaimMetric::PointTurns => e.summary.mean_point_turns.unwrap_or(f64::NAN),
     }
 }
 
@@ -380,6 +383,15 @@ fn render(
             .and_then(|r| r.finals.get(*ev))
             .and_then(|v| v.first())
             .map_or(0, |e| e.summary.episodes);
+        let follows = results
+            .first()
+            .and_then(|r| r.finals.get(*ev))
+            .and_then(|v| v.first())
+            .is_some_and(|e| e.summary.mean_precision_m2.is_some());
+        if follows {
+            trajectory_table(&mut md, sets, ev, goals, &stages, results);
+            continue;
+        }
         let _ = writeln!(
             md,
             "## `{ev}`: {goals} test goals per seed set, {} seed sets\n",
@@ -455,6 +467,60 @@ fn render(
         let _ = writeln!(md, "Thesis figures: {}.", t.source);
     }
     Ok(md)
+}
+
+/// Trajectory following: each policy's execution time, precision and point
+/// turns across seed sets, beside thesis Table 5.2's times.
+fn trajectory_table(
+    md: &mut String,
+    sets: &SeedSets,
+    ev: &str,
+    runs: usize,
+    stages: &[String],
+    results: &[SetResult],
+) {
+    let _ = writeln!(
+        md,
+        "## `{ev}`: {runs} runs along the sinusoid per policy and seed set, {} seed sets\n\n\
+         | policy | end reached mean (%) | sd | execution time mean (s) | sd | thesis time (s) | \
+         precision mean (m^2) | sd | point turns mean | sd | points mean | sd |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        results.len()
+    );
+    let thesis = thesis_of(sets);
+    for st in stages {
+        let vals = |m: ClaimMetric| -> Vec<f64> {
+            results
+                .iter()
+                .filter_map(|r| entry(r, ev, st).map(|e| metric_of(e, m)))
+                .collect()
+        };
+        let s = vals(ClaimMetric::Success);
+        if s.is_empty() {
+            continue;
+        }
+        let (sm, ssd) = mean_sd(&s);
+        let (tm, tsd) = mean_sd(&vals(ClaimMetric::ExecutionTime));
+        let (pm, psd) = mean_sd(&vals(ClaimMetric::Precision));
+        let (km, ksd) = mean_sd(&vals(ClaimMetric::PointTurns));
+        let (nm, nsd) = mean_sd(&vals(ClaimMetric::Points));
+        let th = thesis
+            .and_then(|t| t.execution_time_s.get(st))
+            .map_or_else(String::new, |v| format!("{v:.2}"));
+        let _ = writeln!(
+            md,
+            "| {} | {sm:.1} | {ssd:.1} | {tm:.2} | {tsd:.2} | {th} | {pm:.4} | {psd:.4} | {km:.2} | {ksd:.2} | {nm:.0} | {nsd:.0} |",
+            label(sets, st)
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nEnd reached: the true pose within 0.3 m of the path's end when the run stopped \
+         (a run that never gets there stops at 30 s and counts 30 s). Precision: mean squared \
+         distance of the true path to the sinusoid (thesis line 1065). Point turns: runs of at \
+         least 10 steps turning on the spot. The teacher's demonstration of each seed set is in \
+         that set's own report.\n"
+    );
 }
 
 /// Every pair of learned policies: the per-seed-set difference in success

@@ -324,6 +324,13 @@ pub enum ClaimMetric {
     PositionError,
     /// Points in the final policy's dataset; fewer is "more focused".
     Points,
+    /// Trajectory following: mean execution time (s); lower is better.
+    ExecutionTime,
+    /// Trajectory following: mean squared distance to the path (m^2);
+    /// lower is better.
+    Precision,
+    /// Trajectory following: mean point turns per run; fewer is better.
+    PointTurns,
 }
 
 /// A published finding, checked across seed sets: `better` beats `worse`
