@@ -189,6 +189,18 @@ fn read_metadata(path: &Path) -> Result<LogMetadata, Error> {
 /// metadata, and the task and log time of its first `/episode` start (None
 /// when the readable part has none). A read error after the metadata ends
 /// the scan quietly: the conversion itself reports it.
+/// The log's reference path (`sim.trajectory`), checked, verbatim.
+fn trajectory_of(meta: &LogMetadata, path: &Path) -> Result<Option<String>, Error> {
+    let Some(text) = meta.extra.get("sim.trajectory") else {
+        return Ok(None);
+    };
+    lfd_task::Trajectory::from_waypoints_text(text).map_err(|e| Error::TrajectoryMetadata {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok(Some(text.clone()))
+}
+
 pub(crate) fn log_facts(path: &Path) -> Result<(LogMetadata, Option<(String, u64)>), Error> {
     let meta = read_metadata(path)?;
     let reader = LogReader::from_reader(std::io::BufReader::new(lfd_fs::open_regular(path)?), path);
@@ -651,6 +663,7 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             records_read: input.records_read,
             policy: run.policy,
             selection_seed: run.selection_seed,
+            trajectory: trajectory_of(meta, path)?,
         });
         report.inputs.push(input);
     }

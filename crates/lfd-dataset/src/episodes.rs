@@ -24,6 +24,9 @@ pub struct EpisodeRows {
     pub policy: Option<serde_json::Value>,
     /// The log's `selection_seed`, if recorded.
     pub selection_seed: Option<u64>,
+    /// The log's reference path (trajectory following; the manifest's
+    /// `inputs[].trajectory`, checked when the dataset was converted).
+    pub trajectory: Option<lfd_task::Trajectory>,
     /// Its rows, in dataset order.
     pub rows: Vec<StepRecord>,
 }
@@ -74,6 +77,13 @@ pub fn episode_rows(
                     kind: row.episode_kind.clone(),
                     policy: log.policy.clone(),
                     selection_seed: log.selection_seed,
+                    trajectory: match &log.trajectory {
+                        Some(text) => Some(
+                            lfd_task::Trajectory::from_waypoints_text(text)
+                                .map_err(|e| format!("log {}: {e}", log.name))?,
+                        ),
+                        None => None,
+                    },
                     rows: Vec::new(),
                 });
                 index.insert(key, out.len() - 1);

@@ -66,6 +66,14 @@ pub enum Error {
         /// What is wrong with its value.
         reason: String,
     },
+    /// A log's `sim.trajectory` metadata is not a path.
+    #[error("{}: `lfd` metadata `sim.trajectory`: {reason}", .path.display())]
+    TrajectoryMetadata {
+        /// The log.
+        path: PathBuf,
+        /// What is wrong with its value.
+        reason: String,
+    },
     /// The same log was given twice.
     #[error(
         "{} and {} are the same log (SHA-256 {sha256}): give each log once",

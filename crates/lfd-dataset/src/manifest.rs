@@ -48,7 +48,9 @@ pub const MANIFEST_FIELDS: &[(&str, &str)] = &[
          executions also carry `policy` (the running bundle's policy summary, JSON \
          verbatim from the log's `lfd.run` metadata: `{kind, sub_policies: [{name, role, \
          method, points, support}]}`) and `selection_seed` (the seed of the DWL draw \
-         stream), each absent when the log does not record it",
+         stream), each absent when the log does not record it; a trajectory-following \
+         log carries `trajectory` (its reference path from the `sim.trajectory` metadata, \
+         `x,y` pairs in m joined by `;`), absent otherwise",
     ),
     ("rows", "steps in the file"),
     ("episodes", "episodes with at least one step in the file"),
@@ -143,6 +145,12 @@ pub struct InputLog {
     /// `selection_seed`); `None` when the log does not record it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub selection_seed: Option<u64>,
+    /// The reference path of a trajectory-following log (its metadata key
+    /// `sim.trajectory`: `x,y` pairs in m joined by `;`,
+    /// `lfd_task::Trajectory::waypoints_text`), checked and verbatim;
+    /// `None` when the log records none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<String>,
 }
 
 /// What a steps file was made from and how.

@@ -81,6 +81,7 @@
     for (let i = 0; i < S.n; i++) add(st.x[i], st.y[i]);
     if ($('show-demos').checked) for (const dm of d.demos) for (let i = 0; i < dm.x.length; i++) add(dm.x[i], dm.y[i]);
     if (d.goal) add(d.goal[0], d.goal[1]);
+    if (d.trajectory) for (const p of d.trajectory) add(p[0], p[1]);
     const { w, h } = canvasSize($('map'));
     const pad = 40;
     const sx = (w - 2 * pad) / Math.max(x1 - x0, 1e-3), sy = (h - 2 * pad - 20) / Math.max(y1 - y0, 1e-3);
@@ -142,6 +143,15 @@
         for (let i = 0; i < dm.x.length; i++) { const x = X(dm.x[i]), y = Y(dm.y[i]); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); }
         ctx.stroke();
       }
+    }
+    // The reference path of trajectory following, dashed, under everything.
+    if (d.trajectory) {
+      ctx.save();
+      ctx.strokeStyle = '#dc2626'; ctx.lineWidth = 1.5; ctx.setLineDash([6, 4]);
+      ctx.beginPath();
+      d.trajectory.forEach((p, i) => { const x = X(p[0]), y = Y(p[1]); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); });
+      ctx.stroke();
+      ctx.restore();
     }
     // Items underneath the path.
     S.items.forEach((it, k) => {
@@ -732,6 +742,7 @@
     const tks = d.takeovers.length ? ` · ${d.takeovers.length} takeover${d.takeovers.length > 1 ? 's' : ''}` : '';
     $('runinfo').textContent = `${d.input} · ${d.task} · episode ${d.episode} · log ${d.log_sha256.slice(0, 12)} · ${S.n} steps · ${d.policy.kind} policy · ${thr}${tks}`;
     $('takeover-key').hidden = !d.takeovers.length;
+    $('trajectory-key').hidden = !d.trajectory;
     $('policy-note').textContent = d.policy.description;
     $('support-note').textContent = d.support.description;
     // The colour key of sub-policies (sources for DWL): one swatch each,

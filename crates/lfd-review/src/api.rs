@@ -258,6 +258,13 @@ fn review_json(state: &ReviewState) -> Value {
             num(g.rotation.angle())
         ])
     });
+    // Trajectory following: the reference path, drawn under the robot's.
+    let trajectory = r.trace.context.trajectory.as_ref().map(|t| {
+        t.waypoints_world()
+            .iter()
+            .map(|p| json!([num(p.x), num(p.y)]))
+            .collect::<Vec<_>>()
+    });
     let doc = &state.doc;
     // Only the head of a regular file: a file replaced by a FIFO or a device
     // since it was opened must not hang or flood the page.
@@ -284,6 +291,7 @@ fn review_json(state: &ReviewState) -> Value {
         "executions": r.executions.iter().map(|(s, e)| json!({"log_sha256": s, "episode": e})).collect::<Vec<_>>(),
         "dt_s": num(r.dt_s),
         "goal": goal,
+        "trajectory": trajectory,
         "support": r.support,
         "policy": r.policy,
         "feedback": crate::kinds::offered(r.policy.kind),

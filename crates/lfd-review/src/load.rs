@@ -326,13 +326,14 @@ fn episodes_of(
 /// The trace and display steps of one episode; rows without an action are
 /// left out of both (as `lfd apply` leaves them out of the trace).
 fn trace_of(e: &EpisodeRows) -> (ExecutionTrace, Vec<StepView>) {
-    let context = e
-        .rows
-        .iter()
-        .find_map(|r| r.goal)
-        .map_or_else(TaskContext::none, |g| {
-            TaskContext::goal_pose(g[0], g[1], g[2])
-        });
+    // A trajectory-following log's reference path is its context (the page
+    // draws it under the robot's path); else the goal.
+    let goal = e.rows.iter().find_map(|r| r.goal);
+    let context = match (&e.trajectory, goal) {
+        (Some(t), _) => TaskContext::trajectory(t.clone()),
+        (None, Some(g)) => TaskContext::goal_pose(g[0], g[1], g[2]),
+        (None, None) => TaskContext::none(),
+    };
     let mut steps = Vec::with_capacity(e.rows.len());
     let mut views = Vec::with_capacity(e.rows.len());
     for r in &e.rows {

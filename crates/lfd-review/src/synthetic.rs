@@ -227,6 +227,7 @@ pub fn write_execution_with(
             records_read: 0,
             policy: policy.cloned(),
             selection_seed: policy.map(|_| 7),
+            trajectory: None,
         }],
         rows: points as u64,
         episodes: 1,

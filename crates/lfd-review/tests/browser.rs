@@ -445,3 +445,110 @@ fn a_dwl_review_shows_its_sources_and_offers_only_what_dwl_uses_in_chromium() {
     assert_eq!(parsed.annotation().items.len(), 1);
     assert_eq!(parsed.annotation().items[0].feedback, Feedback::Credit);
 }
+
+/// A trajectory-following execution made in the simulated world: a policy
+/// fitted on one subgoal demonstration along the study's sinusoid, run
+/// along it; its log (the bundle attached) and the bundle.
+fn trajectory_run(dir: &Path) -> (PathBuf, PathBuf) {
+    use lfd_world::{
+        DemonstrationTeacherConfig, EpisodeSpec, PositioningWorld, SubgoalTeacher, study_subgoals,
+    };
+    let world = PositioningWorld::trajectory_following().expect("world");
+    let path = lfd_task::Trajectory::study_sinusoid();
+    let spec = EpisodeSpec::trajectory_demonstration(0, path.clone(), 1, "sim-subgoal");
+    let mut teacher = SubgoalTeacher::new(
+        DemonstrationTeacherConfig::default(),
+        &world.config().profile,
+        &study_subgoals(),
+        2,
+    )
+    .expect("teacher");
+    let demo = world.run_demonstration(&spec, &mut teacher).expect("demo");
+    let mut d = lfd_policy::Dataset::new(3, 2).expect("dims");
+    for (i, s) in demo.steps.iter().enumerate() {
+        d.push(
+            lfd_policy::PointMeta::new(i as u64, lfd_policy::SourceKind::Demonstration, "sim"),
+            &s.z,
+            &s.a,
+        )
+        .expect("point");
+    }
+    let policy =
+        lfd_testkit::bundles::lwr_policy(&lfd_task::TrajectoryFollowing::new(), "demonstration", d);
+    let file = lfd_testkit::bundles::bundle_file(&policy, "rmp200");
+    let bundle = dir.join("trajectory.lfdb");
+    std::fs::write(&bundle, &file.bytes).expect("bundle");
+    let exec = world
+        .run_execution(
+            &EpisodeSpec::trajectory_execution(1, path, 3),
+            &policy,
+            &file,
+        )
+        .expect("execution");
+    let log = dir.join("trajectory-exec.mcap");
+    std::fs::write(&log, &exec.log.expect("log").bytes).expect("log");
+    (log, bundle)
+}
+
+#[test]
+fn a_trajectory_run_is_drawn_over_its_target_path_in_chromium() {
+    if !browser_available("a_trajectory_run_is_drawn_over_its_target_path_in_chromium") {
+        return;
+    }
+    let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
+    let dir = scratch("trajectory");
+    let (input, bundle) = trajectory_run(&dir);
+    let opts = ReviewOptions {
+        input,
+        bundle: Some(bundle),
+        annotations: Some(dir.join("advice.toml")),
+        operators: OperatorChoice::TaskDefault,
+        teacher: Some("browser-test".to_owned()),
+        ..ReviewOptions::default()
+    };
+    let server = Server::start(lfd_review::open(&opts).expect("open"), 0).expect("server");
+    let b = Browser::start(1400, 1000);
+    open_page(&b, &server);
+    // The page has the reference path, the sinusoid from the log, and its
+    // key; the task's operators are Table 5.1's.
+    let n = b.js(
+        "return (window.lfdReview.state.data.trajectory || []).length;",
+        json!([]),
+    );
+    let expected = lfd_task::Trajectory::study_sinusoid()
+        .waypoints_world()
+        .len();
+    assert_eq!(n, json!(expected));
+    let end = b.js(
+        "const t = window.lfdReview.state.data.trajectory; return t[t.length - 1];",
+        json!([]),
+    );
+    let end: Vec<f64> = serde_json::from_value(end).expect("a point");
+    assert_eq!(end, [4.0, lfd_task::Trajectory::study_sinusoid_y_m(4.0)]);
+    assert_eq!(
+        b.js(
+            "return document.getElementById('trajectory-key').hidden;",
+            json!([])
+        ),
+        json!(false)
+    );
+    let ops = b.js(
+        "return [...document.querySelectorAll('input[name=choice][data-feedback=operator]')].map(e => e.dataset.operator);",
+        json!([]),
+    );
+    let ops = ops.to_string();
+    assert!(
+        ops.contains("tr_static_large") && ops.contains("rot_static_small"),
+        "{ops}"
+    );
+    // The whole path and the sinusoid are in view: its end is on the
+    // canvas.
+    let inside = b.js(
+        "const c = document.getElementById('map').getBoundingClientRect(); \
+         const p = window.lfdReview.pointToClient(window.lfdReview.state.n - 1); \
+         return p.x > c.left && p.x < c.right && p.y > c.top && p.y < c.bottom;",
+        json!([]),
+    );
+    assert_eq!(inside, json!(true));
+    b.screenshot(&art.join("07-trajectory.png"));
+}

@@ -82,6 +82,14 @@ pub enum Error {
         /// How many waypoints were given.
         found: usize,
     },
+    /// A waypoints text ([`Trajectory::waypoints_text`]) is not a path.
+    #[error("trajectory waypoints, pair {pair}: {reason}")]
+    WaypointsText {
+        /// Index of the offending `x,y` pair (0 for a path too short).
+        pair: usize,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 /// A task: observation function, action space and success metrics.

@@ -78,6 +78,40 @@ impl Trajectory {
         Self::new(points.iter().map(|&(x, y)| Point2::new(x, y)).collect())
     }
 
+    /// The waypoints as text, as logs carry a path (the simulator's
+    /// `sim.trajectory` metadata key, the dataset manifest): `x,y` pairs
+    /// (m, shortest round-trip decimal) joined by `;`.
+    /// [`Self::from_waypoints_text`] gives the same path back, bit for bit.
+    pub fn waypoints_text(&self) -> String {
+        let mut s = String::new();
+        for (i, p) in self.waypoints_world.iter().enumerate() {
+            if i > 0 {
+                s.push(';');
+            }
+            s.push_str(&format!("{},{}", p.x, p.y));
+        }
+        s
+    }
+
+    /// The path a [`Self::waypoints_text`] names. Refuses a malformed
+    /// pair, a non-finite coordinate and fewer than two waypoints, naming
+    /// the pair.
+    pub fn from_waypoints_text(text: &str) -> Result<Self, Error> {
+        let bad = |pair: usize, reason: String| Error::WaypointsText { pair, reason };
+        let mut points = Vec::new();
+        for (i, item) in text.split(';').enumerate() {
+            let Some((x, y)) = item.split_once(',') else {
+                return Err(bad(i, format!("`{item}` is not `x,y`")));
+            };
+            let num = |w: &str| match w.trim().parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(bad(i, format!("`{w}` is not a finite number"))),
+            };
+            points.push((num(x)?, num(y)?));
+        }
+        Self::from_xy_m(&points).map_err(|e| bad(0, e.to_string()))
+    }
+
     /// The sinusoid `y = amplitude * sin(2 pi x / wavelength)` for
     /// `x in [0, length]`, sampled with `segments` straight pieces (at least 1).
     pub fn sinusoid(

@@ -92,36 +92,24 @@ pub fn study_subgoals() -> [Subgoal; STUDY_SUBGOAL_COUNT] {
 }
 
 /// A trajectory's waypoints as the simulator's `sim.trajectory` log key
-/// writes them: `x,y` pairs (m, shortest round-trip decimal) joined by `;`.
+/// writes them ([`Trajectory::waypoints_text`]).
 pub fn format_waypoints(trajectory: &Trajectory) -> String {
-    let mut s = String::new();
-    for (i, p) in trajectory.waypoints_world().iter().enumerate() {
-        if i > 0 {
-            s.push(';');
-        }
-        s.push_str(&format!("{},{}", p.x, p.y));
-    }
-    s
+    trajectory.waypoints_text()
 }
 
-/// The trajectory a `sim.trajectory` log key names ([`format_waypoints`]),
-/// so that a log alone gives an episode's path back (a converter or an
-/// evaluation scoring a simulated run). Refuses a malformed pair, a
-/// non-finite coordinate and fewer than two waypoints, naming the pair.
+/// The trajectory a `sim.trajectory` log key names
+/// ([`Trajectory::from_waypoints_text`]), so that a log alone gives an
+/// episode's path back (a converter or an evaluation scoring a simulated
+/// run). Refuses a malformed pair, a non-finite coordinate and fewer than
+/// two waypoints, naming the pair.
 pub fn parse_waypoints(text: &str) -> Result<Trajectory, Error> {
-    let bad = |pair: usize, reason: String| Error::TrajectoryText { pair, reason };
-    let mut points = Vec::new();
-    for (i, item) in text.split(';').enumerate() {
-        let Some((x, y)) = item.split_once(',') else {
-            return Err(bad(i, format!("`{item}` is not `x,y`")));
-        };
-        let num = |w: &str| match w.trim().parse::<f64>() {
-            Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(bad(i, format!("`{w}` is not a finite number"))),
-        };
-        points.push((num(x)?, num(y)?));
-    }
-    Trajectory::from_xy_m(&points).map_err(|e| bad(0, e.to_string()))
+    Trajectory::from_waypoints_text(text).map_err(|e| match e {
+        lfd_task::Error::WaypointsText { pair, reason } => Error::TrajectoryText { pair, reason },
+        other => Error::TrajectoryText {
+            pair: 0,
+            reason: other.to_string(),
+        },
+    })
 }
 
 impl EpisodeResult {
