@@ -319,6 +319,9 @@ pub struct SyntheticSpec {
     pub policy_json: Option<String>,
     /// Executions with `policy_json`: the `lfd.run` `selection_seed`.
     pub selection_seed: u64,
+    /// The `sim.trajectory` metadata value (a trajectory-following log's
+    /// reference path, `x,y;x,y;...`), verbatim; `None` for none.
+    pub trajectory: Option<String>,
 }
 
 impl Default for SyntheticSpec {
@@ -334,6 +337,7 @@ impl Default for SyntheticSpec {
             outage_s: None,
             policy_json: None,
             selection_seed: 0,
+            trajectory: None,
         }
     }
 }
@@ -409,7 +413,11 @@ fn step_policy(spec: &SyntheticSpec) -> (Vec<String>, bool) {
 /// Writes a log along `spec`; returns (frames, cycles) recorded.
 pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u64), Error> {
     let profile = spec.profile.clone();
-    let mut rec = LogRecorder::create(path, &LogRecorder::metadata(profile.clone(), "synthetic"))?;
+    let mut meta = LogRecorder::metadata(profile.clone(), "synthetic");
+    if let Some(t) = &spec.trajectory {
+        meta.extra.insert("sim.trajectory".to_owned(), t.clone());
+    }
+    let mut rec = LogRecorder::create(path, &meta)?;
     if spec.execution
         && let Some(policy) = &spec.policy_json
     {

@@ -609,3 +609,45 @@ fn a_corrupt_message_is_an_error_or_with_the_flag_skipped_and_reported() {
     eprintln!("{report}");
     assert!(report.to_string().contains("LOST"), "{report}");
 }
+
+#[test]
+fn a_logs_reference_path_reaches_the_manifest_and_a_bad_one_is_refused() {
+    let dir = scratch("trajectory");
+    let path =
+        lfd_task::Trajectory::from_xy_m(&[(0.0, 0.0), (1.5, 0.25), (3.0, -0.5)]).expect("path");
+    let spec = SyntheticSpec {
+        trajectory: Some(path.waypoints_text()),
+        ..short_spec()
+    };
+    let input = log(&dir, "traj.mcap", &spec);
+    let out = dir.join("traj.parquet");
+    convert(&ConvertOptions::new(vec![input], "positioning", &out)).expect("converts");
+    let (manifest, rows) = read_steps(&out).expect("reads");
+    assert_eq!(
+        manifest.inputs[0].trajectory.as_deref(),
+        Some(path.waypoints_text().as_str())
+    );
+    // Episode rows give the path back, bit for bit.
+    let episodes = lfd_dataset::episode_rows(&manifest, rows).expect("groups");
+    assert!(!episodes.is_empty());
+    for e in &episodes {
+        assert_eq!(e.trajectory.as_ref(), Some(&path));
+    }
+
+    // A value that is not a path: refused, naming the log and the pair;
+    // nothing written.
+    let spec = SyntheticSpec {
+        trajectory: Some("0,0;1,x".to_owned()),
+        ..short_spec()
+    };
+    let input = log(&dir, "bad-traj.mcap", &spec);
+    let out = dir.join("bad.parquet");
+    let e = convert(&ConvertOptions::new(vec![input], "positioning", &out))
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        e.contains("bad-traj.mcap") && e.contains("sim.trajectory") && e.contains("pair 1"),
+        "{e}"
+    );
+    assert!(!out.exists());
+}
