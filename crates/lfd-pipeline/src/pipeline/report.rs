@@ -1028,16 +1028,32 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         "Odometry paths (as logged) of every test execution, each step coloured by its \
          support class (thesis 2.3.2.1): black `l < mu + sigma`, dark blue `< mu + 3 sigma`, \
          light blue beyond. Square: start; circles with a tick: goals and their headings \
-         (green reached, red missed); dots: where the runs ended.\n"
+         (green reached, red missed); dots: where the runs ended.{}\n",
+        if follows {
+            " The dashed red line is the target sinusoid (thesis Fig. 5.5 draws it so); the \
+             goal is the path's end. The policy sees only odometry, which the plant's drift \
+             does not disturb, so a policy's runs draw one odometry path; their true paths, \
+             which precision scores, differ."
+        } else {
+            ""
+        }
     );
     for e in &finals {
         let report = read_eval(&input.out_dir.join(&e.report))?;
         let file = format!("paths-{}.svg", e.stage.replace(':', "-"));
-        let title = format!(
-            "{}: {:.0} % success",
-            label_of(input.thesis, &e.stage),
-            e.summary.success_percent
-        );
+        let title = match e.summary.mean_precision_m2 {
+            Some(p) => format!(
+                "{}: end reached {}/{}, precision {p:.4} m^2",
+                label_of(input.thesis, &e.stage),
+                e.summary.successes,
+                e.summary.episodes
+            ),
+            None => format!(
+                "{}: {:.0} % success",
+                label_of(input.thesis, &e.stage),
+                e.summary.success_percent
+            ),
+        };
         let path = dir.join(&file);
         let reference = (p.world.task == lfd_task::TrajectoryFollowing::NAME)
             .then(lfd_task::Trajectory::study_sinusoid);
