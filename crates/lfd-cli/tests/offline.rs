@@ -661,3 +661,46 @@ fn loocv_leaves_out_episodes_by_default_and_points_on_request() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn eval_refuses_a_bundle_of_a_task_without_a_world() {
+    let t = TempDir::new("eval-ball");
+    let task = lfd_task::BallInterception::new();
+    let mut d = lfd_policy::Dataset::new(6, 2).expect("dims");
+    for i in 0..30u64 {
+        let f = i as f64;
+        d.push(
+            lfd_policy::PointMeta::new(i, lfd_policy::SourceKind::Demonstration, "sim"),
+            &[f * 0.1, 2.0 - f * 0.05, 0.5, (0.3 * f).sin(), 1.0, 0.2],
+            &[0.01 * (0.2 * f).cos(), 0.03],
+        )
+        .expect("point");
+    }
+    let policy = lfd_testkit::bundles::lwr_policy(&task, "demonstration", d);
+    let bundle = t.path("ball.lfdb");
+    std::fs::write(
+        &bundle,
+        lfd_testkit::bundles::bundle_bytes(&policy, "rmp200"),
+    )
+    .expect("bundle");
+    let out = t.path("eval.json");
+    let r = lfd(&[
+        "eval",
+        p(&bundle),
+        "--test-seed",
+        "1",
+        "--goals",
+        "2",
+        "--out",
+        p(&out),
+    ]);
+    assert_eq!(r.status.code(), Some(1));
+    let e = text(&r.stderr);
+    assert!(
+        e.contains("ball.lfdb")
+            && e.contains("ball-interception")
+            && e.contains("trajectory-following"),
+        "{e}"
+    );
+    assert!(!out.exists());
+}
