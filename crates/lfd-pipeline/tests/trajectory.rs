@@ -134,6 +134,7 @@ fn the_multi_seed_study_checks_the_thesiss_trajectory_findings() {
     let s = run_pipeline(&p, Some(&dir.path("out")), &NoProgress).expect("runs");
     let text = std::fs::read_to_string(s.report.as_ref().expect("report")).expect("text");
     assert!(text.contains("execution time mean (s)"), "{text}");
+    assert!(text.contains("## End reached per seed set"), "{text}");
     // Every finding of the file has a row with a verdict: two seed sets
     // are enough for an interval (of two values).
     for finding in [

@@ -439,7 +439,10 @@ fn render(
     findings(&mut md, sets, results);
     // Per seed set.
     if let Some(ev) = evaluates.last() {
-        let _ = writeln!(md, "## Success per seed set (`{ev}`, %)\n");
+        // Trajectory following's success is reaching the path's end.
+        let follows = pipeline_follows(sets);
+        let what = if follows { "End reached" } else { "Success" };
+        let _ = writeln!(md, "## {what} per seed set (`{ev}`, %)\n");
         let mut head = String::from("| seed set |");
         let mut rule = String::from("|---:|");
         for st in &stages {
@@ -467,6 +470,11 @@ fn render(
         let _ = writeln!(md, "Thesis figures: {}.", t.source);
     }
     Ok(md)
+}
+
+/// Whether the study runs the trajectory-following world.
+fn pipeline_follows(sets: &SeedSets) -> bool {
+    sets.study.world.task == lfd_task::TrajectoryFollowing::NAME
 }
 
 /// Trajectory following: each policy's execution time, precision and point
