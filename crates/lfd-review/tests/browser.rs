@@ -54,6 +54,24 @@ fn open_page(b: &Browser, server: &Server) {
     );
 }
 
+/// A review of `input` (with `bundle`'s thresholds when given) writing
+/// `annotations`, with the task's own operators, open in a 1400 x 1000
+/// browser. Keep the server alive as long as the page is used.
+fn serve(input: PathBuf, bundle: Option<PathBuf>, annotations: &Path) -> (Server, Browser) {
+    let opts = ReviewOptions {
+        input,
+        bundle,
+        annotations: Some(annotations.to_path_buf()),
+        operators: OperatorChoice::TaskDefault,
+        teacher: Some("browser-test".to_owned()),
+        ..ReviewOptions::default()
+    };
+    let server = Server::start(lfd_review::open(&opts).expect("open"), 0).expect("server");
+    let b = Browser::start(1400, 1000);
+    open_page(&b, &server);
+    (server, b)
+}
+
 fn point(b: &Browser, i: usize) -> (f64, f64) {
     let v = b.js(
         "return window.lfdReview.pointToClient(arguments[0]);",
@@ -375,16 +393,7 @@ fn a_dwl_review_shows_its_sources_and_offers_only_what_dwl_uses_in_chromium() {
     )
     .expect("dataset");
     let file = dir.join("dwl.toml");
-    let opts = ReviewOptions {
-        input,
-        annotations: Some(file.clone()),
-        operators: OperatorChoice::TaskDefault,
-        teacher: Some("browser-test".to_owned()),
-        ..ReviewOptions::default()
-    };
-    let server = Server::start(lfd_review::open(&opts).expect("open"), 0).expect("server");
-    let b = Browser::start(1400, 1000);
-    open_page(&b, &server);
+    let (_server, b) = serve(input, None, &file);
 
     // Only corrections and credit, each with where it goes.
     let offers = b.js(
@@ -498,17 +507,7 @@ fn a_trajectory_run_is_drawn_over_its_target_path_in_chromium() {
     let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
     let dir = scratch("trajectory");
     let (input, bundle) = trajectory_run(&dir);
-    let opts = ReviewOptions {
-        input,
-        bundle: Some(bundle),
-        annotations: Some(dir.join("advice.toml")),
-        operators: OperatorChoice::TaskDefault,
-        teacher: Some("browser-test".to_owned()),
-        ..ReviewOptions::default()
-    };
-    let server = Server::start(lfd_review::open(&opts).expect("open"), 0).expect("server");
-    let b = Browser::start(1400, 1000);
-    open_page(&b, &server);
+    let (_server, b) = serve(input, Some(bundle), &dir.join("advice.toml"));
     // The page has the reference path, the sinusoid from the log, and its
     // key; the task's operators are Table 5.1's.
     let n = b.js(

@@ -152,17 +152,22 @@ impl Predictor for ReferencePredictor {
                 found: z.len(),
             });
         }
-        let a = self.action(z);
-        Ok(Prediction {
-            action: a.to_vec(),
-            support_distance: 0.0,
-            nearest_point_id: 0,
-            predicting_point_id: 0,
-            predicting_sq_distance: 0.0,
-            critique_scale: 1.0,
-            sub_policy_index: None,
-            selection_probability: None,
-        })
+        Ok(programmed_prediction(self.action(z)))
+    }
+}
+
+/// The prediction of a programmed controller: its action, and no data
+/// behind it (zero support distance, no predicting point or sub-policy).
+pub(crate) fn programmed_prediction(action: [f64; 2]) -> Prediction {
+    Prediction {
+        action: action.to_vec(),
+        support_distance: 0.0,
+        nearest_point_id: 0,
+        predicting_point_id: 0,
+        predicting_sq_distance: 0.0,
+        critique_scale: 1.0,
+        sub_policy_index: None,
+        selection_probability: None,
     }
 }
 

@@ -240,17 +240,9 @@ impl Predictor for PathFollower {
                 found: z.len(),
             });
         }
-        let a = self.action(z[0], z[1], z[2]);
-        Ok(Prediction {
-            action: a.to_vec(),
-            support_distance: 0.0,
-            nearest_point_id: 0,
-            predicting_point_id: 0,
-            predicting_sq_distance: 0.0,
-            critique_scale: 1.0,
-            sub_policy_index: None,
-            selection_probability: None,
-        })
+        Ok(crate::reference::programmed_prediction(
+            self.action(z[0], z[1], z[2]),
+        ))
     }
 }
 

@@ -16,6 +16,7 @@ use super::spec::{Improvement, Pipeline, StageSpec, ThesisFigures};
 use crate::Error;
 use crate::eval::read_eval;
 use crate::files::write_atomically;
+use crate::stats::mean_sd;
 
 /// What the report is made from.
 #[derive(Debug)]
@@ -459,6 +460,15 @@ fn bandwidth_cell(f: &crate::fit::FitReport) -> String {
     format!("{:.4} ({}{edge})", f.bandwidth, f.loocv_unit)
 }
 
+/// The LOOCV h cell of a stage's final policy (its fit beside its bundle),
+/// `-` when there is none.
+fn bandwidth_of(out: Option<&StageOutput>) -> String {
+    out.and_then(|o| o.bundle.as_ref())
+        .and_then(|b| b.parent())
+        .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
+        .map_or_else(|| "-".to_owned(), |f| bandwidth_cell(&f))
+}
+
 fn has_thesis_source(t: &ThesisFigures) -> bool {
     !t.success_percent.is_empty() && !t.source.is_empty()
 }
@@ -538,11 +548,7 @@ fn final_table(
                 }
             }
         }
-        let bandwidth = out
-            .and_then(|o| o.bundle.as_ref())
-            .and_then(|b| b.parent())
-            .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
-            .map_or_else(|| "-".to_owned(), |f| bandwidth_cell(&f));
+        let bandwidth = bandwidth_of(out);
         let support = if e.reference.is_some() {
             "-".to_owned()
         } else {
@@ -562,18 +568,6 @@ fn final_table(
     let _ = writeln!(*md);
     paired_comparisons(md, input, &finals)?;
     Ok(())
-}
-
-/// Mean and sample standard deviation (0 for one value).
-fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    (mean, var.sqrt())
 }
 
 /// Trajectory following: one evaluate stage's final policies beside the
@@ -662,11 +656,7 @@ fn trajectory_table(
             .collect();
         let ((tm, ts), (pm, ps), (km, ks)) = (mean_sd(&time), mean_sd(&precision), mean_sd(&turns));
         let s = &e.summary;
-        let bandwidth = out
-            .and_then(|o| o.bundle.as_ref())
-            .and_then(|b| b.parent())
-            .and_then(|d| crate::fit::read_fit(&d.join("fit.json")).ok())
-            .map_or_else(|| "-".to_owned(), |f| bandwidth_cell(&f));
+        let bandwidth = bandwidth_of(out);
         let _ = writeln!(
             md,
             "| {} | {runs} | {demos} | {anns} | {} | {}/{} | {tm:.2} ± {ts:.2} | {} | {pm:.4} ± {ps:.4} | {km:.1} ± {ks:.1} | {:.0} / {:.0} / {:.0} | {bandwidth} |",

@@ -335,6 +335,15 @@ fn metric_of(e: &EvalEntry, m: ClaimMetric) -> f64 {
     }
 }
 
+/// `m` of stage `st` in evaluate stage `ev`, one value per seed set that
+/// has it.
+fn values_of(results: &[SetResult], ev: &str, st: &str, m: ClaimMetric) -> Vec<f64> {
+    results
+        .iter()
+        .filter_map(|r| entry(r, ev, st).map(|e| metric_of(e, m)))
+        .collect()
+}
+
 fn entry<'a>(r: &'a SetResult, evaluate: &str, stage: &str) -> Option<&'a EvalEntry> {
     r.finals.get(evaluate)?.iter().find(|e| e.stage == stage)
 }
@@ -403,12 +412,7 @@ fn render(
              |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
         );
         for st in &stages {
-            let vals = |m: ClaimMetric| -> Vec<f64> {
-                results
-                    .iter()
-                    .filter_map(|r| entry(r, ev, st).map(|e| metric_of(e, m)))
-                    .collect()
-            };
+            let vals = |m: ClaimMetric| values_of(results, ev, st, m);
             let s = vals(ClaimMetric::Success);
             if s.is_empty() {
                 continue;
@@ -497,12 +501,7 @@ fn trajectory_table(
     );
     let thesis = thesis_of(sets);
     for st in stages {
-        let vals = |m: ClaimMetric| -> Vec<f64> {
-            results
-                .iter()
-                .filter_map(|r| entry(r, ev, st).map(|e| metric_of(e, m)))
-                .collect()
-        };
+        let vals = |m: ClaimMetric| values_of(results, ev, st, m);
         let s = vals(ClaimMetric::Success);
         if s.is_empty() {
             continue;

@@ -36,7 +36,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::teachers::feedback::{
-    Draft, annotation_of, op, place, speeds, steps_in, turn_dir, turn_rates,
+    Draft, annotation_of, op, place, require_operators, require_positive, speeds, steps_in,
+    turn_dir, turn_rates,
 };
 use crate::teachers::review::{ReviewPoint, ReviewView};
 
@@ -106,10 +107,11 @@ pub struct TrajectoryReview {
 }
 
 /// Operators (and parameters) the rules use.
-const USED: [(&str, &[&str]); 3] = [
+const USED: [(&str, &[&str]); 4] = [
     ("rot_static_small", &["cw", "ccw"]),
     ("rot_static_large", &["cw", "ccw"]),
     ("tr_static_small", &["inc"]),
+    (TR_LARGE, &["inc"]),
 ];
 const TR_LARGE: &str = "tr_static_large";
 
@@ -170,40 +172,15 @@ impl TrajectoryAdvisor {
         operators: &OperatorSet,
         seed: u64,
     ) -> Result<Self, Error> {
-        let offered = operators.offered();
-        let needed = USED.iter().copied().chain([(TR_LARGE, &["inc"][..])]);
-        for (name, params) in needed {
-            let Some(info) = offered.iter().find(|o| o.name == name) else {
-                return Err(Error::MissingOperator {
-                    set: operators.name().to_owned(),
-                    operator: name,
-                    param: None,
-                });
-            };
-            if let Some(p) = params.iter().find(|p| !info.params.iter().any(|q| q == *p)) {
-                return Err(Error::MissingOperator {
-                    set: operators.name().to_owned(),
-                    operator: name,
-                    param: Some(p),
-                });
-            }
-        }
-        for (field, value) in [
+        require_operators(operators, &USED)?;
+        require_positive(&[
             ("advisor.pause_speed_mps", config.pause_speed_mps),
             ("advisor.min_fault_s", config.min_fault_s),
             ("advisor.off_path_m", config.off_path_m),
             ("advisor.far_off_path_m", config.far_off_path_m),
             ("advisor.target_speed_mps", config.target_speed_mps),
             ("advisor.end_tolerance_m", config.end_tolerance_m),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(Error::InvalidConfig {
-                    field,
-                    value,
-                    reason: "must be a positive finite number",
-                });
-            }
-        }
+        ])?;
         Ok(Self {
             config,
             operator_set: operators.name().to_owned(),

@@ -215,6 +215,47 @@ const USED: [(&str, &[&str]); 6] = [
     ("stop_all_motion", &[]),
 ];
 
+/// Refuses an operator set that lacks an operator (or a parameter of it)
+/// a teacher's rules use, naming both.
+pub(crate) fn require_operators(
+    operators: &OperatorSet,
+    used: &[(&'static str, &'static [&'static str])],
+) -> Result<(), Error> {
+    let offered = operators.offered();
+    for &(name, params) in used {
+        let Some(info) = offered.iter().find(|o| o.name == name) else {
+            return Err(Error::MissingOperator {
+                set: operators.name().to_owned(),
+                operator: name,
+                param: None,
+            });
+        };
+        if let Some(p) = params.iter().find(|p| !info.params.iter().any(|q| q == *p)) {
+            return Err(Error::MissingOperator {
+                set: operators.name().to_owned(),
+                operator: name,
+                param: Some(p),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a teacher threshold that is not a positive finite number,
+/// naming its field.
+pub(crate) fn require_positive(fields: &[(&'static str, f64)]) -> Result<(), Error> {
+    for &(field, value) in fields {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(Error::InvalidConfig {
+                field,
+                value,
+                reason: "must be a positive finite number",
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The programmed feedback teacher (module documentation).
 #[derive(Debug, Clone)]
 pub struct FeedbackTeacher {
@@ -239,24 +280,8 @@ impl FeedbackTeacher {
         operators: &OperatorSet,
         seed: u64,
     ) -> Result<Self, Error> {
-        let offered = operators.offered();
-        for (name, params) in USED {
-            let Some(info) = offered.iter().find(|o| o.name == name) else {
-                return Err(Error::MissingOperator {
-                    set: operators.name().to_owned(),
-                    operator: name,
-                    param: None,
-                });
-            };
-            if let Some(p) = params.iter().find(|p| !info.params.iter().any(|q| q == *p)) {
-                return Err(Error::MissingOperator {
-                    set: operators.name().to_owned(),
-                    operator: name,
-                    param: Some(p),
-                });
-            }
-        }
-        for (field, value) in [
+        require_operators(operators, &USED)?;
+        require_positive(&[
             ("feedback.good_position_m", config.good_position_m),
             ("feedback.good_heading_rad", config.good_heading_rad),
             ("feedback.overshoot_margin_m", config.overshoot_margin_m),
@@ -266,15 +291,7 @@ impl FeedbackTeacher {
             ("feedback.start_ramp_s", config.start_ramp_s),
             ("feedback.hesitation_s", config.hesitation_s),
             ("feedback.far_m", config.far_m),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(Error::InvalidConfig {
-                    field,
-                    value,
-                    reason: "must be a positive finite number",
-                });
-            }
-        }
+        ])?;
         Ok(Self {
             config,
             operator_set: operators.name().to_owned(),
