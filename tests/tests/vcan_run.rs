@@ -225,6 +225,13 @@ fn assert_complete_and_within_limits(log: &Path, bundle: &Path, end: &str) -> Ru
         if let Some((t0, (pv, pw))) = prev
             && (vc, wc) != (0, 0)
         {
+            // A base that heard no command for its timeout has stopped by
+            // itself: the step after such a gap starts from rest.
+            let (pv, pw) = if t - t0 > p.command_timeout_s {
+                (0, 0)
+            } else {
+                (pv, pw)
+            };
             let dt = (t - t0).min(2.0 / 30.0);
             let dv = f64::from(vc - pv).abs() / p.velocity_command_counts_per_mps;
             let dw = f64::from(wc - pw).abs() / p.turn_command_counts_per_radps;
@@ -1010,13 +1017,83 @@ fn run_to_goal(
         "--end-on",
         end_on,
     ]);
-    let mut run = start_run(dir, &args);
-    let code = exit_code(&mut run, "lfd-run", Duration::from_secs(120));
-    let s = read_json(&summary).expect("summary");
-    assert_eq!(code, 0, "{name}: {s}");
-    assert_eq!(s["end_reason"], "goal_reached", "{name}: {s}");
-    assert_complete_and_within_limits(&log, bundle, "goal_reached");
-    (log, s)
+    let mut disturbed_before = None;
+    loop {
+        let mut run = start_run(dir, &args);
+        let code = exit_code(&mut run, "lfd-run", Duration::from_secs(120));
+        let s = read_json(&summary).expect("summary");
+        assert_eq!(code, 0, "{name}: {s}");
+        if s["end_reason"] != "goal_reached" {
+            let trace = trace_outline(&read_run_log(&log));
+            // A machine that stalls the simulator or the runtime (stale
+            // status, overruns, held steps) disturbs the episode; the
+            // disturbance itself is covered by its own tests (status
+            // silence, bus-off, overruns). Such a run is run once more,
+            // said loudly; an undisturbed miss, or a second one, fails.
+            let disturbance = disturbance(&s);
+            if let (Some(d), None) = (&disturbance, &disturbed_before) {
+                eprintln!(
+                    "{name}: ended {} after a disturbance of the machine ({d}); running it once more. Its trace:\n{trace}",
+                    s["end_reason"]
+                );
+                disturbed_before = disturbance;
+                for path in [&log, &summary] {
+                    let kept = path.with_extension(format!(
+                        "disturbed.{}",
+                        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
+                    ));
+                    std::fs::rename(path, kept).expect("keep the disturbed run");
+                }
+                continue;
+            }
+            panic!(
+                "{name}: ended {} ({}), earlier disturbed run: {}\nsummary: {s}\ntrace:\n{trace}",
+                s["end_reason"],
+                disturbance.as_deref().unwrap_or("not disturbed"),
+                disturbed_before.as_deref().unwrap_or("none")
+            );
+        }
+        assert_complete_and_within_limits(&log, bundle, "goal_reached");
+        return (log, s);
+    }
+}
+
+/// What in a run summary says the machine stalled the episode: stale
+/// status events, compute overruns, held steps.
+fn disturbance(summary: &serde_json::Value) -> Option<String> {
+    let core = &summary["core"];
+    let n = |k: &str| core[k].as_u64().unwrap_or(0);
+    let (stale, overruns, holds) = (n("stale_events"), n("overruns"), n("hold_steps"));
+    (stale + overruns + holds > 0)
+        .then(|| format!("{stale} stale status events, {overruns} overruns, {holds} held steps"))
+}
+
+/// A run's steps in brief, for a failure message: every 15th step and every
+/// step that is not a drive step, with time, mode, pose and counts.
+fn trace_outline(run: &RunLog) -> String {
+    let mut out = String::new();
+    for (i, (_, s)) in run.steps.iter().enumerate() {
+        if i % 15 != 0 && s["mode"] == "drive" {
+            continue;
+        }
+        let pose = &s["state"]["pose"];
+        out.push_str(&format!(
+            "  t {:.3} s {} ({}) pose ({:.2}, {:.2}, {:.2}) counts ({}, {}) a_policy {}\n",
+            s["t_episode_s"].as_f64().unwrap_or(f64::NAN),
+            s["mode"].as_str().unwrap_or("?"),
+            s["trigger"].as_str().unwrap_or("?"),
+            pose["x_m"].as_f64().unwrap_or(f64::NAN),
+            pose["y_m"].as_f64().unwrap_or(f64::NAN),
+            pose["theta_rad"].as_f64().unwrap_or(f64::NAN),
+            s["velocity_counts"],
+            s["turn_counts"],
+            s["a_policy"]
+        ));
+    }
+    for (_, e) in &run.events {
+        out.push_str(&format!("  event {e}\n"));
+    }
+    out
 }
 
 /// The whole loop on the bus: scripted teleop demonstrations of the
