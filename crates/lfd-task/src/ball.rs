@@ -11,6 +11,7 @@
 //!
 //! [`Sensors::ball_world`]: crate::Sensors::ball_world
 
+pub mod critic;
 pub mod kinematics;
 pub mod summary;
 pub mod teacher;
