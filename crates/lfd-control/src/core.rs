@@ -6,11 +6,13 @@ use lfd_rmp::{
     StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
 };
 use lfd_task::{ActionSpec, RobotState, Task, TaskContext};
+use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::limits::CommandLimits;
 use crate::record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
+use crate::sensor::{BallReading, decode_ball};
 use crate::teacher::{RuntimeNotice, TeacherRequest, decode_heartbeat};
 
 /// Default control rate (Hz): the rate every task of this project is fitted at.
@@ -333,9 +335,28 @@ impl ControlSetup {
         config: ControlConfig,
     ) -> Result<Self, Error> {
         config.validate()?;
-        let limits = CommandLimits::new(action_spec, &profile)?;
-        // The observation at the origin tells whether the context is enough.
-        let probe = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
+        // A task whose actions are not the speeds (ball interception's
+        // changes of speed) is limited by the speeds it commands, and its
+        // bundle must carry the task's own action dimensions.
+        let command_spec = task.command_spec();
+        let limits = if command_spec == task.action_spec() {
+            CommandLimits::new(action_spec, &profile)?
+        } else {
+            let names = |s: &ActionSpec| s.dims.iter().map(|d| d.name.clone()).collect::<Vec<_>>();
+            if names(action_spec) != names(&task.action_spec()) {
+                return Err(Error::TaskActionSpace {
+                    task: task.name().to_owned(),
+                    expected: names(&task.action_spec()).join(", "),
+                    found: names(action_spec).join(", "),
+                });
+            }
+            CommandLimits::new(&command_spec, &profile)?
+        };
+        // The observation at the origin, with every sensor reading present
+        // (they come from the bus, not the context), tells whether the
+        // context is enough.
+        let mut probe = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
+        probe.sensors.ball_world = Some(Point2::new(1.0, 0.0));
         task.observation(&probe, &context)
             .map_err(|source| Error::Context {
                 task: task.name().to_owned(),
@@ -398,6 +419,8 @@ impl ControlSetup {
             notice: None,
             teacher_seen: false,
             ended_noticed: false,
+            ball_robot: None,
+            previous_state: None,
         }
     }
 }
@@ -607,6 +630,13 @@ pub struct ControlCore<P> {
     teacher_seen: bool,
     /// The end's notice went out.
     ended_noticed: bool,
+    /// The ball sensor's latest reading (robot frame, m): `Some(None)` once
+    /// it said it does not see the ball ([`crate::sensor`]).
+    ball_robot: Option<Option<Point2<f64>>>,
+    /// The state of the last step that predicted, for tasks that observe
+    /// changes since the previous step; cleared by a hold, so the first step
+    /// after one observes no change, as the first step of an episode.
+    previous_state: Option<RobotState>,
 }
 
 impl<P: Predictor> ControlCore<P> {
@@ -690,6 +720,13 @@ impl<P: Predictor> ControlCore<P> {
         }
         if let Some(request) = TeacherRequest::decode(frame) {
             self.on_teacher_request(time_ns, request, &mut out);
+            return out;
+        }
+        if let Some(reading) = decode_ball(frame) {
+            self.ball_robot = Some(match reading {
+                BallReading::Seen(p) => Some(p),
+                BallReading::NotSeen => None,
+            });
             return out;
         }
         if frame.id == id::COMMAND && self.teacher_drives() {
@@ -999,6 +1036,7 @@ impl<P: Predictor> ControlCore<P> {
             (reason, _) => {
                 // Stale or missing status says nothing about rest.
                 self.still_run = 0;
+                self.previous_state = None;
                 if let Some(h) = self.hold.as_mut() {
                     h.stepped = true;
                 }
@@ -1007,7 +1045,11 @@ impl<P: Predictor> ControlCore<P> {
                 return self.finish(draft, events);
             }
         };
-        let state = robot_state(&latest);
+        let mut state = robot_state(&latest);
+        if let Some(Some(ball)) = self.ball_robot {
+            state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
+        }
+        state.previous = self.previous_state.take().map(Box::new);
         let success = match self.setup.task.is_success(&state, &self.setup.context) {
             Ok(s) => s,
             Err(e) => {
@@ -1060,6 +1102,8 @@ impl<P: Predictor> ControlCore<P> {
             }
         };
         let prediction = self.predictor.predict(&z);
+        state.previous = None;
+        self.previous_state = Some(state);
         draft.predicted = true;
         draft.z = Some(z);
         draft.selection_draw = self.predictor.selection_draw();
@@ -1081,10 +1125,17 @@ impl<P: Predictor> ControlCore<P> {
             return self.finish(draft, events);
         }
         let (prev, dt_s) = self.acceleration_budget(time_ns);
-        let (vc, lv) = limits
-            .velocity
-            .apply(p.action[limits.velocity_index], prev.0, dt_s);
-        let (tc, lt) = limits.turn.apply(p.action[limits.turn_index], prev.1, dt_s);
+        let commanded = (
+            limits.velocity.to_units(prev.0),
+            limits.turn.to_units(prev.1),
+        );
+        let (v, omega) = self
+            .setup
+            .task
+            .commanded_speeds(&p.action, commanded)
+            .unwrap_or((p.action[limits.velocity_index], p.action[limits.turn_index]));
+        let (vc, lv) = limits.velocity.apply(v, prev.0, dt_s);
+        let (tc, lt) = limits.turn.apply(omega, prev.1, dt_s);
         draft.mode = StepMode::Drive;
         draft.counts = (vc, tc);
         draft.limited = lv || lt;

@@ -61,6 +61,7 @@ mod core;
 mod limits;
 mod record;
 mod selection;
+pub mod sensor;
 pub mod teacher;
 
 pub use crate::core::{
@@ -85,6 +86,17 @@ pub enum Error {
     #[error("the action space [{found}] is not the RMP's (v, omega)")]
     ActionSpace {
         /// The spec's dimension names.
+        found: String,
+    },
+    /// The bundle's action dimensions are not those of a task whose actions
+    /// are not the speeds (ball interception's changes of speed).
+    #[error("the action space [{found}] is not task {task}'s [{expected}]")]
+    TaskActionSpace {
+        /// The task.
+        task: String,
+        /// The task's action dimension names.
+        expected: String,
+        /// The bundle's dimension names.
         found: String,
     },
     /// The action spec is malformed.

@@ -22,7 +22,9 @@ use crate::angle::{angle_difference, wrap_angle};
 use crate::spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationSpec};
 use crate::state::{RobotState, TaskContext, TaskMetrics, TraceStep};
 use crate::{Error, Task, check_finite};
-use kinematics::{DOMEGA_MAX_RADPS2, DV_MAX_MPS2, StepOutcome, step_outcome};
+use kinematics::{
+    DOMEGA_MAX_RADPS2, DV_MAX_MPS2, OMEGA_MAX_RADPS, StepOutcome, V_MAX_MPS, V_MIN_MPS, step_outcome,
+};
 
 /// Below this ball distance the bearing is undefined; it is then taken as 0
 /// ("ball straight ahead"), as positioning does for its goal.
@@ -209,6 +211,43 @@ impl Task for BallInterception {
         }
     }
 
+    /// The commanded speeds of thesis line 640: `v in [0, 2] m/s`,
+    /// `omega in [-3, 3] rad/s`, accelerations 3 m/s^2 and 7 rad/s^2 (the
+    /// largest, and half of each as the standard one).
+    fn command_spec(&self) -> ActionSpec {
+        let dim = |name: &str, unit: &str, min: f64, max: f64, accel: f64| ActionDim {
+            name: name.into(),
+            unit: unit.into(),
+            min,
+            max,
+            standard_accel: accel / 2.0,
+            max_accel: accel,
+        };
+        ActionSpec {
+            dims: vec![
+                dim("v", "m/s", V_MIN_MPS, V_MAX_MPS, DV_MAX_MPS2),
+                dim(
+                    "omega",
+                    "rad/s",
+                    -OMEGA_MAX_RADPS,
+                    OMEGA_MAX_RADPS,
+                    DOMEGA_MAX_RADPS2,
+                ),
+            ],
+            control_period_s: CONTROL_PERIOD_S,
+        }
+    }
+
+    /// An action is a change of each speed: the command is the last one plus
+    /// the change (the runtime then clamps it to [`Task::command_spec`] and
+    /// the robot's limits).
+    fn commanded_speeds(&self, action: &[f64], commanded: (f64, f64)) -> Option<(f64, f64)> {
+        match action {
+            [dv, domega] => Some((commanded.0 + dv, commanded.1 + domega)),
+            _ => None,
+        }
+    }
+
     fn observation(&self, state: &RobotState, _context: &TaskContext) -> Result<Vec<f64>, Error> {
         let (distance_m, bearing_rad) = Self::ball_polar(state, Prefix::Now)?;
         let (robot_now, heading_now) = Self::pose(state, Prefix::Now)?;
@@ -326,6 +365,23 @@ mod tests {
                 "z = {z:?}, expected {expected:?}"
             );
         }
+    }
+
+    #[test]
+    fn actions_are_changes_of_the_commanded_speeds() {
+        let task = BallInterception::new();
+        let command = task.command_spec();
+        command.validate().expect("valid command spec");
+        assert_eq!(command.index_of("v"), Some(0));
+        assert_eq!(command.index_of("omega"), Some(1));
+        assert_eq!((command.dims[0].min, command.dims[0].max), (0.0, 2.0));
+        assert_eq!((command.dims[1].min, command.dims[1].max), (-3.0, 3.0));
+        assert_eq!(task.commanded_speeds(&[0.1, -0.2], (1.0, 0.5)), Some((1.1, 0.3)));
+        assert_eq!(task.commanded_speeds(&[0.1], (1.0, 0.5)), None);
+        // A task whose action is the speeds keeps the default.
+        let positioning = crate::Positioning::new();
+        assert_eq!(positioning.commanded_speeds(&[0.3, 0.1], (1.0, 0.5)), None);
+        assert_eq!(positioning.command_spec(), positioning.action_spec());
     }
 
     #[test]

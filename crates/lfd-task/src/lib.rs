@@ -116,6 +116,24 @@ pub trait Task: std::fmt::Debug + Send + Sync {
     /// Action dimensions, limits and accelerations.
     fn action_spec(&self) -> ActionSpec;
 
+    /// The speeds the robot is commanded, `v` (m/s) and `omega` (rad/s),
+    /// with their ranges and accelerations. For a task whose action is those
+    /// speeds (the default) it is [`Task::action_spec`]; a task whose action
+    /// is something else (ball interception's changes of speed) says here
+    /// what its actions become.
+    fn command_spec(&self) -> ActionSpec {
+        self.action_spec()
+    }
+
+    /// The speeds `(v, omega)` to command for `action` (in
+    /// [`Task::action_spec`]'s order) when the last command sent was
+    /// `commanded` (`(v, omega)`; zero after a stop or a command timeout).
+    /// `None`, the default, means the action is the speeds themselves.
+    fn commanded_speeds(&self, action: &[f64], commanded: (f64, f64)) -> Option<(f64, f64)> {
+        let _ = (action, commanded);
+        None
+    }
+
     /// The observation vector `z` (length [`Task::obs_dim`]) for this state in
     /// this context. Angles are wrapped to (-pi, pi].
     fn observation(&self, state: &RobotState, context: &TaskContext) -> Result<Vec<f64>, Error>;
