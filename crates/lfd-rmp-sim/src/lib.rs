@@ -45,7 +45,7 @@ pub use plant::{
     PlantConfig, PlantState, ROLLING_TORQUE_NM, RmpPlant, RotationalDrift, SCALE_FULL,
     SIM_BUILD_ID, StatusFrames, TORQUE_NM_PER_MPS2, WireIntegrators,
 };
-pub use plant_bus::{FRAME_SPACING_NS, PlantBus, PlantBusError, SentFrame};
+pub use plant_bus::{FRAME_SPACING_NS, PlantBus, PlantBusError, SensorNode, SentFrame};
 pub use seeded::{SeededRng, derive_seed};
 
 /// What can go wrong in the simulated RMP library.

@@ -16,6 +16,13 @@
 //! The clock is the caller's: [`VirtualClock`] (moves only when the loop
 //! waits) for simulation and tests, a real clock for the runtime's CPU
 //! benchmark. Silences, forced fault bits and a stop time can be scheduled.
+//!
+//! A world's own sensor (a ball sensor, range-finders) is a
+//! [`SensorNode`] on the same bus: after each status cycle it is asked, with
+//! the cycle's time and the plant's true pose then, for a frame, which
+//! follows the cycle's last frame by [`FRAME_SPACING_NS`], as a sensor on
+//! the robot's bus would; it can also raise the loop's stop flag (the world
+//! saw the episode end, a ball leaving the field).
 
 use std::cell::Cell;
 use std::collections::VecDeque;
@@ -41,6 +48,20 @@ pub struct SentFrame {
     pub frame: CanFrame,
     /// The plant's true pose at that instant.
     pub true_pose: Pose2,
+}
+
+/// A sensor of a world beside the RMP on the plant's bus (module
+/// documentation).
+pub trait SensorNode: std::fmt::Debug {
+    /// The frame the sensor sends after the status cycle at `offset_ns`
+    /// after the bus's start, the plant's true pose being `true_pose` then;
+    /// `None` sends nothing. Setting `stop` raises [`PlantBus::stop_flag`].
+    fn after_cycle(
+        &mut self,
+        offset_ns: u64,
+        true_pose: Pose2,
+        stop: &Cell<bool>,
+    ) -> Option<CanFrame>;
 }
 
 /// Why a [`PlantBus`] operation failed.
@@ -76,6 +97,8 @@ pub struct PlantBus<C: Clock = VirtualClock> {
     pub stop_at: Option<u64>,
     /// What a loop's stop closure reads.
     pub stop_flag: Rc<Cell<bool>>,
+    /// A world's sensor on the bus, asked after every status cycle.
+    pub sensor: Option<Box<dyn SensorNode>>,
 }
 
 impl PlantBus<VirtualClock> {
@@ -101,6 +124,7 @@ impl<C: Clock> PlantBus<C> {
             fault_at: None,
             stop_at: None,
             stop_flag: Rc::new(Cell::new(false)),
+            sensor: None,
         }
     }
 
@@ -146,6 +170,17 @@ impl<C: Clock> PlantBus<C> {
                         iface: 0,
                         frame: *f,
                         time_ns: t + i as u64 * FRAME_SPACING_NS,
+                        drops_total: 0,
+                    });
+                }
+            }
+            if let Some(sensor) = self.sensor.as_mut() {
+                let pose = self.plant.true_pose();
+                if let Some(frame) = sensor.after_cycle(offset, pose, &self.stop_flag) {
+                    self.queue.push_back(BusFrame {
+                        iface: 0,
+                        frame,
+                        time_ns: t + frames.as_slice().len() as u64 * FRAME_SPACING_NS,
                         drops_total: 0,
                     });
                 }
@@ -274,5 +309,81 @@ mod tests {
         let last = b.sent.last().expect("sent");
         assert!(last.true_pose.x_m > 0.05, "{:?}", last.true_pose);
         assert_eq!(b.send(1, &go), Err(PlantBusError::NoSuchIface { index: 1 }));
+    }
+
+    /// A sensor that reports the true x in mm in byte 0..2 and stops the
+    /// loop once the robot is past 0.1 m.
+    #[derive(Debug, Default)]
+    struct XSensor {
+        asked: Vec<u64>,
+    }
+
+    impl SensorNode for XSensor {
+        fn after_cycle(
+            &mut self,
+            offset_ns: u64,
+            true_pose: Pose2,
+            stop: &Cell<bool>,
+        ) -> Option<CanFrame> {
+            self.asked.push(offset_ns);
+            if true_pose.x_m > 0.1 {
+                stop.set(true);
+            }
+            let mm = (true_pose.x_m * 1000.0).round() as i16;
+            Some(CanFrame::with_data(0x7B0, {
+                let [a, b] = mm.to_be_bytes();
+                [a, b, 0, 0, 0, 0, 0, 0]
+            }))
+        }
+    }
+
+    #[test]
+    fn a_sensor_node_follows_each_cycle_and_can_stop_the_loop() {
+        let mut b = bus();
+        b.sensor = Some(Box::new(XSensor::default()));
+        let profile = RobotProfile::rmp200();
+        let go = encode_motion(
+            MotionCommand {
+                velocity_mps: 0.5,
+                turn_radps: 0.0,
+            },
+            &profile,
+        );
+        let mut frames = Vec::new();
+        while b.now_ns() < 1_000_000_000 + 1_000_000_000 && !b.stop_flag.get() {
+            if frames.len() % 32 == 0 {
+                b.send(0, &go).expect("send");
+            }
+            if let Some(f) = b.recv(5_000_000).expect("recv") {
+                frames.push(f);
+            }
+        }
+        assert!(b.stop_flag.get(), "the sensor stopped the loop");
+        let starts: Vec<_> = frames
+            .iter()
+            .filter(|f| f.frame.id == id::CYCLE_START)
+            .collect();
+        let sensed: Vec<_> = frames.iter().filter(|f| f.frame.id == 0x7B0).collect();
+        assert!(sensed.len() > 5);
+        assert!(sensed.len() + 1 >= starts.len() && sensed.len() <= starts.len());
+        // Each reading follows its cycle's last frame by one frame spacing,
+        // before the next cycle starts.
+        for (k, f) in frames.iter().enumerate().skip(1) {
+            if f.frame.id == 0x7B0 {
+                assert_ne!(frames[k - 1].frame.id, 0x7B0);
+                assert_eq!(f.time_ns - frames[k - 1].time_ns, FRAME_SPACING_NS);
+                if let Some(next) = frames.get(k + 1) {
+                    assert_eq!(next.frame.id, id::CYCLE_START);
+                }
+            }
+        }
+        // The readings follow the robot forward, up to where it stopped the
+        // loop (the stopping reading itself may still be queued).
+        let mm: Vec<i16> = sensed
+            .iter()
+            .map(|f| i16::from_be_bytes([f.frame.data[0], f.frame.data[1]]))
+            .collect();
+        assert!(mm.windows(2).all(|w| w[0] <= w[1]), "{mm:?}");
+        assert!(mm.last().is_some_and(|&x| x > 50), "{mm:?}");
     }
 }
