@@ -16,14 +16,15 @@ pub mod kinematics;
 pub mod summary;
 pub mod teacher;
 
-use nalgebra::Point2;
+use nalgebra::{Isometry2, Point2};
 
 use crate::angle::{angle_difference, wrap_angle};
 use crate::spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationSpec};
 use crate::state::{RobotState, TaskContext, TaskMetrics, TraceStep};
 use crate::{Error, Task, check_finite};
 use kinematics::{
-    DOMEGA_MAX_RADPS2, DV_MAX_MPS2, OMEGA_MAX_RADPS, StepOutcome, V_MAX_MPS, V_MIN_MPS, step_outcome,
+    DOMEGA_MAX_RADPS2, DV_MAX_MPS2, OMEGA_MAX_RADPS, StepOutcome, V_MAX_MPS, V_MIN_MPS,
+    step_outcome,
 };
 
 /// Below this ball distance the bearing is undefined; it is then taken as 0
@@ -118,10 +119,18 @@ impl BallInterception {
     /// The outcome of the step that ended at `state` (from its previous
     /// state, or a zero-length step at `state` if it has none) and the
     /// closest approach within it.
+    ///
+    /// The states' positions are in the context's odometry frame when it
+    /// has one ([`TaskContext::world_from_odometry`]: a runtime's view),
+    /// mapped into the world frame for the bounds; else in the world frame.
     pub fn step_outcome(
         &self,
         state: &RobotState,
+        context: &TaskContext,
     ) -> Result<(StepOutcome, kinematics::ClosestApproach), Error> {
+        let frame = context
+            .world_from_odometry
+            .unwrap_or_else(Isometry2::identity);
         let ball_end = Self::ball(state, Prefix::Now.ball_field())?;
         let (robot_end, _) = Self::pose(state, Prefix::Now)?;
         let (robot_start, ball_start) = match state.previous.as_deref() {
@@ -131,7 +140,8 @@ impl BallInterception {
             ),
             None => (robot_end, ball_end),
         };
-        step_outcome(robot_start, robot_end, ball_start, ball_end)
+        let w = |p: Point2<f64>| frame.transform_point(&p);
+        step_outcome(w(robot_start), w(robot_end), w(ball_start), w(ball_end))
     }
 }
 
@@ -272,8 +282,8 @@ impl Task for BallInterception {
 
     /// Whether the step that ended at `state` intercepted the ball (see
     /// [`BallInterception::step_outcome`]).
-    fn is_success(&self, state: &RobotState, _context: &TaskContext) -> Result<bool, Error> {
-        Ok(self.step_outcome(state)?.0 == StepOutcome::Intercepted)
+    fn is_success(&self, state: &RobotState, context: &TaskContext) -> Result<bool, Error> {
+        Ok(self.step_outcome(state, context)?.0 == StepOutcome::Intercepted)
     }
 
     /// Metrics of an execution; the context holds the ball at the trace's
@@ -367,6 +377,26 @@ mod tests {
         }
     }
 
+    /// A runtime's states are in its odometry frame, whose origin is the
+    /// robot's start on the field: the bounds are checked through the
+    /// context's frame, the interception distance needs none.
+    #[test]
+    fn success_checks_the_bounds_in_the_world_frame() {
+        let task = BallInterception::new();
+        let mut state = RobotState::from_pose(-0.5, 0.0, 0.0, 0.0, 0.0);
+        state.sensors.ball_world = Some(Point2::new(-0.495, 0.0));
+        // In the world frame itself, x = -0.5 is off the field.
+        assert!(
+            !task
+                .is_success(&state, &TaskContext::none())
+                .expect("finite")
+        );
+        // The robot started at (2, 2) on the field: it is at (1.5, 2).
+        let on_field = TaskContext::none()
+            .with_world_from_odometry(Isometry2::new(nalgebra::Vector2::new(2.0, 2.0), 0.0));
+        assert!(task.is_success(&state, &on_field).expect("finite"));
+    }
+
     #[test]
     fn actions_are_changes_of_the_commanded_speeds() {
         let task = BallInterception::new();
@@ -376,7 +406,10 @@ mod tests {
         assert_eq!(command.index_of("omega"), Some(1));
         assert_eq!((command.dims[0].min, command.dims[0].max), (0.0, 2.0));
         assert_eq!((command.dims[1].min, command.dims[1].max), (-3.0, 3.0));
-        assert_eq!(task.commanded_speeds(&[0.1, -0.2], (1.0, 0.5)), Some((1.1, 0.3)));
+        assert_eq!(
+            task.commanded_speeds(&[0.1, -0.2], (1.0, 0.5)),
+            Some((1.1, 0.3))
+        );
         assert_eq!(task.commanded_speeds(&[0.1], (1.0, 0.5)), None);
         // A task whose action is the speeds keeps the default.
         let positioning = crate::Positioning::new();

@@ -94,6 +94,12 @@ pub struct TaskContext {
     /// metrics replay the ball's motion from it, since a trace step holds
     /// only the robot.
     pub ball: Option<Ball>,
+    /// Where the states' frame lies in the task's world frame, when they are
+    /// not in it: a runtime's odometry starts at the robot's start pose, so
+    /// ball interception's field bounds (thesis line 644) are checked
+    /// through this (the robot's start pose on the field). `None`: the
+    /// states are in the world frame.
+    pub world_from_odometry: Option<Isometry2<f64>>,
 }
 
 impl TaskContext {
@@ -129,6 +135,13 @@ impl TaskContext {
             ball: Some(ball),
             ..Self::default()
         }
+    }
+
+    /// The same context for states in a frame that lies at
+    /// `world_from_odometry` in the world frame.
+    pub fn with_world_from_odometry(mut self, world_from_odometry: Isometry2<f64>) -> Self {
+        self.world_from_odometry = Some(world_from_odometry);
+        self
     }
 }
 

@@ -53,7 +53,9 @@ fn run(
         next.previous = Some(Box::new(state));
         state = next;
         trace.push(trace_step(k, &robot));
-        let (outcome, _) = task.step_outcome(&state).expect("finite");
+        let (outcome, _) = task
+            .step_outcome(&state, &TaskContext::none())
+            .expect("finite");
         if outcome.ends_execution() {
             return Run {
                 outcome,

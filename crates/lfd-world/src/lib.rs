@@ -36,6 +36,7 @@
 //! are the ones it is asked to ([`EpisodeLog::write_to`],
 //! [`write_file_atomically`]), through `lfd-fs`.
 
+pub mod ball;
 mod files;
 mod goals;
 mod records;

@@ -52,8 +52,10 @@
 //! Executions end by [`crate::TRAJECTORY_EXECUTION_END_RULE`] (module
 //! `trajectory`).
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::io::{Cursor, Seek, SeekFrom, Write};
+use std::rc::Rc;
 
 use lfd_control::{
     ControlConfig, ControlSetup, EndReason, EndRule, PolicyPredictor, Predictor, StepMode,
@@ -68,12 +70,14 @@ use lfd_rmp::{
 use lfd_rmp_sim::{CYCLE_NS, FRAME_SPACING_NS, PlantBus, PlantConfig, RmpPlant};
 use lfd_runtime::{BundleFile, RunConfig, RunObserver};
 use lfd_task::{
-    CONTROL_PERIOD_S, RobotState, Task, TaskContext, TaskMetrics, TraceStep, Trajectory,
-    TrajectoryFollowing,
+    BallInterception, CONTROL_PERIOD_S, RobotState, Task, TaskContext, TaskMetrics, TraceStep,
+    Trajectory, TrajectoryFollowing,
 };
+use nalgebra::Isometry2;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
+use crate::ball::{BALL_ROLLS_FROM_NS, BallSensor, BallStart};
 use crate::records::PredictionRecord;
 use crate::simlog::{SIM_IFACE, SimLog};
 use lfd_rmp_sim::NoiseConfig;
@@ -172,6 +176,11 @@ pub struct EpisodeSpec {
     /// The path to follow (trajectory following): when given, the task
     /// context is this path and `goal` is its end. `None` for positioning.
     pub trajectory: Option<Trajectory>,
+    /// The start of a ball-interception episode (robot pose and ball, world
+    /// frame): when given, the plant starts at the robot's pose, the ball
+    /// sensor is on the bus and the task context is the ball; `goal` is the
+    /// ball's start in the robot's start frame.
+    pub ball: Option<BallStart>,
 }
 
 impl EpisodeSpec {
@@ -188,6 +197,7 @@ impl EpisodeSpec {
             max_duration_s: DEMONSTRATION_MAX_DURATION_S,
             record_log: true,
             trajectory: None,
+            ball: None,
         }
     }
 
@@ -204,6 +214,7 @@ impl EpisodeSpec {
             max_duration_s: EXECUTION_MAX_DURATION_S,
             record_log: true,
             trajectory: None,
+            ball: None,
         }
     }
 
@@ -234,6 +245,24 @@ impl EpisodeSpec {
         }
     }
 
+    /// A ball-interception execution from `start`, logged, run by the
+    /// runtime's loop, ended by [`crate::ball::BALL_EXECUTION_END_RULE`]
+    /// within [`crate::ball::BALL_EXECUTION_MAX_DURATION_S`] or by the world
+    /// when the ball or the robot leaves the field.
+    pub fn ball_execution(episode_id: u32, start: BallStart, seed: u64) -> Self {
+        let b = start.ball_in_start_frame();
+        let goal = Goal {
+            x_m: b.x,
+            y_m: b.y,
+            theta_rad: 0.0,
+        };
+        Self {
+            ball: Some(start),
+            max_duration_s: crate::ball::BALL_EXECUTION_MAX_DURATION_S,
+            ..Self::execution(episode_id, goal, seed)
+        }
+    }
+
     /// The same without a log (metrics and trace only; faster).
     pub fn without_log(mut self) -> Self {
         self.record_log = false;
@@ -243,7 +272,7 @@ impl EpisodeSpec {
     /// The task's context: the trajectory if the spec has one, else the
     /// goal.
     pub fn context(&self) -> TaskContext {
-        episode_context(&self.goal, self.trajectory.as_ref())
+        episode_context(&self.goal, self.trajectory.as_ref(), self.ball.as_ref())
     }
 
     fn validate(&self) -> Result<(), Error> {
@@ -278,12 +307,17 @@ pub fn goal_context(goal: &Goal) -> TaskContext {
     TaskContext::goal_pose(goal.x_m, goal.y_m, goal.theta_rad)
 }
 
-/// An episode's task context: the trajectory when there is one, else the
-/// goal.
-fn episode_context(goal: &Goal, trajectory: Option<&Trajectory>) -> TaskContext {
-    match trajectory {
-        Some(t) => TaskContext::trajectory(t.clone()),
-        None => goal_context(goal),
+/// An episode's task context: the ball when there is one, the trajectory
+/// when there is one, else the goal.
+fn episode_context(
+    goal: &Goal,
+    trajectory: Option<&Trajectory>,
+    ball: Option<&BallStart>,
+) -> TaskContext {
+    match (trajectory, ball) {
+        (_, Some(b)) => TaskContext::ball(b.ball),
+        (Some(t), None) => TaskContext::trajectory(t.clone()),
+        (None, None) => goal_context(goal),
     }
 }
 
@@ -504,12 +538,14 @@ pub struct EpisodeResult {
     pub log: Option<EpisodeLog>,
     /// The path followed (trajectory following), else `None`.
     pub trajectory: Option<Trajectory>,
+    /// The start of a ball-interception episode, else `None`.
+    pub ball: Option<BallStart>,
 }
 
 impl EpisodeResult {
-    /// The episode's task context (its trajectory, else its goal).
+    /// The episode's task context (its ball, its trajectory, else its goal).
     pub fn context(&self) -> TaskContext {
-        episode_context(&self.goal, self.trajectory.as_ref())
+        episode_context(&self.goal, self.trajectory.as_ref(), self.ball.as_ref())
     }
 
     /// Whether the task's success criterion held at the end (true pose).
@@ -685,15 +721,18 @@ impl Seek for Discard {
     }
 }
 
-/// What an execution keeps of its steps besides the log.
+/// What an execution keeps of its steps besides the log; it asks the loop
+/// to stop when the plant bus's stop flag is up (the world saw the episode
+/// end: a ball off the field).
 #[derive(Debug, Default)]
 struct StepTrace {
     steps: Vec<StepOutput>,
+    stop: Rc<Cell<bool>>,
 }
 
 impl RunObserver for StepTrace {
     fn stop_requested(&mut self) -> bool {
-        false
+        self.stop.get()
     }
 
     fn on_step(&mut self, out: &StepOutput) {
@@ -716,11 +755,11 @@ impl PositioningWorld {
             what: "choosing the world's task",
             source,
         })?;
-        let spec = task.action_spec();
+        let spec = task.command_spec();
         if spec.len() != 2 || spec.index_of("v") != Some(0) || spec.index_of("omega") != Some(1) {
             return Err(Error::UnsupportedTask {
                 task: config.task.clone(),
-                reason: "the world drives a differential-drive robot: actions must be (v, omega)",
+                reason: "the world drives a differential-drive robot: commands must be (v, omega)",
             });
         }
         // Building a plant validates the profile and noise.
@@ -743,6 +782,22 @@ impl PositioningWorld {
     /// trajectory-following world runs episodes along a trajectory, every
     /// other task's episodes have none.
     fn check_context(&self, spec: &EpisodeSpec) -> Result<(), Error> {
+        let intercepts = self.config.task == BallInterception::NAME;
+        match (intercepts, spec.ball.is_some()) {
+            (true, false) => {
+                return Err(Error::UnsupportedTask {
+                    task: self.config.task.clone(),
+                    reason: "an episode of this task needs a ball start (EpisodeSpec::ball_execution)",
+                });
+            }
+            (false, true) => {
+                return Err(Error::UnsupportedTask {
+                    task: self.config.task.clone(),
+                    reason: "the episode has a ball, which only `ball-interception` intercepts",
+                });
+            }
+            _ => {}
+        }
         let follows = self.config.task == TrajectoryFollowing::NAME;
         match (follows, spec.trajectory.is_some()) {
             (true, false) => Err(Error::UnsupportedTask {
@@ -776,25 +831,34 @@ impl PositioningWorld {
 
     /// A fresh plant on a bus at the episode's base time.
     fn plant_bus(&self, spec: &EpisodeSpec) -> Result<PlantBus, Error> {
-        let plant = RmpPlant::new(
-            PlantConfig::new(self.config.profile.clone(), spec.seed).with_noise(self.config.noise),
-        )?;
-        Ok(PlantBus::virtual_clock(
-            plant,
-            SIM_IFACE,
-            self.episode_base_ns(spec.episode_id),
-        ))
+        let mut config =
+            PlantConfig::new(self.config.profile.clone(), spec.seed).with_noise(self.config.noise);
+        if let Some(b) = &spec.ball {
+            config = config.with_start_pose(b.robot_world);
+        }
+        let plant = RmpPlant::new(config)?;
+        let mut bus =
+            PlantBus::virtual_clock(plant, SIM_IFACE, self.episode_base_ns(spec.episode_id));
+        if let Some(b) = &spec.ball {
+            bus.sensor = Some(Box::new(BallSensor::new(b)));
+        }
+        Ok(bus)
     }
 
     /// The simulator's own extras of every log: world, seed and noise.
     fn put_sim_extras(&self, meta: &mut LogMetadata, spec: &EpisodeSpec) {
         let n = self.config.noise;
-        let world = if spec.trajectory.is_some() {
+        let world = if spec.ball.is_some() {
+            "ball"
+        } else if spec.trajectory.is_some() {
             "trajectory"
         } else {
             "positioning"
         };
         meta.extra.insert("sim.world".into(), world.into());
+        if let Some(b) = &spec.ball {
+            meta.extra.insert("sim.ball".into(), b.to_text());
+        }
         if let Some(t) = &spec.trajectory {
             meta.extra
                 .insert("sim.trajectory".into(), crate::format_waypoints(t));
@@ -867,6 +931,12 @@ impl PositioningWorld {
     ) -> Result<EpisodeResult, Error> {
         spec.validate()?;
         self.check_context(spec)?;
+        if spec.ball.is_some() {
+            return Err(Error::UnsupportedTask {
+                task: self.config.task.clone(),
+                reason: "ball-interception demonstrations are not run by the world yet (executions are)",
+            });
+        }
         if spec.kind != EpisodeKind::Demonstration {
             return Err(Error::WrongKind {
                 expected: "demonstration",
@@ -1093,7 +1163,9 @@ impl PositioningWorld {
             what: "choosing the runtime's task",
             source,
         })?;
-        let end_rule = if spec.trajectory.is_some() {
+        let end_rule = if spec.ball.is_some() {
+            crate::ball::BALL_EXECUTION_END_RULE
+        } else if spec.trajectory.is_some() {
             crate::TRAJECTORY_EXECUTION_END_RULE
         } else {
             EXECUTION_END_RULE
@@ -1114,10 +1186,21 @@ impl PositioningWorld {
         let mut meta = lfd_runtime::log_metadata(profile, task.as_ref(), &cfg, SIM_IFACE, bundle);
         self.put_sim_extras(&mut meta, spec);
         let action_spec = policy.map_or_else(|| task.action_spec(), |p| p.action_spec().clone());
-        let setup = ControlSetup::new(task, spec.context(), profile.clone(), &action_spec, control)
+        // The runtime's states are in its odometry frame: a ball episode's
+        // context says where that frame lies on the field.
+        let context = match &spec.ball {
+            Some(b) => spec
+                .context()
+                .with_world_from_odometry(b.world_from_start()),
+            None => spec.context(),
+        };
+        let setup = ControlSetup::new(task, context, profile.clone(), &action_spec, control)
             .map_err(|source| Error::Control { source })?;
         let mut bus = self.plant_bus(spec)?;
-        let mut trace = StepTrace::default();
+        let mut trace = StepTrace {
+            steps: Vec::new(),
+            stop: Rc::clone(&bus.stop_flag),
+        };
         let label = cfg.out.clone();
         let mut predictor = Some(predictor);
         let (summary, log) = if spec.record_log {
@@ -1192,6 +1275,19 @@ impl PositioningWorld {
             &bus,
         )?;
         let start_ns = bus.start_ns();
+        // The ball rolls from the first control step, and the task's metrics
+        // replay it from the trace's first step: the two must be one.
+        if spec.ball.is_some()
+            && let Some(first) = steps.first()
+            && first.time_ns != start_ns + BALL_ROLLS_FROM_NS
+        {
+            return Err(Error::Bus {
+                message: format!(
+                    "the ball rolls from {BALL_ROLLS_FROM_NS} ns but the first step is at {} ns",
+                    first.time_ns - start_ns
+                ),
+            });
+        }
         self.result(spec, start_ns, steps, end, summary.cycles, log)
     }
 
@@ -1204,7 +1300,7 @@ impl PositioningWorld {
         cycle_stats: CycleStats,
         log: Option<EpisodeLog>,
     ) -> Result<EpisodeResult, Error> {
-        let (metrics, odometry_metrics) = self.metrics(&steps, &spec.context(), start_ns)?;
+        let (metrics, odometry_metrics) = self.metrics(&steps, spec, start_ns)?;
         Ok(EpisodeResult {
             episode_id: spec.episode_id,
             kind: spec.kind,
@@ -1221,30 +1317,32 @@ impl PositioningWorld {
             cycle_stats,
             log,
             trajectory: spec.trajectory.clone(),
+            ball: spec.ball,
         })
     }
 
     fn metrics(
         &self,
         steps: &[WorldStep],
-        context: &TaskContext,
+        spec: &EpisodeSpec,
         start_ns: u64,
     ) -> Result<(TaskMetrics, TaskMetrics), Error> {
-        let trace = |pose: fn(&WorldStep) -> Pose2| -> Vec<TraceStep> {
+        let context = &spec.context();
+        // The odometry frame is the robot's start frame: in the ball world
+        // the robot starts at its start pose, elsewhere at the origin.
+        let world_from_odom = spec
+            .ball
+            .map_or_else(Isometry2::identity, |b| b.world_from_start());
+        let trace = |pose: fn(&WorldStep) -> Pose2, frame: Isometry2<f64>| -> Vec<TraceStep> {
             steps
                 .iter()
                 .map(|s| {
                     let p = pose(s);
                     TraceStep {
                         time_s: s.time_s,
-                        world_from_robot: RobotState::from_pose(
-                            p.x_m,
-                            p.y_m,
-                            p.theta_rad,
-                            0.0,
-                            0.0,
-                        )
-                        .world_from_robot,
+                        world_from_robot: frame
+                            * RobotState::from_pose(p.x_m, p.y_m, p.theta_rad, 0.0, 0.0)
+                                .world_from_robot,
                         v_mps: s.v_mps,
                         omega_radps: s.omega_radps,
                     }
@@ -1263,8 +1361,8 @@ impl PositioningWorld {
             return Err(Error::EmptyEpisode { start_ns });
         }
         Ok((
-            metrics_of(trace(|s| s.true_pose))?,
-            metrics_of(trace(|s| s.odom_pose))?,
+            metrics_of(trace(|s| s.true_pose, Isometry2::identity()))?,
+            metrics_of(trace(|s| s.odom_pose, world_from_odom))?,
         ))
     }
 }
@@ -1290,7 +1388,7 @@ fn execution_steps(
         });
     }
     let start_ns = bus.start_ns();
-    let mut steps = Vec::with_capacity(outs.len());
+    let mut steps: Vec<WorldStep> = Vec::with_capacity(outs.len());
     for (k, (out, sent)) in outs.iter().zip(&bus.sent).enumerate() {
         let r = &out.record;
         let Some(state) = r.state else { continue };
@@ -1324,9 +1422,12 @@ fn execution_steps(
             true_pose: sent.true_pose,
             v_mps: state.v_mps,
             omega_radps: state.omega_radps,
-            z: match &r.z {
-                Some(z) => z.clone(),
-                None => task
+            z: match (&r.z, steps.last()) {
+                (Some(z), _) => z.clone(),
+                // A task that observes a sensor (the ball) cannot observe a
+                // stop step from its record's state: it keeps the last view.
+                (None, Some(last)) if context.ball.is_some() => last.z.clone(),
+                (None, _) => task
                     .observation(
                         &RobotState::from_pose(
                             state.pose.x_m,

@@ -1,0 +1,136 @@
+//! The ball-interception world's executions: the hand-written teacher
+//! drives through the runtime's loop on the plant bus, the ball sensor's
+//! frames reach the control core and the log, the world stops a run whose
+//! ball or robot leaves the field, and the task's metrics score the run
+//! against the ball the sensor reported.
+
+use lfd_control::EndReason;
+use lfd_log::{Direction, LogReader, LogRecord};
+use lfd_task::ball::summary::success_percent;
+use lfd_world::ball::{BallStart, TeacherPredictor};
+use lfd_world::{EpisodeEnd, EpisodeSpec, PositioningWorld};
+
+fn no_bundle() -> lfd_runtime::BundleFile {
+    lfd_runtime::BundleFile {
+        bytes: Vec::new(),
+        name: "ball-teacher.reference".into(),
+        sha256: String::new(),
+    }
+}
+
+#[test]
+fn the_teacher_runs_through_the_runtime_and_is_scored_on_the_ball_it_saw() {
+    let w = PositioningWorld::ball_interception().expect("world");
+    assert!(w.intercepts_balls());
+    let mut metrics = Vec::new();
+    let mut ends = std::collections::BTreeMap::<String, usize>::new();
+    let mut disagree = 0;
+    for i in 0..40u32 {
+        let start = BallStart::draw(20261225, u64::from(i)).expect("start");
+        let spec = EpisodeSpec::ball_execution(i, start, 5).without_log();
+        let run = w
+            .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
+            .expect("runs");
+        // The core ends on the interception it sees (odometry and the
+        // sensor's latest reading); the score is the task's metrics on the
+        // true poses at the runtime's steps, the ball replayed from the
+        // first step. They may differ only on a near miss.
+        let core_saw = run.end == EpisodeEnd::Execution(EndReason::GoalReached);
+        if core_saw != run.metrics.success {
+            disagree += 1;
+            let d = run.metrics.get("min_ball_distance_m").unwrap_or(f64::NAN);
+            assert!(d < 0.03, "start {i}: {:?}, closest {d} m", run.end);
+        }
+        assert!(
+            run.duration_s() <= 10.0 + 1.0 / 30.0 + 1e-6,
+            "{} s, {:?}",
+            run.duration_s(),
+            run.end
+        );
+        let first = run.steps.first().expect("a step");
+        assert!((first.time_s - 1.0 / 30.0).abs() < 1e-6, "{}", first.time_s);
+        // The plant starts at the robot's start pose in the world.
+        assert!((first.true_pose.x_m - start.robot_world.x_m).abs() < 0.1);
+        *ends.entry(run.end.as_text()).or_default() += 1;
+        metrics.push(run.metrics);
+    }
+    let success = success_percent(&metrics).expect("runs");
+    eprintln!(
+        "ball teacher through the runtime: {success:.1} % of 40 starts intercepted; ends {ends:?}; core and truth disagree on {disagree}"
+    );
+    assert!(
+        disagree <= 4,
+        "{disagree} of 40 near misses judged differently"
+    );
+    // Misses end by the world's stop (ball or robot off the field) or the
+    // time limit, never by a safety stop.
+    for end in ends.keys() {
+        assert!(
+            ["goal_reached", "stop_request", "max_duration"]
+                .iter()
+                .any(|e| end.contains(e)),
+            "{ends:?}"
+        );
+    }
+}
+
+#[test]
+fn an_execution_log_carries_the_ball_sensor_and_is_deterministic() {
+    let w = PositioningWorld::ball_interception().expect("world");
+    let start = BallStart::draw(3, 1).expect("start");
+    let spec = EpisodeSpec::ball_execution(1, start, 5);
+    let a = w
+        .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
+        .expect("runs");
+    let b = w
+        .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
+        .expect("runs");
+    let log = a.log.as_ref().expect("a log");
+    assert_eq!(
+        log.bytes,
+        b.log.as_ref().expect("a log").bytes,
+        "same bytes"
+    );
+    let reader = LogReader::from_reader(
+        std::io::Cursor::new(log.bytes.clone()),
+        std::path::Path::new("ball"),
+    );
+    let mut ball_frames = 0;
+    let mut metadata = None;
+    for rec in reader {
+        match rec.expect("record") {
+            LogRecord::Can {
+                dir: Direction::Rx,
+                frame,
+                ..
+            } if frame.id == lfd_control::sensor::BALL_SENSOR_ID => ball_frames += 1,
+            LogRecord::Metadata { name, map } if name == "lfd" => metadata = Some(map),
+            _ => {}
+        }
+    }
+    assert!(
+        ball_frames > 10,
+        "{ball_frames} ball sensor frames on /can/rx"
+    );
+    let meta = metadata.expect("lfd metadata");
+    assert_eq!(meta.get("sim.world").map(String::as_str), Some("ball"));
+    assert_eq!(meta.get("sim.ball"), Some(&start.to_text()));
+}
+
+#[test]
+fn ball_specs_and_worlds_must_match() {
+    let ball = PositioningWorld::ball_interception().expect("world");
+    let positioning = PositioningWorld::positioning().expect("world");
+    let start = BallStart::draw(3, 2).expect("start");
+    let spec = EpisodeSpec::ball_execution(2, start, 5).without_log();
+    let e = positioning
+        .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
+        .expect_err("a ball in the positioning world");
+    assert!(e.to_string().contains("ball"), "{e}");
+    let goal = spec.goal;
+    let plain = EpisodeSpec::execution(2, goal, 5).without_log();
+    let e = ball
+        .run_execution_with(&plain, TeacherPredictor, None, &no_bundle())
+        .expect_err("no ball in the ball world");
+    assert!(e.to_string().contains("ball start"), "{e}");
+}
