@@ -227,7 +227,16 @@ pub struct RunConfig {
     pub runtime: String,
     /// The primitive this execution runs (`/episode`), if any.
     pub primitive: Option<String>,
+    /// Where the episode's odometry origin lies in the task's world frame,
+    /// when the task has one (ball interception: the robot's start pose on
+    /// the field, for the field bounds); logged in the `lfd` record as
+    /// [`FIELD_ORIGIN_KEY`] so that a replay checks the same bounds.
+    pub field_origin: Option<Goal>,
 }
+
+/// The `lfd` metadata key of [`RunConfig::field_origin`] (`x,y,theta`, as a
+/// goal is written).
+pub const FIELD_ORIGIN_KEY: &str = "field_origin";
 
 /// The runtime's name in the logs it writes on a robot.
 pub const RUNTIME_NAME: &str = "lfd-run";
@@ -244,6 +253,7 @@ impl RunConfig {
             writer: WriterOptions::with_foxglove(),
             runtime: RUNTIME_NAME.to_owned(),
             primitive: None,
+            field_origin: None,
         }
     }
 }
@@ -416,6 +426,9 @@ pub fn log_metadata(
     put("goal", format_goal(&cfg.goal));
     if let Some(p) = &cfg.primitive {
         put("primitive", p.clone());
+    }
+    if let Some(o) = &cfg.field_origin {
+        put(FIELD_ORIGIN_KEY, format_goal(o));
     }
     put("bundle", bundle.name.clone());
     put("bundle_sha256", bundle.sha256.clone());

@@ -137,15 +137,15 @@ fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<PolicyPredictor>,
         }
         None => 0,
     };
+    let mut context = TaskContext::goal_pose(g.x_m, g.y_m, g.theta_rad);
+    if let Some(o) = meta.extra.get(crate::FIELD_ORIGIN_KEY) {
+        let o = crate::parse_goal(o)
+            .map_err(|e| bad_log(path, format!("{}: {e}", crate::FIELD_ORIGIN_KEY)))?;
+        context = context.with_odometry_origin(o.x_m, o.y_m, o.theta_rad);
+    }
     let spec = bundle.policy.action_spec().clone();
-    let setup = ControlSetup::new(
-        task,
-        TaskContext::goal_pose(g.x_m, g.y_m, g.theta_rad),
-        meta.profile.clone(),
-        &spec,
-        config,
-    )
-    .map_err(|e| bad_log(path, e.to_string()))?;
+    let setup = ControlSetup::new(task, context, meta.profile.clone(), &spec, config)
+        .map_err(|e| bad_log(path, e.to_string()))?;
     Ok(setup.start(PolicyPredictor::new(bundle.policy, seed), start_ns))
 }
 

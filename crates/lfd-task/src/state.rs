@@ -143,6 +143,12 @@ impl TaskContext {
         self.world_from_odometry = Some(world_from_odometry);
         self
     }
+
+    /// [`Self::with_world_from_odometry`] from the odometry origin's pose
+    /// `(x_m, y_m, theta_rad)` in the world frame.
+    pub fn with_odometry_origin(self, x_m: f64, y_m: f64, theta_rad: f64) -> Self {
+        self.with_world_from_odometry(Isometry2::new(Vector2::new(x_m, y_m), theta_rad))
+    }
 }
 
 /// One step of an executed trace, as metrics need it.

@@ -1182,16 +1182,21 @@ impl PositioningWorld {
         );
         cfg.runtime = SIM_RUNTIME_NAME.into();
         cfg.primitive = spec.primitive.clone();
+        cfg.field_origin = spec.ball.map(|b| Goal {
+            x_m: b.robot_world.x_m,
+            y_m: b.robot_world.y_m,
+            theta_rad: b.robot_world.theta_rad,
+        });
         cfg.writer.compression = spec.record_log;
         let mut meta = lfd_runtime::log_metadata(profile, task.as_ref(), &cfg, SIM_IFACE, bundle);
         self.put_sim_extras(&mut meta, spec);
         let action_spec = policy.map_or_else(|| task.action_spec(), |p| p.action_spec().clone());
         // The runtime's states are in its odometry frame: a ball episode's
         // context says where that frame lies on the field.
-        let context = match &spec.ball {
-            Some(b) => spec
+        let context = match &cfg.field_origin {
+            Some(o) => spec
                 .context()
-                .with_world_from_odometry(b.world_from_start()),
+                .with_odometry_origin(o.x_m, o.y_m, o.theta_rad),
             None => spec.context(),
         };
         let setup = ControlSetup::new(task, context, profile.clone(), &action_spec, control)

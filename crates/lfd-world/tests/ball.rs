@@ -134,3 +134,56 @@ fn ball_specs_and_worlds_must_match() {
         .expect_err("no ball in the ball world");
     assert!(e.to_string().contains("ball start"), "{e}");
 }
+
+/// A policy fitted on the teacher's own steps (z and its changes of speed)
+/// runs as a bundle through the runtime's loop, its changes integrated into
+/// commands; its log, which carries the ball sensor's frames and the field
+/// origin, replays through the control core bit for bit.
+#[test]
+fn a_fitted_ball_policy_runs_and_its_log_replays_bit_for_bit() {
+    use lfd_policy::{Dataset, PointMeta, SourceKind};
+    let w = PositioningWorld::ball_interception().expect("world");
+    let task = lfd_task::BallInterception::new();
+    let mut data = Dataset::new(6, 2).expect("dataset");
+    let mut id = 0u64;
+    for i in 0..12u32 {
+        let start = BallStart::draw(11, u64::from(i)).expect("start");
+        let spec = EpisodeSpec::ball_execution(i, start, 5).without_log();
+        let run = w
+            .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
+            .expect("runs");
+        for s in run.steps.iter().filter(|s| s.z.len() == 6) {
+            id += 1;
+            data.push(
+                PointMeta::new(id, SourceKind::Demonstration, "ball-teacher"),
+                &s.z,
+                &s.a_requested,
+            )
+            .expect("a point");
+        }
+    }
+    let policy = lfd_testkit::bundles::lwr_policy(&task, "lwr", data);
+    let bundle = lfd_testkit::bundles::bundle_file(&policy, "ball-sim");
+    let start = BallStart::draw(11, 100).expect("start");
+    let spec = EpisodeSpec::ball_execution(100, start, 5);
+    let run = w.run_execution(&spec, &policy, &bundle).expect("runs");
+    assert!(run.steps.len() > 3, "{:?}", run.end);
+    // Commands are the integrated changes: the speeds move by at most one
+    // step's change of the task's action spec.
+    let per_step = lfd_task::BallInterception::dv_max_per_step_mps();
+    let driven: Vec<_> = run
+        .steps
+        .iter()
+        .filter(|s| s.prediction.is_some())
+        .collect();
+    for pair in driven.windows(2) {
+        assert!(
+            (pair[1].a[0] - pair[0].a[0]).abs() <= per_step + 0.01,
+            "{pair:?}"
+        );
+    }
+    let log = run.log.as_ref().expect("log");
+    let r = lfd_runtime::replay_reader(&log.bytes[..], std::path::Path::new("ball.mcap"))
+        .expect("replays");
+    assert!(r.is_exact(), "{r:?}");
+}
