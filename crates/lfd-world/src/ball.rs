@@ -25,6 +25,7 @@
 //!   200's own scale tops out at 2.29 rad/s).
 
 use std::cell::Cell;
+use std::rc::Rc;
 
 use lfd_control::sensor::{BallReading, ball_frame};
 use lfd_control::{EndRule, Predictor};
@@ -39,13 +40,17 @@ use lfd_task::ball::teacher::teacher_action;
 use nalgebra::{Isometry2, Point2, Vector2};
 
 use crate::reference::programmed_prediction;
-use crate::{Error, PositioningWorld, WorldConfig};
+use crate::{
+    ControlError, ControlInput, ControlOutput, Controller, Error, PositioningWorld, WorldConfig,
+};
+use lfd_rmp::MotionCommand;
 use lfd_rmp_sim::NoiseConfig;
 use lfd_task::BallInterception;
 
-/// When the ball starts to roll, ns after the bus starts: the runtime's
-/// first control step (one control period after its start, which is the
-/// bus's start in the world).
+/// When the ball of an execution starts to roll, ns after the bus starts:
+/// the runtime's first control step (one control period after its start,
+/// which is the bus's start in the world). A demonstration's ball rolls
+/// from the demonstration's first step.
 pub const BALL_ROLLS_FROM_NS: u64 = 33_333_333;
 
 /// Longest ball-interception execution, s (ARCHITECTURE.md, "The
@@ -176,6 +181,10 @@ impl BallStart {
 #[derive(Debug, Clone)]
 pub struct BallSensor {
     ball: Ball,
+    /// When the ball starts to roll (ns after the bus's start); `None`: it
+    /// rests until the world sets it (a demonstration starts when the
+    /// recorder has heard the robot and the ball).
+    rolls_from_ns: Rc<Cell<Option<u64>>>,
     /// Robot and ball at the previous cycle (true, world frame).
     last: Option<(Point2<f64>, Point2<f64>)>,
     /// Readings sent, for tests and diagnostics.
@@ -185,10 +194,12 @@ pub struct BallSensor {
 }
 
 impl BallSensor {
-    /// The sensor of an episode starting at `start`.
-    pub fn new(start: &BallStart) -> Self {
+    /// The sensor of an episode starting at `start`, whose ball rolls from
+    /// `rolls_from_ns` after the bus's start once that is set.
+    pub fn new(start: &BallStart, rolls_from_ns: Rc<Cell<Option<u64>>>) -> Self {
         Self {
             ball: start.ball,
+            rolls_from_ns,
             last: None,
             readings: 0,
             outcome: None,
@@ -197,7 +208,10 @@ impl BallSensor {
 
     /// The ball's world position at `offset_ns` after the bus's start.
     pub fn ball_at(&self, offset_ns: u64) -> Point2<f64> {
-        let rolled_s = offset_ns.saturating_sub(BALL_ROLLS_FROM_NS) as f64 * 1e-9;
+        let Some(from_ns) = self.rolls_from_ns.get() else {
+            return self.ball.position_world;
+        };
+        let rolled_s = offset_ns.saturating_sub(from_ns) as f64 * 1e-9;
         // Finite by construction: a checked ball and a finite time.
         self.ball
             .position_after(rolled_s)
@@ -261,6 +275,37 @@ impl Predictor for TeacherPredictor {
     }
 }
 
+/// The hand-written teacher driving a demonstration: each step it adds
+/// [`teacher_action`]'s changes of speed to the command it sent last (zero
+/// at the start) and sends that, within thesis line 640's speeds, as the
+/// thesis's programmed teacher "able to select changes in rotational and
+/// translational speed" (line 646).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BallTeacher {
+    commanded: (f64, f64),
+}
+
+impl Controller for BallTeacher {
+    fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
+        let z: [f64; 6] = input.z.try_into().map_err(|_| ControlError {
+            message: format!(
+                "a ball-interception observation has 6 values, not {}",
+                input.z.len()
+            ),
+        })?;
+        let [dv, domega] = teacher_action(&z).map_err(|e| ControlError {
+            message: e.to_string(),
+        })?;
+        let v = (self.commanded.0 + dv).clamp(0.0, V_MAX_MPS);
+        let omega = (self.commanded.1 + domega).clamp(-OMEGA_MAX_RADPS, OMEGA_MAX_RADPS);
+        self.commanded = (v, omega);
+        Ok(ControlOutput::command(MotionCommand {
+            velocity_mps: v,
+            turn_radps: omega,
+        }))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -308,7 +353,7 @@ mod tests {
             },
             ball: Ball::new(Point2::new(1.0, 3.0), Vector2::new(-1.0, 0.0)).expect("ball"),
         };
-        let mut sensor = BallSensor::new(&start);
+        let mut sensor = BallSensor::new(&start, Rc::new(Cell::new(Some(BALL_ROLLS_FROM_NS))));
         let stop = Cell::new(false);
         let pose = start.robot_world;
         // Before the first step the ball rests: 2 m straight ahead.

@@ -245,6 +245,19 @@ impl EpisodeSpec {
         }
     }
 
+    /// A ball-interception demonstration from `start` by `teacher`, logged,
+    /// ended by the world when the ball is intercepted or leaves the field
+    /// (or the robot does), within
+    /// [`crate::ball::BALL_EXECUTION_MAX_DURATION_S`].
+    pub fn ball_demonstration(episode_id: u32, start: BallStart, seed: u64, teacher: &str) -> Self {
+        let exec = Self::ball_execution(episode_id, start, seed);
+        Self {
+            kind: EpisodeKind::Demonstration,
+            teacher: Some(teacher.to_owned()),
+            ..exec
+        }
+    }
+
     /// A ball-interception execution from `start`, logged, run by the
     /// runtime's loop, ended by [`crate::ball::BALL_EXECUTION_END_RULE`]
     /// within [`crate::ball::BALL_EXECUTION_MAX_DURATION_S`] or by the world
@@ -409,6 +422,12 @@ pub enum DemonstrationEnd {
         /// The task's message.
         message: String,
     },
+    /// The world saw the task end (ball interception: `intercepted`, or
+    /// `left_field` when the ball or the robot left it).
+    TaskEnded {
+        /// What ended it.
+        outcome: String,
+    },
 }
 
 /// Why an episode ended.
@@ -434,6 +453,7 @@ impl EpisodeEnd {
             Self::Demonstration(DemonstrationEnd::ObservationFailed { message }) => {
                 format!("observation failed: {message}")
             }
+            Self::Demonstration(DemonstrationEnd::TaskEnded { outcome }) => outcome.clone(),
         }
     }
 }
@@ -625,6 +645,9 @@ struct Recorder<'a> {
     asm: CycleAssembler,
     odo: Odometry,
     latest: Option<Observed>,
+    /// The ball sensor's latest reading (receive time, robot frame m; the
+    /// point `None` once it says it does not see the ball).
+    ball: Option<(u64, Option<nalgebra::Point2<f64>>)>,
     log: Option<SimLog>,
 }
 
@@ -632,6 +655,15 @@ impl Recorder<'_> {
     /// A frame heard on the bus: logged, a 0x413 turned into the teleop
     /// command, status assembled and integrated.
     fn hear(&mut self, t_ns: u64, frame: &CanFrame) -> Result<(), Error> {
+        if let Some(reading) = lfd_control::sensor::decode_ball(frame) {
+            self.ball = Some((
+                t_ns,
+                match reading {
+                    lfd_control::sensor::BallReading::Seen(p) => Some(p),
+                    lfd_control::sensor::BallReading::NotSeen => None,
+                },
+            ));
+        }
         if let Some(log) = self.log.as_mut() {
             log.can_rx(t_ns, frame)?;
             if frame.id == id::COMMAND
@@ -831,6 +863,16 @@ impl PositioningWorld {
 
     /// A fresh plant on a bus at the episode's base time.
     fn plant_bus(&self, spec: &EpisodeSpec) -> Result<PlantBus, Error> {
+        self.plant_bus_with(spec, Rc::new(Cell::new(Some(BALL_ROLLS_FROM_NS))))
+    }
+
+    /// A fresh plant on a bus; a ball episode's ball rolls from the time in
+    /// `ball_rolls_from_ns` once it is set.
+    fn plant_bus_with(
+        &self,
+        spec: &EpisodeSpec,
+        ball_rolls_from_ns: Rc<Cell<Option<u64>>>,
+    ) -> Result<PlantBus, Error> {
         let mut config =
             PlantConfig::new(self.config.profile.clone(), spec.seed).with_noise(self.config.noise);
         if let Some(b) = &spec.ball {
@@ -840,7 +882,7 @@ impl PositioningWorld {
         let mut bus =
             PlantBus::virtual_clock(plant, SIM_IFACE, self.episode_base_ns(spec.episode_id));
         if let Some(b) = &spec.ball {
-            bus.sensor = Some(Box::new(BallSensor::new(b)));
+            bus.sensor = Some(Box::new(BallSensor::new(b, ball_rolls_from_ns)));
         }
         Ok(bus)
     }
@@ -931,19 +973,14 @@ impl PositioningWorld {
     ) -> Result<EpisodeResult, Error> {
         spec.validate()?;
         self.check_context(spec)?;
-        if spec.ball.is_some() {
-            return Err(Error::UnsupportedTask {
-                task: self.config.task.clone(),
-                reason: "ball-interception demonstrations are not run by the world yet (executions are)",
-            });
-        }
         if spec.kind != EpisodeKind::Demonstration {
             return Err(Error::WrongKind {
                 expected: "demonstration",
             });
         }
         let profile = &self.config.profile;
-        let mut bus = self.plant_bus(spec)?;
+        let rolls_from = Rc::new(Cell::new(None));
+        let mut bus = self.plant_bus_with(spec, Rc::clone(&rolls_from))?;
         let base_ns = bus.start_ns();
         let log = if spec.record_log {
             let label = format!("episode-{}.mcap", spec.episode_id);
@@ -956,12 +993,14 @@ impl PositioningWorld {
             asm: CycleAssembler::new(),
             odo: Odometry::new(Pose2::default()),
             latest: None,
+            ball: None,
             log,
         };
         // Power-up: the episode starts when the first status cycle closed
         // (within ten cycles of a healthy plant).
         let power_up_ns = base_ns + 10 * CYCLE_NS + 16 * FRAME_SPACING_NS;
-        while rec.latest.is_none() {
+        // A ball episode waits for the ball sensor too.
+        while rec.latest.is_none() || (spec.ball.is_some() && rec.ball.is_none()) {
             let wait_ns = power_up_ns.saturating_sub(bus.now_ns());
             match bus.recv(wait_ns).map_err(plant_bus_error)? {
                 Some(BusFrame { time_ns, frame, .. }) => rec.hear(time_ns, &frame)?,
@@ -971,6 +1010,17 @@ impl PositioningWorld {
         let start_ns = rec.latest.map(|o| o.close_ns).ok_or(Error::NoStatus {
             episode_id: spec.episode_id,
         })?;
+        let start_ns = match (spec.ball, rec.ball) {
+            (Some(_), Some((heard_ns, _))) => start_ns.max(heard_ns),
+            (Some(_), None) => {
+                return Err(Error::NoStatus {
+                    episode_id: spec.episode_id,
+                });
+            }
+            (None, _) => start_ns,
+        };
+        // The ball rolls from the first step.
+        rolls_from.set(Some(start_ns - base_ns));
         if let Some(log) = rec.log.as_mut() {
             log.episode(
                 start_ns,
@@ -1022,7 +1072,15 @@ impl PositioningWorld {
     ) -> Result<(Vec<WorldStep>, DemonstrationEnd), Error> {
         let profile = &self.config.profile;
         let context = spec.context();
-        let action_spec = self.task.action_spec();
+        // What the teleop program's limits clamp: the commanded speeds.
+        let command_spec = self.task.command_spec();
+        // A ball episode's states are in the odometry frame of the start.
+        let field_context = spec.ball.map(|b| {
+            let r = b.robot_world;
+            spec.context()
+                .with_odometry_origin(r.x_m, r.y_m, r.theta_rad)
+        });
+        let mut previous: Option<RobotState> = None;
         // Steps at times before the maximum (1e-6 absorbs 1/30 rounding).
         let max_steps = (spec.max_duration_s / CONTROL_PERIOD_S - 1e-6)
             .ceil()
@@ -1039,13 +1097,17 @@ impl PositioningWorld {
                 });
             };
             let true_pose = bus.true_pose_now();
-            let state = RobotState::from_pose(
+            let mut state = RobotState::from_pose(
                 obs.pose.x_m,
                 obs.pose.y_m,
                 obs.pose.theta_rad,
                 obs.v_mps,
                 obs.omega_radps,
             );
+            if let Some((_, Some(ball))) = rec.ball {
+                state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
+            }
+            state.previous = previous.take().map(Box::new);
             let z = match self.task.observation(&state, &context) {
                 Ok(z) => z,
                 Err(e) => {
@@ -1076,7 +1138,7 @@ impl PositioningWorld {
                 failure = Some(format!("non-finite command ({}, {})", a[0], a[1]));
                 a = [0.0, 0.0];
             }
-            for (v, d) in a.iter_mut().zip(&action_spec.dims) {
+            for (v, d) in a.iter_mut().zip(&command_spec.dims) {
                 *v = v.clamp(d.min, d.max);
             }
             let frame = encode_motion(
@@ -1111,6 +1173,22 @@ impl PositioningWorld {
             if out.done {
                 break DemonstrationEnd::TeacherDone;
             }
+            // The world ends a ball demonstration as it ends an execution:
+            // on the interception (the task's test) or off the field.
+            if let Some(ctx) = &field_context {
+                if self.task.is_success(&state, ctx).unwrap_or(false) {
+                    break DemonstrationEnd::TaskEnded {
+                        outcome: "intercepted".into(),
+                    };
+                }
+                if bus.stop_flag.get() {
+                    break DemonstrationEnd::TaskEnded {
+                        outcome: "left_field".into(),
+                    };
+                }
+            }
+            state.previous = None;
+            previous = Some(state);
             k += 1;
             if k >= max_steps {
                 break DemonstrationEnd::MaxDuration;

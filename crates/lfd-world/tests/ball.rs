@@ -187,3 +187,67 @@ fn a_fitted_ball_policy_runs_and_its_log_replays_bit_for_bit() {
         .expect("replays");
     assert!(r.is_exact(), "{r:?}");
 }
+
+/// The teacher demonstrates: it drives by 0x413 commands, each its last one
+/// plus its changes of speed, while the recorder logs what it hears (the
+/// ball sensor's frames included); the world ends the demonstration on the
+/// interception or off the field; the same spec gives the same log bytes.
+#[test]
+fn the_teacher_demonstrates_through_the_recorder_and_the_world_ends_it() {
+    use lfd_world::DemonstrationEnd;
+    use lfd_world::ball::BallTeacher;
+    let w = PositioningWorld::ball_interception().expect("world");
+    let mut ends = std::collections::BTreeMap::<String, usize>::new();
+    let mut disagree = 0;
+    for i in 0..20u32 {
+        let start = BallStart::draw(20261225, u64::from(i)).expect("start");
+        let spec = EpisodeSpec::ball_demonstration(i, start, 5, "ball-teacher").without_log();
+        let demo = w
+            .run_demonstration(&spec, &mut BallTeacher::default())
+            .expect("runs");
+        let first = demo.steps.first().expect("a step");
+        // The first step waits for the ball sensor's first reading.
+        assert_eq!(first.z.len(), 6);
+        assert!(first.z[0] > 0.0);
+        // Commands move by at most one step's change.
+        for pair in demo.steps.windows(2) {
+            assert!(
+                (pair[1].a[0] - pair[0].a[0]).abs() <= 0.1 + 0.01,
+                "{pair:?}"
+            );
+        }
+        let world_saw = demo.end
+            == EpisodeEnd::Demonstration(DemonstrationEnd::TaskEnded {
+                outcome: "intercepted".into(),
+            });
+        if world_saw != demo.metrics.success {
+            disagree += 1;
+        }
+        *ends.entry(demo.end.as_text()).or_default() += 1;
+    }
+    eprintln!(
+        "ball teacher demonstrations: ends {ends:?}; the world's view and the score disagree on {disagree}"
+    );
+    assert!(disagree <= 2, "{disagree}");
+    assert!(ends.contains_key("left_field"), "{ends:?}");
+
+    let start = BallStart::draw(20261225, 1).expect("start");
+    let spec = EpisodeSpec::ball_demonstration(1, start, 5, "ball-teacher");
+    let a = w
+        .run_demonstration(&spec, &mut BallTeacher::default())
+        .expect("runs");
+    let b = w
+        .run_demonstration(&spec, &mut BallTeacher::default())
+        .expect("runs");
+    let (la, lb) = (a.log.expect("log"), b.log.expect("log"));
+    assert_eq!(la.bytes, lb.bytes);
+    assert!(la.teleop_commands > 3);
+    let sensed = LogReader::from_reader(std::io::Cursor::new(la.bytes), std::path::Path::new("d"))
+        .filter_map(Result::ok)
+        .filter(|r| {
+            matches!(r, LogRecord::Can { dir: Direction::Rx, frame, .. }
+                if frame.id == lfd_control::sensor::BALL_SENSOR_ID)
+        })
+        .count();
+    assert!(sensed > 3, "{sensed}");
+}
