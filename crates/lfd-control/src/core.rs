@@ -1,6 +1,7 @@
 //! The control core: status frames and ticks in, commands and records out.
 
 use lfd_policy::{PolicySummary, Prediction, SupportClass};
+use lfd_rmp::sensor::{BallReading, decode_ball};
 use lfd_rmp::{
     CanFrame, CycleAssembler, CycleStats, MotionCounts, Odometry, Pose2, RmpMessage, RobotProfile,
     StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
@@ -12,7 +13,6 @@ use serde::{Deserialize, Serialize};
 use crate::Error;
 use crate::limits::CommandLimits;
 use crate::record::{CoreEvent, EndReason, HoldReason, StateRecord, StepMode, StepRecord, Trigger};
-use crate::sensor::{BallReading, decode_ball};
 use crate::teacher::{RuntimeNotice, TeacherRequest, decode_heartbeat};
 
 /// Default control rate (Hz): the rate every task of this project is fitted at.
@@ -631,7 +631,7 @@ pub struct ControlCore<P> {
     /// The end's notice went out.
     ended_noticed: bool,
     /// The ball sensor's latest reading (robot frame, m): `Some(None)` once
-    /// it said it does not see the ball ([`crate::sensor`]).
+    /// it said it does not see the ball ([`lfd_rmp::sensor`]).
     ball_robot: Option<Option<Point2<f64>>>,
     /// The state of the last step that predicted, for tasks that observe
     /// changes since the previous step; cleared by a hold, so the first step
@@ -724,7 +724,7 @@ impl<P: Predictor> ControlCore<P> {
         }
         if let Some(reading) = decode_ball(frame) {
             self.ball_robot = Some(match reading {
-                BallReading::Seen(p) => Some(p),
+                BallReading::Seen([x, y]) => Some(Point2::new(x, y)),
                 BallReading::NotSeen => None,
             });
             return out;

@@ -61,7 +61,6 @@ mod core;
 mod limits;
 mod record;
 mod selection;
-pub mod sensor;
 pub mod teacher;
 
 pub use crate::core::{

@@ -1,19 +1,18 @@
 //! The core on a task whose actions are changes of speed and whose
 //! observation needs a sensor beyond the RMP's: ball interception. The
-//! ball sensor's frames (`lfd_control::sensor`) give the observation its
+//! ball sensor's frames (`lfd_rmp::sensor`) give the observation its
 //! ball, the previous step gives it its changes, and each action moves the
 //! last command by its change, within the task's and the robot's limits.
 
 mod common;
 
 use common::{Constant, CycleSpec, MS, T0_NS, feed_cycle};
-use lfd_control::sensor::{BallReading, ball_frame};
 use lfd_control::{
     ControlConfig, ControlCore, ControlSetup, EndReason, Error, Predictor, StepMode,
 };
 use lfd_rmp::RobotProfile;
+use lfd_rmp::sensor::{BallReading, ball_frame};
 use lfd_task::{BallInterception, Positioning, Task, TaskContext};
-use nalgebra::Point2;
 
 const PERIOD_NS: u64 = 33_333_333;
 
@@ -79,7 +78,7 @@ fn limits_are_the_commanded_speeds_and_a_speeds_bundle_is_refused() {
 #[test]
 fn changes_of_speed_integrate_into_commands_and_the_ball_is_observed() {
     let mut core = ball_setup().start(Constant(vec![0.02, 0.0]), T0_NS);
-    let ball = |_| BallReading::Seen(Point2::new(2.0, 0.5));
+    let ball = |_| BallReading::Seen([2.0, 0.5]);
     let outs = run(&mut core, 1_000 * MS, ball);
     let drive: Vec<_> = outs
         .iter()
@@ -112,7 +111,7 @@ fn a_moving_ball_is_seen_changing_and_a_lost_ball_ends_the_episode() {
     let ball = |t_ns: u64| {
         let t_s = (t_ns - T0_NS) as f64 * 1e-9;
         if t_s < 0.5 {
-            BallReading::Seen(Point2::new(3.0 - t_s, 0.0))
+            BallReading::Seen([3.0 - t_s, 0.0])
         } else {
             BallReading::NotSeen
         }

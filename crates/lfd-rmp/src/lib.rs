@@ -26,6 +26,7 @@ mod guarded;
 mod mode;
 mod odometry;
 mod profile;
+pub mod sensor;
 mod status;
 mod teleop;
 

@@ -1,7 +1,7 @@
 //! The ball-interception world (thesis 3.2; ALGORITHMS 10.1): the simulated
 //! robot on the plant bus, with the thesis's speeds and accelerations, and a
 //! ball the world rolls on the bus's clock and reports through a ball sensor
-//! on the same bus ([`lfd_control::sensor`]), as a camera on a robot would.
+//! on the same bus ([`lfd_rmp::sensor`]), as a camera on a robot would.
 //!
 //! - *Frames.* The world frame is the thesis's 5 m square. The plant starts
 //!   at the robot's start pose in it, so the plant's true pose is in the
@@ -27,9 +27,9 @@
 use std::cell::Cell;
 use std::rc::Rc;
 
-use lfd_control::sensor::{BallReading, ball_frame};
 use lfd_control::{EndRule, Predictor};
 use lfd_policy::Prediction;
+use lfd_rmp::sensor::{BallReading, ball_frame};
 use lfd_rmp::{CanFrame, Pose2, RobotProfile, TURN_COMMAND_LIMIT_COUNTS};
 use lfd_rmp_sim::{SeededRng, SensorNode, derive_seed};
 use lfd_task::ball::kinematics::{
@@ -244,7 +244,7 @@ impl SensorNode for BallSensor {
             .inverse_transform_point(&ball);
         self.readings += 1;
         // Within the field both points lie in a 5 m square: in range.
-        ball_frame(BallReading::Seen(in_robot))
+        ball_frame(BallReading::Seen([in_robot.x, in_robot.y]))
     }
 }
 
@@ -309,7 +309,7 @@ impl Controller for BallTeacher {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lfd_control::sensor::decode_ball;
+    use lfd_rmp::sensor::decode_ball;
 
     #[test]
     fn starts_are_seeded_uniform_and_in_the_field() {
@@ -358,9 +358,10 @@ mod tests {
         let pose = start.robot_world;
         // Before the first step the ball rests: 2 m straight ahead.
         let f = sensor.after_cycle(10_000_000, pose, &stop).expect("frame");
-        let Some(BallReading::Seen(p)) = decode_ball(&f) else {
+        let Some(BallReading::Seen([px, py])) = decode_ball(&f) else {
             panic!("a reading");
         };
+        let p = Point2::new(px, py);
         assert!((p.x - 2.0).abs() < 1e-3 && p.y.abs() < 1e-3, "{p:?}");
         // One step after it starts to roll, it has moved 1/30 m to -x: to
         // the robot's left (the robot faces +y).
@@ -368,9 +369,10 @@ mod tests {
         let b = sensor.ball_at(t);
         assert!((b.x - (1.0 - 1.0 / 30.0)).abs() < 1e-6, "{b:?}");
         let f = sensor.after_cycle(t, pose, &stop).expect("frame");
-        let Some(BallReading::Seen(p)) = decode_ball(&f) else {
+        let Some(BallReading::Seen([px, py])) = decode_ball(&f) else {
             panic!("a reading");
         };
+        let p = Point2::new(px, py);
         assert!((p.y - 1.0 / 30.0).abs() < 1e-3, "{p:?}");
         assert!(!stop.get());
         // The ball rolls off the field at x < 0 after about 1.05 s.

@@ -655,12 +655,12 @@ impl Recorder<'_> {
     /// A frame heard on the bus: logged, a 0x413 turned into the teleop
     /// command, status assembled and integrated.
     fn hear(&mut self, t_ns: u64, frame: &CanFrame) -> Result<(), Error> {
-        if let Some(reading) = lfd_control::sensor::decode_ball(frame) {
+        if let Some(reading) = lfd_rmp::sensor::decode_ball(frame) {
             self.ball = Some((
                 t_ns,
                 match reading {
-                    lfd_control::sensor::BallReading::Seen(p) => Some(p),
-                    lfd_control::sensor::BallReading::NotSeen => None,
+                    lfd_rmp::sensor::BallReading::Seen([x, y]) => Some(nalgebra::Point2::new(x, y)),
+                    lfd_rmp::sensor::BallReading::NotSeen => None,
                 },
             ));
         }

@@ -103,7 +103,7 @@ fn an_execution_log_carries_the_ball_sensor_and_is_deterministic() {
                 dir: Direction::Rx,
                 frame,
                 ..
-            } if frame.id == lfd_control::sensor::BALL_SENSOR_ID => ball_frames += 1,
+            } if frame.id == lfd_rmp::sensor::BALL_SENSOR_ID => ball_frames += 1,
             LogRecord::Metadata { name, map } if name == "lfd" => metadata = Some(map),
             _ => {}
         }
@@ -246,7 +246,7 @@ fn the_teacher_demonstrates_through_the_recorder_and_the_world_ends_it() {
         .filter_map(Result::ok)
         .filter(|r| {
             matches!(r, LogRecord::Can { dir: Direction::Rx, frame, .. }
-                if frame.id == lfd_control::sensor::BALL_SENSOR_ID)
+                if frame.id == lfd_rmp::sensor::BALL_SENSOR_ID)
         })
         .count();
     assert!(sensed > 3, "{sensed}");
