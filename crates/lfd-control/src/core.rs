@@ -519,6 +519,10 @@ struct Latest {
     pose: Pose2,
     v_mps: f64,
     omega_radps: f64,
+    /// The ball sensor's reading heard before this cycle closed (robot
+    /// frame, m): a step sees the ball of its status cycle, as the
+    /// recorder and the dataset converter do.
+    ball_robot: Option<Point2<f64>>,
 }
 
 /// A teacher's takeover in progress.
@@ -631,7 +635,8 @@ pub struct ControlCore<P> {
     /// The end's notice went out.
     ended_noticed: bool,
     /// The ball sensor's latest reading (robot frame, m): `Some(None)` once
-    /// it said it does not see the ball ([`lfd_rmp::sensor`]).
+    /// it said it does not see the ball ([`lfd_rmp::sensor`]); the next
+    /// status cycle to close takes it.
     ball_robot: Option<Option<Point2<f64>>>,
     /// The state of the last step that predicted, for tasks that observe
     /// changes since the previous step; cleared by a hold, so the first step
@@ -923,6 +928,7 @@ impl<P: Predictor> ControlCore<P> {
             pose: self.odometry.pose(),
             v_mps: 0.5 * (w.left_wheel_mps + w.right_wheel_mps),
             omega_radps: w.yaw_rate_radps,
+            ball_robot: self.ball_robot.flatten(),
         });
         if gap >= self.setup.config.dropped_cycles_burst {
             let was_holding = self.hold.is_some();
@@ -1046,9 +1052,6 @@ impl<P: Predictor> ControlCore<P> {
             }
         };
         let mut state = robot_state(&latest);
-        if let Some(Some(ball)) = self.ball_robot {
-            state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
-        }
         state.previous = self.previous_state.take().map(Box::new);
         let success = match self.setup.task.is_success(&state, &self.setup.context) {
             Ok(s) => s,
@@ -1269,14 +1272,19 @@ impl<P: Predictor> ControlCore<P> {
     }
 }
 
+/// The state of the latest cycle, with its ball in the odometry frame.
 fn robot_state(l: &Latest) -> RobotState {
-    RobotState::from_pose(
+    let mut state = RobotState::from_pose(
         l.pose.x_m,
         l.pose.y_m,
         l.pose.theta_rad,
         l.v_mps,
         l.omega_radps,
-    )
+    );
+    if let Some(ball) = l.ball_robot {
+        state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
+    }
+    state
 }
 
 /// A step record being filled in.

@@ -636,6 +636,9 @@ struct Observed {
     pose: Pose2,
     v_mps: f64,
     omega_radps: f64,
+    /// The ball sensor's reading heard before the cycle closed (robot frame,
+    /// m), as the control core and the converter take it.
+    ball: Option<nalgebra::Point2<f64>>,
 }
 
 /// The recording host of a demonstration: what `lfd-record` does with what
@@ -686,6 +689,7 @@ impl Recorder<'_> {
                     pose,
                     v_mps: 0.5 * (w.left_wheel_mps + w.right_wheel_mps),
                     omega_radps: w.yaw_rate_radps,
+                    ball: self.ball.and_then(|(_, b)| b),
                 });
             }
         }
@@ -999,8 +1003,11 @@ impl PositioningWorld {
         // Power-up: the episode starts when the first status cycle closed
         // (within ten cycles of a healthy plant).
         let power_up_ns = base_ns + 10 * CYCLE_NS + 16 * FRAME_SPACING_NS;
-        // A ball episode waits for the ball sensor too.
-        while rec.latest.is_none() || (spec.ball.is_some() && rec.ball.is_none()) {
+        // A ball episode waits for a cycle that closed with the ball heard.
+        while rec
+            .latest
+            .is_none_or(|o| spec.ball.is_some() && o.ball.is_none())
+        {
             let wait_ns = power_up_ns.saturating_sub(bus.now_ns());
             match bus.recv(wait_ns).map_err(plant_bus_error)? {
                 Some(BusFrame { time_ns, frame, .. }) => rec.hear(time_ns, &frame)?,
@@ -1010,15 +1017,6 @@ impl PositioningWorld {
         let start_ns = rec.latest.map(|o| o.close_ns).ok_or(Error::NoStatus {
             episode_id: spec.episode_id,
         })?;
-        let start_ns = match (spec.ball, rec.ball) {
-            (Some(_), Some((heard_ns, _))) => start_ns.max(heard_ns),
-            (Some(_), None) => {
-                return Err(Error::NoStatus {
-                    episode_id: spec.episode_id,
-                });
-            }
-            (None, _) => start_ns,
-        };
         // The ball rolls from the first step.
         rolls_from.set(Some(start_ns - base_ns));
         if let Some(log) = rec.log.as_mut() {
@@ -1104,7 +1102,7 @@ impl PositioningWorld {
                 obs.v_mps,
                 obs.omega_radps,
             );
-            if let Some((_, Some(ball))) = rec.ball {
+            if let Some(ball) = obs.ball {
                 state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
             }
             state.previous = previous.take().map(Box::new);
