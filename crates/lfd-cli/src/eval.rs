@@ -17,7 +17,7 @@ The world is the bundle's task's. Positioning: goals are drawn from the test see
 no practice set uses) within the positioning study's bounds; each goal is one execution from the \
 origin with its own noise seed. Trajectory following: --goals counts runs along the study's \
 sinusoid, each with its own noise seed; the report adds precision and point turns. A bundle of a \
-task no world runs is refused. Nothing is logged and nothing is learnt: the numbers depend only \
+task it does not evaluate yet (ball interception) is refused, naming the tasks it evaluates. Nothing is logged and nothing is learnt: the numbers depend only \
 on the bundle, the seed and the world."
 )]
 pub struct EvalArgs {

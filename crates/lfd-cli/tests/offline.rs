@@ -663,7 +663,7 @@ fn loocv_leaves_out_episodes_by_default_and_points_on_request() {
 }
 
 #[test]
-fn eval_refuses_a_bundle_of_a_task_without_a_world() {
+fn eval_refuses_a_bundle_of_a_task_it_does_not_evaluate() {
     let t = TempDir::new("eval-ball");
     let task = lfd_task::BallInterception::new();
     let mut d = lfd_policy::Dataset::new(6, 2).expect("dims");

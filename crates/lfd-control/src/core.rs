@@ -7,7 +7,6 @@ use lfd_rmp::{
     StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
 };
 use lfd_task::{ActionSpec, RobotState, Task, TaskContext};
-use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
@@ -356,7 +355,7 @@ impl ControlSetup {
         // (they come from the bus, not the context), tells whether the
         // context is enough.
         let mut probe = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
-        probe.sensors.ball_world = Some(Point2::new(1.0, 0.0));
+        probe.see_ball_from_robot([1.0, 0.0]);
         task.observation(&probe, &context)
             .map_err(|source| Error::Context {
                 task: task.name().to_owned(),
@@ -522,7 +521,7 @@ struct Latest {
     /// The ball sensor's reading heard before this cycle closed (robot
     /// frame, m): a step sees the ball of its status cycle, as the
     /// recorder and the dataset converter do.
-    ball_robot: Option<Point2<f64>>,
+    ball_robot: Option<[f64; 2]>,
 }
 
 /// A teacher's takeover in progress.
@@ -637,7 +636,7 @@ pub struct ControlCore<P> {
     /// The ball sensor's latest reading (robot frame, m): `Some(None)` once
     /// it said it does not see the ball ([`lfd_rmp::sensor`]); the next
     /// status cycle to close takes it.
-    ball_robot: Option<Option<Point2<f64>>>,
+    ball_robot: Option<Option<[f64; 2]>>,
     /// The state of the last step that predicted, for tasks that observe
     /// changes since the previous step; cleared by a hold, so the first step
     /// after one observes no change, as the first step of an episode.
@@ -729,7 +728,7 @@ impl<P: Predictor> ControlCore<P> {
         }
         if let Some(reading) = decode_ball(frame) {
             self.ball_robot = Some(match reading {
-                BallReading::Seen([x, y]) => Some(Point2::new(x, y)),
+                BallReading::Seen(p) => Some(p),
                 BallReading::NotSeen => None,
             });
             return out;
@@ -1282,7 +1281,7 @@ fn robot_state(l: &Latest) -> RobotState {
         l.omega_radps,
     );
     if let Some(ball) = l.ball_robot {
-        state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
+        state.see_ball_from_robot(ball);
     }
     state
 }

@@ -232,6 +232,10 @@ struct RowSink<'a> {
     log_index: i32,
     path: &'a Path,
     context: Option<(u32, TaskContext)>,
+    /// The episode's previous row: its state (for a task that observes
+    /// changes since the last step) and its command (for a task whose
+    /// action is a change of command).
+    previous: Option<(u32, RobotState, Option<[f64; 2]>)>,
 }
 
 impl StepSink for RowSink<'_> {
@@ -247,7 +251,15 @@ impl StepSink for RowSink<'_> {
             }
         };
         let s = &step.status;
-        let state = RobotState::from_pose(s.x_m, s.y_m, s.theta_rad, s.v_mps, s.omega_radps);
+        let mut state = RobotState::from_pose(s.x_m, s.y_m, s.theta_rad, s.v_mps, s.omega_radps);
+        if let Some(ball) = s.ball_robot_m {
+            state.see_ball_from_robot(ball);
+        }
+        let (previous_state, previous_command) = match self.previous.take() {
+            Some((id, st, c)) if id == episode.episode_id => (Some(st), c),
+            _ => (None, None),
+        };
+        state.previous = previous_state.map(Box::new);
         let z = self
             .task
             .observation(&state, ctx)
@@ -256,7 +268,25 @@ impl StepSink for RowSink<'_> {
                 episode_id: episode.episode_id,
                 source,
             })?;
-        self.writer.push(self.log_index, episode, step, &z)
+        // A task whose action is a change of command (ball interception)
+        // gets the change from the episode's previous command (zero at its
+        // first step, the robot starting at rest).
+        let command = step.action.map(|(a, _, _)| a);
+        let row = match step.action.and_then(|(a, source, at)| {
+            let previous = previous_command.unwrap_or([0.0, 0.0]);
+            self.task
+                .action_from_commands(a, previous)
+                .map(|change| (change, source, at))
+        }) {
+            Some(action) => Step {
+                action: Some(action),
+                ..step.clone()
+            },
+            None => step.clone(),
+        };
+        state.previous = None;
+        self.previous = Some((episode.episode_id, state, command.or(previous_command)));
+        self.writer.push(self.log_index, episode, &row, &z)
     }
 }
 
@@ -282,6 +312,9 @@ struct LogPass<'a> {
     /// Time of the first `/policy/step` of the takeover in progress, if a
     /// teacher has taken over.
     takeover_since_ns: Option<u64>,
+    /// The ball sensor's latest reading on `/can/rx` (`Some(None)` once it
+    /// said it does not see the ball); the next status cycle takes it.
+    ball: Option<Option<[f64; 2]>>,
 }
 
 /// The `lfd.run` keys the manifest carries per input log.
@@ -351,6 +384,7 @@ impl LogPass<'_> {
                 theta_rad: p.theta_rad,
                 v_mps: self.v_mps,
                 omega_radps: self.omega_radps,
+                ball_robot_m: self.ball.flatten(),
             };
             self.resampler.status(sample, sink)?;
         }
@@ -390,6 +424,13 @@ impl LogPass<'_> {
             } => {
                 self.report.can_rx_frames += 1;
                 self.last_time_ns = Some(time_ns);
+                if let Some(reading) = lfd_rmp::sensor::decode_ball(&frame) {
+                    self.ball = Some(match reading {
+                        lfd_rmp::sensor::BallReading::Seen(p) => Some(p),
+                        lfd_rmp::sensor::BallReading::NotSeen => None,
+                    });
+                    return Ok(());
+                }
                 self.odo.observe_frame(&frame, &self.profile);
                 let is_status = (id::CYCLE_START..=id::COMMAND_ECHO).contains(&frame.id)
                     || frame.id == id::CU_STATUS;
@@ -571,7 +612,9 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
         return Err(Error::NoInput);
     }
     let task = task_by_name(&opts.task).map_err(Error::Task)?;
-    let action = task.action_spec();
+    // The logs record commands: the task's commanded speeds must be the
+    // RMP's (its actions may be changes of them).
+    let action = task.command_spec();
     if action.dims.len() != 2
         || action.index_of("v") != Some(0)
         || action.index_of("omega") != Some(1)
@@ -796,6 +839,7 @@ fn convert_one(
         omega_radps: 0.0,
         resampler: Resampler::new(cfg),
         takeover_since_ns: None,
+        ball: None,
         report: InputReport {
             log_index,
             path: path.display().to_string(),
@@ -829,6 +873,7 @@ fn convert_one(
         log_index,
         path,
         context: None,
+        previous: None,
     };
     let mut end = EpisodeEnd::EndOfLog;
     for rec in reader.by_ref() {

@@ -92,6 +92,9 @@ pub struct StatusSample {
     pub v_mps: f64,
     /// Measured yaw rate (rad/s).
     pub omega_radps: f64,
+    /// The ball sensor's reading heard before the cycle closed, robot
+    /// frame `[x, y]` m (`lfd_rmp::sensor`), when the log has one.
+    pub ball_robot_m: Option<[f64; 2]>,
 }
 
 /// What the runtime recorded for one of its steps (`/policy/step`).

@@ -195,28 +195,32 @@ pub fn evaluate_policy(
     })
 }
 
-/// Refuses a bundle task no simulated world runs, naming the tasks that
-/// have one.
+/// Refuses a bundle of a task `lfd eval` does not evaluate, naming the tasks
+/// it does: those whose world runs goal-directed executions (positioning) or
+/// runs along the study's path (trajectory following). The ball world runs
+/// executions, but an evaluation of it (test starts instead of goals, Table
+/// 3.2's figures) is not built yet, so its bundles are refused too.
 pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
-    let runs = |t: &str| {
-        PositioningWorld::new(lfd_world::WorldConfig {
-            task: t.to_owned(),
-            ..lfd_world::WorldConfig::positioning()
-        })
-        .is_ok()
+    let evaluates = |t: &str| {
+        t != lfd_task::BallInterception::NAME
+            && PositioningWorld::new(lfd_world::WorldConfig {
+                task: t.to_owned(),
+                ..lfd_world::WorldConfig::positioning()
+            })
+            .is_ok()
     };
-    if runs(task) {
+    if evaluates(task) {
         return Ok(());
     }
     let worlds: Vec<&str> = lfd_task::TASK_NAMES
         .iter()
         .copied()
-        .filter(|t| runs(t))
+        .filter(|t| evaluates(t))
         .collect();
     Err(Error::Mismatch {
         path: bundle.to_path_buf(),
         reason: format!(
-            "bundle is for task `{task}`, which no simulated world runs yet (tasks with a world: {})",
+            "bundle is for task `{task}`, which `lfd eval` does not evaluate yet (tasks it evaluates: {})",
             worlds.join(", ")
         ),
     })

@@ -122,7 +122,7 @@ fn a_positioning_evaluation_reports_no_trajectory_figures() {
 }
 
 #[test]
-fn a_task_with_no_world_is_refused_naming_the_bundle_and_the_worlds() {
+fn a_task_eval_does_not_evaluate_is_refused_naming_the_bundle_and_the_tasks_it_does() {
     let task = BallInterception::new();
     let mut d = Dataset::new(task.obs_dim(), 2).expect("dims");
     for i in 0..40u64 {
@@ -147,7 +147,7 @@ fn a_task_with_no_world_is_refused_naming_the_bundle_and_the_worlds() {
     let bundle = dir.path("ball.lfdb");
     std::fs::write(&bundle, bundle_bytes(&policy, "rmp200")).expect("write");
     let err = check_world_for(&bundle, BallInterception::NAME)
-        .expect_err("no ball world yet")
+        .expect_err("no ball evaluation yet")
         .to_string();
     assert!(err.contains("ball.lfdb"), "{err}");
     assert!(err.contains("ball-interception"), "{err}");

@@ -135,6 +135,7 @@ pub fn write_execution_with(
                 theta_rad: pose[2],
                 v_mps: a[0],
                 omega_radps: a[1],
+                ball_robot_m: None,
             },
             action: Some((
                 *a,

@@ -258,6 +258,11 @@ impl Task for BallInterception {
         }
     }
 
+    /// A recorded command's action is its change from the previous one.
+    fn action_from_commands(&self, command: [f64; 2], previous: [f64; 2]) -> Option<[f64; 2]> {
+        Some([command[0] - previous[0], command[1] - previous[1]])
+    }
+
     fn observation(&self, state: &RobotState, _context: &TaskContext) -> Result<Vec<f64>, Error> {
         let (distance_m, bearing_rad) = Self::ball_polar(state, Prefix::Now)?;
         let (robot_now, heading_now) = Self::pose(state, Prefix::Now)?;
@@ -411,10 +416,19 @@ mod tests {
             Some((1.1, 0.3))
         );
         assert_eq!(task.commanded_speeds(&[0.1], (1.0, 0.5)), None);
+        // The converter's inverse.
+        assert_eq!(
+            task.action_from_commands([1.1, 0.3], [1.0, 0.5]),
+            Some([1.1 - 1.0, 0.3 - 0.5])
+        );
         // A task whose action is the speeds keeps the default.
         let positioning = crate::Positioning::new();
         assert_eq!(positioning.commanded_speeds(&[0.3, 0.1], (1.0, 0.5)), None);
         assert_eq!(positioning.command_spec(), positioning.action_spec());
+        assert_eq!(
+            positioning.action_from_commands([1.0, 0.5], [0.0, 0.0]),
+            None
+        );
     }
 
     #[test]

@@ -134,6 +134,15 @@ pub trait Task: std::fmt::Debug + Send + Sync {
         None
     }
 
+    /// The inverse of [`Task::commanded_speeds`], for the dataset converter:
+    /// the action that took the robot's command from `previous` to `command`
+    /// (both `[v, omega]`; `previous` is zero at an episode's first step).
+    /// `None`, the default, means the action is the command itself.
+    fn action_from_commands(&self, command: [f64; 2], previous: [f64; 2]) -> Option<[f64; 2]> {
+        let _ = (command, previous);
+        None
+    }
+
     /// The observation vector `z` (length [`Task::obs_dim`]) for this state in
     /// this context. Angles are wrapped to (-pi, pi].
     fn observation(&self, state: &RobotState, context: &TaskContext) -> Result<Vec<f64>, Error>;

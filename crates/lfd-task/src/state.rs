@@ -55,6 +55,15 @@ impl RobotState {
         )
     }
 
+    /// Records a ball seen at `robot_frame_m` (`[x, y]`, m, in this
+    /// state's robot frame) as [`Sensors::ball_world`]: what the control
+    /// core, a world's recorder and the dataset converter do with a ball
+    /// sensor's reading.
+    pub fn see_ball_from_robot(&mut self, robot_frame_m: [f64; 2]) {
+        let [x, y] = robot_frame_m;
+        self.sensors.ball_world = Some(self.world_from_robot.transform_point(&Point2::new(x, y)));
+    }
+
     /// Position in the world frame, m.
     pub fn position_world(&self) -> Point2<f64> {
         Point2::from(self.world_from_robot.translation.vector)

@@ -638,7 +638,7 @@ struct Observed {
     omega_radps: f64,
     /// The ball sensor's reading heard before the cycle closed (robot frame,
     /// m), as the control core and the converter take it.
-    ball: Option<nalgebra::Point2<f64>>,
+    ball: Option<[f64; 2]>,
 }
 
 /// The recording host of a demonstration: what `lfd-record` does with what
@@ -650,7 +650,7 @@ struct Recorder<'a> {
     latest: Option<Observed>,
     /// The ball sensor's latest reading (receive time, robot frame m; the
     /// point `None` once it says it does not see the ball).
-    ball: Option<(u64, Option<nalgebra::Point2<f64>>)>,
+    ball: Option<(u64, Option<[f64; 2]>)>,
     log: Option<SimLog>,
 }
 
@@ -662,7 +662,7 @@ impl Recorder<'_> {
             self.ball = Some((
                 t_ns,
                 match reading {
-                    lfd_rmp::sensor::BallReading::Seen([x, y]) => Some(nalgebra::Point2::new(x, y)),
+                    lfd_rmp::sensor::BallReading::Seen(p) => Some(p),
                     lfd_rmp::sensor::BallReading::NotSeen => None,
                 },
             ));
@@ -1103,7 +1103,7 @@ impl PositioningWorld {
                 obs.omega_radps,
             );
             if let Some(ball) = obs.ball {
-                state.sensors.ball_world = Some(state.world_from_robot.transform_point(&ball));
+                state.see_ball_from_robot(ball);
             }
             state.previous = previous.take().map(Box::new);
             let z = match self.task.observation(&state, &context) {
