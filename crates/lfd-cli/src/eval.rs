@@ -16,8 +16,10 @@ use crate::Exit;
 The world is the bundle's task's. Positioning: goals are drawn from the test seed alone (a stream \
 no practice set uses) within the positioning study's bounds; each goal is one execution from the \
 origin with its own noise seed. Trajectory following: --goals counts runs along the study's \
-sinusoid, each with its own noise seed; the report adds precision and point turns. A bundle of a \
-task it does not evaluate yet (ball interception) is refused, naming the tasks it evaluates. Nothing is logged and nothing is learnt: the numbers depend only \
+sinusoid, each with its own noise seed; the report adds precision and point turns. Ball \
+interception: --goals counts starts drawn from the test seed (robot and ball uniform on the 5 m \
+field, thesis line 646), on the `ball-sim` robot without noise; success is an interception and \
+the time is the task's execution time. Nothing is logged and nothing is learnt: the numbers depend only \
 on the bundle, the seed and the world."
 )]
 pub struct EvalArgs {
@@ -32,12 +34,14 @@ pub struct EvalArgs {
     #[arg(long, value_name = "N", default_value_t = 25,
           value_parser = clap::value_parser!(u64).range(1..=MAX_TEST_GOALS as u64))]
     pub goals: u64,
-    /// Robot profile of the simulated robot.
-    #[arg(long, value_name = "NAME", default_value = "rmp200")]
-    pub profile: String,
-    /// Plant noise level (0 off, 1 default).
-    #[arg(long, value_name = "X", default_value_t = 1.0)]
-    pub noise_level: f64,
+    /// Robot profile of the simulated robot (default: the task's world's,
+    /// `ball-sim` for ball interception, else `rmp200`).
+    #[arg(long, value_name = "NAME")]
+    pub profile: Option<String>,
+    /// Plant noise level (0 off; default: the task's world's, 0 for ball
+    /// interception, else 1).
+    #[arg(long, value_name = "X")]
+    pub noise_level: Option<f64>,
     /// Threads, 1 to 256 (the result does not depend on it).
     #[arg(long, value_name = "N", default_value_t = 2,
           value_parser = clap::value_parser!(u64).range(1..=256))]
@@ -55,9 +59,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<Exit> {
     // The world is the bundle's task's.
     let task = read_bundle(&args.bundle)?.policy.task_name().to_owned();
     check_world_for(&args.bundle, &task)?;
+    let defaults = WorldSettings::for_task(&task);
     let world = WorldSettings {
-        profile: args.profile,
-        noise_level: args.noise_level,
+        profile: args.profile.unwrap_or(defaults.profile),
+        noise_level: args.noise_level.unwrap_or(defaults.noise_level),
         task,
     };
     let mut test = TestSet::positioning(args.test_seed);

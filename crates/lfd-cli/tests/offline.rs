@@ -663,7 +663,7 @@ fn loocv_leaves_out_episodes_by_default_and_points_on_request() {
 }
 
 #[test]
-fn eval_refuses_a_bundle_of_a_task_it_does_not_evaluate() {
+fn eval_runs_a_ball_bundle_in_the_ball_world_and_refuses_it_on_another_robot() {
     let t = TempDir::new("eval-ball");
     let task = lfd_task::BallInterception::new();
     let mut d = lfd_policy::Dataset::new(6, 2).expect("dims");
@@ -684,6 +684,8 @@ fn eval_refuses_a_bundle_of_a_task_it_does_not_evaluate() {
     )
     .expect("bundle");
     let out = t.path("eval.json");
+    // Exported for the RMP 200, it is refused on the ball world's robot,
+    // naming both.
     let r = lfd(&[
         "eval",
         p(&bundle),
@@ -697,10 +699,35 @@ fn eval_refuses_a_bundle_of_a_task_it_does_not_evaluate() {
     assert_eq!(r.status.code(), Some(1));
     let e = text(&r.stderr);
     assert!(
-        e.contains("ball.lfdb")
-            && e.contains("ball-interception")
-            && e.contains("trajectory-following"),
+        e.contains("ball.lfdb") && e.contains("rmp200") && e.contains("ball-sim"),
         "{e}"
     );
     assert!(!out.exists());
+    // Exported for the ball world's robot, it runs on seeded starts.
+    std::fs::write(
+        &bundle,
+        lfd_testkit::bundles::bundle_bytes(&policy, "ball-sim"),
+    )
+    .expect("bundle");
+    let r = lfd(&[
+        "eval",
+        p(&bundle),
+        "--test-seed",
+        "1",
+        "--goals",
+        "3",
+        "--out",
+        p(&out),
+    ]);
+    assert_eq!(r.status.code(), Some(0), "{}", text(&r.stderr));
+    let stdout = text(&r.stdout);
+    assert!(
+        stdout.contains("interceptions") && stdout.contains("closest approach"),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&out).expect("report")).expect("json");
+    assert_eq!(report["world"]["profile"], "ball-sim");
+    assert_eq!(report["episodes"].as_array().map(Vec::len), Some(3));
+    assert!(report["episodes"][0]["min_ball_distance_m"].is_f64());
 }

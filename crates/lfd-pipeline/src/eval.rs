@@ -22,6 +22,7 @@ use lfd_log::Goal;
 use lfd_policy::Policy;
 use lfd_runtime::BundleFile;
 use lfd_task::Trajectory;
+use lfd_world::ball::BallStart;
 use lfd_world::{
     EpisodeSpec, GoalBounds, GoalSetKind, PositioningWorld, ReferencePolicy, derive_seed,
 };
@@ -104,6 +105,13 @@ pub struct EvalEpisode {
     /// definition).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point_turns: Option<usize>,
+    /// Ball interception: the task's execution time (s, Table 3.2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub execution_time_s: Option<f64>,
+    /// Ball interception: the closest approach to the ball (m; success is
+    /// below 0.01 m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_ball_distance_m: Option<f64>,
     /// Drawn path: `[x, y, support class code]` (see [`crate::sim::class_code`]).
     pub path: Vec<[f64; 3]>,
 }
@@ -132,6 +140,12 @@ pub struct EvalSummary {
     /// Trajectory following: mean point turns per run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_point_turns: Option<f64>,
+    /// Ball interception: mean execution time of the successful runs (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_success_time_s: Option<f64>,
+    /// Ball interception: mean closest approach to the ball (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_min_ball_distance_m: Option<f64>,
 }
 
 /// An evaluation.
@@ -182,6 +196,27 @@ pub fn evaluate_policy(
     test: &TestSet,
     threads: usize,
 ) -> Result<Vec<EvalEpisode>, Error> {
+    if world.intercepts_balls() {
+        // Starts from the test seed's own stream: robot and ball uniform on
+        // the field (lfd_world::ball::BallStart::draw).
+        let starts = (0..test.goals as u64)
+            .map(|i| BallStart::draw(derive_seed(test.seed, "ball-test", 0), i))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| Error::Sim(e.to_string()))?;
+        let goals = starts
+            .iter()
+            .map(|s| EpisodeSpec::ball_execution(0, *s, 0).goal)
+            .collect();
+        return evaluate_goals(test, goals, threads, |episode, _, seed| {
+            let i = episode.saturating_sub(test.first_episode) as usize;
+            let start = starts
+                .get(i)
+                .copied()
+                .ok_or_else(|| Error::Sim(format!("no ball start for episode {episode}")))?;
+            let spec = EpisodeSpec::ball_execution(episode, start, seed).without_log();
+            execute_spec(world, policy, None, spec)
+        });
+    }
     if world.follows_trajectories() {
         let path = Trajectory::study_sinusoid();
         let end = EpisodeSpec::trajectory_execution(0, path.clone(), 0).goal;
@@ -195,20 +230,10 @@ pub fn evaluate_policy(
     })
 }
 
-/// Refuses a bundle of a task `lfd eval` does not evaluate, naming the tasks
-/// it does: those whose world runs goal-directed executions (positioning) or
-/// runs along the study's path (trajectory following). The ball world runs
-/// executions, but an evaluation of it (test starts instead of goals, Table
-/// 3.2's figures) is not built yet, so its bundles are refused too.
+/// Refuses a bundle of a task no simulated world runs, naming the tasks
+/// that have one.
 pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
-    let evaluates = |t: &str| {
-        t != lfd_task::BallInterception::NAME
-            && PositioningWorld::new(lfd_world::WorldConfig {
-                task: t.to_owned(),
-                ..lfd_world::WorldConfig::positioning()
-            })
-            .is_ok()
-    };
+    let evaluates = |t: &str| WorldSettings::for_task(t).world().is_ok();
     if evaluates(task) {
         return Ok(());
     }
@@ -220,7 +245,7 @@ pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
     Err(Error::Mismatch {
         path: bundle.to_path_buf(),
         reason: format!(
-            "bundle is for task `{task}`, which `lfd eval` does not evaluate yet (tasks it evaluates: {})",
+            "bundle is for task `{task}`, which no simulated world runs yet (tasks with a world: {})",
             worlds.join(", ")
         ),
     })
@@ -276,6 +301,8 @@ fn evaluate_goals(
             end: r.end.as_text(),
             precision_m2: r.metrics.get("precision_m2"),
             point_turns: r.point_turns(),
+            execution_time_s: r.ball.and(r.metrics.get("execution_time_s")),
+            min_ball_distance_m: r.metrics.get("min_ball_distance_m"),
             path: path_of(&r, PATH_STRIDE),
         })
     };
@@ -344,6 +371,14 @@ pub fn summarize(episodes: &[EvalEpisode]) -> EvalSummary {
         mean_duration_s: mean(&|e| e.duration_s),
         mean_precision_m2: mean_of(episodes.iter().map(|e| e.precision_m2)),
         mean_point_turns: mean_of(episodes.iter().map(|e| e.point_turns.map(|k| k as f64))),
+        mean_success_time_s: mean_of(
+            episodes
+                .iter()
+                .filter(|e| e.success)
+                .map(|e| e.execution_time_s),
+        )
+        .filter(|_| episodes.iter().all(|e| e.execution_time_s.is_some())),
+        mean_min_ball_distance_m: mean_of(episodes.iter().map(|e| e.min_ball_distance_m)),
         support_fractions: classes.map(|c| c as f64 / total),
     }
 }
@@ -457,16 +492,27 @@ impl std::fmt::Display for EvalReport {
             "{}: {} policy, {} test goals (seed {}), {} points",
             self.bundle.name, self.policy, s.episodes, self.test.seed, self.points
         )?;
-        writeln!(
-            f,
-            "  success {:.0} % ({}/{}), mean position error {:.3} m, mean heading error {:.3} rad, mean duration {:.1} s",
-            s.success_percent,
-            s.successes,
-            s.episodes,
-            s.mean_position_error_m,
-            s.mean_heading_error_rad,
-            s.mean_duration_s
-        )?;
+        if let Some(d) = s.mean_min_ball_distance_m {
+            let time = s
+                .mean_success_time_s
+                .map_or_else(|| "none succeeded".to_owned(), |t| format!("{t:.2} s"));
+            writeln!(
+                f,
+                "  interceptions {:.0} % ({}/{}), mean execution time of the interceptions {time}, mean closest approach {d:.3} m",
+                s.success_percent, s.successes, s.episodes,
+            )?;
+        } else {
+            writeln!(
+                f,
+                "  success {:.0} % ({}/{}), mean position error {:.3} m, mean heading error {:.3} rad, mean duration {:.1} s",
+                s.success_percent,
+                s.successes,
+                s.episodes,
+                s.mean_position_error_m,
+                s.mean_heading_error_rad,
+                s.mean_duration_s
+            )?;
+        }
         if let (Some(p), Some(t)) = (s.mean_precision_m2, s.mean_point_turns) {
             writeln!(
                 f,

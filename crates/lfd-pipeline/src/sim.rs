@@ -54,6 +54,25 @@ impl Default for WorldSettings {
 }
 
 impl WorldSettings {
+    /// The settings of `task`'s world: the ball world's `ball-sim` robot
+    /// without noise for ball interception, else the RMP 200 with level-1
+    /// noise.
+    pub fn for_task(task: &str) -> Self {
+        if task == lfd_task::BallInterception::NAME {
+            let w = WorldConfig::ball_interception();
+            Self {
+                profile: w.profile.name,
+                noise_level: 0.0,
+                task: task.to_owned(),
+            }
+        } else {
+            Self {
+                task: task.to_owned(),
+                ..Self::default()
+            }
+        }
+    }
+
     /// The world.
     pub fn world(&self) -> Result<PositioningWorld, Error> {
         let profile = RobotProfile::builtin(&self.profile)
@@ -64,7 +83,11 @@ impl WorldSettings {
                 self.noise_level
             )));
         }
-        let mut config = WorldConfig::positioning();
+        let mut config = if self.task == lfd_task::BallInterception::NAME {
+            WorldConfig::ball_interception()
+        } else {
+            WorldConfig::positioning()
+        };
         config.profile = profile;
         config.noise = NoiseConfig::level(self.noise_level);
         config.task = self.task.clone();

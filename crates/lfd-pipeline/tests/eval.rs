@@ -122,7 +122,11 @@ fn a_positioning_evaluation_reports_no_trajectory_figures() {
 }
 
 #[test]
-fn a_task_eval_does_not_evaluate_is_refused_naming_the_bundle_and_the_tasks_it_does() {
+fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
+    let dir = ScratchDir::new("eval-ball");
+    for task in lfd_task::TASK_NAMES {
+        check_world_for(&dir.path("any.lfdb"), task).expect("a world");
+    }
     let task = BallInterception::new();
     let mut d = Dataset::new(task.obs_dim(), 2).expect("dims");
     for i in 0..40u64 {
@@ -143,16 +147,33 @@ fn a_task_eval_does_not_evaluate_is_refused_naming_the_bundle_and_the_tasks_it_d
         .expect("point");
     }
     let policy = lwr_policy(&task, "demonstration", d);
-    let dir = ScratchDir::new("eval-ball");
     let bundle = dir.path("ball.lfdb");
-    std::fs::write(&bundle, bundle_bytes(&policy, "rmp200")).expect("write");
-    let err = check_world_for(&bundle, BallInterception::NAME)
-        .expect_err("no ball evaluation yet")
-        .to_string();
-    assert!(err.contains("ball.lfdb"), "{err}");
-    assert!(err.contains("ball-interception"), "{err}");
-    assert!(
-        err.contains("positioning") && err.contains("trajectory-following"),
-        "{err}"
+    std::fs::write(&bundle, bundle_bytes(&policy, "ball-sim")).expect("write");
+    let world = lfd_pipeline::sim::WorldSettings::for_task(BallInterception::NAME);
+    assert_eq!(
+        (world.profile.as_str(), world.noise_level),
+        ("ball-sim", 0.0)
+    );
+    let mut test = TestSet::positioning(7);
+    test.goals = 6;
+    let a = eval_bundle(&bundle, &world, &test, 2, None).expect("evaluates");
+    let b = eval_bundle(&bundle, &world, &test, 1, None).expect("evaluates");
+    assert_eq!(a.episodes, b.episodes, "threads change nothing");
+    assert_eq!(a.summary.episodes, 6);
+    for e in &a.episodes {
+        let d = e.min_ball_distance_m.expect("closest approach");
+        assert_eq!(e.position_error_m, d);
+        assert!(e.execution_time_s.is_some());
+        assert_eq!(e.success, d < 0.01);
+    }
+    assert!(a.summary.mean_min_ball_distance_m.is_some());
+    let text = a.to_string();
+    assert!(text.contains("interceptions"), "{text}");
+    // Another seed draws other starts.
+    test.seed = 8;
+    let c = eval_bundle(&bundle, &world, &test, 2, None).expect("evaluates");
+    assert_ne!(
+        c.episodes.iter().map(|e| e.goal).collect::<Vec<_>>(),
+        a.episodes.iter().map(|e| e.goal).collect::<Vec<_>>()
     );
 }

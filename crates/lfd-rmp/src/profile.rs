@@ -97,6 +97,7 @@ pub enum ProfileError {
 pub const BUILTIN_PROFILES: &[(&str, &str)] = &[
     ("rmp200", include_str!("../profiles/rmp200.toml")),
     ("rmp100", include_str!("../profiles/rmp100.toml")),
+    ("ball-sim", include_str!("../profiles/ball-sim.toml")),
 ];
 
 impl Default for RobotProfile {

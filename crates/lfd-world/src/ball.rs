@@ -30,11 +30,10 @@ use std::rc::Rc;
 use lfd_control::{EndRule, Predictor};
 use lfd_policy::Prediction;
 use lfd_rmp::sensor::{BallReading, ball_frame};
-use lfd_rmp::{CanFrame, Pose2, RobotProfile, TURN_COMMAND_LIMIT_COUNTS};
+use lfd_rmp::{CanFrame, Pose2, RobotProfile};
 use lfd_rmp_sim::{SeededRng, SensorNode, derive_seed};
 use lfd_task::ball::kinematics::{
-    Ball, DOMEGA_MAX_RADPS2, DV_MAX_MPS2, OMEGA_MAX_RADPS, StepOutcome, V_MAX_MPS, WORLD_MAX_M,
-    WORLD_MIN_M, step_outcome,
+    Ball, OMEGA_MAX_RADPS, StepOutcome, V_MAX_MPS, WORLD_MAX_M, WORLD_MIN_M, step_outcome,
 };
 use lfd_task::ball::teacher::teacher_action;
 use nalgebra::{Isometry2, Point2, Vector2};
@@ -62,17 +61,14 @@ pub const BALL_EXECUTION_MAX_DURATION_S: f64 = 10.0;
 /// A ball-interception execution ends the moment the ball is intercepted.
 pub const BALL_EXECUTION_END_RULE: EndRule = EndRule::OnSuccess;
 
-/// The simulated robot of the ball world (module documentation).
+/// The name of the ball world's simulated robot profile.
+pub const BALL_PROFILE_NAME: &str = "ball-sim";
+
+/// The simulated robot of the ball world (module documentation): the
+/// built-in profile [`BALL_PROFILE_NAME`] (`crates/lfd-rmp/profiles/`).
 pub fn ball_profile() -> RobotProfile {
-    RobotProfile {
-        name: "ball-sim".into(),
-        max_speed_mps: V_MAX_MPS,
-        max_accel_mps2: DV_MAX_MPS2,
-        max_turn_rate_radps: OMEGA_MAX_RADPS,
-        max_turn_accel_radps2: DOMEGA_MAX_RADPS2,
-        turn_command_counts_per_radps: f64::from(TURN_COMMAND_LIMIT_COUNTS) / OMEGA_MAX_RADPS,
-        ..RobotProfile::rmp200()
-    }
+    // Shipped with lfd-rmp and parsed by its tests: cannot fail.
+    RobotProfile::builtin(BALL_PROFILE_NAME).unwrap_or_else(|_| RobotProfile::rmp200())
 }
 
 impl WorldConfig {
@@ -309,7 +305,9 @@ impl Controller for BallTeacher {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lfd_rmp::TURN_COMMAND_LIMIT_COUNTS;
     use lfd_rmp::sensor::decode_ball;
+    use lfd_task::ball::kinematics::{DOMEGA_MAX_RADPS2, DV_MAX_MPS2};
 
     #[test]
     fn starts_are_seeded_uniform_and_in_the_field() {
@@ -333,7 +331,14 @@ mod tests {
 
     #[test]
     fn the_profile_reaches_the_thesis_speeds_on_the_wire() {
-        let p = ball_profile();
+        let p = RobotProfile::builtin(BALL_PROFILE_NAME).expect("shipped");
+        assert_eq!(p, ball_profile());
+        assert_eq!(p.name, BALL_PROFILE_NAME);
+        // The task's limits (thesis line 640), one source with the profile.
+        assert_eq!(p.max_speed_mps, V_MAX_MPS);
+        assert_eq!(p.max_accel_mps2, DV_MAX_MPS2);
+        assert_eq!(p.max_turn_rate_radps, OMEGA_MAX_RADPS);
+        assert_eq!(p.max_turn_accel_radps2, DOMEGA_MAX_RADPS2);
         let full_turn = f64::from(TURN_COMMAND_LIMIT_COUNTS) / p.turn_command_counts_per_radps;
         assert!((full_turn - 3.0).abs() < 1e-12);
         let full_v =

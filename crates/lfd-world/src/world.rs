@@ -575,8 +575,13 @@ impl EpisodeResult {
 
     /// Final position error (m, true pose): the task's metric, or, for a
     /// task without one (trajectory following), the distance to the goal
-    /// (there the path's end); NaN without steps.
+    /// (there the path's end); for ball interception the closest approach
+    /// to the ball; NaN without steps.
     pub fn position_error_m(&self) -> f64 {
+        if self.ball.is_some() {
+            // Ball interception: the closest approach to the ball.
+            return self.metrics.get("min_ball_distance_m").unwrap_or(f64::NAN);
+        }
         self.metrics.get("position_error_m").unwrap_or_else(|| {
             self.steps.last().map_or(f64::NAN, |s| {
                 (self.goal.x_m - s.true_pose.x_m).hypot(self.goal.y_m - s.true_pose.y_m)
@@ -586,8 +591,13 @@ impl EpisodeResult {
 
     /// Final heading error (rad, true pose, in [0, pi]): the task's
     /// metric, or, for a task without one, against the goal's heading
-    /// (there the path's heading at its end); NaN without steps.
+    /// (there the path's heading at its end); 0 for ball interception,
+    /// which has no heading to reach; NaN without steps.
     pub fn heading_error_rad(&self) -> f64 {
+        if self.ball.is_some() {
+            // Ball interception has no heading to reach.
+            return 0.0;
+        }
         self.metrics.get("heading_error_rad").unwrap_or_else(|| {
             self.steps.last().map_or(f64::NAN, |s| {
                 lfd_task::angle_difference(self.goal.theta_rad, s.true_pose.theta_rad).abs()
