@@ -251,3 +251,47 @@ fn the_teacher_demonstrates_through_the_recorder_and_the_world_ends_it() {
         .count();
     assert!(sensed > 3, "{sensed}");
 }
+
+/// The critic answers from the drawn paths only: critiques of the flagged
+/// segments, within the run's steps, in a file that parses back; the same
+/// execution always gets the same answer; an interception draws loops only.
+#[test]
+fn the_critic_critiques_flagged_segments_of_ball_runs() {
+    use lfd_feedback::{AnnotationFile, Feedback, Segment};
+    use lfd_world::teachers::critic::{BallCritic, BallCriticConfig};
+    let w = PositioningWorld::ball_interception().expect("world");
+    let critic = BallCritic::new(BallCriticConfig::default(), 9);
+    let mut answered = 0;
+    for i in 0..20u32 {
+        let start = BallStart::draw(77, u64::from(i)).expect("start");
+        let spec = EpisodeSpec::ball_execution(i, start, 5);
+        let run = w
+            .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
+            .expect("runs");
+        let a = critic.review(&run).expect("reviews");
+        assert_eq!(a, critic.review(&run).expect("reviews"), "deterministic");
+        let Some(a) = a else { continue };
+        answered += 1;
+        let steps = run.steps.first().map(|s| s.step_index).unwrap_or(0)
+            ..=run.steps.last().map(|s| s.step_index).unwrap_or(0);
+        for item in &a.items {
+            assert_eq!(item.feedback, Feedback::Critique);
+            let Segment::Steps { first, last } = item.segment else {
+                panic!("step segments: {:?}", item.segment);
+            };
+            assert!(steps.contains(&first) && steps.contains(&last) && first <= last);
+            if run.success() {
+                assert_eq!(
+                    item.note.as_deref(),
+                    Some("looped without gaining on the ball")
+                );
+            }
+        }
+        let log = run.log.as_ref().expect("log");
+        assert_eq!(a.execution.log_sha256, log.sha256);
+        let back = AnnotationFile::parse("critic.toml", &a.to_toml()).expect("parses");
+        assert_eq!(back.annotation(), &a);
+    }
+    eprintln!("critic: answered {answered} of 20 teacher runs");
+    assert!(answered > 0);
+}

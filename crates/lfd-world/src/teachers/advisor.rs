@@ -213,7 +213,7 @@ impl TrajectoryAdvisor {
                 self.seed,
                 self.config.selection_jitter_steps,
                 &self.config.name,
-                &self.operator_set,
+                Some(&self.operator_set),
             )),
         }
     }

@@ -343,7 +343,7 @@ impl FeedbackTeacher {
                 self.seed,
                 self.config.selection_jitter_steps,
                 &self.config.name,
-                &self.operator_set,
+                Some(&self.operator_set),
             )),
         }
     }
@@ -568,7 +568,7 @@ pub(crate) fn annotation_of(
     seed: u64,
     jitter_steps: u32,
     teacher: &str,
-    operator_set: &str,
+    operator_set: Option<&str>,
 ) -> Annotation {
     let mut key = format!("review:{}", view.path.len());
     if let Some(l) = view.path.last() {
@@ -609,7 +609,7 @@ pub(crate) fn annotation_of(
     Annotation {
         teacher: teacher.to_owned(),
         task: Some(view.task.clone()),
-        operator_set: Some(operator_set.to_owned()),
+        operator_set: operator_set.map(str::to_owned),
         allow_operator_overlap: false,
         execution: ExecutionRef {
             log_sha256: view.log_sha256.to_ascii_lowercase(),
