@@ -325,7 +325,14 @@ fn fps_routes_weakly_supported_corrections_to_a_feedback_dataset_that_is_then_se
     );
     // A goal beyond the demonstrated ones: the run leaves the data.
     let (run, _, steps) = s.execute(&b0, "fps-run", 70, goal(3.4, 1.4, 0.2));
-    let n = run.steps.last().expect("steps").step_index;
+    // The last step the policy drove (the final stop is no dataset row).
+    let n = run
+        .steps
+        .iter()
+        .rev()
+        .find(|st| st.prediction.is_some())
+        .expect("steps")
+        .step_index;
     let ann = s.annotation(
         "fps-run.toml",
         &sha_of(&run),

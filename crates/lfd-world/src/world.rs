@@ -1480,7 +1480,7 @@ fn execution_steps(
     }
     let start_ns = bus.start_ns();
     let mut steps: Vec<WorldStep> = Vec::with_capacity(outs.len());
-    for (k, (out, sent)) in outs.iter().zip(&bus.sent).enumerate() {
+    for (out, sent) in outs.iter().zip(&bus.sent) {
         let r = &out.record;
         let Some(state) = r.state else { continue };
         let prediction = match (r.mode, r.support_distance, policy) {
@@ -1505,9 +1505,13 @@ fn execution_steps(
             Some([v, w]) => [*v, *w],
             _ => r.a,
         };
+        // The converter's grid index of the step (grid 0 is the episode's
+        // start, the runtime's first tick one period later): what the
+        // dataset's rows, and so annotation segments, call it.
+        let offset_ns = out.time_ns.saturating_sub(start_ns);
         steps.push(WorldStep {
-            step_index: k as u64,
-            time_s: out.time_ns.saturating_sub(start_ns) as f64 * 1e-9,
+            step_index: (offset_ns as f64 * 1e-9 / CONTROL_PERIOD_S).round() as u64,
+            time_s: offset_ns as f64 * 1e-9,
             time_ns: out.time_ns,
             odom_pose: state.pose,
             true_pose: sent.true_pose,
