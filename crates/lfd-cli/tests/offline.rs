@@ -684,18 +684,21 @@ fn eval_runs_a_ball_bundle_in_the_ball_world_and_refuses_it_on_another_robot() {
     )
     .expect("bundle");
     let out = t.path("eval.json");
+    let eval = |goals: &str| {
+        lfd(&[
+            "eval",
+            p(&bundle),
+            "--test-seed",
+            "1",
+            "--goals",
+            goals,
+            "--out",
+            p(&out),
+        ])
+    };
     // Exported for the RMP 200, it is refused on the ball world's robot,
     // naming both.
-    let r = lfd(&[
-        "eval",
-        p(&bundle),
-        "--test-seed",
-        "1",
-        "--goals",
-        "2",
-        "--out",
-        p(&out),
-    ]);
+    let r = eval("2");
     assert_eq!(r.status.code(), Some(1));
     let e = text(&r.stderr);
     assert!(
@@ -709,16 +712,7 @@ fn eval_runs_a_ball_bundle_in_the_ball_world_and_refuses_it_on_another_robot() {
         lfd_testkit::bundles::bundle_bytes(&policy, "ball-sim"),
     )
     .expect("bundle");
-    let r = lfd(&[
-        "eval",
-        p(&bundle),
-        "--test-seed",
-        "1",
-        "--goals",
-        "3",
-        "--out",
-        p(&out),
-    ]);
+    let r = eval("3");
     assert_eq!(r.status.code(), Some(0), "{}", text(&r.stderr));
     let stdout = text(&r.stdout);
     assert!(

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::teachers::feedback::{Draft, annotation_of};
-use crate::teachers::review::{ReviewPoint, ReviewView, VisibleOutcome};
+use crate::teachers::review::{ReviewView, VisibleOutcome, drawn_path};
 use crate::world::EpisodeResult;
 
 /// How the critic answers.
@@ -68,10 +68,17 @@ impl BallCritic {
         }
         // What the page draws: the logged path, and the ball where the
         // robot's sensor saw it (the observation's distance and bearing).
+        // Every step of a ball execution carries its observation.
+        if result.steps.iter().any(|s| s.z.len() < 2) {
+            return Err(Error::UnsupportedTask {
+                task: result.task.clone(),
+                reason: "the ball critic needs every step's observation",
+            });
+        }
         let mut robot = Vec::with_capacity(result.steps.len());
         let mut heading = Vec::with_capacity(result.steps.len());
         let mut ball = Vec::with_capacity(result.steps.len());
-        for s in result.steps.iter().filter(|s| s.z.len() >= 2) {
+        for s in &result.steps {
             let p = s.odom_pose;
             let pose = Isometry2::new(Vector2::new(p.x_m, p.y_m), p.theta_rad);
             robot.push(Point2::new(p.x_m, p.y_m));
@@ -104,25 +111,12 @@ impl BallCritic {
                 },
             })
             .collect();
-        let path: Vec<ReviewPoint> = result
-            .steps
-            .iter()
-            .filter(|s| s.z.len() >= 2)
-            .map(|s| ReviewPoint {
-                step_index: s.step_index,
-                time_s: s.time_s,
-                x_m: s.odom_pose.x_m,
-                y_m: s.odom_pose.y_m,
-                theta_rad: s.odom_pose.theta_rad,
-                support: s.prediction.as_ref().map(|p| p.support_class),
-            })
-            .collect();
         let review = ReviewView {
             log_sha256: log.sha256.clone(),
             episode_id: u64::from(result.episode_id),
             task: result.task.clone(),
             goal: result.goal,
-            path,
+            path: drawn_path(result),
             outcome: VisibleOutcome {
                 position_error_m: result.position_error_m(),
                 heading_error_rad: 0.0,

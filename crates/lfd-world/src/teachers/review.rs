@@ -108,26 +108,31 @@ impl ReviewView {
         let log = result.log.as_ref().ok_or(Error::NoLog {
             episode_id: result.episode_id,
         })?;
-        let path = result
-            .steps
-            .iter()
-            .map(|s| ReviewPoint {
-                step_index: s.step_index,
-                time_s: s.time_s,
-                x_m: s.odom_pose.x_m,
-                y_m: s.odom_pose.y_m,
-                theta_rad: s.odom_pose.theta_rad,
-                support: s.prediction.as_ref().map(|p| p.support_class),
-            })
-            .collect();
         Self::new(
             &log.sha256,
             u64::from(result.episode_id),
             task,
             result.goal,
-            path,
+            drawn_path(result),
         )
     }
+}
+
+/// The path the page draws of a simulated episode: its logged (odometry)
+/// poses with each step's support colour.
+pub fn drawn_path(result: &EpisodeResult) -> Vec<ReviewPoint> {
+    result
+        .steps
+        .iter()
+        .map(|s| ReviewPoint {
+            step_index: s.step_index,
+            time_s: s.time_s,
+            x_m: s.odom_pose.x_m,
+            y_m: s.odom_pose.y_m,
+            theta_rad: s.odom_pose.theta_rad,
+            support: s.prediction.as_ref().map(|p| p.support_class),
+        })
+        .collect()
 }
 
 fn at_rest(path: &[ReviewPoint]) -> bool {
