@@ -21,8 +21,6 @@ use std::path::{Path, PathBuf};
 use lfd_log::Goal;
 use lfd_policy::Policy;
 use lfd_runtime::BundleFile;
-use lfd_task::Trajectory;
-use lfd_world::ball::BallStart;
 use lfd_world::{
     EpisodeSpec, GoalBounds, GoalSetKind, PositioningWorld, ReferencePolicy, derive_seed,
 };
@@ -30,7 +28,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::export::read_bundle;
 use crate::files::{check_output, file_name, sha256_file, write_atomically};
-use crate::sim::{WorldSettings, execute, execute_spec, path_of};
+use crate::sim::{Start, WorldSettings, ball_start, execute_spec, path_of};
 use crate::trainset::InputFile;
 use crate::{Error, SOFTWARE_VERSION};
 
@@ -189,44 +187,57 @@ pub const PATH_STRIDE: usize = 3;
 /// Runs `policy` on every goal of `test` in `world`, on up to `threads`
 /// threads (results do not depend on the thread count). In a
 /// trajectory-following world each goal is a run along the study's
-/// sinusoid, whose goal is the path's end.
+/// sinusoid, whose goal is the path's end; in the ball world each is a
+/// start drawn from the test seed's own stream.
 pub fn evaluate_policy(
     world: &PositioningWorld,
     policy: &Policy,
     test: &TestSet,
     threads: usize,
 ) -> Result<Vec<EvalEpisode>, Error> {
+    evaluate_runs(world, test, threads, |spec, _| {
+        execute_spec(world, policy, None, spec)
+    })
+}
+
+/// The starts of `test` in `world`: its goals, or in the ball world the
+/// test seed's ball starts (robot and ball uniform on the field), in the
+/// trajectory world the path's end once per run.
+pub fn test_starts(world: &PositioningWorld, test: &TestSet) -> Result<Vec<Start>, Error> {
     if world.intercepts_balls() {
-        // Starts from the test seed's own stream: robot and ball uniform on
-        // the field (lfd_world::ball::BallStart::draw).
-        let starts = (0..test.goals as u64)
-            .map(|i| BallStart::draw(derive_seed(test.seed, "ball-test", 0), i))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| Error::Sim(e.to_string()))?;
-        let goals = starts
-            .iter()
-            .map(|s| EpisodeSpec::ball_execution(0, *s, 0).goal)
+        return (0..test.goals as u64)
+            .map(|i| ball_start(test.seed, "ball-test", i).map(Start::Ball))
             .collect();
-        return evaluate_goals(test, goals, threads, |episode, _, seed| {
-            let i = episode.saturating_sub(test.first_episode) as usize;
-            let start = starts
-                .get(i)
-                .copied()
-                .ok_or_else(|| Error::Sim(format!("no ball start for episode {episode}")))?;
-            let spec = EpisodeSpec::ball_execution(episode, start, seed).without_log();
-            execute_spec(world, policy, None, spec)
-        });
     }
     if world.follows_trajectories() {
-        let path = Trajectory::study_sinusoid();
-        let end = EpisodeSpec::trajectory_execution(0, path.clone(), 0).goal;
-        return evaluate_goals(test, vec![end; test.goals], threads, |episode, _, seed| {
-            let spec = EpisodeSpec::trajectory_execution(episode, path.clone(), seed).without_log();
-            execute_spec(world, policy, None, spec)
-        });
+        // Each run is along the sinusoid; its goal is the path's end.
+        let path = lfd_task::Trajectory::study_sinusoid();
+        let end = EpisodeSpec::trajectory_execution(0, path, 0).goal;
+        return Ok(vec![Start::Goal(end); test.goals]);
     }
-    evaluate_with(test, threads, |episode, goal, seed| {
-        execute(world, policy, None, episode, goal, seed)
+    Ok(test.goal_list().into_iter().map(Start::Goal).collect())
+}
+
+/// Runs every test execution of `test` in `world`, without a log: `run`
+/// gets each one's episode and its goal.
+fn evaluate_runs(
+    world: &PositioningWorld,
+    test: &TestSet,
+    threads: usize,
+    run: impl Fn(EpisodeSpec, Goal) -> Result<lfd_world::EpisodeResult, Error> + Sync,
+) -> Result<Vec<EvalEpisode>, Error> {
+    let starts = test_starts(world, test)?;
+    let goals = starts.iter().map(Start::goal).collect();
+    evaluate_goals(test, goals, threads, |episode, goal, seed| {
+        let i = episode.saturating_sub(test.first_episode) as usize;
+        let start = starts
+            .get(i)
+            .copied()
+            .ok_or_else(|| Error::Sim(format!("no test start for episode {episode}")))?;
+        run(
+            start.execution_spec(world, episode, seed).without_log(),
+            goal,
+        )
     })
 }
 
@@ -252,32 +263,24 @@ pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
 }
 
 /// Runs a reference controller on every goal of `test` in `world`, as
-/// [`evaluate_policy`] runs a policy (same goals, same noise seeds).
+/// [`evaluate_policy`] runs a policy (same goals or starts, same noise
+/// seeds).
 pub fn evaluate_reference(
     world: &PositioningWorld,
     reference: ReferencePolicy,
     test: &TestSet,
     threads: usize,
 ) -> Result<Vec<EvalEpisode>, Error> {
-    evaluate_with(test, threads, |episode, goal, seed| {
-        let spec = EpisodeSpec::execution(episode, goal, seed).without_log();
-        let file = BundleFile {
-            bytes: Vec::new(),
-            name: format!("{}.reference", reference.name()),
-            sha256: String::new(),
-        };
+    let file = BundleFile {
+        bytes: Vec::new(),
+        name: format!("{}.reference", reference.name()),
+        sha256: String::new(),
+    };
+    evaluate_runs(world, test, threads, |spec, goal| {
         world
             .run_execution_with(&spec, reference.predictor(goal), None, &file)
             .map_err(|e| Error::Sim(e.to_string()))
     })
-}
-
-fn evaluate_with(
-    test: &TestSet,
-    threads: usize,
-    run: impl Fn(u32, Goal, u64) -> Result<lfd_world::EpisodeResult, Error> + Sync,
-) -> Result<Vec<EvalEpisode>, Error> {
-    evaluate_goals(test, test.goal_list(), threads, run)
 }
 
 fn evaluate_goals(

@@ -4,12 +4,15 @@
 //! sinusoid ([`lfd_task::Trajectory::study_sinusoid`]): a demonstration is
 //! the go-to-subgoal teacher's through the five subgoals, an execution
 //! ends at the path's end, and the goal passed in is not used (the goal
-//! logged is the path's end).
+//! logged is the path's end). In the ball-interception world an episode
+//! starts from a [`Start::Ball`]: the robot's pose and the rolling ball
+//! (thesis 3.2), demonstrated by the study's hand-written teacher.
 
 use lfd_log::Goal;
 use lfd_policy::{Policy, SupportClass};
 use lfd_rmp::RobotProfile;
 use lfd_runtime::BundleFile;
+use lfd_world::ball::{BallStart, BallTeacher};
 use lfd_world::{
     DemonstrationTeacher, DemonstrationTeacherConfig, EpisodeResult, EpisodeSpec, NoiseConfig,
     PositioningWorld, SubgoalTeacher, WorldConfig, study_subgoals,
@@ -95,16 +98,97 @@ impl WorldSettings {
     }
 }
 
-/// One demonstration by the programmed teacher, logged (to `goal`, or in
-/// the trajectory world along the sinusoid: module documentation).
+/// Where an episode starts: a goal to drive to from the odometry origin,
+/// or a ball-interception start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// Positioning and trajectory following (the goal; a trajectory
+    /// world's episodes run along its path and ignore it).
+    Goal(Goal),
+    /// Ball interception: the robot's pose and the ball.
+    Ball(BallStart),
+}
+
+impl Start {
+    /// The goal a log records: the ball's start in the robot's start frame
+    /// for a ball start.
+    pub fn goal(&self) -> Goal {
+        match self {
+            Self::Goal(g) => *g,
+            Self::Ball(b) => EpisodeSpec::ball_execution(0, *b, 0).goal,
+        }
+    }
+
+    /// The start in a cache step's parameters: `"goal"` for a goal (as
+    /// before starts existed, so cached goal studies stay up to date),
+    /// `"ball_start"` with the start's text for a ball.
+    pub fn cache_param(&self) -> (&'static str, serde_json::Value) {
+        match self {
+            Self::Goal(g) => (
+                "goal",
+                serde_json::to_value(g).unwrap_or(serde_json::Value::Null),
+            ),
+            Self::Ball(b) => ("ball_start", serde_json::Value::String(b.to_text())),
+        }
+    }
+
+    /// An execution from this start in `world` (module documentation).
+    pub fn execution_spec(
+        &self,
+        world: &PositioningWorld,
+        episode_id: u32,
+        seed: u64,
+    ) -> EpisodeSpec {
+        match self {
+            Self::Ball(b) => EpisodeSpec::ball_execution(episode_id, *b, seed),
+            Self::Goal(_) if world.follows_trajectories() => EpisodeSpec::trajectory_execution(
+                episode_id,
+                lfd_task::Trajectory::study_sinusoid(),
+                seed,
+            ),
+            Self::Goal(g) => EpisodeSpec::execution(episode_id, *g, seed),
+        }
+    }
+}
+
+/// Start `index` of the ball-interception starts of `stream` (`ball-test`,
+/// `ball-practice`, `ball-demonstration`) under `seed`: each stream is its
+/// own, so no practice or demonstration start is a test start.
+pub fn ball_start(seed: u64, stream: &str, index: u64) -> Result<BallStart, Error> {
+    BallStart::draw(lfd_world::derive_seed(seed, stream, 0), index)
+        .map_err(|e| Error::Sim(e.to_string()))
+}
+
+/// One demonstration by the programmed teacher, logged (to `goal`, in the
+/// trajectory world along the sinusoid, in the ball world from the ball
+/// start by the study's teacher: module documentation).
 pub fn demonstrate(
     world: &PositioningWorld,
     teacher: &DemonstrationTeacherConfig,
     episode_id: u32,
-    goal: Goal,
+    start: Start,
     seed: u64,
 ) -> Result<EpisodeResult, Error> {
     let sim = |e: lfd_world::Error| Error::Sim(e.to_string());
+    let goal = match start {
+        Start::Ball(b) => {
+            if !world.intercepts_balls() {
+                return Err(Error::Sim(
+                    "a ball start in a world without a ball".to_owned(),
+                ));
+            }
+            let spec = EpisodeSpec::ball_demonstration(episode_id, b, seed, &teacher.name);
+            return world
+                .run_demonstration(&spec, &mut BallTeacher::default())
+                .map_err(sim);
+        }
+        Start::Goal(g) => g,
+    };
+    if world.intercepts_balls() {
+        return Err(Error::Sim(
+            "the ball world's demonstrations start from ball starts, not goals".to_owned(),
+        ));
+    }
     if world.follows_trajectories() {
         let mut driver = SubgoalTeacher::new(
             teacher.clone(),
@@ -127,23 +211,28 @@ pub fn demonstrate(
     world.run_demonstration(&spec, &mut driver).map_err(sim)
 }
 
-/// One execution of `policy` (to `goal`, or along the sinusoid in the
-/// trajectory world), logged with the bundle attached when `bundle` is
-/// given, without a log otherwise.
+/// One execution of `policy` from `start` ([`Start::execution_spec`]),
+/// logged with the bundle attached when `bundle` is given, without a log
+/// otherwise.
 pub fn execute(
     world: &PositioningWorld,
     policy: &Policy,
     bundle: Option<(&str, &[u8])>,
     episode_id: u32,
-    goal: Goal,
+    start: Start,
     seed: u64,
 ) -> Result<EpisodeResult, Error> {
-    let spec = if world.follows_trajectories() {
-        EpisodeSpec::trajectory_execution(episode_id, lfd_task::Trajectory::study_sinusoid(), seed)
-    } else {
-        EpisodeSpec::execution(episode_id, goal, seed)
-    };
-    execute_spec(world, policy, bundle, spec)
+    if world.intercepts_balls() != matches!(start, Start::Ball(_)) {
+        return Err(Error::Sim(
+            "the ball world's executions, and only they, start from ball starts".to_owned(),
+        ));
+    }
+    execute_spec(
+        world,
+        policy,
+        bundle,
+        start.execution_spec(world, episode_id, seed),
+    )
 }
 
 /// One execution of `policy` as `spec` says (a goal or a trajectory),

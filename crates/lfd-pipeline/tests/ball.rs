@@ -201,3 +201,165 @@ fn the_bc_loop_closes_on_the_ball_task() {
         .expect("runs");
     assert!(!rerun.steps.is_empty());
 }
+
+fn shipped(name: &str) -> String {
+    std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../pipelines/{name}")),
+    )
+    .expect("shipped pipeline")
+}
+
+/// The shipped study, short: 12 demonstrations, 4 practice rounds kept
+/// every 2, 10 test starts.
+fn short_study() -> String {
+    shipped("ball-interception.toml")
+        .replace("starts = 100", "starts = 12")
+        .replace("runs = 120", "runs = 4")
+        .replace("snapshot_every = 20", "snapshot_every = 2")
+        .replace("goals = 100", "goals = 10")
+}
+
+/// The Binary Critiquing study's pipeline end to end on a short run: the
+/// teacher's demonstrations from ball starts, a `bc` policy, practice
+/// rounds the critic answers with critiques only (apply raises scales, adds
+/// no point) and re-executes, the test starts with the teacher beside the
+/// learner, and a report with Tables 3.1 and 3.2 beside the thesis's.
+#[test]
+fn the_ball_study_runs_end_to_end_with_tables_3_1_and_3_2() {
+    use lfd_pipeline::pipeline::{NoProgress, Pipeline, run_pipeline};
+    let dir = scratch("study");
+    let file = dir.join("ball-interception.toml");
+    std::fs::write(&file, short_study()).expect("write");
+    let p = Pipeline::read(&file).expect("valid");
+    let s = run_pipeline(&p, Some(&dir.join("out")), &NoProgress).expect("runs");
+    let out = |n: &str| s.outputs.get(n).expect("stage output");
+    assert_eq!(out("demonstrations").logs.len(), 12);
+    let base = out("baseline");
+    assert_eq!(base.policy, lfd_policy::PolicyKind::Bc);
+    let practice = out("critique");
+    assert_eq!(practice.runs.len(), 4);
+    // Critiques add no point; every round was re-executed (or kept its own
+    // outcome when nothing was flagged).
+    assert_eq!(practice.points, base.points);
+    for r in &practice.runs {
+        let (o, again) = (
+            r.outcome.as_ref().expect("executed"),
+            r.rerun.as_ref().expect("re-executed"),
+        );
+        if r.items == 0 {
+            assert_eq!(o, again, "nothing flagged: the same run");
+        }
+    }
+    assert!(!practice.annotations.is_empty(), "{:?}", practice.runs);
+    for a in &practice.annotations {
+        let text = std::fs::read_to_string(a).expect("annotation");
+        assert!(text.contains("critique = true"), "{text}");
+        assert!(!text.contains("operator"), "critique only: {text}");
+    }
+    // The practice starts are not the test starts, nor the demonstrations'.
+    let test = out("test");
+    let teacher = test
+        .evals
+        .iter()
+        .find(|e| e.stage == "reference:ball-teacher")
+        .expect("the teacher is evaluated");
+    assert_eq!(teacher.summary.episodes, 10);
+    let report = |e: &lfd_pipeline::pipeline::EvalEntry| {
+        lfd_pipeline::eval::read_eval(&dir.join("out").join(&e.report)).expect("eval")
+    };
+    let test_goals: Vec<_> = report(teacher).episodes.iter().map(|e| e.goal).collect();
+    for r in &practice.runs {
+        assert!(
+            !test_goals.contains(&r.goal),
+            "practice start {} is a test start",
+            r.run
+        );
+    }
+    // Learning curve: the initial policy and every kept one.
+    let runs: Vec<usize> = test
+        .evals
+        .iter()
+        .filter(|e| e.stage == "critique")
+        .map(|e| e.run)
+        .collect();
+    assert_eq!(runs, [0, 2, 4]);
+    let text = std::fs::read_to_string(s.report.as_ref().expect("report")).expect("report text");
+    for want in [
+        "thesis Table 3.2",
+        "| Learner initial |",
+        "| Learner final (BC) |",
+        "| Teacher |",
+        "| 56 % |",
+        "| 2.87 |",
+        "thesis Table 3.1",
+        "| 1-2 |",
+        "| all 4 |",
+        "60.8 %",
+        "curve-success.svg",
+    ] {
+        assert!(text.contains(want), "missing {want}:\n{text}");
+    }
+    assert!(!text.contains("heading error below pi/2"), "{text}");
+}
+
+#[test]
+fn the_ball_world_demonstrates_from_ball_starts_only() {
+    use lfd_pipeline::pipeline::Pipeline;
+    let base = shipped("ball-interception.toml");
+    let err = |text: &str| match Pipeline::parse(std::path::Path::new("b.toml"), text) {
+        Ok(_) => panic!("accepted:\n{text}"),
+        Err(e) => e.to_string(),
+    };
+    let e = err(&base.replace("goals = \"ball-starts\"", "goals = \"baseline\""));
+    assert!(
+        e.starts_with("b.toml:") && e.contains("goals = \"ball-starts\""),
+        "{e}"
+    );
+    let e = err(&base.replace("starts = 100\n", ""));
+    assert!(e.contains("starts = N"), "{e}");
+    let e = err(&base.replace("starts = 100", "starts = 0"));
+    assert!(e.contains("at least one start"), "{e}");
+    let positioning = shipped("positioning.toml");
+    let e = err(&positioning.replace("goals = \"baseline\"", "goals = \"ball-starts\""));
+    assert!(e.contains("ball-interception world's"), "{e}");
+}
+
+#[test]
+fn the_multi_seed_ball_study_checks_the_thesiss_findings() {
+    use lfd_pipeline::pipeline::{NoProgress, Pipeline, run_pipeline};
+    let dir = scratch("seeds");
+    std::fs::write(dir.join("ball-interception.toml"), short_study()).expect("write");
+    let seeds = shipped("ball-interception-seeds.toml").replace("count = 10", "count = 2");
+    let file = dir.join("ball-interception-seeds.toml");
+    std::fs::write(&file, seeds).expect("write");
+    let p = Pipeline::read(&file).expect("valid");
+    let s = run_pipeline(&p, Some(&dir.join("out")), &NoProgress).expect("runs");
+    let text = std::fs::read_to_string(s.report.as_ref().expect("report")).expect("text");
+    assert!(text.contains("thesis Table 3.2"), "{text}");
+    assert!(
+        text.contains("Practice rounds of Learner final (BC) (thesis Table 3.1)"),
+        "{text}"
+    );
+    for finding in [
+        "Critiquing improves interception success",
+        "The critiqued learner intercepts more often than its teacher",
+        "Practice rounds succeed more often after their feedback",
+        "Critiquing makes interceptions faster",
+    ] {
+        let row = text
+            .lines()
+            .find(|l| l.starts_with(&format!("| {finding}")))
+            .unwrap_or_else(|| panic!("no row for {finding}:\n{text}"));
+        assert!(
+            [
+                "reproduced",
+                "contradicted",
+                "not separated",
+                "too few seed sets"
+            ]
+            .iter()
+            .any(|v| row.contains(&format!("**{v}**"))),
+            "{row}"
+        );
+    }
+}

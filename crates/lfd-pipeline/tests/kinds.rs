@@ -10,7 +10,7 @@ use lfd_log::Goal;
 use lfd_pipeline::apply::{ApplyOptions, OperatorChoice, apply};
 use lfd_pipeline::export::{export, read_bundle};
 use lfd_pipeline::fit::{FitOptions, fit};
-use lfd_pipeline::sim::{WorldSettings, execute};
+use lfd_pipeline::sim::{Start, WorldSettings, execute};
 use lfd_pipeline::trainset::TrainingSet;
 use lfd_policy::{CritiqueParams, PolicyBundle, PolicyKind, SubPolicyRole};
 use lfd_testkit::ScratchDir;
@@ -120,7 +120,7 @@ impl Study {
             &b.policy,
             Some(("policy.lfdb", &bytes)),
             episode,
-            goal,
+            Start::Goal(goal),
             99,
         )
         .expect("execution");

@@ -55,17 +55,32 @@ pub enum ReferencePolicy {
     StraightAndStop,
     /// Reach the goal position; ignore the goal heading.
     PositionOnly,
+    /// The ball-interception study's hand-written teacher
+    /// ([`crate::ball::TeacherPredictor`]): the "demonstration policy" the
+    /// thesis evaluates on its test set beside the learner (3.2.1.3).
+    BallTeacher,
 }
 
 impl ReferencePolicy {
-    /// Both references, in report order.
+    /// The positioning study's two references, in report order.
     pub const ALL: [Self; 2] = [Self::StraightAndStop, Self::PositionOnly];
+
+    /// The references of `task`'s world, in report order (none for a task
+    /// without).
+    pub fn for_task(task: &str) -> &'static [Self] {
+        match task {
+            lfd_task::Positioning::NAME | lfd_task::Positioning::NAME_WITH_ACTION => &Self::ALL,
+            lfd_task::BallInterception::NAME => &[Self::BallTeacher],
+            _ => &[],
+        }
+    }
 
     /// Name used in files and reports (`straight-and-stop`).
     pub fn name(self) -> &'static str {
         match self {
             Self::StraightAndStop => "straight-and-stop",
             Self::PositionOnly => "position-only",
+            Self::BallTeacher => "ball-teacher",
         }
     }
 
@@ -74,6 +89,7 @@ impl ReferencePolicy {
         match self {
             Self::StraightAndStop => "drive straight 1.7 m and stop (ignores the goal)",
             Self::PositionOnly => "drive to the goal position, ignore its heading",
+            Self::BallTeacher => "the demonstration teacher (pursuit of the ball without lead)",
         }
     }
 
@@ -87,12 +103,12 @@ impl std::str::FromStr for ReferencePolicy {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL
+        [Self::StraightAndStop, Self::PositionOnly, Self::BallTeacher]
             .into_iter()
             .find(|r| r.name() == s)
             .ok_or_else(|| {
                 format!(
-                    "reference policy `{s}`: the references are straight-and-stop, position-only"
+                    "reference policy `{s}`: the references are straight-and-stop, position-only, ball-teacher"
                 )
             })
     }
@@ -126,6 +142,8 @@ impl ReferencePredictor {
                     [braking_speed(remaining), 0.0]
                 }
             }
+            // `predict` hands the ball teacher's observation to it.
+            ReferencePolicy::BallTeacher => [0.0, 0.0],
             ReferencePolicy::PositionOnly => {
                 if distance_m < POSITION_ONLY_STOP_M {
                     return [0.0, 0.0];
@@ -145,6 +163,9 @@ impl ReferencePredictor {
 
 impl Predictor for ReferencePredictor {
     fn predict(&mut self, z: &[f64]) -> Result<Prediction, lfd_policy::Error> {
+        if self.policy == ReferencePolicy::BallTeacher {
+            return crate::ball::TeacherPredictor.predict(z);
+        }
         if z.len() < 3 || z.iter().any(|v| !v.is_finite()) {
             return Err(lfd_policy::Error::DimensionMismatch {
                 what: "reference policy observation (3 finite values)",
@@ -219,7 +240,10 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for r in ReferencePolicy::ALL {
+        for r in ReferencePolicy::ALL
+            .into_iter()
+            .chain([ReferencePolicy::BallTeacher])
+        {
             assert_eq!(r.name().parse::<ReferencePolicy>(), Ok(r));
         }
         assert!("drive".parse::<ReferencePolicy>().is_err());

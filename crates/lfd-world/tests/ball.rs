@@ -255,10 +255,14 @@ fn the_teacher_demonstrates_through_the_recorder_and_the_world_ends_it() {
 /// The critic answers from the drawn paths only: critiques of the flagged
 /// segments, within the run's steps, in a file that parses back; the same
 /// execution always gets the same answer; an interception draws loops only.
+/// The teacher's runs have no policy behind their steps, which a critique
+/// could not reach, so the critic leaves them alone; drawn as if a policy
+/// had predicted every step but the last (the stop), they are critiqued.
 #[test]
 fn the_critic_critiques_flagged_segments_of_ball_runs() {
     use lfd_feedback::{AnnotationFile, Feedback, Segment};
-    use lfd_world::teachers::critic::{BallCritic, BallCriticConfig};
+    use lfd_world::teachers::critic::{BallCritic, BallCriticConfig, ball_seen_from};
+    use lfd_world::teachers::review::{ReviewView, VisibleOutcome, drawn_path};
     let w = PositioningWorld::ball_interception().expect("world");
     let critic = BallCritic::new(BallCriticConfig::default(), 9);
     let mut answered = 0;
@@ -268,12 +272,46 @@ fn the_critic_critiques_flagged_segments_of_ball_runs() {
         let run = w
             .run_execution_with(&spec, TeacherPredictor, None, &no_bundle())
             .expect("runs");
-        let a = critic.review(&run).expect("reviews");
-        assert_eq!(a, critic.review(&run).expect("reviews"), "deterministic");
+        assert_eq!(
+            critic.review(&run).expect("reviews"),
+            None,
+            "no policy step"
+        );
+        let mut path = drawn_path(&run);
+        let n = path.len();
+        for p in &mut path[..n - 1] {
+            p.support = Some(lfd_policy::SupportClass::Black);
+        }
+        let ball: Vec<[f64; 2]> = path
+            .iter()
+            .zip(&run.steps)
+            .map(|(p, s)| ball_seen_from(p, s.z[0], s.z[1]))
+            .collect();
+        let view = ReviewView {
+            log_sha256: run.log.as_ref().expect("log").sha256.clone(),
+            episode_id: u64::from(run.episode_id),
+            task: run.task.clone(),
+            goal: run.goal,
+            path,
+            outcome: VisibleOutcome {
+                position_error_m: run.position_error_m(),
+                heading_error_rad: 0.0,
+                success: run.success(),
+                duration_s: run.duration_s(),
+                at_rest: false,
+            },
+        };
+        let a = critic.review_drawn(&view, &ball).expect("reviews");
+        assert_eq!(
+            a,
+            critic.review_drawn(&view, &ball).expect("reviews"),
+            "deterministic"
+        );
         let Some(a) = a else { continue };
         answered += 1;
+        // Within the predicted steps: never the final stop.
         let steps = run.steps.first().map(|s| s.step_index).unwrap_or(0)
-            ..=run.steps.last().map(|s| s.step_index).unwrap_or(0);
+            ..=run.steps[run.steps.len() - 2].step_index;
         for item in &a.items {
             assert_eq!(item.feedback, Feedback::Critique);
             let Segment::Steps { first, last } = item.segment else {

@@ -20,6 +20,9 @@ pub mod schema;
 pub mod seeds;
 pub mod spec;
 
-pub use run::{NoProgress, Progress, RunSummary, StageOutput, review_view, run_pipeline};
+pub use run::{
+    EvalEntry, NoProgress, Progress, RunSummary, StageOutput, ball_review_view, review_view,
+    run_pipeline,
+};
 pub use seeds::{Shard, report_seed_sets, run_seed_sets};
 pub use spec::{Pipeline, StageSpec};

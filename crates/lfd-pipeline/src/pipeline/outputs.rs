@@ -24,6 +24,19 @@ pub struct RunOutcome {
     pub end: String,
 }
 
+impl RunOutcome {
+    /// The outcome of a simulated episode.
+    pub fn of(r: &lfd_world::EpisodeResult) -> Self {
+        Self {
+            success: r.success(),
+            position_error_m: r.position_error_m(),
+            heading_error_rad: r.heading_error_rad(),
+            duration_s: r.duration_s(),
+            end: r.end.as_text(),
+        }
+    }
+}
+
 /// One practice run, after it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PracticeRun {
@@ -37,6 +50,11 @@ pub struct PracticeRun {
     pub outcome: Option<RunOutcome>,
     /// The teacher's verdict (feedback runs).
     pub verdict: Option<String>,
+    /// The same start run again with the policy after this run's feedback
+    /// (practice stages with `reexecute`; the outcome itself when the
+    /// feedback changed nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rerun: Option<RunOutcome>,
     /// Items in the teacher's annotation (0: none written).
     pub items: usize,
     /// Training-set size after the run.

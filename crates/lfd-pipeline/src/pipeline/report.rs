@@ -399,6 +399,9 @@ fn wilson_percent(k: usize, n: usize) -> (f64, f64) {
 /// A stage's label in a report: a reference controller's description, the
 /// thesis table's label, or the stage name.
 pub(crate) fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
+    if let Some(l) = thesis.labels.get(stage) {
+        return l.clone();
+    }
     if let Some(r) = stage
         .strip_prefix("reference:")
         .and_then(|n| n.parse::<lfd_world::ReferencePolicy>().ok())
@@ -438,8 +441,14 @@ fn base_demonstrations(pipeline: &Pipeline, stage: &str) -> usize {
         for conv in inputs {
             if let Some(StageSpec::Convert { inputs, .. }) = find(conv) {
                 for demo in inputs {
-                    if let Some(StageSpec::Demonstrate { goals, .. }) = find(demo) {
-                        total += Pipeline::goals(goals).len();
+                    if let Some(StageSpec::Demonstrate {
+                        goals,
+                        starts,
+                        seed,
+                        ..
+                    }) = find(demo)
+                    {
+                        total += Pipeline::starts(goals, *starts, *seed).map_or(0, |s| s.len());
                     }
                 }
             }
@@ -488,6 +497,9 @@ fn final_table(
     };
     if first.summary.mean_precision_m2.is_some() {
         return trajectory_table(md, input, stage_name, &finals);
+    }
+    if first.summary.mean_min_ball_distance_m.is_some() {
+        return ball_table(md, input, stage_name, &finals);
     }
     let t = read_eval(&input.out_dir.join(&first.report))?.test;
     let set = match t.kind {
@@ -683,6 +695,169 @@ fn trajectory_table(
     Ok(())
 }
 
+/// Ball interception: one evaluate stage's final policies and the teacher
+/// on the test starts, beside thesis Table 3.2 (success, and execution time
+/// on the starts every row intercepted), then the paired comparisons.
+fn ball_table(
+    md: &mut String,
+    input: &ReportInput<'_>,
+    stage_name: &str,
+    finals: &[&EvalEntry],
+) -> Result<(), Error> {
+    let p = input.pipeline;
+    let reports = finals
+        .iter()
+        .map(|e| read_eval(&input.out_dir.join(&e.report)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let t = reports[0].test;
+    let _ = writeln!(
+        md,
+        "## Final policies on the {} test starts of seed {} (`{stage_name}`, thesis Table 3.2)\n",
+        t.goals, t.seed
+    );
+    // The starts every row intercepted (thesis 3.2.2.2: "only those runs in
+    // which *all* policies were successful are compared").
+    let n = reports.iter().map(|r| r.episodes.len()).min().unwrap_or(0);
+    let same_starts = reports.iter().all(|r| r.test == t && r.episodes.len() == n);
+    let all_solved: Vec<usize> = if same_starts {
+        (0..n)
+            .filter(|&i| reports.iter().all(|r| r.episodes[i].success))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let thesis_success = &input.thesis.success_percent;
+    let thesis_time = &input.thesis.execution_time_s;
+    let _ = writeln!(
+        md,
+        "| policy | practice rounds | demonstrations | critiques | points | success | 95 % interval | \
+         thesis success | time on the {} starts all intercepted (s), mean ± sd | thesis time (s) | \
+         time of all its interceptions (s) | closest approach (m) |",
+        all_solved.len()
+    );
+    let _ = writeln!(
+        md,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    );
+    for (e, r) in finals.iter().zip(&reports) {
+        let out = input
+            .stages
+            .iter()
+            .find(|(n, _)| *n == e.stage)
+            .map(|(_, o)| *o);
+        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
+        let cells = if e.reference.is_some() {
+            "- | - | - | -".to_owned()
+        } else {
+            format!("{runs} | {demos} | {anns} | {}", e.points)
+        };
+        let s = &e.summary;
+        let (lo, hi) = wilson_percent(s.successes, s.episodes);
+        let times: Vec<f64> = all_solved
+            .iter()
+            .filter_map(|&i| r.episodes[i].execution_time_s)
+            .collect();
+        let time = if times.is_empty() {
+            "-".to_owned()
+        } else {
+            let (m, sd) = mean_sd(&times);
+            format!("{m:.2} ± {sd:.2}")
+        };
+        let cell = |m: &std::collections::BTreeMap<String, f64>, unit: &str, digits: usize| {
+            m.get(e.stage.as_str())
+                .map_or_else(String::new, |v| format!("{v:.digits$}{unit}"))
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {cells} | {:.0} % ({}/{}) | {lo:.0}-{hi:.0} % | {} | {time} | {} | {} | {:.3} |",
+            label_of(input.thesis, &e.stage),
+            s.success_percent,
+            s.successes,
+            s.episodes,
+            cell(thesis_success, " %", 0),
+            cell(thesis_time, "", 2),
+            s.mean_success_time_s
+                .map_or_else(|| "-".to_owned(), |v| format!("{v:.2}")),
+            s.mean_min_ball_distance_m.unwrap_or(f64::NAN),
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nSuccess: the robot came within 0.01 m of the ball (on the swept distance between \
+         steps) with both on the 5 m field (thesis 3.2.1.3), scored on the true poses. A run \
+         ends on the interception, when the ball or the robot leaves the field, or after 10 s. \
+         Execution time: from the first step to the interception; as in Table 3.2 it is \
+         compared only on the starts every row intercepted, since a miss that ends off the \
+         field is not comparable. Paired comparisons use the same starts.\n"
+    );
+    paired_comparisons(md, input, finals)?;
+    Ok(())
+}
+
+/// Ball interception: practice-round success before and after feedback per
+/// block of rounds (thesis Table 3.1), for each practice stage that
+/// re-executed its rounds.
+fn practice_blocks_table(md: &mut String, input: &ReportInput<'_>) {
+    let thesis = &input.thesis.practice_blocks;
+    for (name, out) in input.stages {
+        let rounds: Vec<(bool, bool)> = out
+            .runs
+            .iter()
+            .filter_map(|r| Some((r.outcome.as_ref()?.success, r.rerun.as_ref()?.success)))
+            .collect();
+        if rounds.is_empty() || rounds.len() != out.runs.len() {
+            continue;
+        }
+        let block = match input.pipeline.stages.iter().find(|s| s.name() == name) {
+            Some(StageSpec::Practice { snapshot_every, .. }) => (*snapshot_every).max(1),
+            _ => 20,
+        };
+        let _ = writeln!(
+            md,
+            "### Practice rounds of {}: success before and after feedback (thesis Table 3.1)\n\n\
+             Each round executes a practice start with the policy before its critique (pre), \
+             then, when the critique changed the policy, the same start again with the updated \
+             policy (post; a round with nothing flagged counts its own run). The practice starts \
+             come from their own seeded stream, never the test set's.\n",
+            label_of(input.thesis, name)
+        );
+        let _ = writeln!(
+            md,
+            "| rounds | pre-feedback success | post-feedback success | thesis pre | thesis post |\n|---|---:|---:|---:|---:|"
+        );
+        let pct = |v: &[(bool, bool)], post: bool| {
+            let k = v.iter().filter(|(a, b)| if post { *b } else { *a }).count();
+            100.0 * k as f64 / v.len().max(1) as f64
+        };
+        for (k, chunk) in rounds.chunks(block).enumerate() {
+            let (first, last) = (k * block + 1, k * block + chunk.len());
+            let th = thesis.iter().find(|b| b.first == first && b.last == last);
+            let _ = writeln!(
+                md,
+                "| {first}-{last} | {:.1} % | {:.1} % | {} | {} |",
+                pct(chunk, false),
+                pct(chunk, true),
+                th.map_or_else(String::new, |b| format!("{:.1} %", b.pre_percent)),
+                th.map_or_else(String::new, |b| format!("{:.1} %", b.post_percent)),
+            );
+        }
+        let mean = |f: fn(&super::spec::PracticeBlockFigures) -> f64| {
+            (!thesis.is_empty())
+                .then(|| thesis.iter().map(f).sum::<f64>() / thesis.len() as f64)
+                .map_or_else(String::new, |v| format!("{v:.1} %"))
+        };
+        let _ = writeln!(
+            md,
+            "| all {} | {:.1} % | {:.1} % | {} | {} |\n",
+            rounds.len(),
+            pct(&rounds, false),
+            pct(&rounds, true),
+            mean(|b| b.pre_percent),
+            mean(|b| b.post_percent),
+        );
+    }
+}
+
 /// Successes of two evaluations goal by goal: (both, first only, second
 /// only, neither). `None` when they did not run the same goals.
 pub(crate) fn paired_counts(
@@ -799,7 +974,8 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
          an end of the searched grid, where a narrower or wider one might have scored better."
     );
     let follows = p.world.task == lfd_task::TrajectoryFollowing::NAME;
-    if !follows {
+    let ball = p.world.task == lfd_task::BallInterception::NAME;
+    if !follows && !ball {
         let _ = writeln!(
             md,
             "\nSuccess: final position error below 1.0 m and heading error below pi/2, from the \
@@ -846,27 +1022,55 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             })
             .collect()
     };
+    // References (the ball study's teacher, the positioning controllers)
+    // as flat lines over the practice runs, as thesis Fig. 3.5 draws its
+    // teacher.
+    let mut success_curves = curve(&by_runs, &|e| e.summary.success_percent);
+    let last_run = evals.iter().map(|e| e.run).max().unwrap_or(0) as f64;
+    if !success_curves.is_empty() && last_run > 0.0 {
+        for (k, e) in evals.iter().filter(|e| e.reference.is_some()).enumerate() {
+            let y = e.summary.success_percent;
+            success_curves.push(Series {
+                label: label_of(input.thesis, &e.stage),
+                colour: PALETTE[(stages.len() + k) % PALETTE.len()],
+                points: vec![(0.0, y), (last_run, y)],
+            });
+        }
+    }
+    let goal_errors =
+        |f: &dyn Fn(&EvalEntry) -> f64| if ball { Vec::new() } else { curve(&by_runs, f) };
+    let goal_errors_by_points = |f: &dyn Fn(&EvalEntry) -> f64| {
+        if ball {
+            Vec::new()
+        } else {
+            curve(&by_points, f)
+        }
+    };
     let charts = [
         (
             "curve-success.svg",
-            "Test-set success over practice runs",
+            if ball {
+                "Test-set interceptions over practice rounds (thesis Fig. 3.5)"
+            } else {
+                "Test-set success over practice runs"
+            },
             "practice runs",
             "success (%)",
-            curve(&by_runs, &|e| e.summary.success_percent),
+            success_curves,
         ),
         (
             "curve-position-error.svg",
             "Test-set mean position error (thesis Fig. 5.8, left)",
             "practice runs",
             "position error (m)",
-            curve(&by_runs, &|e| e.summary.mean_position_error_m),
+            goal_errors(&|e| e.summary.mean_position_error_m),
         ),
         (
             "curve-heading-error.svg",
             "Test-set mean heading error (thesis Fig. 5.8, right)",
             "practice runs",
             "heading error (rad)",
-            curve(&by_runs, &|e| e.summary.mean_heading_error_rad),
+            goal_errors(&|e| e.summary.mean_heading_error_rad),
         ),
         (
             "curve-success-points.svg",
@@ -880,14 +1084,14 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             "Test-set mean position error against dataset size",
             "dataset points",
             "position error (m)",
-            curve(&by_points, &|e| e.summary.mean_position_error_m),
+            goal_errors_by_points(&|e| e.summary.mean_position_error_m),
         ),
         (
             "curve-heading-error-points.svg",
             "Test-set mean heading error against dataset size",
             "dataset points",
             "heading error (rad)",
-            curve(&by_points, &|e| e.summary.mean_heading_error_rad),
+            goal_errors_by_points(&|e| e.summary.mean_heading_error_rad),
         ),
         (
             "curve-precision.svg",
@@ -909,6 +1113,10 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             "time (s)",
             if follows {
                 curve(&by_runs, &|e| e.summary.mean_duration_s)
+            } else if ball {
+                curve(&by_runs, &|e| {
+                    e.summary.mean_success_time_s.unwrap_or(f64::NAN)
+                })
             } else {
                 Vec::new()
             },
@@ -1010,6 +1218,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     if !practice_lines.is_empty() {
         let _ = writeln!(md, "## Practice\n\n{practice_lines}");
     }
+    practice_blocks_table(&mut md, input);
 
     // Ground paths.
     let _ = writeln!(md, "## Test executions of the final policies\n");

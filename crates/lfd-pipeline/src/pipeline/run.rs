@@ -26,6 +26,7 @@ use lfd_feedback::default_operator_set;
 use lfd_log::Goal;
 use lfd_policy::{PolicyBundle, PolicyKind};
 use lfd_task::task_by_name;
+use lfd_world::teachers::critic::{BallCritic, BallCriticConfig, ball_seen_from};
 use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
     ReferencePolicy, ReviewPoint, ReviewView, TrajectoryAdvisor, TrajectoryAdvisorConfig,
@@ -41,7 +42,7 @@ use crate::eval::{EvalReport, TestSet, evaluate_policy, read_eval, summarize, wr
 use crate::export::{export, read_bundle};
 use crate::files::{read_bytes, read_text, write_atomically};
 use crate::fit::{FitOptions, fit};
-use crate::sim::{demonstrate, execute};
+use crate::sim::{Start, ball_start, demonstrate, execute};
 use crate::trainset::TrainingSet;
 use crate::{Error, SOFTWARE_VERSION};
 
@@ -116,34 +117,61 @@ struct PracticeStage<'a> {
     teacher: &'a DemonstrationTeacherConfig,
     advisor: &'a (Advisor, u64),
     feedback_config: &'a FeedbackTeacherConfig,
+    /// Re-execute each changed feedback run's start with the new policy.
+    reexecute: bool,
 }
 
 /// Who reviews a practice stage's executions: the feedback teacher to a
-/// goal, or the trajectory study's advisor.
+/// goal, the trajectory study's advisor, or the ball study's critic.
 enum Advisor {
     Goal(FeedbackTeacher),
     Trajectory(TrajectoryAdvisor, lfd_task::Trajectory),
+    Ball(BallCritic),
 }
 
 impl Advisor {
-    /// The verdict's name and the annotation, if any.
-    fn review(&self, view: &ReviewView) -> (serde_json::Value, Option<String>, usize) {
-        let (verdict, annotation) = match self {
+    /// The verdict's name, the annotation if any, and its items, from the
+    /// review page's view of the converted execution `steps` under
+    /// `bundle`'s support; `outcome` is what the page shows of the run's
+    /// end (the ball study's critic sees whether the ball was caught).
+    fn review(
+        &self,
+        steps: &Path,
+        bundle: &Path,
+        task: &str,
+        outcome: &RunOutcome,
+    ) -> Result<(serde_json::Value, Option<String>, usize, serde_json::Value), Error> {
+        let (verdict, annotation, seen) = match self {
             Self::Goal(t) => {
-                let r = t.review(view);
-                (json(&r.verdict), r.annotation)
+                let view = review_view(steps, bundle, task)?;
+                let r = t.review(&view);
+                (json(&r.verdict), r.annotation, json(&view.outcome))
             }
             Self::Trajectory(t, path) => {
-                let r = t.review(view, path);
-                (json(&r.verdict), r.annotation)
+                let view = review_view(steps, bundle, task)?;
+                let r = t.review(&view, path);
+                (json(&r.verdict), r.annotation, json(&view.outcome))
+            }
+            Self::Ball(critic) => {
+                let (view, ball) = ball_review_view(steps, bundle, outcome)?;
+                let a = critic
+                    .review_drawn(&view, &ball)
+                    .map_err(|e| Error::Sim(format!("{}: {e}", steps.display())))?;
+                let verdict = if a.is_some() {
+                    "critiqued"
+                } else {
+                    "nothing-flagged"
+                };
+                (json(&verdict), a, json(&view.outcome))
             }
         };
         let items = annotation.as_ref().map_or(0, |a| a.items.len());
-        (
+        Ok((
             verdict,
             annotation.as_ref().map(lfd_feedback::Annotation::to_toml),
             items,
-        )
+            seen,
+        ))
     }
 }
 
@@ -343,9 +371,10 @@ impl Runner<'_> {
                 seed,
                 first_episode,
                 teacher,
+                starts,
                 ..
             } => {
-                let goals = Pipeline::goals(goals);
+                let goals = Pipeline::starts(goals, *starts, *seed)?;
                 self.progress
                     .stage_start(name, stage.kind(), goals.len() as u64);
                 let teacher = teacher.clone().unwrap_or_default();
@@ -456,17 +485,18 @@ impl Runner<'_> {
         id: &str,
         teacher: &DemonstrationTeacherConfig,
         episode: u32,
-        goal: Goal,
+        start: Start,
         seed: u64,
         path: &Path,
     ) -> Result<(), Error> {
-        let params = serde_json::json!({
+        let mut params = serde_json::json!({
             "world": json(&self.pipeline.world),
             "teacher": json(teacher),
             "episode": episode,
-            "goal": json(&goal),
             "seed": seed,
         });
+        let (key, value) = start.cache_param();
+        params[key] = value;
         self.step(
             stage,
             &Step {
@@ -476,7 +506,7 @@ impl Runner<'_> {
                 inputs: &[],
             },
             || {
-                let r = demonstrate(&self.world, teacher, episode, goal, seed)?;
+                let r = demonstrate(&self.world, teacher, episode, start, seed)?;
                 let mut outputs = vec![path.to_path_buf()];
                 // The teacher's own figures (trajectory following reports
                 // the demonstration beside the policies, thesis Table 5.2).
@@ -663,18 +693,31 @@ impl Runner<'_> {
             teacher,
             feedback_teacher,
             takeover_as_demonstration,
+            reexecute,
         } = stage
         else {
             return Err(Error::Sim("internal: not a practice stage".into()));
         };
         let base = self.input(&inputs[0])?;
         let per_run = match improvement {
-            Improvement::Feedback => 6,
+            Improvement::Feedback => 6 + u64::from(*reexecute),
             Improvement::Demonstration => 5,
         };
         self.progress
             .stage_start(name, stage.kind(), (runs - start_run) as u64 * per_run);
-        let goals = GoalBounds::POSITIONING.sample(GoalSetKind::Practice, *practice_seed, *runs);
+        // Practice starts: goals from the practice stream, or in the ball
+        // world ball starts from its own practice stream.
+        let goals: Vec<Start> = if self.world.intercepts_balls() {
+            (0..*runs as u64)
+                .map(|i| ball_start(*practice_seed, "ball-practice", i).map(Start::Ball))
+                .collect::<Result<_, _>>()?
+        } else {
+            GoalBounds::POSITIONING
+                .sample(GoalSetKind::Practice, *practice_seed, *runs)
+                .into_iter()
+                .map(Start::Goal)
+                .collect()
+        };
         let teacher = teacher.clone().unwrap_or_default();
         let feedback_config: FeedbackTeacherConfig = feedback_teacher.clone().unwrap_or_default();
         let task = task_by_name(&self.pipeline.world.task).map_err(|source| Error::Task {
@@ -686,7 +729,15 @@ impl Runner<'_> {
             None => default_operator_set(task.as_ref())?,
         };
         let advisor_seed = derive_seed(*practice_seed, "feedback-teacher", 0);
-        let advisor = if self.world.follows_trajectories() {
+        let advisor = if self.world.intercepts_balls() {
+            Advisor::Ball(BallCritic::new(
+                BallCriticConfig {
+                    name: feedback_config.name.clone(),
+                    selection_jitter_steps: feedback_config.selection_jitter_steps,
+                },
+                advisor_seed,
+            ))
+        } else if self.world.follows_trajectories() {
             Advisor::Trajectory(
                 TrajectoryAdvisor::new(
                     TrajectoryAdvisorConfig {
@@ -739,6 +790,7 @@ impl Runner<'_> {
             teacher: &teacher,
             advisor: &advisor,
             feedback_config: &feedback_config,
+            reexecute: *reexecute,
         };
         for (r, &goal) in goals.iter().enumerate().skip(*start_run) {
             let seed = derive_seed(*practice_seed, "practice-episode", r as u64);
@@ -849,7 +901,7 @@ impl Runner<'_> {
         p: &PracticeStage<'_>,
         st: &mut PracticeState,
         r: usize,
-        goal: Goal,
+        start: Start,
         episode: u32,
         seed: u64,
     ) -> Result<PracticeRun, Error> {
@@ -858,10 +910,11 @@ impl Runner<'_> {
         let id = format!("{name}/run-{:03}", r + 1);
         let mut run = PracticeRun {
             run: r + 1,
-            goal,
+            goal: start.goal(),
             improvement: p.improvement,
             outcome: None,
             verdict: None,
+            rerun: None,
             items: 0,
             points: st.points,
             datasets: st.datasets.len(),
@@ -876,7 +929,7 @@ impl Runner<'_> {
                     &format!("{id}/demonstrate"),
                     p.teacher,
                     episode,
-                    goal,
+                    start,
                     seed,
                     &log,
                 )?;
@@ -887,8 +940,8 @@ impl Runner<'_> {
             }
             Improvement::Feedback => {
                 let (steps, outcome) =
-                    self.execute_step(name, &id, &dir, &st.bundle, episode, goal, seed)?;
-                run.outcome = Some(outcome);
+                    self.execute_step(name, &id, &dir, &st.bundle, episode, start, seed)?;
+                run.outcome = Some(outcome.clone());
                 let (verdict, annotation, items) = self.teach_step(
                     name,
                     &id,
@@ -897,6 +950,7 @@ impl Runner<'_> {
                     &st.bundle,
                     p.advisor,
                     p.feedback_config,
+                    &outcome,
                 )?;
                 run.verdict = Some(verdict);
                 run.items = items;
@@ -945,6 +999,14 @@ impl Runner<'_> {
                 }
             }
         }
+        if p.reexecute && p.improvement == Improvement::Feedback {
+            run.rerun = if changed {
+                Some(self.reexecute_step(name, &id, &dir, &st.bundle, episode, start, seed)?)
+            } else {
+                // The same policy from the same start and seed: the same run.
+                run.outcome.clone()
+            };
+        }
         run.points = st.points;
         run.datasets = st.datasets.len();
         run.annotations = st.annotations.len();
@@ -964,17 +1026,18 @@ impl Runner<'_> {
         dir: &Path,
         bundle: &Path,
         episode: u32,
-        goal: Goal,
+        start: Start,
         seed: u64,
     ) -> Result<(PathBuf, RunOutcome), Error> {
         let log = dir.join("exec.mcap");
         let outcome_file = dir.join("outcome.json");
-        let params = serde_json::json!({
+        let mut params = serde_json::json!({
             "world": json(&self.pipeline.world),
             "episode": episode,
-            "goal": json(&goal),
             "seed": seed,
         });
+        let (key, value) = start.cache_param();
+        params[key] = value;
         self.step(
             stage,
             &Step {
@@ -991,16 +1054,10 @@ impl Runner<'_> {
                     &b.policy,
                     Some(("policy.lfdb", &bytes)),
                     episode,
-                    goal,
+                    start,
                     seed,
                 )?;
-                let outcome = RunOutcome {
-                    success: r.success(),
-                    position_error_m: r.position_error_m(),
-                    heading_error_rad: r.heading_error_rad(),
-                    duration_s: r.duration_s(),
-                    end: r.end.as_text(),
-                };
+                let outcome = RunOutcome::of(&r);
                 let log_bytes = r
                     .log
                     .ok_or_else(|| Error::Sim("the execution wrote no log".into()))?;
@@ -1016,6 +1073,46 @@ impl Runner<'_> {
         Ok((steps, outcome))
     }
 
+    /// The practice start run again with the updated `bundle` (same episode
+    /// and seed), unlogged: its outcome only.
+    #[allow(clippy::too_many_arguments)]
+    fn reexecute_step(
+        &self,
+        stage: &str,
+        id: &str,
+        dir: &Path,
+        bundle: &Path,
+        episode: u32,
+        start: Start,
+        seed: u64,
+    ) -> Result<RunOutcome, Error> {
+        let outcome_file = dir.join("rerun.json");
+        let mut params = serde_json::json!({
+            "world": json(&self.pipeline.world),
+            "episode": episode,
+            "seed": seed,
+        });
+        let (key, value) = start.cache_param();
+        params[key] = value;
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/reexecute"),
+                kind: "execute",
+                params,
+                inputs: std::slice::from_ref(&bundle.to_path_buf()),
+            },
+            || {
+                let b = read_bundle(bundle)?;
+                let r = execute(&self.world, &b.policy, None, episode, start, seed)?;
+                write_json(&outcome_file, &RunOutcome::of(&r))?;
+                Ok(vec![outcome_file.clone()])
+            },
+        )?;
+        serde_json::from_str(&read_text(&outcome_file)?)
+            .map_err(|e| Error::bad(&outcome_file, e.to_string()))
+    }
+
     /// The feedback teacher reviews the converted execution.
     #[allow(clippy::too_many_arguments)]
     fn teach_step(
@@ -1027,6 +1124,7 @@ impl Runner<'_> {
         bundle: &Path,
         advisor: &(Advisor, u64),
         config: &FeedbackTeacherConfig,
+        outcome: &RunOutcome,
     ) -> Result<(String, Option<PathBuf>, usize), Error> {
         let (advisor, advisor_seed) = (&advisor.0, advisor.1);
         let review_file = dir.join("review.json");
@@ -1041,8 +1139,8 @@ impl Runner<'_> {
                 inputs: &[steps.to_path_buf(), bundle.to_path_buf()],
             },
             || {
-                let view = review_view(steps, bundle, &task_name)?;
-                let (verdict, text, items) = advisor.review(&view);
+                let (verdict, text, items, seen) =
+                    advisor.review(steps, bundle, &task_name, outcome)?;
                 let mut outputs = vec![review_file.clone()];
                 if let Some(text) = &text {
                     write_atomically(&annotation, text.as_bytes())?;
@@ -1057,7 +1155,7 @@ impl Runner<'_> {
                         "verdict": verdict,
                         "items": items,
                         "annotation": text.is_some(),
-                        "outcome_seen": view.outcome,
+                        "outcome_seen": seen,
                     }),
                 )?;
                 Ok(outputs)
@@ -1113,7 +1211,7 @@ impl Runner<'_> {
             }
         }
         let reference_list: &[ReferencePolicy] = if *references {
-            &ReferencePolicy::ALL
+            ReferencePolicy::for_task(&self.pipeline.world.task)
         } else {
             &[]
         };
@@ -1332,9 +1430,17 @@ impl Runner<'_> {
     }
 }
 
-/// The review page's view of an execution dataset: odometry path, support
-/// colour of each step under the bundle's support statistics, goal.
-pub fn review_view(steps: &Path, bundle: &Path, task_name: &str) -> Result<ReviewView, Error> {
+/// What the review page draws of an execution dataset: the log's hash, the
+/// episode, its goal, and each drawn step (odometry pose and support colour
+/// under the bundle's support statistics) with its observation.
+struct DrawnRows {
+    log_sha256: String,
+    episode_id: u64,
+    goal: Goal,
+    points: Vec<(ReviewPoint, Vec<f64>)>,
+}
+
+fn drawn_rows(steps: &Path, bundle: &Path) -> Result<DrawnRows, Error> {
     let (manifest, rows) = read_steps(steps)?;
     let b = read_bundle(bundle)?;
     let support = b
@@ -1351,34 +1457,93 @@ pub fn review_view(steps: &Path, bundle: &Path, task_name: &str) -> Result<Revie
         .inputs
         .first()
         .ok_or_else(|| Error::bad(steps, "manifest lists no log"))?;
-    let path: Vec<ReviewPoint> = rows
+    let points = rows
         .iter()
         .filter(|r| {
             r.a.is_some() && r.log_index == first.log_index && r.episode_id == first.episode_id
         })
-        .map(|r| ReviewPoint {
-            step_index: u64::try_from(r.step_index).unwrap_or(0),
-            time_s: r.t_s,
-            x_m: r.pose[0],
-            y_m: r.pose[1],
-            theta_rad: r.pose[2],
-            support: r.support_distance.map(|d| support.classify(d)),
+        .map(|r| {
+            let p = ReviewPoint {
+                step_index: u64::try_from(r.step_index).unwrap_or(0),
+                time_s: r.t_s,
+                x_m: r.pose[0],
+                y_m: r.pose[1],
+                theta_rad: r.pose[2],
+                support: r.support_distance.map(|d| support.classify(d)),
+            };
+            (p, r.z.clone())
         })
         .collect();
+    Ok(DrawnRows {
+        log_sha256: log.sha256.clone(),
+        episode_id: u64::try_from(first.episode_id).unwrap_or(0),
+        goal: Goal {
+            x_m: g[0],
+            y_m: g[1],
+            theta_rad: g[2],
+        },
+        points,
+    })
+}
+
+/// The review page's view of an execution dataset: odometry path, support
+/// colour of each step under the bundle's support statistics, goal.
+pub fn review_view(steps: &Path, bundle: &Path, task_name: &str) -> Result<ReviewView, Error> {
+    let d = drawn_rows(steps, bundle)?;
     let task = task_by_name(task_name).map_err(|source| Error::Task {
         path: steps.to_path_buf(),
         source,
     })?;
     ReviewView::new(
-        &log.sha256,
-        u64::try_from(first.episode_id).unwrap_or(0),
+        &d.log_sha256,
+        d.episode_id,
         task.as_ref(),
-        Goal {
-            x_m: g[0],
-            y_m: g[1],
-            theta_rad: g[2],
-        },
-        path,
+        d.goal,
+        d.points.into_iter().map(|(p, _)| p).collect(),
     )
     .map_err(|e| Error::Sim(e.to_string()))
+}
+
+/// The review page's view of a ball-interception execution dataset: the
+/// robot's path as [`review_view`] draws it, the ball where the robot's
+/// sensor saw it at each drawn step (from the observation's distance and
+/// bearing), and whether the ball was caught (`outcome`, what the page
+/// shows of the run's end).
+pub fn ball_review_view(
+    steps: &Path,
+    bundle: &Path,
+    outcome: &RunOutcome,
+) -> Result<(ReviewView, Vec<[f64; 2]>), Error> {
+    let d = drawn_rows(steps, bundle)?;
+    let mut path = Vec::with_capacity(d.points.len());
+    let mut ball = Vec::with_capacity(d.points.len());
+    for (p, z) in d.points {
+        let [dist, bearing, ..] = z[..] else {
+            return Err(Error::bad(
+                steps,
+                format!(
+                    "step {}: a ball observation has 6 values, not {}",
+                    p.step_index,
+                    z.len()
+                ),
+            ));
+        };
+        ball.push(ball_seen_from(&p, dist, bearing));
+        path.push(p);
+    }
+    let view = ReviewView {
+        log_sha256: d.log_sha256,
+        episode_id: d.episode_id,
+        task: lfd_task::BallInterception::NAME.to_owned(),
+        goal: d.goal,
+        path,
+        outcome: lfd_world::VisibleOutcome {
+            position_error_m: outcome.position_error_m,
+            heading_error_rad: 0.0,
+            success: outcome.success,
+            duration_s: outcome.duration_s,
+            at_rest: false,
+        },
+    };
+    Ok((view, ball))
 }

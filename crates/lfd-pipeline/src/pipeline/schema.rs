@@ -67,14 +67,15 @@ pub fn pipeline_schema() -> Value {
             &["goals", "seed"],
             json!({
                 "goals": {
-                    "description": "`baseline` (the positioning study's nine demonstrations to five goals), `sinusoid` (the trajectory-following study's one demonstration along its sinusoid; that world's only choice) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
+                    "description": "`baseline` (the positioning study's nine demonstrations to five goals), `sinusoid` (the trajectory-following study's one demonstration along its sinusoid; that world's only choice), `ball-starts` (ball interception: `starts` uniform starts drawn from the seed; that world's only choice) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
                     "oneOf": [
-                        { "enum": ["baseline", "sinusoid"] },
+                        { "enum": ["baseline", "sinusoid", "ball-starts"] },
                         { "type": "array", "minItems": 1, "items": { "type": "array", "minItems": 3, "maxItems": 3, "items": { "type": "number" } } }
                     ]
                 },
                 "seed": uint("Seed of the teacher's and the plant's randomness."),
                 "first_episode": uint("Episode id of the first demonstration (default 0)."),
+                "starts": { "description": "With goals = \"ball-starts\" (and only with it): the number of starts, one demonstration each.", "type": "integer", "minimum": 1 },
                 "teacher": teacher
             }),
         ),
@@ -113,7 +114,8 @@ pub fn pipeline_schema() -> Value {
                 "start_run": uint("Runs taken over from start_from (1..=runs)."),
                 "teacher": teacher,
                 "feedback_teacher": feedback_teacher,
-                "takeover_as_demonstration": { "description": "Takeover steps as demonstration points (default: the train stage's choice).", "type": "boolean" }
+                "takeover_as_demonstration": { "description": "Takeover steps as demonstration points (default: the train stage's choice).", "type": "boolean" },
+                "reexecute": { "description": "After each feedback run that changed the policy, run the same start again with the updated policy, measured only (thesis 3.2.1.3; the post-feedback column of Table 3.1; default false).", "type": "boolean" }
             }),
         ),
         stage(
@@ -145,7 +147,22 @@ pub fn pipeline_schema() -> Value {
                         "source": { "type": "string" },
                         "success_percent": { "description": "Test-set success (%) by stage name.", "type": "object", "additionalProperties": { "type": "number" } },
                         "execution_time_s": { "description": "Mean execution time (s) by stage name, `demonstration` for the teacher's (trajectory following, thesis Table 5.2).", "type": "object", "additionalProperties": { "type": "number" } },
-                        "labels": { "description": "Display label by stage name.", "type": "object", "additionalProperties": { "type": "string" } }
+                        "labels": { "description": "Display label by stage name.", "type": "object", "additionalProperties": { "type": "string" } },
+                        "practice_blocks": {
+                            "description": "Practice-round success before and after feedback per block of rounds (ball interception, thesis Table 3.1).",
+                            "type": "array",
+                            "items": {
+                                "type": "object",
+                                "additionalProperties": false,
+                                "required": ["first", "last", "pre_percent", "post_percent"],
+                                "properties": {
+                                    "first": { "type": "integer", "minimum": 1 },
+                                    "last": { "type": "integer", "minimum": 1 },
+                                    "pre_percent": { "type": "number" },
+                                    "post_percent": { "type": "number" }
+                                }
+                            }
+                        }
                     }
                 }
             }),
@@ -169,8 +186,8 @@ pub fn pipeline_schema() -> Value {
                     "required": ["text", "metric", "better", "worse"],
                     "properties": {
                         "text": { "description": "The finding in words, with where it is published.", "type": "string" },
-                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better), points (fewer is better); trajectory following: execution_time, precision, point_turns (lower is better).", "enum": ["success", "heading_error", "position_error", "points", "execution_time", "precision", "point_turns"] },
-                        "better": { "description": "The study stage the finding says is better.", "type": "string" },
+                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better), points (fewer is better); trajectory following: execution_time, precision, point_turns (lower is better); ball interception: common_interception_time (mean time on the test starts every final policy and reference intercepted, lower is better), practice_success (better = STAGE:post, worse = STAGE:pre: a reexecute practice stage's rounds after and before feedback, higher is better).", "enum": ["success", "heading_error", "position_error", "points", "execution_time", "precision", "point_turns", "common_interception_time", "practice_success"] },
+                        "better": { "description": "The study stage the finding says is better (or reference:NAME; STAGE:post for practice_success).", "type": "string" },
                         "worse": { "description": "The study stage the finding says is worse.", "type": "string" },
                         "evaluate": { "description": "The study's evaluate stage compared (not needed for points).", "type": "string" }
                     }
@@ -199,7 +216,7 @@ pub fn pipeline_schema() -> Value {
                 "properties": {
                     "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100", "ball-sim"] },
                     "noise_level": { "description": "Plant noise level, 0 off, 1 default.", "type": "number", "minimum": 0 },
-                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following"] }
+                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following", "ball-interception"] }
                 }
             },
             "stage": {

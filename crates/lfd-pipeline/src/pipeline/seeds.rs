@@ -209,6 +209,91 @@ struct SetResult {
     seeds: BTreeMap<String, u64>,
     /// Final evaluations by evaluate stage, in stage order.
     finals: BTreeMap<String, Vec<EvalEntry>>,
+    /// Ball interception: per evaluate stage, each final policy's mean
+    /// execution time on the test starts every one of them intercepted
+    /// (NaN when there is none).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    common_times: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Practice stages that re-executed their rounds: success before and
+    /// after feedback (%).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    practice: BTreeMap<String, [f64; 2]>,
+}
+
+/// Each final policy's mean execution time on the starts all of `finals`
+/// intercepted (ball interception; empty for other tasks).
+fn common_times(dir: &Path, finals: &[EvalEntry]) -> Result<BTreeMap<String, f64>, Error> {
+    if finals
+        .iter()
+        .any(|e| e.summary.mean_min_ball_distance_m.is_none())
+    {
+        return Ok(BTreeMap::new());
+    }
+    let reports = finals
+        .iter()
+        .map(|e| read_eval(&dir.join(&e.report)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let n = reports.iter().map(|r| r.episodes.len()).min().unwrap_or(0);
+    let common: Vec<usize> = (0..n)
+        .filter(|&i| reports.iter().all(|r| r.episodes[i].success))
+        .collect();
+    Ok(finals
+        .iter()
+        .zip(&reports)
+        .map(|(e, r)| {
+            let t: Vec<f64> = common
+                .iter()
+                .filter_map(|&i| r.episodes[i].execution_time_s)
+                .collect();
+            let mean = if t.is_empty() {
+                f64::NAN
+            } else {
+                t.iter().sum::<f64>() / t.len() as f64
+            };
+            (e.stage.clone(), mean)
+        })
+        .collect())
+}
+
+/// Success before and after feedback (%) of every practice stage of `study`
+/// whose history has a re-execution for each round.
+fn practice_success(dir: &Path, study: &Pipeline) -> Result<BTreeMap<String, [f64; 2]>, Error> {
+    let mut out = BTreeMap::new();
+    for s in &study.stages {
+        let StageSpec::Practice {
+            name,
+            reexecute: true,
+            ..
+        } = s
+        else {
+            continue;
+        };
+        let f = dir.join(name).join("history.json");
+        let h: PracticeHistoryFile =
+            serde_json::from_str(&read_text(&f)?).map_err(|err| Error::bad(&f, err.to_string()))?;
+        let rounds: Vec<(bool, bool)> = h
+            .runs
+            .iter()
+            .filter_map(|r| Some((r.outcome.as_ref()?.success, r.rerun.as_ref()?.success)))
+            .collect();
+        if rounds.is_empty() {
+            continue;
+        }
+        let pct = |k: usize| 100.0 * k as f64 / rounds.len() as f64;
+        out.insert(
+            name.clone(),
+            [
+                pct(rounds.iter().filter(|r| r.0).count()),
+                pct(rounds.iter().filter(|r| r.1).count()),
+            ],
+        );
+    }
+    Ok(out)
+}
+
+#[derive(Deserialize)]
+struct PracticeHistoryFile {
+    runs: Vec<super::outputs::PracticeRun>,
 }
 
 #[derive(Deserialize)]
@@ -273,9 +358,18 @@ pub fn report_seed_sets(pipeline: &Pipeline, out_dir: Option<&Path>) -> Result<P
             missing.push(k);
             continue;
         }
+        let mut times = BTreeMap::new();
+        for (e, f) in &finals {
+            let t = common_times(&dir, f)?;
+            if !t.is_empty() {
+                times.insert(e.clone(), t);
+            }
+        }
         results.push(SetResult {
             set: k,
             seeds: seeds_of(&sets.study.seed_set(k)),
+            practice: practice_success(&dir, &sets.study)?,
+            common_times: times,
             finals,
         });
     }
@@ -332,6 +426,8 @@ fn metric_of(e: &EvalEntry, m: ClaimMetric) -> f64 {
         ClaimMetric::ExecutionTime => e.summary.mean_duration_s,
         ClaimMetric::Precision => e.summary.mean_precision_m2.unwrap_or(f64::NAN),
         ClaimMetric::PointTurns => e.summary.mean_point_turns.unwrap_or(f64::NAN),
+        // Read from the seed set's own figures (`claim_differences`).
+        ClaimMetric::CommonInterceptionTime | ClaimMetric::PracticeSuccess => f64::NAN,
     }
 }
 
@@ -399,6 +495,16 @@ fn render(
             .is_some_and(|e| e.summary.mean_precision_m2.is_some());
         if follows {
             trajectory_table(&mut md, sets, ev, goals, &stages, results);
+            continue;
+        }
+        let ball = results
+            .first()
+            .and_then(|r| r.finals.get(*ev))
+            .and_then(|v| v.first())
+            .is_some_and(|e| e.summary.mean_min_ball_distance_m.is_some());
+        if ball {
+            ball_table(&mut md, sets, ev, goals, &stages, results);
+            paired_across_sets(&mut md, sets, out, ev, &stages, results)?;
             continue;
         }
         let _ = writeln!(
@@ -530,6 +636,106 @@ fn trajectory_table(
     );
 }
 
+/// Ball interception: each policy's test success and its execution time
+/// on the starts every policy intercepted, across seed sets, beside thesis
+/// Table 3.2; then each re-executing practice stage's Table 3.1 figures.
+fn ball_table(
+    md: &mut String,
+    sets: &SeedSets,
+    ev: &str,
+    starts: usize,
+    stages: &[String],
+    results: &[SetResult],
+) {
+    let thesis = thesis_of(sets);
+    let _ = writeln!(
+        md,
+        "## `{ev}`: {starts} test starts per seed set, {} seed sets (thesis Table 3.2)\n\n\
+         | policy | success mean (%) | sd | min - max | thesis (%) | time on starts all intercepted, mean (s) | sd | seed sets with such starts | thesis time (s) | closest approach mean (m) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        results.len()
+    );
+    for st in stages {
+        let s = values_of(results, ev, st, ClaimMetric::Success);
+        if s.is_empty() {
+            continue;
+        }
+        let (sm, ssd) = mean_sd(&s);
+        let lo = s.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let times: Vec<f64> = results
+            .iter()
+            .filter_map(|r| r.common_times.get(ev)?.get(st).copied())
+            .filter(|t| t.is_finite())
+            .collect();
+        let (tm, tsd) = mean_sd(&times);
+        let closest: Vec<f64> = results
+            .iter()
+            .filter_map(|r| entry(r, ev, st)?.summary.mean_min_ball_distance_m)
+            .collect();
+        let (cm, _) = mean_sd(&closest);
+        let th = |m: Option<&BTreeMap<String, f64>>, d: usize| {
+            m.and_then(|m| m.get(st))
+                .map_or_else(String::new, |v| format!("{v:.d$}"))
+        };
+        let (time, time_sd) = if times.is_empty() {
+            ("-".to_owned(), "-".to_owned())
+        } else {
+            (format!("{tm:.2}"), format!("{tsd:.2}"))
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {sm:.1} | {ssd:.1} | {lo:.0} - {hi:.0} | {} | {time} | {time_sd} | {} | {} | {cm:.3} |",
+            label(sets, st),
+            th(thesis.map(|t| &t.success_percent), 0),
+            times.len(),
+            th(thesis.map(|t| &t.execution_time_s), 2),
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nSuccess: within 0.01 m of the ball with both on the field. Time: each seed set's \
+         mean execution time on its test starts that every row intercepted (thesis 3.2.2.2); \
+         a seed set with no such start has none.\n"
+    );
+    let practice: Vec<&String> = results
+        .first()
+        .map(|r| r.practice.keys().collect())
+        .unwrap_or_default();
+    for st in practice {
+        let pre: Vec<f64> = results
+            .iter()
+            .filter_map(|r| Some(r.practice.get(st)?[0]))
+            .collect();
+        let post: Vec<f64> = results
+            .iter()
+            .filter_map(|r| Some(r.practice.get(st)?[1]))
+            .collect();
+        let ((a, asd), (b, bsd)) = (mean_sd(&pre), mean_sd(&post));
+        let th = thesis.filter(|t| !t.practice_blocks.is_empty()).map(|t| {
+            let n = t.practice_blocks.len() as f64;
+            (
+                t.practice_blocks.iter().map(|b| b.pre_percent).sum::<f64>() / n,
+                t.practice_blocks
+                    .iter()
+                    .map(|b| b.post_percent)
+                    .sum::<f64>()
+                    / n,
+            )
+        });
+        let _ = writeln!(
+            md,
+            "Practice rounds of {} (thesis Table 3.1): success before feedback {a:.1} ± {asd:.1} %, \
+             after it {b:.1} ± {bsd:.1} % (mean ± sd over {} seed sets){}.\n",
+            label(sets, st),
+            pre.len(),
+            th.map_or_else(String::new, |(p, q)| format!(
+                "; thesis {p:.1} % and {q:.1} %"
+            ))
+        );
+    }
+}
+
 /// Every pair of learned policies: the per-seed-set difference in success
 /// (mean, bootstrap interval over seed sets) and McNemar's exact test on
 /// the discordant goals pooled over seed sets.
@@ -629,7 +835,7 @@ fn findings(md: &mut String, sets: &SeedSets, results: &[SetResult]) {
         let (mean, _) = mean_sd(&diffs);
         // Oriented so that positive means "as the thesis found".
         let sign = match c.metric {
-            ClaimMetric::Success => 1.0,
+            ClaimMetric::Success | ClaimMetric::PracticeSuccess => 1.0,
             _ => -1.0,
         };
         let (ci, verdict) = match bootstrap_mean_interval(&diffs, BOOTSTRAP_SEED) {
@@ -656,15 +862,31 @@ fn findings(md: &mut String, sets: &SeedSets, results: &[SetResult]) {
     let _ = writeln!(md);
 }
 
+/// Per seed set, the claim's better minus worse; a seed set without both
+/// figures, or where one is not a number (no start every policy
+/// intercepted), has none.
 fn claim_differences(c: &Claim, results: &[SetResult]) -> Vec<f64> {
     results
         .iter()
         .filter_map(|r| {
+            if c.metric == ClaimMetric::PracticeSuccess {
+                let side = |n: &str| -> Option<f64> {
+                    let (stage, which) = n.rsplit_once(':')?;
+                    let v = r.practice.get(stage)?;
+                    Some(if which == "post" { v[1] } else { v[0] })
+                };
+                return Some(side(&c.better)? - side(&c.worse)?);
+            }
             let ev = match &c.evaluate {
                 Some(e) => e.clone(),
                 // Points do not depend on the test set: any evaluate stage.
                 None => r.finals.keys().next()?.clone(),
             };
+            if c.metric == ClaimMetric::CommonInterceptionTime {
+                let t = r.common_times.get(&ev)?;
+                let d = t.get(&c.better)? - t.get(&c.worse)?;
+                return d.is_finite().then_some(d);
+            }
             let b = entry(r, &ev, &c.better)?;
             let w = entry(r, &ev, &c.worse)?;
             Some(metric_of(b, c.metric) - metric_of(w, c.metric))

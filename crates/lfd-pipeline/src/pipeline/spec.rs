@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::files::read_text;
-use crate::sim::WorldSettings;
+use crate::sim::{Start, WorldSettings, ball_start};
 
 /// Version of the pipeline file format.
 pub const PIPELINE_VERSION: u32 = 1;
@@ -45,9 +45,10 @@ pub const PIPELINE_VERSION: u32 = 1;
 #[serde(untagged)]
 pub enum GoalsSpec {
     /// A named set: `baseline` (the positioning study's nine demonstrations
-    /// to five goals), or `sinusoid` (the trajectory-following study's one
+    /// to five goals), `sinusoid` (the trajectory-following study's one
     /// demonstration along its sinusoid, thesis 5.2; its goal is the path's
-    /// end).
+    /// end), or `ball-starts` (ball interception, thesis 3.2: the stage's
+    /// `starts` uniform starts drawn from its seed).
     Named(String),
     /// Explicit goals `[x_m, y_m, theta_rad]`.
     List(Vec<[f64; 3]>),
@@ -81,6 +82,24 @@ pub struct ThesisFigures {
     /// the teacher's (trajectory following, thesis Table 5.2).
     #[serde(default)]
     pub execution_time_s: std::collections::BTreeMap<String, f64>,
+    /// Practice-round success before and after feedback, per block of
+    /// rounds (ball interception, thesis Table 3.1).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub practice_blocks: Vec<PracticeBlockFigures>,
+}
+
+/// One row of thesis Table 3.1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PracticeBlockFigures {
+    /// First round of the block (1-based).
+    pub first: usize,
+    /// Last round of the block.
+    pub last: usize,
+    /// Success of the rounds' executions before their feedback (%).
+    pub pre_percent: f64,
+    /// Success of their re-executions after it (%).
+    pub post_percent: f64,
 }
 
 /// One stage.
@@ -101,6 +120,9 @@ pub enum StageSpec {
         /// The teacher (default: `lfd-world`'s defaults).
         #[serde(default)]
         teacher: Option<DemonstrationTeacherConfig>,
+        /// With `goals = "ball-starts"`: how many starts (demonstrations).
+        #[serde(default)]
+        starts: Option<usize>,
     },
     /// MCAP logs to one steps dataset (`lfd convert`).
     Convert {
@@ -172,6 +194,12 @@ pub enum StageSpec {
         /// a simulated study this matters only for datasets given as files.
         #[serde(default)]
         takeover_as_demonstration: Option<bool>,
+        /// After each feedback run whose policy changed, run the same start
+        /// again with the updated policy (thesis 3.2.1.3's re-execution; its
+        /// outcome is the post-feedback column of Table 3.1). Measured only:
+        /// the re-execution gets no feedback.
+        #[serde(default)]
+        reexecute: bool,
     },
     /// Policies on a test set (`lfd eval`); with `curves`, every kept
     /// policy of practice stages too.
@@ -331,6 +359,15 @@ pub enum ClaimMetric {
     Precision,
     /// Trajectory following: mean point turns per run; fewer is better.
     PointTurns,
+    /// Ball interception: mean execution time (s) on the test starts that
+    /// every final policy of the evaluate stage (and its references)
+    /// intercepted, as thesis Table 3.2 compares; lower is better.
+    CommonInterceptionTime,
+    /// Ball interception: practice-round success (%) of a practice stage
+    /// with `reexecute`, `STAGE:post` (the re-executions after feedback)
+    /// against `STAGE:pre` (the rounds' own executions), thesis Table 3.1;
+    /// higher is better.
+    PracticeSuccess,
 }
 
 /// A published finding, checked across seed sets: `better` beats `worse`
@@ -531,9 +568,24 @@ impl Pipeline {
                 ));
             }
             for c in &sets.claim {
-                let known = |n: &str| study.stages.iter().any(|s| s.name() == n);
+                let known = |n: &str| {
+                    let n = if c.metric == ClaimMetric::PracticeSuccess {
+                        match n.rsplit_once(':') {
+                            Some((stage, "pre" | "post")) => stage,
+                            _ => return false,
+                        }
+                    } else {
+                        n
+                    };
+                    study.stages.iter().any(|s| s.name() == n)
+                        || n.strip_prefix("reference:").is_some_and(|r| {
+                            lfd_world::ReferencePolicy::for_task(&study.world.task)
+                                .iter()
+                                .any(|x| x.name() == r)
+                        })
+                };
                 let evaluate_ok = match (&c.evaluate, c.metric) {
-                    (None, ClaimMetric::Points) => true,
+                    (None, ClaimMetric::Points | ClaimMetric::PracticeSuccess) => true,
                     (None, _) => false,
                     (Some(e), _) => study
                         .stages
@@ -544,8 +596,10 @@ impl Pipeline {
                     return Err(p.error_at(
                         "claim",
                         format!(
-                            "claim \"{}\": `better`, `worse` must name stages of `{}`, and \
-                             `evaluate` one of its evaluate stages (needed unless metric = \"points\")",
+                            "claim \"{}\": `better`, `worse` must name stages of `{}` (or its \
+                             references, `reference:NAME`; `STAGE:post` and `STAGE:pre` for \
+                             practice_success), and `evaluate` one of its evaluate stages \
+                             (needed unless metric = \"points\" or \"practice_success\")",
                             c.text, sets.study
                         ),
                     ));
@@ -658,27 +712,53 @@ impl Pipeline {
                 }
             }
             match s {
-                StageSpec::Demonstrate { goals, .. } => {
-                    let follows = self.world.task == lfd_task::TrajectoryFollowing::NAME;
+                StageSpec::Demonstrate { goals, starts, .. } => {
+                    let world_set = match self.world.task.as_str() {
+                        lfd_task::TrajectoryFollowing::NAME => Some("sinusoid"),
+                        lfd_task::BallInterception::NAME => Some("ball-starts"),
+                        _ => None,
+                    };
                     if let GoalsSpec::Named(n) = goals
-                        && n != "baseline"
-                        && n != "sinusoid"
+                        && !["baseline", "sinusoid", "ball-starts"].contains(&n.as_str())
                     {
                         return Err(fail(format!(
-                            "goals = \"{n}\": the named sets are: baseline, sinusoid"
+                            "goals = \"{n}\": the named sets are: baseline, sinusoid, ball-starts"
                         )));
                     }
-                    let sinusoid = matches!(goals, GoalsSpec::Named(n) if n == "sinusoid");
-                    if follows != sinusoid {
-                        return Err(fail(format!(
-                            "goals: the `{}` world demonstrates {}",
-                            self.world.task,
-                            if follows {
-                                "along the study's path only: goals = \"sinusoid\""
+                    let named = match goals {
+                        GoalsSpec::Named(n) => Some(n.as_str()),
+                        GoalsSpec::List(_) => None,
+                    };
+                    match world_set {
+                        Some(only) if named != Some(only) => {
+                            return Err(fail(format!(
+                                "goals: the `{}` world demonstrates from its own starts only: \
+                                 goals = \"{only}\"",
+                                self.world.task
+                            )));
+                        }
+                        None if matches!(named, Some("sinusoid" | "ball-starts")) => {
+                            let owner = if named == Some("sinusoid") {
+                                lfd_task::TrajectoryFollowing::NAME
                             } else {
-                                "to goals: goals = \"sinusoid\" is the trajectory-following world's"
-                            }
-                        )));
+                                lfd_task::BallInterception::NAME
+                            };
+                            return Err(fail(format!(
+                                "goals = \"{}\" is the {owner} world's; the `{}` world \
+                                 demonstrates to goals",
+                                named.unwrap_or_default(),
+                                self.world.task
+                            )));
+                        }
+                        _ => {}
+                    }
+                    if (named == Some("ball-starts")) != starts.is_some() {
+                        return Err(fail(
+                            "starts = N goes with goals = \"ball-starts\", and only with it".into(),
+                        ));
+                    }
+                    if *starts == Some(0) {
+                        return Err(fail("starts: at least one start is needed".into()));
                     }
                     if matches!(goals, GoalsSpec::List(l) if l.is_empty()) {
                         return Err(fail("goals: at least one goal is needed".into()));
@@ -724,12 +804,11 @@ impl Pipeline {
                 }
                 StageSpec::Evaluate {
                     references: true, ..
-                } if self.world.task == lfd_task::TrajectoryFollowing::NAME => {
-                    return Err(fail(
-                        "references = true: the references are the positioning study's \
-                         controllers; the trajectory-following world has none"
-                            .into(),
-                    ));
+                } if lfd_world::ReferencePolicy::for_task(&self.world.task).is_empty() => {
+                    return Err(fail(format!(
+                        "references = true: the `{}` world has no reference controllers",
+                        self.world.task
+                    )));
                 }
                 StageSpec::Evaluate { goal_set, .. }
                     if *goal_set == lfd_world::GoalSetKind::Practice =>
@@ -779,27 +858,30 @@ impl Pipeline {
         Ok(())
     }
 
-    /// The goals of a `goals` parameter.
-    pub fn goals(spec: &GoalsSpec) -> Vec<Goal> {
-        match spec {
+    /// The starts of a demonstrate stage's `goals` (and `starts`) under
+    /// its `seed`.
+    pub fn starts(spec: &GoalsSpec, starts: Option<usize>, seed: u64) -> Result<Vec<Start>, Error> {
+        let goal = |x_m: f64, y_m: f64, theta_rad: f64| {
+            Start::Goal(Goal {
+                x_m,
+                y_m,
+                theta_rad,
+            })
+        };
+        Ok(match spec {
             GoalsSpec::Named(n) if n == "sinusoid" => {
                 let path = lfd_task::Trajectory::study_sinusoid();
-                vec![Goal {
-                    x_m: path.end().x,
-                    y_m: path.end().y,
-                    theta_rad: path.end_heading_rad(),
-                }]
+                vec![goal(path.end().x, path.end().y, path.end_heading_rad())]
             }
-            GoalsSpec::Named(_) => lfd_world::baseline_demonstration_goals(),
-            GoalsSpec::List(l) => l
-                .iter()
-                .map(|g| Goal {
-                    x_m: g[0],
-                    y_m: g[1],
-                    theta_rad: g[2],
-                })
+            GoalsSpec::Named(n) if n == "ball-starts" => (0..starts.unwrap_or(0) as u64)
+                .map(|i| ball_start(seed, "ball-demonstration", i).map(Start::Ball))
+                .collect::<Result<_, _>>()?,
+            GoalsSpec::Named(_) => lfd_world::baseline_demonstration_goals()
+                .into_iter()
+                .map(Start::Goal)
                 .collect(),
-        }
+            GoalsSpec::List(l) => l.iter().map(|g| goal(g[0], g[1], g[2])).collect(),
+        })
     }
 
     /// A path written in the file, resolved against its directory.

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::teachers::feedback::{Draft, annotation_of};
-use crate::teachers::review::{ReviewView, VisibleOutcome, drawn_path};
+use crate::teachers::review::{ReviewPoint, ReviewView, VisibleOutcome, drawn_path};
 use crate::world::EpisodeResult;
 
 /// How the critic answers.
@@ -75,22 +75,68 @@ impl BallCritic {
                 reason: "the ball critic needs every step's observation",
             });
         }
-        let mut robot = Vec::with_capacity(result.steps.len());
-        let mut heading = Vec::with_capacity(result.steps.len());
-        let mut ball = Vec::with_capacity(result.steps.len());
-        for s in &result.steps {
-            let p = s.odom_pose;
-            let pose = Isometry2::new(Vector2::new(p.x_m, p.y_m), p.theta_rad);
-            robot.push(Point2::new(p.x_m, p.y_m));
-            heading.push(p.theta_rad);
-            let (d, bearing) = (s.z[0], s.z[1]);
-            ball.push(pose.transform_point(&Point2::new(d * bearing.cos(), d * bearing.sin())));
+        let review = ReviewView {
+            log_sha256: log.sha256.clone(),
+            episode_id: u64::from(result.episode_id),
+            task: result.task.clone(),
+            goal: result.goal,
+            path: drawn_path(result),
+            outcome: VisibleOutcome {
+                position_error_m: result.position_error_m(),
+                heading_error_rad: 0.0,
+                success: result.success(),
+                duration_s: result.duration_s(),
+                at_rest: false,
+            },
+        };
+        let ball: Vec<[f64; 2]> = review
+            .path
+            .iter()
+            .zip(&result.steps)
+            .map(|(p, s)| ball_seen_from(p, s.z[0], s.z[1]))
+            .collect();
+        self.review_drawn(&review, &ball)
+    }
+
+    /// Its answer to an execution as the review page draws it: `review`'s
+    /// path and outcome, and `ball_m`, the ball where the robot's sensor saw
+    /// it at each drawn step (odometry frame, see [`ball_seen_from`]).
+    pub fn review_drawn(
+        &self,
+        review: &ReviewView,
+        ball_m: &[[f64; 2]],
+    ) -> Result<Option<Annotation>, Error> {
+        if ball_m.len() != review.path.len() {
+            return Err(Error::UnsupportedTask {
+                task: review.task.clone(),
+                reason: "the ball critic needs the ball at every drawn step",
+            });
         }
+        // A critique names the points that predicted its steps, so the
+        // critic looks at the steps a policy predicted (the page draws the
+        // others grey: the final stop, a hold).
+        let keep: Vec<usize> = (0..review.path.len())
+            .filter(|&i| review.path[i].support.is_some())
+            .collect();
+        let review = &ReviewView {
+            path: keep.iter().map(|&i| review.path[i]).collect(),
+            ..review.clone()
+        };
+        let robot: Vec<Point2<f64>> = review
+            .path
+            .iter()
+            .map(|p| Point2::new(p.x_m, p.y_m))
+            .collect();
+        let heading: Vec<f64> = review.path.iter().map(|p| p.theta_rad).collect();
+        let ball: Vec<Point2<f64>> = keep
+            .iter()
+            .map(|&i| Point2::new(ball_m[i][0], ball_m[i][1]))
+            .collect();
         let view = RunView {
             robot_m: &robot,
             heading_rad: &heading,
             ball_m: &ball,
-            intercepted: result.success(),
+            intercepted: review.outcome.success,
         };
         let flags = critique(&view).map_err(|source| Error::Task {
             what: "critiquing an execution",
@@ -111,27 +157,25 @@ impl BallCritic {
                 },
             })
             .collect();
-        let review = ReviewView {
-            log_sha256: log.sha256.clone(),
-            episode_id: u64::from(result.episode_id),
-            task: result.task.clone(),
-            goal: result.goal,
-            path: drawn_path(result),
-            outcome: VisibleOutcome {
-                position_error_m: result.position_error_m(),
-                heading_error_rad: 0.0,
-                success: result.success(),
-                duration_s: result.duration_s(),
-                at_rest: false,
-            },
-        };
         Ok(Some(annotation_of(
             drafts,
-            &review,
+            review,
             self.seed,
             self.config.selection_jitter_steps,
             &self.config.name,
             None,
         )))
     }
+}
+
+/// The ball where the robot's sensor saw it, in the odometry frame: the
+/// observation's distance `d_m` and bearing `bearing_rad` (its first two
+/// values) from the robot at the drawn point `p`.
+pub fn ball_seen_from(p: &ReviewPoint, d_m: f64, bearing_rad: f64) -> [f64; 2] {
+    let pose = Isometry2::new(Vector2::new(p.x_m, p.y_m), p.theta_rad);
+    let b = pose.transform_point(&Point2::new(
+        d_m * bearing_rad.cos(),
+        d_m * bearing_rad.sin(),
+    ));
+    [b.x, b.y]
 }
