@@ -386,6 +386,40 @@ pub fn summarize(episodes: &[EvalEpisode]) -> EvalSummary {
     }
 }
 
+/// Ball interception: each report's mean execution time over the test
+/// starts every report intercepted (thesis Table 3.2, via
+/// [`lfd_task::ball::summary::mean_time_where_all_succeeded`]); `None` when
+/// the reports did not run the same starts.
+pub fn common_interception_times(
+    reports: &[&EvalReport],
+) -> Option<lfd_task::ball::summary::CommonSuccessTimes> {
+    let first = reports.first()?;
+    let n = first.episodes.len();
+    if reports
+        .iter()
+        .any(|r| r.test != first.test || r.episodes.len() != n)
+    {
+        return None;
+    }
+    let metrics = |e: &EvalEpisode| lfd_task::TaskMetrics {
+        success: e.success,
+        metrics: e
+            .execution_time_s
+            .map(|value| lfd_task::Metric {
+                name: "execution_time_s".into(),
+                value,
+            })
+            .into_iter()
+            .collect(),
+    };
+    let per_start: Vec<Vec<lfd_task::TaskMetrics>> = (0..n)
+        .map(|i| reports.iter().map(|r| metrics(&r.episodes[i])).collect())
+        .collect();
+    Some(lfd_task::ball::summary::mean_time_where_all_succeeded(
+        &per_start,
+    ))
+}
+
 /// The mean of values every episode has (`None` when one lacks it or
 /// there are none).
 fn mean_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {

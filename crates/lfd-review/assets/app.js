@@ -15,6 +15,7 @@
   const SELECT_COLOR = 'rgba(245, 158, 11, 0.55)';
   // Where a teacher took over from the runtime (lfd-teleop, key t).
   const TAKEOVER_COLOR = '#ea580c';
+  const BALL_COLOR = '#7c3aed';
   const SUB_COLORS = ['#0d9488', '#db2777', '#65a30d', '#7c3aed', '#0284c7', '#a16207'];
   const CHUNK = 512;
   const PICK_PX = 12;
@@ -82,6 +83,7 @@
     if ($('show-demos').checked) for (const dm of d.demos) for (let i = 0; i < dm.x.length; i++) add(dm.x[i], dm.y[i]);
     if (d.goal) add(d.goal[0], d.goal[1]);
     if (d.trajectory) for (const p of d.trajectory) add(p[0], p[1]);
+    if (d.ball) for (const p of d.ball) if (p) add(p[0], p[1]);
     const { w, h } = canvasSize($('map'));
     const pad = 40;
     const sx = (w - 2 * pad) / Math.max(x1 - x0, 1e-3), sy = (h - 2 * pad - 20) / Math.max(y1 - y0, 1e-3);
@@ -153,6 +155,20 @@
       ctx.stroke();
       ctx.restore();
     }
+    // Ball interception: the ball where the robot's sensor saw it, one
+    // step to the next, with a tick every half second (thesis Fig. 3.4
+    // draws the robot's and the ball's paths so).
+    if (d.ball) {
+      ctx.save();
+      ctx.strokeStyle = BALL_COLOR; ctx.lineWidth = 1.8; ctx.setLineDash([2, 3]);
+      ctx.beginPath(); let on = false;
+      d.ball.forEach((p) => { if (!p) { on = false; return; } const x = X(p[0]), y = Y(p[1]); if (on) ctx.lineTo(x, y); else ctx.moveTo(x, y); on = true; });
+      ctx.stroke(); ctx.setLineDash([]);
+      const ts = st.t_s; let last = -Infinity;
+      ctx.fillStyle = BALL_COLOR;
+      d.ball.forEach((p, i) => { if (!p || ts[i] - last < 0.5) return; last = ts[i]; ctx.beginPath(); ctx.arc(X(p[0]), Y(p[1]), 2.5, 0, 2 * Math.PI); ctx.fill(); });
+      ctx.restore();
+    }
     // Items underneath the path.
     S.items.forEach((it, k) => {
       if (!it.range || k === S.editing) return;
@@ -195,7 +211,13 @@
     // Start, end and goal.
     marker(ctx, X(st.x[0]), Y(st.y[0]), '#16a34a', 'S');
     marker(ctx, X(st.x[S.n - 1]), Y(st.y[S.n - 1]), '#334155', 'E');
-    if (d.goal) {
+    // A ball run's goal is only where the ball started: the ball's path
+    // and its `B` marker show it.
+    if (d.ball) {
+      const first = d.ball.find((p) => p), last = [...d.ball].reverse().find((p) => p);
+      if (first) marker(ctx, X(first[0]), Y(first[1]), BALL_COLOR, 'B');
+      if (last) { ctx.strokeStyle = BALL_COLOR; ctx.lineWidth = 2; ctx.beginPath(); ctx.arc(X(last[0]), Y(last[1]), 6, 0, 2 * Math.PI); ctx.stroke(); }
+    } else if (d.goal) {
       const gx = X(d.goal[0]), gy = Y(d.goal[1]), th = d.goal[2];
       ctx.strokeStyle = '#dc2626'; ctx.lineWidth = 2;
       ctx.beginPath(); ctx.arc(gx, gy, 9, 0, 2 * Math.PI); ctx.moveTo(gx - 5, gy - 5); ctx.lineTo(gx + 5, gy + 5); ctx.moveTo(gx + 5, gy - 5); ctx.lineTo(gx - 5, gy + 5);
@@ -265,6 +287,9 @@
       S.ghost.forEach((p, k) => { if (k) ctx.lineTo(X(p[0]), Y(p[1])); else ctx.moveTo(X(p[0]), Y(p[1])); });
       ctx.stroke(); ctx.setLineDash([]);
     }
+    // The ball at the playhead, as the robot saw it then.
+    const bp = S.data.ball && S.data.ball[S.playhead];
+    if (bp) { ctx.fillStyle = BALL_COLOR; ctx.beginPath(); ctx.arc(X(bp[0]), Y(bp[1]), 6, 0, 2 * Math.PI); ctx.fill(); }
     // The robot at the playhead.
     const i = S.playhead, x = X(st.x[i]), y = Y(st.y[i]), th = st.theta[i];
     ctx.fillStyle = '#f97316'; ctx.strokeStyle = '#7c2d12'; ctx.lineWidth = 1.5; ctx.beginPath();
@@ -743,6 +768,7 @@
     $('runinfo').textContent = `${d.input} · ${d.task} · episode ${d.episode} · log ${d.log_sha256.slice(0, 12)} · ${S.n} steps · ${d.policy.kind} policy · ${thr}${tks}`;
     $('takeover-key').hidden = !d.takeovers.length;
     $('trajectory-key').hidden = !d.trajectory;
+    $('ball-key').hidden = !d.ball;
     $('policy-note').textContent = d.policy.description;
     $('support-note').textContent = d.support.description;
     // The colour key of sub-policies (sources for DWL): one swatch each,
@@ -771,6 +797,7 @@
     ready: false,
     state: S,
     pointToClient(i) { const r = $('map').getBoundingClientRect(); const st = S.data.steps; return { x: r.left + X(st.x[i]), y: r.top + Y(st.y[i]) }; },
+    worldToClient(x, y) { const r = $('map').getBoundingClientRect(); return { x: r.left + X(x), y: r.top + Y(y) }; },
     pickDistance(cx, cy) { const r = $('map').getBoundingClientRect(); return nearest(cx - r.left, cy - r.top).d; },
     indexToTimelineClient(i) { const c = $('timeline'), r = c.getBoundingClientRect(); return { x: r.left + tlX(i, r.width), y: r.top + r.height / 2 }; },
     perfStart() { S.perf = { intervals: [], draws: [], last: 0 }; },

@@ -265,6 +265,20 @@ fn review_json(state: &ReviewState) -> Value {
             .map(|p| json!([num(p.x), num(p.y)]))
             .collect::<Vec<_>>()
     });
+    // Ball interception: the ball where the robot's sensor saw it at each
+    // step (odometry frame, from the step's observation), drawn beside the
+    // robot's path as thesis Fig. 3.4 draws both.
+    let ball = (r.task_name == lfd_task::BallInterception::NAME).then(|| {
+        // The trace's steps are the displayed ones, in order (`trace_of`).
+        r.steps
+            .iter()
+            .zip(&r.trace.steps)
+            .map(|(s, t)| {
+                lfd_task::ball::ball_from_observation(s.pose, &t.z)
+                    .map_or(Value::Null, |b| json!([num(b[0]), num(b[1])]))
+            })
+            .collect::<Vec<_>>()
+    });
     let doc = &state.doc;
     // Only the head of a regular file: a file replaced by a FIFO or a device
     // since it was opened must not hang or flood the page.
@@ -292,6 +306,7 @@ fn review_json(state: &ReviewState) -> Value {
         "dt_s": num(r.dt_s),
         "goal": goal,
         "trajectory": trajectory,
+        "ball": ball,
         "support": r.support,
         "policy": r.policy,
         "feedback": crate::kinds::offered(r.policy.kind),

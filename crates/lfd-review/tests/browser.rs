@@ -551,3 +551,101 @@ fn a_trajectory_run_is_drawn_over_its_target_path_in_chromium() {
     assert_eq!(inside, json!(true));
     b.screenshot(&art.join("07-trajectory.png"));
 }
+
+/// A ball-interception execution made in the simulated world: a `bc`
+/// policy of a few teacher demonstrations (their changes of speed), run
+/// from a start of its own; its log (the bundle attached) and the bundle.
+fn ball_run(dir: &Path) -> (PathBuf, PathBuf) {
+    use lfd_world::ball::{BallStart, BallTeacher};
+    use lfd_world::{EpisodeSpec, PositioningWorld};
+    let world = PositioningWorld::ball_interception().expect("world");
+    let mut d = lfd_policy::Dataset::new(6, 2).expect("dims");
+    let mut id = 0u64;
+    for k in 0..4u32 {
+        let start = BallStart::draw(31, u64::from(k)).expect("start");
+        let spec = EpisodeSpec::ball_demonstration(k, start, 1, "ball-teacher");
+        let demo = world
+            .run_demonstration(&spec, &mut BallTeacher::default())
+            .expect("demo");
+        let mut last = [0.0, 0.0];
+        for s in &demo.steps {
+            let change = [s.a[0] - last[0], s.a[1] - last[1]];
+            last = [s.a[0], s.a[1]];
+            d.push(
+                lfd_policy::PointMeta::new(id, lfd_policy::SourceKind::Demonstration, "sim"),
+                &s.z,
+                &change,
+            )
+            .expect("point");
+            id += 1;
+        }
+    }
+    let policy = lfd_testkit::bundles::bc_policy(&lfd_task::BallInterception::new(), d);
+    let file = lfd_testkit::bundles::bundle_file(&policy, lfd_world::ball::BALL_PROFILE_NAME);
+    let bundle = dir.join("ball.lfdb");
+    std::fs::write(&bundle, &file.bytes).expect("bundle");
+    // A start whose run lasts a while, so there is a path to critique.
+    let exec = (10..40u64)
+        .map(|i| {
+            let start = BallStart::draw(32, i).expect("start");
+            world
+                .run_execution(&EpisodeSpec::ball_execution(9, start, 3), &policy, &file)
+                .expect("execution")
+        })
+        .find(|r| r.steps.len() >= 45)
+        .expect("a run of 1.5 s among 30 starts");
+    let log = dir.join("ball-exec.mcap");
+    std::fs::write(&log, &exec.log.expect("log").bytes).expect("log");
+    (log, bundle)
+}
+
+#[test]
+fn a_ball_run_is_drawn_with_the_ball_and_offers_critiques_only_in_chromium() {
+    if !browser_available("a_ball_run_is_drawn_with_the_ball_and_offers_critiques_only_in_chromium")
+    {
+        return;
+    }
+    let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
+    let dir = scratch("ball");
+    let (input, bundle) = ball_run(&dir);
+    let (_server, b) = serve(input, Some(bundle), &dir.join("critique.toml"));
+    // The ball's path: one point per displayed step, where the sensor saw it.
+    let counts = b.js(
+        "const d = window.lfdReview.state.data; \
+         return [d.ball.length, d.steps.x.length, d.ball.filter(p => p).length];",
+        json!([]),
+    );
+    let counts: Vec<usize> = serde_json::from_value(counts).expect("counts");
+    assert_eq!(counts[0], counts[1]);
+    assert_eq!(counts[2], counts[1], "every step saw the ball");
+    assert_eq!(
+        b.js(
+            "return document.getElementById('ball-key').hidden;",
+            json!([])
+        ),
+        json!(false)
+    );
+    // A bc review offers critiques only: no operator, no credit.
+    let offered = b.js(
+        "return [...document.querySelectorAll('input[name=choice]')].map(e => e.dataset.feedback);",
+        json!([]),
+    );
+    let offered: Vec<String> = serde_json::from_value(offered).expect("choices");
+    assert!(!offered.is_empty(), "something is offered");
+    assert!(offered.iter().all(|f| f == "critique"), "{offered:?}");
+    assert!(
+        b.text("#policy-note").contains("Policy kind bc"),
+        "{}",
+        b.text("#policy-note")
+    );
+    // The ball's first point is on the canvas too.
+    let inside = b.js(
+        "const c = document.getElementById('map').getBoundingClientRect(); \
+         const p = window.lfdReview.state.data.ball[0]; \
+         const q = window.lfdReview.worldToClient(p[0], p[1]); \
+         return q.x > c.left && q.x < c.right && q.y > c.top && q.y < c.bottom;",
+        json!([]),
+    );
+    assert_eq!(inside, json!(true));
+    b.screenshot(&art.join("08-ball.png"));
+}

@@ -176,6 +176,22 @@ impl Prefix {
     }
 }
 
+/// Where a step's observation `z` puts the ball, in the frame of the robot's
+/// pose `pose` (`[x_m, y_m, theta_rad]`, the odometry frame for a logged
+/// step): the point at the observed distance `z[0]` and bearing `z[1]`. This
+/// is the ball as the robot's sensor saw it, which the review page draws
+/// beside the robot's path. `None` when `z` has fewer than two values or
+/// they are not finite.
+pub fn ball_from_observation(pose: [f64; 3], z: &[f64]) -> Option<[f64; 2]> {
+    let (&d, &bearing) = (z.first()?, z.get(1)?);
+    if !(d.is_finite() && bearing.is_finite()) {
+        return None;
+    }
+    let p = Isometry2::new(nalgebra::Vector2::new(pose[0], pose[1]), pose[2])
+        .transform_point(&Point2::new(d * bearing.cos(), d * bearing.sin()));
+    Some([p.x, p.y])
+}
+
 impl Task for BallInterception {
     fn name(&self) -> &'static str {
         Self::NAME

@@ -261,7 +261,8 @@ fn the_teacher_demonstrates_through_the_recorder_and_the_world_ends_it() {
 #[test]
 fn the_critic_critiques_flagged_segments_of_ball_runs() {
     use lfd_feedback::{AnnotationFile, Feedback, Segment};
-    use lfd_world::teachers::critic::{BallCritic, BallCriticConfig, ball_seen_from};
+    use lfd_task::ball::ball_from_observation;
+    use lfd_world::teachers::critic::{BallCritic, BallCriticConfig};
     use lfd_world::teachers::review::{ReviewView, VisibleOutcome, drawn_path};
     let w = PositioningWorld::ball_interception().expect("world");
     let critic = BallCritic::new(BallCriticConfig::default(), 9);
@@ -285,7 +286,7 @@ fn the_critic_critiques_flagged_segments_of_ball_runs() {
         let ball: Vec<[f64; 2]> = path
             .iter()
             .zip(&run.steps)
-            .map(|(p, s)| ball_seen_from(p, s.z[0], s.z[1]))
+            .map(|(p, s)| ball_from_observation([p.x_m, p.y_m, p.theta_rad], &s.z).expect("z"))
             .collect();
         let view = ReviewView {
             log_sha256: run.log.as_ref().expect("log").sha256.clone(),

@@ -717,29 +717,21 @@ fn ball_table(
     );
     // The starts every row intercepted (thesis 3.2.2.2: "only those runs in
     // which *all* policies were successful are compared").
-    let n = reports.iter().map(|r| r.episodes.len()).min().unwrap_or(0);
-    let same_starts = reports.iter().all(|r| r.test == t && r.episodes.len() == n);
-    let all_solved: Vec<usize> = if same_starts {
-        (0..n)
-            .filter(|&i| reports.iter().all(|r| r.episodes[i].success))
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let common = crate::eval::common_interception_times(&reports.iter().collect::<Vec<_>>());
+    let solved_by_all = common.as_ref().map_or(0, |c| c.starts_solved_by_all);
     let thesis_success = &input.thesis.success_percent;
     let thesis_time = &input.thesis.execution_time_s;
     let _ = writeln!(
         md,
         "| policy | practice rounds | demonstrations | critiques | points | success | 95 % interval | \
-         thesis success | time on the {} starts all intercepted (s), mean ± sd | thesis time (s) | \
-         time of all its interceptions (s) | closest approach (m) |",
-        all_solved.len()
+         thesis success | mean time on the {solved_by_all} starts all intercepted (s) | thesis time (s) | \
+         mean time of all its interceptions (s) | closest approach (m) |"
     );
     let _ = writeln!(
         md,
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
-    for (e, r) in finals.iter().zip(&reports) {
+    for (k, e) in finals.iter().enumerate() {
         let out = input
             .stages
             .iter()
@@ -753,16 +745,10 @@ fn ball_table(
         };
         let s = &e.summary;
         let (lo, hi) = wilson_percent(s.successes, s.episodes);
-        let times: Vec<f64> = all_solved
-            .iter()
-            .filter_map(|&i| r.episodes[i].execution_time_s)
-            .collect();
-        let time = if times.is_empty() {
-            "-".to_owned()
-        } else {
-            let (m, sd) = mean_sd(&times);
-            format!("{m:.2} ± {sd:.2}")
-        };
+        let time = common
+            .as_ref()
+            .and_then(|c| c.mean_execution_time_s.as_ref())
+            .map_or_else(|| "-".to_owned(), |t| format!("{:.2}", t[k]));
         let cell = |m: &std::collections::BTreeMap<String, f64>, unit: &str, digits: usize| {
             m.get(e.stage.as_str())
                 .map_or_else(String::new, |v| format!("{v:.digits$}{unit}"))

@@ -26,7 +26,7 @@ use lfd_feedback::default_operator_set;
 use lfd_log::Goal;
 use lfd_policy::{PolicyBundle, PolicyKind};
 use lfd_task::task_by_name;
-use lfd_world::teachers::critic::{BallCritic, BallCriticConfig, ball_seen_from};
+use lfd_world::teachers::critic::{BallCritic, BallCriticConfig};
 use lfd_world::{
     DemonstrationTeacherConfig, FeedbackTeacher, FeedbackTeacherConfig, GoalBounds, GoalSetKind,
     ReferencePolicy, ReviewPoint, ReviewView, TrajectoryAdvisor, TrajectoryAdvisorConfig,
@@ -1518,17 +1518,18 @@ pub fn ball_review_view(
     let mut path = Vec::with_capacity(d.points.len());
     let mut ball = Vec::with_capacity(d.points.len());
     for (p, z) in d.points {
-        let [dist, bearing, ..] = z[..] else {
-            return Err(Error::bad(
-                steps,
-                format!(
-                    "step {}: a ball observation has 6 values, not {}",
-                    p.step_index,
-                    z.len()
-                ),
-            ));
-        };
-        ball.push(ball_seen_from(&p, dist, bearing));
+        let b = lfd_task::ball::ball_from_observation([p.x_m, p.y_m, p.theta_rad], &z).ok_or_else(
+            || {
+                Error::bad(
+                    steps,
+                    format!(
+                        "step {}: no finite ball distance and bearing in z",
+                        p.step_index
+                    ),
+                )
+            },
+        )?;
+        ball.push(b);
         path.push(p);
     }
     let view = ReviewView {

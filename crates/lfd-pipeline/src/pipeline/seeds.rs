@@ -233,25 +233,12 @@ fn common_times(dir: &Path, finals: &[EvalEntry]) -> Result<BTreeMap<String, f64
         .iter()
         .map(|e| read_eval(&dir.join(&e.report)))
         .collect::<Result<Vec<_>, _>>()?;
-    let n = reports.iter().map(|r| r.episodes.len()).min().unwrap_or(0);
-    let common: Vec<usize> = (0..n)
-        .filter(|&i| reports.iter().all(|r| r.episodes[i].success))
-        .collect();
+    let means = crate::eval::common_interception_times(&reports.iter().collect::<Vec<_>>())
+        .and_then(|c| c.mean_execution_time_s);
     Ok(finals
         .iter()
-        .zip(&reports)
-        .map(|(e, r)| {
-            let t: Vec<f64> = common
-                .iter()
-                .filter_map(|&i| r.episodes[i].execution_time_s)
-                .collect();
-            let mean = if t.is_empty() {
-                f64::NAN
-            } else {
-                t.iter().sum::<f64>() / t.len() as f64
-            };
-            (e.stage.clone(), mean)
-        })
+        .enumerate()
+        .map(|(k, e)| (e.stage.clone(), means.as_ref().map_or(f64::NAN, |m| m[k])))
         .collect())
 }
 

@@ -17,9 +17,9 @@ pub fn success_percent(runs: &[TaskMetrics]) -> Option<f64> {
     Some(100.0 * solved as f64 / runs.len() as f64)
 }
 
-/// Table 3.2's execution times for `N` policies run from the same starts.
+/// Table 3.2's execution times for policies run from the same starts.
 #[derive(Debug, Clone, PartialEq)]
-pub struct CommonSuccessTimes<const N: usize> {
+pub struct CommonSuccessTimes {
     /// Starts every policy solved, each with a finite `execution_time_s`.
     pub starts_solved_by_all: usize,
     /// Starts every policy solved but where some execution carried no finite
@@ -27,35 +27,43 @@ pub struct CommonSuccessTimes<const N: usize> {
     pub starts_without_time: usize,
     /// Per policy, in the order given, the mean `execution_time_s` over the
     /// starts every policy solved; `None` when there is none.
-    pub mean_execution_time_s: Option<[f64; N]>,
+    pub mean_execution_time_s: Option<Vec<f64>>,
 }
 
-/// Mean execution time per policy over the starts that all `N` policies
-/// solved; `per_start[i][p]` is policy `p`'s execution from start `i`.
-pub fn mean_time_where_all_succeeded<const N: usize>(
-    per_start: &[[&TaskMetrics; N]],
-) -> CommonSuccessTimes<N> {
-    let mut sums = [0.0; N];
+/// Mean execution time per policy over the starts that all policies
+/// solved; `per_start[i][p]` is policy `p`'s execution from start `i`, and
+/// every start has the first start's number of policies (a start with
+/// another number is not compared).
+pub fn mean_time_where_all_succeeded<R: AsRef<[T]>, T: std::borrow::Borrow<TaskMetrics>>(
+    per_start: &[R],
+) -> CommonSuccessTimes {
+    let policies = per_start.first().map_or(0, |s| s.as_ref().len());
+    let mut sums = vec![0.0; policies];
     let mut solved = 0usize;
     let mut without_time = 0usize;
     for start in per_start {
-        if !start.iter().all(|m| m.success) {
+        let start = start.as_ref();
+        if start.len() != policies || !start.iter().all(|m| m.borrow().success) {
             continue;
         }
-        let times = start.map(|m| m.get("execution_time_s").filter(|t| t.is_finite()));
-        if times.iter().any(Option::is_none) {
+        let times: Option<Vec<f64>> = start
+            .iter()
+            .map(|m| m.borrow().get("execution_time_s").filter(|t| t.is_finite()))
+            .collect();
+        let Some(times) = times else {
             without_time += 1;
             continue;
-        }
+        };
         for (sum, time) in sums.iter_mut().zip(times) {
-            *sum += time.unwrap_or(0.0);
+            *sum += time;
         }
         solved += 1;
     }
     CommonSuccessTimes {
         starts_solved_by_all: solved,
         starts_without_time: without_time,
-        mean_execution_time_s: (solved > 0).then(|| sums.map(|s| s / solved as f64)),
+        mean_execution_time_s: (solved > 0)
+            .then(|| sums.into_iter().map(|s| s / solved as f64).collect()),
     }
 }
 
@@ -110,7 +118,7 @@ mod tests {
         let got = mean_time_where_all_succeeded(&per_start);
         assert_eq!(got.starts_solved_by_all, 1);
         assert_eq!(got.starts_without_time, 0);
-        assert_eq!(got.mean_execution_time_s, Some([2.0, 4.0, 3.0]));
+        assert_eq!(got.mean_execution_time_s, Some(vec![2.0, 4.0, 3.0]));
         // No common success: no mean.
         let none = mean_time_where_all_succeeded(&per_start[1..]);
         assert_eq!(none.mean_execution_time_s, None);
@@ -121,6 +129,6 @@ mod tests {
             mean_time_where_all_succeeded(&[[&a[0], &no_time], [&nan_time, &a[1]], [&a[0], &a[1]]]);
         assert_eq!(got.starts_solved_by_all, 1);
         assert_eq!(got.starts_without_time, 2);
-        assert_eq!(got.mean_execution_time_s, Some([2.0, 1.0]));
+        assert_eq!(got.mean_execution_time_s, Some(vec![2.0, 1.0]));
     }
 }

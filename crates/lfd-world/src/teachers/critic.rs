@@ -12,13 +12,14 @@
 //! answer. It never sees the policy, its dataset or the test starts.
 
 use lfd_feedback::{Annotation, Feedback};
+use lfd_task::ball::ball_from_observation;
 use lfd_task::ball::critic::{FlagReason, RunView, critique};
-use nalgebra::{Isometry2, Point2, Vector2};
+use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::teachers::feedback::{Draft, annotation_of};
-use crate::teachers::review::{ReviewPoint, ReviewView, VisibleOutcome, drawn_path};
+use crate::teachers::review::{ReviewView, VisibleOutcome, drawn_path};
 use crate::world::EpisodeResult;
 
 /// How the critic answers.
@@ -69,12 +70,6 @@ impl BallCritic {
         // What the page draws: the logged path, and the ball where the
         // robot's sensor saw it (the observation's distance and bearing).
         // Every step of a ball execution carries its observation.
-        if result.steps.iter().any(|s| s.z.len() < 2) {
-            return Err(Error::UnsupportedTask {
-                task: result.task.clone(),
-                reason: "the ball critic needs every step's observation",
-            });
-        }
         let review = ReviewView {
             log_sha256: log.sha256.clone(),
             episode_id: u64::from(result.episode_id),
@@ -93,14 +88,19 @@ impl BallCritic {
             .path
             .iter()
             .zip(&result.steps)
-            .map(|(p, s)| ball_seen_from(p, s.z[0], s.z[1]))
-            .collect();
+            .map(|(p, s)| ball_from_observation([p.x_m, p.y_m, p.theta_rad], &s.z))
+            .collect::<Option<_>>()
+            .ok_or_else(|| Error::UnsupportedTask {
+                task: result.task.clone(),
+                reason: "the ball critic needs every step's observation",
+            })?;
         self.review_drawn(&review, &ball)
     }
 
     /// Its answer to an execution as the review page draws it: `review`'s
     /// path and outcome, and `ball_m`, the ball where the robot's sensor saw
-    /// it at each drawn step (odometry frame, see [`ball_seen_from`]).
+    /// it at each drawn step (odometry frame, see
+    /// [`lfd_task::ball::ball_from_observation`]).
     pub fn review_drawn(
         &self,
         review: &ReviewView,
@@ -166,16 +166,4 @@ impl BallCritic {
             None,
         )))
     }
-}
-
-/// The ball where the robot's sensor saw it, in the odometry frame: the
-/// observation's distance `d_m` and bearing `bearing_rad` (its first two
-/// values) from the robot at the drawn point `p`.
-pub fn ball_seen_from(p: &ReviewPoint, d_m: f64, bearing_rad: f64) -> [f64; 2] {
-    let pose = Isometry2::new(Vector2::new(p.x_m, p.y_m), p.theta_rad);
-    let b = pose.transform_point(&Point2::new(
-        d_m * bearing_rad.cos(),
-        d_m * bearing_rad.sin(),
-    ));
-    [b.x, b.y]
 }
