@@ -334,3 +334,34 @@ fn the_critic_critiques_flagged_segments_of_ball_runs() {
     eprintln!("critic: answered {answered} of 20 teacher runs");
     assert!(answered > 0);
 }
+
+/// Why the study's success rates are low (a property of the set-up, not of
+/// any policy): with the thesis's decay of gamma = 0.99 per step and the
+/// project's 30 Hz step, a ball rolls 1 / (1 - gamma) = 100 steps of its
+/// initial speed, 3.3 s worth, so from the thesis's start distribution
+/// (position U(0, 5) m, velocity components U(-2.5, 0) m/s) few balls come
+/// to rest on the 5 m field; the rest roll off it, most within 2 s.
+/// Measured here on starts of a stream no study uses.
+#[test]
+fn few_balls_come_to_rest_on_the_field_at_the_30_hz_step() {
+    let n = 4000u64;
+    let stays = (0..n)
+        .filter(|&i| {
+            let mut b = BallStart::draw(0x0062_616c_6c00, i).expect("start").ball;
+            // 0.99^2000 < 2e-9: the ball has stopped.
+            for _ in 0..2000 {
+                if !b.in_bounds() {
+                    return false;
+                }
+                b = b.step();
+            }
+            b.in_bounds()
+        })
+        .count();
+    let percent = 100.0 * stays as f64 / n as f64;
+    eprintln!("balls at rest on the field: {percent:.1} % of {n} starts");
+    // The closed form: per axis the roll is R = 100 |v| / 30 ~ U(0, 8.33) m
+    // and the ball stays if x0 >= R, x0 ~ U(0, 5): P = E[x0] / 8.33 = 0.3;
+    // both axes, 0.09. (At a 100 Hz step it would be 0.56, at 10 Hz 0.01.)
+    assert!((6.0..12.0).contains(&percent), "{percent}");
+}

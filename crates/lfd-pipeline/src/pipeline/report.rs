@@ -1219,6 +1219,12 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
              goal is the path's end. The policy sees only odometry, which the plant's drift \
              does not disturb, so a policy's runs draw one odometry path; their true paths, \
              which precision scores, differ."
+        } else if ball {
+            " Ball interception: every run is drawn in its own start frame (the robot starts \
+             at the square, facing +x), and its \"goal\" circle is where the ball started in \
+             that frame (green: intercepted; the tick means nothing here). The ball then \
+             rolls towards -x and -y of the field, not of this frame; `lfd review` of a run \
+             draws the ball's path beside the robot's."
         } else {
             ""
         }
