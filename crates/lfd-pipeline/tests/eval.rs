@@ -125,6 +125,18 @@ fn a_positioning_evaluation_reports_no_trajectory_figures() {
 fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
     let dir = ScratchDir::new("eval-ball");
     for task in lfd_task::TASK_NAMES {
+        if task == lfd_task::RacetrackRanges::NAME {
+            // No world runs the simplified racetrack yet: refused, naming
+            // the bundle, the task and the tasks that have one.
+            let e = check_world_for(&dir.path("any.lfdb"), task)
+                .expect_err("no world")
+                .to_string();
+            assert!(
+                e.contains("any.lfdb") && e.contains(task) && e.contains("ball-interception"),
+                "{e}"
+            );
+            continue;
+        }
         check_world_for(&dir.path("any.lfdb"), task).expect("a world");
     }
     let task = BallInterception::new();

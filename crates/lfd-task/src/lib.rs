@@ -15,8 +15,9 @@
 //! current-action augmentation of thesis 4.2.3, trajectory following
 //! (thesis 5.2), and ball interception (thesis 3.2, [`BallInterception`],
 //! with its world's kinematics in [`ball::kinematics`]), whose inputs travel
-//! in [`RobotState::sensors`] and [`RobotState::previous`]. The racetracks
-//! fit the same interface.
+//! in [`RobotState::sensors`] and [`RobotState::previous`], and the
+//! simplified racetrack with range-finders (thesis 7.2,
+//! [`RacetrackRanges`]), whose track is its context's.
 //!
 //! This crate does no I/O, reads no clock, starts no thread and never panics
 //! on input: a non-finite state or a missing goal is an [`Error`].
@@ -27,6 +28,7 @@ mod angle;
 pub mod ball;
 mod path;
 mod positioning;
+pub mod racetrack;
 mod spec;
 mod state;
 mod trajectory;
@@ -37,6 +39,7 @@ pub use path::Trajectory;
 pub use positioning::{
     POSITIONING_HEADING_TOLERANCE_RAD, POSITIONING_POSITION_TOLERANCE_M, Positioning,
 };
+pub use racetrack::RacetrackRanges;
 pub use spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationDim, ObservationSpec};
 pub use state::{Metric, RobotState, Sensors, TaskContext, TaskMetrics, TraceStep};
 pub use trajectory::{TRAJECTORY_END_TOLERANCE_M, TrajectoryFollowing};
@@ -157,11 +160,12 @@ pub trait Task: std::fmt::Debug + Send + Sync {
 }
 
 /// Names accepted by [`task_by_name`].
-pub const TASK_NAMES: [&str; 4] = [
+pub const TASK_NAMES: [&str; 5] = [
     Positioning::NAME,
     Positioning::NAME_WITH_ACTION,
     TrajectoryFollowing::NAME,
     BallInterception::NAME,
+    RacetrackRanges::NAME,
 ];
 
 /// The task with this name, at the version this build implements.
@@ -171,6 +175,7 @@ pub fn task_by_name(name: &str) -> Result<Box<dyn Task>, Error> {
         Positioning::NAME_WITH_ACTION => Ok(Box::new(Positioning::with_current_action())),
         TrajectoryFollowing::NAME => Ok(Box::new(TrajectoryFollowing::new())),
         BallInterception::NAME => Ok(Box::new(BallInterception::new())),
+        RacetrackRanges::NAME => Ok(Box::new(RacetrackRanges::new())),
         _ => Err(Error::UnknownTask {
             name: name.to_owned(),
             known: TASK_NAMES.join(", "),

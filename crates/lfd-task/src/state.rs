@@ -88,6 +88,10 @@ pub struct Sensors {
     /// Range-finder readings, m, in the order the task documents
     /// (simplified racetrack: left, centre, right).
     pub ranges_m: Vec<f64>,
+    /// Simplified racetrack: whether the centre range-finder sees the right
+    /// border (`Some(true)`), the left one (`Some(false)`) or none within
+    /// its reach (`None`).
+    pub centre_sees_right_border: Option<bool>,
 }
 
 /// What the task is about in this episode: goal, reference path, track.
@@ -109,6 +113,9 @@ pub struct TaskContext {
     /// through this (the robot's start pose on the field). `None`: the
     /// states are in the world frame.
     pub world_from_odometry: Option<Isometry2<f64>>,
+    /// The track driven (racetracks), shared: a context is cloned per
+    /// episode, the track's points are not.
+    pub track: Option<std::sync::Arc<lfd_track::Track>>,
 }
 
 impl TaskContext {
@@ -134,6 +141,14 @@ impl TaskContext {
     pub fn trajectory(trajectory: Trajectory) -> Self {
         Self {
             trajectory: Some(trajectory),
+            ..Self::default()
+        }
+    }
+
+    /// The track of a racetrack episode.
+    pub fn track(track: std::sync::Arc<lfd_track::Track>) -> Self {
+        Self {
+            track: Some(track),
             ..Self::default()
         }
     }

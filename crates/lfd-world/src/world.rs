@@ -801,6 +801,19 @@ impl PositioningWorld {
             what: "choosing the world's task",
             source,
         })?;
+        // The tasks this world has the sensors and context for.
+        const RUNS: [&str; 4] = [
+            lfd_task::Positioning::NAME,
+            lfd_task::Positioning::NAME_WITH_ACTION,
+            lfd_task::TrajectoryFollowing::NAME,
+            lfd_task::BallInterception::NAME,
+        ];
+        if !RUNS.contains(&task.name()) {
+            return Err(Error::UnsupportedTask {
+                task: config.task.clone(),
+                reason: "no simulated world has this task's sensors yet",
+            });
+        }
         let spec = task.command_spec();
         if spec.len() != 2 || spec.index_of("v") != Some(0) || spec.index_of("omega") != Some(1) {
             return Err(Error::UnsupportedTask {

@@ -1,0 +1,419 @@
+//! Driving the simplified racetrack with three range-finders (thesis 7.2,
+//! lines 1784-1820; ALGORITHMS 10.5): the task of the Demonstration Weight
+//! Learning study. The set-up choices are in ARCHITECTURE.md ("The
+//! racetrack studies: set-up").
+//!
+//! The robot is the thesis's point robot on a track whose borders are moved
+//! in by its radius ([`TRACK_INSET_M`], line 1426). Its range-finders look
+//! forward, left and right; their readings arrive in
+//! [`Sensors::ranges_m`](crate::Sensors::ranges_m) (left, centre, right) with
+//! the side of the border the centre one sees in
+//! [`Sensors::centre_sees_right_border`](crate::Sensors::centre_sees_right_border).
+//! The track itself is the task context's ([`TaskContext::track`]): the
+//! metrics and the finish line need it, the observation does not.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry2, Point2};
+
+use crate::spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationSpec};
+use crate::state::{RobotState, TaskContext, TaskMetrics, TraceStep};
+use crate::{Error, Task, check_finite};
+
+/// How far each border is moved towards the centreline: the thesis's robot
+/// radius, m (line 1426; [`lfd_track::THESIS_ROBOT_RADIUS_M`]).
+pub const TRACK_INSET_M: f64 = lfd_track::THESIS_ROBOT_RADIUS_M;
+/// The range-finders' reach, m (a project choice: chapter 6's camera
+/// range); a finder that sees no border within it reads this.
+pub const RANGE_MAX_M: f64 = 5.0;
+/// The range-finders' directions from the heading, rad: left, centre,
+/// right (line 1790).
+pub const RANGE_DIRECTIONS_RAD: [f64; 3] = [
+    std::f64::consts::FRAC_PI_2,
+    0.0,
+    -std::f64::consts::FRAC_PI_2,
+];
+/// The right range is floored at this in the ratio `left / right`, m, so a
+/// robot touching the right border still has a finite observation.
+pub const RATIO_FLOOR_M: f64 = 1e-3;
+/// Lowest target speed, m/s.
+pub const V_MIN_MPS: f64 = 0.0;
+/// Highest target speed, m/s (project choice: chapter 6's, line 1424).
+pub const V_MAX_MPS: f64 = 3.0;
+/// Largest change of speed in one 30 Hz step, m/s (line 1792).
+pub const DV_MAX_PER_STEP_MPS: f64 = 0.6;
+/// Largest heading change in one 30 Hz step, rad (line 1792).
+pub const DTHETA_MAX_PER_STEP_RAD: f64 = 0.52;
+/// A run has finished once its progress is within this of the track's
+/// length, m.
+pub const FINISH_TOLERANCE_M: f64 = 0.01;
+
+/// The simplified racetrack task (module documentation).
+///
+/// Observation (5-D, thesis line 1794), in order: the left, centre and
+/// right ranges (m); the ratio of the left range to the right one (the
+/// right floored at [`RATIO_FLOOR_M`]); and which border the centre
+/// range-finder sees, 0 the left, 1 the right, 0.5 neither within
+/// [`RANGE_MAX_M`].
+///
+/// Action (2-D, line 1794): the target translational speed `v` (m/s) and
+/// the heading change of one control step `dtheta` (rad); the robot is
+/// commanded `v` and `omega = dtheta / dt`. Bounds per 30 Hz step (line
+/// 1792): `|dv| <= 0.6 m/s`, `|dtheta| <= 0.52 rad`; the thesis bounds how
+/// much the heading changes in a step, not how fast that change changes, so
+/// `dtheta`'s `max_accel` is its full range per step.
+///
+/// Success (line 1788): the run reached the finish line on the track. The
+/// metrics (line 1817) are the percent of the track completed and the mean
+/// executed speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RacetrackRanges;
+
+impl RacetrackRanges {
+    /// Task name.
+    pub const NAME: &'static str = "racetrack-ranges";
+    /// Version of the observation function and action spec.
+    pub const VERSION: u32 = 1;
+
+    /// The task.
+    pub fn new() -> Self {
+        Self
+    }
+
+    /// The largest turn rate a heading change per step asks for, rad/s.
+    pub fn omega_max_radps() -> f64 {
+        DTHETA_MAX_PER_STEP_RAD / CONTROL_PERIOD_S
+    }
+
+    /// Where a state lies on the track: progress along the centreline (m)
+    /// and whether it is within the inset borders. The states are in the
+    /// context's odometry frame when it has one (a runtime's view).
+    pub fn on_track(state_world: Point2<f64>, track: &lfd_track::Track) -> Option<(f64, bool)> {
+        let q = track.project([state_world.x, state_world.y])?;
+        let inside = q.lateral_m.abs() <= track.width_m() / 2.0 - TRACK_INSET_M;
+        Some((q.progress_m, inside))
+    }
+
+    fn track(context: &TaskContext) -> Result<&Arc<lfd_track::Track>, Error> {
+        context.track.as_ref().ok_or(Error::MissingContext {
+            task: Self::NAME,
+            field: "track",
+        })
+    }
+
+    fn in_track_frame(context: &TaskContext, pose: &Isometry2<f64>) -> Result<Point2<f64>, Error> {
+        let frame = context
+            .world_from_odometry
+            .unwrap_or_else(Isometry2::identity);
+        let p = frame.transform_point(&Point2::from(pose.translation.vector));
+        check_finite(Self::NAME, "world_from_robot.x", p.x)?;
+        check_finite(Self::NAME, "world_from_robot.y", p.y)?;
+        Ok(p)
+    }
+}
+
+impl Task for RacetrackRanges {
+    fn name(&self) -> &'static str {
+        Self::NAME
+    }
+
+    fn version(&self) -> u32 {
+        Self::VERSION
+    }
+
+    fn observation_spec(&self) -> ObservationSpec {
+        ObservationSpec::from_pairs(&[
+            ("range_left", "m"),
+            ("range_centre", "m"),
+            ("range_right", "m"),
+            ("range_ratio_left_right", "1"),
+            ("centre_sees_right_border", "1"),
+        ])
+    }
+
+    fn obs_dim(&self) -> usize {
+        5
+    }
+
+    fn action_spec(&self) -> ActionSpec {
+        ActionSpec {
+            dims: vec![
+                ActionDim {
+                    name: "v".into(),
+                    unit: "m/s".into(),
+                    min: V_MIN_MPS,
+                    max: V_MAX_MPS,
+                    standard_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S / 2.0,
+                    max_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S,
+                },
+                ActionDim {
+                    name: "dtheta".into(),
+                    unit: "rad".into(),
+                    min: -DTHETA_MAX_PER_STEP_RAD,
+                    max: DTHETA_MAX_PER_STEP_RAD,
+                    standard_accel: DTHETA_MAX_PER_STEP_RAD / CONTROL_PERIOD_S,
+                    max_accel: 2.0 * DTHETA_MAX_PER_STEP_RAD / CONTROL_PERIOD_S,
+                },
+            ],
+            control_period_s: CONTROL_PERIOD_S,
+        }
+    }
+
+    /// The commanded speeds: `v in [0, 3] m/s` changing by at most 0.6 m/s
+    /// a step, `omega` up to 0.52 rad per step (15.6 rad/s), free to change
+    /// from one limit to the other in a step.
+    fn command_spec(&self) -> ActionSpec {
+        let omega = Self::omega_max_radps();
+        ActionSpec {
+            dims: vec![
+                ActionDim {
+                    name: "v".into(),
+                    unit: "m/s".into(),
+                    min: V_MIN_MPS,
+                    max: V_MAX_MPS,
+                    standard_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S / 2.0,
+                    max_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S,
+                },
+                ActionDim {
+                    name: "omega".into(),
+                    unit: "rad/s".into(),
+                    min: -omega,
+                    max: omega,
+                    standard_accel: omega / CONTROL_PERIOD_S,
+                    max_accel: 2.0 * omega / CONTROL_PERIOD_S,
+                },
+            ],
+            control_period_s: CONTROL_PERIOD_S,
+        }
+    }
+
+    /// `v` as it is, the heading change spread over the step.
+    fn commanded_speeds(&self, action: &[f64], _commanded: (f64, f64)) -> Option<(f64, f64)> {
+        match action {
+            [v, dtheta] => Some((*v, dtheta / CONTROL_PERIOD_S)),
+            _ => None,
+        }
+    }
+
+    /// A recorded command's action: its speed, and its turn rate times the
+    /// step.
+    fn action_from_commands(&self, command: [f64; 2], _previous: [f64; 2]) -> Option<[f64; 2]> {
+        Some([command[0], command[1] * CONTROL_PERIOD_S])
+    }
+
+    fn observation(&self, state: &RobotState, _context: &TaskContext) -> Result<Vec<f64>, Error> {
+        let [left, centre, right] = <[f64; 3]>::try_from(state.sensors.ranges_m.as_slice())
+            .map_err(|_| Error::MissingContext {
+                task: Self::NAME,
+                field: "sensors.ranges_m (left, centre, right)",
+            })?;
+        let left = check_finite(Self::NAME, "sensors.ranges_m[0]", left)?;
+        let centre = check_finite(Self::NAME, "sensors.ranges_m[1]", centre)?;
+        let right = check_finite(Self::NAME, "sensors.ranges_m[2]", right)?;
+        let flag = match state.sensors.centre_sees_right_border {
+            Some(true) => 1.0,
+            Some(false) => 0.0,
+            None => 0.5,
+        };
+        Ok(vec![
+            left,
+            centre,
+            right,
+            left / right.max(RATIO_FLOOR_M),
+            flag,
+        ])
+    }
+
+    /// On the track and at its finish line.
+    fn is_success(&self, state: &RobotState, context: &TaskContext) -> Result<bool, Error> {
+        let track = Self::track(context)?;
+        let p = Self::in_track_frame(context, &state.world_from_robot)?;
+        Ok(
+            Self::on_track(p, track).is_some_and(|(progress_m, inside)| {
+                inside && progress_m >= track.length_m() - FINISH_TOLERANCE_M
+            }),
+        )
+    }
+
+    /// Metrics of an execution, read up to its first step off the track or
+    /// at the finish line. In order: `completion_percent` (the furthest
+    /// progress on the track over its length), `mean_speed_mps` (mean of
+    /// the measured translational speed over the steps read), and
+    /// `execution_time_s` (first to last step read), `left_track` (1 if the
+    /// run ended off the track). Success is reaching the finish line.
+    fn metrics(&self, trace: &[TraceStep], context: &TaskContext) -> Result<TaskMetrics, Error> {
+        let track = Self::track(context)?;
+        let first = trace
+            .first()
+            .ok_or(Error::EmptyTrace { task: Self::NAME })?;
+        let start_s = check_finite(Self::NAME, "trace.time_s", first.time_s)?;
+        let length_m = track.length_m();
+        let mut furthest_m: f64 = 0.0;
+        let mut speed_sum = 0.0;
+        let mut read = 0usize;
+        let mut end_s = start_s;
+        let mut left_track = false;
+        let mut finished = false;
+        for step in trace {
+            let t = check_finite(Self::NAME, "trace.time_s", step.time_s)?;
+            let v = check_finite(Self::NAME, "trace.v_mps", step.v_mps)?;
+            let p = Self::in_track_frame(context, &step.world_from_robot)?;
+            let Some((progress_m, inside)) = Self::on_track(p, track) else {
+                continue;
+            };
+            read += 1;
+            speed_sum += v;
+            end_s = t;
+            if !inside {
+                left_track = true;
+                break;
+            }
+            furthest_m = furthest_m.max(progress_m);
+            if progress_m >= length_m - FINISH_TOLERANCE_M {
+                finished = true;
+                break;
+            }
+        }
+        let mut m = TaskMetrics {
+            success: finished,
+            metrics: Vec::with_capacity(4),
+        };
+        let completion = if length_m > 0.0 {
+            100.0 * (furthest_m / length_m).min(1.0)
+        } else {
+            0.0
+        };
+        m.push("completion_percent", completion);
+        m.push(
+            "mean_speed_mps",
+            if read == 0 {
+                0.0
+            } else {
+                speed_sum / read as f64
+            },
+        );
+        m.push("execution_time_s", end_s - start_s);
+        m.push("left_track", f64::from(u8::from(left_track)));
+        Ok(m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    /// A straight open track 10 m long along +x, 1.5 m wide.
+    fn straight() -> Arc<lfd_track::Track> {
+        Arc::new(
+            lfd_track::Track::new(
+                "t",
+                "straight",
+                "",
+                false,
+                1.5,
+                vec![[0.0, 0.0], [10.0, 0.0]],
+            )
+            .expect("track"),
+        )
+    }
+
+    fn state(x: f64, y: f64, ranges: [f64; 3], right: Option<bool>) -> RobotState {
+        let mut s = RobotState::from_pose(x, y, 0.0, 0.5, 0.0);
+        s.sensors.ranges_m = ranges.to_vec();
+        s.sensors.centre_sees_right_border = right;
+        s
+    }
+
+    #[test]
+    fn the_observation_is_the_ranges_their_ratio_and_the_centre_flag() {
+        let t = RacetrackRanges::new();
+        let c = TaskContext::none();
+        let z = t
+            .observation(&state(0.0, 0.0, [0.3, 5.0, 0.6], None), &c)
+            .expect("z");
+        assert_eq!(z, vec![0.3, 5.0, 0.6, 0.5, 0.5]);
+        let z = t
+            .observation(&state(0.0, 0.0, [0.2, 1.0, 0.0], Some(true)), &c)
+            .expect("z");
+        assert_eq!(z[3], 0.2 / RATIO_FLOOR_M);
+        assert_eq!(z[4], 1.0);
+        assert_eq!(z.len(), t.obs_dim());
+        assert_eq!(t.observation_spec().dims.len(), t.obs_dim());
+        // Missing or non-finite ranges are errors, not guesses.
+        let mut s = state(0.0, 0.0, [0.2, 1.0, 0.4], Some(false));
+        s.sensors.ranges_m.pop();
+        assert!(t.observation(&s, &c).is_err());
+        let s = state(0.0, 0.0, [0.2, f64::NAN, 0.4], Some(false));
+        assert!(t.observation(&s, &c).is_err());
+    }
+
+    #[test]
+    fn actions_are_a_speed_and_a_heading_change_per_step() {
+        let t = RacetrackRanges::new();
+        let (v, omega) = t
+            .commanded_speeds(&[1.0, 0.52], (0.0, 0.0))
+            .expect("speeds");
+        assert_eq!(v, 1.0);
+        assert!((omega - 15.6).abs() < 1e-9, "{omega}");
+        let a = t
+            .action_from_commands([v, omega], [0.0, 0.0])
+            .expect("action");
+        assert!((a[0] - 1.0).abs() < 1e-12 && (a[1] - 0.52).abs() < 1e-12);
+        let spec = t.command_spec();
+        assert_eq!(spec.index_of("v"), Some(0));
+        assert_eq!(spec.index_of("omega"), Some(1));
+        // 0.6 m/s per 30 Hz step.
+        assert!((spec.dims[0].max_accel * CONTROL_PERIOD_S - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn metrics_read_the_track_up_to_the_finish_or_the_first_step_off_it() {
+        let t = RacetrackRanges::new();
+        let c = TaskContext::track(straight());
+        let step = |time_s: f64, x: f64, y: f64| TraceStep {
+            time_s,
+            world_from_robot: Isometry2::new(Vector2::new(x, y), 0.0),
+            v_mps: 1.0,
+            omega_radps: 0.0,
+        };
+        // Finishes: 100 %.
+        let run: Vec<TraceStep> = (0..=20)
+            .map(|k| step(f64::from(k) * 0.5, f64::from(k) * 0.5, 0.0))
+            .collect();
+        let m = t.metrics(&run, &c).expect("metrics");
+        assert!(m.success);
+        assert_eq!(m.get("completion_percent"), Some(100.0));
+        assert_eq!(m.get("execution_time_s"), Some(10.0));
+        assert_eq!(m.get("left_track"), Some(0.0));
+        // Leaves the inset track (0.45 m from the centreline) at x = 4 m:
+        // 40 % completed; what follows does not count.
+        let run = vec![
+            step(0.0, 0.0, 0.0),
+            step(1.0, 4.0, 0.4),
+            step(2.0, 5.0, 0.5),
+            step(3.0, 9.0, 0.0),
+        ];
+        let m = t.metrics(&run, &c).expect("metrics");
+        assert!(!m.success);
+        assert_eq!(m.get("completion_percent"), Some(40.0));
+        assert_eq!(m.get("left_track"), Some(1.0));
+        assert_eq!(m.get("execution_time_s"), Some(2.0));
+        // In an odometry frame: the same run started at x = 2 m.
+        let c2 = TaskContext::track(straight()).with_odometry_origin(2.0, 0.0, 0.0);
+        let run = vec![step(0.0, 0.0, 0.0), step(1.0, 2.0, 0.0)];
+        let m = t.metrics(&run, &c2).expect("metrics");
+        assert_eq!(m.get("completion_percent"), Some(40.0));
+        // The finish line, on the track, is success.
+        assert!(
+            t.is_success(&RobotState::from_pose(10.0, 0.2, 0.0, 0.0, 0.0), &c)
+                .expect("checks")
+        );
+        assert!(
+            !t.is_success(&RobotState::from_pose(9.0, 0.0, 0.0, 0.0, 0.0), &c)
+                .expect("checks")
+        );
+        // Without a track there is nothing to score against.
+        assert!(t.metrics(&run, &TaskContext::none()).is_err());
+    }
+}
