@@ -1,5 +1,6 @@
 //! Sensor readings beyond the RMP's own, as CAN frames on the robot's bus:
-//! the ball sensor of the ball-interception task (thesis 3.2).
+//! the ball sensor of the ball-interception task (thesis 3.2) and the
+//! range-finders of the simplified racetrack (thesis 7.2).
 //!
 //! A sensor node (a camera tracking the ball on a robot, the ball world in
 //! simulation) sends the ball's position in the robot frame on a private
@@ -12,12 +13,74 @@
 //! |----|--------|-----------|-----------|-----------|--------|
 //! | [`BALL_SENSOR_ID`] 0x7B0 | sensor | `LFD` | x, mm, i16 big-endian | y, mm, i16 big-endian | 1 seen, 0 not seen |
 //!
+//! | id | sender | byte 0 | bytes 1-2 | bytes 3-4 | bytes 5-6 | byte 7 |
+//! |----|--------|--------|-----------|-----------|-----------|--------|
+//! | [`RANGE_SENSOR_ID`] 0x7B1 | sensor | `R` | left range, mm, u16 big-endian | centre | right | the centre's border: 0 left, 1 right, 2 none |
+//!
 //! `x` is forward and `y` to the left of the robot, as the robot frame of
 //! `lfd-task`; big-endian as the RMP's own payloads. One millimetre
 //! resolution, +-32.767 m range: the ball world is 5 m square. A reading
 //! outside that range is refused by [`ball_frame`], never wrapped.
 
 use crate::CanFrame;
+
+/// The range-finders' reading (sensor to runtime).
+pub const RANGE_SENSOR_ID: u16 = 0x7B1;
+
+const RANGE_TAG: u8 = b'R';
+
+/// What a range-finder frame says: three ranges (left, centre, right; m,
+/// millimetre resolution, 0 to 65.535 m) and which border the centre one
+/// sees (`Some(true)` the right, `Some(false)` the left, `None` neither).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeReading {
+    /// Left, centre and right range, m.
+    pub ranges_m: [f64; 3],
+    /// Whether the centre range-finder sees the right border.
+    pub centre_sees_right_border: Option<bool>,
+}
+
+/// The frame of a range reading; `None` when a range is not finite,
+/// negative or beyond the frame's 65.535 m.
+pub fn range_frame(reading: RangeReading) -> Option<CanFrame> {
+    let mut data = [0u8; 8];
+    data[0] = RANGE_TAG;
+    for (k, r) in reading.ranges_m.iter().enumerate() {
+        let mm = (r * 1000.0).round();
+        if !(mm.is_finite() && (0.0..=f64::from(u16::MAX)).contains(&mm)) {
+            return None;
+        }
+        let [a, b] = (mm as u16).to_be_bytes();
+        data[1 + 2 * k] = a;
+        data[2 + 2 * k] = b;
+    }
+    data[7] = match reading.centre_sees_right_border {
+        Some(false) => 0,
+        Some(true) => 1,
+        None => 2,
+    };
+    Some(CanFrame::with_data(RANGE_SENSOR_ID, data))
+}
+
+/// The reading a frame carries; `None` when it is not a range-finder frame
+/// (another id, fewer than 8 bytes, no `R`, a side other than 0, 1 or 2).
+pub fn decode_ranges(frame: &CanFrame) -> Option<RangeReading> {
+    if frame.id != RANGE_SENSOR_ID || frame.len < 8 || frame.data[0] != RANGE_TAG {
+        return None;
+    }
+    let d = &frame.data;
+    let m = |k: usize| f64::from(u16::from_be_bytes([d[1 + 2 * k], d[2 + 2 * k]])) / 1000.0;
+    let side = match d[7] {
+        0 => Some(false),
+        1 => Some(true),
+        2 => None,
+        _ => return None,
+    };
+    Some(RangeReading {
+        ranges_m: [m(0), m(1), m(2)],
+        centre_sees_right_border: side,
+    })
+}
 
 /// The ball sensor's reading (sensor to runtime).
 pub const BALL_SENSOR_ID: u16 = 0x7B0;
@@ -101,6 +164,48 @@ mod tests {
         let mut flag = good;
         flag.data[7] = 2;
         assert_eq!(decode_ball(&flag), None);
+    }
+
+    #[test]
+    fn range_frames_known_and_refused() {
+        let r = RangeReading {
+            ranges_m: [0.45, 5.0, 1.2344],
+            centre_sees_right_border: Some(true),
+        };
+        let f = range_frame(r).expect("in range");
+        assert_eq!(f.id, 0x7B1);
+        // 450 mm = 0x01C2, 5000 = 0x1388, 1234 = 0x04D2.
+        assert_eq!(f.data, [b'R', 0x01, 0xC2, 0x13, 0x88, 0x04, 0xD2, 1]);
+        let back = decode_ranges(&f).expect("decodes");
+        assert_eq!(back.ranges_m, [0.45, 5.0, 1.234]);
+        assert_eq!(back.centre_sees_right_border, Some(true));
+        let none = RangeReading {
+            centre_sees_right_border: None,
+            ..r
+        };
+        assert_eq!(
+            decode_ranges(&range_frame(none).expect("frame")).map(|x| x.centre_sees_right_border),
+            Some(None)
+        );
+        for bad in [-0.1, 70.0, f64::NAN] {
+            assert_eq!(
+                range_frame(RangeReading {
+                    ranges_m: [bad, 1.0, 1.0],
+                    ..r
+                }),
+                None
+            );
+        }
+        let mut side = f;
+        side.data[7] = 3;
+        assert_eq!(decode_ranges(&side), None);
+        let mut tag = f;
+        tag.data[0] = b'L';
+        assert_eq!(decode_ranges(&tag), None);
+        // A ball frame is not a range frame, nor the other way round.
+        let ball = ball_frame(BallReading::Seen([0.1, 0.2])).expect("frame");
+        assert_eq!(decode_ranges(&ball), None);
+        assert_eq!(decode_ball(&f), None);
     }
 
     proptest::proptest! {
