@@ -1,7 +1,7 @@
 //! The control core: status frames and ticks in, commands and records out.
 
 use lfd_policy::{PolicySummary, Prediction, SupportClass};
-use lfd_rmp::sensor::{BallReading, decode_ball};
+use lfd_rmp::sensor::{BallReading, RangeReading, decode_ball, decode_ranges};
 use lfd_rmp::{
     CanFrame, CycleAssembler, CycleStats, MotionCounts, Odometry, Pose2, RmpMessage, RobotProfile,
     StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
@@ -356,7 +356,10 @@ impl ControlSetup {
         // context is enough.
         let mut probe = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
         probe.see_ball_from_robot([1.0, 0.0]);
+        probe.see_ranges([1.0; 3], None);
+        // The end test (the core asks it every step) needs its context too.
         task.observation(&probe, &context)
+            .and_then(|_| task.is_success(&probe, &context))
             .map_err(|source| Error::Context {
                 task: task.name().to_owned(),
                 source,
@@ -419,6 +422,7 @@ impl ControlSetup {
             teacher_seen: false,
             ended_noticed: false,
             ball_robot: None,
+            ranges: None,
             previous_state: None,
         }
     }
@@ -522,6 +526,9 @@ struct Latest {
     /// frame, m): a step sees the ball of its status cycle, as the
     /// recorder and the dataset converter do.
     ball_robot: Option<[f64; 2]>,
+    /// The range-finders' reading heard before this cycle closed, the
+    /// same way.
+    ranges: Option<RangeReading>,
 }
 
 /// A teacher's takeover in progress.
@@ -637,6 +644,9 @@ pub struct ControlCore<P> {
     /// it said it does not see the ball ([`lfd_rmp::sensor`]); the next
     /// status cycle to close takes it.
     ball_robot: Option<Option<[f64; 2]>>,
+    /// The range-finders' latest reading ([`lfd_rmp::sensor`]); the next
+    /// status cycle to close takes it.
+    ranges: Option<RangeReading>,
     /// The state of the last step that predicted, for tasks that observe
     /// changes since the previous step; cleared by a hold, so the first step
     /// after one observes no change, as the first step of an episode.
@@ -731,6 +741,10 @@ impl<P: Predictor> ControlCore<P> {
                 BallReading::Seen(p) => Some(p),
                 BallReading::NotSeen => None,
             });
+            return out;
+        }
+        if let Some(reading) = decode_ranges(frame) {
+            self.ranges = Some(reading);
             return out;
         }
         if frame.id == id::COMMAND && self.teacher_drives() {
@@ -928,6 +942,7 @@ impl<P: Predictor> ControlCore<P> {
             v_mps: 0.5 * (w.left_wheel_mps + w.right_wheel_mps),
             omega_radps: w.yaw_rate_radps,
             ball_robot: self.ball_robot.flatten(),
+            ranges: self.ranges,
         });
         if gap >= self.setup.config.dropped_cycles_burst {
             let was_holding = self.hold.is_some();
@@ -1271,7 +1286,8 @@ impl<P: Predictor> ControlCore<P> {
     }
 }
 
-/// The state of the latest cycle, with its ball in the odometry frame.
+/// The state of the latest cycle, with its ball in the odometry frame and
+/// its ranges.
 fn robot_state(l: &Latest) -> RobotState {
     let mut state = RobotState::from_pose(
         l.pose.x_m,
@@ -1282,6 +1298,9 @@ fn robot_state(l: &Latest) -> RobotState {
     );
     if let Some(ball) = l.ball_robot {
         state.see_ball_from_robot(ball);
+    }
+    if let Some(r) = l.ranges {
+        state.see_ranges(r.ranges_m, r.centre_sees_right_border);
     }
     state
 }

@@ -64,6 +64,15 @@ impl RobotState {
         self.sensors.ball_world = Some(self.world_from_robot.transform_point(&Point2::new(x, y)));
     }
 
+    /// Records a range-finder reading (left, centre, right, m, and the side
+    /// of the border the centre one sees) as [`Sensors::ranges_m`] and
+    /// [`Sensors::centre_sees_right_border`]: what the control core, a
+    /// world's recorder and the dataset converter do with one.
+    pub fn see_ranges(&mut self, ranges_m: [f64; 3], centre_sees_right_border: Option<bool>) {
+        self.sensors.ranges_m = ranges_m.to_vec();
+        self.sensors.centre_sees_right_border = centre_sees_right_border;
+    }
+
     /// Position in the world frame, m.
     pub fn position_world(&self) -> Point2<f64> {
         Point2::from(self.world_from_robot.translation.vector)
