@@ -12,9 +12,11 @@
 //! a review page and an evaluation ask: its length, its two borders, where
 //! along it and how far off its centreline a point is
 //! ([`Track::project`]), and whether a robot of a given radius there is
-//! still on it.
+//! still on it. [`sensors`] adds what a simulated robot there senses: the
+//! range along a ray to the nearest border, and the border points a
+//! forward camera sees.
 //!
-//! [`generate`] draws a new open track from a seed (the same seed and
+//! [`mod@generate`] draws a new open track from a seed (the same seed and
 //! options give the same file); [`shipped`] holds the two tracks the
 //! studies use, built by committed code and written to `tracks/`.
 //!
@@ -26,10 +28,12 @@
 mod file;
 pub mod generate;
 pub mod schema;
+pub mod sensors;
 pub mod shipped;
 
 pub use file::TRACK_FILE_VERSION;
 pub use generate::{GenerateOptions, generate};
+pub use sensors::{Border, BorderSamples, RangeHit};
 
 /// The robot radius of the thesis's racetrack (line 1426 of
 /// shared/reference/thesis.txt: "the track width (1.5m) is shrunk by moving
