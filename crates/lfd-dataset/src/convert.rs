@@ -255,6 +255,9 @@ impl StepSink for RowSink<'_> {
         if let Some(ball) = s.ball_robot_m {
             state.see_ball_from_robot(ball);
         }
+        if let Some(r) = s.ranges {
+            state.see_ranges(r.ranges_m, r.centre_sees_right_border);
+        }
         let (previous_state, previous_command) = match self.previous.take() {
             Some((id, st, c)) if id == episode.episode_id => (Some(st), c),
             _ => (None, None),
@@ -315,6 +318,8 @@ struct LogPass<'a> {
     /// The ball sensor's latest reading on `/can/rx` (`Some(None)` once it
     /// said it does not see the ball); the next status cycle takes it.
     ball: Option<Option<[f64; 2]>>,
+    /// The range-finders' latest reading on `/can/rx`, the same way.
+    ranges: Option<lfd_rmp::sensor::RangeReading>,
 }
 
 /// The `lfd.run` keys the manifest carries per input log.
@@ -385,6 +390,7 @@ impl LogPass<'_> {
                 v_mps: self.v_mps,
                 omega_radps: self.omega_radps,
                 ball_robot_m: self.ball.flatten(),
+                ranges: self.ranges,
             };
             self.resampler.status(sample, sink)?;
         }
@@ -429,6 +435,10 @@ impl LogPass<'_> {
                         lfd_rmp::sensor::BallReading::Seen(p) => Some(p),
                         lfd_rmp::sensor::BallReading::NotSeen => None,
                     });
+                    return Ok(());
+                }
+                if let Some(reading) = lfd_rmp::sensor::decode_ranges(&frame) {
+                    self.ranges = Some(reading);
                     return Ok(());
                 }
                 self.odo.observe_frame(&frame, &self.profile);
@@ -840,6 +850,7 @@ fn convert_one(
         resampler: Resampler::new(cfg),
         takeover_since_ns: None,
         ball: None,
+        ranges: None,
         report: InputReport {
             log_index,
             path: path.display().to_string(),

@@ -95,6 +95,9 @@ pub struct StatusSample {
     /// The ball sensor's reading heard before the cycle closed, robot
     /// frame `[x, y]` m (`lfd_rmp::sensor`), when the log has one.
     pub ball_robot_m: Option<[f64; 2]>,
+    /// The range-finders' reading heard before the cycle closed
+    /// (`lfd_rmp::sensor`), when the log has one.
+    pub ranges: Option<lfd_rmp::sensor::RangeReading>,
 }
 
 /// What the runtime recorded for one of its steps (`/policy/step`).

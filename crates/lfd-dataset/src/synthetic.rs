@@ -322,6 +322,19 @@ pub struct SyntheticSpec {
     /// The `sim.trajectory` metadata value (a trajectory-following log's
     /// reference path, `x,y;x,y;...`), verbatim; `None` for none.
     pub trajectory: Option<String>,
+    /// A range-finder frame (`lfd_rmp::sensor`) after every status cycle
+    /// `c`: [`synthetic_ranges`]`(c)`.
+    pub ranges: bool,
+}
+
+/// The range reading a synthetic log with `ranges` sends after status
+/// cycle `c`: left `0.4 + 0.001 (c mod 100)` m, centre 2 m, right 0.6 m,
+/// the centre seeing the right border on odd cycles, the left on even.
+pub fn synthetic_ranges(c: u64) -> lfd_rmp::sensor::RangeReading {
+    lfd_rmp::sensor::RangeReading {
+        ranges_m: [0.4 + 0.001 * (c % 100) as f64, 2.0, 0.6],
+        centre_sees_right_border: Some(c % 2 == 1),
+    }
 }
 
 impl Default for SyntheticSpec {
@@ -338,6 +351,7 @@ impl Default for SyntheticSpec {
             policy_json: None,
             selection_seed: 0,
             trajectory: None,
+            ranges: false,
         }
     }
 }
@@ -530,6 +544,11 @@ pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u6
         }
         for (i, f) in frames.iter().enumerate() {
             rec.frame_rx(t0 + 2_000 + i as u64 * 50_000, f)?;
+        }
+        if spec.ranges
+            && let Some(f) = lfd_rmp::sensor::range_frame(synthetic_ranges(c))
+        {
+            rec.frame_rx(t0 + 2_000 + frames.len() as u64 * 50_000, &f)?;
         }
     }
     let counts = rec.counts();

@@ -651,3 +651,43 @@ fn a_logs_reference_path_reaches_the_manifest_and_a_bad_one_is_refused() {
     );
     assert!(!out.exists());
 }
+
+/// A racetrack log's range-finder frames (`lfd_rmp::sensor`, 0x7B1) reach
+/// the observation: each row's ranges and the centre's border side are
+/// one reading's (of the cycle closed before the step), in the task's
+/// order.
+#[test]
+fn range_finder_frames_reach_the_racetrack_observation() {
+    use lfd_dataset::synthetic::synthetic_ranges;
+    let dir = scratch("ranges");
+    let spec = SyntheticSpec {
+        task: lfd_task::RacetrackRanges::NAME.into(),
+        ranges: true,
+        ..short_spec()
+    };
+    let input = log(&dir, "track.mcap", &spec);
+    let out = dir.join("track.parquet");
+    convert(&ConvertOptions::new(
+        vec![input],
+        lfd_task::RacetrackRanges::NAME,
+        &out,
+    ))
+    .expect("converts");
+    let (_, rows) = read_steps(&out).expect("rows");
+    assert!(rows.len() > 100, "{} rows", rows.len());
+    let mut cycles = std::collections::BTreeSet::new();
+    for r in &rows {
+        assert_eq!(r.z.len(), 5, "{:?}", r.z);
+        let c = ((r.z[0] - 0.4) / 0.001).round() as u64;
+        let want = synthetic_ranges(c);
+        assert!((r.z[0] - want.ranges_m[0]).abs() < 1e-9, "{:?}", r.z);
+        assert_eq!(r.z[1], 2.0);
+        assert_eq!(r.z[2], 0.6);
+        assert!((r.z[3] - r.z[0] / 0.6).abs() < 1e-12);
+        assert_eq!(r.z[4], if c % 2 == 1 { 1.0 } else { 0.0 }, "{:?}", r.z);
+        cycles.insert(c);
+    }
+    // The readings move on: the rows see many cycles, not one.
+    // (c mod 100 sampled at 30 Hz: about 30 distinct values).
+    assert!(cycles.len() >= 25, "{} cycles", cycles.len());
+}

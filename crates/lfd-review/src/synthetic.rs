@@ -136,6 +136,7 @@ pub fn write_execution_with(
                 v_mps: a[0],
                 omega_radps: a[1],
                 ball_robot_m: None,
+                ranges: None,
             },
             action: Some((
                 *a,
