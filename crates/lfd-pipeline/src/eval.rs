@@ -241,22 +241,22 @@ fn evaluate_runs(
     })
 }
 
-/// Refuses a bundle of a task no simulated world runs, naming the tasks
-/// that have one.
+/// Refuses a bundle of a task `lfd eval` cannot run in a simulated world,
+/// saying why and naming the tasks it runs.
 pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
-    let evaluates = |t: &str| WorldSettings::for_task(t).world().is_ok();
-    if evaluates(task) {
-        return Ok(());
-    }
+    let why = match WorldSettings::for_task(task).world() {
+        Ok(_) => return Ok(()),
+        Err(e) => e.to_string(),
+    };
     let worlds: Vec<&str> = lfd_task::TASK_NAMES
         .iter()
         .copied()
-        .filter(|t| evaluates(t))
+        .filter(|t| WorldSettings::for_task(t).world().is_ok())
         .collect();
     Err(Error::Mismatch {
         path: bundle.to_path_buf(),
         reason: format!(
-            "bundle is for task `{task}`, which no simulated world runs yet (tasks with a world: {})",
+            "bundle is for task `{task}`, which `lfd eval` cannot run: {why} (tasks it runs: {})",
             worlds.join(", ")
         ),
     })

@@ -78,6 +78,13 @@ impl WorldSettings {
 
     /// The world.
     pub fn world(&self) -> Result<PositioningWorld, Error> {
+        if self.task == lfd_task::RacetrackRanges::NAME {
+            return Err(Error::Sim(
+                "the racetrack world drives on a track file, which the offline stages do not \
+                 take yet"
+                    .into(),
+            ));
+        }
         let profile = RobotProfile::builtin(&self.profile)
             .map_err(|e| Error::Sim(format!("robot profile `{}`: {e}", self.profile)))?;
         if !(self.noise_level.is_finite() && self.noise_level >= 0.0) {

@@ -126,13 +126,17 @@ fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
     let dir = ScratchDir::new("eval-ball");
     for task in lfd_task::TASK_NAMES {
         if task == lfd_task::RacetrackRanges::NAME {
-            // No world runs the simplified racetrack yet: refused, naming
-            // the bundle, the task and the tasks that have one.
+            // The racetrack world needs a track file, which evaluation
+            // does not take yet: refused, naming the bundle, the task, why
+            // and the tasks it runs.
             let e = check_world_for(&dir.path("any.lfdb"), task)
-                .expect_err("no world")
+                .expect_err("no track")
                 .to_string();
             assert!(
-                e.contains("any.lfdb") && e.contains(task) && e.contains("ball-interception"),
+                e.contains("any.lfdb")
+                    && e.contains(task)
+                    && e.contains("track file")
+                    && e.contains("ball-interception"),
                 "{e}"
             );
             continue;

@@ -98,6 +98,7 @@ pub const BUILTIN_PROFILES: &[(&str, &str)] = &[
     ("rmp200", include_str!("../profiles/rmp200.toml")),
     ("rmp100", include_str!("../profiles/rmp100.toml")),
     ("ball-sim", include_str!("../profiles/ball-sim.toml")),
+    ("track-sim", include_str!("../profiles/track-sim.toml")),
 ];
 
 impl Default for RobotProfile {

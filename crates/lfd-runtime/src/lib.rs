@@ -232,7 +232,14 @@ pub struct RunConfig {
     /// the field, for the field bounds); logged in the `lfd` record as
     /// [`FIELD_ORIGIN_KEY`] so that a replay checks the same bounds.
     pub field_origin: Option<Goal>,
+    /// The track of a racetrack episode (its task scores the run against
+    /// it); logged in the `lfd` record as [`TRACK_KEY`], the track file's
+    /// text, so that a replay judges the same finish line.
+    pub track: Option<std::sync::Arc<lfd_track::Track>>,
 }
+
+/// The `lfd` metadata key of [`RunConfig::track`] (the track file's text).
+pub const TRACK_KEY: &str = "track";
 
 /// The `lfd` metadata key of [`RunConfig::field_origin`] (`x,y,theta`, as a
 /// goal is written).
@@ -254,6 +261,7 @@ impl RunConfig {
             runtime: RUNTIME_NAME.to_owned(),
             primitive: None,
             field_origin: None,
+            track: None,
         }
     }
 }
@@ -429,6 +437,12 @@ pub fn log_metadata(
     }
     if let Some(o) = &cfg.field_origin {
         put(FIELD_ORIGIN_KEY, format_goal(o));
+    }
+    if let Some(t) = &cfg.track {
+        put(
+            TRACK_KEY,
+            t.to_toml("The track this execution drove (lfd-run)."),
+        );
     }
     put("bundle", bundle.name.clone());
     put("bundle_sha256", bundle.sha256.clone());

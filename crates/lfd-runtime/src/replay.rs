@@ -137,7 +137,14 @@ fn build_core(path: &Path, p: &Preamble) -> Result<ControlCore<PolicyPredictor>,
         }
         None => 0,
     };
-    let mut context = TaskContext::goal_pose(g.x_m, g.y_m, g.theta_rad);
+    let mut context = match meta.extra.get(crate::TRACK_KEY) {
+        Some(text) => {
+            let track = lfd_track::Track::parse(crate::TRACK_KEY, text)
+                .map_err(|e| bad_log(path, format!("the logged track: {e}")))?;
+            TaskContext::track(std::sync::Arc::new(track))
+        }
+        None => TaskContext::goal_pose(g.x_m, g.y_m, g.theta_rad),
+    };
     if let Some(o) = meta.extra.get(crate::FIELD_ORIGIN_KEY) {
         let o = crate::parse_goal(o)
             .map_err(|e| bad_log(path, format!("{}: {e}", crate::FIELD_ORIGIN_KEY)))?;

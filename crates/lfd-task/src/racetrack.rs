@@ -237,7 +237,7 @@ impl Task for RacetrackRanges {
 
     /// Metrics of an execution, read up to its first step off the track or
     /// at the finish line. In order: `completion_percent` (the furthest
-    /// progress on the track over its length), `mean_speed_mps` (mean of
+    /// progress on the track over its length; 100 at the finish line), `mean_speed_mps` (mean of
     /// the measured translational speed over the steps read), and
     /// `execution_time_s` (first to last step read), `left_track` (1 if the
     /// run ended off the track). Success is reaching the finish line.
@@ -278,7 +278,10 @@ impl Task for RacetrackRanges {
             success: finished,
             metrics: Vec::with_capacity(4),
         };
-        let completion = if length_m > 0.0 {
+        // Reaching the finish line (within its tolerance) is all of it.
+        let completion = if finished {
+            100.0
+        } else if length_m > 0.0 {
             100.0 * (furthest_m / length_m).min(1.0)
         } else {
             0.0

@@ -39,6 +39,7 @@
 pub mod ball;
 mod files;
 mod goals;
+pub mod racetrack;
 mod records;
 mod reference;
 mod simlog;

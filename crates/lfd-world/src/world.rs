@@ -56,6 +56,7 @@ use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::io::{Cursor, Seek, SeekFrom, Write};
 use std::rc::Rc;
+use std::sync::Arc;
 
 use lfd_control::{
     ControlConfig, ControlSetup, EndReason, EndRule, PolicyPredictor, Predictor, StepMode,
@@ -73,7 +74,8 @@ use lfd_task::{
     BallInterception, CONTROL_PERIOD_S, RobotState, Task, TaskContext, TaskMetrics, TraceStep,
     Trajectory, TrajectoryFollowing,
 };
-use nalgebra::Isometry2;
+use lfd_track::Track;
+use nalgebra::{Isometry2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
@@ -181,6 +183,11 @@ pub struct EpisodeSpec {
     /// sensor is on the bus and the task context is the ball; `goal` is the
     /// ball's start in the robot's start frame.
     pub ball: Option<BallStart>,
+    /// The track of a racetrack episode: when given, the plant starts at
+    /// the track's start pose, the range-finders are on the bus and the
+    /// task context is the track; `goal` is the finish point in the
+    /// robot's start frame.
+    pub track: Option<Arc<Track>>,
 }
 
 impl EpisodeSpec {
@@ -198,6 +205,7 @@ impl EpisodeSpec {
             record_log: true,
             trajectory: None,
             ball: None,
+            track: None,
         }
     }
 
@@ -215,6 +223,7 @@ impl EpisodeSpec {
             record_log: true,
             trajectory: None,
             ball: None,
+            track: None,
         }
     }
 
@@ -276,6 +285,56 @@ impl EpisodeSpec {
         }
     }
 
+    /// A racetrack demonstration on `track` by `teacher`, logged, ended by
+    /// the world at the finish line or off the track, within
+    /// [`crate::racetrack::TRACK_EXECUTION_MAX_DURATION_S`].
+    pub fn track_demonstration(
+        episode_id: u32,
+        track: Arc<Track>,
+        seed: u64,
+        teacher: &str,
+    ) -> Self {
+        Self {
+            kind: EpisodeKind::Demonstration,
+            teacher: Some(teacher.to_owned()),
+            ..Self::track_execution(episode_id, track, seed)
+        }
+    }
+
+    /// A racetrack execution on `track`, logged, run by the runtime's loop
+    /// from the track's start, ended by
+    /// [`crate::racetrack::TRACK_EXECUTION_END_RULE`] at the finish line,
+    /// by the world off the track, or at
+    /// [`crate::racetrack::TRACK_EXECUTION_MAX_DURATION_S`].
+    pub fn track_execution(episode_id: u32, track: Arc<Track>, seed: u64) -> Self {
+        let start = crate::racetrack::track_start_pose(&track);
+        let world_from_start = Isometry2::new(Vector2::new(start.x_m, start.y_m), start.theta_rad);
+        let line = track.centreline_m();
+        let (a, b) = (line[line.len() - 2], line[line.len() - 1]);
+        let finish = world_from_start.inverse_transform_point(&nalgebra::Point2::new(b[0], b[1]));
+        let goal = Goal {
+            x_m: finish.x,
+            y_m: finish.y,
+            theta_rad: lfd_task::wrap_angle((b[1] - a[1]).atan2(b[0] - a[0]) - start.theta_rad),
+        };
+        Self {
+            track: Some(track),
+            max_duration_s: crate::racetrack::TRACK_EXECUTION_MAX_DURATION_S,
+            ..Self::execution(episode_id, goal, seed)
+        }
+    }
+
+    /// Where the robot starts in the task's world frame when that is not
+    /// the odometry origin: a ball episode's robot pose, a racetrack's start
+    /// pose.
+    pub fn start_pose(&self) -> Option<Pose2> {
+        match (&self.ball, &self.track) {
+            (Some(b), _) => Some(b.robot_world),
+            (None, Some(t)) => Some(crate::racetrack::track_start_pose(t)),
+            (None, None) => None,
+        }
+    }
+
     /// The same without a log (metrics and trace only; faster).
     pub fn without_log(mut self) -> Self {
         self.record_log = false;
@@ -285,7 +344,12 @@ impl EpisodeSpec {
     /// The task's context: the trajectory if the spec has one, else the
     /// goal.
     pub fn context(&self) -> TaskContext {
-        episode_context(&self.goal, self.trajectory.as_ref(), self.ball.as_ref())
+        episode_context(
+            &self.goal,
+            self.trajectory.as_ref(),
+            self.ball.as_ref(),
+            self.track.as_ref(),
+        )
     }
 
     fn validate(&self) -> Result<(), Error> {
@@ -320,17 +384,19 @@ pub fn goal_context(goal: &Goal) -> TaskContext {
     TaskContext::goal_pose(goal.x_m, goal.y_m, goal.theta_rad)
 }
 
-/// An episode's task context: the ball when there is one, the trajectory
-/// when there is one, else the goal.
+/// An episode's task context: the ball when there is one, the track when
+/// there is one, the trajectory when there is one, else the goal.
 fn episode_context(
     goal: &Goal,
     trajectory: Option<&Trajectory>,
     ball: Option<&BallStart>,
+    track: Option<&Arc<Track>>,
 ) -> TaskContext {
-    match (trajectory, ball) {
-        (_, Some(b)) => TaskContext::ball(b.ball),
-        (Some(t), None) => TaskContext::trajectory(t.clone()),
-        (None, None) => goal_context(goal),
+    match (trajectory, ball, track) {
+        (_, Some(b), _) => TaskContext::ball(b.ball),
+        (_, None, Some(t)) => TaskContext::track(Arc::clone(t)),
+        (Some(t), None, None) => TaskContext::trajectory(t.clone()),
+        (None, None, None) => goal_context(goal),
     }
 }
 
@@ -560,12 +626,20 @@ pub struct EpisodeResult {
     pub trajectory: Option<Trajectory>,
     /// The start of a ball-interception episode, else `None`.
     pub ball: Option<BallStart>,
+    /// The track of a racetrack episode, else `None`.
+    pub track: Option<Arc<Track>>,
 }
 
 impl EpisodeResult {
-    /// The episode's task context (its ball, its trajectory, else its goal).
+    /// The episode's task context (its ball, its track, its trajectory,
+    /// else its goal).
     pub fn context(&self) -> TaskContext {
-        episode_context(&self.goal, self.trajectory.as_ref(), self.ball.as_ref())
+        episode_context(
+            &self.goal,
+            self.trajectory.as_ref(),
+            self.ball.as_ref(),
+            self.track.as_ref(),
+        )
     }
 
     /// Whether the task's success criterion held at the end (true pose).
@@ -649,6 +723,9 @@ struct Observed {
     /// The ball sensor's reading heard before the cycle closed (robot frame,
     /// m), as the control core and the converter take it.
     ball: Option<[f64; 2]>,
+    /// The range-finders' reading heard before the cycle closed, the same
+    /// way.
+    ranges: Option<lfd_rmp::sensor::RangeReading>,
 }
 
 /// The recording host of a demonstration: what `lfd-record` does with what
@@ -661,6 +738,8 @@ struct Recorder<'a> {
     /// The ball sensor's latest reading (receive time, robot frame m; the
     /// point `None` once it says it does not see the ball).
     ball: Option<(u64, Option<[f64; 2]>)>,
+    /// The range-finders' latest reading.
+    ranges: Option<lfd_rmp::sensor::RangeReading>,
     log: Option<SimLog>,
 }
 
@@ -676,6 +755,9 @@ impl Recorder<'_> {
                     lfd_rmp::sensor::BallReading::NotSeen => None,
                 },
             ));
+        }
+        if let Some(reading) = lfd_rmp::sensor::decode_ranges(frame) {
+            self.ranges = Some(reading);
         }
         if let Some(log) = self.log.as_mut() {
             log.can_rx(t_ns, frame)?;
@@ -700,6 +782,7 @@ impl Recorder<'_> {
                     v_mps: 0.5 * (w.left_wheel_mps + w.right_wheel_mps),
                     omega_radps: w.yaw_rate_radps,
                     ball: self.ball.and_then(|(_, b)| b),
+                    ranges: self.ranges,
                 });
             }
         }
@@ -802,11 +885,12 @@ impl PositioningWorld {
             source,
         })?;
         // The tasks this world has the sensors and context for.
-        const RUNS: [&str; 4] = [
+        const RUNS: [&str; 5] = [
             lfd_task::Positioning::NAME,
             lfd_task::Positioning::NAME_WITH_ACTION,
             lfd_task::TrajectoryFollowing::NAME,
             lfd_task::BallInterception::NAME,
+            lfd_task::RacetrackRanges::NAME,
         ];
         if !RUNS.contains(&task.name()) {
             return Err(Error::UnsupportedTask {
@@ -857,6 +941,22 @@ impl PositioningWorld {
             }
             _ => {}
         }
+        let drives = self.config.task == lfd_task::RacetrackRanges::NAME;
+        match (drives, spec.track.is_some()) {
+            (true, false) => {
+                return Err(Error::UnsupportedTask {
+                    task: self.config.task.clone(),
+                    reason: "an episode of this task needs a track (EpisodeSpec::track_execution)",
+                });
+            }
+            (false, true) => {
+                return Err(Error::UnsupportedTask {
+                    task: self.config.task.clone(),
+                    reason: "the episode has a track, which only `racetrack-ranges` drives",
+                });
+            }
+            _ => {}
+        }
         let follows = self.config.task == TrajectoryFollowing::NAME;
         match (follows, spec.trajectory.is_some()) {
             (true, false) => Err(Error::UnsupportedTask {
@@ -902,14 +1002,20 @@ impl PositioningWorld {
     ) -> Result<PlantBus, Error> {
         let mut config =
             PlantConfig::new(self.config.profile.clone(), spec.seed).with_noise(self.config.noise);
-        if let Some(b) = &spec.ball {
-            config = config.with_start_pose(b.robot_world);
+        if let Some(p) = spec.start_pose() {
+            config = config.with_start_pose(p);
         }
         let plant = RmpPlant::new(config)?;
         let mut bus =
             PlantBus::virtual_clock(plant, SIM_IFACE, self.episode_base_ns(spec.episode_id));
         if let Some(b) = &spec.ball {
             bus.sensor = Some(Box::new(BallSensor::new(b, ball_rolls_from_ns)));
+        }
+        if let Some(t) = &spec.track {
+            bus.sensor = Some(Box::new(crate::racetrack::RangeSensor::new(
+                Arc::clone(t),
+                spec.seed,
+            )));
         }
         Ok(bus)
     }
@@ -919,6 +1025,8 @@ impl PositioningWorld {
         let n = self.config.noise;
         let world = if spec.ball.is_some() {
             "ball"
+        } else if spec.track.is_some() {
+            "racetrack"
         } else if spec.trajectory.is_some() {
             "trajectory"
         } else {
@@ -927,6 +1035,9 @@ impl PositioningWorld {
         meta.extra.insert("sim.world".into(), world.into());
         if let Some(b) = &spec.ball {
             meta.extra.insert("sim.ball".into(), b.to_text());
+        }
+        if let Some(t) = &spec.track {
+            meta.extra.insert("sim.track".into(), t.name().to_owned());
         }
         if let Some(t) = &spec.trajectory {
             meta.extra
@@ -1021,16 +1132,18 @@ impl PositioningWorld {
             odo: Odometry::new(Pose2::default()),
             latest: None,
             ball: None,
+            ranges: None,
             log,
         };
         // Power-up: the episode starts when the first status cycle closed
         // (within ten cycles of a healthy plant).
         let power_up_ns = base_ns + 10 * CYCLE_NS + 16 * FRAME_SPACING_NS;
-        // A ball episode waits for a cycle that closed with the ball heard.
-        while rec
-            .latest
-            .is_none_or(|o| spec.ball.is_some() && o.ball.is_none())
-        {
+        // A ball episode waits for a cycle that closed with the ball heard,
+        // a racetrack episode for one with the ranges heard.
+        while rec.latest.is_none_or(|o| {
+            (spec.ball.is_some() && o.ball.is_none())
+                || (spec.track.is_some() && o.ranges.is_none())
+        }) {
             let wait_ns = power_up_ns.saturating_sub(bus.now_ns());
             match bus.recv(wait_ns).map_err(plant_bus_error)? {
                 Some(BusFrame { time_ns, frame, .. }) => rec.hear(time_ns, &frame)?,
@@ -1095,12 +1208,17 @@ impl PositioningWorld {
         let context = spec.context();
         // What the teleop program's limits clamp: the commanded speeds.
         let command_spec = self.task.command_spec();
-        // A ball episode's states are in the odometry frame of the start.
-        let field_context = spec.ball.map(|b| {
-            let r = b.robot_world;
+        // A ball or racetrack episode's states are in the odometry frame of
+        // the start.
+        let field_context = spec.start_pose().map(|r| {
             spec.context()
                 .with_odometry_origin(r.x_m, r.y_m, r.theta_rad)
         });
+        let (success_outcome, stop_outcome) = if spec.track.is_some() {
+            ("finished", "left_track")
+        } else {
+            ("intercepted", "left_field")
+        };
         let mut previous: Option<RobotState> = None;
         // Steps at times before the maximum (1e-6 absorbs 1/30 rounding).
         let max_steps = (spec.max_duration_s / CONTROL_PERIOD_S - 1e-6)
@@ -1127,6 +1245,9 @@ impl PositioningWorld {
             );
             if let Some(ball) = obs.ball {
                 state.see_ball_from_robot(ball);
+            }
+            if let Some(r) = obs.ranges {
+                state.see_ranges(r.ranges_m, r.centre_sees_right_border);
             }
             state.previous = previous.take().map(Box::new);
             let z = match self.task.observation(&state, &context) {
@@ -1194,17 +1315,19 @@ impl PositioningWorld {
             if out.done {
                 break DemonstrationEnd::TeacherDone;
             }
-            // The world ends a ball demonstration as it ends an execution:
-            // on the interception (the task's test) or off the field.
+            // The world ends a ball or racetrack demonstration as it ends an
+            // execution: on the task's success (the interception, the
+            // finish line) or when its sensor stops the run (off the field,
+            // off the track).
             if let Some(ctx) = &field_context {
                 if self.task.is_success(&state, ctx).unwrap_or(false) {
                     break DemonstrationEnd::TaskEnded {
-                        outcome: "intercepted".into(),
+                        outcome: success_outcome.into(),
                     };
                 }
                 if bus.stop_flag.get() {
                     break DemonstrationEnd::TaskEnded {
-                        outcome: "left_field".into(),
+                        outcome: stop_outcome.into(),
                     };
                 }
             }
@@ -1264,6 +1387,8 @@ impl PositioningWorld {
         })?;
         let end_rule = if spec.ball.is_some() {
             crate::ball::BALL_EXECUTION_END_RULE
+        } else if spec.track.is_some() {
+            crate::racetrack::TRACK_EXECUTION_END_RULE
         } else if spec.trajectory.is_some() {
             crate::TRAJECTORY_EXECUTION_END_RULE
         } else {
@@ -1281,11 +1406,12 @@ impl PositioningWorld {
         );
         cfg.runtime = SIM_RUNTIME_NAME.into();
         cfg.primitive = spec.primitive.clone();
-        cfg.field_origin = spec.ball.map(|b| Goal {
-            x_m: b.robot_world.x_m,
-            y_m: b.robot_world.y_m,
-            theta_rad: b.robot_world.theta_rad,
+        cfg.field_origin = spec.start_pose().map(|p| Goal {
+            x_m: p.x_m,
+            y_m: p.y_m,
+            theta_rad: p.theta_rad,
         });
+        cfg.track = spec.track.clone();
         cfg.writer.compression = spec.record_log;
         let mut meta = lfd_runtime::log_metadata(profile, task.as_ref(), &cfg, SIM_IFACE, bundle);
         self.put_sim_extras(&mut meta, spec);
@@ -1422,6 +1548,7 @@ impl PositioningWorld {
             log,
             trajectory: spec.trajectory.clone(),
             ball: spec.ball,
+            track: spec.track.clone(),
         })
     }
 
@@ -1432,11 +1559,12 @@ impl PositioningWorld {
         start_ns: u64,
     ) -> Result<(TaskMetrics, TaskMetrics), Error> {
         let context = &spec.context();
-        // The odometry frame is the robot's start frame: in the ball world
-        // the robot starts at its start pose, elsewhere at the origin.
-        let world_from_odom = spec
-            .ball
-            .map_or_else(Isometry2::identity, |b| b.world_from_start());
+        // The odometry frame is the robot's start frame: in the ball and
+        // racetrack worlds the robot starts at its start pose, elsewhere at
+        // the origin.
+        let world_from_odom = spec.start_pose().map_or_else(Isometry2::identity, |p| {
+            Isometry2::new(Vector2::new(p.x_m, p.y_m), p.theta_rad)
+        });
         let trace = |pose: fn(&WorldStep) -> Pose2, frame: Isometry2<f64>| -> Vec<TraceStep> {
             steps
                 .iter()
@@ -1532,9 +1660,12 @@ fn execution_steps(
             omega_radps: state.omega_radps,
             z: match (&r.z, steps.last()) {
                 (Some(z), _) => z.clone(),
-                // A task that observes a sensor (the ball) cannot observe a
-                // stop step from its record's state: it keeps the last view.
-                (None, Some(last)) if context.ball.is_some() => last.z.clone(),
+                // A task that observes a sensor (the ball, the ranges)
+                // cannot observe a stop step from its record's state: it
+                // keeps the last view.
+                (None, Some(last)) if context.ball.is_some() || context.track.is_some() => {
+                    last.z.clone()
+                }
                 (None, _) => task
                     .observation(
                         &RobotState::from_pose(
