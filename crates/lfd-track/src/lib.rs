@@ -290,6 +290,35 @@ impl Track {
         best.map(|(_, p)| p)
     }
 
+    /// The centreline point `progress_m` along the track (clamped to the
+    /// track's ends for an open track, wrapped round for a closed one);
+    /// `None` if `progress_m` is not finite.
+    pub fn point_at(&self, progress_m: f64) -> Option<Point> {
+        if !progress_m.is_finite() {
+            return None;
+        }
+        let length = self.length_m();
+        let s = if self.closed && length > 0.0 {
+            progress_m.rem_euclid(length)
+        } else {
+            progress_m.clamp(0.0, length)
+        };
+        // The segment holding `s`: the last whose start is at or before it.
+        let k = self
+            .cumulative_m
+            .partition_point(|c| *c <= s)
+            .saturating_sub(1)
+            .min(self.segment_count() - 1);
+        let (a, b) = self.segment(k);
+        let len = self.cumulative_m[k + 1] - self.cumulative_m[k];
+        let t = if len > 0.0 {
+            ((s - self.cumulative_m[k]) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        Some([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
+    }
+
     /// Whether a robot of `robot_radius_m` centred at `p` is inside the
     /// borders (the thesis's point robot on the shrunk track, line 1426).
     pub fn contains(&self, p: Point, robot_radius_m: f64) -> bool {

@@ -246,3 +246,45 @@ fn the_generator_is_seeded_and_its_tracks_are_valid() {
     let e = generate(1, &bad).expect_err("radius below half the width");
     assert!(e.to_string().contains("radius_m"), "{e}");
 }
+
+#[test]
+fn points_along_the_centreline_follow_its_arc_length() {
+    let t = lfd_track::Track::new(
+        "t",
+        "l",
+        "",
+        false,
+        1.5,
+        vec![[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]],
+    )
+    .expect("track");
+    assert_eq!(t.point_at(0.0), Some([0.0, 0.0]));
+    assert_eq!(t.point_at(2.5), Some([2.5, 0.0]));
+    assert_eq!(t.point_at(4.0), Some([4.0, 0.0]));
+    assert_eq!(t.point_at(5.5), Some([4.0, 1.5]));
+    // Clamped to the ends of an open track; nothing for NaN.
+    assert_eq!(t.point_at(-1.0), Some([0.0, 0.0]));
+    assert_eq!(t.point_at(100.0), Some([4.0, 3.0]));
+    assert_eq!(t.point_at(f64::NAN), None);
+    // A point's own progress comes back from the projection.
+    for s in [0.3, 1.7, 4.2, 6.9] {
+        let p = t.point_at(s).expect("point");
+        let q = t.project(p).expect("projects");
+        assert!(
+            (q.progress_m - s).abs() < 1e-9 && q.lateral_m.abs() < 1e-9,
+            "{s}: {q:?}"
+        );
+    }
+    // A closed loop wraps round.
+    let square = lfd_track::Track::new(
+        "s",
+        "square",
+        "",
+        true,
+        1.5,
+        vec![[0.0, 0.0], [5.0, 0.0], [5.0, 5.0], [0.0, 5.0]],
+    )
+    .expect("loop");
+    assert_eq!(square.point_at(21.0), Some([1.0, 0.0]));
+    assert_eq!(square.point_at(-1.0), Some([0.0, 1.0]));
+}

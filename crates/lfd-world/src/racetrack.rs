@@ -9,8 +9,10 @@
 //! [`SensorNode`] on the plant bus) measure from the true pose to the
 //! borders moved in by the robot's radius, with 5 % Gaussian noise on each
 //! range, and send one 0x7B1 frame (`lfd_rmp::sensor`) after every status
-//! cycle; the world stops the run when the robot leaves the inset track or
-//! reaches the finish line. The 5 % noise on the executed speed and heading
+//! cycle; the world stops the run when the robot leaves the inset track
+//! (the finish line is the task's success, which the core sees on
+//! odometry; the score is the task's metrics on the true poses, which may
+//! differ from the core's view by the odometry's drift). The 5 % noise on the executed speed and heading
 //! is the plant's per-wheel slip, with a standard deviation of 5 % of each
 //! wheel's travel over one 30 Hz step ([`track_noise`]).
 //!
@@ -135,7 +137,8 @@ pub struct RangeSensor {
     rng: SeededRng,
     /// Readings sent, for tests and diagnostics.
     pub readings: u64,
-    /// How the world saw the run end, if it did.
+    /// How the world saw the run end, if it did: off the track (which
+    /// stops it), or past the finish line on the true pose.
     pub outcome: Option<TrackOutcome>,
 }
 
@@ -190,16 +193,14 @@ impl SensorNode for RangeSensor {
                 &self.track,
             )
         {
-            let outcome = if !inside {
-                Some(TrackOutcome::LeftTrack)
-            } else if progress_m >= self.track.length_m() - FINISH_TOLERANCE_M {
-                Some(TrackOutcome::Finished)
-            } else {
-                None
-            };
-            if outcome.is_some() {
-                self.outcome = outcome;
+            // Leaving the track stops the run; the finish line is the
+            // task's to see (the core ends on it, on odometry, as it ends a
+            // ball run on the interception it sees).
+            if !inside {
+                self.outcome = Some(TrackOutcome::LeftTrack);
                 stop.set(true);
+            } else if progress_m >= self.track.length_m() - FINISH_TOLERANCE_M {
+                self.outcome = Some(TrackOutcome::Finished);
             }
         }
         let mut r = Self::exact_reading(&self.track, true_pose);

@@ -303,8 +303,8 @@ impl EpisodeSpec {
 
     /// A racetrack execution on `track`, logged, run by the runtime's loop
     /// from the track's start, ended by
-    /// [`crate::racetrack::TRACK_EXECUTION_END_RULE`] at the finish line,
-    /// by the world off the track, or at
+    /// [`crate::racetrack::TRACK_EXECUTION_END_RULE`] at the finish line
+    /// (as the core sees it), by the world off the track, or at
     /// [`crate::racetrack::TRACK_EXECUTION_MAX_DURATION_S`].
     pub fn track_execution(episode_id: u32, track: Arc<Track>, seed: u64) -> Self {
         let start = crate::racetrack::track_start_pose(&track);

@@ -135,3 +135,64 @@ fn the_world_refuses_track_episodes_elsewhere_and_trackless_ones_here() {
         .expect_err("a track in the positioning world");
     assert!(e.to_string().contains("track"), "{e}");
 }
+
+/// The teacher demonstrates through the teleop keys while the recorder
+/// logs what it hears (the range-finders' frames included); the world ends
+/// each demonstration at the finish line or off the track; the same spec
+/// gives the same log bytes.
+#[test]
+fn the_track_teacher_demonstrates_through_the_keys_and_the_world_ends_it() {
+    use lfd_world::DemonstrationEnd;
+    use lfd_world::teachers::track::TrackTeacher;
+    let w = PositioningWorld::racetrack_ranges().expect("world");
+    let t = simplified();
+    let mut ends = std::collections::BTreeMap::<String, usize>::new();
+    let mut bytes = Vec::new();
+    for seed in 0..6u64 {
+        let spec =
+            EpisodeSpec::track_demonstration(seed as u32, Arc::clone(&t), seed, "sim-teleop");
+        let mut teacher = TrackTeacher::new(
+            lfd_world::DemonstrationTeacherConfig::default(),
+            &w.config().profile,
+            Arc::clone(&t),
+            seed,
+        )
+        .expect("teacher");
+        let demo = w.run_demonstration(&spec, &mut teacher).expect("runs");
+        assert!(teacher.keys().len() > 3, "{} keys", teacher.keys().len());
+        let lfd_world::EpisodeEnd::Demonstration(end) = &demo.end else {
+            panic!("{:?}", demo.end);
+        };
+        let name = match end {
+            DemonstrationEnd::TaskEnded { outcome } => outcome.clone(),
+            other => format!("{other:?}"),
+        };
+        *ends.entry(name).or_insert(0) += 1;
+        for s in &demo.steps {
+            assert_eq!(s.z.len(), 5, "{:?}", s.z);
+        }
+        let completion = demo.metrics.get("completion_percent").expect("completion");
+        eprintln!(
+            "demonstration {seed}: {end:?}, {completion:.1} %, {} steps",
+            demo.steps.len()
+        );
+        if seed == 0 {
+            bytes = demo.log.expect("log").bytes;
+        }
+    }
+    eprintln!("teacher demonstrations: {ends:?}");
+    assert!(
+        ends.keys().all(|k| k == "finished" || k == "left_track"),
+        "every demonstration ends on the track's terms: {ends:?}"
+    );
+    let spec = EpisodeSpec::track_demonstration(0, Arc::clone(&t), 0, "sim-teleop");
+    let mut teacher = TrackTeacher::new(
+        lfd_world::DemonstrationTeacherConfig::default(),
+        &w.config().profile,
+        Arc::clone(&t),
+        0,
+    )
+    .expect("teacher");
+    let again = w.run_demonstration(&spec, &mut teacher).expect("runs");
+    assert_eq!(again.log.expect("log").bytes, bytes, "deterministic");
+}

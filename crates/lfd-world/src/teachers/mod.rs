@@ -10,3 +10,4 @@ pub mod demonstration;
 pub mod feedback;
 pub mod review;
 pub mod subgoal;
+pub mod track;
