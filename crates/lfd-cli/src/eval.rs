@@ -19,7 +19,10 @@ origin with its own noise seed. Trajectory following: --goals counts runs along 
 sinusoid, each with its own noise seed; the report adds precision and point turns. Ball \
 interception: --goals counts starts drawn from the test seed (robot and ball uniform on the 5 m \
 field, thesis line 646), on the `ball-sim` robot without noise; success is an interception and \
-the time is the task's execution time. Nothing is logged and nothing is learnt: the numbers depend only \
+the time is the task's execution time. Racetrack (racetrack-ranges): --track FILE names the track \
+file; --goals counts runs from its start, each with its own noise seed, on the `track-sim` robot \
+with the thesis's 5 % noise; success is reaching the finish line, with the percent of the track \
+completed and the mean speed. Nothing is logged and nothing is learnt: the numbers depend only \
 on the bundle, the seed and the world."
 )]
 pub struct EvalArgs {
@@ -42,6 +45,9 @@ pub struct EvalArgs {
     /// interception, else 1).
     #[arg(long, value_name = "X")]
     pub noise_level: Option<f64>,
+    /// The track file a racetrack bundle drives on (`tracks/*.toml`).
+    #[arg(long, value_name = "FILE")]
+    pub track: Option<PathBuf>,
     /// Threads, 1 to 256 (the result does not depend on it).
     #[arg(long, value_name = "N", default_value_t = 2,
           value_parser = clap::value_parser!(u64).range(1..=256))]
@@ -58,13 +64,14 @@ pub struct EvalArgs {
 pub fn run(args: EvalArgs) -> anyhow::Result<Exit> {
     // The world is the bundle's task's.
     let task = read_bundle(&args.bundle)?.policy.task_name().to_owned();
-    check_world_for(&args.bundle, &task)?;
     let defaults = WorldSettings::for_task(&task);
     let world = WorldSettings {
         profile: args.profile.unwrap_or(defaults.profile),
         noise_level: args.noise_level.unwrap_or(defaults.noise_level),
         task,
+        track: args.track.map(|p| p.display().to_string()),
     };
+    check_world_for(&args.bundle, &world)?;
     let mut test = TestSet::positioning(args.test_seed);
     // Both fit: clap bounds them far below usize::MAX.
     test.goals = usize::try_from(args.goals)?;

@@ -110,6 +110,12 @@ pub struct EvalEpisode {
     /// below 0.01 m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_ball_distance_m: Option<f64>,
+    /// Racetrack: the percent of the track completed (thesis line 1817).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub completion_percent: Option<f64>,
+    /// Racetrack: the mean executed translational speed (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_speed_mps: Option<f64>,
     /// Drawn path: `[x, y, support class code]` (see [`crate::sim::class_code`]).
     pub path: Vec<[f64; 3]>,
 }
@@ -144,6 +150,12 @@ pub struct EvalSummary {
     /// Ball interception: mean closest approach to the ball (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_min_ball_distance_m: Option<f64>,
+    /// Racetrack: mean percent of the track completed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_completion_percent: Option<f64>,
+    /// Racetrack: mean of the runs' mean speeds (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_speed_mps: Option<f64>,
 }
 
 /// An evaluation.
@@ -209,6 +221,14 @@ pub fn test_starts(world: &PositioningWorld, test: &TestSet) -> Result<Vec<Start
             .map(|i| ball_start(test.seed, "ball-test", i).map(Start::Ball))
             .collect();
     }
+    if world.drives_tracks() {
+        // Each run drives the world's track; its goal is the finish.
+        let track = world.track().ok_or_else(|| {
+            Error::Sim("the racetrack world has no track to evaluate on".to_owned())
+        })?;
+        let end = EpisodeSpec::track_execution(0, std::sync::Arc::clone(track), 0).goal;
+        return Ok(vec![Start::Goal(end); test.goals]);
+    }
     if world.follows_trajectories() {
         // Each run is along the sinusoid; its goal is the path's end.
         let path = lfd_task::Trajectory::study_sinusoid();
@@ -241,10 +261,11 @@ fn evaluate_runs(
     })
 }
 
-/// Refuses a bundle of a task `lfd eval` cannot run in a simulated world,
+/// Refuses a bundle of a task `lfd eval` cannot run in the world of
+/// `settings` (the task's defaults and, for a racetrack, its track),
 /// saying why and naming the tasks it runs.
-pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
-    let why = match WorldSettings::for_task(task).world() {
+pub fn check_world_for(bundle: &Path, settings: &WorldSettings) -> Result<(), Error> {
+    let why = match settings.world() {
         Ok(_) => return Ok(()),
         Err(e) => e.to_string(),
     };
@@ -256,7 +277,9 @@ pub fn check_world_for(bundle: &Path, task: &str) -> Result<(), Error> {
     Err(Error::Mismatch {
         path: bundle.to_path_buf(),
         reason: format!(
-            "bundle is for task `{task}`, which `lfd eval` cannot run: {why} (tasks it runs: {})",
+            "bundle is for task `{}`, which `lfd eval` cannot run here: {why} (tasks it runs \
+             without a track file: {})",
+            settings.task,
             worlds.join(", ")
         ),
     })
@@ -306,6 +329,8 @@ fn evaluate_goals(
             point_turns: r.point_turns(),
             execution_time_s: r.ball.and(r.metrics.get("execution_time_s")),
             min_ball_distance_m: r.metrics.get("min_ball_distance_m"),
+            completion_percent: r.metrics.get("completion_percent"),
+            mean_speed_mps: r.metrics.get("mean_speed_mps"),
             path: path_of(&r, PATH_STRIDE),
         })
     };
@@ -382,6 +407,8 @@ pub fn summarize(episodes: &[EvalEpisode]) -> EvalSummary {
         )
         .filter(|_| episodes.iter().all(|e| e.execution_time_s.is_some())),
         mean_min_ball_distance_m: mean_of(episodes.iter().map(|e| e.min_ball_distance_m)),
+        mean_completion_percent: mean_of(episodes.iter().map(|e| e.completion_percent)),
+        mean_speed_mps: mean_of(episodes.iter().map(|e| e.mean_speed_mps)),
         support_fractions: classes.map(|c| c as f64 / total),
     }
 }
@@ -529,7 +556,13 @@ impl std::fmt::Display for EvalReport {
             "{}: {} policy, {} test goals (seed {}), {} points",
             self.bundle.name, self.policy, s.episodes, self.test.seed, self.points
         )?;
-        if let Some(d) = s.mean_min_ball_distance_m {
+        if let (Some(c), Some(v)) = (s.mean_completion_percent, s.mean_speed_mps) {
+            writeln!(
+                f,
+                "  finished {:.0} % ({}/{}), mean track completed {c:.1} %, mean speed {v:.2} m/s, mean duration {:.1} s",
+                s.success_percent, s.successes, s.episodes, s.mean_duration_s,
+            )?;
+        } else if let Some(d) = s.mean_min_ball_distance_m {
             let time = s
                 .mean_success_time_s
                 .map_or_else(|| "none succeeded".to_owned(), |t| format!("{t:.2} s"));

@@ -34,6 +34,10 @@ pub struct WorldSettings {
     /// Task (`positioning`).
     #[serde(default = "default_task")]
     pub task: String,
+    /// The track file a racetrack world drives on (`tracks/*.toml`); a
+    /// pipeline file's is relative to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track: Option<String>,
 }
 
 fn default_profile() -> String {
@@ -52,14 +56,16 @@ impl Default for WorldSettings {
             profile: default_profile(),
             noise_level: default_noise(),
             task: default_task(),
+            track: None,
         }
     }
 }
 
 impl WorldSettings {
     /// The settings of `task`'s world: the ball world's `ball-sim` robot
-    /// without noise for ball interception, else the RMP 200 with level-1
-    /// noise.
+    /// without noise for ball interception, the racetrack's `track-sim`
+    /// robot with its noise (level 1: 5 %) and no track yet for the
+    /// racetrack, else the RMP 200 with level-1 noise.
     pub fn for_task(task: &str) -> Self {
         if task == lfd_task::BallInterception::NAME {
             let w = WorldConfig::ball_interception();
@@ -67,6 +73,13 @@ impl WorldSettings {
                 profile: w.profile.name,
                 noise_level: 0.0,
                 task: task.to_owned(),
+                track: None,
+            }
+        } else if task == lfd_task::RacetrackRanges::NAME {
+            Self {
+                profile: lfd_world::racetrack::TRACK_PROFILE_NAME.to_owned(),
+                task: task.to_owned(),
+                ..Self::default()
             }
         } else {
             Self {
@@ -76,21 +89,39 @@ impl WorldSettings {
         }
     }
 
-    /// The world.
+    /// The world (a racetrack world with its track file read and checked).
     pub fn world(&self) -> Result<PositioningWorld, Error> {
-        if self.task == lfd_task::RacetrackRanges::NAME {
-            return Err(Error::Sim(
-                "the racetrack world drives on a track file, which the offline stages do not \
-                 take yet"
-                    .into(),
-            ));
-        }
         let profile = RobotProfile::builtin(&self.profile)
             .map_err(|e| Error::Sim(format!("robot profile `{}`: {e}", self.profile)))?;
         if !(self.noise_level.is_finite() && self.noise_level >= 0.0) {
             return Err(Error::Sim(format!(
                 "noise_level {} must be finite and >= 0",
                 self.noise_level
+            )));
+        }
+        let sim = |e: lfd_world::Error| Error::Sim(e.to_string());
+        if self.task == lfd_task::RacetrackRanges::NAME {
+            let Some(file) = &self.track else {
+                return Err(Error::Sim(
+                    "the racetrack world drives on a track file: pass `--track FILE` (lfd \
+                     eval) or set `track` in the pipeline's [world]"
+                        .into(),
+                ));
+            };
+            let track = read_track(std::path::Path::new(file))?;
+            let mut config = WorldConfig::racetrack_ranges().map_err(sim)?;
+            config.profile = profile;
+            // Level 1 is the thesis's 5 %: slip and ranges scale with it.
+            config.noise.wheel_slip_frac *= self.noise_level;
+            return Ok(PositioningWorld::new(config)
+                .map_err(sim)?
+                .with_track(std::sync::Arc::new(track))
+                .with_range_noise(lfd_world::racetrack::TRACK_NOISE_FRAC * self.noise_level));
+        }
+        if self.track.is_some() {
+            return Err(Error::Sim(format!(
+                "`track` is for the racetrack world; the `{}` world has none",
+                self.task
             )));
         }
         let mut config = if self.task == lfd_task::BallInterception::NAME {
@@ -101,8 +132,21 @@ impl WorldSettings {
         config.profile = profile;
         config.noise = NoiseConfig::level(self.noise_level);
         config.task = self.task.clone();
-        PositioningWorld::new(config).map_err(|e| Error::Sim(e.to_string()))
+        PositioningWorld::new(config).map_err(sim)
     }
+}
+
+/// Reads and checks a track file: it parses, and the thesis's robot (0.3 m
+/// radius) fits on it.
+pub fn read_track(path: &std::path::Path) -> Result<lfd_track::Track, Error> {
+    let text = crate::files::read_text(path)?;
+    let name = path.display().to_string();
+    let track =
+        lfd_track::Track::parse(&name, &text).map_err(|e| Error::bad(path, e.to_string()))?;
+    track
+        .check_robot(&name, lfd_track::THESIS_ROBOT_RADIUS_M)
+        .map_err(|e| Error::bad(path, e.to_string()))?;
+    Ok(track)
 }
 
 /// Where an episode starts: a goal to drive to from the odometry origin,
@@ -146,6 +190,10 @@ impl Start {
         episode_id: u32,
         seed: u64,
     ) -> EpisodeSpec {
+        if let (Self::Goal(_), Some(t)) = (self, world.track()) {
+            // A racetrack world's runs all drive its track.
+            return EpisodeSpec::track_execution(episode_id, std::sync::Arc::clone(t), seed);
+        }
         match self {
             Self::Ball(b) => EpisodeSpec::ball_execution(episode_id, *b, seed),
             Self::Goal(_) if world.follows_trajectories() => EpisodeSpec::trajectory_execution(
@@ -195,6 +243,23 @@ pub fn demonstrate(
         return Err(Error::Sim(
             "the ball world's demonstrations start from ball starts, not goals".to_owned(),
         ));
+    }
+    if let Some(track) = world.track() {
+        // A racetrack world's demonstrations drive its track.
+        let mut driver = lfd_world::teachers::track::TrackTeacher::new(
+            teacher.clone(),
+            &world.config().profile,
+            std::sync::Arc::clone(track),
+            seed,
+        )
+        .map_err(sim)?;
+        let spec = EpisodeSpec::track_demonstration(
+            episode_id,
+            std::sync::Arc::clone(track),
+            seed,
+            &teacher.name,
+        );
+        return world.run_demonstration(&spec, &mut driver).map_err(sim);
     }
     if world.follows_trajectories() {
         let mut driver = SubgoalTeacher::new(

@@ -58,7 +58,8 @@ fn a_trajectory_bundle_runs_along_the_sinusoid_with_the_studys_figures() {
     let dir = ScratchDir::new("eval-trajectory");
     let bundle = dir.path("trajectory.lfdb");
     std::fs::write(&bundle, trajectory_bundle()).expect("write");
-    check_world_for(&bundle, TrajectoryFollowing::NAME).expect("has a world");
+    check_world_for(&bundle, &WorldSettings::for_task(TrajectoryFollowing::NAME))
+        .expect("has a world");
     let r = eval_bundle(
         &bundle,
         &settings(TrajectoryFollowing::NAME),
@@ -129,7 +130,7 @@ fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
             // The racetrack world needs a track file, which evaluation
             // does not take yet: refused, naming the bundle, the task, why
             // and the tasks it runs.
-            let e = check_world_for(&dir.path("any.lfdb"), task)
+            let e = check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task))
                 .expect_err("no track")
                 .to_string();
             assert!(
@@ -141,7 +142,7 @@ fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
             );
             continue;
         }
-        check_world_for(&dir.path("any.lfdb"), task).expect("a world");
+        check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task)).expect("a world");
     }
     let task = BallInterception::new();
     let mut d = Dataset::new(task.obs_dim(), 2).expect("dims");
@@ -192,4 +193,98 @@ fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
         c.episodes.iter().map(|e| e.goal).collect::<Vec<_>>(),
         a.episodes.iter().map(|e| e.goal).collect::<Vec<_>>()
     );
+}
+
+/// A racetrack bundle evaluates on a track file: its runs drive the track
+/// from its start on the `track-sim` robot with the thesis's noise, and the
+/// report gives the percent of the track completed and the mean speed; the
+/// same on 1 and 2 threads. Without a track, or with a broken one, it is
+/// refused naming why; a positioning world refuses a track.
+#[test]
+fn a_racetrack_bundle_evaluates_on_a_track_file() {
+    use lfd_world::racetrack::CentringDriver;
+    let dir = ScratchDir::new("eval-track");
+    let track_file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tracks/simplified-racetrack.toml")
+        .display()
+        .to_string();
+    let world_settings = WorldSettings {
+        track: Some(track_file.clone()),
+        ..WorldSettings::for_task(lfd_task::RacetrackRanges::NAME)
+    };
+    assert_eq!(world_settings.profile, "track-sim");
+    let world = world_settings.world().expect("world");
+    let track = std::sync::Arc::clone(world.track().expect("its track"));
+    // A policy of one run of a programmed driver (its actions: speed and
+    // heading change per step).
+    let run = world
+        .run_execution_with(
+            &EpisodeSpec::track_execution(0, track, 3),
+            CentringDriver::default(),
+            None,
+            &lfd_runtime::BundleFile {
+                bytes: Vec::new(),
+                name: "centring.reference".into(),
+                sha256: String::new(),
+            },
+        )
+        .expect("runs");
+    let mut d = Dataset::new(5, 2).expect("dims");
+    for (i, s) in run.steps.iter().enumerate() {
+        d.push(
+            PointMeta::new(i as u64, SourceKind::Demonstration, "sim"),
+            &s.z,
+            &[s.a[0], s.a[1] * lfd_task::CONTROL_PERIOD_S],
+        )
+        .expect("point");
+    }
+    let policy = lwr_policy(&lfd_task::RacetrackRanges::new(), "demonstration", d);
+    let bundle = dir.path("track.lfdb");
+    std::fs::write(&bundle, bundle_bytes(&policy, "track-sim")).expect("write");
+    let mut test = TestSet::positioning(9);
+    test.goals = 3;
+    let a = eval_bundle(&bundle, &world_settings, &test, 2, None).expect("evaluates");
+    let b = eval_bundle(&bundle, &world_settings, &test, 1, None).expect("evaluates");
+    assert_eq!(a.episodes, b.episodes, "threads change nothing");
+    for e in &a.episodes {
+        let c = e.completion_percent.expect("completion");
+        assert!((0.0..=100.0).contains(&c), "{c}");
+        assert!(e.mean_speed_mps.is_some_and(|v| v > 0.0));
+        assert_eq!(e.success, c == 100.0);
+    }
+    assert!(a.summary.mean_completion_percent.is_some());
+    let text = a.to_string();
+    assert!(text.contains("track completed"), "{text}");
+    eprintln!("{text}");
+    // No track file: refused, saying how to give one.
+    let e = check_world_for(
+        &bundle,
+        &WorldSettings::for_task(lfd_task::RacetrackRanges::NAME),
+    )
+    .expect_err("no track")
+    .to_string();
+    assert!(
+        e.contains("--track FILE") && e.contains("track.lfdb"),
+        "{e}"
+    );
+    // A broken track file: refused naming it.
+    let broken = dir.path("broken.toml");
+    std::fs::write(&broken, "version = 1\nname = \"x\"\n").expect("write");
+    let e = WorldSettings {
+        track: Some(broken.display().to_string()),
+        ..world_settings.clone()
+    }
+    .world()
+    .expect_err("broken")
+    .to_string();
+    assert!(e.contains("broken.toml"), "{e}");
+    // A positioning world has no track.
+    let e = WorldSettings {
+        track: Some(track_file),
+        ..WorldSettings::for_task("positioning")
+    }
+    .world()
+    .expect_err("no track in positioning")
+    .to_string();
+    assert!(e.contains("racetrack"), "{e}");
 }

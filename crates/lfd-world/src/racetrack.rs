@@ -135,6 +135,7 @@ impl TrackOutcome {
 pub struct RangeSensor {
     track: Arc<Track>,
     rng: SeededRng,
+    noise_frac: f64,
     /// Readings sent, for tests and diagnostics.
     pub readings: u64,
     /// How the world saw the run end, if it did: off the track (which
@@ -143,11 +144,18 @@ pub struct RangeSensor {
 }
 
 impl RangeSensor {
-    /// The range-finders of an episode on `track`, their noise seeded by
+    /// The range-finders of an episode on `track`, with multiplicative
+    /// Gaussian noise of relative deviation `noise_frac` (the study's is
+    /// [`TRACK_NOISE_FRAC`]; not finite or negative: none), seeded by
     /// `seed` (the episode's).
-    pub fn new(track: Arc<Track>, seed: u64) -> Self {
+    pub fn new(track: Arc<Track>, seed: u64, noise_frac: f64) -> Self {
         Self {
             track,
+            noise_frac: if noise_frac.is_finite() && noise_frac > 0.0 {
+                noise_frac
+            } else {
+                0.0
+            },
             rng: SeededRng::new(derive_seed(seed, "range-finders", 0), 0),
             readings: 0,
             outcome: None,
@@ -206,7 +214,7 @@ impl SensorNode for RangeSensor {
         let mut r = Self::exact_reading(&self.track, true_pose);
         for range in &mut r.ranges_m {
             // Multiplicative noise, kept within what the frame carries.
-            *range = (*range * (1.0 + self.rng.normal(TRACK_NOISE_FRAC))).clamp(0.0, 65.0);
+            *range = (*range * (1.0 + self.rng.normal(self.noise_frac))).clamp(0.0, 65.0);
         }
         self.readings += 1;
         range_frame(r)

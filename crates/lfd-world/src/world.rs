@@ -874,6 +874,11 @@ impl RunObserver for StepTrace {
 pub struct PositioningWorld {
     config: WorldConfig,
     task: Box<dyn Task>,
+    /// The track a racetrack world's evaluations and demonstrations run on
+    /// when their spec does not name one ([`Self::with_track`]).
+    track: Option<Arc<Track>>,
+    /// Relative standard deviation of the range-finders' noise.
+    range_noise_frac: f64,
 }
 
 impl PositioningWorld {
@@ -907,7 +912,12 @@ impl PositioningWorld {
         }
         // Building a plant validates the profile and noise.
         RmpPlant::new(PlantConfig::new(config.profile.clone(), 0).with_noise(config.noise))?;
-        Ok(Self { config, task })
+        Ok(Self {
+            config,
+            task,
+            track: None,
+            range_noise_frac: crate::racetrack::TRACK_NOISE_FRAC,
+        })
     }
 
     /// The positioning world with its defaults ([`WorldConfig::positioning`]).
@@ -971,6 +981,25 @@ impl PositioningWorld {
         }
     }
 
+    /// The same world with `track` as its track (a racetrack world's
+    /// evaluations and the offline stages run on it).
+    pub fn with_track(mut self, track: Arc<Track>) -> Self {
+        self.track = Some(track);
+        self
+    }
+
+    /// The same world with the range-finders' noise at `frac` of each range
+    /// (standard deviation; default [`crate::racetrack::TRACK_NOISE_FRAC`]).
+    pub fn with_range_noise(mut self, frac: f64) -> Self {
+        self.range_noise_frac = frac;
+        self
+    }
+
+    /// The world's track, if it has one.
+    pub fn track(&self) -> Option<&Arc<Track>> {
+        self.track.as_ref()
+    }
+
     /// The configuration.
     pub fn config(&self) -> &WorldConfig {
         &self.config
@@ -1015,6 +1044,7 @@ impl PositioningWorld {
             bus.sensor = Some(Box::new(crate::racetrack::RangeSensor::new(
                 Arc::clone(t),
                 spec.seed,
+                self.range_noise_frac,
             )));
         }
         Ok(bus)

@@ -214,9 +214,10 @@ pub fn pipeline_schema() -> Value {
                 "type": "object",
                 "additionalProperties": false,
                 "properties": {
-                    "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100", "ball-sim"] },
+                    "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100", "ball-sim", "track-sim"] },
                     "noise_level": { "description": "Plant noise level, 0 off, 1 default.", "type": "number", "minimum": 0 },
-                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following", "ball-interception"] }
+                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following", "ball-interception", "racetrack-ranges"] },
+                    "track": { "description": "The track file a racetrack world drives on (tracks/*.toml), relative to the pipeline file.", "type": "string" }
                 }
             },
             "stage": {

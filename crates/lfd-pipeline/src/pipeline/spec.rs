@@ -483,6 +483,10 @@ impl Pipeline {
             text: text.to_owned(),
             stages_text: text.to_owned(),
         };
+        // A track file is named relative to the pipeline file.
+        if let Some(t) = p.world.track.clone() {
+            p.world.track = Some(p.resolve(&t).display().to_string());
+        }
         if raw.version != PIPELINE_VERSION {
             return Err(p.error_at(
                 "version",
