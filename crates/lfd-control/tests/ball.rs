@@ -6,15 +6,13 @@
 
 mod common;
 
-use common::{Constant, CycleSpec, MS, T0_NS, feed_cycle};
+use common::{Constant, MS, T0_NS, run_with_sensor};
 use lfd_control::{
     ControlConfig, ControlCore, ControlSetup, EndReason, Error, Predictor, StepMode,
 };
 use lfd_rmp::RobotProfile;
 use lfd_rmp::sensor::{BallReading, ball_frame};
 use lfd_task::{BallInterception, Positioning, Task, TaskContext};
-
-const PERIOD_NS: u64 = 33_333_333;
 
 fn ball_setup() -> ControlSetup {
     let task = BallInterception::new();
@@ -29,30 +27,15 @@ fn ball_setup() -> ControlSetup {
     .expect("a ball setup")
 }
 
-/// 100 Hz cycles of a robot at rest with a ball reading after each, and
-/// 30 Hz ticks, for `duration_ns`; the ball reading of a cycle comes from
-/// `ball(t_ns)`. Returns the tick outputs.
+/// [`common::run_with_sensor`] with the ball reading of each cycle.
 fn run<P: Predictor>(
     core: &mut ControlCore<P>,
     duration_ns: u64,
     ball: impl Fn(u64) -> BallReading,
 ) -> Vec<lfd_control::StepOutput> {
-    let mut outs = Vec::new();
-    let (mut next_cycle, mut next_tick) = (T0_NS, T0_NS + PERIOD_NS);
-    let mut servo = 0u16;
-    while next_tick < T0_NS + duration_ns {
-        if next_cycle <= next_tick {
-            feed_cycle(core, next_cycle, &CycleSpec::at_rest(servo));
-            let f = ball_frame(ball(next_cycle)).expect("ball in range");
-            core.on_frame(next_cycle + MS, &f);
-            servo = servo.wrapping_add(1);
-            next_cycle += 10 * MS;
-        } else {
-            outs.push(core.tick(next_tick, 0));
-            next_tick += PERIOD_NS;
-        }
-    }
-    outs
+    run_with_sensor(core, duration_ns, |t| {
+        ball_frame(ball(t)).expect("ball in range")
+    })
 }
 
 #[test]

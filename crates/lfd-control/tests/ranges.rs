@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{Constant, CycleSpec, MS, T0_NS, feed_cycle};
+use common::{Constant, CycleSpec, MS, T0_NS, feed_cycle, run_with_sensor};
 use lfd_control::{ControlConfig, ControlCore, ControlSetup, Predictor, StepMode};
 use lfd_rmp::RobotProfile;
 use lfd_rmp::sensor::{RangeReading, range_frame};
@@ -42,29 +42,15 @@ fn setup() -> ControlSetup {
     .expect("a racetrack setup")
 }
 
-/// 100 Hz cycles of a robot at rest, each followed by a range reading from
-/// `ranges(t_ns)`, and 30 Hz ticks, for `duration_ns`.
+/// [`common::run_with_sensor`] with the ranges reading of each cycle.
 fn run<P: Predictor>(
     core: &mut ControlCore<P>,
     duration_ns: u64,
     ranges: impl Fn(u64) -> RangeReading,
 ) -> Vec<lfd_control::StepOutput> {
-    let mut outs = Vec::new();
-    let (mut next_cycle, mut next_tick) = (T0_NS, T0_NS + PERIOD_NS);
-    let mut servo = 0u16;
-    while next_tick < T0_NS + duration_ns {
-        if next_cycle <= next_tick {
-            feed_cycle(core, next_cycle, &CycleSpec::at_rest(servo));
-            let f = range_frame(ranges(next_cycle)).expect("ranges in range");
-            core.on_frame(next_cycle + MS, &f);
-            servo = servo.wrapping_add(1);
-            next_cycle += 10 * MS;
-        } else {
-            outs.push(core.tick(next_tick, 0));
-            next_tick += PERIOD_NS;
-        }
-    }
-    outs
+    run_with_sensor(core, duration_ns, |t| {
+        range_frame(ranges(t)).expect("ranges in range")
+    })
 }
 
 #[test]

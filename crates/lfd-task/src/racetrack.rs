@@ -112,6 +112,19 @@ impl RacetrackRanges {
     }
 }
 
+/// The target speed, the same in the action and the command: `[0, 3] m/s`,
+/// changing by at most 0.6 m/s a step.
+fn v_dim() -> ActionDim {
+    ActionDim {
+        name: "v".into(),
+        unit: "m/s".into(),
+        min: V_MIN_MPS,
+        max: V_MAX_MPS,
+        standard_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S / 2.0,
+        max_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S,
+    }
+}
+
 impl Task for RacetrackRanges {
     fn name(&self) -> &'static str {
         Self::NAME
@@ -138,14 +151,7 @@ impl Task for RacetrackRanges {
     fn action_spec(&self) -> ActionSpec {
         ActionSpec {
             dims: vec![
-                ActionDim {
-                    name: "v".into(),
-                    unit: "m/s".into(),
-                    min: V_MIN_MPS,
-                    max: V_MAX_MPS,
-                    standard_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S / 2.0,
-                    max_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S,
-                },
+                v_dim(),
                 ActionDim {
                     name: "dtheta".into(),
                     unit: "rad".into(),
@@ -166,14 +172,7 @@ impl Task for RacetrackRanges {
         let omega = Self::omega_max_radps();
         ActionSpec {
             dims: vec![
-                ActionDim {
-                    name: "v".into(),
-                    unit: "m/s".into(),
-                    min: V_MIN_MPS,
-                    max: V_MAX_MPS,
-                    standard_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S / 2.0,
-                    max_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S,
-                },
+                v_dim(),
                 ActionDim {
                     name: "omega".into(),
                     unit: "rad/s".into(),

@@ -172,3 +172,29 @@ pub fn setup_with_profile(
     )
     .expect("valid setup")
 }
+
+/// 100 Hz cycles of a robot at rest, each followed one millisecond later by
+/// the sensor frame `sensor(cycle_time_ns)`, and 30 Hz ticks, for
+/// `duration_ns`; returns the tick outputs.
+pub fn run_with_sensor<P: Predictor>(
+    core: &mut ControlCore<P>,
+    duration_ns: u64,
+    sensor: impl Fn(u64) -> CanFrame,
+) -> Vec<lfd_control::StepOutput> {
+    const PERIOD_NS: u64 = 33_333_333;
+    let mut outs = Vec::new();
+    let (mut next_cycle, mut next_tick) = (T0_NS, T0_NS + PERIOD_NS);
+    let mut servo = 0u16;
+    while next_tick < T0_NS + duration_ns {
+        if next_cycle <= next_tick {
+            feed_cycle(core, next_cycle, &CycleSpec::at_rest(servo));
+            core.on_frame(next_cycle + MS, &sensor(next_cycle));
+            servo = servo.wrapping_add(1);
+            next_cycle += 10 * MS;
+        } else {
+            outs.push(core.tick(next_tick, 0));
+            next_tick += PERIOD_NS;
+        }
+    }
+    outs
+}

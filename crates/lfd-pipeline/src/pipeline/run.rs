@@ -489,14 +489,8 @@ impl Runner<'_> {
         seed: u64,
         path: &Path,
     ) -> Result<(), Error> {
-        let mut params = serde_json::json!({
-            "world": json(&self.pipeline.world),
-            "teacher": json(teacher),
-            "episode": episode,
-            "seed": seed,
-        });
-        let (key, value) = start.cache_param();
-        params[key] = value;
+        let mut params = self.episode_params(episode, start, seed);
+        params["teacher"] = json(teacher);
         self.step(
             stage,
             &Step {
@@ -1031,13 +1025,7 @@ impl Runner<'_> {
     ) -> Result<(PathBuf, RunOutcome), Error> {
         let log = dir.join("exec.mcap");
         let outcome_file = dir.join("outcome.json");
-        let mut params = serde_json::json!({
-            "world": json(&self.pipeline.world),
-            "episode": episode,
-            "seed": seed,
-        });
-        let (key, value) = start.cache_param();
-        params[key] = value;
+        let params = self.episode_params(episode, start, seed);
         self.step(
             stage,
             &Step {
@@ -1066,8 +1054,7 @@ impl Runner<'_> {
                 Ok(vec![log.clone(), outcome_file.clone()])
             },
         )?;
-        let outcome: RunOutcome = serde_json::from_str(&read_text(&outcome_file)?)
-            .map_err(|e| Error::bad(&outcome_file, e.to_string()))?;
+        let outcome = read_outcome(&outcome_file)?;
         let steps = dir.join("exec.parquet");
         self.convert_step(stage, &format!("{id}/convert"), &[log], &steps)?;
         Ok((steps, outcome))
@@ -1087,13 +1074,7 @@ impl Runner<'_> {
         seed: u64,
     ) -> Result<RunOutcome, Error> {
         let outcome_file = dir.join("rerun.json");
-        let mut params = serde_json::json!({
-            "world": json(&self.pipeline.world),
-            "episode": episode,
-            "seed": seed,
-        });
-        let (key, value) = start.cache_param();
-        params[key] = value;
+        let params = self.episode_params(episode, start, seed);
         self.step(
             stage,
             &Step {
@@ -1109,8 +1090,20 @@ impl Runner<'_> {
                 Ok(vec![outcome_file.clone()])
             },
         )?;
-        serde_json::from_str(&read_text(&outcome_file)?)
-            .map_err(|e| Error::bad(&outcome_file, e.to_string()))
+        read_outcome(&outcome_file)
+    }
+
+    /// A simulated episode's cache parameters: the world, the episode, its
+    /// seed and its start ([`Start::cache_param`]).
+    fn episode_params(&self, episode: u32, start: Start, seed: u64) -> serde_json::Value {
+        let mut params = serde_json::json!({
+            "world": json(&self.pipeline.world),
+            "episode": episode,
+            "seed": seed,
+        });
+        let (key, value) = start.cache_param();
+        params[key] = value;
+        params
     }
 
     /// The feedback teacher reviews the converted execution.
@@ -1428,6 +1421,11 @@ impl Runner<'_> {
             ..StageOutput::default()
         })
     }
+}
+
+/// A run's outcome file.
+fn read_outcome(path: &Path) -> Result<RunOutcome, Error> {
+    serde_json::from_str(&read_text(path)?).map_err(|e| Error::bad(path, e.to_string()))
 }
 
 /// What the review page draws of an execution dataset: the log's hash, the

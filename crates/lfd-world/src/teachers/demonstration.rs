@@ -150,7 +150,7 @@ pub struct DemonstrationTeacher {
     next_look_s: f64,
     closest_m: f64,
     /// True poses seen, newest last (about the last second).
-    seen: VecDeque<(f64, Pose2)>,
+    seen: Sightings,
     keys: Vec<KeyPress>,
     end_s: Option<f64>,
 }
@@ -184,7 +184,7 @@ impl DemonstrationTeacher {
             phase_since_s: 0.0,
             next_look_s: 0.0,
             closest_m: f64::INFINITY,
-            seen: VecDeque::with_capacity(64),
+            seen: Sightings::default(),
             keys: Vec::new(),
             end_s: None,
         })
@@ -235,42 +235,17 @@ impl DemonstrationTeacher {
         self.phase_since_s = time_s;
     }
 
-    /// The true pose as it was `delay_s` ago (the oldest kept if none).
-    fn seen_at(&self, t_s: f64) -> Option<Pose2> {
-        self.seen
-            .iter()
-            .rev()
-            .find(|(t, _)| *t <= t_s)
-            .or_else(|| self.seen.front())
-            .map(|(_, p)| *p)
-    }
-
-    /// Speed the teacher sees (m/s, from the true motion around `t_s`).
-    fn seen_speed(&self, t_s: f64) -> f64 {
-        match (self.seen_at(t_s), self.seen_at(t_s - 0.2)) {
-            (Some(a), Some(b)) => (a.x_m - b.x_m).hypot(a.y_m - b.y_m) / 0.2,
-            _ => 0.0,
-        }
-    }
-
-    fn seen_turn_rate(&self, t_s: f64) -> f64 {
-        match (self.seen_at(t_s), self.seen_at(t_s - 0.2)) {
-            (Some(a), Some(b)) => angle_difference(a.theta_rad, b.theta_rad) / 0.2,
-            _ => 0.0,
-        }
-    }
-
     /// Decides the key to press at a look, if any.
     fn decide(&mut self, input: &ControlInput<'_>) -> Option<TeleopKey> {
         let t = input.time_s;
         let [dlo, dhi] = self.config.reaction_delay_s;
         let delay = self.rng.uniform(dlo, dhi);
-        let mut pose = self.seen_at(t - delay)?;
+        let mut pose = self.seen.at(t - delay)?;
         pose.x_m += self.rng.normal(self.config.look_jitter_m);
         pose.y_m += self.rng.normal(self.config.look_jitter_m);
         pose.theta_rad += self.rng.normal(self.config.look_jitter_rad);
-        let speed = self.seen_speed(t - delay);
-        let turning = self.seen_turn_rate(t - delay);
+        let speed = self.seen.speed(t - delay);
+        let turning = self.seen.turn_rate(t - delay);
         let gx = input.goal.x_m + self.goal_bias[0];
         let gy = input.goal.y_m + self.goal_bias[1];
         let gtheta = input.goal.theta_rad + self.goal_bias[2];
@@ -357,6 +332,48 @@ impl DemonstrationTeacher {
     /// than half an increment away in either dimension (the larger first).
     fn key_toward(&self, sp: MotionCommand, v: f64, w: f64) -> Option<TeleopKey> {
         key_toward(self.config.increments, sp, v, w)
+    }
+}
+
+/// What a teacher has seen of the robot: its true poses by time, about the
+/// last second of them, newest last.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Sightings(VecDeque<(f64, Pose2)>);
+
+impl Sightings {
+    /// The robot seen at `t_s`; older sightings than a second go.
+    pub(crate) fn see(&mut self, t_s: f64, pose: Pose2) {
+        self.0.push_back((t_s, pose));
+        while self.0.front().is_some_and(|(t0, _)| t_s - *t0 > 1.0) {
+            self.0.pop_front();
+        }
+    }
+
+    /// The pose seen at `t_s` (the latest at or before it; the oldest kept
+    /// if none).
+    pub(crate) fn at(&self, t_s: f64) -> Option<Pose2> {
+        self.0
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= t_s)
+            .or_else(|| self.0.front())
+            .map(|(_, p)| *p)
+    }
+
+    /// The speed seen (m/s, from the motion over the 0.2 s before `t_s`).
+    pub(crate) fn speed(&self, t_s: f64) -> f64 {
+        match (self.at(t_s), self.at(t_s - 0.2)) {
+            (Some(a), Some(b)) => (a.x_m - b.x_m).hypot(a.y_m - b.y_m) / 0.2,
+            _ => 0.0,
+        }
+    }
+
+    /// The turn rate seen (rad/s, over the 0.2 s before `t_s`).
+    pub(crate) fn turn_rate(&self, t_s: f64) -> f64 {
+        match (self.at(t_s), self.at(t_s - 0.2)) {
+            (Some(a), Some(b)) => angle_difference(a.theta_rad, b.theta_rad) / 0.2,
+            _ => 0.0,
+        }
     }
 }
 
@@ -453,10 +470,7 @@ pub(crate) fn validate(c: &DemonstrationTeacherConfig) -> Result<(), Error> {
 impl Controller for DemonstrationTeacher {
     fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
         let t = input.time_s;
-        self.seen.push_back((t, input.true_pose));
-        while self.seen.front().is_some_and(|(t0, _)| t - *t0 > 1.0) {
-            self.seen.pop_front();
-        }
+        self.seen.see(t, input.true_pose);
         if self.phase != DemonstrationPhase::Done && t + 1e-9 >= self.next_look_s {
             match self.decide(input) {
                 Some(key) => self.press(t, key),

@@ -24,15 +24,14 @@
 //! teacher's, not chosen for this path. It has no goal heading to align
 //! to, so the configuration's heading fields are unused.
 
-use std::collections::VecDeque;
-
-use lfd_rmp::{IncrementalTeleop, MotionCommand, Pose2, RobotProfile, TeleopKey};
-use lfd_task::{angle_difference, wrap_angle};
+use lfd_rmp::{IncrementalTeleop, MotionCommand, RobotProfile, TeleopKey};
+use lfd_task::wrap_angle;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::teachers::demonstration::{
-    DemonstrationPhase, DemonstrationTeacherConfig, KeyPress, key_toward, spot_turn, validate,
+    DemonstrationPhase, DemonstrationTeacherConfig, KeyPress, Sightings, key_toward, spot_turn,
+    validate,
 };
 use crate::world::{ControlError, ControlInput, ControlOutput, Controller};
 use lfd_rmp_sim::SeededRng;
@@ -72,7 +71,7 @@ pub struct SubgoalTeacher {
     spot_turning: bool,
     next_look_s: f64,
     closest_m: f64,
-    seen: VecDeque<(f64, Pose2)>,
+    seen: Sightings,
     keys: Vec<KeyPress>,
     end_s: Option<f64>,
 }
@@ -137,7 +136,7 @@ impl SubgoalTeacher {
             spot_turning: false,
             next_look_s: 0.0,
             closest_m: f64::INFINITY,
-            seen: VecDeque::with_capacity(64),
+            seen: Sightings::default(),
             keys: Vec::new(),
             end_s: None,
         })
@@ -199,29 +198,6 @@ impl SubgoalTeacher {
         self.phase_since_s = time_s;
     }
 
-    fn seen_at(&self, t_s: f64) -> Option<Pose2> {
-        self.seen
-            .iter()
-            .rev()
-            .find(|(t, _)| *t <= t_s)
-            .or_else(|| self.seen.front())
-            .map(|(_, p)| *p)
-    }
-
-    fn seen_speed(&self, t_s: f64) -> f64 {
-        match (self.seen_at(t_s), self.seen_at(t_s - 0.2)) {
-            (Some(a), Some(b)) => (a.x_m - b.x_m).hypot(a.y_m - b.y_m) / 0.2,
-            _ => 0.0,
-        }
-    }
-
-    fn seen_turn_rate(&self, t_s: f64) -> f64 {
-        match (self.seen_at(t_s), self.seen_at(t_s - 0.2)) {
-            (Some(a), Some(b)) => angle_difference(a.theta_rad, b.theta_rad) / 0.2,
-            _ => 0.0,
-        }
-    }
-
     fn stop_key(sp: MotionCommand) -> Option<TeleopKey> {
         (sp.velocity_mps != 0.0 || sp.turn_radps != 0.0).then_some(TeleopKey::Space)
     }
@@ -231,12 +207,12 @@ impl SubgoalTeacher {
         let t = input.time_s;
         let [dlo, dhi] = self.config.reaction_delay_s;
         let delay = self.rng.uniform(dlo, dhi);
-        let mut pose = self.seen_at(t - delay)?;
+        let mut pose = self.seen.at(t - delay)?;
         pose.x_m += self.rng.normal(self.config.look_jitter_m);
         pose.y_m += self.rng.normal(self.config.look_jitter_m);
         pose.theta_rad += self.rng.normal(self.config.look_jitter_rad);
-        let speed = self.seen_speed(t - delay);
-        let turning = self.seen_turn_rate(t - delay);
+        let speed = self.seen.speed(t - delay);
+        let turning = self.seen.turn_rate(t - delay);
         let c = &self.config;
         let sp = self.teleop.setpoint();
         let i = self.current.min(self.subgoals.len() - 1);
@@ -316,10 +292,7 @@ impl SubgoalTeacher {
 impl Controller for SubgoalTeacher {
     fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
         let t = input.time_s;
-        self.seen.push_back((t, input.true_pose));
-        while self.seen.front().is_some_and(|(t0, _)| t - *t0 > 1.0) {
-            self.seen.pop_front();
-        }
+        self.seen.see(t, input.true_pose);
         if self.phase != DemonstrationPhase::Done && t + 1e-9 >= self.next_look_s {
             match self.decide(input) {
                 Some(key) => self.press(t, key),

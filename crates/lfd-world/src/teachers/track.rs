@@ -15,16 +15,17 @@
 //! as the turn it wants grows. It never ends a demonstration itself: the
 //! world ends it at the finish line or off the track.
 
-use std::collections::VecDeque;
 use std::sync::Arc;
 
-use lfd_rmp::{IncrementalTeleop, Pose2, RobotProfile, TeleopKey};
+use lfd_rmp::{IncrementalTeleop, RobotProfile, TeleopKey};
 use lfd_rmp_sim::SeededRng;
 use lfd_task::wrap_angle;
 use lfd_track::Track;
 
 use crate::Error;
-use crate::teachers::demonstration::{DemonstrationTeacherConfig, KeyPress, key_toward, validate};
+use crate::teachers::demonstration::{
+    DemonstrationTeacherConfig, KeyPress, Sightings, key_toward, validate,
+};
 use crate::world::{ControlError, ControlInput, ControlOutput, Controller};
 
 /// How far ahead along the centreline the teacher aims, m (project choice:
@@ -46,7 +47,7 @@ pub struct TrackTeacher {
     cruise_mps: f64,
     gain: f64,
     next_look_s: f64,
-    seen: VecDeque<(f64, Pose2)>,
+    seen: Sightings,
     keys: Vec<KeyPress>,
 }
 
@@ -73,7 +74,7 @@ impl TrackTeacher {
             cruise_mps,
             gain,
             next_look_s: 0.0,
-            seen: VecDeque::with_capacity(64),
+            seen: Sightings::default(),
             keys: Vec::new(),
         })
     }
@@ -88,20 +89,11 @@ impl TrackTeacher {
         &self.keys
     }
 
-    fn seen_at(&self, t_s: f64) -> Option<Pose2> {
-        self.seen
-            .iter()
-            .rev()
-            .find(|(t, _)| *t <= t_s)
-            .or_else(|| self.seen.front())
-            .map(|(_, p)| *p)
-    }
-
     /// The key to press at a look, if any.
     fn decide(&mut self, t: f64) -> Option<TeleopKey> {
         let [dlo, dhi] = self.config.reaction_delay_s;
         let delay = self.rng.uniform(dlo, dhi);
-        let mut pose = self.seen_at(t - delay)?;
+        let mut pose = self.seen.at(t - delay)?;
         pose.x_m += self.rng.normal(self.config.look_jitter_m);
         pose.y_m += self.rng.normal(self.config.look_jitter_m);
         pose.theta_rad += self.rng.normal(self.config.look_jitter_rad);
@@ -118,10 +110,7 @@ impl TrackTeacher {
 impl Controller for TrackTeacher {
     fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
         let t = input.time_s;
-        self.seen.push_back((t, input.true_pose));
-        while self.seen.front().is_some_and(|(t0, _)| t - *t0 > 1.0) {
-            self.seen.pop_front();
-        }
+        self.seen.see(t, input.true_pose);
         if t + 1e-9 >= self.next_look_s {
             match self.decide(t) {
                 Some(key) => {
