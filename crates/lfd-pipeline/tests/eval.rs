@@ -142,6 +142,14 @@ fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
             );
             continue;
         }
+        if task == lfd_task::RacetrackCamera::NAME {
+            // No world has the camera yet: refused, naming why.
+            let e = check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task))
+                .expect_err("no world")
+                .to_string();
+            assert!(e.contains(task) && e.contains("sensors"), "{e}");
+            continue;
+        }
         check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task)).expect("a world");
     }
     let task = BallInterception::new();

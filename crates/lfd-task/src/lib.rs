@@ -17,7 +17,8 @@
 //! with its world's kinematics in [`ball::kinematics`]), whose inputs travel
 //! in [`RobotState::sensors`] and [`RobotState::previous`], and the
 //! simplified racetrack with range-finders (thesis 7.2,
-//! [`RacetrackRanges`]), whose track is its context's.
+//! [`RacetrackRanges`]) and the chapter 6 racetrack with a camera (thesis
+//! 6.2, [`RacetrackCamera`]), whose track is their context's.
 //!
 //! This crate does no I/O, reads no clock, starts no thread and never panics
 //! on input: a non-finite state or a missing goal is an [`Error`].
@@ -39,7 +40,7 @@ pub use path::Trajectory;
 pub use positioning::{
     POSITIONING_HEADING_TOLERANCE_RAD, POSITIONING_POSITION_TOLERANCE_M, Positioning,
 };
-pub use racetrack::RacetrackRanges;
+pub use racetrack::{RacetrackCamera, RacetrackRanges};
 pub use spec::{ActionDim, ActionSpec, CONTROL_PERIOD_S, ObservationDim, ObservationSpec};
 pub use state::{Metric, RobotState, Sensors, TaskContext, TaskMetrics, TraceStep};
 pub use trajectory::{TRAJECTORY_END_TOLERANCE_M, TrajectoryFollowing};
@@ -160,12 +161,13 @@ pub trait Task: std::fmt::Debug + Send + Sync {
 }
 
 /// Names accepted by [`task_by_name`].
-pub const TASK_NAMES: [&str; 5] = [
+pub const TASK_NAMES: [&str; 6] = [
     Positioning::NAME,
     Positioning::NAME_WITH_ACTION,
     TrajectoryFollowing::NAME,
     BallInterception::NAME,
     RacetrackRanges::NAME,
+    RacetrackCamera::NAME,
 ];
 
 /// The task with this name, at the version this build implements.
@@ -176,6 +178,7 @@ pub fn task_by_name(name: &str) -> Result<Box<dyn Task>, Error> {
         TrajectoryFollowing::NAME => Ok(Box::new(TrajectoryFollowing::new())),
         BallInterception::NAME => Ok(Box::new(BallInterception::new())),
         RacetrackRanges::NAME => Ok(Box::new(RacetrackRanges::new())),
+        RacetrackCamera::NAME => Ok(Box::new(RacetrackCamera::new())),
         _ => Err(Error::UnknownTask {
             name: name.to_owned(),
             known: TASK_NAMES.join(", "),

@@ -93,23 +93,107 @@ impl RacetrackRanges {
         let inside = q.lateral_m.abs() <= track.width_m() / 2.0 - TRACK_INSET_M;
         Some((q.progress_m, inside))
     }
+}
 
-    fn track(context: &TaskContext) -> Result<&Arc<lfd_track::Track>, Error> {
-        context.track.as_ref().ok_or(Error::MissingContext {
-            task: Self::NAME,
-            field: "track",
-        })
-    }
+fn track_of<'c>(
+    task: &'static str,
+    context: &'c TaskContext,
+) -> Result<&'c Arc<lfd_track::Track>, Error> {
+    context.track.as_ref().ok_or(Error::MissingContext {
+        task,
+        field: "track",
+    })
+}
 
-    fn in_track_frame(context: &TaskContext, pose: &Isometry2<f64>) -> Result<Point2<f64>, Error> {
-        let frame = context
-            .world_from_odometry
-            .unwrap_or_else(Isometry2::identity);
-        let p = frame.transform_point(&Point2::from(pose.translation.vector));
-        check_finite(Self::NAME, "world_from_robot.x", p.x)?;
-        check_finite(Self::NAME, "world_from_robot.y", p.y)?;
-        Ok(p)
+fn in_track_frame(
+    task: &'static str,
+    context: &TaskContext,
+    pose: &Isometry2<f64>,
+) -> Result<Point2<f64>, Error> {
+    let frame = context
+        .world_from_odometry
+        .unwrap_or_else(Isometry2::identity);
+    let p = frame.transform_point(&Point2::from(pose.translation.vector));
+    check_finite(task, "world_from_robot.x", p.x)?;
+    check_finite(task, "world_from_robot.y", p.y)?;
+    Ok(p)
+}
+
+/// A racetrack task's success: on the track and at its finish line.
+fn track_success(
+    task: &'static str,
+    state: &RobotState,
+    context: &TaskContext,
+) -> Result<bool, Error> {
+    let track = track_of(task, context)?;
+    let p = in_track_frame(task, context, &state.world_from_robot)?;
+    Ok(
+        RacetrackRanges::on_track(p, track).is_some_and(|(progress_m, inside)| {
+            inside && progress_m >= track.length_m() - FINISH_TOLERANCE_M
+        }),
+    )
+}
+
+/// A racetrack task's metrics (see [`RacetrackRanges`]'s `metrics`).
+fn track_metrics(
+    task: &'static str,
+    trace: &[TraceStep],
+    context: &TaskContext,
+) -> Result<TaskMetrics, Error> {
+    let track = track_of(task, context)?;
+    let first = trace.first().ok_or(Error::EmptyTrace { task })?;
+    let start_s = check_finite(task, "trace.time_s", first.time_s)?;
+    let length_m = track.length_m();
+    let mut furthest_m: f64 = 0.0;
+    let mut speed_sum = 0.0;
+    let mut read = 0usize;
+    let mut end_s = start_s;
+    let mut left_track = false;
+    let mut finished = false;
+    for step in trace {
+        let t = check_finite(task, "trace.time_s", step.time_s)?;
+        let v = check_finite(task, "trace.v_mps", step.v_mps)?;
+        let p = in_track_frame(task, context, &step.world_from_robot)?;
+        let Some((progress_m, inside)) = RacetrackRanges::on_track(p, track) else {
+            continue;
+        };
+        read += 1;
+        speed_sum += v;
+        end_s = t;
+        if !inside {
+            left_track = true;
+            break;
+        }
+        furthest_m = furthest_m.max(progress_m);
+        if progress_m >= length_m - FINISH_TOLERANCE_M {
+            finished = true;
+            break;
+        }
     }
+    let mut m = TaskMetrics {
+        success: finished,
+        metrics: Vec::with_capacity(4),
+    };
+    // Reaching the finish line (within its tolerance) is all of it.
+    let completion = if finished {
+        100.0
+    } else if length_m > 0.0 {
+        100.0 * (furthest_m / length_m).min(1.0)
+    } else {
+        0.0
+    };
+    m.push("completion_percent", completion);
+    m.push(
+        "mean_speed_mps",
+        if read == 0 {
+            0.0
+        } else {
+            speed_sum / read as f64
+        },
+    );
+    m.push("execution_time_s", end_s - start_s);
+    m.push("left_track", f64::from(u8::from(left_track)));
+    Ok(m)
 }
 
 /// The target speed, the same in the action and the command: `[0, 3] m/s`,
@@ -225,78 +309,160 @@ impl Task for RacetrackRanges {
 
     /// On the track and at its finish line.
     fn is_success(&self, state: &RobotState, context: &TaskContext) -> Result<bool, Error> {
-        let track = Self::track(context)?;
-        let p = Self::in_track_frame(context, &state.world_from_robot)?;
-        Ok(
-            Self::on_track(p, track).is_some_and(|(progress_m, inside)| {
-                inside && progress_m >= track.length_m() - FINISH_TOLERANCE_M
-            }),
-        )
+        track_success(Self::NAME, state, context)
     }
 
     /// Metrics of an execution, read up to its first step off the track or
     /// at the finish line. In order: `completion_percent` (the furthest
-    /// progress on the track over its length; 100 at the finish line), `mean_speed_mps` (mean of
-    /// the measured translational speed over the steps read), and
-    /// `execution_time_s` (first to last step read), `left_track` (1 if the
-    /// run ended off the track). Success is reaching the finish line.
+    /// progress on the track over its length; 100 at the finish line),
+    /// `mean_speed_mps` (mean of the measured translational speed over the
+    /// steps read), `execution_time_s` (first to last step read),
+    /// `left_track` (1 if the run ended off the track). Success is reaching
+    /// the finish line.
     fn metrics(&self, trace: &[TraceStep], context: &TaskContext) -> Result<TaskMetrics, Error> {
-        let track = Self::track(context)?;
-        let first = trace
-            .first()
-            .ok_or(Error::EmptyTrace { task: Self::NAME })?;
-        let start_s = check_finite(Self::NAME, "trace.time_s", first.time_s)?;
-        let length_m = track.length_m();
-        let mut furthest_m: f64 = 0.0;
-        let mut speed_sum = 0.0;
-        let mut read = 0usize;
-        let mut end_s = start_s;
-        let mut left_track = false;
-        let mut finished = false;
-        for step in trace {
-            let t = check_finite(Self::NAME, "trace.time_s", step.time_s)?;
-            let v = check_finite(Self::NAME, "trace.v_mps", step.v_mps)?;
-            let p = Self::in_track_frame(context, &step.world_from_robot)?;
-            let Some((progress_m, inside)) = Self::on_track(p, track) else {
-                continue;
-            };
-            read += 1;
-            speed_sum += v;
-            end_s = t;
-            if !inside {
-                left_track = true;
-                break;
-            }
-            furthest_m = furthest_m.max(progress_m);
-            if progress_m >= length_m - FINISH_TOLERANCE_M {
-                finished = true;
-                break;
-            }
+        track_metrics(Self::NAME, trace, context)
+    }
+}
+
+/// How many steps of border points the camera task fits: this one and the
+/// 4 before it (1/6 s; ARCHITECTURE set-up, "the current and recent-past
+/// timesteps", thesis line 1450).
+pub const CAMERA_HISTORY_STEPS: usize = 5;
+/// Ridge on the cubic fit's normal equations, so that too few or clustered
+/// border points still give a fit (the missing coefficients go to 0).
+pub const CUBIC_RIDGE: f64 = 1e-6;
+/// Chapter 6's robot (line 1424): `v in [0, 3] m/s`, `|omega| <= 5 rad/s`,
+/// accelerations 10 m/s^2 and 10 rad/s^2.
+pub const CAMERA_V_MAX_MPS: f64 = 3.0;
+/// See [`CAMERA_V_MAX_MPS`].
+pub const CAMERA_OMEGA_MAX_RADPS: f64 = 5.0;
+/// See [`CAMERA_V_MAX_MPS`].
+pub const CAMERA_ACCEL: f64 = 10.0;
+
+/// The chapter 6 racetrack task with a forward camera (thesis 6.2.1.1,
+/// lines 1420-1450): the task of the policy scaffolding study.
+///
+/// Observation (6-D, line 1450), in order: the current translational and
+/// rotational speed (m/s, rad/s), then the coefficients `c0..c3` of the
+/// least-squares cubic `y = c0 + c1 x + c2 x^2 + c3 x^3` (robot frame, x
+/// forward, y left) through the border points the camera saw at this step
+/// and the [`CAMERA_HISTORY_STEPS`]` - 1` before it
+/// ([`RobotState::previous`], each carried into the present frame by the
+/// poses), with a [`CUBIC_RIDGE`] on the normal equations. Action: target
+/// `(v, omega)` within line 1424's limits. Success and metrics as
+/// [`RacetrackRanges`]'s.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RacetrackCamera;
+
+impl RacetrackCamera {
+    /// Task name.
+    pub const NAME: &'static str = "racetrack-camera";
+    /// Version of the observation function and action spec.
+    pub const VERSION: u32 = 1;
+
+    /// The task.
+    pub fn new() -> Self {
+        Self
+    }
+}
+
+/// The least-squares cubic `[c0, c1, c2, c3]` through `points` (`x`, `y`),
+/// with [`CUBIC_RIDGE`] added to the normal equations' diagonal; zeros for
+/// no points. Non-finite points are errors of `task`.
+pub fn fit_cubic(task: &'static str, points: &[Point2<f64>]) -> Result<[f64; 4], Error> {
+    let mut a = nalgebra::Matrix4::<f64>::zeros();
+    let mut b = nalgebra::Vector4::<f64>::zeros();
+    for p in points {
+        check_finite(task, "sensors.border_points_robot.x", p.x)?;
+        check_finite(task, "sensors.border_points_robot.y", p.y)?;
+        let row = nalgebra::Vector4::new(1.0, p.x, p.x * p.x, p.x * p.x * p.x);
+        a += row * row.transpose();
+        b += row * p.y;
+    }
+    for k in 0..4 {
+        a[(k, k)] += CUBIC_RIDGE;
+    }
+    let c = a
+        .cholesky()
+        .map(|ch| ch.solve(&b))
+        .unwrap_or_else(nalgebra::Vector4::zeros);
+    Ok([c[0], c[1], c[2], c[3]])
+}
+
+impl Task for RacetrackCamera {
+    fn name(&self) -> &'static str {
+        Self::NAME
+    }
+
+    fn version(&self) -> u32 {
+        Self::VERSION
+    }
+
+    fn observation_spec(&self) -> ObservationSpec {
+        ObservationSpec::from_pairs(&[
+            ("v", "m/s"),
+            ("omega", "rad/s"),
+            ("border_cubic_c0", "m"),
+            ("border_cubic_c1", "1"),
+            ("border_cubic_c2", "1/m"),
+            ("border_cubic_c3", "1/m^2"),
+        ])
+    }
+
+    fn obs_dim(&self) -> usize {
+        6
+    }
+
+    fn action_spec(&self) -> ActionSpec {
+        let dim = |name: &str, unit: &str, min: f64, max: f64| ActionDim {
+            name: name.into(),
+            unit: unit.into(),
+            min,
+            max,
+            standard_accel: CAMERA_ACCEL / 2.0,
+            max_accel: CAMERA_ACCEL,
+        };
+        ActionSpec {
+            dims: vec![
+                dim("v", "m/s", 0.0, CAMERA_V_MAX_MPS),
+                dim(
+                    "omega",
+                    "rad/s",
+                    -CAMERA_OMEGA_MAX_RADPS,
+                    CAMERA_OMEGA_MAX_RADPS,
+                ),
+            ],
+            control_period_s: CONTROL_PERIOD_S,
         }
-        let mut m = TaskMetrics {
-            success: finished,
-            metrics: Vec::with_capacity(4),
-        };
-        // Reaching the finish line (within its tolerance) is all of it.
-        let completion = if finished {
-            100.0
-        } else if length_m > 0.0 {
-            100.0 * (furthest_m / length_m).min(1.0)
-        } else {
-            0.0
-        };
-        m.push("completion_percent", completion);
-        m.push(
-            "mean_speed_mps",
-            if read == 0 {
-                0.0
-            } else {
-                speed_sum / read as f64
-            },
-        );
-        m.push("execution_time_s", end_s - start_s);
-        m.push("left_track", f64::from(u8::from(left_track)));
-        Ok(m)
+    }
+
+    fn observation(&self, state: &RobotState, _context: &TaskContext) -> Result<Vec<f64>, Error> {
+        let v = check_finite(Self::NAME, "v_mps", state.v_mps)?;
+        let omega = check_finite(Self::NAME, "omega_radps", state.omega_radps)?;
+        let now_from_world = state.world_from_robot.inverse();
+        let mut points = Vec::new();
+        let mut s = Some(state);
+        for _ in 0..CAMERA_HISTORY_STEPS {
+            let Some(st) = s else { break };
+            let now_from_then = now_from_world * st.world_from_robot;
+            points.extend(
+                st.sensors
+                    .border_points_robot
+                    .iter()
+                    .map(|p| now_from_then.transform_point(p)),
+            );
+            s = st.previous.as_deref();
+        }
+        let c = fit_cubic(Self::NAME, &points)?;
+        Ok(vec![v, omega, c[0], c[1], c[2], c[3]])
+    }
+
+    fn is_success(&self, state: &RobotState, context: &TaskContext) -> Result<bool, Error> {
+        track_success(Self::NAME, state, context)
+    }
+
+    fn metrics(&self, trace: &[TraceStep], context: &TaskContext) -> Result<TaskMetrics, Error> {
+        track_metrics(Self::NAME, trace, context)
     }
 }
 
@@ -417,5 +583,63 @@ mod tests {
         );
         // Without a track there is nothing to score against.
         assert!(t.metrics(&run, &TaskContext::none()).is_err());
+    }
+
+    #[test]
+    fn the_camera_observation_fits_a_cubic_through_now_and_the_recent_past() {
+        let t = RacetrackCamera::new();
+        let c = TaskContext::none();
+        // Points on y = 0.5 + 0.1 x - 0.02 x^2 + 0.003 x^3, seen now.
+        let cubic = |x: f64| 0.5 + 0.1 * x - 0.02 * x * x + 0.003 * x * x * x;
+        let mut s = RobotState::from_pose(1.0, 2.0, 0.3, 0.8, -0.2);
+        s.sensors.border_points_robot = (0..20)
+            .map(|k| {
+                let x = 0.25 * f64::from(k);
+                Point2::new(x, cubic(x))
+            })
+            .collect();
+        let z = t.observation(&s, &c).expect("z");
+        assert_eq!(z.len(), t.obs_dim());
+        assert_eq!((z[0], z[1]), (0.8, -0.2));
+        for (got, want) in z[2..].iter().zip([0.5, 0.1, -0.02, 0.003]) {
+            assert!((got - want).abs() < 1e-4, "{z:?}");
+        }
+        // The same points seen one step earlier from a pose 0.1 m behind
+        // (and nothing now) fit the same curve in the present frame: a
+        // curve moved back by 0.1 m along x.
+        let mut now = RobotState::from_pose(1.1, 0.0, 0.0, 0.8, 0.0);
+        let mut before = RobotState::from_pose(1.0, 0.0, 0.0, 0.8, 0.0);
+        before.sensors.border_points_robot = (0..20)
+            .map(|k| {
+                let x = 0.25 * f64::from(k);
+                Point2::new(x, 0.5 + 0.1 * x)
+            })
+            .collect();
+        now.previous = Some(Box::new(before));
+        let z = t.observation(&now, &c).expect("z");
+        // y = 0.5 + 0.1 (x + 0.1) = 0.51 + 0.1 x.
+        assert!(
+            (z[2] - 0.51).abs() < 1e-4 && (z[3] - 0.1).abs() < 1e-4,
+            "{z:?}"
+        );
+        assert!(z[4].abs() < 1e-4 && z[5].abs() < 1e-4, "{z:?}");
+        // Nothing seen: a flat zero fit, not an error; a NaN point is one.
+        let z = t
+            .observation(&RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0), &c)
+            .expect("z");
+        assert_eq!(&z[2..], &[0.0; 4]);
+        let mut bad = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
+        bad.sensors.border_points_robot = vec![Point2::new(f64::NAN, 0.0)];
+        assert!(t.observation(&bad, &c).is_err());
+    }
+
+    #[test]
+    fn the_camera_tasks_actions_are_the_speeds_within_chapter_6s_limits() {
+        let spec = RacetrackCamera::new().action_spec();
+        assert_eq!(spec.index_of("v"), Some(0));
+        assert_eq!(spec.index_of("omega"), Some(1));
+        assert_eq!((spec.dims[0].max, spec.dims[1].max), (3.0, 5.0));
+        assert_eq!(spec.dims[0].max_accel, 10.0);
+        assert_eq!(RacetrackCamera::new().command_spec(), spec);
     }
 }
