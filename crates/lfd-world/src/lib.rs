@@ -25,6 +25,12 @@
 //!   subgoals ([`study_subgoals`]) and the go-to-subgoal
 //!   [`SubgoalTeacher`], which also drives only through teleop keys; a
 //!   programmed reference, the pure-pursuit [`PathFollower`].
+//! - The ball-interception study (thesis 3.2, [`ball`]): the `ball-sim`
+//!   robot, seeded ball starts, the ball sensor on the bus, the
+//!   hand-written teacher and, in [`teachers::critic`], the critic.
+//! - The simplified racetrack (thesis 7.2, [`racetrack`]): the `track-sim`
+//!   robot on a track file, the range-finders on the bus, and the
+//!   teleoperating [`teachers::track::TrackTeacher`].
 //! - Goal sets for the positioning study: [`GoalBounds`],
 //!   [`DEMONSTRATION_GOALS`], seeded practice and test sets.
 //!
