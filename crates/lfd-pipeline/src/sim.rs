@@ -25,10 +25,12 @@ use crate::Error;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldSettings {
-    /// Built-in robot profile (`rmp200`, `rmp100`).
+    /// Built-in robot profile (`rmp200`, `rmp100`, `ball-sim`, `track-sim`).
     #[serde(default = "default_profile")]
     pub profile: String,
-    /// Plant noise level (`lfd_world::NoiseConfig::level`: 0 off, 1 the default).
+    /// Plant noise level (`lfd_world::NoiseConfig::level`: 0 off, 1 the
+    /// default; for the racetrack a factor on the thesis's 5 % slip and
+    /// range noise).
     #[serde(default = "default_noise")]
     pub noise_level: f64,
     /// Task (`positioning`).

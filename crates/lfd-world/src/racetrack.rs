@@ -30,10 +30,11 @@ use lfd_policy::Prediction;
 use lfd_rmp::sensor::{RangeReading, range_frame};
 use lfd_rmp::{CanFrame, Pose2, RobotProfile};
 use lfd_rmp_sim::{CYCLE_NS, NoiseConfig, SeededRng, SensorNode, derive_seed};
+use lfd_task::CONTROL_PERIOD_S;
 use lfd_task::racetrack::{
-    FINISH_TOLERANCE_M, RANGE_DIRECTIONS_RAD, RANGE_MAX_M, RacetrackRanges, TRACK_INSET_M,
+    DTHETA_MAX_PER_STEP_RAD, FINISH_TOLERANCE_M, RANGE_DIRECTIONS_RAD, RANGE_MAX_M,
+    RacetrackRanges, TRACK_INSET_M, V_MAX_MPS, V_MIN_MPS,
 };
-use lfd_task::{CONTROL_PERIOD_S, Task};
 use lfd_track::{Border, Track};
 
 use crate::reference::programmed_prediction;
@@ -255,10 +256,9 @@ impl CentringDriver {
         let ahead = (1.0 - centre / RANGE_MAX_M).clamp(0.0, 1.0);
         let turn = self.gain_rad_per_m * (left - right) * (1.0 + 2.0 * ahead);
         let v = self.cruise_mps * (0.5 + 0.5 * (centre / 2.0).min(1.0));
-        let limit = RacetrackRanges::new().action_spec();
         [
-            v.clamp(limit.dims[0].min, limit.dims[0].max),
-            turn.clamp(limit.dims[1].min, limit.dims[1].max),
+            v.clamp(V_MIN_MPS, V_MAX_MPS),
+            turn.clamp(-DTHETA_MAX_PER_STEP_RAD, DTHETA_MAX_PER_STEP_RAD),
         ]
     }
 }

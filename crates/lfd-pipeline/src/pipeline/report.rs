@@ -415,6 +415,27 @@ pub(crate) fn label_of(thesis: &ThesisFigures, stage: &str) -> String {
         .unwrap_or_else(|| stage.to_owned())
 }
 
+/// The output of the evaluated stage `stage`, if the report reads it (a
+/// reference controller has none).
+fn output_of<'a>(input: &ReportInput<'a>, stage: &str) -> Option<&'a StageOutput> {
+    input
+        .stages
+        .iter()
+        .find(|(n, _)| n == stage)
+        .map(|(_, o)| *o)
+}
+
+/// A table row's `practice runs | demonstrations | annotations | points`
+/// cells for a final policy, dashes for a reference controller.
+fn count_cells(input: &ReportInput<'_>, e: &EvalEntry) -> String {
+    if e.reference.is_some() {
+        return "- | - | - | -".to_owned();
+    }
+    let (runs, demos, anns) =
+        output_of(input, &e.stage).map_or((0, 0, 0), |o| counts(input.pipeline, &e.stage, o));
+    format!("{runs} | {demos} | {anns} | {}", e.points)
+}
+
 /// Demonstrations and annotations behind a stage's final policy.
 fn counts(pipeline: &Pipeline, stage: &str, out: &StageOutput) -> (usize, usize, usize) {
     let practice_runs = out.runs.len();
@@ -490,7 +511,6 @@ fn final_table(
     stage_name: &str,
     entries: &[EvalEntry],
 ) -> Result<(), Error> {
-    let p = input.pipeline;
     let finals: Vec<&EvalEntry> = entries.iter().filter(|e| e.final_policy).collect();
     let Some(first) = finals.first() else {
         return Ok(());
@@ -529,19 +549,10 @@ fn final_table(
     }
     let _ = writeln!(*md, "---:|---:|---:|---|---:|");
     for e in &finals {
-        let out = input
-            .stages
-            .iter()
-            .find(|(n, _)| *n == e.stage)
-            .map(|(_, o)| *o);
-        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
+        let out = output_of(input, &e.stage);
+        let cells = count_cells(input, e);
         let s = &e.summary;
         let (lo, hi) = wilson_percent(s.successes, s.episodes);
-        let cells = if e.reference.is_some() {
-            "- | - | - | -".to_owned()
-        } else {
-            format!("{runs} | {demos} | {anns} | {}", e.points)
-        };
         let _ = write!(
             *md,
             "| {} | {cells} | {:.0} % ({}/{}) | {lo:.0}-{hi:.0} % |",
@@ -652,12 +663,8 @@ fn trajectory_table(
         );
     }
     for e in finals {
-        let out = input
-            .stages
-            .iter()
-            .find(|(n, _)| *n == e.stage)
-            .map(|(_, o)| *o);
-        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
+        let out = output_of(input, &e.stage);
+        let cells = count_cells(input, e);
         let r = read_eval(&input.out_dir.join(&e.report))?;
         let time: Vec<f64> = r.episodes.iter().map(|x| x.duration_s).collect();
         let precision: Vec<f64> = r.episodes.iter().filter_map(|x| x.precision_m2).collect();
@@ -671,9 +678,8 @@ fn trajectory_table(
         let bandwidth = bandwidth_of(out);
         let _ = writeln!(
             md,
-            "| {} | {runs} | {demos} | {anns} | {} | {}/{} | {tm:.2} ± {ts:.2} | {} | {pm:.4} ± {ps:.4} | {km:.1} ± {ks:.1} | {:.0} / {:.0} / {:.0} | {bandwidth} |",
+            "| {} | {cells} | {}/{} | {tm:.2} ± {ts:.2} | {} | {pm:.4} ± {ps:.4} | {km:.1} ± {ks:.1} | {:.0} / {:.0} / {:.0} | {bandwidth} |",
             label_of(input.thesis, &e.stage),
-            e.points,
             s.successes,
             s.episodes,
             thesis
@@ -704,7 +710,6 @@ fn ball_table(
     stage_name: &str,
     finals: &[&EvalEntry],
 ) -> Result<(), Error> {
-    let p = input.pipeline;
     let reports = finals
         .iter()
         .map(|e| read_eval(&input.out_dir.join(&e.report)))
@@ -732,17 +737,7 @@ fn ball_table(
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     for (k, e) in finals.iter().enumerate() {
-        let out = input
-            .stages
-            .iter()
-            .find(|(n, _)| *n == e.stage)
-            .map(|(_, o)| *o);
-        let (runs, demos, anns) = out.map_or((0, 0, 0), |o| counts(p, &e.stage, o));
-        let cells = if e.reference.is_some() {
-            "- | - | - | -".to_owned()
-        } else {
-            format!("{runs} | {demos} | {anns} | {}", e.points)
-        };
+        let cells = count_cells(input, e);
         let s = &e.summary;
         let (lo, hi) = wilson_percent(s.successes, s.episodes);
         let time = common
