@@ -1,6 +1,6 @@
 //! Operator sets shipped with the crate (compiled in, parsed on demand).
 
-use lfd_task::{ActionSpec, Positioning, Task, TrajectoryFollowing};
+use lfd_task::{ActionSpec, Positioning, RacetrackRanges, Task, TrajectoryFollowing};
 
 use crate::Error;
 use crate::operators::OperatorSet;
@@ -21,8 +21,10 @@ pub struct ShippedOperatorSet {
 /// [`crate::Constraint::Limits`], and Table 5.3 under
 /// [`crate::Constraint::Eta`] (`positioning-table-5-3-eta`, meant for the
 /// task `positioning-with-action`, the thesis's 4.2.3 remedy; chosen by
-/// name, never a default). Tables 6.1 and 7.1 arrive with their tasks.
-pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 3] = [
+/// name, never a default); Table 7.1 (the simplified racetrack, made by
+/// the principled approach and so under [`crate::Constraint::Eta`]). Table
+/// 6.1 arrives with its world.
+pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 4] = [
     ShippedOperatorSet {
         name: "trajectory-table-5-1",
         path: "crates/lfd-feedback/operators/trajectory-table-5-1.toml",
@@ -37,6 +39,11 @@ pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 3] = [
         name: "positioning-table-5-3-eta",
         path: "crates/lfd-feedback/operators/positioning-table-5-3-eta.toml",
         text: include_str!("../operators/positioning-table-5-3-eta.toml"),
+    },
+    ShippedOperatorSet {
+        name: "racetrack-table-7-1",
+        path: "crates/lfd-feedback/operators/racetrack-table-7-1.toml",
+        text: include_str!("../operators/racetrack-table-7-1.toml"),
     },
 ];
 
@@ -61,6 +68,7 @@ pub fn default_operator_set_name(task_name: &str) -> Option<&'static str> {
     match task_name {
         Positioning::NAME | Positioning::NAME_WITH_ACTION => Some("positioning-table-5-3"),
         TrajectoryFollowing::NAME => Some("trajectory-table-5-1"),
+        RacetrackRanges::NAME => Some("racetrack-table-7-1"),
         _ => None,
     }
 }

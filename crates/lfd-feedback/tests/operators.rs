@@ -10,7 +10,10 @@ use lfd_feedback::{
     Feedback, FeedbackSession, Item, OperatorKind, OperatorSet, PredictionInfo,
     SHIPPED_OPERATOR_SETS, Segment, default_operator_set, shipped_operator_set,
 };
-use lfd_task::{ActionSpec, CONTROL_PERIOD_S, Positioning, Task, TaskContext, TrajectoryFollowing};
+use lfd_task::{
+    ActionSpec, CONTROL_PERIOD_S, Positioning, RacetrackRanges, Task, TaskContext,
+    TrajectoryFollowing,
+};
 use proptest::prelude::*;
 use support::LOG_SHA256;
 
@@ -25,6 +28,7 @@ fn shipped() -> Vec<(Box<dyn Task>, OperatorSet)> {
         Box::new(Positioning::new()),
         Box::new(Positioning::with_current_action()),
         Box::new(TrajectoryFollowing::new()),
+        Box::new(RacetrackRanges::new()),
     ];
     let mut out: Vec<(Box<dyn Task>, OperatorSet)> = tasks
         .into_iter()
@@ -74,9 +78,14 @@ fn shipped_sets_state_the_constraint_the_thesis_gives_them() {
 }
 
 #[test]
-fn every_shipped_set_compiles_for_the_rmp_action_spec() {
+fn every_shipped_set_compiles_for_the_action_spec_of_its_task() {
     let spec = Positioning::new().action_spec();
     for s in SHIPPED_OPERATOR_SETS {
+        let spec = if s.name.starts_with("racetrack-") {
+            RacetrackRanges::new().action_spec()
+        } else {
+            spec.clone()
+        };
         let set = shipped_operator_set(s.name, &spec).expect("compiles");
         assert_eq!(set.name(), s.name);
         assert!(!set.offered().is_empty());
@@ -84,6 +93,73 @@ fn every_shipped_set_compiles_for_the_rmp_action_spec() {
         assert_eq!(set.file_sha256().len(), 64);
     }
     assert!(shipped_operator_set("racetrack-table-6-1", &spec).is_err());
+    // Table 7.1 names `dtheta`, which the RMP spec does not have.
+    let err = shipped_operator_set("racetrack-table-7-1", &spec)
+        .expect_err("no dtheta")
+        .to_string();
+    assert!(err.contains("dtheta"), "{err}");
+}
+
+#[test]
+fn table_7_1_operators_as_the_thesis_lists_them() {
+    let task = RacetrackRanges::new();
+    let set = default_operator_set(&task).expect("compiles");
+    assert_eq!(set.name(), "racetrack-table-7-1");
+    // Line 1815: made by the principled approach.
+    assert_eq!(set.constraint(), Constraint::Eta);
+    let listed: Vec<(Option<u32>, String, Vec<String>)> = set
+        .offered()
+        .into_iter()
+        .map(|o| (o.number, o.label, o.params))
+        .collect();
+    let s = |v: &[&str]| v.iter().map(|x| (*x).to_owned()).collect::<Vec<_>>();
+    assert_eq!(
+        listed,
+        vec![
+            (
+                Some(0),
+                "Modify heading, static".to_owned(),
+                s(&["dec", "inc", "zero"])
+            ),
+            (
+                Some(1),
+                "Modify linear speed, static".to_owned(),
+                s(&["dec", "inc", "zero"])
+            ),
+            (Some(2), "Curve".to_owned(), s(&["dec", "inc"])),
+        ]
+    );
+    // One teleop key a point: 0.1 m/s, 0.2 rad/s over a 30 Hz step.
+    let exec = vec![vec![0.8, 0.03], vec![0.9, -0.02]];
+    let dth = 0.2 * CONTROL_PERIOD_S;
+    let out = set
+        .correct_actions("heading_static", Some("inc"), &exec)
+        .expect("applies");
+    assert!(close(out[0][1], 0.03 + dth) && close(out[1][1], -0.02 + dth));
+    assert!(close(out[0][0], 0.8) && close(out[1][0], 0.9));
+    let out = set
+        .correct_actions("speed_static", Some("dec"), &exec)
+        .expect("applies");
+    assert!(close(out[0][0], 0.7) && close(out[1][0], 0.8));
+    // Zero: dtheta may reach 0 in a step; v only 0.6 m/s nearer (eta).
+    let out = set
+        .correct_actions("heading_static", Some("zero"), &exec)
+        .expect("applies");
+    assert!(out.iter().all(|a| a[1] == 0.0));
+    let out = set
+        .correct_actions("speed_static", Some("zero"), &exec)
+        .expect("applies");
+    assert!(close(out[0][0], 0.2) && close(out[1][0], 0.3));
+    // Curve inc: a tighter curve, |dtheta| up a third, v down a third.
+    let out = set
+        .correct_actions("curve", Some("inc"), &exec)
+        .expect("applies");
+    assert!(close(out[0][1], 0.04) && close(out[1][1], -0.02 * 4.0 / 3.0));
+    assert!(close(out[0][0], 0.8 * 2.0 / 3.0) && close(out[1][0], 0.6));
+    let out = set
+        .correct_actions("curve", Some("dec"), &exec)
+        .expect("applies");
+    assert!(close(out[0][1], 0.02) && close(out[0][0], 0.8 * 4.0 / 3.0));
 }
 
 #[test]
@@ -288,6 +364,11 @@ proptest! {
     ) {
         for (_, set) in shipped() {
             let spec = set.action_spec().clone();
+            // An execution within this set's task's limits.
+            let executed: Vec<Vec<f64>> = executed
+                .iter()
+                .map(|a| a.iter().zip(&spec.dims).map(|(x, d)| x.clamp(d.min, d.max)).collect())
+                .collect();
             for (op, param, kind) in choices(&set) {
                 if kind != OperatorKind::ActionModifying {
                     continue;

@@ -44,6 +44,19 @@ pub const V_MAX_MPS: f64 = 3.0;
 pub const DV_MAX_PER_STEP_MPS: f64 = 0.6;
 /// Largest heading change in one 30 Hz step, rad (line 1792).
 pub const DTHETA_MAX_PER_STEP_RAD: f64 = 0.52;
+/// The static step of an advice-operator on `v`, m/s: `standard_accel *
+/// dt` (thesis line 833). The thesis's simplified racetrack robot has a
+/// per-step bound but no standard acceleration, and line 837's footnote
+/// then allows "another reasonable option": one speed key of the teleop
+/// a demonstration is driven with (0.1 m/s, lfd-world's
+/// `DemonstrationTeacherConfig` increments), the amount a person changes
+/// the speed by in one action (project choice, 2026-12-25, before any
+/// correction of this task ran).
+pub const STATIC_DV_MPS: f64 = 0.1;
+/// The static step of an advice-operator on `dtheta`, rad: one heading key
+/// of the same teleop (0.2 rad/s) held for one 30 Hz step, 0.2 / 30 rad
+/// (see [`STATIC_DV_MPS`]).
+pub const STATIC_DTHETA_RAD: f64 = 0.2 * CONTROL_PERIOD_S;
 /// A run has finished once its progress is within this of the track's
 /// length, m.
 pub const FINISH_TOLERANCE_M: f64 = 0.01;
@@ -61,7 +74,9 @@ pub const FINISH_TOLERANCE_M: f64 = 0.01;
 /// commanded `v` and `omega = dtheta / dt`. Bounds per 30 Hz step (line
 /// 1792): `|dv| <= 0.6 m/s`, `|dtheta| <= 0.52 rad`; the thesis bounds how
 /// much the heading changes in a step, not how fast that change changes, so
-/// `dtheta`'s `max_accel` is its full range per step.
+/// `dtheta`'s `max_accel` is its full range per step. The standard
+/// accelerations give advice-operators their static steps
+/// ([`STATIC_DV_MPS`], [`STATIC_DTHETA_RAD`]).
 ///
 /// Success (line 1788): the run reached the finish line on the track. The
 /// metrics (line 1817) are the percent of the track completed and the mean
@@ -72,8 +87,9 @@ pub struct RacetrackRanges;
 impl RacetrackRanges {
     /// Task name.
     pub const NAME: &'static str = "racetrack-ranges";
-    /// Version of the observation function and action spec.
-    pub const VERSION: u32 = 1;
+    /// Version of the observation function and action spec (2: the action
+    /// dimensions' standard accelerations are one teleop key a step).
+    pub const VERSION: u32 = 2;
 
     /// The task.
     pub fn new() -> Self {
@@ -204,7 +220,7 @@ fn v_dim() -> ActionDim {
         unit: "m/s".into(),
         min: V_MIN_MPS,
         max: V_MAX_MPS,
-        standard_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S / 2.0,
+        standard_accel: STATIC_DV_MPS / CONTROL_PERIOD_S,
         max_accel: DV_MAX_PER_STEP_MPS / CONTROL_PERIOD_S,
     }
 }
@@ -241,7 +257,7 @@ impl Task for RacetrackRanges {
                     unit: "rad".into(),
                     min: -DTHETA_MAX_PER_STEP_RAD,
                     max: DTHETA_MAX_PER_STEP_RAD,
-                    standard_accel: DTHETA_MAX_PER_STEP_RAD / CONTROL_PERIOD_S,
+                    standard_accel: STATIC_DTHETA_RAD / CONTROL_PERIOD_S,
                     max_accel: 2.0 * DTHETA_MAX_PER_STEP_RAD / CONTROL_PERIOD_S,
                 },
             ],
@@ -533,6 +549,11 @@ mod tests {
         assert_eq!(spec.index_of("omega"), Some(1));
         // 0.6 m/s per 30 Hz step.
         assert!((spec.dims[0].max_accel * CONTROL_PERIOD_S - 0.6).abs() < 1e-12);
+        // Operators step by one teleop key: 0.1 m/s, 0.2 rad/s for a step.
+        let spec = t.action_spec();
+        assert!((spec.dims[0].standard_accel * CONTROL_PERIOD_S - 0.1).abs() < 1e-12);
+        assert!((spec.dims[1].standard_accel * CONTROL_PERIOD_S - 0.2 / 30.0).abs() < 1e-12);
+        assert!(spec.validate().is_ok());
     }
 
     #[test]
