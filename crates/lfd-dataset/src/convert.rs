@@ -5,6 +5,7 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
+use std::sync::Arc;
 
 use lfd_log::{Direction, LogError, LogMetadata, LogReader, LogRecord};
 use lfd_rmp::{CycleAssembler, CycleEvent, CycleStats, Pose2, RobotProfile, StatusCycle, id};
@@ -25,6 +26,10 @@ use lfd_rmp::GuardedOdometry;
 
 /// The runtime's step records (the execution-log contract's topic).
 pub use lfd_log::execution::POLICY_STEP_TOPIC;
+
+/// The `lfd` metadata key under which a racetrack log carries its track
+/// (the track file's TOML text; the runtime's `lfd_runtime::TRACK_KEY`).
+pub const TRACK_METADATA_KEY: &str = "track";
 
 /// How to treat inputs that do not agree.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -185,10 +190,6 @@ fn read_metadata(path: &Path) -> Result<LogMetadata, Error> {
     })
 }
 
-/// What a fleet conversion needs to know of a log before converting it: its
-/// metadata, and the task and log time of its first `/episode` start (None
-/// when the readable part has none). A read error after the metadata ends
-/// the scan quietly: the conversion itself reports it.
 /// The log's reference path (`sim.trajectory`), checked, verbatim.
 fn trajectory_of(meta: &LogMetadata, path: &Path) -> Result<Option<String>, Error> {
     let Some(text) = meta.extra.get("sim.trajectory") else {
@@ -201,6 +202,28 @@ fn trajectory_of(meta: &LogMetadata, path: &Path) -> Result<Option<String>, Erro
     Ok(Some(text.clone()))
 }
 
+/// The log's track ([`TRACK_METADATA_KEY`]): its text, verbatim, and the
+/// track it parses to (a track that does not parse is an error naming the
+/// log, the line or point and the reason).
+fn track_of(
+    meta: &LogMetadata,
+    path: &Path,
+) -> Result<Option<(String, Arc<lfd_track::Track>)>, Error> {
+    let Some(text) = meta.extra.get(TRACK_METADATA_KEY) else {
+        return Ok(None);
+    };
+    let track =
+        lfd_track::Track::parse(TRACK_METADATA_KEY, text).map_err(|e| Error::TrackMetadata {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+    Ok(Some((text.clone(), Arc::new(track))))
+}
+
+/// What a fleet conversion needs to know of a log before converting it: its
+/// metadata, and the task and log time of its first `/episode` start (None
+/// when the readable part has none). A read error after the metadata ends
+/// the scan quietly: the conversion itself reports it.
 pub(crate) fn log_facts(path: &Path) -> Result<(LogMetadata, Option<(String, u64)>), Error> {
     let meta = read_metadata(path)?;
     let reader = LogReader::from_reader(std::io::BufReader::new(lfd_fs::open_regular(path)?), path);
@@ -232,6 +255,8 @@ struct RowSink<'a> {
     log_index: i32,
     path: &'a Path,
     context: Option<(u32, TaskContext)>,
+    /// The log's track (racetracks): every episode's context carries it.
+    track: Option<Arc<lfd_track::Track>>,
     /// The episode's previous row: its state (for a task that observes
     /// changes since the last step) and its command (for a task whose
     /// action is a change of command).
@@ -243,10 +268,11 @@ impl StepSink for RowSink<'_> {
         let ctx = match &self.context {
             Some((id, ctx)) if *id == episode.episode_id => ctx,
             _ => {
-                let ctx = match episode.goal {
+                let mut ctx = match episode.goal {
                     Some([x, y, th]) => TaskContext::goal_pose(x, y, th),
                     None => TaskContext::none(),
                 };
+                ctx.track = self.track.clone();
                 &self.context.insert((episode.episode_id, ctx)).1
             }
         };
@@ -651,8 +677,10 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
 
     // Check every input's metadata before writing anything.
     let mut metas: Vec<LogMetadata> = Vec::with_capacity(opts.logs.len());
+    let mut tracks = Vec::with_capacity(opts.logs.len());
     for path in &opts.logs {
         let meta = read_metadata(path)?;
+        tracks.push(track_of(&meta, path)?);
         if let Some(first) = metas.first()
             && first.profile != meta.profile
             && !opts.reconcile.profiles
@@ -693,8 +721,17 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             action_timeout_ns: (meta.profile.command_timeout_s * 1e9).round() as u64,
         };
         cfg.validate()?;
-        let (input, run) =
-            convert_one(path, log_index, meta, cfg, opts, task.as_ref(), &mut writer)?;
+        let track = tracks[i].as_ref().map(|(_, t)| Arc::clone(t));
+        let (input, run) = convert_one(
+            path,
+            log_index,
+            meta,
+            cfg,
+            opts,
+            task.as_ref(),
+            track,
+            &mut writer,
+        )?;
         let (sha, bytes) = (input.sha256.clone(), input.bytes);
         // The same file twice would duplicate its episodes: refuse (the
         // unfinished dataset is discarded).
@@ -717,6 +754,7 @@ pub fn convert(opts: &ConvertOptions) -> Result<ConversionReport, Error> {
             policy: run.policy,
             selection_seed: run.selection_seed,
             trajectory: trajectory_of(meta, path)?,
+            track: tracks[i].take().map(|(text, _)| text),
         });
         report.inputs.push(input);
     }
@@ -823,6 +861,7 @@ fn convert_one(
     cfg: ResampleConfig,
     opts: &ConvertOptions,
     task: &dyn Task,
+    track: Option<Arc<lfd_track::Track>>,
     writer: &mut StepsWriter,
 ) -> Result<(InputReport, RunPolicy), Error> {
     let file = lfd_fs::open_regular(path)?;
@@ -884,6 +923,7 @@ fn convert_one(
         log_index,
         path,
         context: None,
+        track,
         previous: None,
     };
     let mut end = EpisodeEnd::EndOfLog;

@@ -3,9 +3,11 @@
 //! (log, episode) pair, in row order, named by the log's SHA-256 from the
 //! manifest (what annotations name an execution by), with what the manifest
 //! says of the policy that ran it (the `lfd.run` policy summary and draw
-//! seed, for routing feedback by policy kind).
+//! seed, for routing feedback by policy kind) and of what it was about (a
+//! trajectory-following log's reference path, a racetrack log's track).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use crate::{Manifest, StepRecord};
 
@@ -27,6 +29,10 @@ pub struct EpisodeRows {
     /// The log's reference path (trajectory following; the manifest's
     /// `inputs[].trajectory`, checked when the dataset was converted).
     pub trajectory: Option<lfd_task::Trajectory>,
+    /// The log's track (racetracks; the manifest's `inputs[].track`,
+    /// checked when the dataset was converted), parsed once per log and
+    /// shared by its episodes: what `lfd_task::TaskContext::track` takes.
+    pub track: Option<Arc<lfd_track::Track>>,
     /// Its rows, in dataset order.
     pub rows: Vec<StepRecord>,
 }
@@ -50,13 +56,16 @@ impl EpisodeRows {
 
 /// The rows of a dataset grouped by episode, in the order episodes first
 /// appear. The error names a row whose `log_index` the manifest does not
-/// have (a damaged or hand-edited dataset).
+/// have, or the log whose reference path or track does not parse (a
+/// damaged or hand-edited dataset); callers add the dataset's name.
 pub fn episode_rows(
     manifest: &Manifest,
     rows: Vec<StepRecord>,
 ) -> Result<Vec<EpisodeRows>, String> {
     let mut out: Vec<EpisodeRows> = Vec::new();
     let mut index: BTreeMap<(i32, i64), usize> = BTreeMap::new();
+    // Each log's track, parsed at its first episode.
+    let mut tracks: BTreeMap<i32, Option<Arc<lfd_track::Track>>> = BTreeMap::new();
     for row in rows {
         let key = (row.log_index, row.episode_id);
         let i = match index.get(&key) {
@@ -71,6 +80,21 @@ pub fn episode_rows(
                             row.log_index
                         )
                     })?;
+                let track = match tracks.get(&row.log_index) {
+                    Some(t) => t.clone(),
+                    None => {
+                        let t = match &log.track {
+                            Some(text) => Some(Arc::new(
+                                lfd_track::Track::parse(crate::TRACK_METADATA_KEY, text).map_err(
+                                    |e| format!("log {}: the manifest's `track`: {e}", log.name),
+                                )?,
+                            )),
+                            None => None,
+                        };
+                        tracks.insert(row.log_index, t.clone());
+                        t
+                    }
+                };
                 out.push(EpisodeRows {
                     log_sha256: log.sha256.to_ascii_lowercase(),
                     episode_id: u64::try_from(row.episode_id).unwrap_or(0),
@@ -84,6 +108,7 @@ pub fn episode_rows(
                         ),
                         None => None,
                     },
+                    track,
                     rows: Vec::new(),
                 });
                 index.insert(key, out.len() - 1);

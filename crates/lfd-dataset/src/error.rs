@@ -74,6 +74,15 @@ pub enum Error {
         /// What is wrong with its value.
         reason: String,
     },
+    /// A log's `track` metadata is not a track file (`lfd_track::Track::parse`
+    /// refuses it).
+    #[error("{}: `lfd` metadata `track`: {reason}", .path.display())]
+    TrackMetadata {
+        /// The log.
+        path: PathBuf,
+        /// Why the track does not parse (the line or point and the reason).
+        reason: String,
+    },
     /// The same log was given twice.
     #[error(
         "{} and {} are the same log (SHA-256 {sha256}): give each log once",

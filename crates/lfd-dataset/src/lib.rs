@@ -43,7 +43,8 @@ pub mod synthetic;
 pub mod cli;
 
 pub use convert::{
-    ConvertOptions, POLICY_STEP_TOPIC, Reconcile, convert, policy_step, sha256_file,
+    ConvertOptions, POLICY_STEP_TOPIC, Reconcile, TRACK_METADATA_KEY, convert, policy_step,
+    sha256_file,
 };
 pub use episodes::{EpisodeRows, episode_rows};
 pub use error::Error;

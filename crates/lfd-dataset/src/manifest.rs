@@ -50,7 +50,9 @@ pub const MANIFEST_FIELDS: &[(&str, &str)] = &[
          method, points, support}]}`) and `selection_seed` (the seed of the DWL draw \
          stream), each absent when the log does not record it; a trajectory-following \
          log carries `trajectory` (its reference path from the `sim.trajectory` metadata, \
-         `x,y` pairs in m joined by `;`), absent otherwise",
+         `x,y` pairs in m joined by `;`), absent otherwise; a racetrack log carries `track` \
+         (the track file's TOML text from its `track` metadata, verbatim, checked to parse \
+         as a track), absent otherwise",
     ),
     ("rows", "steps in the file"),
     ("episodes", "episodes with at least one step in the file"),
@@ -151,6 +153,12 @@ pub struct InputLog {
     /// `None` when the log records none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<String>,
+    /// The track of a racetrack log (its metadata key `track`, written by
+    /// the runtime: the track file's TOML text), checked to parse with
+    /// `lfd_track::Track::parse` and verbatim; `None` when the log records
+    /// none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track: Option<String>,
 }
 
 /// What a steps file was made from and how.

@@ -322,6 +322,10 @@ pub struct SyntheticSpec {
     /// The `sim.trajectory` metadata value (a trajectory-following log's
     /// reference path, `x,y;x,y;...`), verbatim; `None` for none.
     pub trajectory: Option<String>,
+    /// The `track` metadata value (a racetrack log's track file text, as
+    /// the runtime logs it, [`crate::TRACK_METADATA_KEY`]), verbatim;
+    /// `None` for none.
+    pub track: Option<String>,
     /// A range-finder frame (`lfd_rmp::sensor`) after every status cycle
     /// `c`: [`synthetic_ranges`]`(c)`.
     pub ranges: bool,
@@ -351,6 +355,7 @@ impl Default for SyntheticSpec {
             policy_json: None,
             selection_seed: 0,
             trajectory: None,
+            track: None,
             ranges: false,
         }
     }
@@ -430,6 +435,10 @@ pub fn write_synthetic_log(path: &Path, spec: &SyntheticSpec) -> Result<(u64, u6
     let mut meta = LogRecorder::metadata(profile.clone(), "synthetic");
     if let Some(t) = &spec.trajectory {
         meta.extra.insert("sim.trajectory".to_owned(), t.clone());
+    }
+    if let Some(t) = &spec.track {
+        meta.extra
+            .insert(crate::TRACK_METADATA_KEY.to_owned(), t.clone());
     }
     let mut rec = LogRecorder::create(path, &meta)?;
     if spec.execution

@@ -691,3 +691,89 @@ fn range_finder_frames_reach_the_racetrack_observation() {
     // (c mod 100 sampled at 30 Hz: about 30 distinct values).
     assert!(cycles.len() >= 25, "{} cycles", cycles.len());
 }
+
+/// A racetrack log's track (its `lfd` metadata `track`: the track file's
+/// text, as the runtime logs it) reaches the manifest verbatim and the
+/// episode rows parsed; a track that does not parse is refused naming the
+/// log, the key and the reason, and nothing is written; a log without one
+/// has no `track` in its manifest.
+#[test]
+fn a_logs_track_reaches_the_manifest_and_the_episodes_and_a_bad_one_is_refused() {
+    let dir = scratch("track");
+    let track = lfd_track::shipped::simplified_racetrack().expect("shipped track");
+    let text = track.to_toml("The track this execution drove (test).");
+    let spec = SyntheticSpec {
+        task: lfd_task::RacetrackRanges::NAME.into(),
+        ranges: true,
+        track: Some(text.clone()),
+        ..short_spec()
+    };
+    let input = log(&dir, "track.mcap", &spec);
+    let out = dir.join("track.parquet");
+    convert(&ConvertOptions::new(
+        vec![input],
+        lfd_task::RacetrackRanges::NAME,
+        &out,
+    ))
+    .expect("converts");
+    let (manifest, rows) = read_steps(&out).expect("reads");
+    assert_eq!(manifest.inputs[0].track.as_deref(), Some(text.as_str()));
+    assert!(manifest.to_json().contains(r#""track":"#));
+    let parsed = lfd_track::Track::parse("track", &text).expect("parses");
+    let episodes = lfd_dataset::episode_rows(&manifest, rows).expect("groups");
+    assert_eq!(episodes.len(), 2);
+    for e in &episodes {
+        let t = e.track.as_deref().expect("the episode's track");
+        assert_eq!(t, &parsed);
+        assert_eq!(t.name(), "simplified-racetrack");
+        assert!((t.length_m() - track.length_m()).abs() < 1e-3);
+    }
+    // One track per log, shared by its episodes.
+    let (a, b) = (
+        episodes[0].track.as_ref().expect("a"),
+        episodes[1].track.as_ref().expect("b"),
+    );
+    assert!(std::sync::Arc::ptr_eq(a, b));
+
+    // A manifest whose track was damaged after conversion: the grouping
+    // names the log and says why.
+    let mut damaged = manifest.clone();
+    damaged.inputs[0].track = Some("version = 1\nname = \"x\"\n".to_owned());
+    let (_, rows) = read_steps(&out).expect("reads");
+    let e = lfd_dataset::episode_rows(&damaged, rows).expect_err("refused");
+    assert!(e.contains("track.mcap") && e.contains("track"), "{e}");
+
+    // A track that is not one (no width): refused, naming the log, the
+    // key and the field; nothing written.
+    let bad = text.replace("width_m = 1.5", "width_m = 0.0");
+    assert_ne!(bad, text);
+    let spec = SyntheticSpec {
+        track: Some(bad),
+        ..spec
+    };
+    let input = log(&dir, "bad-track.mcap", &spec);
+    let out = dir.join("bad.parquet");
+    let e = convert(&ConvertOptions::new(
+        vec![input],
+        lfd_task::RacetrackRanges::NAME,
+        &out,
+    ))
+    .expect_err("refused");
+    assert!(matches!(e, Error::TrackMetadata { .. }), "{e:?}");
+    let e = e.to_string();
+    assert!(
+        e.contains("bad-track.mcap") && e.contains("`track`") && e.contains("width_m"),
+        "{e}"
+    );
+    assert!(!out.exists());
+
+    // A log without a track: none in the manifest, none in the episodes.
+    let input = log(&dir, "plain.mcap", &short_spec());
+    let out = dir.join("plain.parquet");
+    convert(&ConvertOptions::new(vec![input], "positioning", &out)).expect("converts");
+    let (manifest, rows) = read_steps(&out).expect("reads");
+    assert_eq!(manifest.inputs[0].track, None);
+    assert!(!manifest.to_json().contains(r#""track""#));
+    let episodes = lfd_dataset::episode_rows(&manifest, rows).expect("groups");
+    assert!(episodes.iter().all(|e| e.track.is_none()));
+}

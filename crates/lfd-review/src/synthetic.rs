@@ -230,6 +230,7 @@ pub fn write_execution_with(
             policy: policy.cloned(),
             selection_seed: policy.map(|_| 7),
             trajectory: None,
+            track: None,
         }],
         rows: points as u64,
         episodes: 1,
