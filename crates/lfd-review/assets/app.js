@@ -2,7 +2,9 @@
 // by the sub-policy (source) that predicted each step, plays it back with
 // interactive tagging, selects segments on the path or on the speed
 // timeline (with a teacher's takeovers banded on both and marked T on the
-// path), offers the feedback the reviewed policy's kind uses (each with
+// path), draws a racetrack run's track under the path (borders, the
+// borders moved in by the robot's radius, centreline, start and finish),
+// offers the feedback the reviewed policy's kind uses (each with
 // what it will do), previews an item, and saves the annotation file through
 // the server's JSON API. No library, no
 // network beyond this server (the Content-Security-Policy enforces it).
@@ -16,6 +18,8 @@
   // Where a teacher took over from the runtime (lfd-teleop, key t).
   const TAKEOVER_COLOR = '#ea580c';
   const BALL_COLOR = '#7c3aed';
+  // A racetrack's surface, borders, inset borders and centreline.
+  const TRACK = { surface: '#eef1f5', border: '#475569', inset: '#94a3b8', centre: '#cbd5e1', start: '#16a34a', finish: '#111111' };
   const SUB_COLORS = ['#0d9488', '#db2777', '#65a30d', '#7c3aed', '#0284c7', '#a16207'];
   const CHUNK = 512;
   const PICK_PX = 12;
@@ -84,6 +88,7 @@
     if (d.goal) add(d.goal[0], d.goal[1]);
     if (d.trajectory) for (const p of d.trajectory) add(p[0], p[1]);
     if (d.ball) for (const p of d.ball) if (p) add(p[0], p[1]);
+    if (d.track) for (const side of [d.track.left, d.track.right]) for (const p of side) add(p[0], p[1]);
     const { w, h } = canvasSize($('map'));
     const pad = 40;
     const sx = (w - 2 * pad) / Math.max(x1 - x0, 1e-3), sy = (h - 2 * pad - 20) / Math.max(y1 - y0, 1e-3);
@@ -128,6 +133,41 @@
   // The path's colour: support class (default) or predicting sub-policy.
   const pathColor = (i) => (S.colorMode === 'sub_policy' ? subColor(i) : supportColor(i));
 
+  // Appends a polyline to the current path (a new subpath).
+  function polyline(ctx, pts) {
+    pts.forEach((p, i) => { const x = X(p[0]), y = Y(p[1]); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); });
+  }
+
+  // A racetrack run's track, under everything: its surface, its borders
+  // (solid), the borders moved in by the robot's radius (dashed: where the
+  // robot's centre must stay), its centreline (dotted), and the start
+  // (green) and finish (black) lines of an open track.
+  function drawTrack(ctx, t) {
+    const n = t.left.length;
+    if (n < 2) return;
+    ctx.save(); ctx.lineJoin = 'round'; ctx.lineCap = 'butt';
+    ctx.beginPath();
+    if (t.closed) { polyline(ctx, t.left); ctx.closePath(); polyline(ctx, t.right); ctx.closePath(); }
+    else { polyline(ctx, t.left.concat(t.right.slice().reverse())); ctx.closePath(); }
+    ctx.fillStyle = TRACK.surface; ctx.fill('evenodd');
+    ctx.strokeStyle = TRACK.centre; ctx.lineWidth = 1; ctx.setLineDash([2, 5]);
+    ctx.beginPath(); polyline(ctx, t.centreline); if (t.closed) ctx.closePath(); ctx.stroke();
+    if (t.inset) {
+      ctx.strokeStyle = TRACK.inset; ctx.lineWidth = 1.2; ctx.setLineDash([6, 4]);
+      for (const side of [t.inset.left, t.inset.right]) { ctx.beginPath(); polyline(ctx, side); if (t.closed) ctx.closePath(); ctx.stroke(); }
+    }
+    ctx.setLineDash([]);
+    ctx.strokeStyle = TRACK.border; ctx.lineWidth = 2;
+    for (const side of [t.left, t.right]) { ctx.beginPath(); polyline(ctx, side); if (t.closed) ctx.closePath(); ctx.stroke(); }
+    if (!t.closed) {
+      ctx.lineWidth = 3;
+      for (const [k, color] of [[0, TRACK.start], [n - 1, TRACK.finish]]) {
+        ctx.strokeStyle = color; ctx.beginPath(); polyline(ctx, [t.left[k], t.right[k]]); ctx.stroke();
+      }
+    }
+    ctx.restore();
+  }
+
   function renderStaticMap() {
     const c = $('map'); const { w, h, dpr } = canvasSize(c);
     const off = S.staticMap && S.staticMap.width === c.width && S.staticMap.height === c.height
@@ -138,6 +178,7 @@
     ctx.fillStyle = '#ffffff'; ctx.fillRect(0, 0, w, h);
     drawGrid(ctx, w, h);
     const d = S.data, st = d.steps;
+    if (d.track) drawTrack(ctx, d.track);
     if ($('show-demos').checked) {
       ctx.strokeStyle = '#cbd5e1'; ctx.lineWidth = 2; ctx.lineJoin = 'round';
       for (const dm of d.demos) {
@@ -769,6 +810,11 @@
     $('takeover-key').hidden = !d.takeovers.length;
     $('trajectory-key').hidden = !d.trajectory;
     $('ball-key').hidden = !d.ball;
+    $('track-key').hidden = !d.track;
+    if (d.track) {
+      $('track-key-text').textContent = `track ${d.track.name} (${fmt(d.track.width_m)} m wide)` +
+        (d.track.inset ? `; dashed: ${fmt(d.track.inset_m)} m in, where the robot's centre stays` : '');
+    }
     $('policy-note').textContent = d.policy.description;
     $('support-note').textContent = d.support.description;
     // The colour key of sub-policies (sources for DWL): one swatch each,

@@ -7,7 +7,7 @@
 //! | --- | --- |
 //! | `GET /` | the page |
 //! | `GET /app.js`, `GET /app.css`, `GET /favicon.svg` | its assets, compiled in |
-//! | `GET /api/review` | the execution, colours, demonstrations, operators, annotation |
+//! | `GET /api/review` | the execution, colours, demonstrations, track, operators, annotation |
 //! | `POST /api/check` | validate a list of items as `lfd apply` will |
 //! | `POST /api/preview` | what one item would add (corrected actions, points, critiques) |
 //! | `POST /api/save` | validate and write the annotation file atomically |
@@ -279,6 +279,7 @@ fn review_json(state: &ReviewState) -> Value {
             })
             .collect::<Vec<_>>()
     });
+    let track = r.track.as_ref().map(track_json);
     let doc = &state.doc;
     // Only the head of a regular file: a file replaced by a FIFO or a device
     // since it was opened must not hang or flood the page.
@@ -307,6 +308,7 @@ fn review_json(state: &ReviewState) -> Value {
         "goal": goal,
         "trajectory": trajectory,
         "ball": ball,
+        "track": track,
         "support": r.support,
         "policy": r.policy,
         "feedback": crate::kinds::offered(r.policy.kind),
@@ -359,6 +361,46 @@ fn review_json(state: &ReviewState) -> Value {
             "teacher": doc.teacher.clone().unwrap_or_else(|| state.teacher.clone()),
             "items": items,
         },
+    })
+}
+
+/// A racetrack run's track as the page draws it, every point in the run's
+/// odometry frame (the frame of the steps' poses): its borders, the
+/// borders moved in by the thesis's robot radius (where a robot's centre
+/// must stay; absent when the track is narrower than the robot) and its
+/// centreline.
+fn track_json(view: &crate::load::TrackView) -> Value {
+    let t = &view.track;
+    let points = |ps: &[[f64; 2]]| -> Value {
+        Value::Array(
+            ps.iter()
+                .map(|&p| {
+                    let q = view.to_odometry(p);
+                    json!([num(q[0]), num(q[1])])
+                })
+                .collect(),
+        )
+    };
+    let (left, right) = t.borders_m();
+    let inset_m = lfd_track::THESIS_ROBOT_RADIUS_M;
+    let inset = (t.width_m() / 2.0 > inset_m).then(|| {
+        let (l, r) = t.offsets(t.width_m() / 2.0 - inset_m);
+        json!({ "left": points(&l), "right": points(&r) })
+    });
+    let [x, y, theta] = view.odometry_origin;
+    json!({
+        "name": t.name(),
+        "title": t.title(),
+        "closed": t.closed(),
+        "width_m": num(t.width_m()),
+        "length_m": num(t.length_m()),
+        "inset_m": num(inset_m),
+        "odometry_origin": [num(x), num(y), num(theta)],
+        "origin": if view.origin_logged { "log" } else { "track_start" },
+        "left": points(&left),
+        "right": points(&right),
+        "centreline": points(t.centreline_m()),
+        "inset": inset,
     })
 }
 

@@ -17,7 +17,9 @@
 //! and the path coloured by it as a mode beside the support colours), marks
 //! where a teacher took over from the runtime (steps whose action source is
 //! `teleop`: a band on the timeline and the path, a `T` where each began),
-//! offers
+//! draws a racetrack run's track under its path (the borders, the borders
+//! moved in by the robot's radius, the centreline, the start and finish;
+//! [`TrackView`]), offers
 //! exactly the feedback the reviewed policy's kind uses ([`kinds`]: the
 //! kind from the log's `lfd.run` policy, else the bundle, else `lwr`;
 //! corrections by the operator set's operators and credit for `lwr`, `fps`
@@ -54,7 +56,7 @@ pub use error::Error;
 pub use http::{ParsedRequest, Server, ServerLimits, fuzzing, parse_request_bytes};
 pub use kinds::{FeedbackOffer, KindSource, PolicyView};
 pub use load::{
-    BUNDLE_MEDIA_TYPE, InputKind, OperatorChoice, Review, ReviewOptions, SupportSource,
+    BUNDLE_MEDIA_TYPE, InputKind, OperatorChoice, Review, ReviewOptions, SupportSource, TrackView,
     default_annotation_path, load,
 };
 

@@ -3,6 +3,7 @@
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use lfd_dataset::{
     ConvertOptions, EpisodeRows, Manifest, StepRecord, convert, episode_rows, read_steps,
@@ -161,6 +162,31 @@ pub struct SupportView {
     pub missing_steps: usize,
 }
 
+/// The track a racetrack run drove, and where the run's odometry frame
+/// (the frame of the steps' poses) lies on it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackView {
+    /// The track (world frame), from the log or the dataset's manifest.
+    pub track: Arc<lfd_track::Track>,
+    /// The odometry origin's pose in the track's frame, `[x_m, y_m,
+    /// theta_rad]`.
+    pub odometry_origin: [f64; 3],
+    /// Whether the log recorded that pose (its `lfd` metadata
+    /// `field_origin`, as the racetrack world writes it); else it is the
+    /// track's start pose, where a racetrack run starts.
+    pub origin_logged: bool,
+}
+
+impl TrackView {
+    /// A track-frame point in the odometry frame.
+    pub fn to_odometry(&self, p: [f64; 2]) -> [f64; 2] {
+        let [ox, oy, th] = self.odometry_origin;
+        let (dx, dy) = (p[0] - ox, p[1] - oy);
+        let (s, c) = th.sin_cos();
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
+}
+
 /// A demonstration drawn underneath.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DemoPath {
@@ -199,6 +225,8 @@ pub struct Review {
     pub operators: OperatorSet,
     /// The control period of the task, s.
     pub dt_s: f64,
+    /// A racetrack run's track (also in the trace's context).
+    pub track: Option<TrackView>,
 }
 
 impl Review {
@@ -211,17 +239,43 @@ impl Review {
     }
 }
 
-/// What a log says beyond its steps: episode tasks and an attached bundle.
+/// What a log says beyond its steps: episode tasks, an attached bundle and
+/// where its odometry frame lies in the task's world frame.
 #[derive(Debug, Default)]
 struct LogExtras {
     execution_tasks: Vec<String>,
     bundle: Option<(String, Vec<u8>)>,
+    /// The `lfd` metadata `field_origin`, as written (read only for a
+    /// racetrack run).
+    field_origin: Option<String>,
+}
+
+/// The `lfd` metadata key of the odometry origin's pose (`x,y,theta`; the
+/// runtime's `lfd_runtime::FIELD_ORIGIN_KEY`).
+const FIELD_ORIGIN_KEY: &str = "field_origin";
+
+/// `x,y,theta`: three finite numbers.
+fn parse_pose(text: &str) -> Option<[f64; 3]> {
+    let mut out = [0.0; 3];
+    let mut parts = text.split(',');
+    for v in &mut out {
+        *v = parts
+            .next()?
+            .trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())?;
+    }
+    parts.next().is_none().then_some(out)
 }
 
 fn scan_log(path: &Path) -> Result<LogExtras, Error> {
     let mut extras = LogExtras::default();
     for record in LogReader::open(path)? {
         match record? {
+            LogRecord::Metadata { name, mut map } if name == lfd_log::LFD_METADATA_NAME => {
+                extras.field_origin = map.remove(FIELD_ORIGIN_KEY);
+            }
             LogRecord::Episode { ev, .. }
                 if ev.event == EpisodeEventKind::Start
                     && ev.kind == lfd_log::EpisodeKind::Execution =>
@@ -323,16 +377,52 @@ fn episodes_of(
     episode_rows(manifest, rows).map_err(|reason| Error::not_reviewable(path, reason))
 }
 
+/// A racetrack episode's track, with its odometry origin: the logged one
+/// (`field_origin`; one that does not parse is an error naming the input),
+/// else the track's start pose.
+fn track_view(
+    input: &Path,
+    e: &EpisodeRows,
+    field_origin: Option<&str>,
+) -> Result<Option<TrackView>, Error> {
+    let Some(track) = e.track.as_ref() else {
+        return Ok(None);
+    };
+    let logged = match field_origin {
+        Some(text) => Some(parse_pose(text).ok_or_else(|| {
+            Error::not_reviewable(
+                input,
+                format!(
+                    "the `lfd` metadata `{FIELD_ORIGIN_KEY}` `{text}` is not x_m,y_m,theta_rad"
+                ),
+            )
+        })?),
+        None => None,
+    };
+    let (p, theta) = track.start_pose();
+    Ok(Some(TrackView {
+        track: Arc::clone(track),
+        odometry_origin: logged.unwrap_or([p[0], p[1], theta]),
+        origin_logged: logged.is_some(),
+    }))
+}
+
 /// The trace and display steps of one episode; rows without an action are
 /// left out of both (as `lfd apply` leaves them out of the trace).
-fn trace_of(e: &EpisodeRows) -> (ExecutionTrace, Vec<StepView>) {
-    // A trajectory-following log's reference path is its context (the page
-    // draws it under the robot's path); else the goal.
+fn trace_of(e: &EpisodeRows, track: Option<&TrackView>) -> (ExecutionTrace, Vec<StepView>) {
+    // A racetrack run's context is its track, with where its odometry
+    // frame lies on it (as the runtime's); a trajectory-following log's
+    // reference path is its context (the page draws either under the
+    // robot's path); else the goal.
     let goal = e.rows.iter().find_map(|r| r.goal);
-    let context = match (&e.trajectory, goal) {
-        (Some(t), _) => TaskContext::trajectory(t.clone()),
-        (None, Some(g)) => TaskContext::goal_pose(g[0], g[1], g[2]),
-        (None, None) => TaskContext::none(),
+    let context = match (track, &e.trajectory, goal) {
+        (Some(t), _, _) => {
+            let [x, y, theta] = t.odometry_origin;
+            TaskContext::track(Arc::clone(&t.track)).with_odometry_origin(x, y, theta)
+        }
+        (None, Some(t), _) => TaskContext::trajectory(t.clone()),
+        (None, None, Some(g)) => TaskContext::goal_pose(g[0], g[1], g[2]),
+        (None, None, None) => TaskContext::none(),
     };
     let mut steps = Vec::with_capacity(e.rows.len());
     let mut views = Vec::with_capacity(e.rows.len());
@@ -632,7 +722,10 @@ pub fn load(opts: &ReviewOptions) -> Result<Review, Error> {
         .iter()
         .find(|e| e.kind == "execution" && e.log_sha256 == log_sha256 && e.episode_id == episode_id)
         .ok_or_else(|| Error::not_reviewable(input, "execution vanished"))?;
-    let (trace, mut steps) = trace_of(episode);
+    // Only a log says where its odometry frame lies; a dataset's run is
+    // taken to start at the track's start.
+    let track = track_view(input, episode, extras.field_origin.as_deref())?;
+    let (trace, mut steps) = trace_of(episode, track.as_ref());
     if steps.is_empty() {
         return Err(Error::not_reviewable(
             input,
@@ -723,6 +816,7 @@ pub fn load(opts: &ReviewOptions) -> Result<Review, Error> {
         policy,
         operators,
         dt_s,
+        track,
     })
 }
 
@@ -772,4 +866,36 @@ fn policy_view(
         ),
         None => PolicyView::new(PolicyKind::Lwr, KindSource::Default, None, &names),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_track_point_lands_in_the_odometry_frame_and_a_pose_parses() {
+        let track = lfd_track::shipped::simplified_racetrack().expect("shipped");
+        // The odometry frame starts at (1, 2) heading +y: a point 1 m
+        // further along +y is 1 m ahead, one 1 m along +x is 1 m right.
+        let view = TrackView {
+            track: Arc::new(track),
+            odometry_origin: [1.0, 2.0, std::f64::consts::FRAC_PI_2],
+            origin_logged: true,
+        };
+        for (world, odo) in [
+            ([1.0, 3.0], [1.0, 0.0]),
+            ([2.0, 2.0], [0.0, -1.0]),
+            ([1.0, 2.0], [0.0, 0.0]),
+        ] {
+            let q = view.to_odometry(world);
+            assert!(
+                (q[0] - odo[0]).abs() < 1e-12 && (q[1] - odo[1]).abs() < 1e-12,
+                "{world:?} -> {q:?}, not {odo:?}"
+            );
+        }
+        assert_eq!(parse_pose("1,-2.5, 3"), Some([1.0, -2.5, 3.0]));
+        for bad in ["1,2", "1,2,3,4", "1,x,3", "1,2,inf", ""] {
+            assert_eq!(parse_pose(bad), None, "{bad}");
+        }
+    }
 }

@@ -306,6 +306,105 @@ fn review_payload_colours_steps_by_the_bundle_or_says_which_thresholds() {
     );
 }
 
+/// A racetrack run (a synthetic `dwl` execution log with the shipped
+/// simplified track in its metadata and range-finder frames): the payload
+/// has the track, its borders, inset borders and centreline in the run's
+/// odometry frame (here the track's own, the track starting at the origin
+/// heading +x), and the sources of the steps; the review's context is the
+/// track's. A run without a track has none.
+#[test]
+fn a_racetrack_run_carries_its_track_and_its_sources() {
+    let dir = scratch("track");
+    let track = lfd_track::shipped::simplified_racetrack().expect("shipped track");
+    let support = lfd_policy::SupportStats::from_distances(&[0.3; 10]);
+    let policy = lfd_policy::PolicySummary {
+        kind: lfd_policy::PolicyKind::Dwl,
+        sub_policies: ["demo", "feedback_p", "feedback_c"]
+            .iter()
+            .map(|n| lfd_policy::SubPolicySummary {
+                name: (*n).to_owned(),
+                role: lfd_policy::SubPolicyRole::Source,
+                method: lfd_policy::Method::Lwr,
+                points: 10,
+                support,
+            })
+            .collect(),
+    };
+    let log = dir.join("track.mcap");
+    lfd_dataset::synthetic::write_synthetic_log(
+        &log,
+        &lfd_dataset::synthetic::SyntheticSpec {
+            duration_s: 9.5,
+            episode_s: 4.0,
+            execution: true,
+            task: lfd_task::RacetrackRanges::NAME.into(),
+            ranges: true,
+            policy_json: Some(serde_json::to_string(&policy).expect("json")),
+            track: Some(track.to_toml("The track this execution drove (test).")),
+            ..lfd_dataset::synthetic::SyntheticSpec::default()
+        },
+    )
+    .expect("log");
+    let opts = ReviewOptions {
+        input: log,
+        annotations: Some(dir.join("a.toml")),
+        operators: OperatorChoice::TaskDefault,
+        ..ReviewOptions::default()
+    };
+    let mut s = lfd_review::open(&opts).expect("open");
+    assert_eq!(s.review.task_name, lfd_task::RacetrackRanges::NAME);
+    let view = s.review.track.clone().expect("the run's track");
+    assert!(!view.origin_logged);
+    assert_eq!(view.odometry_origin, [0.0, 0.0, 0.0]);
+    let ctx = &s.review.trace.context;
+    assert_eq!(ctx.track.as_deref(), Some(&*view.track));
+    assert!(ctx.world_from_odometry.is_some() && ctx.world_from_goal.is_none());
+
+    let v = json_of(&handle(&mut s, &req("GET", "/api/review", None)));
+    let t = &v["track"];
+    assert_eq!(t["name"], "simplified-racetrack");
+    assert_eq!(t["width_m"], 1.5);
+    assert_eq!(t["inset_m"], 0.3);
+    assert_eq!(t["origin"], "track_start");
+    assert_eq!(t["closed"], false);
+    // The logged text rounds points to 0.1 mm.
+    assert!((t["length_m"].as_f64().expect("length") - track.length_m()).abs() < 1e-3);
+    let n = track.centreline_m().len();
+    for side in [
+        &t["left"],
+        &t["right"],
+        &t["centreline"],
+        &t["inset"]["left"],
+        &t["inset"]["right"],
+    ] {
+        assert_eq!(side.as_array().map(Vec::len), Some(n), "{side}");
+    }
+    let first = |k: &Value| -> Vec<f64> { serde_json::from_value(k[0].clone()).expect("a point") };
+    // The start: left (+y) and right at half the width, the inset ones
+    // the robot's radius nearer the centreline.
+    assert_eq!(first(&t["left"]), [0.0, 0.75]);
+    assert_eq!(first(&t["right"]), [0.0, -0.75]);
+    assert!((first(&t["inset"]["left"])[1] - 0.45).abs() < 1e-12);
+    assert!((first(&t["inset"]["right"])[1] + 0.45).abs() < 1e-12);
+    assert_eq!(first(&t["centreline"]), [0.0, 0.0]);
+    // No goal is drawn for a racetrack run; its steps name their sources.
+    assert!(v["goal"].is_null());
+    assert_eq!(
+        v["sub_policies"],
+        json!(["demo", "feedback_p", "feedback_c"])
+    );
+    let sources: Vec<i64> =
+        serde_json::from_value(v["steps"]["sub_policy"].clone()).expect("sources");
+    assert!(!sources.is_empty() && sources.iter().all(|k| (0..3).contains(k)));
+    assert_eq!(v["policy"]["kind"], "dwl");
+
+    // A positioning run has no track.
+    let mut plain = state(&dir.join("b.toml"));
+    assert!(plain.review.track.is_none());
+    let v = json_of(&handle(&mut plain, &req("GET", "/api/review", None)));
+    assert!(v["track"].is_null());
+}
+
 #[test]
 fn a_log_is_converted_in_memory_to_the_same_steps_as_its_dataset() {
     let dir = scratch("log");

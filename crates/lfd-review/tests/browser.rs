@@ -7,7 +7,10 @@
 //! file is reopened and edited, and a malformed file is shown and not
 //! overwritten. A `dwl` review offers only corrections and credit, each
 //! naming the source it goes to, keys its sources and colours the path by
-//! them. Screenshots: `target/review-artifacts/*.png`.
+//! them. Runs made in the simulated world are drawn with what they were
+//! about: a trajectory run over its target path, a ball run with the ball,
+//! a racetrack `dwl` run inside its track with its sources per step.
+//! Screenshots: `target/review-artifacts/*.png`.
 //!
 //! Skips (saying so) when chromium or chromedriver is missing, unless
 //! `LFD_REQUIRE_BROWSER=1`, when that is a failure.
@@ -648,4 +651,162 @@ fn a_ball_run_is_drawn_with_the_ball_and_offers_critiques_only_in_chromium() {
     );
     assert_eq!(inside, json!(true));
     b.screenshot(&art.join("08-ball.png"));
+}
+
+/// A racetrack execution made in the simulated world (the simplified
+/// racetrack of thesis 7.2, range-finders, task `racetrack-ranges`): a `dwl`
+/// policy whose three sources (`demo`, `feedback_p`, `feedback_c`) are the
+/// track teacher's demonstrations of three seeds, run from the track's
+/// start; its log (the track, the odometry origin and the bundle in it) and
+/// the bundle.
+fn racetrack_run(dir: &Path) -> (PathBuf, PathBuf) {
+    use std::sync::Arc;
+
+    use lfd_world::teachers::track::TrackTeacher;
+    use lfd_world::{DemonstrationTeacherConfig, EpisodeSpec, PositioningWorld};
+    let world = PositioningWorld::racetrack_ranges().expect("world");
+    let track = Arc::new(lfd_track::shipped::simplified_racetrack().expect("shipped track"));
+    let mut id = 0u64;
+    let mut source = |seed: u64| {
+        let spec =
+            EpisodeSpec::track_demonstration(seed as u32, Arc::clone(&track), seed, "sim-teleop");
+        let mut teacher = TrackTeacher::new(
+            DemonstrationTeacherConfig::default(),
+            &world.config().profile,
+            Arc::clone(&track),
+            seed,
+        )
+        .expect("teacher");
+        let demo = world.run_demonstration(&spec, &mut teacher).expect("demo");
+        let mut d = lfd_policy::Dataset::new(5, 2).expect("dims");
+        for s in &demo.steps {
+            // The task's action: the speed and the heading change of a step.
+            let a = [s.a[0], s.a[1] * lfd_task::CONTROL_PERIOD_S];
+            d.push(
+                lfd_policy::PointMeta::new(id, lfd_policy::SourceKind::Demonstration, "sim"),
+                &s.z,
+                &a,
+            )
+            .expect("point");
+            id += 1;
+        }
+        d
+    };
+    let sources = [
+        ("demo", source(0)),
+        ("feedback_p", source(1)),
+        ("feedback_c", source(2)),
+    ];
+    let policy = lfd_testkit::bundles::dwl_policy(&lfd_task::RacetrackRanges::new(), sources);
+    let file = lfd_testkit::bundles::bundle_file(&policy, lfd_world::racetrack::TRACK_PROFILE_NAME);
+    let bundle = dir.join("racetrack.lfdb");
+    std::fs::write(&bundle, &file.bytes).expect("bundle");
+    let exec = world
+        .run_execution(
+            &EpisodeSpec::track_execution(7, Arc::clone(&track), 7),
+            &policy,
+            &file,
+        )
+        .expect("execution");
+    eprintln!(
+        "racetrack run: {} steps, {:?}, completion {:?} %",
+        exec.steps.len(),
+        exec.end,
+        exec.metrics.get("completion_percent")
+    );
+    let log = dir.join("racetrack-exec.mcap");
+    std::fs::write(&log, &exec.log.expect("log").bytes).expect("log");
+    (log, bundle)
+}
+
+#[test]
+fn a_racetrack_run_is_drawn_inside_its_track_with_its_sources_in_chromium() {
+    if !browser_available("a_racetrack_run_is_drawn_inside_its_track_with_its_sources_in_chromium")
+    {
+        return;
+    }
+    let art = artefact_dir(env!("CARGO_TARGET_TMPDIR"));
+    let dir = scratch("racetrack");
+    let (input, bundle) = racetrack_run(&dir);
+    let (_server, b) = serve(input, Some(bundle), &dir.join("racetrack.toml"));
+    // The track from the log, in the run's odometry frame (the log says
+    // where that frame starts: the track's start).
+    let track = b.js(
+        "const t = window.lfdReview.state.data.track; \
+         return t && [t.name, t.origin, t.left.length, t.right.length, t.inset.left.length];",
+        json!([]),
+    );
+    let n = lfd_track::shipped::simplified_racetrack()
+        .expect("shipped")
+        .centreline_m()
+        .len();
+    assert_eq!(track, json!(["simplified-racetrack", "log", n, n, n]));
+    assert_eq!(
+        b.js(
+            "return document.getElementById('track-key').hidden;",
+            json!([])
+        ),
+        json!(false)
+    );
+    assert!(
+        b.text("#track-key").contains("simplified-racetrack"),
+        "{}",
+        b.text("#track-key")
+    );
+    // A dwl review: its sources keyed and named per step, corrections and
+    // credit offered.
+    let key = b.js(
+        "return [...document.querySelectorAll('#sublegend .keyitem')].map(e => e.dataset.subPolicy);",
+        json!([]),
+    );
+    assert_eq!(key, json!(["demo", "feedback_p", "feedback_c"]));
+    let used = b.js(
+        "return [...new Set(window.lfdReview.state.data.steps.sub_policy)].sort();",
+        json!([]),
+    );
+    let used: Vec<i64> = serde_json::from_value(used).expect("sources");
+    assert!(
+        !used.is_empty() && used.iter().all(|k| (0..3).contains(k)),
+        "every step names one of the three sources: {used:?}"
+    );
+    assert!(b.text("#policy-note").contains("Policy kind dwl"));
+    let offered = b.js(
+        "return [...document.querySelectorAll('#choices .offer')].map(e => e.dataset.offer);",
+        json!([]),
+    );
+    assert_eq!(offered, json!(["operator", "credit"]));
+    // The path lies inside the track: every step within the borders (the
+    // world stops a run that leaves the inset track), the start and the
+    // end on the canvas.
+    let t = lfd_track::shipped::simplified_racetrack().expect("shipped");
+    let xy = b.js(
+        "const s = window.lfdReview.state.data.steps; return s.x.map((x, i) => [x, s.y[i]]);",
+        json!([]),
+    );
+    let xy: Vec<[f64; 2]> = serde_json::from_value(xy).expect("path");
+    assert!(xy.len() > 30, "{} steps", xy.len());
+    let outside = xy.iter().filter(|p| !t.contains(**p, 0.0)).count();
+    assert_eq!(outside, 0, "steps outside the track's borders");
+    let inside = b.js(
+        "const c = document.getElementById('map').getBoundingClientRect(); \
+         const on = (p) => p.x > c.left && p.x < c.right && p.y > c.top && p.y < c.bottom; \
+         const t = window.lfdReview.state.data.track; \
+         const f = t.left[t.left.length - 1]; \
+         return [on(window.lfdReview.pointToClient(0)), \
+                 on(window.lfdReview.pointToClient(window.lfdReview.state.n - 1)), \
+                 on(window.lfdReview.worldToClient(f[0], f[1]))];",
+        json!([]),
+    );
+    assert_eq!(inside, json!([true, true, true]));
+    b.screenshot(&art.join("09-racetrack.png"));
+    // Coloured by source: the key becomes the legend.
+    b.click("#color-mode");
+    b.click("#color-mode option[value='sub_policy']");
+    b.wait_for(
+        "window.lfdReview.state.colorMode === 'sub_policy'",
+        "the source colouring",
+    );
+    // Close the open list (Escape also clears the page's empty selection).
+    b.key("\u{E00C}");
+    b.screenshot(&art.join("10-racetrack-sources.png"));
 }
