@@ -26,6 +26,11 @@ pub struct ExportArgs {
     /// Robot profile the bundle is for (the runtime refuses it on another).
     #[arg(long, value_name = "NAME")]
     pub robot_profile: Option<String>,
+    /// For a `dwl` policy: keep the source weights learned in this `dwl`
+    /// bundle (by source name; a new source starts at weight 1), and its
+    /// weight-update history. Without it the weights start equal.
+    #[arg(long, value_name = "BUNDLE")]
+    pub weights_from: Option<PathBuf>,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -38,6 +43,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<Exit> {
         &args.fit,
         &args.out,
         args.robot_profile.as_deref(),
+        args.weights_from.as_deref(),
     )?;
     crate::stdout::print_report(&report, args.json)?;
     Ok(Exit::Success)

@@ -145,6 +145,7 @@ impl Cli {
             Command::Eval(args) => args.json,
             Command::Dwl(args) => match &args.command {
                 dwl::DwlCommand::Update { json, .. } => *json,
+                dwl::DwlCommand::Variant { .. } => false,
             },
             Command::Track(args) => match &args.command {
                 track::TrackCommand::Check { json, .. }

@@ -12,7 +12,9 @@
 //!   goal-reaching task completion is `1 - d_T / d_0` clamped to [0, 1],
 //!   with `d_0` and `d_T` the distances from the first and the last pose to
 //!   the goal (project reading: the thesis's racetrack measures the fraction
-//!   of the track driven);
+//!   of the track driven); for a racetrack run (its log carries the track)
+//!   the task's own figures, the fraction of the track completed and the
+//!   mean executed speed (thesis 7.2.1.3, Eq. 7.7);
 //! - [`lfd_policy::DwlSelector::update`]: reward against the running
 //!   baseline, shared by contribution, scaled by the inverse mean selection
 //!   probability, added to the log weights.
@@ -57,6 +59,31 @@ pub fn goal_completion(first_xy: [f64; 2], last_xy: [f64; 2], goal_xy: [f64; 2])
     (1.0 - d(last_xy) / d0).clamp(0.0, 1.0)
 }
 
+/// A racetrack run's completion (fraction of the track, from the task's
+/// `completion_percent`) and mean speed (the task's `mean_speed_mps`), on
+/// the odometry poses the robot logged: the robot's own view of its run,
+/// as every other figure of `lfd dwl update`.
+fn track_outcome(
+    task: &dyn lfd_task::Task,
+    track: &std::sync::Arc<lfd_track::Track>,
+    rows: &[lfd_dataset::StepRecord],
+    path: &Path,
+) -> Result<(f64, f64), Error> {
+    let trace: Vec<lfd_task::TraceStep> = rows
+        .iter()
+        .map(|r| lfd_task::TraceStep::from_pose(r.t_s, r.pose, r.v_mps, r.omega_radps))
+        .collect();
+    let metrics = task
+        .metrics(&trace, &lfd_task::TaskContext::track(track.clone()))
+        .map_err(|e| Error::bad(path, format!("the run's track metrics: {e}")))?;
+    let get = |name: &str| {
+        metrics
+            .get(name)
+            .ok_or_else(|| Error::bad(path, format!("task `{}` gives no `{name}`", task.name())))
+    };
+    Ok((get("completion_percent")? / 100.0, get("mean_speed_mps")?))
+}
+
 /// Runs `dwl update`.
 pub fn dwl_update(
     bundle_path: &Path,
@@ -96,6 +123,10 @@ pub fn dwl_update(
     let scratch = lfd_fs::PendingDir::create(&out.with_extension("dwl-steps"))?;
     let steps_path = scratch.path().join("runs.parquet");
     let task = bundle.policy.task_name().to_owned();
+    let task_impl = lfd_task::task_by_name(&task).map_err(|source| Error::Task {
+        path: bundle_path.to_path_buf(),
+        source,
+    })?;
     convert(&ConvertOptions::new(logs.to_vec(), &task, &steps_path))?;
     let (manifest, rows) = read_steps(&steps_path)?;
     // The converter lists the logs in the order given.
@@ -170,22 +201,28 @@ pub fn dwl_update(
         let (Some(first), Some(last)) = (episode.rows.first(), episode.rows.last()) else {
             continue;
         };
-        let goal = episode.goal().ok_or_else(|| {
-            Error::bad(
-                &path,
-                format!(
-                    "episode {} has no goal: its completion is unknown",
-                    episode.episode_id
-                ),
-            )
-        })?;
-        let completion = goal_completion(
-            [first.pose[0], first.pose[1]],
-            [last.pose[0], last.pose[1]],
-            [goal[0], goal[1]],
-        );
-        let mean_speed_mps =
-            episode.rows.iter().map(|r| r.v_mps.abs()).sum::<f64>() / episode.rows.len() as f64;
+        let (completion, mean_speed_mps) = match &episode.track {
+            Some(track) => track_outcome(task_impl.as_ref(), track, &episode.rows, &path)?,
+            None => {
+                let goal = episode.goal().ok_or_else(|| {
+                    Error::bad(
+                        &path,
+                        format!(
+                            "episode {} has neither a goal nor a track: its completion is unknown",
+                            episode.episode_id
+                        ),
+                    )
+                })?;
+                let completion = goal_completion(
+                    [first.pose[0], first.pose[1]],
+                    [last.pose[0], last.pose[1]],
+                    [goal[0], goal[1]],
+                );
+                let mean_speed_mps = episode.rows.iter().map(|r| r.v_mps.abs()).sum::<f64>()
+                    / episode.rows.len() as f64;
+                (completion, mean_speed_mps)
+            }
+        };
         let update = selector
             .update(&steps, completion, mean_speed_mps)
             .map_err(|e| Error::policy(&path, "DWL update", e))?;
@@ -266,4 +303,71 @@ impl std::fmt::Display for DwlUpdateReport {
         }
         writeln!(f, "  sha256 {}", self.sha256)
     }
+}
+
+/// What a `dwl variant` bundle is made of (thesis Table 7.2).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DwlVariant {
+    /// All the sources, with equal weights ("All Equal").
+    Equal,
+    /// One source's data alone ("Source Demo", "Source FeedbackP", ...).
+    Source(String),
+}
+
+impl DwlVariant {
+    /// `equal`, or `source:NAME`.
+    pub fn label(&self) -> String {
+        match self {
+            Self::Equal => "equal".to_owned(),
+            Self::Source(name) => format!("source:{name}"),
+        }
+    }
+}
+
+/// Writes the Table 7.2 `variant` of the `dwl` bundle at `bundle_path` to
+/// `out`: the same sub-policies (same data, fits and support) with the
+/// weights made equal, or one source's sub-policy alone. The new bundle's
+/// provenance names the bundle it came from; it has no weight history (its
+/// weights are not what those updates learned).
+pub fn dwl_variant(bundle_path: &Path, variant: &DwlVariant, out: &Path) -> Result<PathBuf, Error> {
+    check_output(out, &[bundle_path])?;
+    let bundle = read_bundle(bundle_path)?;
+    let kind = bundle.policy.kind();
+    if kind != PolicyKind::Dwl {
+        return Err(Error::bad(
+            bundle_path,
+            format!("a `{kind}` bundle has no sources: `lfd dwl variant` takes a `dwl` bundle"),
+        ));
+    }
+    let mut info = bundle.info;
+    let policy = match variant {
+        DwlVariant::Equal => {
+            let mut policy = bundle.policy;
+            let Selector::Dwl(mut selector) = policy.selector().clone() else {
+                return Err(Error::bad(
+                    bundle_path,
+                    "a `dwl` bundle without a DWL selector",
+                ));
+            };
+            selector.log_weights.iter_mut().for_each(|w| *w = 0.0);
+            policy
+                .set_dwl(selector)
+                .map_err(|e| Error::policy(bundle_path, "DWL weights", e))?;
+            policy
+        }
+        DwlVariant::Source(name) => bundle
+            .policy
+            .dwl_source_alone(name)
+            .map_err(|e| Error::policy(bundle_path, "taking one source", e))?,
+    };
+    info.dwl_history.clear();
+    info.provenance.push(ProvenanceEntry {
+        name: format!("dwl_{}_of:{}", variant.label(), file_name(bundle_path)),
+        sha256: sha256_file(bundle_path)?,
+    });
+    let bytes = policy
+        .to_bundle_bytes(&info)
+        .map_err(|e| Error::policy(out, "writing the bundle", e))?;
+    write_atomically(out, &bytes)?;
+    Ok(out.to_path_buf())
 }

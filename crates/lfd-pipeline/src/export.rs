@@ -80,14 +80,20 @@ pub fn provenance(
 }
 
 /// Runs `export`. `robot_profile` is recorded when given (the runtime then
-/// refuses the bundle on another profile).
+/// refuses the bundle on another profile). `weights_from`, for a `dwl`
+/// policy, is the bundle whose learned source weights the new one keeps
+/// ([`carry_dwl_weights`]): a refit after feedback re-derives the policies
+/// with the weights learned so far (Algorithm 6, line 18), not from 1.
 pub fn export(
     train: &Path,
     fit_path: &Path,
     out: &Path,
     robot_profile: Option<&str>,
+    weights_from: Option<&Path>,
 ) -> Result<ExportReport, Error> {
-    check_output(out, &[train, fit_path])?;
+    let mut inputs = vec![train, fit_path];
+    inputs.extend(weights_from);
+    check_output(out, &inputs)?;
     let train_bytes = read_bytes(train)?;
     let train_sha = sha256_bytes(&train_bytes);
     let fit = read_fit(fit_path)?;
@@ -119,13 +125,22 @@ pub fn export(
             ),
         });
     }
-    let policy = policy_from_fit(&set, &fit, task.as_ref(), train, fit_path)?;
-    let info = BundleInfo {
+    let mut policy = policy_from_fit(&set, &fit, task.as_ref(), train, fit_path)?;
+    let mut info = BundleInfo {
         software_version: SOFTWARE_VERSION.to_owned(),
         robot_profile: robot_profile.map(str::to_owned),
         provenance: provenance(&set, train, &train_sha, fit_path)?,
         dwl_history: Vec::new(),
     };
+    if let Some(from) = weights_from {
+        let old = read_bundle(from)?;
+        carry_dwl_weights(&mut policy, &old.policy, from)?;
+        info.dwl_history = old.info.dwl_history;
+        info.provenance.push(ProvenanceEntry {
+            name: format!("dwl_weights_from:{}", file_name(from)),
+            sha256: sha256_file(from)?,
+        });
+    }
     let bytes = policy
         .to_bundle_bytes(&info)
         .map_err(|e| Error::policy(out, "writing the bundle", e))?;
@@ -153,6 +168,43 @@ pub fn export(
         bandwidth: fit.bandwidth,
         provenance: info.provenance,
     })
+}
+
+/// Gives `policy` (a `dwl` policy) the learned source weights and reward
+/// baseline of `old` (the `dwl` bundle at `old_path`), by source name: a
+/// source `old` has keeps its log weight, a source new to this policy
+/// starts at weight 1 (log 0, Algorithm 6 line 2: every source starts at
+/// 1). The selection parameters stay the new fit's.
+pub fn carry_dwl_weights(
+    policy: &mut lfd_policy::Policy,
+    old: &lfd_policy::Policy,
+    old_path: &Path,
+) -> Result<(), Error> {
+    let (lfd_policy::Selector::Dwl(new), lfd_policy::Selector::Dwl(from)) =
+        (policy.selector().clone(), old.selector())
+    else {
+        return Err(Error::bad(
+            old_path,
+            format!(
+                "source weights pass only from a `dwl` bundle to a `dwl` policy (this is a `{}` \
+                 bundle, the new policy is `{}`)",
+                old.kind(),
+                policy.kind()
+            ),
+        ));
+    };
+    let old_names: Vec<&str> = old.sub_policies().iter().map(|s| s.name()).collect();
+    let mut carried = new;
+    for (i, sub) in policy.sub_policies().iter().enumerate() {
+        carried.log_weights[i] = old_names
+            .iter()
+            .position(|n| *n == sub.name())
+            .map_or(0.0, |j| from.log_weights[j]);
+    }
+    carried.baseline = from.baseline;
+    policy
+        .set_dwl(carried)
+        .map_err(|e| Error::policy(old_path, "carrying the DWL weights", e))
 }
 
 /// Reads a bundle, checking its checksum, format version and that this

@@ -133,7 +133,7 @@ fn the_bc_loop_closes_on_the_ball_task() {
         let fit_path = dir.join(format!("{name}.fit.json"));
         fit(&train, &fit_path, &FitOptions::default()).expect("fit");
         let out = dir.join(format!("{name}.lfdb"));
-        export(&train, &fit_path, &out, Some("ball-sim")).expect("export");
+        export(&train, &fit_path, &out, Some("ball-sim"), None).expect("export");
         out
     };
     let b0 = bundle("bc0", std::slice::from_ref(&demos), &[]);

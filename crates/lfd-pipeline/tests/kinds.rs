@@ -101,7 +101,7 @@ impl Study {
         let fit_path = self.path(&format!("{name}.fit.json"));
         fit(&train, &fit_path, &FitOptions::default()).expect("fit");
         let out = self.path(&format!("{name}.lfdb"));
-        export(&train, &fit_path, &out, Some("rmp200")).expect("export");
+        export(&train, &fit_path, &out, Some("rmp200"), None).expect("export");
         out
     }
 
@@ -393,7 +393,7 @@ fn fps_routes_weakly_supported_corrections_to_a_feedback_dataset_that_is_then_se
     let fit_path = s.path("fps1.fit.json");
     fit(&train, &fit_path, &FitOptions::default()).expect("fit");
     let b1 = s.path("fps1.lfdb");
-    export(&train, &fit_path, &b1, Some("rmp200")).expect("export");
+    export(&train, &fit_path, &b1, Some("rmp200"), None).expect("export");
     let p1 = load(&b1).policy;
     let feedback: Vec<usize> = p1
         .sub_policies()

@@ -298,6 +298,33 @@ impl Policy {
         )
     }
 
+    /// A `dwl` policy of its source `name` alone (weight 1, this policy's
+    /// selection parameters): thesis Table 7.2's "Source" policies, each
+    /// the policy of one source's data. Errors for another kind or a source
+    /// the policy does not have.
+    pub fn dwl_source_alone(self, name: &str) -> Result<Self, Error> {
+        let Selector::Dwl(dwl) = &self.selector else {
+            return Err(Error::Manifest {
+                reason: format!("a `{}` policy has no sources", self.kind()),
+            });
+        };
+        let params = dwl.params;
+        let names: Vec<String> = self.sub_policies.iter().map(|s| s.name.clone()).collect();
+        let Some(sub) = self.sub_policies.into_iter().find(|s| s.name == name) else {
+            return Err(Error::Manifest {
+                reason: format!("no source `{name}` (the policy has {})", names.join(", ")),
+            });
+        };
+        Self::from_parts(
+            self.task_name,
+            self.task_version,
+            self.observation_spec,
+            self.action_spec,
+            vec![sub],
+            Selector::Dwl(DwlSelector::new(1, params)?),
+        )
+    }
+
     pub(crate) fn from_parts(
         task_name: String,
         task_version: u32,

@@ -197,6 +197,18 @@ pub struct TraceStep {
     pub omega_radps: f64,
 }
 
+impl TraceStep {
+    /// A step at `time_s` with the robot at `pose` = `[x_m, y_m, theta_rad]`.
+    pub fn from_pose(time_s: f64, pose: [f64; 3], v_mps: f64, omega_radps: f64) -> Self {
+        Self {
+            time_s,
+            world_from_robot: Isometry2::new(Vector2::new(pose[0], pose[1]), pose[2]),
+            v_mps,
+            omega_radps,
+        }
+    }
+}
+
 /// One named metric value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metric {

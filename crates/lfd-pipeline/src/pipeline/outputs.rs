@@ -65,6 +65,26 @@ pub struct PracticeRun {
     pub annotations: usize,
     /// The bundle after the run (relative to the output directory).
     pub bundle: String,
+    /// A `dwl` policy's sources after the run (Figs. 7.3 and 7.4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<SourceWeights>,
+}
+
+/// A `dwl` policy's sources after a practice run: what thesis Fig. 7.3
+/// plots (weights and each source's share of the data) and the run's own
+/// figures, Fig. 7.4's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SourceWeights {
+    /// Source names, in the policy's order.
+    pub sources: Vec<String>,
+    /// `ln w` of each source.
+    pub log_weights: Vec<f64>,
+    /// Points of each source.
+    pub points: Vec<u64>,
+    /// The run's completion, as its weight update read it (fraction).
+    pub completion: f64,
+    /// The run's mean speed, as its weight update read it (m/s).
+    pub mean_speed_mps: f64,
 }
 
 /// A kept policy.

@@ -127,6 +127,10 @@ enum Advisor {
     Goal(FeedbackTeacher),
     Trajectory(TrajectoryAdvisor, lfd_task::Trajectory),
     Ball(BallCritic),
+    Track(
+        lfd_world::teachers::track_advisor::TrackAdvisor,
+        std::sync::Arc<lfd_track::Track>,
+    ),
 }
 
 impl Advisor {
@@ -162,6 +166,11 @@ impl Advisor {
                 } else {
                     "nothing-flagged"
                 };
+                (json(&verdict), a, json(&view.outcome))
+            }
+            Self::Track(t, track) => {
+                let view = track_review_view(steps, bundle, track, outcome)?;
+                let (verdict, a) = t.review(&view, track);
                 (json(&verdict), a, json(&view.outcome))
             }
         };
@@ -566,7 +575,7 @@ impl Runner<'_> {
         recipe: Recipe,
     ) -> Result<(PathBuf, PathBuf, u64), Error> {
         let (train, bundle, points) =
-            self.train_steps(stage, id, dir, datasets, annotations, recipe, true)?;
+            self.train_steps(stage, id, dir, datasets, annotations, recipe, true, None)?;
         let bundle = bundle.ok_or_else(|| Error::Sim("internal: no bundle was made".into()))?;
         Ok((train, bundle, points))
     }
@@ -583,6 +592,7 @@ impl Runner<'_> {
         annotations: &[PathBuf],
         recipe: Recipe,
         with_policy: bool,
+        weights_from: Option<&Path>,
     ) -> Result<(PathBuf, Option<PathBuf>, u64), Error> {
         let policy = recipe.policy;
         let train = dir.join("train.parquet");
@@ -656,16 +666,18 @@ impl Runner<'_> {
             },
         )?;
         let profile = self.pipeline.world.profile.clone();
+        let mut export_inputs = vec![train.clone(), fit_path.clone()];
+        export_inputs.extend(weights_from.map(Path::to_path_buf));
         self.step(
             stage,
             &Step {
                 id: format!("{id}/export"),
                 kind: "export",
                 params: serde_json::json!({ "robot_profile": profile }),
-                inputs: &[train.clone(), fit_path.clone()],
+                inputs: &export_inputs,
             },
             || {
-                export(&train, &fit_path, &bundle, Some(&profile))?;
+                export(&train, &fit_path, &bundle, Some(&profile), weights_from)?;
                 Ok(vec![bundle.clone()])
             },
         )?;
@@ -723,7 +735,21 @@ impl Runner<'_> {
             None => default_operator_set(task.as_ref())?,
         };
         let advisor_seed = derive_seed(*practice_seed, "feedback-teacher", 0);
-        let advisor = if self.world.intercepts_balls() {
+        let advisor = if let Some(track) = self.world.track() {
+            Advisor::Track(
+                lfd_world::teachers::track_advisor::TrackAdvisor::new(
+                    lfd_world::teachers::track_advisor::TrackAdvisorConfig {
+                        name: feedback_config.name.clone(),
+                        selection_jitter_steps: feedback_config.selection_jitter_steps,
+                        ..Default::default()
+                    },
+                    &operators,
+                    advisor_seed,
+                )
+                .map_err(|e| Error::Sim(e.to_string()))?,
+                std::sync::Arc::clone(track),
+            )
+        } else if self.world.intercepts_balls() {
             Advisor::Ball(BallCritic::new(
                 BallCriticConfig {
                     name: feedback_config.name.clone(),
@@ -914,6 +940,7 @@ impl Runner<'_> {
             datasets: st.datasets.len(),
             annotations: st.annotations.len(),
             bundle: rel(self.out(), &st.bundle),
+            weights: None,
         };
         let changed = match p.improvement {
             Improvement::Demonstration => {
@@ -936,6 +963,11 @@ impl Runner<'_> {
                 let (steps, outcome) =
                     self.execute_step(name, &id, &dir, &st.bundle, episode, start, seed)?;
                 run.outcome = Some(outcome.clone());
+                if st.recipe.policy == PolicyKind::Dwl {
+                    // Algorithm 6 lines 12-13: the run's reward adapts the
+                    // weights before the teacher's feedback is applied.
+                    st.bundle = self.dwl_step(name, &id, &dir, &st.bundle)?;
+                }
                 let (verdict, annotation, items) = self.teach_step(
                     name,
                     &id,
@@ -971,6 +1003,9 @@ impl Runner<'_> {
             p.improvement == Improvement::Feedback || p.policy_needed_after.contains(&(r + 1));
         let mut kept = true;
         if changed {
+            let weights_from = (st.recipe.policy == PolicyKind::Dwl
+                && p.improvement == Improvement::Feedback)
+                .then(|| st.bundle.clone());
             let (t, b, points) = self.train_steps(
                 name,
                 &id,
@@ -979,6 +1014,7 @@ impl Runner<'_> {
                 &st.annotations,
                 st.recipe,
                 with_policy,
+                weights_from.as_deref(),
             )?;
             st.training_set = Some(t);
             st.points = points;
@@ -1001,6 +1037,9 @@ impl Runner<'_> {
                 run.outcome.clone()
             };
         }
+        if st.recipe.policy == PolicyKind::Dwl && kept {
+            run.weights = Some(source_weights(&st.bundle)?);
+        }
         run.points = st.points;
         run.datasets = st.datasets.len();
         run.annotations = st.annotations.len();
@@ -1010,6 +1049,27 @@ impl Runner<'_> {
             String::new()
         };
         Ok(run)
+    }
+
+    /// `lfd dwl update` of `bundle` with the run's log (`dir/exec.mcap`):
+    /// the bundle with the adapted weights.
+    fn dwl_step(&self, stage: &str, id: &str, dir: &Path, bundle: &Path) -> Result<PathBuf, Error> {
+        let log = dir.join("exec.mcap");
+        let out = dir.join("weights.lfdb");
+        self.step(
+            stage,
+            &Step {
+                id: format!("{id}/dwl-update"),
+                kind: "dwl-update",
+                params: serde_json::json!({}),
+                inputs: &[bundle.to_path_buf(), log.clone()],
+            },
+            || {
+                crate::dwl::dwl_update(bundle, std::slice::from_ref(&log), &out)?;
+                Ok(vec![out.clone()])
+            },
+        )?;
+        Ok(out)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -1195,6 +1255,50 @@ impl Runner<'_> {
         };
         let mut todo: Vec<(String, Snapshot, bool)> = Vec::new();
         for i in inputs {
+            if let Some((stage_name, variant)) = super::spec::variant_input(i) {
+                // A Table 7.2 variant of the stage's final `dwl` policy.
+                let out = self.input(stage_name)?;
+                let last = out
+                    .snapshots
+                    .last()
+                    .cloned()
+                    .ok_or_else(|| Error::Pipeline {
+                        at: self.pipeline.stage_at(name),
+                        reason: format!("stage `{stage_name}` kept no policy"),
+                    })?;
+                let from = self.out().join(&last.bundle);
+                let file = format!("{}.lfdb", variant.label().replace(':', "-"));
+                let to = self.out().join(name).join(stage_name).join(file);
+                self.step(
+                    name,
+                    &Step {
+                        id: format!("{name}/{i}"),
+                        kind: "dwl-variant",
+                        params: serde_json::json!({ "variant": variant.label() }),
+                        inputs: std::slice::from_ref(&from),
+                    },
+                    || {
+                        crate::dwl::dwl_variant(&from, &variant, &to)?;
+                        Ok(vec![to.clone()])
+                    },
+                )?;
+                let points = read_bundle(&to)?
+                    .policy
+                    .sub_policies()
+                    .iter()
+                    .map(|s| s.dataset().len() as u64)
+                    .sum();
+                todo.push((
+                    i.clone(),
+                    Snapshot {
+                        run: last.run,
+                        bundle: rel(self.out(), &to),
+                        points,
+                    },
+                    true,
+                ));
+                continue;
+            }
             let out = self.input(i)?;
             let last = out.snapshots.len().saturating_sub(1);
             for (k, s) in out.snapshots.iter().enumerate() {
@@ -1366,10 +1470,13 @@ impl Runner<'_> {
             let eval_stage = self.input(input)?;
             files.extend(eval_stage.summary_file.iter().cloned());
             for e in &eval_stage.evals {
-                if e.reference.is_none() && !owned.iter().any(|(n, _)| *n == e.stage) {
-                    let o = self.input(&e.stage)?;
+                // A variant's (`dwl:equal`) is its stage's.
+                let stage =
+                    super::spec::variant_input(&e.stage).map_or(e.stage.as_str(), |(s, _)| s);
+                if e.reference.is_none() && !owned.iter().any(|(n, _)| n == stage) {
+                    let o = self.input(stage)?;
                     files.extend(o.summary_file.iter().cloned());
-                    owned.push((e.stage.clone(), o));
+                    owned.push((stage.to_owned(), o));
                 }
                 if e.final_policy {
                     files.push(self.out().join(&e.report));
@@ -1434,23 +1541,32 @@ fn read_outcome(path: &Path) -> Result<RunOutcome, Error> {
 struct DrawnRows {
     log_sha256: String,
     episode_id: u64,
-    goal: Goal,
+    /// The goal (none for a racetrack run).
+    goal: Option<Goal>,
     points: Vec<(ReviewPoint, Vec<f64>)>,
 }
 
 fn drawn_rows(steps: &Path, bundle: &Path) -> Result<DrawnRows, Error> {
     let (manifest, rows) = read_steps(steps)?;
     let b = read_bundle(bundle)?;
-    let support = b
-        .policy
-        .sub_policies()
-        .first()
-        .map(|s| *s.support())
-        .ok_or_else(|| Error::bad(bundle, "bundle has no sub-policy"))?;
+    // Each step's support colour is its predicting sub-policy's (a `dwl`
+    // run names its source per step), as the review page draws it.
+    let subs = b.policy.sub_policies();
+    if subs.is_empty() {
+        return Err(Error::bad(bundle, "bundle has no sub-policy"));
+    }
+    let support_of = |name: Option<&str>| {
+        let sub = name
+            .and_then(|n| subs.iter().find(|s| s.name() == n))
+            .unwrap_or(&subs[0]);
+        *sub.support()
+    };
     let first = rows.first().ok_or_else(|| Error::bad(steps, "no steps"))?;
-    let g = first
-        .goal
-        .ok_or_else(|| Error::bad(steps, "the execution has no goal"))?;
+    let goal = first.goal.map(|g| Goal {
+        x_m: g[0],
+        y_m: g[1],
+        theta_rad: g[2],
+    });
     let log = manifest
         .inputs
         .first()
@@ -1467,7 +1583,9 @@ fn drawn_rows(steps: &Path, bundle: &Path) -> Result<DrawnRows, Error> {
                 x_m: r.pose[0],
                 y_m: r.pose[1],
                 theta_rad: r.pose[2],
-                support: r.support_distance.map(|d| support.classify(d)),
+                support: r
+                    .support_distance
+                    .map(|d| support_of(r.sub_policy.as_deref()).classify(d)),
             };
             (p, r.z.clone())
         })
@@ -1475,11 +1593,7 @@ fn drawn_rows(steps: &Path, bundle: &Path) -> Result<DrawnRows, Error> {
     Ok(DrawnRows {
         log_sha256: log.sha256.clone(),
         episode_id: u64::try_from(first.episode_id).unwrap_or(0),
-        goal: Goal {
-            x_m: g[0],
-            y_m: g[1],
-            theta_rad: g[2],
-        },
+        goal,
         points,
     })
 }
@@ -1492,11 +1606,14 @@ pub fn review_view(steps: &Path, bundle: &Path, task_name: &str) -> Result<Revie
         path: steps.to_path_buf(),
         source,
     })?;
+    let goal = d
+        .goal
+        .ok_or_else(|| Error::bad(steps, "the execution has no goal"))?;
     ReviewView::new(
         &d.log_sha256,
         d.episode_id,
         task.as_ref(),
-        d.goal,
+        goal,
         d.points.into_iter().map(|(p, _)| p).collect(),
     )
     .map_err(|e| Error::Sim(e.to_string()))
@@ -1534,7 +1651,9 @@ pub fn ball_review_view(
         log_sha256: d.log_sha256,
         episode_id: d.episode_id,
         task: lfd_task::BallInterception::NAME.to_owned(),
-        goal: d.goal,
+        goal: d
+            .goal
+            .ok_or_else(|| Error::bad(steps, "the execution has no goal"))?,
         path,
         outcome: lfd_world::VisibleOutcome {
             position_error_m: outcome.position_error_m,
@@ -1545,4 +1664,72 @@ pub fn ball_review_view(
         },
     };
     Ok((view, ball))
+}
+
+/// The review page's view of a racetrack execution dataset: the path as
+/// [`review_view`] draws it (support colours of each step's source), on
+/// `track`, whose finish stands as the view's goal; `outcome` is what the
+/// page shows of the run's end (whether it reached the finish).
+pub fn track_review_view(
+    steps: &Path,
+    bundle: &Path,
+    track: &lfd_track::Track,
+    outcome: &RunOutcome,
+) -> Result<ReviewView, Error> {
+    let d = drawn_rows(steps, bundle)?;
+    let path: Vec<ReviewPoint> = d.points.into_iter().map(|(p, _)| p).collect();
+    let centre = track.centreline_m();
+    let (finish, before) = match centre {
+        [.., a, b] => (*b, *a),
+        _ => return Err(Error::bad(steps, "the track has no centreline")),
+    };
+    let last = path
+        .last()
+        .ok_or_else(|| Error::bad(steps, "no predicted step to draw"))?;
+    let duration_s = last.time_s - path[0].time_s;
+    Ok(ReviewView {
+        log_sha256: d.log_sha256,
+        episode_id: d.episode_id,
+        task: lfd_task::RacetrackRanges::NAME.to_owned(),
+        goal: Goal {
+            x_m: finish[0],
+            y_m: finish[1],
+            theta_rad: (finish[1] - before[1]).atan2(finish[0] - before[0]),
+        },
+        outcome: lfd_world::VisibleOutcome {
+            position_error_m: (finish[0] - last.x_m).hypot(finish[1] - last.y_m),
+            heading_error_rad: 0.0,
+            success: outcome.success,
+            duration_s,
+            at_rest: false,
+        },
+        path,
+    })
+}
+
+/// A `dwl` bundle's sources after a practice run: weights, points per
+/// source, and the figures its last weight update read.
+fn source_weights(bundle: &Path) -> Result<super::outputs::SourceWeights, Error> {
+    let b = read_bundle(bundle)?;
+    let lfd_policy::Selector::Dwl(dwl) = b.policy.selector() else {
+        return Err(Error::bad(bundle, "not a `dwl` bundle"));
+    };
+    let last = b.info.dwl_history.last();
+    Ok(super::outputs::SourceWeights {
+        sources: b
+            .policy
+            .sub_policies()
+            .iter()
+            .map(|s| s.name().to_owned())
+            .collect(),
+        log_weights: dwl.log_weights.clone(),
+        points: b
+            .policy
+            .sub_policies()
+            .iter()
+            .map(|s| s.dataset().len() as u64)
+            .collect(),
+        completion: last.map_or(f64::NAN, |h| h.completion),
+        mean_speed_mps: last.map_or(f64::NAN, |h| h.mean_speed_mps),
+    })
 }

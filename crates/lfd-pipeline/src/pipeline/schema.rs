@@ -67,15 +67,15 @@ pub fn pipeline_schema() -> Value {
             &["goals", "seed"],
             json!({
                 "goals": {
-                    "description": "`baseline` (the positioning study's nine demonstrations to five goals), `sinusoid` (the trajectory-following study's one demonstration along its sinusoid; that world's only choice), `ball-starts` (ball interception: `starts` uniform starts drawn from the seed; that world's only choice) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
+                    "description": "`baseline` (the positioning study's nine demonstrations to five goals), `sinusoid` (the trajectory-following study's one demonstration along its sinusoid; that world's only choice), `ball-starts` (ball interception: `starts` uniform starts drawn from the seed; that world's only choice), `track-runs` (the racetrack: `starts` demonstrations from the track's start; that world's only choice) or a list of [x_m, y_m, theta_rad] goals in the odometry frame.",
                     "oneOf": [
-                        { "enum": ["baseline", "sinusoid", "ball-starts"] },
+                        { "enum": ["baseline", "sinusoid", "ball-starts", "track-runs"] },
                         { "type": "array", "minItems": 1, "items": { "type": "array", "minItems": 3, "maxItems": 3, "items": { "type": "number" } } }
                     ]
                 },
                 "seed": uint("Seed of the teacher's and the plant's randomness."),
                 "first_episode": uint("Episode id of the first demonstration (default 0)."),
-                "starts": { "description": "With goals = \"ball-starts\" (and only with it): the number of starts, one demonstration each.", "type": "integer", "minimum": 1 },
+                "starts": { "description": "With goals = \"ball-starts\" or \"track-runs\" (and only with them): the number of starts, one demonstration each.", "type": "integer", "minimum": 1 },
                 "teacher": teacher
             }),
         ),

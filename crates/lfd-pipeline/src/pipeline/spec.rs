@@ -48,7 +48,9 @@ pub enum GoalsSpec {
     /// to five goals), `sinusoid` (the trajectory-following study's one
     /// demonstration along its sinusoid, thesis 5.2; its goal is the path's
     /// end), or `ball-starts` (ball interception, thesis 3.2: the stage's
-    /// `starts` uniform starts drawn from its seed).
+    /// `starts` uniform starts drawn from its seed), or `track-runs` (the
+    /// racetracks: `starts` demonstrations from the track's start, each
+    /// with its own teacher and noise seed).
     Named(String),
     /// Explicit goals `[x_m, y_m, theta_rad]`.
     List(Vec<[f64; 3]>),
@@ -285,15 +287,19 @@ impl StageSpec {
         }
     }
 
-    /// Names of the stages it reads.
+    /// Names of the stages it reads (an evaluate stage's `STAGE:VARIANT`
+    /// input reads `STAGE`).
     pub fn inputs(&self) -> Vec<&str> {
         let mut v: Vec<&str> = match self {
             Self::Demonstrate { .. } => Vec::new(),
             Self::Convert { inputs, .. }
             | Self::Train { inputs, .. }
             | Self::Practice { inputs, .. }
-            | Self::Evaluate { inputs, .. }
             | Self::Report { inputs, .. } => inputs.iter().map(String::as_str).collect(),
+            Self::Evaluate { inputs, .. } => inputs
+                .iter()
+                .map(|i| variant_input(i).map_or(i.as_str(), |(stage, _)| stage))
+                .collect(),
         };
         if let Self::Practice {
             start_from: Some(s),
@@ -720,13 +726,16 @@ impl Pipeline {
                     let world_set = match self.world.task.as_str() {
                         lfd_task::TrajectoryFollowing::NAME => Some("sinusoid"),
                         lfd_task::BallInterception::NAME => Some("ball-starts"),
+                        lfd_task::RacetrackRanges::NAME => Some("track-runs"),
                         _ => None,
                     };
                     if let GoalsSpec::Named(n) = goals
-                        && !["baseline", "sinusoid", "ball-starts"].contains(&n.as_str())
+                        && !["baseline", "sinusoid", "ball-starts", "track-runs"]
+                            .contains(&n.as_str())
                     {
                         return Err(fail(format!(
-                            "goals = \"{n}\": the named sets are: baseline, sinusoid, ball-starts"
+                            "goals = \"{n}\": the named sets are: baseline, sinusoid, ball-starts, \
+                             track-runs"
                         )));
                     }
                     let named = match goals {
@@ -741,11 +750,15 @@ impl Pipeline {
                                 self.world.task
                             )));
                         }
-                        None if matches!(named, Some("sinusoid" | "ball-starts")) => {
-                            let owner = if named == Some("sinusoid") {
-                                lfd_task::TrajectoryFollowing::NAME
-                            } else {
-                                lfd_task::BallInterception::NAME
+                        None if matches!(
+                            named,
+                            Some("sinusoid" | "ball-starts" | "track-runs")
+                        ) =>
+                        {
+                            let owner = match named {
+                                Some("sinusoid") => lfd_task::TrajectoryFollowing::NAME,
+                                Some("ball-starts") => lfd_task::BallInterception::NAME,
+                                _ => lfd_task::RacetrackRanges::NAME,
                             };
                             return Err(fail(format!(
                                 "goals = \"{}\" is the {owner} world's; the `{}` world \
@@ -756,9 +769,11 @@ impl Pipeline {
                         }
                         _ => {}
                     }
-                    if (named == Some("ball-starts")) != starts.is_some() {
+                    if matches!(named, Some("ball-starts" | "track-runs")) != starts.is_some() {
                         return Err(fail(
-                            "starts = N goes with goals = \"ball-starts\", and only with it".into(),
+                            "starts = N goes with goals = \"ball-starts\" or \"track-runs\", and \
+                             only with them"
+                                .into(),
                         ));
                     }
                     if *starts == Some(0) {
@@ -880,6 +895,10 @@ impl Pipeline {
             GoalsSpec::Named(n) if n == "ball-starts" => (0..starts.unwrap_or(0) as u64)
                 .map(|i| ball_start(seed, "ball-demonstration", i).map(Start::Ball))
                 .collect::<Result<_, _>>()?,
+            // A racetrack run starts at the track's start whatever its goal.
+            GoalsSpec::Named(n) if n == "track-runs" => {
+                vec![goal(0.0, 0.0, 0.0); starts.unwrap_or(0)]
+            }
             GoalsSpec::Named(_) => lfd_world::baseline_demonstration_goals()
                 .into_iter()
                 .map(Start::Goal)
@@ -916,6 +935,20 @@ pub fn normalize(p: &Path) -> PathBuf {
         return PathBuf::from(".");
     }
     out.iter().collect()
+}
+
+/// An evaluate stage's input `STAGE:equal` or `STAGE:source:NAME`: a
+/// Table 7.2 variant of a `dwl` stage's final policy
+/// ([`crate::dwl::DwlVariant`]); `None` for a plain stage name.
+pub fn variant_input(input: &str) -> Option<(&str, crate::dwl::DwlVariant)> {
+    let (stage, variant) = input.split_once(':')?;
+    match variant {
+        "equal" => Some((stage, crate::dwl::DwlVariant::Equal)),
+        v => v
+            .strip_prefix("source:")
+            .filter(|n| !n.is_empty())
+            .map(|n| (stage, crate::dwl::DwlVariant::Source(n.to_owned()))),
+    }
 }
 
 #[cfg(test)]

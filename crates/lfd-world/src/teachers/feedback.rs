@@ -781,7 +781,11 @@ fn reverses(p: &[ReviewPoint], speed: &[f64]) -> bool {
 }
 
 /// Credits for runs of weakly supported steps that were good (`good[i]`).
-fn credit_weak_support(p: &[ReviewPoint], good: &[bool], min_steps: usize) -> Vec<Draft> {
+pub(crate) fn credit_weak_support(
+    p: &[ReviewPoint],
+    good: &[bool],
+    min_steps: usize,
+) -> Vec<Draft> {
     let weak = |i: usize| {
         good[i]
             && matches!(

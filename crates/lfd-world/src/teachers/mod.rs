@@ -11,3 +11,4 @@ pub mod feedback;
 pub mod review;
 pub mod subgoal;
 pub mod track;
+pub mod track_advisor;

@@ -1,0 +1,264 @@
+//! The programmed feedback teacher of the simplified racetrack (thesis
+//! 7.2.1.2; ALGORITHMS sections 7, 9 and 11): the FeedbackP and FeedbackC
+//! sources. It looks at what the review page shows of a racetrack run, the
+//! drawn (odometry) path on the track with the support colour of each step
+//! and where the run ended, and answers with segments, each with one
+//! Table 7.1 operator (corrections: FeedbackC) or a credit (FeedbackP). It
+//! never sees the policy, its data, the weights or the test runs; `lfd
+//! apply` routes its items to the sources by feedback type.
+//!
+//! The rules, fixed before any racetrack feedback ran (ARCHITECTURE, "The
+//! racetrack studies: set-up"; project choices where the thesis gives
+//! none). `margin` is how far inside the robot-inset track a drawn point
+//! is (the track's half width less the 0.3 m robot radius less the point's
+//! distance from the centreline); the robot's turn and speed are read off
+//! the drawn path:
+//!
+//! 1. **Left the track** (the path crosses the inset border): over the
+//!    [`TrackAdvisorConfig::approach_s`] before it crossed, "curve inc" if
+//!    the robot was already turning away from the border it crossed (the
+//!    curve was too wide), else "modify heading, static" away from it
+//!    (`inc` turns left).
+//! 2. **Closing on a border**: each run of steps inside
+//!    [`TrackAdvisorConfig::near_border_m`] of the border and getting
+//!    closer, from `approach_s / 2` before it: the same two answers.
+//! 3. **Too slow**: each run of at least [`TrackAdvisorConfig::slow_s`]
+//!    well inside the track (margin above
+//!    [`TrackAdvisorConfig::safe_margin_m`]) below
+//!    [`TrackAdvisorConfig::slow_mps`]: "modify linear speed, static inc"
+//!    (the task is to drive the track, and its reward counts speed, Eq.
+//!    7.7).
+//! 4. **Credit**: runs of at least [`TrackAdvisorConfig::credit_min_steps`]
+//!    steps that are good (margin above `safe_margin_m`, at least
+//!    [`TrackAdvisorConfig::good_speed_mps`]) and drawn weakly supported
+//!    (dark or light blue), as in the A-OPI and FPS studies (thesis lines
+//!    424, 1606).
+//!
+//! Answers are placed in that order without overlap, and each segment end
+//! moves by a seeded number of steps, as the positioning teacher's do.
+
+use lfd_feedback::{Annotation, OperatorSet};
+use lfd_track::{THESIS_ROBOT_RADIUS_M, Track};
+use serde::{Deserialize, Serialize};
+
+use crate::Error;
+use crate::teachers::feedback::{
+    Draft, annotation_of, credit_weak_support, op, place, require_operators, require_positive,
+    speeds, steps_in, turn_rates,
+};
+use crate::teachers::review::ReviewView;
+
+/// Operators (and parameters) the rules use: Table 7.1's.
+const USED: [(&str, &[&str]); 3] = [
+    ("heading_static", &["dec", "inc"]),
+    ("speed_static", &["inc"]),
+    ("curve", &["inc"]),
+];
+
+/// The racetrack teacher's thresholds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackAdvisorConfig {
+    /// Teacher id, recorded in annotations.
+    pub name: String,
+    /// Largest shift of a segment end, in steps.
+    pub selection_jitter_steps: u32,
+    /// The part of the run before it left the track that is corrected (s).
+    pub approach_s: f64,
+    /// Closer than this to a border is close (m, inside the inset track).
+    pub near_border_m: f64,
+    /// Further than this from both borders is well inside (m).
+    pub safe_margin_m: f64,
+    /// Slower than this well inside the track is too slow (m/s).
+    pub slow_mps: f64,
+    /// Shortest slow stretch worth a correction (s).
+    pub slow_s: f64,
+    /// At least this fast, well inside the track, is good driving (m/s).
+    pub good_speed_mps: f64,
+    /// Shortest run of weakly supported good steps worth a credit.
+    pub credit_min_steps: usize,
+}
+
+impl Default for TrackAdvisorConfig {
+    fn default() -> Self {
+        Self {
+            name: "sim-track-advisor".to_owned(),
+            selection_jitter_steps: 3,
+            approach_s: 1.0,
+            near_border_m: 0.1,
+            safe_margin_m: 0.25,
+            slow_mps: 0.4,
+            slow_s: 1.0,
+            good_speed_mps: 0.5,
+            credit_min_steps: 8,
+        }
+    }
+}
+
+/// What the teacher made of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackVerdict {
+    /// Drove off the track.
+    LeftTrack,
+    /// Reached the finish line.
+    Finished,
+    /// Neither (stopped, or ran out of time).
+    Stalled,
+}
+
+/// The racetrack feedback teacher (module documentation).
+#[derive(Debug, Clone)]
+pub struct TrackAdvisor {
+    config: TrackAdvisorConfig,
+    operator_set: String,
+    seed: u64,
+}
+
+impl TrackAdvisor {
+    /// A teacher choosing from `operators` (which must offer Table 7.1's
+    /// heading, speed and curve operators), seeded.
+    pub fn new(
+        config: TrackAdvisorConfig,
+        operators: &OperatorSet,
+        seed: u64,
+    ) -> Result<Self, Error> {
+        require_operators(operators, &USED)?;
+        require_positive(&[
+            ("feedback.approach_s", config.approach_s),
+            ("feedback.near_border_m", config.near_border_m),
+            ("feedback.safe_margin_m", config.safe_margin_m),
+            ("feedback.slow_mps", config.slow_mps),
+            ("feedback.slow_s", config.slow_s),
+            ("feedback.good_speed_mps", config.good_speed_mps),
+        ])?;
+        Ok(Self {
+            config,
+            operator_set: operators.name().to_owned(),
+            seed,
+        })
+    }
+
+    /// Reviews one racetrack run drawn on `track`; `view.outcome.success`
+    /// is whether it reached the finish. Deterministic in (seed, view).
+    pub fn review(&self, view: &ReviewView, track: &Track) -> (TrackVerdict, Option<Annotation>) {
+        let c = &self.config;
+        let p = &view.path;
+        let n = p.len();
+        if n < 2 {
+            return (TrackVerdict::Stalled, None);
+        }
+        let half_m = 0.5 * track.width_m() - THESIS_ROBOT_RADIUS_M;
+        // Signed distance from the centreline (left positive) and margin.
+        let lateral: Vec<Option<f64>> = p
+            .iter()
+            .map(|q| track.project([q.x_m, q.y_m]).map(|pr| pr.lateral_m))
+            .collect();
+        let margin: Vec<f64> = lateral
+            .iter()
+            .map(|l| l.map_or(f64::NEG_INFINITY, |l| half_m - l.abs()))
+            .collect();
+        let side = |i: usize| lateral[i].map_or(0.0, f64::signum);
+        let speed = speeds(p);
+        let turn = turn_rates(p);
+        let approach = steps_in(p, c.approach_s);
+        // Away from the border on `side` (+1 left): turn right is `dec`.
+        let away = |first: usize, last: usize, s: f64, note: &'static str| {
+            let mean_turn = turn[first..=last].iter().sum::<f64>() / (last - first + 1) as f64;
+            let feedback = if mean_turn * s < 0.0 {
+                op("curve", Some("inc"))
+            } else {
+                op("heading_static", Some(if s > 0.0 { "dec" } else { "inc" }))
+            };
+            Draft {
+                first,
+                last,
+                feedback,
+                note,
+            }
+        };
+        let mut drafts = Vec::new();
+        let off = (0..n).find(|&i| margin[i] < 0.0);
+        let verdict = match off {
+            Some(_) => TrackVerdict::LeftTrack,
+            None if view.outcome.success => TrackVerdict::Finished,
+            None => TrackVerdict::Stalled,
+        };
+        let end = off.unwrap_or(n - 1);
+        // 1. Left the track.
+        if let Some(k) = off {
+            let s = if side(k) == 0.0 {
+                side(k.saturating_sub(1))
+            } else {
+                side(k)
+            };
+            drafts.push(away(k.saturating_sub(approach), k, s, "left the track"));
+        }
+        // 2. Closing on a border.
+        let mut i = 0;
+        while i < end {
+            let closing = |i: usize| margin[i] < c.near_border_m && margin[i + 1] < margin[i];
+            if !closing(i) {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < end && closing(i) {
+                i += 1;
+            }
+            drafts.push(away(
+                start.saturating_sub(approach / 2),
+                i,
+                side(start),
+                "closing on the border",
+            ));
+        }
+        // 3. Too slow where it was safe.
+        let slow_steps = steps_in(p, c.slow_s);
+        let slow = |i: usize| speed[i] < c.slow_mps && margin[i] > c.safe_margin_m;
+        let mut i = 0;
+        while i <= end {
+            if !slow(i) {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i <= end && slow(i) {
+                i += 1;
+            }
+            if i - start >= slow_steps {
+                drafts.push(Draft {
+                    first: start,
+                    last: i - 1,
+                    feedback: op("speed_static", Some("inc")),
+                    note: "too slow where the track was clear",
+                });
+            }
+        }
+        // 4. Credit for good, weakly supported driving.
+        let good: Vec<bool> = (0..n)
+            .map(|i| i <= end && margin[i] > c.safe_margin_m && speed[i] >= c.good_speed_mps)
+            .collect();
+        drafts.extend(credit_weak_support(p, &good, c.credit_min_steps));
+        let drafts = place(drafts, n, n);
+        if drafts.is_empty() {
+            return (verdict, None);
+        }
+        (
+            verdict,
+            Some(annotation_of(
+                drafts,
+                view,
+                self.seed,
+                c.selection_jitter_steps,
+                &c.name,
+                Some(&self.operator_set),
+            )),
+        )
+    }
+
+    /// The teacher's name.
+    pub fn name(&self) -> &str {
+        &self.config.name
+    }
+}
