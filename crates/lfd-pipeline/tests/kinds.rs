@@ -505,6 +505,66 @@ fn dwl_weights_follow_reward_and_change_which_source_runs_select() {
         after > before,
         "source {favoured} takes {before:.3} of the draws before the updates, {after:.3} after"
     );
+    // A refit keeps the learned weights (by source name) and the history
+    // when given the bundle they were learned in, and starts equal without.
+    let train = s.path("dwl1.parquet");
+    let fit_path = s.path("dwl1.fit.json");
+    {
+        let kept = s.path("dwl-refit.lfdb");
+        export(&train, &fit_path, &kept, Some("rmp200"), Some(&bundle)).expect("export");
+        let k = load(&kept);
+        let lfd_policy::Selector::Dwl(kw) = k.policy.selector() else {
+            panic!("not dwl")
+        };
+        assert_eq!(&kw.log_weights, w);
+        assert_eq!(k.info.dwl_history.len(), 4);
+        let fresh = s.path("dwl-refit-fresh.lfdb");
+        export(&train, &fit_path, &fresh, Some("rmp200"), None).expect("export");
+        let f = load(&fresh);
+        let lfd_policy::Selector::Dwl(fw) = f.policy.selector() else {
+            panic!("not dwl")
+        };
+        assert!(fw.log_weights.iter().all(|l| *l == 0.0));
+        // From a bundle of another kind: refused, naming it.
+        let err = export(
+            &train,
+            &fit_path,
+            &s.path("x.lfdb"),
+            Some("rmp200"),
+            Some(&b0),
+        )
+        .expect_err("lwr weights");
+        assert!(err.to_string().contains("`lwr`"), "{err}");
+    }
+    // Table 7.2's variants: equal weights, and one source alone.
+    use lfd_pipeline::dwl::{DwlVariant, dwl_variant};
+    let eq = dwl_variant(&bundle, &DwlVariant::Equal, &s.path("equal.lfdb")).expect("equal");
+    let e = load(&eq);
+    let lfd_policy::Selector::Dwl(ew) = e.policy.selector() else {
+        panic!("not dwl")
+    };
+    assert!(ew.log_weights.iter().all(|l| *l == 0.0));
+    assert_eq!(e.policy.sub_policies().len(), 2);
+    let c = dwl_variant(
+        &bundle,
+        &DwlVariant::Source("feedback_c".into()),
+        &s.path("only-c.lfdb"),
+    )
+    .expect("source");
+    let c = load(&c).policy;
+    let names: Vec<&str> = c.sub_policies().iter().map(|s| s.name()).collect();
+    assert_eq!(names, ["feedback_c"]);
+    assert_eq!(
+        c.sub_policies()[0].dataset().len(),
+        last.policy.sub_policies()[1].dataset().len()
+    );
+    let err = dwl_variant(
+        &bundle,
+        &DwlVariant::Source("feedback_p".into()),
+        &s.path("only-p.lfdb"),
+    )
+    .expect_err("no such source");
+    assert!(err.to_string().contains("no source `feedback_p`"), "{err}");
     // Each run counts once.
     let again = lfd_pipeline::dwl::dwl_update(&bundle, &logs[3..], &s.path("twice.lfdb"))
         .expect_err("the same run twice");

@@ -521,6 +521,9 @@ fn final_table(
     if first.summary.mean_min_ball_distance_m.is_some() {
         return ball_table(md, input, stage_name, &finals);
     }
+    if first.summary.mean_completion_percent.is_some() {
+        return track_table(md, input, stage_name, &finals);
+    }
     let t = read_eval(&input.out_dir.join(&first.report))?.test;
     let set = match t.kind {
         lfd_world::GoalSetKind::Dev => "development",
@@ -772,6 +775,151 @@ fn ball_table(
          field is not comparable. Paired comparisons use the same starts.\n"
     );
     paired_comparisons(md, input, finals)?;
+    Ok(())
+}
+
+/// Racetrack: one evaluate stage's final policies (thesis Table 7.2's
+/// policies where the stage names them) with completion and speed, mean
+/// and spread over the test runs, beside the thesis's (Fig. 7.2), then the
+/// paired comparisons of finishing, then each `dwl` practice stage's
+/// weights over practice (Figs. 7.3, 7.4).
+fn track_table(
+    md: &mut String,
+    input: &ReportInput<'_>,
+    stage_name: &str,
+    finals: &[&EvalEntry],
+) -> Result<(), Error> {
+    let reports = finals
+        .iter()
+        .map(|e| read_eval(&input.out_dir.join(&e.report)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let t = reports[0].test;
+    let _ = writeln!(
+        md,
+        "## Final policies on {} test runs of the track, noise seed {} (`{stage_name}`, thesis \
+         Table 7.2 and Fig. 7.2)\n",
+        t.goals, t.seed
+    );
+    let _ = writeln!(
+        md,
+        "| policy | points | finished | completion (%), mean ± sd | speed (m/s), mean ± sd | \
+         thesis speed (m/s) | left the track | out of time |"
+    );
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|");
+    for (e, r) in finals.iter().zip(&reports) {
+        let completion: Vec<f64> = r
+            .episodes
+            .iter()
+            .filter_map(|x| x.completion_percent)
+            .collect();
+        let speed: Vec<f64> = r.episodes.iter().filter_map(|x| x.mean_speed_mps).collect();
+        let (cm, cs) = mean_sd(&completion);
+        let (vm, vs) = mean_sd(&speed);
+        // The range-finder node stops a run that leaves the track.
+        let left = r
+            .episodes
+            .iter()
+            .filter(|x| x.end == "stop_request")
+            .count();
+        let timeout = r
+            .episodes
+            .iter()
+            .filter(|x| x.end == "max_duration")
+            .count();
+        let thesis = input
+            .thesis
+            .speed_mps
+            .get(e.stage.as_str())
+            .map_or_else(String::new, |[m, sd]| format!("{m:.2} ± {sd:.2}"));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {}/{} | {cm:.1} ± {cs:.1} | {vm:.3} ± {vs:.3} | {thesis} | {left} | \
+             {timeout} |",
+            label_of(input.thesis, &e.stage),
+            e.points,
+            e.summary.successes,
+            e.summary.episodes,
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nFinished: reached the finish line on the true pose (the task's success). The \
+         control core ends a run when it sees the finish on odometry: by the odometry's drift \
+         it may end a run 1-2 % short of the line (not finished, about 98-99 % completed) or \
+         miss a run's finish and let it drive on to the 60 s limit (out of time; such runs \
+         reached the line). Completion: the furthest point on the track the run reached, over \
+         the track's length, on the true poses (thesis 7.2.1.3). Speed: the mean executed \
+         translational speed up to the finish or the first step off the track. \
+         Every run starts at the track's start; \
+         test runs differ in their noise seeds only, drawn from their own stream. `STAGE:equal` \
+         is the stage's final policy with equal source weights (All Equal), \
+         `STAGE:source:NAME` its one source alone (Source Demo, FeedbackP, FeedbackC).\n"
+    );
+    paired_comparisons(md, input, finals)?;
+    for (name, out) in input.stages {
+        let runs: Vec<&super::outputs::PracticeRun> =
+            out.runs.iter().filter(|r| r.weights.is_some()).collect();
+        let Some(last) = runs.last().and_then(|r| r.weights.as_ref()) else {
+            continue;
+        };
+        let _ = writeln!(
+            md,
+            "### Source weights over the practice of `{name}` (thesis Figs. 7.3 and 7.4)\n"
+        );
+        let _ = writeln!(
+            md,
+            "Each practice run: its completion and speed as `lfd dwl update` read them (the \
+             reward's inputs), then each source's normalized weight `w / sum w` and its share \
+             of the points after the run's feedback. Sources appear with their first point.\n"
+        );
+        let names = &last.sources;
+        let mut head = "| run | completion (%) | speed (m/s) |".to_owned();
+        let mut rule = "|---:|---:|---:|".to_owned();
+        for n in names {
+            head.push_str(&format!(" {n} weight | {n} points |"));
+            rule.push_str("---:|---:|");
+        }
+        let _ = writeln!(md, "{head}\n{rule}");
+        for r in &runs {
+            let Some(w) = &r.weights else { continue };
+            let max = w
+                .log_weights
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            let total: f64 = w.log_weights.iter().map(|l| (l - max).exp()).sum();
+            let all_points: u64 = w.points.iter().sum();
+            let mut row = format!(
+                "| {} | {:.1} | {:.3} |",
+                r.run,
+                100.0 * w.completion,
+                w.mean_speed_mps
+            );
+            for n in names {
+                match w.sources.iter().position(|s| s == n) {
+                    Some(i) => row.push_str(&format!(
+                        " {:.3} | {:.0} % |",
+                        (w.log_weights[i] - max).exp() / total,
+                        100.0 * w.points[i] as f64 / all_points.max(1) as f64
+                    )),
+                    None => row.push_str(" - | - |"),
+                }
+            }
+            let _ = writeln!(md, "{row}");
+        }
+        let favoured = last
+            .log_weights
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| last.sources[i].as_str())
+            .unwrap_or("-");
+        let _ = writeln!(
+            md,
+            "\nAfter the last run the weights favour `{favoured}`; the thesis's came to favour \
+             FeedbackC (`feedback_c`, Fig. 7.3).\n"
+        );
+    }
     Ok(())
 }
 

@@ -148,6 +148,7 @@ pub fn pipeline_schema() -> Value {
                         "success_percent": { "description": "Test-set success (%) by stage name.", "type": "object", "additionalProperties": { "type": "number" } },
                         "execution_time_s": { "description": "Mean execution time (s) by stage name, `demonstration` for the teacher's (trajectory following, thesis Table 5.2).", "type": "object", "additionalProperties": { "type": "number" } },
                         "labels": { "description": "Display label by stage name.", "type": "object", "additionalProperties": { "type": "string" } },
+                        "speed_mps": { "description": "Mean executed speed and its standard deviation over the test runs, [mean, sd] in m/s, by stage name (racetrack, thesis 7.2.2.2).", "type": "object", "additionalProperties": { "type": "array", "minItems": 2, "maxItems": 2, "items": { "type": "number" } } },
                         "practice_blocks": {
                             "description": "Practice-round success before and after feedback per block of rounds (ball interception, thesis Table 3.1).",
                             "type": "array",

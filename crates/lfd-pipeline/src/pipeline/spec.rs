@@ -88,6 +88,10 @@ pub struct ThesisFigures {
     /// rounds (ball interception, thesis Table 3.1).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub practice_blocks: Vec<PracticeBlockFigures>,
+    /// Mean executed speed and its standard deviation over the test runs,
+    /// `[mean, sd]` in m/s, by stage name (racetrack, thesis 7.2.2.2).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub speed_mps: std::collections::BTreeMap<String, [f64; 2]>,
 }
 
 /// One row of thesis Table 3.1.

@@ -16,8 +16,9 @@
 //!
 //! 1. **Left the track** (the path crosses the inset border): over the
 //!    [`TrackAdvisorConfig::approach_s`] before it crossed, "curve inc" if
-//!    the robot was already turning away from the border it crossed (the
-//!    curve was too wide), else "modify heading, static" away from it
+//!    the robot was already visibly turning (faster than 0.1 rad/s on the
+//!    drawn path) away from the border it crossed (the curve was too wide),
+//!    else "modify heading, static" away from it
 //!    (`inc` turns left).
 //! 2. **Closing on a border**: each run of steps inside
 //!    [`TrackAdvisorConfig::near_border_m`] of the border and getting
@@ -47,6 +48,9 @@ use crate::teachers::feedback::{
     speeds, steps_in, turn_rates,
 };
 use crate::teachers::review::ReviewView;
+
+/// A drawn path turning faster than this (rad/s) is visibly turning.
+const TURNING_RADPS: f64 = 0.1;
 
 /// Operators (and parameters) the rules use: Table 7.1's.
 const USED: [(&str, &[&str]); 3] = [
@@ -165,7 +169,7 @@ impl TrackAdvisor {
         // Away from the border on `side` (+1 left): turn right is `dec`.
         let away = |first: usize, last: usize, s: f64, note: &'static str| {
             let mean_turn = turn[first..=last].iter().sum::<f64>() / (last - first + 1) as f64;
-            let feedback = if mean_turn * s < 0.0 {
+            let feedback = if mean_turn * s < -TURNING_RADPS {
                 op("curve", Some("inc"))
             } else {
                 op("heading_static", Some(if s > 0.0 { "dec" } else { "inc" }))
@@ -260,5 +264,158 @@ impl TrackAdvisor {
     /// The teacher's name.
     pub fn name(&self) -> &str {
         &self.config.name
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::teachers::review::{ReviewPoint, VisibleOutcome};
+    use lfd_feedback::{Feedback, shipped_operator_set};
+    use lfd_log::Goal;
+    use lfd_policy::SupportClass;
+    use lfd_task::Task;
+
+    fn straight() -> Track {
+        Track::new(
+            "t",
+            "straight",
+            "",
+            false,
+            1.5,
+            vec![[0.0, 0.0], [10.0, 0.0]],
+        )
+        .expect("track")
+    }
+
+    /// A view of a path at 30 Hz through `(x, y)` points, all `support`.
+    fn view(points: &[(f64, f64)], support: SupportClass, success: bool) -> ReviewView {
+        let path: Vec<ReviewPoint> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &(x_m, y_m))| {
+                let next = points.get(i + 1).copied().unwrap_or((x_m + 1e-3, y_m));
+                ReviewPoint {
+                    step_index: i as u64,
+                    time_s: i as f64 / 30.0,
+                    x_m,
+                    y_m,
+                    theta_rad: (next.1 - y_m).atan2(next.0 - x_m),
+                    support: Some(support),
+                }
+            })
+            .collect();
+        ReviewView {
+            log_sha256: "ab".repeat(32),
+            episode_id: 1,
+            task: "racetrack-ranges".into(),
+            goal: Goal {
+                x_m: 10.0,
+                y_m: 0.0,
+                theta_rad: 0.0,
+            },
+            outcome: VisibleOutcome {
+                position_error_m: 0.0,
+                heading_error_rad: 0.0,
+                success,
+                duration_s: path.last().map_or(0.0, |p| p.time_s),
+                at_rest: false,
+            },
+            path,
+        }
+    }
+
+    fn advisor() -> TrackAdvisor {
+        let ops = shipped_operator_set(
+            "racetrack-table-7-1",
+            &lfd_task::RacetrackRanges::new().action_spec(),
+        )
+        .expect("ops");
+        TrackAdvisor::new(
+            TrackAdvisorConfig {
+                selection_jitter_steps: 0,
+                ..TrackAdvisorConfig::default()
+            },
+            &ops,
+            7,
+        )
+        .expect("advisor")
+    }
+
+    fn items(a: &Option<Annotation>) -> Vec<(u64, u64, Feedback)> {
+        a.as_ref()
+            .map(|a| {
+                a.items
+                    .iter()
+                    .map(|i| match i.segment {
+                        lfd_feedback::Segment::Steps { first, last } => {
+                            (first, last, i.feedback.clone())
+                        }
+                        _ => panic!("steps"),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn leaving_on_the_left_asks_for_a_right_turn_before_the_exit() {
+        // 0.6 m/s along the centre, then drifting left across the inset
+        // border (0.45 m from the centre) without turning back.
+        let pts: Vec<(f64, f64)> = (0..120)
+            .map(|i| {
+                let x = 0.02 * f64::from(i);
+                (
+                    x,
+                    if i < 60 {
+                        0.0
+                    } else {
+                        0.01 * f64::from(i - 60)
+                    },
+                )
+            })
+            .collect();
+        let (verdict, a) = advisor().review(&view(&pts, SupportClass::Black, false), &straight());
+        assert_eq!(verdict, TrackVerdict::LeftTrack);
+        let it = items(&a);
+        let exit = pts.iter().position(|p| p.1 > 0.45).expect("exits") as u64;
+        let (first, last, fb) = &it[0];
+        assert_eq!(
+            *fb,
+            Feedback::Operator {
+                name: "heading_static".into(),
+                param: Some("dec".into())
+            }
+        );
+        assert_eq!(*last, exit);
+        assert_eq!(*first, exit - 30);
+        // Well supported: no credit.
+        assert!(it.iter().all(|(_, _, f)| !matches!(f, Feedback::Credit)));
+    }
+
+    #[test]
+    fn slow_clear_driving_is_sped_up_and_fast_thin_driving_credited() {
+        // 0.3 m/s on the centreline for 2 s, then 0.9 m/s for 2 s, all
+        // weakly supported.
+        let mut pts = Vec::new();
+        let mut x = 0.0;
+        for i in 0..120 {
+            pts.push((x, 0.0));
+            x += if i < 60 { 0.01 } else { 0.03 };
+        }
+        let (verdict, a) = advisor().review(&view(&pts, SupportClass::DarkBlue, true), &straight());
+        assert_eq!(verdict, TrackVerdict::Finished);
+        let it = items(&a);
+        assert_eq!(it.len(), 2, "{it:?}");
+        assert_eq!(
+            it[0].2,
+            Feedback::Operator {
+                name: "speed_static".into(),
+                param: Some("inc".into())
+            }
+        );
+        assert!(it[0].1 < 62, "{it:?}");
+        assert_eq!(it[1].2, Feedback::Credit);
+        assert!(it[1].0 >= 59, "{it:?}");
     }
 }
