@@ -704,6 +704,17 @@ fn trajectory_table(
     Ok(())
 }
 
+/// The evaluation reports of `finals`, in order.
+fn final_reports(
+    input: &ReportInput<'_>,
+    finals: &[&EvalEntry],
+) -> Result<Vec<crate::eval::EvalReport>, Error> {
+    finals
+        .iter()
+        .map(|e| read_eval(&input.out_dir.join(&e.report)))
+        .collect()
+}
+
 /// Ball interception: one evaluate stage's final policies and the teacher
 /// on the test starts, beside thesis Table 3.2 (success, and execution time
 /// on the starts every row intercepted), then the paired comparisons.
@@ -713,10 +724,7 @@ fn ball_table(
     stage_name: &str,
     finals: &[&EvalEntry],
 ) -> Result<(), Error> {
-    let reports = finals
-        .iter()
-        .map(|e| read_eval(&input.out_dir.join(&e.report)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let reports = final_reports(input, finals)?;
     let t = reports[0].test;
     let _ = writeln!(
         md,
@@ -789,10 +797,7 @@ fn track_table(
     stage_name: &str,
     finals: &[&EvalEntry],
 ) -> Result<(), Error> {
-    let reports = finals
-        .iter()
-        .map(|e| read_eval(&input.out_dir.join(&e.report)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let reports = final_reports(input, finals)?;
     let t = reports[0].test;
     let _ = writeln!(
         md,
