@@ -30,6 +30,10 @@ pub struct FitArgs {
     /// dwl: the selection bandwidth h of p_i ~ w_i exp(-l_i^2 / h^2), scaled units (default 1).
     #[arg(long, value_name = "H")]
     pub dwl_selection_bandwidth: Option<f64>,
+    /// dwl: select with the whole training set's LOOCV bandwidth as h (thesis 7.1.2.1: the
+    /// selection kernel is Eq. 2.2's, with the LOOCV-tuned width).
+    #[arg(long, conflicts_with = "dwl_selection_bandwidth")]
+    pub dwl_selection_loocv: bool,
     /// What each LOOCV fold leaves out: `episode` (default: every point of
     /// one demonstration or of one execution's feedback) or `point`.
     #[arg(long, value_name = "UNIT", default_value = "episode")]
@@ -47,6 +51,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<Exit> {
         &lfd_pipeline::fit::FitOptions {
             policy: args.policy,
             dwl_selection_bandwidth: args.dwl_selection_bandwidth,
+            dwl_selection_loocv: args.dwl_selection_loocv,
             loocv: args.loocv,
         },
     )?;

@@ -189,6 +189,11 @@ pub struct FitOptions {
     /// `dwl`: the selection bandwidth (default
     /// [`DEFAULT_DWL_SELECTION_BANDWIDTH`]).
     pub dwl_selection_bandwidth: Option<f64>,
+    /// `dwl`: select with the whole training set's LOOCV bandwidth instead
+    /// (thesis 7.1.2.1: the selection kernel is Eq. 2.2's, whose scaling
+    /// "further embeds the width of the Gaussian kernel, which is tuned
+    /// through LOOCV"); overrides `dwl_selection_bandwidth`.
+    pub dwl_selection_loocv: bool,
     /// What LOOCV leaves out (default: an episode).
     pub loocv: LoocvUnit,
 }
@@ -419,9 +424,12 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
                 .map_err(|e| Error::policy(train, "FPS selection cross-validation", e))?;
             fps_selection = Some(tuning);
         } else {
-            let h = opts
-                .dwl_selection_bandwidth
-                .unwrap_or(DEFAULT_DWL_SELECTION_BANDWIDTH);
+            let h = if opts.dwl_selection_loocv {
+                bandwidth
+            } else {
+                opts.dwl_selection_bandwidth
+                    .unwrap_or(DEFAULT_DWL_SELECTION_BANDWIDTH)
+            };
             dwl = Some(DwlParams::new(h));
         }
     }

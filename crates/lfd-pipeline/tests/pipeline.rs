@@ -222,6 +222,24 @@ fn bad_pipeline_files_name_the_file_and_line() {
     // A shipped operator set that does not exist is named.
     let e = parse_err(&format!("operators = \"no-such-set\"\n{base}"));
     assert!(e.contains("no-such-set"), "{e}");
+    // Generated tracks are the racetrack's.
+    let e = parse_err(&base.replace("references = true", "generated_tracks = 2"));
+    assert!(
+        e.starts_with("p.toml:") && e.contains("generated tracks are for the racetrack"),
+        "{e}"
+    );
+    // A Table 7.2 variant names a stage and `equal` or `source:NAME`.
+    let e = parse_err(&base.replace(
+        "inputs = [\"base\", \"fb\", \"more\"]",
+        "inputs = [\"fb:sideways\"]",
+    ));
+    assert!(e.contains("fb:sideways"), "{e}");
+    // `track-runs` is the racetrack world's.
+    let e = parse_err(&base.replace(
+        "goals = [[2.0, 0.5, 0.4], [1.5, -1.0, -0.5]]",
+        "goals = \"track-runs\"\nstarts = 2",
+    ));
+    assert!(e.contains("track-runs") && e.contains("racetrack"), "{e}");
 }
 
 /// A demonstration stage fits a policy only after the runs something uses

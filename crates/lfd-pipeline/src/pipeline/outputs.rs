@@ -149,4 +149,7 @@ pub struct StageOutput {
     /// Whether takeover steps enter its training sets as demonstration
     /// points (train and practice).
     pub takeover_as_demonstration: bool,
+    /// `dwl`: sources selected with the LOOCV bandwidth (train and
+    /// practice).
+    pub dwl_selection_loocv: bool,
 }

@@ -216,11 +216,13 @@ fn line_chart(
 
 /// Ground paths of test executions, coloured by support.
 /// The test paths; `reference` (the target path of trajectory following)
-/// is drawn under them in red, as thesis Fig. 5.5 draws its sinusoid.
+/// is drawn under them in red, as thesis Fig. 5.5 draws its sinusoid, and
+/// `borders` (a racetrack's, and its robot-inset ones dashed) in grey.
 fn paths_svg(
     title: &str,
     episodes: &[crate::eval::EvalEpisode],
     reference: Option<&lfd_task::Trajectory>,
+    borders: &[(Vec<[f64; 2]>, bool)],
 ) -> String {
     // The plot is square on the left; the legend has the right margin.
     let (plot, legend_w, h) = (560.0, 210.0, 560.0);
@@ -241,6 +243,12 @@ fn paths_svg(
         x1 = x1.max(e.goal.x_m);
         y0 = y0.min(e.goal.y_m);
         y1 = y1.max(e.goal.y_m);
+    }
+    for q in borders.iter().flat_map(|(b, _)| b) {
+        x0 = x0.min(q[0]);
+        x1 = x1.max(q[0]);
+        y0 = y0.min(q[1]);
+        y1 = y1.max(q[1]);
     }
     for q in reference.map_or(&[][..], |r| r.waypoints_world()) {
         x0 = x0.min(q.x);
@@ -301,6 +309,22 @@ fn paths_svg(
         let _ = writeln!(
             s,
             r##"<polyline points="{}" fill="none" stroke="#d62728" stroke-width="1" stroke-dasharray="4 3"/>"##,
+            points.join(" ")
+        );
+    }
+    for (b, dashed) in borders {
+        let points: Vec<String> = b
+            .iter()
+            .map(|q| format!("{:.1},{:.1}", px(q[0]), py(q[1])))
+            .collect();
+        let dash = if *dashed {
+            r#" stroke-dasharray="4 3""#
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            s,
+            r##"<polyline points="{}" fill="none" stroke="#999999" stroke-width="1"{dash}/>"##,
             points.join(" ")
         );
     }
@@ -799,12 +823,38 @@ fn track_table(
 ) -> Result<(), Error> {
     let reports = final_reports(input, finals)?;
     let t = reports[0].test;
-    let _ = writeln!(
-        md,
-        "## Final policies on {} test runs of the track, noise seed {} (`{stage_name}`, thesis \
-         Table 7.2 and Fig. 7.2)\n",
-        t.goals, t.seed
-    );
+    let generated = input
+        .pipeline
+        .stages
+        .iter()
+        .find_map(|s| match s {
+            StageSpec::Evaluate {
+                name,
+                generated_tracks,
+                ..
+            } if name == stage_name => Some(*generated_tracks),
+            _ => None,
+        })
+        .unwrap_or(0);
+    if generated > 0 {
+        let _ = writeln!(
+            md,
+            "## Generalisation: the final policies on {generated} generated tracks, {} runs in \
+             all, seed {} (`{stage_name}`; not measured in the thesis)\n\n\
+             Tracks drawn by `lfd track generate` (default options: straights of 1-3 m, arcs of \
+             1.2-3 m radius turning 30-120 degrees either way, 1.5 m wide) at the length of the \
+             world's track, track k from seed `derive_seed({}, \"generated-track\", k)`; no \
+             practice run saw them. The runs are shared out evenly over the tracks.\n",
+            t.goals, t.seed, t.seed
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "## Final policies on {} test runs of the track, noise seed {} (`{stage_name}`, \
+             thesis Table 7.2 and Fig. 7.2)\n",
+            t.goals, t.seed
+        );
+    }
     let _ = writeln!(
         md,
         "| policy | points | finished | completion (%), mean ± sd | speed (m/s), mean ± sd | \
@@ -831,10 +881,12 @@ fn track_table(
             .iter()
             .filter(|x| x.end == "max_duration")
             .count();
+        // The thesis measured its own track only.
         let thesis = input
             .thesis
             .speed_mps
             .get(e.stage.as_str())
+            .filter(|_| generated == 0)
             .map_or_else(String::new, |[m, sd]| format!("{m:.2} ± {sd:.2}"));
         let _ = writeln!(
             md,
@@ -1109,6 +1161,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
     );
     let follows = p.world.task == lfd_task::TrajectoryFollowing::NAME;
     let ball = p.world.task == lfd_task::BallInterception::NAME;
+    let track = p.world.task == lfd_task::RacetrackRanges::NAME;
     if !follows && !ball {
         let _ = writeln!(
             md,
@@ -1171,10 +1224,53 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             });
         }
     }
-    let goal_errors =
-        |f: &dyn Fn(&EvalEntry) -> f64| if ball { Vec::new() } else { curve(&by_runs, f) };
+    let no_goal = ball || track;
+    let goal_errors = |f: &dyn Fn(&EvalEntry) -> f64| {
+        if no_goal {
+            Vec::new()
+        } else {
+            curve(&by_runs, f)
+        }
+    };
+    let track_curve = |f: &dyn Fn(&EvalEntry) -> Option<f64>| {
+        if track {
+            curve(&by_runs, &|e| f(e).unwrap_or(f64::NAN))
+        } else {
+            Vec::new()
+        }
+    };
+    // Fig. 7.3: each source's normalized weight after every practice run
+    // of a `dwl` practice stage.
+    let mut weight_curves = Vec::new();
+    for (name, out) in input.stages {
+        let Some(last) = out.runs.iter().rev().find_map(|r| r.weights.as_ref()) else {
+            continue;
+        };
+        for (k, source) in last.sources.iter().enumerate() {
+            let points: Vec<(f64, f64)> = out
+                .runs
+                .iter()
+                .filter_map(|r| {
+                    let w = r.weights.as_ref()?;
+                    let i = w.sources.iter().position(|s| s == source)?;
+                    let max = w
+                        .log_weights
+                        .iter()
+                        .copied()
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    let total: f64 = w.log_weights.iter().map(|l| (l - max).exp()).sum();
+                    Some((r.run as f64, (w.log_weights[i] - max).exp() / total))
+                })
+                .collect();
+            weight_curves.push(Series {
+                label: format!("{name}: {source}"),
+                colour: PALETTE[(k + 1) % PALETTE.len()],
+                points,
+            });
+        }
+    }
     let goal_errors_by_points = |f: &dyn Fn(&EvalEntry) -> f64| {
-        if ball {
+        if no_goal {
             Vec::new()
         } else {
             curve(&by_points, f)
@@ -1205,6 +1301,27 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             "practice runs",
             "heading error (rad)",
             goal_errors(&|e| e.summary.mean_heading_error_rad),
+        ),
+        (
+            "curve-completion.svg",
+            "Test-set track completion over practice runs (thesis Fig. 7.4, left)",
+            "practice runs",
+            "completion (%)",
+            track_curve(&|e| e.summary.mean_completion_percent),
+        ),
+        (
+            "curve-speed.svg",
+            "Test-set mean speed over practice runs (thesis Fig. 7.4, right)",
+            "practice runs",
+            "speed (m/s)",
+            track_curve(&|e| e.summary.mean_speed_mps),
+        ),
+        (
+            "curve-source-weights.svg",
+            "Source weights w / sum w after each practice run (thesis Fig. 7.3)",
+            "practice runs",
+            "normalized weight",
+            weight_curves,
         ),
         (
             "curve-success-points.svg",
@@ -1377,6 +1494,16 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             ""
         }
     );
+    // A racetrack's borders (the robot's odometry frame is the track's:
+    // every run starts at the track's start pose), the inset ones dashed.
+    let borders: Vec<(Vec<[f64; 2]>, bool)> = match p.world.world()?.track() {
+        Some(t) => {
+            let (l, r) = t.borders_m();
+            let (li, ri) = t.offsets(t.width_m() / 2.0 - lfd_track::THESIS_ROBOT_RADIUS_M);
+            vec![(l, false), (r, false), (li, true), (ri, true)]
+        }
+        None => Vec::new(),
+    };
     for e in &finals {
         let report = read_eval(&input.out_dir.join(&e.report))?;
         let file = format!("paths-{}.svg", e.stage.replace(':', "-"));
@@ -1398,7 +1525,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             .then(lfd_task::Trajectory::study_sinusoid);
         write_atomically(
             &path,
-            paths_svg(&title, &report.episodes, reference.as_ref()).as_bytes(),
+            paths_svg(&title, &report.episodes, reference.as_ref(), &borders).as_bytes(),
         )?;
         files.push(path);
         let _ = writeln!(md, "![{title}]({file})\n");

@@ -105,6 +105,8 @@ struct Recipe {
     /// `lfd apply --takeover-as-demonstration`: the executions' takeover
     /// steps become demonstration points.
     takeover_as_demonstration: bool,
+    /// `lfd fit --dwl-selection-loocv`.
+    dwl_selection_loocv: bool,
 }
 
 /// What every run of a practice stage shares.
@@ -427,12 +429,14 @@ impl Runner<'_> {
                 annotations,
                 policy,
                 takeover_as_demonstration,
+                dwl_selection_loocv,
                 ..
             } => {
                 self.progress.stage_start(name, stage.kind(), 3);
                 let recipe = Recipe {
                     policy: *policy,
                     takeover_as_demonstration: *takeover_as_demonstration,
+                    dwl_selection_loocv: *dwl_selection_loocv,
                 };
                 let mut datasets = Vec::new();
                 for i in inputs {
@@ -454,6 +458,7 @@ impl Runner<'_> {
                 StageOutput {
                     policy: *policy,
                     takeover_as_demonstration: *takeover_as_demonstration,
+                    dwl_selection_loocv: *dwl_selection_loocv,
                     datasets,
                     annotations,
                     training_set: Some(train),
@@ -645,12 +650,18 @@ impl Runner<'_> {
             let points = TrainingSet::read(&train)?.manifest.rows;
             return Ok((train, None, points));
         }
+        let mut fit_params =
+            serde_json::json!({ "policy": policy, "loocv": FitOptions::default().loocv });
+        // Only when on, so the stamps of studies without it stay the same.
+        if recipe.dwl_selection_loocv {
+            fit_params["dwl_selection_loocv"] = serde_json::Value::Bool(true);
+        }
         self.step(
             stage,
             &Step {
                 id: format!("{id}/fit"),
                 kind: "fit",
-                params: serde_json::json!({ "policy": policy, "loocv": FitOptions::default().loocv }),
+                params: fit_params,
                 inputs: std::slice::from_ref(&train),
             },
             || {
@@ -659,6 +670,7 @@ impl Runner<'_> {
                     &fit_path,
                     &FitOptions {
                         policy: Some(policy),
+                        dwl_selection_loocv: recipe.dwl_selection_loocv,
                         ..FitOptions::default()
                     },
                 )?;
@@ -842,6 +854,7 @@ impl Runner<'_> {
         Ok(StageOutput {
             policy: st.recipe.policy,
             takeover_as_demonstration: st.recipe.takeover_as_demonstration,
+            dwl_selection_loocv: st.recipe.dwl_selection_loocv,
             datasets: st.datasets,
             annotations: st.annotations,
             training_set: st.training_set,
@@ -872,6 +885,7 @@ impl Runner<'_> {
             recipe: Recipe {
                 policy: base.policy,
                 takeover_as_demonstration: base.takeover_as_demonstration,
+                dwl_selection_loocv: base.dwl_selection_loocv,
             },
             datasets: base.datasets.clone(),
             annotations: base.annotations.clone(),
@@ -1232,6 +1246,60 @@ impl Runner<'_> {
         Ok((verdict, annotated.then_some(annotation), items))
     }
 
+    /// The racetrack worlds of `count` generated tracks (the default
+    /// generator options at the world track's length, track `k` from seed
+    /// `derive_seed(test_seed, "generated-track", k)`, each checked to fit
+    /// the robot), each with its share of the `goals` test runs: a test set
+    /// of its own seed and episodes from `first_episode` on. Empty for
+    /// `count` 0.
+    fn generated_worlds(
+        &self,
+        test_seed: u64,
+        count: usize,
+        goals: usize,
+        first_episode: u32,
+    ) -> Result<Vec<(lfd_world::PositioningWorld, TestSet)>, Error> {
+        if count == 0 {
+            return Ok(Vec::new());
+        }
+        let base = self.world.track().ok_or_else(|| Error::Pipeline {
+            at: self.pipeline.file.display().to_string(),
+            reason: "generated_tracks is for a racetrack world".into(),
+        })?;
+        let options = lfd_track::GenerateOptions {
+            length_m: base.length_m(),
+            ..lfd_track::GenerateOptions::default()
+        };
+        let mut out = Vec::with_capacity(count);
+        let mut first = 0usize;
+        for k in 0..count {
+            let seed = derive_seed(test_seed, "generated-track", k as u64);
+            let (_, track) = lfd_track::generate(seed, &options)
+                .map_err(|e| Error::Sim(format!("generated track {k}: {e}")))?;
+            track
+                .check_robot(track.name(), lfd_track::THESIS_ROBOT_RADIUS_M)
+                .map_err(|e| Error::Sim(format!("generated track {k}: {e}")))?;
+            let n = goals / count + usize::from(k < goals % count);
+            let world = self
+                .pipeline
+                .world
+                .world()?
+                .with_track(std::sync::Arc::new(track));
+            out.push((
+                world,
+                TestSet {
+                    seed: derive_seed(test_seed, "generated-track-runs", k as u64),
+                    goals: n,
+                    bounds: GoalBounds::POSITIONING,
+                    first_episode: first_episode.saturating_add(first as u32),
+                    kind: lfd_world::GoalSetKind::Test,
+                },
+            ));
+            first += n;
+        }
+        Ok(out)
+    }
+
     fn evaluate(&self, stage: &StageSpec) -> Result<StageOutput, Error> {
         let StageSpec::Evaluate {
             name,
@@ -1242,10 +1310,15 @@ impl Runner<'_> {
             curves,
             references,
             goal_set,
+            generated_tracks,
         } = stage
         else {
             return Err(Error::Sim("internal: not an evaluate stage".into()));
         };
+        // Generalisation: the worlds of the generated tracks, and each
+        // one's share of the runs.
+        let generated =
+            self.generated_worlds(*test_seed, *generated_tracks, *goals, *first_episode)?;
         let test = TestSet {
             seed: *test_seed,
             goals: *goals,
@@ -1267,6 +1340,24 @@ impl Runner<'_> {
                         reason: format!("stage `{stage_name}` kept no policy"),
                     })?;
                 let from = self.out().join(&last.bundle);
+                if let crate::dwl::DwlVariant::Source(source) = &variant {
+                    // A source the practice never gave data has no policy
+                    // of its own: nothing to evaluate (the report says so
+                    // by its missing row).
+                    let has = read_bundle(&from)?
+                        .policy
+                        .sub_policies()
+                        .iter()
+                        .any(|s| s.name() == source);
+                    if !has {
+                        self.progress.step(
+                            name,
+                            &format!("{name}/{i} (no `{source}` data)"),
+                            false,
+                        );
+                        continue;
+                    }
+                }
                 let file = format!("{}.lfdb", variant.label().replace(':', "-"));
                 let to = self.out().join(name).join(stage_name).join(file);
                 self.step(
@@ -1330,7 +1421,15 @@ impl Runner<'_> {
                 &Step {
                     id: format!("{name}/eval-{}", &hash[..16]),
                     kind: "evaluate",
-                    params: serde_json::json!({ "world": json(&self.pipeline.world), "test": json(&test) }),
+                    params: if *generated_tracks == 0 {
+                        serde_json::json!({ "world": json(&self.pipeline.world), "test": json(&test) })
+                    } else {
+                        serde_json::json!({
+                            "world": json(&self.pipeline.world),
+                            "test": json(&test),
+                            "generated_tracks": generated_tracks,
+                        })
+                    },
                     inputs: std::slice::from_ref(&bundle),
                 },
                 || {
@@ -1347,7 +1446,15 @@ impl Runner<'_> {
                         },
                     )
                     .map_err(|e| Error::policy(&bundle, "reading the bundle", e))?;
-                    let episodes = evaluate_policy(&self.world, &b.policy, &test, self.pipeline.threads)?;
+                    let episodes = if generated.is_empty() {
+                        evaluate_policy(&self.world, &b.policy, &test, self.pipeline.threads)?
+                    } else {
+                        let mut all = Vec::with_capacity(test.goals);
+                        for (world, share) in &generated {
+                            all.extend(evaluate_policy(world, &b.policy, share, self.pipeline.threads)?);
+                        }
+                        all
+                    };
                     let r = EvalReport {
                         kind: crate::eval::EVAL_KIND.to_owned(),
                         software: SOFTWARE_VERSION.to_owned(),

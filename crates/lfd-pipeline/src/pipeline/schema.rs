@@ -96,7 +96,8 @@ pub fn pipeline_schema() -> Value {
                 "inputs": inputs("convert stages"),
                 "annotations": { "description": "Annotation files, relative to the pipeline file, applied in order.", "type": "array", "items": { "type": "string" } },
                 "policy": { "description": "Policy kind: lwr (A-OPI, default), bc (Binary Critiquing), fps (policy scaffolding), dwl (demonstration weight learning). Practice stages that start from this stage keep it.", "enum": lfd_policy::PolicyKind::ALL.map(lfd_policy::PolicyKind::as_str) },
-                "takeover_as_demonstration": { "description": "Teacher takeovers in the executions enter the training set as demonstration points (lfd apply --takeover-as-demonstration); practice stages from this stage keep it unless they set it (default false).", "type": "boolean" }
+                "takeover_as_demonstration": { "description": "Teacher takeovers in the executions enter the training set as demonstration points (lfd apply --takeover-as-demonstration); practice stages from this stage keep it unless they set it (default false).", "type": "boolean" },
+                "dwl_selection_loocv": { "description": "dwl: select sources with the whole training set's LOOCV bandwidth (lfd fit --dwl-selection-loocv) instead of h = 1; practice stages from this stage keep it (default false).", "type": "boolean" }
             }),
         ),
         stage(
@@ -129,7 +130,8 @@ pub fn pipeline_schema() -> Value {
                 "first_episode": uint("Episode id of the first test execution (default 10000)."),
                 "curves": { "description": "Evaluate the kept intermediate policies too (default true).", "type": "boolean" },
                 "references": { "description": "Also evaluate the programmed reference controllers (drive straight 1.7 m and stop; reach the goal position ignoring heading) on the same goals (default false).", "type": "boolean" },
-                "goal_set": { "description": "Goal stream: `test` (default) or `dev`, a development set, the only one a set-up choice may be calibrated on.", "enum": ["test", "dev"] }
+                "goal_set": { "description": "Goal stream: `test` (default) or `dev`, a development set, the only one a set-up choice may be calibrated on.", "enum": ["test", "dev"] },
+                "generated_tracks": { "description": "Racetrack generalisation: run on this many tracks drawn by the track generator (default options, the world track's length) from seeds derived from test_seed, instead of the world's track; the runs are shared out evenly (default 0: the world's track).", "type": "integer", "minimum": 0 }
             }),
         ),
         stage(
@@ -187,8 +189,8 @@ pub fn pipeline_schema() -> Value {
                     "required": ["text", "metric", "better", "worse"],
                     "properties": {
                         "text": { "description": "The finding in words, with where it is published.", "type": "string" },
-                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better), points (fewer is better); trajectory following: execution_time, precision, point_turns (lower is better); ball interception: common_interception_time (mean time on the test starts every final policy and reference intercepted, lower is better), practice_success (better = STAGE:post, worse = STAGE:pre: a reexecute practice stage's rounds after and before feedback, higher is better).", "enum": ["success", "heading_error", "position_error", "points", "execution_time", "precision", "point_turns", "common_interception_time", "practice_success"] },
-                        "better": { "description": "The study stage the finding says is better (or reference:NAME; STAGE:post for practice_success).", "type": "string" },
+                        "metric": { "description": "success (higher is better), heading_error, position_error (lower is better), points (fewer is better); trajectory following: execution_time, precision, point_turns (lower is better); ball interception: common_interception_time (mean time on the test starts every final policy and reference intercepted, lower is better), practice_success (better = STAGE:post, worse = STAGE:pre: a reexecute practice stage's rounds after and before feedback, higher is better); racetrack: completion (mean percent of the track completed), speed (mean executed speed, m/s), both higher is better; DWL: final_weight (better = STAGE:SOURCE, worse = STAGE:OTHER: the sources' normalized weights after the stage's last practice run, higher is favoured).", "enum": ["success", "heading_error", "position_error", "points", "execution_time", "precision", "point_turns", "common_interception_time", "practice_success", "completion", "speed", "final_weight"] },
+                        "better": { "description": "The study stage the finding says is better (or reference:NAME; STAGE:post for practice_success; STAGE:SOURCE for final_weight; an evaluate stage's STAGE:equal or STAGE:source:NAME).", "type": "string" },
                         "worse": { "description": "The study stage the finding says is worse.", "type": "string" },
                         "evaluate": { "description": "The study's evaluate stage compared (not needed for points).", "type": "string" }
                     }

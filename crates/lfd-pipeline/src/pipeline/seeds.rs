@@ -218,6 +218,10 @@ struct SetResult {
     /// after feedback (%).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     practice: BTreeMap<String, [f64; 2]>,
+    /// `dwl` practice stages: each source's normalized weight after the
+    /// last run.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    weights: BTreeMap<String, BTreeMap<String, f64>>,
 }
 
 /// Each final policy's mean execution time on the starts all of `finals`
@@ -273,6 +277,41 @@ fn practice_success(dir: &Path, study: &Pipeline) -> Result<BTreeMap<String, [f6
                 pct(rounds.iter().filter(|r| r.0).count()),
                 pct(rounds.iter().filter(|r| r.1).count()),
             ],
+        );
+    }
+    Ok(out)
+}
+
+/// Each `dwl` practice stage's sources' normalized weights `w / sum w`
+/// after its last run.
+fn final_weights(
+    dir: &Path,
+    study: &Pipeline,
+) -> Result<BTreeMap<String, BTreeMap<String, f64>>, Error> {
+    let mut out = BTreeMap::new();
+    for s in &study.stages {
+        let StageSpec::Practice { name, .. } = s else {
+            continue;
+        };
+        let f = dir.join(name).join("history.json");
+        let h: PracticeHistoryFile =
+            serde_json::from_str(&read_text(&f)?).map_err(|err| Error::bad(&f, err.to_string()))?;
+        let Some(w) = h.runs.iter().rev().find_map(|r| r.weights.as_ref()) else {
+            continue;
+        };
+        let max = w
+            .log_weights
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let total: f64 = w.log_weights.iter().map(|l| (l - max).exp()).sum();
+        out.insert(
+            name.clone(),
+            w.sources
+                .iter()
+                .zip(&w.log_weights)
+                .map(|(n, l)| (n.clone(), (l - max).exp() / total))
+                .collect(),
         );
     }
     Ok(out)
@@ -356,6 +395,7 @@ pub fn report_seed_sets(pipeline: &Pipeline, out_dir: Option<&Path>) -> Result<P
             set: k,
             seeds: seeds_of(&sets.study.seed_set(k)),
             practice: practice_success(&dir, &sets.study)?,
+            weights: final_weights(&dir, &sets.study)?,
             common_times: times,
             finals,
         });
@@ -414,7 +454,11 @@ fn metric_of(e: &EvalEntry, m: ClaimMetric) -> f64 {
         ClaimMetric::Precision => e.summary.mean_precision_m2.unwrap_or(f64::NAN),
         ClaimMetric::PointTurns => e.summary.mean_point_turns.unwrap_or(f64::NAN),
         // Read from the seed set's own figures (`claim_differences`).
-        ClaimMetric::CommonInterceptionTime | ClaimMetric::PracticeSuccess => f64::NAN,
+        ClaimMetric::Completion => e.summary.mean_completion_percent.unwrap_or(f64::NAN),
+        ClaimMetric::Speed => e.summary.mean_speed_mps.unwrap_or(f64::NAN),
+        ClaimMetric::CommonInterceptionTime
+        | ClaimMetric::PracticeSuccess
+        | ClaimMetric::FinalWeight => f64::NAN,
     }
 }
 
@@ -491,6 +535,17 @@ fn render(
             .is_some_and(|e| e.summary.mean_min_ball_distance_m.is_some());
         if ball {
             ball_table(&mut md, sets, ev, goals, &stages, results);
+            paired_across_sets(&mut md, sets, out, ev, &stages, results)?;
+            continue;
+        }
+        let track = results
+            .first()
+            .and_then(|r| r.finals.get(*ev))
+            .and_then(|v| v.first())
+            .is_some_and(|e| e.summary.mean_completion_percent.is_some());
+        if track {
+            let first = evaluates.first() == Some(ev);
+            track_table(&mut md, sets, ev, goals, &stages, results, first);
             paired_across_sets(&mut md, sets, out, ev, &stages, results)?;
             continue;
         }
@@ -800,6 +855,100 @@ fn paired_across_sets(
     Ok(())
 }
 
+/// Racetrack: completion and speed of each policy, mean and spread of the
+/// seed sets' means, beside the thesis's speed; then (`with_weights`, the
+/// first evaluate stage's table) each `dwl` practice stage's final source
+/// weights across the seed sets.
+fn track_table(
+    md: &mut String,
+    sets: &SeedSets,
+    ev: &str,
+    runs: usize,
+    stages: &[String],
+    results: &[SetResult],
+    with_weights: bool,
+) {
+    let thesis = thesis_of(sets);
+    let _ = writeln!(
+        md,
+        "## `{ev}`: {runs} test runs per seed set, {} seed sets\n\n\
+         Each seed set's mean over its test runs, then the mean and standard deviation of \
+         those means across seed sets.\n\n\
+         | policy | finished mean (%) | sd | completion mean (%) | sd | speed mean (m/s) | sd | \
+         thesis speed (m/s) | points mean |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        results.len()
+    );
+    for st in stages {
+        let vals = |m: ClaimMetric| values_of(results, ev, st, m);
+        let s = vals(ClaimMetric::Success);
+        if s.is_empty() {
+            continue;
+        }
+        let (sm, ssd) = mean_sd(&s);
+        let (cm, csd) = mean_sd(&vals(ClaimMetric::Completion));
+        let (vm, vsd) = mean_sd(&vals(ClaimMetric::Speed));
+        let (nm, _) = mean_sd(&vals(ClaimMetric::Points));
+        let th = thesis
+            .and_then(|t| t.speed_mps.get(st))
+            .map_or_else(String::new, |[m, sd]| format!("{m:.2} ± {sd:.2}"));
+        let _ = writeln!(
+            md,
+            "| {} | {sm:.1} | {ssd:.1} | {cm:.1} | {csd:.1} | {vm:.3} | {vsd:.3} | {th} | {nm:.0} |",
+            label(sets, st)
+        );
+    }
+    let _ = writeln!(md);
+    let stages_with_weights: Vec<&String> = results
+        .first()
+        .filter(|_| with_weights)
+        .map(|r| r.weights.keys().collect())
+        .unwrap_or_default();
+    for stage in stages_with_weights {
+        let sources: Vec<String> = results
+            .iter()
+            .flat_map(|r| {
+                r.weights
+                    .get(stage)
+                    .into_iter()
+                    .flat_map(|w| w.keys().cloned())
+            })
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let _ = writeln!(
+            md,
+            "Normalized source weights `w / sum w` after the last practice run of `{stage}` \
+             (thesis Fig. 7.3: they come to favour FeedbackC):\n\n\
+             | source | weight mean | sd | seed sets where it has the largest weight |\n\
+             |---|---:|---:|---:|"
+        );
+        for src in &sources {
+            let v: Vec<f64> = results
+                .iter()
+                .filter_map(|r| r.weights.get(stage)?.get(src).copied())
+                .collect();
+            let (m, sd) = mean_sd(&v);
+            let top = results
+                .iter()
+                .filter(|r| {
+                    r.weights.get(stage).is_some_and(|w| {
+                        w.iter()
+                            .max_by(|a, b| a.1.total_cmp(b.1))
+                            .is_some_and(|(n, _)| n == src)
+                    })
+                })
+                .count();
+            let _ = writeln!(
+                md,
+                "| {src} | {m:.3} | {sd:.3} | {top} of {} |",
+                results.len()
+            );
+        }
+        let _ = writeln!(md);
+    }
+}
+
 /// The published findings, each checked by the per-seed-set paired
 /// difference and its bootstrap interval.
 fn findings(md: &mut String, sets: &SeedSets, results: &[SetResult]) {
@@ -822,7 +971,11 @@ fn findings(md: &mut String, sets: &SeedSets, results: &[SetResult]) {
         let (mean, _) = mean_sd(&diffs);
         // Oriented so that positive means "as the thesis found".
         let sign = match c.metric {
-            ClaimMetric::Success | ClaimMetric::PracticeSuccess => 1.0,
+            ClaimMetric::Success
+            | ClaimMetric::PracticeSuccess
+            | ClaimMetric::Completion
+            | ClaimMetric::Speed
+            | ClaimMetric::FinalWeight => 1.0,
             _ => -1.0,
         };
         let (ci, verdict) = match bootstrap_mean_interval(&diffs, BOOTSTRAP_SEED) {
@@ -861,6 +1014,13 @@ fn claim_differences(c: &Claim, results: &[SetResult]) -> Vec<f64> {
                     let (stage, which) = n.rsplit_once(':')?;
                     let v = r.practice.get(stage)?;
                     Some(if which == "post" { v[1] } else { v[0] })
+                };
+                return Some(side(&c.better)? - side(&c.worse)?);
+            }
+            if c.metric == ClaimMetric::FinalWeight {
+                let side = |n: &str| -> Option<f64> {
+                    let (stage, source) = n.split_once(':')?;
+                    r.weights.get(stage)?.get(source).copied()
                 };
                 return Some(side(&c.better)? - side(&c.worse)?);
             }

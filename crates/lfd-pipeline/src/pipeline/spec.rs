@@ -162,6 +162,11 @@ pub enum StageSpec {
         /// keep it unless they say otherwise.
         #[serde(default)]
         takeover_as_demonstration: bool,
+        /// `dwl`: select sources with the whole training set's LOOCV
+        /// bandwidth (`lfd fit --dwl-selection-loocv`) rather than h = 1;
+        /// practice stages from this stage keep it.
+        #[serde(default)]
+        dwl_selection_loocv: bool,
     },
     /// Practice runs: execute-feedback-update (or demonstrate-update) cycles
     /// on practice goals, starting from a trained policy.
@@ -233,6 +238,13 @@ pub enum StageSpec {
         /// set, the only one a set-up choice may be calibrated on.
         #[serde(default = "default_goal_set")]
         goal_set: lfd_world::GoalSetKind,
+        /// Racetrack generalisation (issue 14, item 4): run on this many
+        /// tracks drawn by the track generator (`lfd track generate`, the
+        /// default options at the world track's length) from seeds derived
+        /// from `test_seed`, instead of the world's track; the `goals` runs
+        /// are shared out evenly. 0 (the default): the world's track.
+        #[serde(default)]
+        generated_tracks: usize,
     },
     /// The report: Markdown with SVG plots.
     Report {
@@ -378,6 +390,16 @@ pub enum ClaimMetric {
     /// against `STAGE:pre` (the rounds' own executions), thesis Table 3.1;
     /// higher is better.
     PracticeSuccess,
+    /// Racetrack: mean percent of the track completed over the test runs;
+    /// higher is better.
+    Completion,
+    /// Racetrack: mean executed speed over the test runs (m/s); higher is
+    /// better.
+    Speed,
+    /// DWL: a source's normalized weight `w / sum w` after a practice
+    /// stage's last run, `STAGE:SOURCE` against another source of the same
+    /// stage (thesis Fig. 7.3); higher is favoured.
+    FinalWeight,
 }
 
 /// A published finding, checked across seed sets: `better` beats `worse`
@@ -583,15 +605,26 @@ impl Pipeline {
             }
             for c in &sets.claim {
                 let known = |n: &str| {
-                    let n = if c.metric == ClaimMetric::PracticeSuccess {
-                        match n.rsplit_once(':') {
+                    let n = match c.metric {
+                        ClaimMetric::PracticeSuccess => match n.rsplit_once(':') {
                             Some((stage, "pre" | "post")) => stage,
                             _ => return false,
-                        }
-                    } else {
-                        n
+                        },
+                        ClaimMetric::FinalWeight => match n.split_once(':') {
+                            Some((stage, source)) if !source.is_empty() => stage,
+                            _ => return false,
+                        },
+                        _ => n,
                     };
-                    study.stages.iter().any(|s| s.name() == n)
+                    // A Table 7.2 variant an evaluate stage reads.
+                    let variant = study.stages.iter().any(|s| match s {
+                        StageSpec::Evaluate { inputs, .. } => {
+                            inputs.iter().any(|i| i == n && variant_input(i).is_some())
+                        }
+                        _ => false,
+                    });
+                    variant
+                        || study.stages.iter().any(|s| s.name() == n)
                         || n.strip_prefix("reference:").is_some_and(|r| {
                             lfd_world::ReferencePolicy::for_task(&study.world.task)
                                 .iter()
@@ -599,7 +632,12 @@ impl Pipeline {
                         })
                 };
                 let evaluate_ok = match (&c.evaluate, c.metric) {
-                    (None, ClaimMetric::Points | ClaimMetric::PracticeSuccess) => true,
+                    (
+                        None,
+                        ClaimMetric::Points
+                        | ClaimMetric::PracticeSuccess
+                        | ClaimMetric::FinalWeight,
+                    ) => true,
                     (None, _) => false,
                     (Some(e), _) => study
                         .stages
@@ -612,8 +650,10 @@ impl Pipeline {
                         format!(
                             "claim \"{}\": `better`, `worse` must name stages of `{}` (or its \
                              references, `reference:NAME`; `STAGE:post` and `STAGE:pre` for \
-                             practice_success), and `evaluate` one of its evaluate stages \
-                             (needed unless metric = \"points\" or \"practice_success\")",
+                             practice_success; `STAGE:SOURCE` for final_weight; an evaluate \
+                             stage's `STAGE:equal` or `STAGE:source:NAME`), and `evaluate` one \
+                             of its evaluate stages (needed unless metric = \"points\", \
+                             \"practice_success\" or \"final_weight\")",
                             c.text, sets.study
                         ),
                     ));
@@ -831,6 +871,20 @@ impl Pipeline {
                     return Err(fail(format!(
                         "references = true: the `{}` world has no reference controllers",
                         self.world.task
+                    )));
+                }
+                StageSpec::Evaluate {
+                    generated_tracks,
+                    goals,
+                    ..
+                } if *generated_tracks > 0
+                    && (self.world.task != lfd_task::RacetrackRanges::NAME
+                        || *generated_tracks > *goals) =>
+                {
+                    return Err(fail(format!(
+                        "generated_tracks = {generated_tracks}: generated tracks are for the \
+                         racetrack world (task `{}`), at most one per test run (goals = {goals})",
+                        lfd_task::RacetrackRanges::NAME
                     )));
                 }
                 StageSpec::Evaluate { goal_set, .. }
