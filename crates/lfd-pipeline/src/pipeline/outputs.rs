@@ -87,6 +87,23 @@ pub struct SourceWeights {
     pub mean_speed_mps: f64,
 }
 
+impl SourceWeights {
+    /// Each source's normalized weight `w / sum w`, from the log weights
+    /// (shifted by their largest, so none overflows).
+    pub fn normalized(&self) -> Vec<f64> {
+        let max = self
+            .log_weights
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let total: f64 = self.log_weights.iter().map(|l| (l - max).exp()).sum();
+        self.log_weights
+            .iter()
+            .map(|l| (l - max).exp() / total)
+            .collect()
+    }
+}
+
 /// A kept policy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Snapshot {

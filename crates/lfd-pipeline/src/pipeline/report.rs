@@ -939,12 +939,7 @@ fn track_table(
         let _ = writeln!(md, "{head}\n{rule}");
         for r in &runs {
             let Some(w) = &r.weights else { continue };
-            let max = w
-                .log_weights
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max);
-            let total: f64 = w.log_weights.iter().map(|l| (l - max).exp()).sum();
+            let normalized = w.normalized();
             let all_points: u64 = w.points.iter().sum();
             let mut row = format!(
                 "| {} | {:.1} | {:.3} |",
@@ -956,7 +951,7 @@ fn track_table(
                 match w.sources.iter().position(|s| s == n) {
                     Some(i) => row.push_str(&format!(
                         " {:.3} | {:.0} % |",
-                        (w.log_weights[i] - max).exp() / total,
+                        normalized[i],
                         100.0 * w.points[i] as f64 / all_points.max(1) as f64
                     )),
                     None => row.push_str(" - | - |"),
@@ -1253,13 +1248,7 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
                 .filter_map(|r| {
                     let w = r.weights.as_ref()?;
                     let i = w.sources.iter().position(|s| s == source)?;
-                    let max = w
-                        .log_weights
-                        .iter()
-                        .copied()
-                        .fold(f64::NEG_INFINITY, f64::max);
-                    let total: f64 = w.log_weights.iter().map(|l| (l - max).exp()).sum();
-                    Some((r.run as f64, (w.log_weights[i] - max).exp() / total))
+                    Some((r.run as f64, w.normalized()[i]))
                 })
                 .collect();
             weight_curves.push(Series {

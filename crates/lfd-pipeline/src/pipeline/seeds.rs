@@ -299,19 +299,9 @@ fn final_weights(
         let Some(w) = h.runs.iter().rev().find_map(|r| r.weights.as_ref()) else {
             continue;
         };
-        let max = w
-            .log_weights
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
-        let total: f64 = w.log_weights.iter().map(|l| (l - max).exp()).sum();
         out.insert(
             name.clone(),
-            w.sources
-                .iter()
-                .zip(&w.log_weights)
-                .map(|(n, l)| (n.clone(), (l - max).exp() / total))
-                .collect(),
+            w.sources.iter().cloned().zip(w.normalized()).collect(),
         );
     }
     Ok(out)
