@@ -196,20 +196,26 @@ impl SensorNode for RangeSensor {
         true_pose: Pose2,
         stop: &Cell<bool>,
     ) -> Option<CanFrame> {
-        if self.outcome.is_none()
-            && let Some((progress_m, inside)) = RacetrackRanges::on_track(
-                nalgebra::Point2::new(true_pose.x_m, true_pose.y_m),
-                &self.track,
-            )
-        {
+        if let Some((progress_m, inside)) = RacetrackRanges::on_track(
+            nalgebra::Point2::new(true_pose.x_m, true_pose.y_m),
+            &self.track,
+        ) {
             // Leaving the track stops the run; the finish line is the
             // task's to see (the core ends on it, on odometry, as it ends a
-            // ball run on the interception it sees).
-            if !inside {
-                self.outcome = Some(TrackOutcome::LeftTrack);
-                stop.set(true);
-            } else if progress_m >= self.track.length_m() - FINISH_TOLERANCE_M {
-                self.outcome = Some(TrackOutcome::Finished);
+            // ball run on the interception it sees). A run past the finish
+            // that the core did not see end (odometry drift) is stopped
+            // when it leaves the track beyond it, still finished: the
+            // thesis's execution ends at the finish (line 1788).
+            match self.outcome {
+                None if !inside => {
+                    self.outcome = Some(TrackOutcome::LeftTrack);
+                    stop.set(true);
+                }
+                None if progress_m >= self.track.length_m() - FINISH_TOLERANCE_M => {
+                    self.outcome = Some(TrackOutcome::Finished);
+                }
+                Some(TrackOutcome::Finished) if !inside => stop.set(true),
+                _ => {}
             }
         }
         let mut r = Self::exact_reading(&self.track, true_pose);

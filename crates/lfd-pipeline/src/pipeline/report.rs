@@ -874,7 +874,7 @@ fn track_table(
         let left = r
             .episodes
             .iter()
-            .filter(|x| x.end == "stop_request")
+            .filter(|x| x.end == "stop_request" && !x.success)
             .count();
         let timeout = r
             .episodes
@@ -903,8 +903,9 @@ fn track_table(
         "\nFinished: reached the finish line on the true pose (the task's success). The \
          control core ends a run when it sees the finish on odometry: by the odometry's drift \
          it may end a run 1-2 % short of the line (not finished, about 98-99 % completed) or \
-         miss a run's finish and let it drive on to the 60 s limit (out of time; such runs \
-         reached the line). Completion: the furthest point on the track the run reached, over \
+         miss a run's finish, which then drives on until it leaves the track beyond the \
+         finish (stopped by the range-finder node, counted as finished) or reaches the 60 s \
+         limit (out of time). Completion: the furthest point on the track the run reached, over \
          the track's length, on the true poses (thesis 7.2.1.3). Speed: the mean executed \
          translational speed up to the finish or the first step off the track. \
          Every run starts at the track's start; \

@@ -859,6 +859,10 @@ fn track_table(
     with_weights: bool,
 ) {
     let thesis = thesis_of(sets);
+    let generated = sets.study.stages.iter().any(|s| {
+        matches!(s, StageSpec::Evaluate { name, generated_tracks, .. }
+            if name == ev && *generated_tracks > 0)
+    });
     let _ = writeln!(
         md,
         "## `{ev}`: {runs} test runs per seed set, {} seed sets\n\n\
@@ -879,7 +883,9 @@ fn track_table(
         let (cm, csd) = mean_sd(&vals(ClaimMetric::Completion));
         let (vm, vsd) = mean_sd(&vals(ClaimMetric::Speed));
         let (nm, _) = mean_sd(&vals(ClaimMetric::Points));
+        // The thesis measured its own track only.
         let th = thesis
+            .filter(|_| !generated)
             .and_then(|t| t.speed_mps.get(st))
             .map_or_else(String::new, |[m, sd]| format!("{m:.2} ± {sd:.2}"));
         let _ = writeln!(
