@@ -315,7 +315,18 @@ pub enum DwlVariant {
 }
 
 impl DwlVariant {
-    /// `equal`, or `source:NAME`.
+    /// The variant `label` names (`equal` or `source:NAME`), if any.
+    pub fn parse(label: &str) -> Option<Self> {
+        match label {
+            "equal" => Some(Self::Equal),
+            v => v
+                .strip_prefix("source:")
+                .filter(|n| !n.is_empty())
+                .map(|n| Self::Source(n.to_owned())),
+        }
+    }
+
+    /// `equal`, or `source:NAME` (what [`DwlVariant::parse`] reads).
     pub fn label(&self) -> String {
         match self {
             Self::Equal => "equal".to_owned(),

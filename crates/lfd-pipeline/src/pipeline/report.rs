@@ -823,19 +823,7 @@ fn track_table(
 ) -> Result<(), Error> {
     let reports = final_reports(input, finals)?;
     let t = reports[0].test;
-    let generated = input
-        .pipeline
-        .stages
-        .iter()
-        .find_map(|s| match s {
-            StageSpec::Evaluate {
-                name,
-                generated_tracks,
-                ..
-            } if name == stage_name => Some(*generated_tracks),
-            _ => None,
-        })
-        .unwrap_or(0);
+    let generated = input.pipeline.generated_tracks_of(stage_name);
     if generated > 0 {
         let _ = writeln!(
             md,

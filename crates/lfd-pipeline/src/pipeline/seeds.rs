@@ -859,10 +859,7 @@ fn track_table(
     with_weights: bool,
 ) {
     let thesis = thesis_of(sets);
-    let generated = sets.study.stages.iter().any(|s| {
-        matches!(s, StageSpec::Evaluate { name, generated_tracks, .. }
-            if name == ev && *generated_tracks > 0)
-    });
+    let generated = sets.study.generated_tracks_of(ev) > 0;
     let _ = writeln!(
         md,
         "## `{ev}`: {runs} test runs per seed set, {} seed sets\n\n\

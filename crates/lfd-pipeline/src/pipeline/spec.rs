@@ -694,6 +694,22 @@ impl Pipeline {
         p
     }
 
+    /// How many generated tracks the evaluate stage `name` runs on (0: the
+    /// world's track, or no such stage).
+    pub fn generated_tracks_of(&self, name: &str) -> usize {
+        self.stages
+            .iter()
+            .find_map(|s| match s {
+                StageSpec::Evaluate {
+                    name: n,
+                    generated_tracks,
+                    ..
+                } if n == name => Some(*generated_tracks),
+                _ => None,
+            })
+            .unwrap_or(0)
+    }
+
     /// `file:line` of the line naming stage `name` (or the file).
     pub fn stage_at(&self, name: &str) -> String {
         let needle = format!("\"{name}\"");
@@ -1000,13 +1016,7 @@ pub fn normalize(p: &Path) -> PathBuf {
 /// ([`crate::dwl::DwlVariant`]); `None` for a plain stage name.
 pub fn variant_input(input: &str) -> Option<(&str, crate::dwl::DwlVariant)> {
     let (stage, variant) = input.split_once(':')?;
-    match variant {
-        "equal" => Some((stage, crate::dwl::DwlVariant::Equal)),
-        v => v
-            .strip_prefix("source:")
-            .filter(|n| !n.is_empty())
-            .map(|n| (stage, crate::dwl::DwlVariant::Source(n.to_owned()))),
-    }
+    Some((stage, crate::dwl::DwlVariant::parse(variant)?))
 }
 
 #[cfg(test)]
