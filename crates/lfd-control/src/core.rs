@@ -1,7 +1,7 @@
 //! The control core: status frames and ticks in, commands and records out.
 
 use lfd_policy::{PolicySummary, Prediction, SupportClass};
-use lfd_rmp::sensor::{BallReading, RangeReading, decode_ball, decode_ranges};
+use lfd_rmp::sensor::{BallReading, RangeReading, decode_ball, decode_border_cubic, decode_ranges};
 use lfd_rmp::{
     CanFrame, CycleAssembler, CycleStats, MotionCounts, Odometry, Pose2, RmpMessage, RobotProfile,
     StatusCycle, VELOCITY_COMMAND_LIMIT_COUNTS, decode, id,
@@ -423,6 +423,7 @@ impl ControlSetup {
             ended_noticed: false,
             ball_robot: None,
             ranges: None,
+            border_cubic: None,
             previous_state: None,
         }
     }
@@ -529,6 +530,9 @@ struct Latest {
     /// The range-finders' reading heard before this cycle closed, the
     /// same way.
     ranges: Option<RangeReading>,
+    /// The camera's border cubic heard before this cycle closed, the same
+    /// way.
+    border_cubic: Option<[f64; 4]>,
 }
 
 /// A teacher's takeover in progress.
@@ -647,6 +651,9 @@ pub struct ControlCore<P> {
     /// The range-finders' latest reading ([`lfd_rmp::sensor`]); the next
     /// status cycle to close takes it.
     ranges: Option<RangeReading>,
+    /// The camera's latest border cubic ([`lfd_rmp::sensor`]), the same
+    /// way.
+    border_cubic: Option<[f64; 4]>,
     /// The state of the last step that predicted, for tasks that observe
     /// changes since the previous step; cleared by a hold, so the first step
     /// after one observes no change, as the first step of an episode.
@@ -745,6 +752,10 @@ impl<P: Predictor> ControlCore<P> {
         }
         if let Some(reading) = decode_ranges(frame) {
             self.ranges = Some(reading);
+            return out;
+        }
+        if let Some(cubic) = decode_border_cubic(frame) {
+            self.border_cubic = Some(cubic);
             return out;
         }
         if frame.id == id::COMMAND && self.teacher_drives() {
@@ -943,6 +954,7 @@ impl<P: Predictor> ControlCore<P> {
             omega_radps: w.yaw_rate_radps,
             ball_robot: self.ball_robot.flatten(),
             ranges: self.ranges,
+            border_cubic: self.border_cubic,
         });
         if gap >= self.setup.config.dropped_cycles_burst {
             let was_holding = self.hold.is_some();
@@ -1286,8 +1298,8 @@ impl<P: Predictor> ControlCore<P> {
     }
 }
 
-/// The state of the latest cycle, with its ball in the odometry frame and
-/// its ranges.
+/// The state of the latest cycle, with its ball in the odometry frame, its
+/// ranges and its camera's cubic.
 fn robot_state(l: &Latest) -> RobotState {
     let mut state = RobotState::from_pose(
         l.pose.x_m,
@@ -1301,6 +1313,9 @@ fn robot_state(l: &Latest) -> RobotState {
     }
     if let Some(r) = l.ranges {
         state.see_ranges(r.ranges_m, r.centre_sees_right_border);
+    }
+    if let Some(c) = l.border_cubic {
+        state.see_border_cubic(c);
     }
     state
 }

@@ -284,6 +284,9 @@ impl StepSink for RowSink<'_> {
         if let Some(r) = s.ranges {
             state.see_ranges(r.ranges_m, r.centre_sees_right_border);
         }
+        if let Some(c) = s.border_cubic {
+            state.see_border_cubic(c);
+        }
         let (previous_state, previous_command) = match self.previous.take() {
             Some((id, st, c)) if id == episode.episode_id => (Some(st), c),
             _ => (None, None),
@@ -346,6 +349,8 @@ struct LogPass<'a> {
     ball: Option<Option<[f64; 2]>>,
     /// The range-finders' latest reading on `/can/rx`, the same way.
     ranges: Option<lfd_rmp::sensor::RangeReading>,
+    /// The camera's latest border cubic on `/can/rx`, the same way.
+    border_cubic: Option<[f64; 4]>,
 }
 
 /// The `lfd.run` keys the manifest carries per input log.
@@ -417,6 +422,7 @@ impl LogPass<'_> {
                 omega_radps: self.omega_radps,
                 ball_robot_m: self.ball.flatten(),
                 ranges: self.ranges,
+                border_cubic: self.border_cubic,
             };
             self.resampler.status(sample, sink)?;
         }
@@ -465,6 +471,10 @@ impl LogPass<'_> {
                 }
                 if let Some(reading) = lfd_rmp::sensor::decode_ranges(&frame) {
                     self.ranges = Some(reading);
+                    return Ok(());
+                }
+                if let Some(cubic) = lfd_rmp::sensor::decode_border_cubic(&frame) {
+                    self.border_cubic = Some(cubic);
                     return Ok(());
                 }
                 self.odo.observe_frame(&frame, &self.profile);
@@ -890,6 +900,7 @@ fn convert_one(
         takeover_since_ns: None,
         ball: None,
         ranges: None,
+        border_cubic: None,
         report: InputReport {
             log_index,
             path: path.display().to_string(),

@@ -98,6 +98,9 @@ pub struct StatusSample {
     /// The range-finders' reading heard before the cycle closed
     /// (`lfd_rmp::sensor`), when the log has one.
     pub ranges: Option<lfd_rmp::sensor::RangeReading>,
+    /// The camera's border cubic heard before the cycle closed
+    /// (`lfd_rmp::sensor`), when the log has one.
+    pub border_cubic: Option<[f64; 4]>,
 }
 
 /// What the runtime recorded for one of its steps (`/policy/step`).

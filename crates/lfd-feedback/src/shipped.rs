@@ -1,6 +1,8 @@
 //! Operator sets shipped with the crate (compiled in, parsed on demand).
 
-use lfd_task::{ActionSpec, Positioning, RacetrackRanges, Task, TrajectoryFollowing};
+use lfd_task::{
+    ActionSpec, Positioning, RacetrackCamera, RacetrackRanges, Task, TrajectoryFollowing,
+};
 
 use crate::Error;
 use crate::operators::OperatorSet;
@@ -23,8 +25,9 @@ pub struct ShippedOperatorSet {
 /// task `positioning-with-action`, the thesis's 4.2.3 remedy; chosen by
 /// name, never a default); Table 7.1 (the simplified racetrack, made by
 /// the principled approach and so under [`crate::Constraint::Eta`]). Table
-/// 6.1 arrives with its world.
-pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 4] = [
+/// 6.1 is the chapter 6 racetrack's (built by the principled approach,
+/// line 1432, so under eta too).
+pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 5] = [
     ShippedOperatorSet {
         name: "trajectory-table-5-1",
         path: "crates/lfd-feedback/operators/trajectory-table-5-1.toml",
@@ -44,6 +47,11 @@ pub const SHIPPED_OPERATOR_SETS: [ShippedOperatorSet; 4] = [
         name: "racetrack-table-7-1",
         path: "crates/lfd-feedback/operators/racetrack-table-7-1.toml",
         text: include_str!("../operators/racetrack-table-7-1.toml"),
+    },
+    ShippedOperatorSet {
+        name: "racetrack-table-6-1",
+        path: "crates/lfd-feedback/operators/racetrack-table-6-1.toml",
+        text: include_str!("../operators/racetrack-table-6-1.toml"),
     },
 ];
 
@@ -69,6 +77,7 @@ pub fn default_operator_set_name(task_name: &str) -> Option<&'static str> {
         Positioning::NAME | Positioning::NAME_WITH_ACTION => Some("positioning-table-5-3"),
         TrajectoryFollowing::NAME => Some("trajectory-table-5-1"),
         RacetrackRanges::NAME => Some("racetrack-table-7-1"),
+        RacetrackCamera::NAME => Some("racetrack-table-6-1"),
         _ => None,
     }
 }

@@ -81,7 +81,9 @@ fn shipped_sets_state_the_constraint_the_thesis_gives_them() {
 fn every_shipped_set_compiles_for_the_action_spec_of_its_task() {
     let spec = Positioning::new().action_spec();
     for s in SHIPPED_OPERATOR_SETS {
-        let spec = if s.name.starts_with("racetrack-") {
+        let spec = if s.name == "racetrack-table-6-1" {
+            lfd_task::RacetrackCamera::new().action_spec()
+        } else if s.name.starts_with("racetrack-") {
             RacetrackRanges::new().action_spec()
         } else {
             spec.clone()
@@ -92,7 +94,6 @@ fn every_shipped_set_compiles_for_the_action_spec_of_its_task() {
         assert_eq!(set.file(), s.path);
         assert_eq!(set.file_sha256().len(), 64);
     }
-    assert!(shipped_operator_set("racetrack-table-6-1", &spec).is_err());
     // Table 7.1 names `dtheta`, which the RMP spec does not have.
     let err = shipped_operator_set("racetrack-table-7-1", &spec)
         .expect_err("no dtheta")
@@ -160,6 +161,99 @@ fn table_7_1_operators_as_the_thesis_lists_them() {
         .correct_actions("curve", Some("dec"), &exec)
         .expect("applies");
     assert!(close(out[0][1], 0.02) && close(out[0][0], 0.8 * 4.0 / 3.0));
+}
+
+#[test]
+fn table_6_1_operators_as_the_thesis_lists_them() {
+    let task = lfd_task::RacetrackCamera::new();
+    let set = default_operator_set(&task).expect("compiles");
+    assert_eq!(set.name(), "racetrack-table-6-1");
+    // Line 1432: made by the principled approach.
+    assert_eq!(set.constraint(), Constraint::Eta);
+    let listed: Vec<(Option<u32>, String, Vec<String>)> = set
+        .offered()
+        .into_iter()
+        .map(|o| (o.number, o.label, o.params))
+        .collect();
+    let s = |v: &[&str]| v.iter().map(|x| (*x).to_owned()).collect::<Vec<_>>();
+    let turn = s(&["loosen", "tighten"]);
+    assert_eq!(
+        listed,
+        vec![
+            (
+                Some(0),
+                "Modify speed, static (rotational)".into(),
+                s(&["cw", "ccw"])
+            ),
+            (
+                Some(1),
+                "Modify speed, static (translational)".into(),
+                s(&["dec", "inc"])
+            ),
+            (
+                Some(2),
+                "Modify speed, fractional (rotational)".into(),
+                s(&["dec", "inc", "zero"])
+            ),
+            (
+                Some(3),
+                "Modify speed, fractional (translational)".into(),
+                s(&["dec", "inc", "zero"])
+            ),
+            (
+                Some(4),
+                "Modify speed, incremental fractional (rotational)".into(),
+                s(&["dec", "inc"])
+            ),
+            (
+                Some(5),
+                "Modify speed, incremental fractional (translational)".into(),
+                s(&["dec", "inc"])
+            ),
+            (
+                Some(6),
+                "Adjust both, fractional".into(),
+                s(&["dec", "inc"])
+            ),
+            (Some(7), "Adjust turn, fractional".into(), turn.clone()),
+            (Some(8), "Adjust turn, incremental fractional".into(), turn),
+        ]
+    );
+    // (v, omega) executed; static steps are standard_accel * dt = 5/30.
+    let exec = vec![vec![1.2, 0.6], vec![0.9, -0.3]];
+    let d = 5.0 * CONTROL_PERIOD_S;
+    let out = set
+        .correct_actions("rot_static", Some("cw"), &exec)
+        .expect("applies");
+    assert!(close(out[0][1], 0.6 - d) && close(out[1][1], -0.3 - d));
+    let out = set
+        .correct_actions("tr_static", Some("inc"), &exec)
+        .expect("applies");
+    assert!(close(out[0][0], 1.2 + d) && close(out[1][0], 0.9 + d));
+    // Tighten: |omega| up a third, v down a third, each within eta = 1/3
+    // of the executed value (1.2 m/s may drop to 0.867 only).
+    let eta = 10.0 * CONTROL_PERIOD_S;
+    let out = set
+        .correct_actions("adjust_turn", Some("tighten"), &exec)
+        .expect("applies");
+    assert!(close(out[0][1], 0.8) && close(out[1][1], -0.4), "{out:?}");
+    assert!(
+        close(out[0][0], 1.2 - eta) && close(out[1][0], 0.6),
+        "{out:?}"
+    );
+    // Fractional inc on 1.2 m/s would be +0.4: eta holds it to +1/3.
+    let out = set
+        .correct_actions("tr_fractional", Some("inc"), &exec)
+        .expect("applies");
+    assert!(close(out[0][0], 1.2 + eta), "{out:?}");
+    assert!(close(out[1][0], 1.2), "{out:?}");
+    let out = set
+        .correct_actions("adjust_both", Some("dec"), &exec)
+        .expect("applies");
+    assert!(
+        close(out[0][0], 1.2 - eta) && close(out[0][1], 0.4),
+        "{out:?}"
+    );
 }
 
 #[test]

@@ -25,12 +25,13 @@ use crate::Error;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldSettings {
-    /// Built-in robot profile (`rmp200`, `rmp100`, `ball-sim`, `track-sim`).
+    /// Built-in robot profile (`rmp200`, `rmp100`, `ball-sim`, `track-sim`,
+    /// `camera-sim`).
     #[serde(default = "default_profile")]
     pub profile: String,
     /// Plant noise level (`lfd_world::NoiseConfig::level`: 0 off, 1 the
-    /// default; for the racetrack a factor on the thesis's 5 % slip and
-    /// range noise).
+    /// default; for the racetracks a factor on the thesis's noise: 5 % slip
+    /// and range noise, 1 % slip and camera noise).
     #[serde(default = "default_noise")]
     pub noise_level: f64,
     /// Task (`positioning`).
@@ -83,6 +84,12 @@ impl WorldSettings {
                 task: task.to_owned(),
                 ..Self::default()
             }
+        } else if task == lfd_task::RacetrackCamera::NAME {
+            Self {
+                profile: lfd_world::racetrack::CAMERA_PROFILE_NAME.to_owned(),
+                task: task.to_owned(),
+                ..Self::default()
+            }
         } else {
             Self {
                 task: task.to_owned(),
@@ -102,7 +109,7 @@ impl WorldSettings {
             )));
         }
         let sim = |e: lfd_world::Error| Error::Sim(e.to_string());
-        if self.task == lfd_task::RacetrackRanges::NAME {
+        if lfd_world::racetrack::is_track_task(&self.task) {
             let Some(file) = &self.track else {
                 return Err(Error::Sim(
                     "the racetrack world drives on a track file: pass `--track FILE` (lfd \
@@ -111,14 +118,21 @@ impl WorldSettings {
                 ));
             };
             let track = read_track(std::path::Path::new(file))?;
-            let mut config = WorldConfig::racetrack_ranges().map_err(sim)?;
+            let camera = self.task == lfd_task::RacetrackCamera::NAME;
+            let mut config = if camera {
+                WorldConfig::racetrack_camera()
+            } else {
+                WorldConfig::racetrack_ranges()
+            }
+            .map_err(sim)?;
             config.profile = profile;
-            // Level 1 is the thesis's 5 %: slip and ranges scale with it.
+            // Level 1 is the thesis's noise: slip and the sensor scale with it.
             config.noise.wheel_slip_frac *= self.noise_level;
             return Ok(PositioningWorld::new(config)
                 .map_err(sim)?
                 .with_track(std::sync::Arc::new(track))
-                .with_range_noise(lfd_world::racetrack::TRACK_NOISE_FRAC * self.noise_level));
+                .with_range_noise(lfd_world::racetrack::TRACK_NOISE_FRAC * self.noise_level)
+                .with_camera_noise(lfd_world::racetrack::CAMERA_NOISE_FRAC * self.noise_level));
         }
         if self.track.is_some() {
             return Err(Error::Sim(format!(

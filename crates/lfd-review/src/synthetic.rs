@@ -137,6 +137,7 @@ pub fn write_execution_with(
                 omega_radps: a[1],
                 ball_robot_m: None,
                 ranges: None,
+                border_cubic: None,
             },
             action: Some((
                 *a,

@@ -99,6 +99,7 @@ pub const BUILTIN_PROFILES: &[(&str, &str)] = &[
     ("rmp100", include_str!("../profiles/rmp100.toml")),
     ("ball-sim", include_str!("../profiles/ball-sim.toml")),
     ("track-sim", include_str!("../profiles/track-sim.toml")),
+    ("camera-sim", include_str!("../profiles/camera-sim.toml")),
 ];
 
 impl Default for RobotProfile {

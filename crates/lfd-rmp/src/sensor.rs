@@ -1,6 +1,7 @@
 //! Sensor readings beyond the RMP's own, as CAN frames on the robot's bus:
-//! the ball sensor of the ball-interception task (thesis 3.2) and the
-//! range-finders of the simplified racetrack (thesis 7.2).
+//! the ball sensor of the ball-interception task (thesis 3.2), the
+//! range-finders of the simplified racetrack (thesis 7.2) and the forward
+//! camera of the chapter 6 racetrack (thesis 6.2).
 //!
 //! A sensor node (a camera tracking the ball on a robot, the ball world in
 //! simulation) sends the ball's position in the robot frame on a private
@@ -16,6 +17,17 @@
 //! | id | sender | byte 0 | bytes 1-2 | bytes 3-4 | bytes 5-6 | byte 7 |
 //! |----|--------|--------|-----------|-----------|-----------|--------|
 //! | [`RANGE_SENSOR_ID`] 0x7B1 | sensor | `R` | left range, mm, u16 big-endian | centre | right | the centre's border: 0 left, 1 right, 2 none |
+//!
+//! | id | sender | bytes 0-1 | bytes 2-3 | bytes 4-5 | bytes 6-7 |
+//! |----|--------|-----------|-----------|-----------|-----------|
+//! | [`BORDER_CUBIC_ID`] 0x7B2 | camera | `c0`, mm | `c1`, 1e-4 | `c2`, 1e-4 /m | `c3`, 1e-4 /m^2 |
+//!
+//! The camera frame carries the track model a forward camera's vision
+//! computes, as automotive lane cameras send a lane's cubic on CAN: the
+//! coefficients of `y = c0 + c1 x + c2 x^2 + c3 x^3` (robot frame, m) fitted
+//! to the border points it saw in its recent images (thesis line 1450), each
+//! an i16 big-endian at the scale given, saturating at the i16 range (a
+//! fit that far out is an outlier the policy sees as the limit).
 //!
 //! `x` is forward and `y` to the left of the robot, as the robot frame of
 //! `lfd-task`; big-endian as the RMP's own payloads. One millimetre
@@ -80,6 +92,43 @@ pub fn decode_ranges(frame: &CanFrame) -> Option<RangeReading> {
         ranges_m: [m(0), m(1), m(2)],
         centre_sees_right_border: side,
     })
+}
+
+/// The forward camera's border cubic (camera to runtime).
+pub const BORDER_CUBIC_ID: u16 = 0x7B2;
+
+/// The scales of the border cubic's fields: coefficient `k` is its field's
+/// counts times `BORDER_CUBIC_SCALES[k]` (m, 1, 1/m, 1/m^2).
+pub const BORDER_CUBIC_SCALES: [f64; 4] = [1e-3, 1e-4, 1e-4, 1e-4];
+
+/// The frame of a border cubic `[c0, c1, c2, c3]`, each field saturated at
+/// the i16 range; `None` when a coefficient is not finite.
+pub fn border_cubic_frame(c: [f64; 4]) -> Option<CanFrame> {
+    let mut data = [0u8; 8];
+    for (k, (v, scale)) in c.iter().zip(BORDER_CUBIC_SCALES).enumerate() {
+        if !v.is_finite() {
+            return None;
+        }
+        let counts = (v / scale)
+            .round()
+            .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+        data[2 * k..2 * k + 2].copy_from_slice(&counts.to_be_bytes());
+    }
+    Some(CanFrame::with_data(BORDER_CUBIC_ID, data))
+}
+
+/// The border cubic a frame carries; `None` when it is not a camera frame
+/// (another id, fewer than 8 bytes).
+pub fn decode_border_cubic(frame: &CanFrame) -> Option<[f64; 4]> {
+    if frame.id != BORDER_CUBIC_ID || frame.len < 8 {
+        return None;
+    }
+    let d = &frame.data;
+    let mut c = [0.0; 4];
+    for (k, (out, scale)) in c.iter_mut().zip(BORDER_CUBIC_SCALES).enumerate() {
+        *out = f64::from(i16::from_be_bytes([d[2 * k], d[2 * k + 1]])) * scale;
+    }
+    Some(c)
 }
 
 /// The ball sensor's reading (sensor to runtime).
@@ -205,6 +254,36 @@ mod tests {
         // A ball frame is not a range frame, nor the other way round.
         let ball = ball_frame(BallReading::Seen([0.1, 0.2])).expect("frame");
         assert_eq!(decode_ranges(&ball), None);
+        assert_eq!(decode_ball(&f), None);
+    }
+
+    #[test]
+    fn border_cubic_frames_known_saturated_and_refused() {
+        let f = border_cubic_frame([0.25, -0.5, 0.3333, -0.01]).expect("finite");
+        assert_eq!(f.id, 0x7B2);
+        // 250 = 0x00FA, -5000 = 0xEC78, 3333 = 0x0D05, -100 = 0xFF9C.
+        assert_eq!(f.data, [0x00, 0xFA, 0xEC, 0x78, 0x0D, 0x05, 0xFF, 0x9C]);
+        let back = decode_border_cubic(&f).expect("decodes");
+        for (b, w) in back.iter().zip([0.25, -0.5, 0.3333, -0.01]) {
+            assert!((b - w).abs() < 1e-9, "{back:?}");
+        }
+        let far = border_cubic_frame([100.0, -10.0, 0.0, 0.0]).expect("saturates");
+        let c = decode_border_cubic(&far).expect("decodes");
+        assert!(
+            (c[0] - 32.767).abs() < 1e-9 && (c[1] + 3.2768).abs() < 1e-9,
+            "{c:?}"
+        );
+        assert_eq!(border_cubic_frame([0.0, f64::NAN, 0.0, 0.0]), None);
+        let mut short = f;
+        short.len = 6;
+        assert_eq!(decode_border_cubic(&short), None);
+        let ranges = range_frame(RangeReading {
+            ranges_m: [1.0; 3],
+            centre_sees_right_border: None,
+        })
+        .expect("frame");
+        assert_eq!(decode_border_cubic(&ranges), None);
+        assert_eq!(decode_ranges(&f), None);
         assert_eq!(decode_ball(&f), None);
     }
 

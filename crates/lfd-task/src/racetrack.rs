@@ -340,9 +340,9 @@ impl Task for RacetrackRanges {
     }
 }
 
-/// How many steps of border points the camera task fits: this one and the
-/// 4 before it (1/6 s; ARCHITECTURE set-up, "the current and recent-past
-/// timesteps", thesis line 1450).
+/// How many camera images of border points the track model fits: this one
+/// and the 4 before it, at 30 Hz (1/6 s; ARCHITECTURE set-up, "the current
+/// and recent-past timesteps", thesis line 1450).
 pub const CAMERA_HISTORY_STEPS: usize = 5;
 /// Ridge on the cubic fit's normal equations, so that too few or clustered
 /// border points still give a fit (the missing coefficients go to 0).
@@ -361,12 +361,12 @@ pub const CAMERA_ACCEL: f64 = 10.0;
 /// Observation (6-D, line 1450), in order: the current translational and
 /// rotational speed (m/s, rad/s), then the coefficients `c0..c3` of the
 /// least-squares cubic `y = c0 + c1 x + c2 x^2 + c3 x^3` (robot frame, x
-/// forward, y left) through the border points the camera saw at this step
-/// and the [`CAMERA_HISTORY_STEPS`]` - 1` before it
-/// ([`RobotState::previous`], each carried into the present frame by the
-/// poses), with a [`CUBIC_RIDGE`] on the normal equations. Action: target
-/// `(v, omega)` within line 1424's limits. Success and metrics as
-/// [`RacetrackRanges`]'s.
+/// forward, y left) through the border points of the camera's image at
+/// this step and the [`CAMERA_HISTORY_STEPS`]` - 1` before it
+/// ([`fit_border_cubic`]), as the camera sends it
+/// ([`crate::Sensors::border_cubic`]; a state without one is an error).
+/// Action: target `(v, omega)` within line 1424's limits. Success and
+/// metrics as [`RacetrackRanges`]'s.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RacetrackCamera;
 
@@ -403,6 +403,25 @@ pub fn fit_cubic(task: &'static str, points: &[Point2<f64>]) -> Result<[f64; 4],
         .map(|ch| ch.solve(&b))
         .unwrap_or_else(nalgebra::Vector4::zeros);
     Ok([c[0], c[1], c[2], c[3]])
+}
+
+/// The camera's track model: the least-squares cubic ([`fit_cubic`]) in the
+/// frame of `world_from_robot_now` through the border points of `images`,
+/// each image its robot pose (world frame) and the points it saw in that
+/// pose's frame, carried into the present frame by the poses.
+pub fn fit_border_cubic<'a>(
+    task: &'static str,
+    world_from_robot_now: &nalgebra::Isometry2<f64>,
+    images: impl IntoIterator<Item = (&'a nalgebra::Isometry2<f64>, &'a [Point2<f64>])>,
+    scratch: &mut Vec<Point2<f64>>,
+) -> Result<[f64; 4], Error> {
+    scratch.clear();
+    let now_from_world = world_from_robot_now.inverse();
+    for (world_from_then, points) in images {
+        let now_from_then = now_from_world * world_from_then;
+        scratch.extend(points.iter().map(|p| now_from_then.transform_point(p)));
+    }
+    fit_cubic(task, scratch)
 }
 
 impl Task for RacetrackCamera {
@@ -455,21 +474,13 @@ impl Task for RacetrackCamera {
     fn observation(&self, state: &RobotState, _context: &TaskContext) -> Result<Vec<f64>, Error> {
         let v = check_finite(Self::NAME, "v_mps", state.v_mps)?;
         let omega = check_finite(Self::NAME, "omega_radps", state.omega_radps)?;
-        let now_from_world = state.world_from_robot.inverse();
-        let mut points = Vec::new();
-        let mut s = Some(state);
-        for _ in 0..CAMERA_HISTORY_STEPS {
-            let Some(st) = s else { break };
-            let now_from_then = now_from_world * st.world_from_robot;
-            points.extend(
-                st.sensors
-                    .border_points_robot
-                    .iter()
-                    .map(|p| now_from_then.transform_point(p)),
-            );
-            s = st.previous.as_deref();
+        let c = state.sensors.border_cubic.ok_or(Error::MissingContext {
+            task: Self::NAME,
+            field: "sensors.border_cubic (the camera's track model)",
+        })?;
+        for x in c {
+            check_finite(Self::NAME, "sensors.border_cubic", x)?;
         }
-        let c = fit_cubic(Self::NAME, &points)?;
         Ok(vec![v, omega, c[0], c[1], c[2], c[3]])
     }
 
@@ -607,51 +618,61 @@ mod tests {
     }
 
     #[test]
-    fn the_camera_observation_fits_a_cubic_through_now_and_the_recent_past() {
-        let t = RacetrackCamera::new();
-        let c = TaskContext::none();
+    fn the_camera_model_fits_a_cubic_through_now_and_the_recent_past() {
+        const T: &str = RacetrackCamera::NAME;
+        let mut scratch = Vec::new();
         // Points on y = 0.5 + 0.1 x - 0.02 x^2 + 0.003 x^3, seen now.
         let cubic = |x: f64| 0.5 + 0.1 * x - 0.02 * x * x + 0.003 * x * x * x;
-        let mut s = RobotState::from_pose(1.0, 2.0, 0.3, 0.8, -0.2);
-        s.sensors.border_points_robot = (0..20)
+        let now = nalgebra::Isometry2::new(nalgebra::Vector2::new(1.0, 2.0), 0.3);
+        let seen: Vec<Point2<f64>> = (0..20)
             .map(|k| {
                 let x = 0.25 * f64::from(k);
                 Point2::new(x, cubic(x))
             })
             .collect();
-        let z = t.observation(&s, &c).expect("z");
-        assert_eq!(z.len(), t.obs_dim());
-        assert_eq!((z[0], z[1]), (0.8, -0.2));
-        for (got, want) in z[2..].iter().zip([0.5, 0.1, -0.02, 0.003]) {
-            assert!((got - want).abs() < 1e-4, "{z:?}");
+        let c = fit_border_cubic(T, &now, [(&now, seen.as_slice())], &mut scratch).expect("fit");
+        for (got, want) in c.iter().zip([0.5, 0.1, -0.02, 0.003]) {
+            assert!((got - want).abs() < 1e-4, "{c:?}");
         }
-        // The same points seen one step earlier from a pose 0.1 m behind
-        // (and nothing now) fit the same curve in the present frame: a
-        // curve moved back by 0.1 m along x.
-        let mut now = RobotState::from_pose(1.1, 0.0, 0.0, 0.8, 0.0);
-        let mut before = RobotState::from_pose(1.0, 0.0, 0.0, 0.8, 0.0);
-        before.sensors.border_points_robot = (0..20)
+        // The same line seen one image earlier from a pose 0.1 m behind
+        // (and nothing now) fits the line moved back by 0.1 m along x.
+        let now = nalgebra::Isometry2::new(nalgebra::Vector2::new(1.1, 0.0), 0.0);
+        let before = nalgebra::Isometry2::new(nalgebra::Vector2::new(1.0, 0.0), 0.0);
+        let line: Vec<Point2<f64>> = (0..20)
             .map(|k| {
                 let x = 0.25 * f64::from(k);
                 Point2::new(x, 0.5 + 0.1 * x)
             })
             .collect();
-        now.previous = Some(Box::new(before));
-        let z = t.observation(&now, &c).expect("z");
+        let images = [(&now, &[][..]), (&before, line.as_slice())];
+        let c = fit_border_cubic(T, &now, images, &mut scratch).expect("fit");
         // y = 0.5 + 0.1 (x + 0.1) = 0.51 + 0.1 x.
         assert!(
-            (z[2] - 0.51).abs() < 1e-4 && (z[3] - 0.1).abs() < 1e-4,
-            "{z:?}"
+            (c[0] - 0.51).abs() < 1e-4 && (c[1] - 0.1).abs() < 1e-4,
+            "{c:?}"
         );
-        assert!(z[4].abs() < 1e-4 && z[5].abs() < 1e-4, "{z:?}");
+        assert!(c[2].abs() < 1e-4 && c[3].abs() < 1e-4, "{c:?}");
         // Nothing seen: a flat zero fit, not an error; a NaN point is one.
-        let z = t
-            .observation(&RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0), &c)
-            .expect("z");
-        assert_eq!(&z[2..], &[0.0; 4]);
-        let mut bad = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
-        bad.sensors.border_points_robot = vec![Point2::new(f64::NAN, 0.0)];
-        assert!(t.observation(&bad, &c).is_err());
+        let c = fit_border_cubic(T, &now, [(&now, &[][..])], &mut scratch).expect("fit");
+        assert_eq!(c, [0.0; 4]);
+        let bad = [Point2::new(f64::NAN, 0.0)];
+        assert!(fit_border_cubic(T, &now, [(&now, &bad[..])], &mut scratch).is_err());
+    }
+
+    #[test]
+    fn the_camera_observation_is_the_speeds_and_the_cameras_cubic() {
+        let t = RacetrackCamera::new();
+        let c = TaskContext::none();
+        let mut s = RobotState::from_pose(1.0, 2.0, 0.3, 0.8, -0.2);
+        // No camera reading yet: an error naming the field.
+        let err = t.observation(&s, &c).expect_err("no cubic").to_string();
+        assert!(err.contains("border_cubic"), "{err}");
+        s.see_border_cubic([0.5, 0.1, -0.02, 0.003]);
+        let z = t.observation(&s, &c).expect("z");
+        assert_eq!(z.len(), t.obs_dim());
+        assert_eq!(z, vec![0.8, -0.2, 0.5, 0.1, -0.02, 0.003]);
+        s.see_border_cubic([f64::NAN, 0.0, 0.0, 0.0]);
+        assert!(t.observation(&s, &c).is_err());
     }
 
     #[test]

@@ -73,6 +73,13 @@ impl RobotState {
         self.sensors.centre_sees_right_border = centre_sees_right_border;
     }
 
+    /// Records a camera's border cubic as [`Sensors::border_cubic`]: what
+    /// the control core, a world's recorder and the dataset converter do
+    /// with one.
+    pub fn see_border_cubic(&mut self, cubic: [f64; 4]) {
+        self.sensors.border_cubic = Some(cubic);
+    }
+
     /// Position in the world frame, m.
     pub fn position_world(&self) -> Point2<f64> {
         Point2::from(self.world_from_robot.translation.vector)
@@ -92,8 +99,11 @@ impl RobotState {
 pub struct Sensors {
     /// Ball position in the world frame, m (ball interception).
     pub ball_world: Option<Point2<f64>>,
-    /// Track border points seen, in the robot frame, m (racetrack camera).
-    pub border_points_robot: Vec<Point2<f64>>,
+    /// The forward camera's track model (chapter 6 racetrack): the cubic
+    /// `[c0, c1, c2, c3]` of `y = c0 + c1 x + c2 x^2 + c3 x^3` in the robot
+    /// frame (m) through the border points of its recent images
+    /// (`crate::racetrack::fit_border_cubic`).
+    pub border_cubic: Option<[f64; 4]>,
     /// Range-finder readings, m, in the order the task documents
     /// (simplified racetrack: left, centre, right).
     pub ranges_m: Vec<f64>,

@@ -33,7 +33,7 @@ pub mod shipped;
 
 pub use file::TRACK_FILE_VERSION;
 pub use generate::{GenerateOptions, generate};
-pub use sensors::{Border, BorderSamples, RangeHit};
+pub use sensors::{Border, BorderSamples, RangeHit, THESIS_CAMERA_FOV_RAD, THESIS_CAMERA_RANGE_M};
 
 /// The robot radius of the thesis's racetrack (line 1426 of
 /// shared/reference/thesis.txt: "the track width (1.5m) is shrunk by moving
@@ -317,6 +317,42 @@ impl Track {
             0.0
         };
         Some([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
+    }
+
+    /// The open stretch of this track from `from_m` to `to_m` along it (a
+    /// primitive's subset of the racetrack, thesis Fig. 6.2): the
+    /// centreline points between, with the two ends interpolated, under a
+    /// new `name` and `title` (`file` names it in errors). Refused when the
+    /// stretch is not within the track (`0 <= from_m < to_m <= length`) or
+    /// the result is not a valid track.
+    pub fn section(
+        &self,
+        file: &str,
+        name: &str,
+        title: &str,
+        from_m: f64,
+        to_m: f64,
+    ) -> Result<Self, Error> {
+        let length = self.length_m();
+        if !(from_m.is_finite() && to_m.is_finite() && 0.0 <= from_m && from_m < to_m)
+            || to_m > length + 1e-9
+        {
+            return Err(Error::Invalid {
+                file: file.to_owned(),
+                reason: format!(
+                    "section {from_m} m to {to_m} m: a section lies within the track's                      {length:.3} m, from before to"
+                ),
+            });
+        }
+        let mut points = Vec::new();
+        points.extend(self.point_at(from_m));
+        for (p, c) in self.centreline_m.iter().zip(&self.cumulative_m) {
+            if *c > from_m + 1e-9 && *c < to_m - 1e-9 {
+                points.push(*p);
+            }
+        }
+        points.extend(self.point_at(to_m));
+        Self::new(file, name, title, false, self.width_m, points)
     }
 
     /// Whether a robot of `robot_radius_m` centred at `p` is inside the

@@ -21,6 +21,23 @@ use crate::{Error, Track};
 
 /// Repository path of the thesis racetrack's file.
 pub const THESIS_RACETRACK_PATH: &str = "tracks/thesis-racetrack.toml";
+/// Repository paths of the thesis racetrack's primitive subsets (thesis
+/// Fig. 6.2, left), in [`THESIS_PRIMITIVES`] order.
+pub const THESIS_PRIMITIVE_PATHS: [&str; 3] = [
+    "tracks/thesis-racetrack-right.toml",
+    "tracks/thesis-racetrack-straight.toml",
+    "tracks/thesis-racetrack-left.toml",
+];
+
+/// The chapter 6 study's motion primitives (thesis line 1457): turn right,
+/// go straight, turn left.
+pub const THESIS_PRIMITIVES: [&str; 3] = ["right", "straight", "left"];
+
+/// How far a turn's subset reaches along the straights either side of its
+/// bend, m (project choice: room to line up before the bend and to
+/// straighten after it).
+pub const PRIMITIVE_LEAD_M: f64 = 0.5;
+
 /// Repository path of the simplified racetrack's file.
 pub const SIMPLIFIED_RACETRACK_PATH: &str = "tracks/simplified-racetrack.toml";
 
@@ -31,10 +48,22 @@ pub const SIMPLIFIED_RACETRACK_LENGTH_M: f64 = 10.34;
 pub const THESIS_TRACK_WIDTH_M: f64 = 1.5;
 
 /// The shipped track files, compiled in: (path, text).
-pub const SHIPPED_TRACKS: [(&str, &str); 2] = [
+pub const SHIPPED_TRACKS: [(&str, &str); 5] = [
     (
         THESIS_RACETRACK_PATH,
         include_str!("../../../tracks/thesis-racetrack.toml"),
+    ),
+    (
+        THESIS_PRIMITIVE_PATHS[0],
+        include_str!("../../../tracks/thesis-racetrack-right.toml"),
+    ),
+    (
+        THESIS_PRIMITIVE_PATHS[1],
+        include_str!("../../../tracks/thesis-racetrack-straight.toml"),
+    ),
+    (
+        THESIS_PRIMITIVE_PATHS[2],
+        include_str!("../../../tracks/thesis-racetrack-left.toml"),
     ),
     (
         SIMPLIFIED_RACETRACK_PATH,
@@ -80,6 +109,40 @@ pub fn thesis_racetrack() -> Result<Track, Error> {
         THESIS_TRACK_WIDTH_M,
         lay_out([0.0, 0.0], std::f64::consts::PI, &thesis_racetrack_pieces()),
     )
+}
+
+/// The subset of the chapter 6 racetrack where primitive `k`
+/// ([`THESIS_PRIMITIVES`]) is demonstrated and evaluated (thesis lines
+/// 1461 and 1475, Fig. 6.2, whose figure the text does not hold; project
+/// choice): right, the first (right) bend with [`PRIMITIVE_LEAD_M`] of
+/// straight either side; straight, the first straight, where every run
+/// starts; left, the first left bend with the same lead. `None` for `k`
+/// beyond the three.
+pub fn thesis_primitive_track(k: usize) -> Option<Result<Track, Error>> {
+    let name = THESIS_PRIMITIVES.get(k)?;
+    let pieces = thesis_racetrack_pieces();
+    // Where each piece starts along the track.
+    let mut starts = vec![0.0];
+    for p in &pieces {
+        starts.push(starts[starts.len() - 1] + p.length_m());
+    }
+    let (from_m, to_m) = match k {
+        0 => (starts[1] - PRIMITIVE_LEAD_M, starts[2] + PRIMITIVE_LEAD_M),
+        1 => (starts[0], starts[1]),
+        _ => (starts[3] - PRIMITIVE_LEAD_M, starts[4] + PRIMITIVE_LEAD_M),
+    };
+    Some(thesis_racetrack().and_then(|t| {
+        t.section(
+            THESIS_PRIMITIVE_PATHS[k],
+            &format!("thesis-racetrack-{name}"),
+            &format!(
+                "The `{name}` primitive's subset of the thesis 6.2 racetrack ({from_m:.2} m to \
+                 {to_m:.2} m along it; Fig. 6.2): a project choice, see ARCHITECTURE.md"
+            ),
+            from_m,
+            to_m,
+        )
+    }))
 }
 
 /// The pieces of the chapter 7 track; the last straight makes the laid-out

@@ -476,7 +476,7 @@ fn the_camera_reports_points_in_the_robot_frame() {
 
 #[test]
 fn the_camera_agrees_with_the_bearing_oracle_round_a_shipped_track() {
-    let (path, text) = SHIPPED_TRACKS[1];
+    let (path, text) = SHIPPED_TRACKS[SHIPPED_TRACKS.len() - 1];
     let t = Track::parse(path, text).unwrap_or_else(|e| panic!("{e}"));
     let samples = t.border_samples(0.01, THESIS_ROBOT_RADIUS_M);
     let centreline = t.centreline_m();

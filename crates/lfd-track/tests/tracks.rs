@@ -43,6 +43,20 @@ fn shipped_tracks_and_the_schema_are_fresh() {
             "The simplified racetrack of thesis 7.2 (ALGORITHMS 10.5).",
         )),
     );
+    for (k, path) in lfd_track::shipped::THESIS_PRIMITIVE_PATHS
+        .iter()
+        .enumerate()
+    {
+        let t = lfd_track::shipped::thesis_primitive_track(k)
+            .expect("three primitives")
+            .expect("section");
+        fresh(
+            path,
+            &t.to_toml(&header(
+                "A primitive's subset of the thesis 6.2 racetrack (ALGORITHMS 10.4).",
+            )),
+        );
+    }
     fresh(TRACK_SCHEMA_PATH, &schema_text(&track_schema()));
 }
 
@@ -62,7 +76,7 @@ fn shipped_tracks_parse_validate_and_fit_the_thesis_robot() {
         let again = Track::parse(path, &track.to_toml("x")).expect("round trip");
         assert_eq!(again.to_toml("x"), track.to_toml("x"));
     }
-    let simple = Track::parse(SHIPPED_TRACKS[1].0, SHIPPED_TRACKS[1].1).expect("parse");
+    let simple = Track::parse(SHIPPED_TRACKS[4].0, SHIPPED_TRACKS[4].1).expect("parse");
     assert!(
         (simple.length_m() - SIMPLIFIED_RACETRACK_LENGTH_M).abs() < 1e-3,
         "{}",
@@ -287,4 +301,35 @@ fn points_along_the_centreline_follow_its_arc_length() {
     .expect("loop");
     assert_eq!(square.point_at(21.0), Some([1.0, 0.0]));
     assert_eq!(square.point_at(-1.0), Some([0.0, 1.0]));
+}
+
+/// The primitives' subsets (thesis Fig. 6.2) are stretches of the thesis
+/// racetrack: every point lies on its centreline, in order, over the
+/// stretch chosen; a section outside the track is refused.
+#[test]
+fn the_primitive_subsets_are_stretches_of_the_thesis_racetrack() {
+    let full = thesis_racetrack().expect("thesis track");
+    let lengths = [1.0 + std::f64::consts::PI, 2.5, 1.0 + std::f64::consts::PI];
+    for (k, want) in lengths.iter().enumerate() {
+        let t = lfd_track::shipped::thesis_primitive_track(k)
+            .expect("three")
+            .expect("section");
+        assert!(!t.closed());
+        assert!((t.length_m() - want).abs() < 0.01, "{k}: {}", t.length_m());
+        let mut last = -1.0;
+        for p in t.centreline_m() {
+            let q = full.project(*p).expect("finite");
+            assert!(q.lateral_m.abs() < 1e-6, "{k}: {p:?} {q:?}");
+            assert!(q.progress_m > last - 1e-9, "{k}: in order");
+            last = q.progress_m;
+        }
+    }
+    assert!(lfd_track::shipped::thesis_primitive_track(3).is_none());
+    for (a, b) in [(-1.0, 2.0), (3.0, 2.0), (0.0, 100.0), (f64::NAN, 1.0)] {
+        let e = full
+            .section("x.toml", "x", "x", a, b)
+            .expect_err("outside")
+            .to_string();
+        assert!(e.contains("x.toml") && e.contains("section"), "{e}");
+    }
 }

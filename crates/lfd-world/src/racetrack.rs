@@ -27,15 +27,16 @@ use std::sync::Arc;
 
 use lfd_control::{EndRule, Predictor};
 use lfd_policy::Prediction;
-use lfd_rmp::sensor::{RangeReading, range_frame};
+use lfd_rmp::sensor::{RangeReading, border_cubic_frame, range_frame};
 use lfd_rmp::{CanFrame, Pose2, RobotProfile};
 use lfd_rmp_sim::{CYCLE_NS, NoiseConfig, SeededRng, SensorNode, derive_seed};
 use lfd_task::CONTROL_PERIOD_S;
 use lfd_task::racetrack::{
-    DTHETA_MAX_PER_STEP_RAD, FINISH_TOLERANCE_M, RANGE_DIRECTIONS_RAD, RANGE_MAX_M,
-    RacetrackRanges, TRACK_INSET_M, V_MAX_MPS, V_MIN_MPS,
+    CAMERA_HISTORY_STEPS, DTHETA_MAX_PER_STEP_RAD, FINISH_TOLERANCE_M, RANGE_DIRECTIONS_RAD,
+    RANGE_MAX_M, RacetrackCamera, RacetrackRanges, TRACK_INSET_M, V_MAX_MPS, V_MIN_MPS,
+    fit_border_cubic,
 };
-use lfd_track::{Border, Track};
+use lfd_track::{Border, THESIS_CAMERA_FOV_RAD, THESIS_CAMERA_RANGE_M, Track};
 
 use crate::reference::programmed_prediction;
 use crate::{Error, PositioningWorld, WorldConfig};
@@ -88,7 +89,49 @@ impl WorldConfig {
     }
 }
 
+/// The name of the chapter 6 racetrack world's simulated robot profile.
+pub const CAMERA_PROFILE_NAME: &str = "camera-sim";
+
+/// The simulated robot of the chapter 6 racetrack world: the built-in
+/// profile [`CAMERA_PROFILE_NAME`] (`crates/lfd-rmp/profiles/`).
+pub fn camera_profile() -> Result<RobotProfile, Error> {
+    RobotProfile::builtin(CAMERA_PROFILE_NAME).map_err(|_| Error::UnsupportedTask {
+        task: RacetrackCamera::NAME.to_owned(),
+        reason: "the built-in camera-sim profile does not parse",
+    })
+}
+
+/// The plant noise of the chapter 6 racetrack world: per-wheel slip whose
+/// standard deviation over one 30 Hz step is [`CAMERA_NOISE_FRAC`] of the
+/// wheel's travel (thesis line 1424: 1 % on "robot position updates").
+pub fn camera_noise() -> NoiseConfig {
+    let cycles_per_step = CONTROL_PERIOD_S / (CYCLE_NS as f64 * 1e-9);
+    NoiseConfig {
+        wheel_slip_frac: CAMERA_NOISE_FRAC * cycles_per_step.sqrt(),
+        ..NoiseConfig::OFF
+    }
+}
+
+impl WorldConfig {
+    /// The chapter 6 racetrack world: [`camera_profile`], [`camera_noise`],
+    /// the task `racetrack-camera`.
+    pub fn racetrack_camera() -> Result<Self, Error> {
+        Ok(Self {
+            profile: camera_profile()?,
+            noise: camera_noise(),
+            task: RacetrackCamera::NAME.to_owned(),
+            ..Self::positioning()
+        })
+    }
+}
+
 impl PositioningWorld {
+    /// The world running the chapter 6 racetrack
+    /// ([`WorldConfig::racetrack_camera`]).
+    pub fn racetrack_camera() -> Result<Self, Error> {
+        Self::new(WorldConfig::racetrack_camera()?)
+    }
+
     /// The world running the simplified racetrack
     /// ([`WorldConfig::racetrack_ranges`]).
     pub fn racetrack_ranges() -> Result<Self, Error> {
@@ -97,8 +140,14 @@ impl PositioningWorld {
 
     /// Whether this world drives racetracks.
     pub fn drives_tracks(&self) -> bool {
-        self.config().task == RacetrackRanges::NAME
+        is_track_task(&self.config().task)
     }
+}
+
+/// Whether `task` drives racetracks: `racetrack-ranges` (range-finders)
+/// or `racetrack-camera` (the camera).
+pub fn is_track_task(task: &str) -> bool {
+    task == RacetrackRanges::NAME || task == RacetrackCamera::NAME
 }
 
 /// Where a track episode starts: the track's start pose (first centreline
@@ -119,6 +168,9 @@ pub enum TrackOutcome {
     Finished,
     /// The robot left the (inset) track.
     LeftTrack,
+    /// The robot stopped moving (the chapter 6 racetrack, thesis line
+    /// 1420).
+    Stopped,
 }
 
 impl TrackOutcome {
@@ -127,6 +179,7 @@ impl TrackOutcome {
         match self {
             Self::Finished => "finished",
             Self::LeftTrack => "left_track",
+            Self::Stopped => "stopped",
         }
     }
 }
@@ -189,6 +242,36 @@ impl RangeSensor {
     }
 }
 
+/// How a racetrack run ends on its true pose: off the (inset) track stops
+/// it; past the finish line it is finished (the core ends it there, on
+/// odometry, as it ends a ball run on the interception it sees), and a run
+/// past the finish that the core did not see end (odometry drift) is
+/// stopped when it leaves the track beyond it, still finished: the
+/// thesis's execution ends at the finish (line 1788). Shared by the
+/// range-finders and the camera, the world's two track sensors.
+fn judge_track(
+    track: &Track,
+    outcome: &mut Option<TrackOutcome>,
+    true_pose: Pose2,
+    stop: &Cell<bool>,
+) {
+    if let Some((progress_m, inside)) =
+        RacetrackRanges::on_track(nalgebra::Point2::new(true_pose.x_m, true_pose.y_m), track)
+    {
+        match *outcome {
+            None if !inside => {
+                *outcome = Some(TrackOutcome::LeftTrack);
+                stop.set(true);
+            }
+            None if progress_m >= track.length_m() - FINISH_TOLERANCE_M => {
+                *outcome = Some(TrackOutcome::Finished);
+            }
+            Some(TrackOutcome::Finished) if !inside => stop.set(true),
+            _ => {}
+        }
+    }
+}
+
 impl SensorNode for RangeSensor {
     fn after_cycle(
         &mut self,
@@ -196,28 +279,7 @@ impl SensorNode for RangeSensor {
         true_pose: Pose2,
         stop: &Cell<bool>,
     ) -> Option<CanFrame> {
-        if let Some((progress_m, inside)) = RacetrackRanges::on_track(
-            nalgebra::Point2::new(true_pose.x_m, true_pose.y_m),
-            &self.track,
-        ) {
-            // Leaving the track stops the run; the finish line is the
-            // task's to see (the core ends on it, on odometry, as it ends a
-            // ball run on the interception it sees). A run past the finish
-            // that the core did not see end (odometry drift) is stopped
-            // when it leaves the track beyond it, still finished: the
-            // thesis's execution ends at the finish (line 1788).
-            match self.outcome {
-                None if !inside => {
-                    self.outcome = Some(TrackOutcome::LeftTrack);
-                    stop.set(true);
-                }
-                None if progress_m >= self.track.length_m() - FINISH_TOLERANCE_M => {
-                    self.outcome = Some(TrackOutcome::Finished);
-                }
-                Some(TrackOutcome::Finished) if !inside => stop.set(true),
-                _ => {}
-            }
-        }
+        judge_track(&self.track, &mut self.outcome, true_pose, stop);
         let mut r = Self::exact_reading(&self.track, true_pose);
         for range in &mut r.ranges_m {
             // Multiplicative noise, kept within what the frame carries.
@@ -225,6 +287,157 @@ impl SensorNode for RangeSensor {
         }
         self.readings += 1;
         range_frame(r)
+    }
+}
+
+/// Spacing of the border points the camera sees, m (ARCHITECTURE set-up:
+/// standing for "one point per image pixel", thesis line 1424).
+pub const CAMERA_POINT_SPACING_M: f64 = 0.05;
+
+/// Relative standard deviation of the noise on each border point's
+/// coordinates and on the robot's executed motion (thesis line 1424: 1 %).
+pub const CAMERA_NOISE_FRAC: f64 = 0.01;
+
+/// The chapter 6 robot stops moving, a failure (thesis line 1420), when
+/// after it first moved it covers less than this speed times
+/// [`STOPPED_WINDOW_S`] over that window (ARCHITECTURE set-up: 0.05 m/s
+/// for 1 s).
+pub const STOPPED_SPEED_MPS: f64 = 0.05;
+/// See [`STOPPED_SPEED_MPS`].
+pub const STOPPED_WINDOW_S: f64 = 1.0;
+
+/// The forward camera of the chapter 6 racetrack (thesis 6.2.1.1): at 30 Hz
+/// it images the inset borders' points within 130 degrees and 5 m of the
+/// true pose ([`lfd_track::BorderSamples::visible_into`], points every
+/// [`CAMERA_POINT_SPACING_M`]), each coordinate with multiplicative
+/// Gaussian noise ([`CAMERA_NOISE_FRAC`]), and sends the cubic through the
+/// points of this image and the 4 before it, carried into the present
+/// frame by the poses it imaged from ([`lfd_task::racetrack::fit_border_cubic`]),
+/// as one 0x7B2 frame ([`lfd_rmp::sensor::border_cubic_frame`]). Its vision
+/// thus holds the recent past the thesis's robot fits (line 1450); the
+/// control core gets the model, not the points, as from a lane camera.
+/// It ends runs as the range-finders do, and also when the robot stops
+/// moving ([`STOPPED_SPEED_MPS`]).
+#[derive(Debug, Clone)]
+pub struct CameraSensor {
+    track: Arc<Track>,
+    samples: lfd_track::BorderSamples,
+    rng: SeededRng,
+    noise_frac: f64,
+    next_image_ns: u64,
+    /// The recent images: the pose each was taken from, its points (robot
+    /// frame then), oldest first; buffers reused.
+    images: std::collections::VecDeque<(nalgebra::Isometry2<f64>, Vec<nalgebra::Point2<f64>>)>,
+    seen: Vec<([f64; 2], lfd_track::Border)>,
+    scratch: Vec<nalgebra::Point2<f64>>,
+    /// Positions over the last [`STOPPED_WINDOW_S`], one per cycle.
+    recent: std::collections::VecDeque<(u64, [f64; 2])>,
+    moved: bool,
+    /// Images taken, for tests and diagnostics.
+    pub images_taken: u64,
+    /// How the world saw the run end, if it did.
+    pub outcome: Option<TrackOutcome>,
+}
+
+impl CameraSensor {
+    /// The camera of an episode on `track`, noise of relative deviation
+    /// `noise_frac` (not finite or negative: none), seeded by `seed`.
+    pub fn new(track: Arc<Track>, seed: u64, noise_frac: f64) -> Self {
+        let samples = track.border_samples(CAMERA_POINT_SPACING_M, TRACK_INSET_M);
+        Self {
+            track,
+            samples,
+            rng: SeededRng::new(derive_seed(seed, "camera", 0), 0),
+            noise_frac: if noise_frac.is_finite() && noise_frac > 0.0 {
+                noise_frac
+            } else {
+                0.0
+            },
+            next_image_ns: 0,
+            images: std::collections::VecDeque::with_capacity(CAMERA_HISTORY_STEPS + 1),
+            seen: Vec::new(),
+            scratch: Vec::new(),
+            recent: std::collections::VecDeque::new(),
+            moved: false,
+            images_taken: 0,
+            outcome: None,
+        }
+    }
+
+    /// Whether the robot has stopped moving after it first moved.
+    fn stopped(&mut self, offset_ns: u64, p: [f64; 2]) -> bool {
+        let window_ns = (STOPPED_WINDOW_S * 1e9) as u64;
+        self.recent.push_back((offset_ns, p));
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t, _)| offset_ns.saturating_sub(*t) > window_ns)
+        {
+            self.recent.pop_front();
+        }
+        let Some(&(t0, p0)) = self.recent.front() else {
+            return false;
+        };
+        let span_s = offset_ns.saturating_sub(t0) as f64 * 1e-9;
+        let d = ((p[0] - p0[0]).powi(2) + (p[1] - p0[1]).powi(2)).sqrt();
+        // Slower than the threshold over the window seen so far.
+        let slow = d < STOPPED_SPEED_MPS * span_s.max(CYCLE_NS as f64 * 1e-9);
+        if !slow {
+            self.moved = true;
+        }
+        let full = span_s + CYCLE_NS as f64 * 1e-9 >= STOPPED_WINDOW_S;
+        self.moved && full && slow
+    }
+}
+
+impl SensorNode for CameraSensor {
+    fn after_cycle(
+        &mut self,
+        offset_ns: u64,
+        true_pose: Pose2,
+        stop: &Cell<bool>,
+    ) -> Option<CanFrame> {
+        judge_track(&self.track, &mut self.outcome, true_pose, stop);
+        if self.outcome.is_none() && self.stopped(offset_ns, [true_pose.x_m, true_pose.y_m]) {
+            self.outcome = Some(TrackOutcome::Stopped);
+            stop.set(true);
+        }
+        if offset_ns < self.next_image_ns {
+            return None;
+        }
+        self.next_image_ns = offset_ns + (CONTROL_PERIOD_S * 1e9).round() as u64;
+        let world_from_robot = nalgebra::Isometry2::new(
+            nalgebra::Vector2::new(true_pose.x_m, true_pose.y_m),
+            true_pose.theta_rad,
+        );
+        self.samples.visible_into(
+            [true_pose.x_m, true_pose.y_m],
+            true_pose.theta_rad,
+            THESIS_CAMERA_FOV_RAD,
+            THESIS_CAMERA_RANGE_M,
+            &mut self.seen,
+        );
+        let mut points = if self.images.len() >= CAMERA_HISTORY_STEPS {
+            self.images.pop_front().map(|(_, p)| p).unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        points.clear();
+        for &([x, y], _) in &self.seen {
+            let nx = x * (1.0 + self.rng.normal(self.noise_frac));
+            let ny = y * (1.0 + self.rng.normal(self.noise_frac));
+            points.push(nalgebra::Point2::new(nx, ny));
+        }
+        self.images.push_back((world_from_robot, points));
+        self.images_taken += 1;
+        let cubic = fit_border_cubic(
+            RacetrackCamera::NAME,
+            &world_from_robot,
+            self.images.iter().map(|(pose, p)| (pose, p.as_slice())),
+            &mut self.scratch,
+        )
+        .ok()?;
+        border_cubic_frame(cubic)
     }
 }
 

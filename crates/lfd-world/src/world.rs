@@ -726,6 +726,9 @@ struct Observed {
     /// The range-finders' reading heard before the cycle closed, the same
     /// way.
     ranges: Option<lfd_rmp::sensor::RangeReading>,
+    /// The camera's border cubic heard before the cycle closed, the same
+    /// way.
+    border_cubic: Option<[f64; 4]>,
 }
 
 /// The recording host of a demonstration: what `lfd-record` does with what
@@ -740,6 +743,8 @@ struct Recorder<'a> {
     ball: Option<(u64, Option<[f64; 2]>)>,
     /// The range-finders' latest reading.
     ranges: Option<lfd_rmp::sensor::RangeReading>,
+    /// The camera's latest border cubic.
+    border_cubic: Option<[f64; 4]>,
     log: Option<SimLog>,
 }
 
@@ -758,6 +763,9 @@ impl Recorder<'_> {
         }
         if let Some(reading) = lfd_rmp::sensor::decode_ranges(frame) {
             self.ranges = Some(reading);
+        }
+        if let Some(cubic) = lfd_rmp::sensor::decode_border_cubic(frame) {
+            self.border_cubic = Some(cubic);
         }
         if let Some(log) = self.log.as_mut() {
             log.can_rx(t_ns, frame)?;
@@ -783,6 +791,7 @@ impl Recorder<'_> {
                     omega_radps: w.yaw_rate_radps,
                     ball: self.ball.and_then(|(_, b)| b),
                     ranges: self.ranges,
+                    border_cubic: self.border_cubic,
                 });
             }
         }
@@ -879,6 +888,8 @@ pub struct PositioningWorld {
     track: Option<Arc<Track>>,
     /// Relative standard deviation of the range-finders' noise.
     range_noise_frac: f64,
+    /// Relative standard deviation of the camera's noise on border points.
+    camera_noise_frac: f64,
 }
 
 impl PositioningWorld {
@@ -890,12 +901,13 @@ impl PositioningWorld {
             source,
         })?;
         // The tasks this world has the sensors and context for.
-        const RUNS: [&str; 5] = [
+        const RUNS: [&str; 6] = [
             lfd_task::Positioning::NAME,
             lfd_task::Positioning::NAME_WITH_ACTION,
             lfd_task::TrajectoryFollowing::NAME,
             lfd_task::BallInterception::NAME,
             lfd_task::RacetrackRanges::NAME,
+            lfd_task::RacetrackCamera::NAME,
         ];
         if !RUNS.contains(&task.name()) {
             return Err(Error::UnsupportedTask {
@@ -917,6 +929,7 @@ impl PositioningWorld {
             task,
             track: None,
             range_noise_frac: crate::racetrack::TRACK_NOISE_FRAC,
+            camera_noise_frac: crate::racetrack::CAMERA_NOISE_FRAC,
         })
     }
 
@@ -951,7 +964,7 @@ impl PositioningWorld {
             }
             _ => {}
         }
-        let drives = self.config.task == lfd_task::RacetrackRanges::NAME;
+        let drives = crate::racetrack::is_track_task(&self.config.task);
         match (drives, spec.track.is_some()) {
             (true, false) => {
                 return Err(Error::UnsupportedTask {
@@ -962,7 +975,7 @@ impl PositioningWorld {
             (false, true) => {
                 return Err(Error::UnsupportedTask {
                     task: self.config.task.clone(),
-                    reason: "the episode has a track, which only `racetrack-ranges` drives",
+                    reason: "the episode has a track, which only the racetrack tasks drive",
                 });
             }
             _ => {}
@@ -992,6 +1005,13 @@ impl PositioningWorld {
     /// (standard deviation; default [`crate::racetrack::TRACK_NOISE_FRAC`]).
     pub fn with_range_noise(mut self, frac: f64) -> Self {
         self.range_noise_frac = frac;
+        self
+    }
+
+    /// The same world with the camera's noise at `frac` of each border
+    /// point's coordinates (default [`crate::racetrack::CAMERA_NOISE_FRAC`]).
+    pub fn with_camera_noise(mut self, frac: f64) -> Self {
+        self.camera_noise_frac = frac;
         self
     }
 
@@ -1041,11 +1061,19 @@ impl PositioningWorld {
             bus.sensor = Some(Box::new(BallSensor::new(b, ball_rolls_from_ns)));
         }
         if let Some(t) = &spec.track {
-            bus.sensor = Some(Box::new(crate::racetrack::RangeSensor::new(
-                Arc::clone(t),
-                spec.seed,
-                self.range_noise_frac,
-            )));
+            bus.sensor = Some(if self.config.task == lfd_task::RacetrackCamera::NAME {
+                Box::new(crate::racetrack::CameraSensor::new(
+                    Arc::clone(t),
+                    spec.seed,
+                    self.camera_noise_frac,
+                ))
+            } else {
+                Box::new(crate::racetrack::RangeSensor::new(
+                    Arc::clone(t),
+                    spec.seed,
+                    self.range_noise_frac,
+                ))
+            });
         }
         Ok(bus)
     }
@@ -1163,16 +1191,17 @@ impl PositioningWorld {
             latest: None,
             ball: None,
             ranges: None,
+            border_cubic: None,
             log,
         };
         // Power-up: the episode starts when the first status cycle closed
         // (within ten cycles of a healthy plant).
         let power_up_ns = base_ns + 10 * CYCLE_NS + 16 * FRAME_SPACING_NS;
         // A ball episode waits for a cycle that closed with the ball heard,
-        // a racetrack episode for one with the ranges heard.
+        // a racetrack episode for one with its track sensor heard.
         while rec.latest.is_none_or(|o| {
             (spec.ball.is_some() && o.ball.is_none())
-                || (spec.track.is_some() && o.ranges.is_none())
+                || (spec.track.is_some() && o.ranges.is_none() && o.border_cubic.is_none())
         }) {
             let wait_ns = power_up_ns.saturating_sub(bus.now_ns());
             match bus.recv(wait_ns).map_err(plant_bus_error)? {
@@ -1278,6 +1307,9 @@ impl PositioningWorld {
             }
             if let Some(r) = obs.ranges {
                 state.see_ranges(r.ranges_m, r.centre_sees_right_border);
+            }
+            if let Some(c) = obs.border_cubic {
+                state.see_border_cubic(c);
             }
             state.previous = previous.take().map(Box::new);
             let z = match self.task.observation(&state, &context) {

@@ -196,3 +196,69 @@ fn the_track_teacher_demonstrates_through_the_keys_and_the_world_ends_it() {
     let again = w.run_demonstration(&spec, &mut teacher).expect("runs");
     assert_eq!(again.log.expect("log").bytes, bytes, "deterministic");
 }
+
+/// The chapter 6 racetrack world (thesis 6.2.1.1): the track teacher
+/// drives each primitive's subset and the full thesis racetrack through
+/// the keys with the camera on the bus; every step's observation is the
+/// speeds and the camera's cubic, which follows the track (non-zero until
+/// the track's end is close, and bending the way the subset turns); the
+/// world ends each run at the finish line.
+#[test]
+fn the_camera_world_demonstrates_the_primitives_and_the_full_track() {
+    use lfd_world::DemonstrationEnd;
+    use lfd_world::teachers::track::TrackTeacher;
+    let w = PositioningWorld::racetrack_camera().expect("world");
+    let mut tracks: Vec<Arc<lfd_track::Track>> = (0..3)
+        .map(|k| {
+            Arc::new(
+                lfd_track::shipped::thesis_primitive_track(k)
+                    .expect("three")
+                    .expect("section"),
+            )
+        })
+        .collect();
+    tracks.push(Arc::new(
+        lfd_track::shipped::thesis_racetrack().expect("shipped"),
+    ));
+    for (k, t) in tracks.iter().enumerate() {
+        let spec = EpisodeSpec::track_demonstration(k as u32, Arc::clone(t), 7, "sim-teleop");
+        let mut teacher = TrackTeacher::new(
+            lfd_world::DemonstrationTeacherConfig::default(),
+            &w.config().profile,
+            Arc::clone(t),
+            7,
+        )
+        .expect("teacher");
+        let demo = w.run_demonstration(&spec, &mut teacher).expect("runs");
+        let lfd_world::EpisodeEnd::Demonstration(DemonstrationEnd::TaskEnded { outcome }) =
+            &demo.end
+        else {
+            panic!("{}: {:?}", t.name(), demo.end);
+        };
+        let completion = demo.metrics.get("completion_percent").expect("completion");
+        eprintln!(
+            "{}: {outcome}, {completion:.1} %, {} steps",
+            t.name(),
+            demo.steps.len()
+        );
+        assert_eq!(outcome, "finished", "{}", t.name());
+        assert!(demo.steps.iter().all(|s| s.z.len() == 6));
+        let zero: Vec<usize> = (0..demo.steps.len())
+            .filter(|&i| demo.steps[i].z[2..].iter().all(|c| *c == 0.0))
+            .collect();
+        // Only at the very end of an open track is there nothing in view.
+        assert!(
+            zero.iter().all(|&i| i + 15 >= demo.steps.len()),
+            "{}: zero cubic at {zero:?}",
+            t.name()
+        );
+        // Mean curvature term over the run: a right turn bends right
+        // (negative), a left one left.
+        let c2: f64 = demo.steps.iter().map(|s| s.z[4]).sum::<f64>() / demo.steps.len() as f64;
+        match k {
+            0 => assert!(c2 < 0.0, "right: {c2}"),
+            2 => assert!(c2 > 0.0, "left: {c2}"),
+            _ => {}
+        }
+    }
+}

@@ -1,11 +1,13 @@
-//! The programmed feedback teacher of the simplified racetrack (thesis
-//! 7.2.1.2; ALGORITHMS sections 7, 9 and 11): the FeedbackP and FeedbackC
-//! sources. It looks at what the review page shows of a racetrack run, the
-//! drawn (odometry) path on the track with the support colour of each step
-//! and where the run ended, and answers with segments, each with one
-//! Table 7.1 operator (corrections: FeedbackC) or a credit (FeedbackP). It
-//! never sees the policy, its data, the weights or the test runs; `lfd
-//! apply` routes its items to the sources by feedback type.
+//! The programmed feedback teacher of the racetracks (thesis 6.2.1.2 and
+//! 7.2.1.2; ALGORITHMS sections 7, 9 and 11): on the simplified racetrack
+//! the FeedbackP and FeedbackC sources, on the chapter 6 racetrack the
+//! feedback of both FPS phases. It looks at what the review page shows of
+//! a racetrack run, the drawn (odometry) path on the track with the
+//! support colour of each step and where the run ended, and answers with
+//! segments, each with one operator of the track's table (Table 7.1 or
+//! 6.1, [`TrackAnswers`]) or a credit. It never sees the policy, its data,
+//! the weights or the test runs; `lfd apply` routes its items (to the DWL
+//! sources by feedback type, to the FPS datasets by support).
 //!
 //! The rules, fixed before any racetrack feedback ran (ARCHITECTURE, "The
 //! racetrack studies: set-up"; project choices where the thesis gives
@@ -19,7 +21,8 @@
 //!    the robot was already visibly turning (faster than 0.1 rad/s on the
 //!    drawn path) away from the border it crossed (the curve was too wide),
 //!    else "modify heading, static" away from it
-//!    (`inc` turns left).
+//!    (`inc` turns left). On Table 6.1: "adjust turn, fractional tighten"
+//!    and "modify speed, static (rot)" `cw`/`ccw`.
 //! 2. **Closing on a border**: each run of steps inside
 //!    [`TrackAdvisorConfig::near_border_m`] of the border and getting
 //!    closer, from `approach_s / 2` before it: the same two answers.
@@ -27,8 +30,9 @@
 //!    well inside the track (margin above
 //!    [`TrackAdvisorConfig::safe_margin_m`]) below
 //!    [`TrackAdvisorConfig::slow_mps`]: "modify linear speed, static inc"
-//!    (the task is to drive the track, and its reward counts speed, Eq.
-//!    7.7).
+//!    (Table 6.1: "modify speed, static (tr) inc"; the task is to drive
+//!    the track, and its reward counts speed, Eq. 7.7; chapter 6's teacher
+//!    drove the robot's speeds up toward its top speed, line 1514).
 //! 4. **Credit**: runs of at least [`TrackAdvisorConfig::credit_min_steps`]
 //!    steps that are good (margin above `safe_margin_m`, at least
 //!    [`TrackAdvisorConfig::good_speed_mps`]) and drawn weakly supported
@@ -52,12 +56,57 @@ use crate::teachers::review::ReviewView;
 /// A drawn path turning faster than this (rad/s) is visibly turning.
 const TURNING_RADPS: f64 = 0.1;
 
-/// Operators (and parameters) the rules use: Table 7.1's.
-const USED: [(&str, &[&str]); 3] = [
-    ("heading_static", &["dec", "inc"]),
-    ("speed_static", &["inc"]),
-    ("curve", &["inc"]),
-];
+/// The operators (and parameters) the rules answer with, by the track's
+/// table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrackAnswers {
+    /// A tighter turn (the curve was too wide): operator and its one
+    /// parameter.
+    pub tighter: (&'static str, &'static [&'static str]),
+    /// Turn left by a static step.
+    pub left: (&'static str, &'static [&'static str]),
+    /// Turn right by a static step.
+    pub right: (&'static str, &'static [&'static str]),
+    /// Faster by a static step.
+    pub faster: (&'static str, &'static [&'static str]),
+}
+
+impl TrackAnswers {
+    /// Table 7.1 (`racetrack-table-7-1`): curve, heading static, linear
+    /// speed static.
+    pub const TABLE_7_1: Self = Self {
+        tighter: ("curve", &["inc"]),
+        left: ("heading_static", &["inc"]),
+        right: ("heading_static", &["dec"]),
+        faster: ("speed_static", &["inc"]),
+    };
+    /// Table 6.1 (`racetrack-table-6-1`): adjust turn fractional,
+    /// rotational and translational speed static.
+    pub const TABLE_6_1: Self = Self {
+        tighter: ("adjust_turn", &["tighten"]),
+        left: ("rot_static", &["ccw"]),
+        right: ("rot_static", &["cw"]),
+        faster: ("tr_static", &["inc"]),
+    };
+
+    /// The answers of the table `operators` holds: Table 6.1's when it
+    /// offers `adjust_turn`, else Table 7.1's (checked when the teacher
+    /// is made).
+    pub fn for_set(operators: &OperatorSet) -> Self {
+        if operators.offered().iter().any(|o| o.name == "adjust_turn") {
+            Self::TABLE_6_1
+        } else {
+            Self::TABLE_7_1
+        }
+    }
+
+    fn check(&self, operators: &OperatorSet) -> Result<(), Error> {
+        require_operators(
+            operators,
+            &[self.tighter, self.left, self.right, self.faster],
+        )
+    }
+}
 
 /// The racetrack teacher's thresholds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -81,6 +130,26 @@ pub struct TrackAdvisorConfig {
     pub good_speed_mps: f64,
     /// Shortest run of weakly supported good steps worth a credit.
     pub credit_min_steps: usize,
+}
+
+impl TrackAdvisorConfig {
+    /// The thresholds for `task`: the defaults, and on the chapter 6
+    /// racetrack (`racetrack-camera`, a robot of 3 m/s) too slow below 2
+    /// m/s (two thirds of the top speed; line 1514: the teacher's feedback
+    /// took the straight's speed toward 3 m/s) for half a second, and good
+    /// driving from 1 m/s (project choices, set before the study ran).
+    pub fn for_task(task: &str) -> Self {
+        if task == lfd_task::RacetrackCamera::NAME {
+            Self {
+                slow_mps: 2.0,
+                slow_s: 0.5,
+                good_speed_mps: 1.0,
+                ..Self::default()
+            }
+        } else {
+            Self::default()
+        }
+    }
 }
 
 impl Default for TrackAdvisorConfig {
@@ -116,18 +185,21 @@ pub enum TrackVerdict {
 pub struct TrackAdvisor {
     config: TrackAdvisorConfig,
     operator_set: String,
+    answers: TrackAnswers,
     seed: u64,
 }
 
 impl TrackAdvisor {
     /// A teacher choosing from `operators` (which must offer Table 7.1's
-    /// heading, speed and curve operators), seeded.
+    /// or 6.1's operators the rules answer with, [`TrackAnswers::for_set`]),
+    /// seeded.
     pub fn new(
         config: TrackAdvisorConfig,
         operators: &OperatorSet,
         seed: u64,
     ) -> Result<Self, Error> {
-        require_operators(operators, &USED)?;
+        let answers = TrackAnswers::for_set(operators);
+        answers.check(operators)?;
         require_positive(&[
             ("feedback.approach_s", config.approach_s),
             ("feedback.near_border_m", config.near_border_m),
@@ -139,6 +211,7 @@ impl TrackAdvisor {
         Ok(Self {
             config,
             operator_set: operators.name().to_owned(),
+            answers,
             seed,
         })
     }
@@ -169,11 +242,15 @@ impl TrackAdvisor {
         // Away from the border on `side` (+1 left): turn right is `dec`.
         let away = |first: usize, last: usize, s: f64, note: &'static str| {
             let mean_turn = turn[first..=last].iter().sum::<f64>() / (last - first + 1) as f64;
-            let feedback = if mean_turn * s < -TURNING_RADPS {
-                op("curve", Some("inc"))
+            let a = &self.answers;
+            let (name, param) = if mean_turn * s < -TURNING_RADPS {
+                a.tighter
+            } else if s > 0.0 {
+                a.right
             } else {
-                op("heading_static", Some(if s > 0.0 { "dec" } else { "inc" }))
+                a.left
             };
+            let feedback = op(name, param.first().copied());
             Draft {
                 first,
                 last,
@@ -234,7 +311,10 @@ impl TrackAdvisor {
                 drafts.push(Draft {
                     first: start,
                     last: i - 1,
-                    feedback: op("speed_static", Some("inc")),
+                    feedback: op(
+                        self.answers.faster.0,
+                        self.answers.faster.1.first().copied(),
+                    ),
                     note: "too slow where the track was clear",
                 });
             }
@@ -356,6 +436,63 @@ mod tests {
                     .collect()
             })
             .unwrap_or_default()
+    }
+
+    /// On the chapter 6 racetrack the same rules answer with Table 6.1's
+    /// operators: a right turn is `rot_static cw`; too slow below 2 m/s.
+    #[test]
+    fn on_table_6_1_the_answers_are_its_operators() {
+        let ops = shipped_operator_set(
+            "racetrack-table-6-1",
+            &lfd_task::RacetrackCamera::new().action_spec(),
+        )
+        .expect("ops");
+        assert_eq!(TrackAnswers::for_set(&ops), TrackAnswers::TABLE_6_1);
+        let a = TrackAdvisor::new(
+            TrackAdvisorConfig {
+                selection_jitter_steps: 0,
+                ..TrackAdvisorConfig::for_task(lfd_task::RacetrackCamera::NAME)
+            },
+            &ops,
+            7,
+        )
+        .expect("advisor");
+        // 1.2 m/s along the centre for 1 s, then drifting left off.
+        let pts: Vec<(f64, f64)> = (0..90)
+            .map(|i| {
+                let x = 0.04 * f64::from(i);
+                (
+                    x,
+                    if i < 30 {
+                        0.0
+                    } else {
+                        0.01 * f64::from(i - 30)
+                    },
+                )
+            })
+            .collect();
+        let (verdict, ann) = a.review(&view(&pts, SupportClass::Black, false), &straight());
+        assert_eq!(verdict, TrackVerdict::LeftTrack);
+        let it = items(&ann);
+        let op = |n: &str, p: &str| Feedback::Operator {
+            name: n.into(),
+            param: Some(p.into()),
+        };
+        assert!(
+            it.iter().any(|(_, _, f)| *f == op("rot_static", "cw")),
+            "{it:?}"
+        );
+        assert!(
+            it.iter().any(|(_, _, f)| *f == op("tr_static", "inc")),
+            "{it:?}"
+        );
+        // Table 7.1's set keeps its own answers.
+        let seven = shipped_operator_set(
+            "racetrack-table-7-1",
+            &lfd_task::RacetrackRanges::new().action_spec(),
+        )
+        .expect("ops");
+        assert_eq!(TrackAnswers::for_set(&seven), TrackAnswers::TABLE_7_1);
     }
 
     #[test]
