@@ -357,6 +357,7 @@ impl ControlSetup {
         let mut probe = RobotState::from_pose(0.0, 0.0, 0.0, 0.0, 0.0);
         probe.see_ball_from_robot([1.0, 0.0]);
         probe.see_ranges([1.0; 3], None);
+        probe.see_border_cubic([0.0; 4]);
         // The end test (the core asks it every step) needs its context too.
         task.observation(&probe, &context)
             .and_then(|_| task.is_success(&probe, &context))

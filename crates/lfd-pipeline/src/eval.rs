@@ -103,7 +103,8 @@ pub struct EvalEpisode {
     /// definition).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point_turns: Option<usize>,
-    /// Ball interception: the task's execution time (s, Table 3.2).
+    /// Ball interception and racetracks: the task's execution time (s,
+    /// Tables 3.2, 6.2 and 6.3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub execution_time_s: Option<f64>,
     /// Ball interception: the closest approach to the ball (m; success is
@@ -116,8 +117,20 @@ pub struct EvalEpisode {
     /// Racetrack: the mean executed translational speed (m/s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_speed_mps: Option<f64>,
+    /// Racetracks: whether the run ended off the track (the task's
+    /// `left_track` metric).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_track: Option<bool>,
+    /// Racetracks: the largest measured translational speed (m/s) and
+    /// turn rate magnitude (rad/s) of the run (thesis Table 6.3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speeds: Option<[f64; 2]>,
     /// Drawn path: `[x, y, support class code]` (see [`crate::sim::class_code`]).
     pub path: Vec<[f64; 3]>,
+    /// For a policy of several sub-policies, the index of the one that
+    /// predicted each drawn point (255 where none did); empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub path_sub_policy: Vec<u8>,
 }
 
 /// Means over the test set.
@@ -144,7 +157,8 @@ pub struct EvalSummary {
     /// Trajectory following: mean point turns per run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_point_turns: Option<f64>,
-    /// Ball interception: mean execution time of the successful runs (s).
+    /// Ball interception and racetracks: mean execution time of the
+    /// successful runs (s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_success_time_s: Option<f64>,
     /// Ball interception: mean closest approach to the ball (m).
@@ -327,11 +341,20 @@ fn evaluate_goals(
             end: r.end.as_text(),
             precision_m2: r.metrics.get("precision_m2"),
             point_turns: r.point_turns(),
-            execution_time_s: r.ball.and(r.metrics.get("execution_time_s")),
+            execution_time_s: (r.ball.is_some() || r.track.is_some())
+                .then(|| r.metrics.get("execution_time_s"))
+                .flatten(),
             min_ball_distance_m: r.metrics.get("min_ball_distance_m"),
             completion_percent: r.metrics.get("completion_percent"),
             mean_speed_mps: r.metrics.get("mean_speed_mps"),
+            left_track: r.metrics.get("left_track").map(|v| v > 0.5),
+            max_speeds: r.track.is_some().then(|| {
+                r.steps.iter().fold([0.0f64, 0.0f64], |[v, w], s| {
+                    [v.max(s.v_mps), w.max(s.omega_radps.abs())]
+                })
+            }),
             path: path_of(&r, PATH_STRIDE),
+            path_sub_policy: crate::sim::path_sub_policies(&r, PATH_STRIDE),
         })
     };
     let threads = threads.clamp(1, goals.len().max(1));

@@ -367,22 +367,22 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
         .map_err(|e| Error::policy(train, "support", e))?
         .stats;
     let (groups, loocv_unit) = loocv_groups(set, opts.loocv);
-    let loocv = if kind == PolicyKind::Bc {
-        Vec::new()
-    } else {
-        search_bandwidth(d, &scales, &support, train, groups.as_deref())?
+    // The whole set's bandwidth search and the sub-policies' own (and FPS's
+    // selection cross-validation below) are independent: on two cores the
+    // whole set's runs beside the rest. The results do not depend on it.
+    let whole = || {
+        if kind == PolicyKind::Bc {
+            Ok(Vec::new())
+        } else {
+            search_bandwidth(d, &scales, &support, train, groups.as_deref())
+        }
     };
-    let (bandwidth, at_edge) = if loocv.is_empty() {
-        (0.0, false)
-    } else {
-        best_bandwidth(&loocv)
-    };
-    let at_lower_edge = !loocv.is_empty() && narrowest(&loocv) >= bandwidth;
-    let mut sub_policies = Vec::new();
-    let mut fps_selection = None;
-    let mut dwl = None;
-    if matches!(kind, PolicyKind::Fps | PolicyKind::Dwl) {
+    let parts_fit = || -> Result<_, Error> {
+        if !matches!(kind, PolicyKind::Fps | PolicyKind::Dwl) {
+            return Ok((Vec::new(), Vec::new()));
+        }
         let parts = partition(set, kind, train)?;
+        let mut fits = Vec::with_capacity(parts.len());
         for part in &parts {
             let sub_support = SupportReport::compute(&part.dataset, &scales)
                 .map_err(|e| Error::policy(train, "sub-policy support", e))?
@@ -394,18 +394,47 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
                 .as_ref()
                 .filter(|g| g.iter().collect::<std::collections::BTreeSet<_>>().len() >= 2);
             let own = part.dataset.len() >= SUB_POLICY_LOOCV_MIN_POINTS;
-            let (sub_loocv, sub_bw) = if own {
-                let r = search_bandwidth(
+            let sub_loocv = if own {
+                search_bandwidth(
                     &part.dataset,
                     &scales,
                     &sub_support,
                     train,
                     grouped.map(Vec::as_slice),
-                )?;
-                let bw = best_bandwidth(&r).0;
-                (r, bw)
+                )?
             } else {
-                (Vec::new(), bandwidth)
+                Vec::new()
+            };
+            fits.push((sub_support, own, sub_loocv));
+        }
+        Ok((parts, fits))
+    };
+    let (loocv, parted) = std::thread::scope(|scope| {
+        let handle = scope.spawn(whole);
+        let parted = parts_fit();
+        let loocv = handle
+            .join()
+            .unwrap_or_else(|_| Err(Error::Sim("a fit thread stopped".into())));
+        (loocv, parted)
+    });
+    let loocv = loocv?;
+    let (parts, part_fits) = parted?;
+    let (bandwidth, at_edge) = if loocv.is_empty() {
+        (0.0, false)
+    } else {
+        best_bandwidth(&loocv)
+    };
+    let at_lower_edge = !loocv.is_empty() && narrowest(&loocv) >= bandwidth;
+    let mut sub_policies = Vec::new();
+    let mut fps_selection = None;
+    let mut dwl = None;
+    if matches!(kind, PolicyKind::Fps | PolicyKind::Dwl) {
+        for (part, (sub_support, own, sub_loocv)) in parts.iter().zip(part_fits) {
+            // Below the minimum a sub-policy takes the whole set's bandwidth.
+            let sub_bw = if own {
+                best_bandwidth(&sub_loocv).0
+            } else {
+                bandwidth
             };
             sub_policies.push(SubPolicyFit {
                 name: part.name.clone(),

@@ -232,14 +232,20 @@ pub fn ball_start(seed: u64, stream: &str, index: u64) -> Result<BallStart, Erro
 
 /// One demonstration by the programmed teacher, logged (to `goal`, in the
 /// trajectory world along the sinusoid, in the ball world from the ball
-/// start by the study's teacher: module documentation).
+/// start by the study's teacher: module documentation), labelled with the
+/// motion `primitive` it demonstrates, if any.
 pub fn demonstrate(
     world: &PositioningWorld,
     teacher: &DemonstrationTeacherConfig,
     episode_id: u32,
     start: Start,
     seed: u64,
+    primitive: Option<&str>,
 ) -> Result<EpisodeResult, Error> {
+    let label = |mut spec: EpisodeSpec| {
+        spec.primitive = primitive.map(str::to_owned);
+        spec
+    };
     let sim = |e: lfd_world::Error| Error::Sim(e.to_string());
     let goal = match start {
         Start::Ball(b) => {
@@ -248,7 +254,12 @@ pub fn demonstrate(
                     "a ball start in a world without a ball".to_owned(),
                 ));
             }
-            let spec = EpisodeSpec::ball_demonstration(episode_id, b, seed, &teacher.name);
+            let spec = label(EpisodeSpec::ball_demonstration(
+                episode_id,
+                b,
+                seed,
+                &teacher.name,
+            ));
             return world
                 .run_demonstration(&spec, &mut BallTeacher::default())
                 .map_err(sim);
@@ -269,12 +280,12 @@ pub fn demonstrate(
             seed,
         )
         .map_err(sim)?;
-        let spec = EpisodeSpec::track_demonstration(
+        let spec = label(EpisodeSpec::track_demonstration(
             episode_id,
             std::sync::Arc::clone(track),
             seed,
             &teacher.name,
-        );
+        ));
         return world.run_demonstration(&spec, &mut driver).map_err(sim);
     }
     if world.follows_trajectories() {
@@ -285,23 +296,29 @@ pub fn demonstrate(
             seed,
         )
         .map_err(sim)?;
-        let spec = EpisodeSpec::trajectory_demonstration(
+        let spec = label(EpisodeSpec::trajectory_demonstration(
             episode_id,
             lfd_task::Trajectory::study_sinusoid(),
             seed,
             &teacher.name,
-        );
+        ));
         return world.run_demonstration(&spec, &mut driver).map_err(sim);
     }
     let mut driver =
         DemonstrationTeacher::new(teacher.clone(), &world.config().profile, seed).map_err(sim)?;
-    let spec = EpisodeSpec::demonstration(episode_id, goal, seed, &teacher.name);
+    let spec = label(EpisodeSpec::demonstration(
+        episode_id,
+        goal,
+        seed,
+        &teacher.name,
+    ));
     world.run_demonstration(&spec, &mut driver).map_err(sim)
 }
 
 /// One execution of `policy` from `start` ([`Start::execution_spec`]),
 /// logged with the bundle attached when `bundle` is given, without a log
-/// otherwise.
+/// otherwise; labelled with the motion `primitive` it runs, if any (`lfd-run
+/// --primitive`: FPS phase 1's executions of one primitive's policy).
 pub fn execute(
     world: &PositioningWorld,
     policy: &Policy,
@@ -309,18 +326,16 @@ pub fn execute(
     episode_id: u32,
     start: Start,
     seed: u64,
+    primitive: Option<&str>,
 ) -> Result<EpisodeResult, Error> {
     if world.intercepts_balls() != matches!(start, Start::Ball(_)) {
         return Err(Error::Sim(
             "the ball world's executions, and only they, start from ball starts".to_owned(),
         ));
     }
-    execute_spec(
-        world,
-        policy,
-        bundle,
-        start.execution_spec(world, episode_id, seed),
-    )
+    let mut spec = start.execution_spec(world, episode_id, seed);
+    spec.primitive = primitive.map(str::to_owned);
+    execute_spec(world, policy, bundle, spec)
 }
 
 /// One execution of `policy` as `spec` says (a goal or a trajectory),
@@ -368,20 +383,50 @@ pub fn class_code(class: Option<SupportClass>) -> u8 {
 /// The drawn path of an episode: `[x, y, class code]` per step (odometry
 /// pose, as its log holds it), every `stride`-th step and the last.
 pub fn path_of(result: &EpisodeResult, stride: usize) -> Vec<[f64; 3]> {
+    drawn_steps(result, stride)
+        .map(|s| {
+            let class = s.prediction.as_ref().map(|p| p.support_class);
+            // A racetrack run is drawn on its track.
+            let p = match &result.track {
+                Some(t) => lfd_world::racetrack::odometry_on_track(t, s.odom_pose),
+                None => s.odom_pose,
+            };
+            [p.x_m, p.y_m, f64::from(class_code(class))]
+        })
+        .collect()
+}
+
+/// For each point [`path_of`] draws, the index of the sub-policy that
+/// predicted it (255 where none did); empty when no step names a
+/// sub-policy beyond the first (a policy of one sub-policy).
+pub fn path_sub_policies(result: &EpisodeResult, stride: usize) -> Vec<u8> {
+    let index = |s: &lfd_world::WorldStep| {
+        s.prediction
+            .as_ref()
+            .and_then(|p| p.sub_policy_index)
+            .map_or(u8::MAX, |k| u8::try_from(k).unwrap_or(u8::MAX - 1))
+    };
+    if !result
+        .steps
+        .iter()
+        .any(|s| !matches!(index(s), 0 | u8::MAX))
+    {
+        return Vec::new();
+    }
+    drawn_steps(result, stride).map(index).collect()
+}
+
+/// The steps a drawn path keeps: every `stride`-th and the last.
+fn drawn_steps(
+    result: &EpisodeResult,
+    stride: usize,
+) -> impl Iterator<Item = &lfd_world::WorldStep> {
     let n = result.steps.len();
     let stride = stride.max(1);
     result
         .steps
         .iter()
         .enumerate()
-        .filter(|(i, _)| i % stride == 0 || *i + 1 == n)
-        .map(|(_, s)| {
-            let class = s.prediction.as_ref().map(|p| p.support_class);
-            [
-                s.odom_pose.x_m,
-                s.odom_pose.y_m,
-                f64::from(class_code(class)),
-            ]
-        })
-        .collect()
+        .filter(move |(i, _)| i % stride == 0 || *i + 1 == n)
+        .map(|(_, s)| s)
 }

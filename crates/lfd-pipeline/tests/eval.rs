@@ -126,10 +126,10 @@ fn a_positioning_evaluation_reports_no_trajectory_figures() {
 fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
     let dir = ScratchDir::new("eval-ball");
     for task in lfd_task::TASK_NAMES {
-        if task == lfd_task::RacetrackRanges::NAME {
-            // The racetrack world needs a track file, which evaluation
-            // does not take yet: refused, naming the bundle, the task, why
-            // and the tasks it runs.
+        if task == lfd_task::RacetrackRanges::NAME || task == lfd_task::RacetrackCamera::NAME {
+            // A racetrack world needs a track file, which these settings
+            // do not name: refused, naming the bundle, the task, why and
+            // the tasks it runs.
             let e = check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task))
                 .expect_err("no track")
                 .to_string();
@@ -140,14 +140,6 @@ fn every_task_has_a_world_and_a_ball_bundle_evaluates_on_seeded_starts() {
                     && e.contains("ball-interception"),
                 "{e}"
             );
-            continue;
-        }
-        if task == lfd_task::RacetrackCamera::NAME {
-            // No world has the camera yet: refused, naming why.
-            let e = check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task))
-                .expect_err("no world")
-                .to_string();
-            assert!(e.contains(task) && e.contains("sensors"), "{e}");
             continue;
         }
         check_world_for(&dir.path("any.lfdb"), &WorldSettings::for_task(task)).expect("a world");

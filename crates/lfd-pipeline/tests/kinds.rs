@@ -122,6 +122,7 @@ impl Study {
             episode,
             Start::Goal(goal),
             99,
+            None,
         )
         .expect("execution");
         let log = self.path(&format!("{name}.mcap"));

@@ -228,6 +228,15 @@ fn bad_pipeline_files_name_the_file_and_line() {
         e.starts_with("p.toml:") && e.contains("generated tracks are for the racetrack"),
         "{e}"
     );
+    // A stage's own track is the racetrack worlds'.
+    let e = parse_err(&base.replace(
+        "references = true",
+        "track = \"../tracks/thesis-racetrack-right.toml\"",
+    ));
+    assert!(
+        e.starts_with("p.toml:") && e.contains("`track` is for the racetrack worlds"),
+        "{e}"
+    );
     // A Table 7.2 variant names a stage and `equal` or `source:NAME`.
     let e = parse_err(&base.replace(
         "inputs = [\"base\", \"fb\", \"more\"]",

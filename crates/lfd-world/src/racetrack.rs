@@ -161,6 +161,20 @@ pub fn track_start_pose(track: &Track) -> Pose2 {
     }
 }
 
+/// A pose of a racetrack run's odometry frame in its track's frame. The
+/// runtime's odometry starts at the robot's start pose, and every racetrack
+/// episode starts at its track's start pose ([`track_start_pose`]): the
+/// review and the report draw a run on its track through this.
+pub fn odometry_on_track(track: &Track, odometry: Pose2) -> Pose2 {
+    let s = track_start_pose(track);
+    let (sin, cos) = s.theta_rad.sin_cos();
+    Pose2 {
+        x_m: s.x_m + cos * odometry.x_m - sin * odometry.y_m,
+        y_m: s.y_m + sin * odometry.x_m + cos * odometry.y_m,
+        theta_rad: lfd_task::wrap_angle(s.theta_rad + odometry.theta_rad),
+    }
+}
+
 /// How the world saw a racetrack run end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TrackOutcome {

@@ -42,6 +42,11 @@ pub struct ReportInput<'a> {
 const PALETTE: [&str; 6] = [
     "#555555", "#d62728", "#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e",
 ];
+/// Colours of the sub-policies on a path (none is the end dots' red or
+/// green, nor the support classes' blues).
+const SUB_PALETTE: [&str; 6] = [
+    "#ff7f0e", "#9467bd", "#17becf", "#8c564b", "#e377c2", "#bcbd22",
+];
 /// Support class colours: black, dark blue, light blue, no prediction.
 const SUPPORT: [&str; 4] = ["#000000", "#1f3c88", "#7fb3ff", "#bbbbbb"];
 
@@ -223,7 +228,16 @@ fn paths_svg(
     episodes: &[crate::eval::EvalEpisode],
     reference: Option<&lfd_task::Trajectory>,
     borders: &[(Vec<[f64; 2]>, bool)],
+    sub_policies: &[String],
 ) -> String {
+    // A policy of several sub-policies (FPS primitives, DWL sources) is
+    // drawn by the sub-policy that predicted each step; others by support.
+    let by_sub = episodes
+        .iter()
+        .any(|e| !e.path_sub_policy.is_empty() && e.path_sub_policy.len() == e.path.len());
+    // On a racetrack the goal is the finish line, drawn with the track; the
+    // end dot says whether the run finished.
+    let on_track = !borders.is_empty();
     // The plot is square on the left; the legend has the right margin.
     let (plot, legend_w, h) = (560.0, 210.0, 560.0);
     let w = plot + legend_w;
@@ -239,10 +253,12 @@ fn paths_svg(
             y0 = y0.min(p[1]);
             y1 = y1.max(p[1]);
         }
-        x0 = x0.min(e.goal.x_m);
-        x1 = x1.max(e.goal.x_m);
-        y0 = y0.min(e.goal.y_m);
-        y1 = y1.max(e.goal.y_m);
+        if !on_track {
+            x0 = x0.min(e.goal.x_m);
+            x1 = x1.max(e.goal.x_m);
+            y0 = y0.min(e.goal.y_m);
+            y1 = y1.max(e.goal.y_m);
+        }
     }
     for q in borders.iter().flat_map(|(b, _)| b) {
         x0 = x0.min(q[0]);
@@ -329,9 +345,19 @@ fn paths_svg(
         );
     }
     for e in episodes {
-        // One segment per step, coloured by the class at its start.
-        for pair in e.path.windows(2) {
-            let c = SUPPORT[(pair[0][2] as usize).min(3)];
+        // One segment per step, coloured by the class (or sub-policy) at
+        // its start.
+        for (k, pair) in e.path.windows(2).enumerate() {
+            let c = match e.path_sub_policy.get(k) {
+                Some(&i) if by_sub => {
+                    if i == u8::MAX {
+                        SUPPORT[3]
+                    } else {
+                        SUB_PALETTE[usize::from(i) % SUB_PALETTE.len()]
+                    }
+                }
+                _ => SUPPORT[(pair[0][2] as usize).min(3)],
+            };
             let _ = writeln!(
                 s,
                 r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{c}" stroke-width="1.6"/>"#,
@@ -342,12 +368,20 @@ fn paths_svg(
             );
         }
         if let Some(end) = e.path.last() {
+            let fill = match (on_track, e.success) {
+                (false, _) => "#ff7f0e",
+                (true, true) => "#2ca02c",
+                (true, false) => "#d62728",
+            };
             let _ = writeln!(
                 s,
-                r##"<circle cx="{:.1}" cy="{:.1}" r="2.5" fill="#ff7f0e"/>"##,
+                r##"<circle cx="{:.1}" cy="{:.1}" r="2.5" fill="{fill}"/>"##,
                 px(end[0]),
                 py(end[1])
             );
+        }
+        if on_track {
+            continue;
         }
         let (gx, gy, gt) = (e.goal.x_m, e.goal.y_m, e.goal.theta_rad);
         let colour = if e.success { "#2ca02c" } else { "#d62728" };
@@ -362,33 +396,51 @@ fn paths_svg(
             py(gy + 0.25 * gt.sin())
         );
     }
-    // Start: the origin, facing +x.
-    let _ = writeln!(
-        s,
-        r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#ff7f0e"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#ff7f0e" stroke-width="2"/>"##,
-        px(0.0) - 5.0,
-        py(0.0) - 5.0,
-        px(0.0),
-        py(0.0),
-        px(0.3),
-        py(0.0)
-    );
-    let legend = [
-        (SUPPORT[0], "black: l < mu + sigma"),
-        (SUPPORT[1], "dark blue: < mu + 3 sigma"),
-        (SUPPORT[2], "light blue: weakly supported"),
-        ("#2ca02c", "goal (heading tick), reached"),
-        ("#d62728", "goal, missed"),
-        ("#ff7f0e", "start square, end dots"),
-        (SUPPORT[3], "grey: no prediction (reference)"),
-    ];
-    let target = [("#d62728", "dashed red: target path")];
-    let legend = legend.iter().chain(if reference.is_some() {
-        &target[..]
+    // Start: the origin, facing +x (a track's start is its own).
+    if !on_track {
+        let _ = writeln!(
+            s,
+            r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#ff7f0e"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#ff7f0e" stroke-width="2"/>"##,
+            px(0.0) - 5.0,
+            py(0.0) - 5.0,
+            px(0.0),
+            py(0.0),
+            px(0.3),
+            py(0.0)
+        );
+    }
+    let mut legend: Vec<(&str, String)> = if by_sub {
+        sub_policies
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                (
+                    SUB_PALETTE[i % SUB_PALETTE.len()],
+                    format!("sub-policy {n}"),
+                )
+            })
+            .collect()
     } else {
-        &[]
-    });
-    for (i, (c, label)) in legend.enumerate() {
+        vec![
+            (SUPPORT[0], "black: l < mu + sigma".into()),
+            (SUPPORT[1], "dark blue: < mu + 3 sigma".into()),
+            (SUPPORT[2], "light blue: weakly supported".into()),
+        ]
+    };
+    if on_track {
+        legend.push(("#2ca02c", "end dot: finished".into()));
+        legend.push(("#d62728", "end dot: did not finish".into()));
+        legend.push(("#999999", "track borders; dashed: inset 0.3 m".into()));
+    } else {
+        legend.push(("#2ca02c", "goal (heading tick), reached".into()));
+        legend.push(("#d62728", "goal, missed".into()));
+        legend.push(("#ff7f0e", "start square, end dots".into()));
+    }
+    legend.push((SUPPORT[3], "grey: no prediction".into()));
+    if reference.is_some() {
+        legend.push(("#d62728", "dashed red: target path".into()));
+    }
+    for (i, (c, label)) in legend.iter().enumerate() {
         let y = 40.0 + 16.0 * i as f64;
         let _ = writeln!(
             s,
@@ -824,6 +876,8 @@ fn track_table(
     let reports = final_reports(input, finals)?;
     let t = reports[0].test;
     let generated = input.pipeline.generated_tracks_of(stage_name);
+    // The chapter 6 racetrack (FPS) reads against Tables 6.2 and 6.3.
+    let camera = input.pipeline.world.task == lfd_task::RacetrackCamera::NAME;
     if generated > 0 {
         let _ = writeln!(
             md,
@@ -835,6 +889,19 @@ fn track_table(
              practice run saw them. The runs are shared out evenly over the tracks.\n",
             t.goals, t.seed, t.seed
         );
+    } else if camera {
+        let on = match input.pipeline.stage(stage_name).and_then(|s| s.track()) {
+            Some(file) => format!(
+                "the primitive subset `{}` (thesis Table 6.2, Figs. 6.3 and 6.4)",
+                crate::files::file_name(Path::new(file))
+            ),
+            None => "the full track (thesis Table 6.3, Figs. 6.6 and 6.7)".to_owned(),
+        };
+        let _ = writeln!(
+            md,
+            "## Final policies on {} test runs of {on}, noise seed {} (`{stage_name}`)\n",
+            t.goals, t.seed
+        );
     } else {
         let _ = writeln!(
             md,
@@ -843,12 +910,36 @@ fn track_table(
             t.goals, t.seed
         );
     }
-    let _ = writeln!(
-        md,
-        "| policy | points | finished | completion (%), mean ± sd | speed (m/s), mean ± sd | \
-         thesis speed (m/s) | left the track | out of time |"
-    );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|");
+    let thesis_of = |e: &EvalEntry, f: &dyn Fn(&ThesisFigures, &str) -> Option<String>| {
+        // The thesis measured its own track only.
+        f(input.thesis, e.stage.as_str())
+            .filter(|_| generated == 0)
+            .unwrap_or_default()
+    };
+    let thesis_speed = |t: &ThesisFigures, s: &str| {
+        t.speed_mps
+            .get(s)
+            .map(|[m, sd]| format!("{m:.2} ± {sd:.2}"))
+    };
+    if camera {
+        let _ = writeln!(
+            md,
+            "| policy | points | finished | completion (%), mean ± sd | thesis (%) | speed \
+             (m/s), mean ± sd | thesis speed (m/s) | max speed (m/s) | max turn (rad/s) | time, \
+             finished runs (s) | thesis time (s) | left the track | stopped | out of time |"
+        );
+        let _ = writeln!(
+            md,
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "| policy | points | finished | completion (%), mean ± sd | speed (m/s), mean ± sd | \
+             thesis speed (m/s) | left the track | out of time |"
+        );
+        let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|");
+    }
     for (e, r) in finals.iter().zip(&reports) {
         let completion: Vec<f64> = r
             .episodes
@@ -858,49 +949,102 @@ fn track_table(
         let speed: Vec<f64> = r.episodes.iter().filter_map(|x| x.mean_speed_mps).collect();
         let (cm, cs) = mean_sd(&completion);
         let (vm, vs) = mean_sd(&speed);
-        // The range-finder node stops a run that leaves the track.
-        let left = r
+        // The track sensor stops a run that leaves the track (and the
+        // camera one that stops moving: stopped, not finished, on the
+        // track); the core ends it at the finish.
+        let stopped_here = |x: &&crate::eval::EvalEpisode| x.end == "stop_request" && !x.success;
+        let stopped_moving = r
             .episodes
             .iter()
-            .filter(|x| x.end == "stop_request" && !x.success)
+            .filter(stopped_here)
+            .filter(|x| x.left_track == Some(false))
             .count();
+        let left = r.episodes.iter().filter(stopped_here).count() - stopped_moving;
         let timeout = r
             .episodes
             .iter()
             .filter(|x| x.end == "max_duration")
             .count();
-        // The thesis measured its own track only.
-        let thesis = input
-            .thesis
-            .speed_mps
-            .get(e.stage.as_str())
-            .filter(|_| generated == 0)
-            .map_or_else(String::new, |[m, sd]| format!("{m:.2} ± {sd:.2}"));
+        let speed_cell = thesis_of(e, &thesis_speed);
+        if camera {
+            let maxes: Vec<[f64; 2]> = r.episodes.iter().filter_map(|x| x.max_speeds).collect();
+            let (mv, _) = mean_sd(&maxes.iter().map(|m| m[0]).collect::<Vec<_>>());
+            let (mw, _) = mean_sd(&maxes.iter().map(|m| m[1]).collect::<Vec<_>>());
+            let times: Vec<f64> = r
+                .episodes
+                .iter()
+                .filter(|x| x.success)
+                .filter_map(|x| x.execution_time_s)
+                .collect();
+            let time = if times.is_empty() {
+                "-".to_owned()
+            } else {
+                let (tm, ts) = mean_sd(&times);
+                format!("{tm:.2} ± {ts:.2}")
+            };
+            let _ = writeln!(
+                md,
+                "| {} | {} | {}/{} | {cm:.1} ± {cs:.1} | {} | {vm:.2} ± {vs:.2} | {speed_cell} | \
+                 {mv:.2} | {mw:.2} | {time} | {} | {left} | {stopped_moving} | {timeout} |",
+                label_of(input.thesis, &e.stage),
+                e.points,
+                e.summary.successes,
+                e.summary.episodes,
+                thesis_of(e, &|t, s| t
+                    .success_percent
+                    .get(s)
+                    .map(|v| format!("{v:.2}"))),
+                thesis_of(e, &|t, s| t
+                    .execution_time_s
+                    .get(s)
+                    .map(|v| format!("{v:.2}"))),
+            );
+        } else {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {}/{} | {cm:.1} ± {cs:.1} | {vm:.3} ± {vs:.3} | {speed_cell} | \
+                 {left} | {timeout} |",
+                label_of(input.thesis, &e.stage),
+                e.points,
+                e.summary.successes,
+                e.summary.episodes,
+            );
+        }
+    }
+    if camera {
         let _ = writeln!(
             md,
-            "| {} | {} | {}/{} | {cm:.1} ± {cs:.1} | {vm:.3} ± {vs:.3} | {thesis} | {left} | \
-             {timeout} |",
-            label_of(input.thesis, &e.stage),
-            e.points,
-            e.summary.successes,
-            e.summary.episodes,
+            "\nFinished: reached the finish line on the true pose. The control core ends a run \
+             when it sees the finish on odometry, so by the odometry's drift a run may end just \
+             short of the line (not finished, 98-100 % completed). Completion: the furthest point \
+             on the track (or subset) the run reached, over its length, on the true poses \
+             (thesis 6.2.1.3, \"Success\"). Speed: the mean executed translational speed up to \
+             the finish or the first step off the track; max speed and max turn: the largest \
+             measured translational speed and turn rate of a run, averaged over the runs \
+             (Table 6.3's \"max\" columns). Time: execution time of the finished runs only \
+             (\"Efficiency\", computed for successful executions exclusively). A run ends at \
+             the finish, off the track, when the robot stops moving (below 0.05 m/s for 1 s: \
+             the task's second failure, line 1422) or at the 60 s limit. Every run starts at the \
+             start of its track; test runs differ in their noise seeds only, drawn from their \
+             own stream.\n"
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "\nFinished: reached the finish line on the true pose (the task's success). The \
+             control core ends a run when it sees the finish on odometry: by the odometry's drift \
+             it may end a run 1-2 % short of the line (not finished, about 98-99 % completed) or \
+             miss a run's finish, which then drives on until it leaves the track beyond the \
+             finish (stopped by the range-finder node, counted as finished) or reaches the 60 s \
+             limit (out of time). Completion: the furthest point on the track the run reached, \
+             over the track's length, on the true poses (thesis 7.2.1.3). Speed: the mean \
+             executed translational speed up to the finish or the first step off the track. \
+             Every run starts at the track's start; test runs differ in their noise seeds only, \
+             drawn from their own stream. `STAGE:equal` is the stage's final policy with equal \
+             source weights (All Equal), `STAGE:source:NAME` its one source alone (Source Demo, \
+             FeedbackP, FeedbackC).\n"
         );
     }
-    let _ = writeln!(
-        md,
-        "\nFinished: reached the finish line on the true pose (the task's success). The \
-         control core ends a run when it sees the finish on odometry: by the odometry's drift \
-         it may end a run 1-2 % short of the line (not finished, about 98-99 % completed) or \
-         miss a run's finish, which then drives on until it leaves the track beyond the \
-         finish (stopped by the range-finder node, counted as finished) or reaches the 60 s \
-         limit (out of time). Completion: the furthest point on the track the run reached, over \
-         the track's length, on the true poses (thesis 7.2.1.3). Speed: the mean executed \
-         translational speed up to the finish or the first step off the track. \
-         Every run starts at the track's start; \
-         test runs differ in their noise seeds only, drawn from their own stream. `STAGE:equal` \
-         is the stage's final policy with equal source weights (All Equal), \
-         `STAGE:source:NAME` its one source alone (Source Demo, FeedbackP, FeedbackC).\n"
-    );
     paired_comparisons(md, input, finals)?;
     for (name, out) in input.stages {
         let runs: Vec<&super::outputs::PracticeRun> =
@@ -1501,9 +1645,32 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
         let path = dir.join(&file);
         let reference = (p.world.task == lfd_task::TrajectoryFollowing::NAME)
             .then(lfd_task::Trajectory::study_sinusoid);
+        // The sub-policies of the evaluated bundle, in order (FPS
+        // primitives, DWL sources), as the paths are coloured by them.
+        let sub_policies: Vec<String> = input
+            .stages
+            .iter()
+            .find(|(n, _)| *n == e.stage)
+            .and_then(|(_, out)| out.snapshots.last())
+            .and_then(|snap| crate::export::read_bundle(&input.out_dir.join(&snap.bundle)).ok())
+            .map(|b| {
+                b.policy
+                    .sub_policies()
+                    .iter()
+                    .map(|s| s.name().to_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
         write_atomically(
             &path,
-            paths_svg(&title, &report.episodes, reference.as_ref(), &borders).as_bytes(),
+            paths_svg(
+                &title,
+                &report.episodes,
+                reference.as_ref(),
+                &borders,
+                &sub_policies,
+            )
+            .as_bytes(),
         )?;
         files.push(path);
         let _ = writeln!(md, "![{title}]({file})\n");

@@ -109,9 +109,27 @@ struct Recipe {
     dwl_selection_loocv: bool,
 }
 
+/// Where a stage's episodes run: the world (the pipeline's, or one on the
+/// stage's own track), the stage's track file and its hash (cache stamps),
+/// and the primitive its runs are labelled with.
+#[derive(Clone, Copy)]
+struct Placement<'a> {
+    world: &'a lfd_world::PositioningWorld,
+    track: Option<(&'a str, &'a str)>,
+    primitive: Option<&'a str>,
+}
+
+/// A stage's own track: its world and its file's name and hash.
+struct StageTrack {
+    world: lfd_world::PositioningWorld,
+    file: String,
+    sha256: String,
+}
+
 /// What every run of a practice stage shares.
 struct PracticeStage<'a> {
     name: &'a str,
+    place: Placement<'a>,
     /// Runs (1-based counts) after which the stage's policy is used: kept
     /// for a learning curve, the last, or where another stage starts from.
     policy_needed_after: std::collections::BTreeSet<usize>,
@@ -171,7 +189,7 @@ impl Advisor {
                 (json(&verdict), a, json(&view.outcome))
             }
             Self::Track(t, track) => {
-                let view = track_review_view(steps, bundle, track, outcome)?;
+                let view = track_review_view(steps, bundle, track, task, outcome)?;
                 let (verdict, a) = t.review(&view, track);
                 (json(&verdict), a, json(&view.outcome))
             }
@@ -383,12 +401,16 @@ impl Runner<'_> {
                 first_episode,
                 teacher,
                 starts,
+                track,
+                primitive,
                 ..
             } => {
                 let goals = Pipeline::starts(goals, *starts, *seed)?;
                 self.progress
                     .stage_start(name, stage.kind(), goals.len() as u64);
                 let teacher = teacher.clone().unwrap_or_default();
+                let own = self.stage_track(track.as_deref())?;
+                let place = self.placement(own.as_ref(), primitive.as_deref());
                 let mut logs = Vec::new();
                 for (i, goal) in goals.iter().enumerate() {
                     let episode = first_episode.saturating_add(i as u32);
@@ -398,6 +420,7 @@ impl Runner<'_> {
                         name,
                         &format!("{name}/demo-{i:03}"),
                         &teacher,
+                        place,
                         episode,
                         *goal,
                         s,
@@ -438,13 +461,18 @@ impl Runner<'_> {
                     takeover_as_demonstration: *takeover_as_demonstration,
                     dwl_selection_loocv: *dwl_selection_loocv,
                 };
+                // From practice stages: their data and the feedback on it
+                // (FPS phase 2 scaffolds the primitives phase 1 refined).
                 let mut datasets = Vec::new();
+                let mut from_inputs = Vec::new();
                 for i in inputs {
-                    datasets.extend(self.input(i)?.datasets.iter().cloned());
+                    let out = self.input(i)?;
+                    datasets.extend(out.datasets.iter().cloned());
+                    from_inputs.extend(out.annotations.iter().cloned());
                 }
-                let annotations: Vec<PathBuf> = annotations
-                    .iter()
-                    .map(|a| self.pipeline.resolve(a))
+                let annotations: Vec<PathBuf> = from_inputs
+                    .into_iter()
+                    .chain(annotations.iter().map(|a| self.pipeline.resolve(a)))
                     .collect();
                 let dir = self.out().join(name);
                 let (train, bundle, points) = self.train(
@@ -498,12 +526,13 @@ impl Runner<'_> {
         stage: &str,
         id: &str,
         teacher: &DemonstrationTeacherConfig,
+        place: Placement<'_>,
         episode: u32,
         start: Start,
         seed: u64,
         path: &Path,
     ) -> Result<(), Error> {
-        let mut params = self.episode_params(episode, start, seed);
+        let mut params = self.episode_params(place, episode, start, seed);
         params["teacher"] = json(teacher);
         self.step(
             stage,
@@ -514,11 +543,11 @@ impl Runner<'_> {
                 inputs: &[],
             },
             || {
-                let r = demonstrate(&self.world, teacher, episode, start, seed)?;
+                let r = demonstrate(place.world, teacher, episode, start, seed, place.primitive)?;
                 let mut outputs = vec![path.to_path_buf()];
                 // The teacher's own figures (trajectory following reports
                 // the demonstration beside the policies, thesis Table 5.2).
-                if self.world.follows_trajectories() {
+                if place.world.follows_trajectories() {
                     let figures = demo_figures_file(path);
                     write_json(
                         &figures,
@@ -712,10 +741,14 @@ impl Runner<'_> {
             feedback_teacher,
             takeover_as_demonstration,
             reexecute,
+            track,
+            primitive,
         } = stage
         else {
             return Err(Error::Sim("internal: not a practice stage".into()));
         };
+        let own = self.stage_track(track.as_deref())?;
+        let place = self.placement(own.as_ref(), primitive.as_deref());
         let base = self.input(&inputs[0])?;
         let per_run = match improvement {
             Improvement::Feedback => 6 + u64::from(*reexecute),
@@ -747,13 +780,15 @@ impl Runner<'_> {
             None => default_operator_set(task.as_ref())?,
         };
         let advisor_seed = derive_seed(*practice_seed, "feedback-teacher", 0);
-        let advisor = if let Some(track) = self.world.track() {
+        let advisor = if let Some(track) = place.world.track() {
             Advisor::Track(
                 lfd_world::teachers::track_advisor::TrackAdvisor::new(
                     lfd_world::teachers::track_advisor::TrackAdvisorConfig {
                         name: feedback_config.name.clone(),
                         selection_jitter_steps: feedback_config.selection_jitter_steps,
-                        ..Default::default()
+                        ..lfd_world::teachers::track_advisor::TrackAdvisorConfig::for_task(
+                            &self.pipeline.world.task,
+                        )
                     },
                     &operators,
                     advisor_seed,
@@ -817,6 +852,7 @@ impl Runner<'_> {
         }
         let practice = PracticeStage {
             name,
+            place,
             policy_needed_after,
             improvement: *improvement,
             teacher: &teacher,
@@ -963,6 +999,7 @@ impl Runner<'_> {
                     name,
                     &format!("{id}/demonstrate"),
                     p.teacher,
+                    p.place,
                     episode,
                     start,
                     seed,
@@ -975,7 +1012,7 @@ impl Runner<'_> {
             }
             Improvement::Feedback => {
                 let (steps, outcome) =
-                    self.execute_step(name, &id, &dir, &st.bundle, episode, start, seed)?;
+                    self.execute_step(name, &id, &dir, &st.bundle, p.place, episode, start, seed)?;
                 run.outcome = Some(outcome.clone());
                 if st.recipe.policy == PolicyKind::Dwl {
                     // Algorithm 6 lines 12-13: the run's reward adapts the
@@ -1044,12 +1081,15 @@ impl Runner<'_> {
             }
         }
         if p.reexecute && p.improvement == Improvement::Feedback {
-            run.rerun = if changed {
-                Some(self.reexecute_step(name, &id, &dir, &st.bundle, episode, start, seed)?)
-            } else {
-                // The same policy from the same start and seed: the same run.
-                run.outcome.clone()
-            };
+            run.rerun =
+                if changed {
+                    Some(self.reexecute_step(
+                        name, &id, &dir, &st.bundle, p.place, episode, start, seed,
+                    )?)
+                } else {
+                    // The same policy from the same start and seed: the same run.
+                    run.outcome.clone()
+                };
         }
         if st.recipe.policy == PolicyKind::Dwl && kept {
             run.weights = Some(source_weights(&st.bundle)?);
@@ -1093,13 +1133,14 @@ impl Runner<'_> {
         id: &str,
         dir: &Path,
         bundle: &Path,
+        place: Placement<'_>,
         episode: u32,
         start: Start,
         seed: u64,
     ) -> Result<(PathBuf, RunOutcome), Error> {
         let log = dir.join("exec.mcap");
         let outcome_file = dir.join("outcome.json");
-        let params = self.episode_params(episode, start, seed);
+        let params = self.episode_params(place, episode, start, seed);
         self.step(
             stage,
             &Step {
@@ -1112,12 +1153,13 @@ impl Runner<'_> {
                 let bytes = read_bytes(bundle)?;
                 let b = read_bundle(bundle)?;
                 let r = execute(
-                    &self.world,
+                    place.world,
                     &b.policy,
                     Some(("policy.lfdb", &bytes)),
                     episode,
                     start,
                     seed,
+                    place.primitive,
                 )?;
                 let outcome = RunOutcome::of(&r);
                 let log_bytes = r
@@ -1143,12 +1185,13 @@ impl Runner<'_> {
         id: &str,
         dir: &Path,
         bundle: &Path,
+        place: Placement<'_>,
         episode: u32,
         start: Start,
         seed: u64,
     ) -> Result<RunOutcome, Error> {
         let outcome_file = dir.join("rerun.json");
-        let params = self.episode_params(episode, start, seed);
+        let params = self.episode_params(place, episode, start, seed);
         self.step(
             stage,
             &Step {
@@ -1159,7 +1202,15 @@ impl Runner<'_> {
             },
             || {
                 let b = read_bundle(bundle)?;
-                let r = execute(&self.world, &b.policy, None, episode, start, seed)?;
+                let r = execute(
+                    place.world,
+                    &b.policy,
+                    None,
+                    episode,
+                    start,
+                    seed,
+                    place.primitive,
+                )?;
                 write_json(&outcome_file, &RunOutcome::of(&r))?;
                 Ok(vec![outcome_file.clone()])
             },
@@ -1168,8 +1219,16 @@ impl Runner<'_> {
     }
 
     /// A simulated episode's cache parameters: the world, the episode, its
-    /// seed and its start ([`Start::cache_param`]).
-    fn episode_params(&self, episode: u32, start: Start, seed: u64) -> serde_json::Value {
+    /// seed and its start ([`Start::cache_param`]), and the stage's own
+    /// track (file and hash) and primitive when it has them (only then, so
+    /// the stamps of other studies stay the same).
+    fn episode_params(
+        &self,
+        place: Placement<'_>,
+        episode: u32,
+        start: Start,
+        seed: u64,
+    ) -> serde_json::Value {
         let mut params = serde_json::json!({
             "world": json(&self.pipeline.world),
             "episode": episode,
@@ -1177,7 +1236,45 @@ impl Runner<'_> {
         });
         let (key, value) = start.cache_param();
         params[key] = value;
+        if let Some((file, sha256)) = place.track {
+            params["track"] = serde_json::json!({ "file": file, "sha256": sha256 });
+        }
+        if let Some(p) = place.primitive {
+            params["primitive"] = serde_json::Value::String(p.to_owned());
+        }
         params
+    }
+
+    /// The world of a stage's own track file, if it names one.
+    fn stage_track(&self, track: Option<&str>) -> Result<Option<StageTrack>, Error> {
+        let Some(file) = track else {
+            return Ok(None);
+        };
+        let path = Path::new(file);
+        let t = crate::sim::read_track(path)?;
+        Ok(Some(StageTrack {
+            world: self
+                .pipeline
+                .world
+                .world()?
+                .with_track(std::sync::Arc::new(t)),
+            file: file.to_owned(),
+            sha256: self.cache.hash(path)?,
+        }))
+    }
+
+    /// Where a stage's episodes run: on its own track if it has one, else
+    /// in the pipeline's world; labelled with `primitive`.
+    fn placement<'s>(
+        &'s self,
+        own: Option<&'s StageTrack>,
+        primitive: Option<&'s str>,
+    ) -> Placement<'s> {
+        Placement {
+            world: own.map_or(&self.world, |o| &o.world),
+            track: own.map(|o| (o.file.as_str(), o.sha256.as_str())),
+            primitive,
+        }
     }
 
     /// The feedback teacher reviews the converted execution.
@@ -1311,10 +1408,13 @@ impl Runner<'_> {
             references,
             goal_set,
             generated_tracks,
+            track,
         } = stage
         else {
             return Err(Error::Sim("internal: not an evaluate stage".into()));
         };
+        let own = self.stage_track(track.as_deref())?;
+        let place = self.placement(own.as_ref(), None);
         // Generalisation: the worlds of the generated tracks, and each
         // one's share of the runs.
         let generated =
@@ -1421,23 +1521,29 @@ impl Runner<'_> {
                 &Step {
                     id: format!("{name}/eval-{}", &hash[..16]),
                     kind: "evaluate",
-                    params: if *generated_tracks == 0 {
-                        serde_json::json!({ "world": json(&self.pipeline.world), "test": json(&test) })
-                    } else {
-                        serde_json::json!({
+                    params: {
+                        let mut p = serde_json::json!({
                             "world": json(&self.pipeline.world),
                             "test": json(&test),
-                            "generated_tracks": generated_tracks,
-                        })
+                        });
+                        // Only when set, so other studies' stamps stay.
+                        if *generated_tracks > 0 {
+                            p["generated_tracks"] = serde_json::json!(generated_tracks);
+                        }
+                        if let Some((file, sha256)) = place.track {
+                            p["track"] = serde_json::json!({ "file": file, "sha256": sha256 });
+                        }
+                        p
                     },
                     inputs: std::slice::from_ref(&bundle),
                 },
                 || {
                     let bytes = read_bytes(&bundle)?;
-                    let task = task_by_name(&self.pipeline.world.task).map_err(|source| Error::Task {
-                        path: bundle.clone(),
-                        source,
-                    })?;
+                    let task =
+                        task_by_name(&self.pipeline.world.task).map_err(|source| Error::Task {
+                            path: bundle.clone(),
+                            source,
+                        })?;
                     let b = PolicyBundle::from_bytes(
                         &bytes,
                         &lfd_policy::BundleCheck {
@@ -1447,11 +1553,16 @@ impl Runner<'_> {
                     )
                     .map_err(|e| Error::policy(&bundle, "reading the bundle", e))?;
                     let episodes = if generated.is_empty() {
-                        evaluate_policy(&self.world, &b.policy, &test, self.pipeline.threads)?
+                        evaluate_policy(place.world, &b.policy, &test, self.pipeline.threads)?
                     } else {
                         let mut all = Vec::with_capacity(test.goals);
                         for (world, share) in &generated {
-                            all.extend(evaluate_policy(world, &b.policy, share, self.pipeline.threads)?);
+                            all.extend(evaluate_policy(
+                                world,
+                                &b.policy,
+                                share,
+                                self.pipeline.threads,
+                            )?);
                         }
                         all
                     };
@@ -1504,7 +1615,7 @@ impl Runner<'_> {
                 },
                 || {
                     let episodes = crate::eval::evaluate_reference(
-                        &self.world,
+                        place.world,
                         reference,
                         &test,
                         self.pipeline.threads,
@@ -1774,17 +1885,45 @@ pub fn ball_review_view(
 }
 
 /// The review page's view of a racetrack execution dataset: the path as
-/// [`review_view`] draws it (support colours of each step's source), on
-/// `track`, whose finish stands as the view's goal; `outcome` is what the
-/// page shows of the run's end (whether it reached the finish).
+/// [`review_view`] draws it (support colours of each step's source; the
+/// steps the policy predicted), on
+/// `track`, whose finish stands as the view's goal (the run's task is
+/// `task_name`); `outcome` is what the page shows of the run's end (whether
+/// it reached the finish).
 pub fn track_review_view(
     steps: &Path,
     bundle: &Path,
     track: &lfd_track::Track,
+    task_name: &str,
     outcome: &RunOutcome,
 ) -> Result<ReviewView, Error> {
     let d = drawn_rows(steps, bundle)?;
-    let path: Vec<ReviewPoint> = d.points.into_iter().map(|(p, _)| p).collect();
+    // Only the steps the policy predicted: a step without a prediction (the
+    // core's last command as the run ends) has no sub-policy for FPS's
+    // routing to send feedback on it to, and is not the policy's to correct.
+    // Drawn on the track: the odometry frame starts at the track's start.
+    let path: Vec<ReviewPoint> = d
+        .points
+        .into_iter()
+        .map(|(p, _)| p)
+        .filter(|p| p.support.is_some())
+        .map(|p| {
+            let q = lfd_world::racetrack::odometry_on_track(
+                track,
+                lfd_rmp::Pose2 {
+                    x_m: p.x_m,
+                    y_m: p.y_m,
+                    theta_rad: p.theta_rad,
+                },
+            );
+            ReviewPoint {
+                x_m: q.x_m,
+                y_m: q.y_m,
+                theta_rad: q.theta_rad,
+                ..p
+            }
+        })
+        .collect();
     let centre = track.centreline_m();
     let (finish, before) = match centre {
         [.., a, b] => (*b, *a),
@@ -1797,7 +1936,7 @@ pub fn track_review_view(
     Ok(ReviewView {
         log_sha256: d.log_sha256,
         episode_id: d.episode_id,
-        task: lfd_task::RacetrackRanges::NAME.to_owned(),
+        task: task_name.to_owned(),
         goal: Goal {
             x_m: finish[0],
             y_m: finish[1],

@@ -76,6 +76,8 @@ pub fn pipeline_schema() -> Value {
                 "seed": uint("Seed of the teacher's and the plant's randomness."),
                 "first_episode": uint("Episode id of the first demonstration (default 0)."),
                 "starts": { "description": "With goals = \"ball-starts\" or \"track-runs\" (and only with them): the number of starts, one demonstration each.", "type": "integer", "minimum": 1 },
+                "track": { "description": "Racetracks: the track file these runs drive instead of the world's, relative to the pipeline file (a primitive's subset of the racetrack, thesis Fig. 6.2).", "type": "string", "minLength": 1 },
+                "primitive": { "description": "The motion primitive these runs demonstrate or practise (lfd-record/lfd-run --primitive): the dataset an fps policy gives their data; feedback on an execution of one primitive's own policy goes to that primitive (FPS phase 1, thesis 6.1.2).", "type": "string", "minLength": 1 },
                 "teacher": teacher
             }),
         ),
@@ -93,7 +95,7 @@ pub fn pipeline_schema() -> Value {
             "Datasets and annotation files to a training set, a fit and a bundle (`lfd apply`, `lfd fit`, `lfd export`).",
             &["inputs"],
             json!({
-                "inputs": inputs("convert stages"),
+                "inputs": inputs("convert stages, or practice stages to continue from their data and feedback (FPS phase 2)"),
                 "annotations": { "description": "Annotation files, relative to the pipeline file, applied in order.", "type": "array", "items": { "type": "string" } },
                 "policy": { "description": "Policy kind: lwr (A-OPI, default), bc (Binary Critiquing), fps (policy scaffolding), dwl (demonstration weight learning). Practice stages that start from this stage keep it.", "enum": lfd_policy::PolicyKind::ALL.map(lfd_policy::PolicyKind::as_str) },
                 "takeover_as_demonstration": { "description": "Teacher takeovers in the executions enter the training set as demonstration points (lfd apply --takeover-as-demonstration); practice stages from this stage keep it unless they set it (default false).", "type": "boolean" },
@@ -116,7 +118,9 @@ pub fn pipeline_schema() -> Value {
                 "teacher": teacher,
                 "feedback_teacher": feedback_teacher,
                 "takeover_as_demonstration": { "description": "Takeover steps as demonstration points (default: the train stage's choice).", "type": "boolean" },
-                "reexecute": { "description": "After each feedback run that changed the policy, run the same start again with the updated policy, measured only (thesis 3.2.1.3; the post-feedback column of Table 3.1; default false).", "type": "boolean" }
+                "reexecute": { "description": "After each feedback run that changed the policy, run the same start again with the updated policy, measured only (thesis 3.2.1.3; the post-feedback column of Table 3.1; default false).", "type": "boolean" },
+                "track": { "description": "Racetracks: the track file these runs drive instead of the world's, relative to the pipeline file (a primitive's subset of the racetrack, thesis Fig. 6.2).", "type": "string", "minLength": 1 },
+                "primitive": { "description": "The motion primitive these runs demonstrate or practise (lfd-record/lfd-run --primitive): the dataset an fps policy gives their data; feedback on an execution of one primitive's own policy goes to that primitive (FPS phase 1, thesis 6.1.2).", "type": "string", "minLength": 1 }
             }),
         ),
         stage(
@@ -131,7 +135,8 @@ pub fn pipeline_schema() -> Value {
                 "curves": { "description": "Evaluate the kept intermediate policies too (default true).", "type": "boolean" },
                 "references": { "description": "Also evaluate the programmed reference controllers (drive straight 1.7 m and stop; reach the goal position ignoring heading) on the same goals (default false).", "type": "boolean" },
                 "goal_set": { "description": "Goal stream: `test` (default) or `dev`, a development set, the only one a set-up choice may be calibrated on.", "enum": ["test", "dev"] },
-                "generated_tracks": { "description": "Racetrack generalisation: run on this many tracks drawn by the track generator (default options, the world track's length) from seeds derived from test_seed, instead of the world's track; the runs are shared out evenly (default 0: the world's track).", "type": "integer", "minimum": 0 }
+                "generated_tracks": { "description": "Racetrack generalisation: run on this many tracks drawn by the track generator (default options, the world track's length) from seeds derived from test_seed, instead of the world's track; the runs are shared out evenly (default 0: the world's track).", "type": "integer", "minimum": 0 },
+                "track": { "description": "Racetracks: the track file these runs drive instead of the world's, relative to the pipeline file (a primitive's subset of the racetrack, thesis Fig. 6.2).", "type": "string", "minLength": 1 }
             }),
         ),
         stage(
@@ -217,9 +222,9 @@ pub fn pipeline_schema() -> Value {
                 "type": "object",
                 "additionalProperties": false,
                 "properties": {
-                    "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100", "ball-sim", "track-sim"] },
+                    "profile": { "description": "Built-in robot profile (default rmp200).", "enum": ["rmp200", "rmp100", "ball-sim", "track-sim", "camera-sim"] },
                     "noise_level": { "description": "Plant noise level, 0 off, 1 default.", "type": "number", "minimum": 0 },
-                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following", "ball-interception", "racetrack-ranges"] },
+                    "task": { "description": "Task (default positioning): a task with a simulated world.", "enum": ["positioning", "positioning-with-action", "trajectory-following", "ball-interception", "racetrack-ranges", "racetrack-camera"] },
                     "track": { "description": "The track file a racetrack world drives on (tracks/*.toml), relative to the pipeline file.", "type": "string" }
                 }
             },

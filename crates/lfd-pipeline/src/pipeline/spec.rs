@@ -129,6 +129,15 @@ pub enum StageSpec {
         /// With `goals = "ball-starts"`: how many starts (demonstrations).
         #[serde(default)]
         starts: Option<usize>,
+        /// Racetracks: the track file these runs drive instead of the
+        /// world's (relative to the pipeline file), such as a primitive's
+        /// subset (thesis Fig. 6.2).
+        #[serde(default)]
+        track: Option<String>,
+        /// The motion primitive these runs demonstrate (`lfd-record
+        /// --primitive`), the dataset an `fps` policy gives them.
+        #[serde(default)]
+        primitive: Option<String>,
     },
     /// MCAP logs to one steps dataset (`lfd convert`).
     Convert {
@@ -211,6 +220,15 @@ pub enum StageSpec {
         /// the re-execution gets no feedback.
         #[serde(default)]
         reexecute: bool,
+        /// Racetracks: the track file the practice runs drive instead of the
+        /// world's (a primitive's subset, FPS phase 1).
+        #[serde(default)]
+        track: Option<String>,
+        /// The motion primitive the runs practise (`lfd-run --primitive`):
+        /// the feedback on an execution of a primitive's own policy goes to
+        /// that primitive's dataset (FPS phase 1, thesis 6.1.2).
+        #[serde(default)]
+        primitive: Option<String>,
     },
     /// Policies on a test set (`lfd eval`); with `curves`, every kept
     /// policy of practice stages too.
@@ -245,6 +263,10 @@ pub enum StageSpec {
         /// are shared out evenly. 0 (the default): the world's track.
         #[serde(default)]
         generated_tracks: usize,
+        /// Racetracks: the track file the test runs drive instead of the
+        /// world's (a primitive's subset, thesis 6.2.1.3).
+        #[serde(default)]
+        track: Option<String>,
     },
     /// The report: Markdown with SVG plots.
     Report {
@@ -300,6 +322,17 @@ impl StageSpec {
             Self::Practice { .. } => "practice",
             Self::Evaluate { .. } => "evaluate",
             Self::Report { .. } => "report",
+        }
+    }
+
+    /// The track file a demonstrate, practice or evaluate stage drives
+    /// instead of the world's, as written (relative to the pipeline file).
+    pub fn track(&self) -> Option<&str> {
+        match self {
+            Self::Demonstrate { track, .. }
+            | Self::Practice { track, .. }
+            | Self::Evaluate { track, .. } => track.as_deref(),
+            _ => None,
         }
     }
 
@@ -519,6 +552,15 @@ impl Pipeline {
         if let Some(t) = p.world.track.clone() {
             p.world.track = Some(p.resolve(&t).display().to_string());
         }
+        let base_dir = p.base_dir.clone();
+        for stage in &mut p.stages {
+            if let StageSpec::Demonstrate { track: Some(t), .. }
+            | StageSpec::Practice { track: Some(t), .. }
+            | StageSpec::Evaluate { track: Some(t), .. } = stage
+            {
+                *t = normalize(&base_dir.join(&*t)).display().to_string();
+            }
+        }
         if raw.version != PIPELINE_VERSION {
             return Err(p.error_at(
                 "version",
@@ -697,17 +739,17 @@ impl Pipeline {
     /// How many generated tracks the evaluate stage `name` runs on (0: the
     /// world's track, or no such stage).
     pub fn generated_tracks_of(&self, name: &str) -> usize {
-        self.stages
-            .iter()
-            .find_map(|s| match s {
-                StageSpec::Evaluate {
-                    name: n,
-                    generated_tracks,
-                    ..
-                } if n == name => Some(*generated_tracks),
-                _ => None,
-            })
-            .unwrap_or(0)
+        match self.stage(name) {
+            Some(StageSpec::Evaluate {
+                generated_tracks, ..
+            }) => *generated_tracks,
+            _ => 0,
+        }
+    }
+
+    /// The stage named `name`, if any.
+    pub fn stage(&self, name: &str) -> Option<&StageSpec> {
+        self.stages.iter().find(|s| s.name() == name)
     }
 
     /// `file:line` of the line naming stage `name` (or the file).
@@ -762,7 +804,10 @@ impl Pipeline {
                 };
                 let ok = match s {
                     StageSpec::Convert { .. } => *kind == "demonstrate",
-                    StageSpec::Train { .. } => *kind == "convert",
+                    // A train stage from practice stages continues from their
+                    // data and feedback (FPS phase 2 scaffolds the primitives
+                    // phase 1 refined).
+                    StageSpec::Train { .. } => *kind == "convert" || *kind == "practice",
                     StageSpec::Practice { start_from, .. } => {
                         if start_from.as_deref() == Some(input) {
                             *kind == "practice"
@@ -786,7 +831,9 @@ impl Pipeline {
                     let world_set = match self.world.task.as_str() {
                         lfd_task::TrajectoryFollowing::NAME => Some("sinusoid"),
                         lfd_task::BallInterception::NAME => Some("ball-starts"),
-                        lfd_task::RacetrackRanges::NAME => Some("track-runs"),
+                        lfd_task::RacetrackRanges::NAME | lfd_task::RacetrackCamera::NAME => {
+                            Some("track-runs")
+                        }
                         _ => None,
                     };
                     if let GoalsSpec::Named(n) = goals
@@ -894,14 +941,27 @@ impl Pipeline {
                     goals,
                     ..
                 } if *generated_tracks > 0
-                    && (self.world.task != lfd_task::RacetrackRanges::NAME
+                    && (!lfd_world::racetrack::is_track_task(&self.world.task)
                         || *generated_tracks > *goals) =>
                 {
                     return Err(fail(format!(
                         "generated_tracks = {generated_tracks}: generated tracks are for the \
-                         racetrack world (task `{}`), at most one per test run (goals = {goals})",
-                        lfd_task::RacetrackRanges::NAME
+                         racetrack worlds (tasks `{}`, `{}`), at most one per test run (goals = \
+                         {goals})",
+                        lfd_task::RacetrackRanges::NAME,
+                        lfd_task::RacetrackCamera::NAME
                     )));
+                }
+                StageSpec::Evaluate {
+                    generated_tracks,
+                    track: Some(_),
+                    ..
+                } if *generated_tracks > 0 => {
+                    return Err(fail(
+                        "`track` and `generated_tracks`: an evaluate stage drives one track or \
+                         generated ones, not both"
+                            .into(),
+                    ));
                 }
                 StageSpec::Evaluate { goal_set, .. }
                     if *goal_set == lfd_world::GoalSetKind::Practice =>
@@ -918,6 +978,12 @@ impl Pipeline {
                     ));
                 }
                 _ => {}
+            }
+            if s.track().is_some() && !lfd_world::racetrack::is_track_task(&self.world.task) {
+                return Err(fail(format!(
+                    "`track` is for the racetrack worlds; the `{}` world has none",
+                    self.world.task
+                )));
             }
             seen.push((name, s.kind()));
         }
