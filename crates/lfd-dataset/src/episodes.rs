@@ -84,11 +84,9 @@ pub fn episode_rows(
                     Some(t) => t.clone(),
                     None => {
                         let t = match &log.track {
-                            Some(text) => Some(Arc::new(
-                                lfd_track::Track::parse(crate::TRACK_METADATA_KEY, text).map_err(
-                                    |e| format!("log {}: the manifest's `track`: {e}", log.name),
-                                )?,
-                            )),
+                            Some(text) => Some(parsed_track(text).map_err(|e| {
+                                format!("log {}: the manifest's `track`: {e}", log.name)
+                            })?),
                             None => None,
                         };
                         tracks.insert(row.log_index, t.clone());
@@ -118,6 +116,28 @@ pub fn episode_rows(
         out[i].rows.push(row);
     }
     Ok(out)
+}
+
+/// A manifest's track text parsed, shared: the tracks parsed last are
+/// kept (by text), since a study reads the same track in every dataset it
+/// applies, and checking a track's geometry is quadratic in its points.
+fn parsed_track(text: &str) -> Result<Arc<lfd_track::Track>, lfd_track::Error> {
+    const KEEP: usize = 8;
+    static RECENT: std::sync::Mutex<Vec<(String, Arc<lfd_track::Track>)>> =
+        std::sync::Mutex::new(Vec::new());
+    if let Ok(recent) = RECENT.lock()
+        && let Some((_, t)) = recent.iter().find(|(k, _)| k == text)
+    {
+        return Ok(Arc::clone(t));
+    }
+    let t = Arc::new(lfd_track::Track::parse(crate::TRACK_METADATA_KEY, text)?);
+    if let Ok(mut recent) = RECENT.lock() {
+        if recent.len() >= KEEP {
+            recent.remove(0);
+        }
+        recent.push((text.to_owned(), Arc::clone(&t)));
+    }
+    Ok(t)
 }
 
 #[cfg(test)]

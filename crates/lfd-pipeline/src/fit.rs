@@ -99,11 +99,13 @@ pub struct FitReport {
     /// Support statistics of the training set.
     pub support: SupportStats,
     /// The chosen bandwidth of the whole training set (`lwr`; for `fps`
-    /// and `dwl` the fallback of small sub-policies; 0 for `bc`, which has
-    /// none).
+    /// and `dwl` the fallback of small sub-policies, and DWL's LOOCV
+    /// selection width; 0 for `bc`, which has none, and where no
+    /// sub-policy needed it: every one searched its own).
     pub bandwidth: f64,
     /// Every candidate searched, with its LOOCV score (default grid, then
-    /// the wider one if it was searched). Empty for `bc`.
+    /// the wider one if it was searched). Empty for `bc`, and for `fps` or
+    /// `dwl` when the whole set's bandwidth was not needed.
     pub loocv: Vec<LoocvReport>,
     /// Whether the chosen bandwidth is still the widest searched.
     pub bandwidth_at_upper_edge: bool,
@@ -367,21 +369,35 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
         .map_err(|e| Error::policy(train, "support", e))?
         .stats;
     let (groups, loocv_unit) = loocv_groups(set, opts.loocv);
-    // The whole set's bandwidth search and the sub-policies' own (and FPS's
-    // selection cross-validation below) are independent: on two cores the
-    // whole set's runs beside the rest. The results do not depend on it.
+    // The whole set's bandwidth search and the sub-policies' own are
+    // independent: on two cores the whole set's runs beside the rest. The
+    // results do not depend on it. An `fps` or `dwl` policy uses the whole
+    // set's bandwidth only for a sub-policy too small for its own search
+    // (and `dwl --dwl-selection-loocv` as its selection width), so it is
+    // searched only then.
+    let parts = if matches!(kind, PolicyKind::Fps | PolicyKind::Dwl) {
+        partition(set, kind, train)?
+    } else {
+        Vec::new()
+    };
+    let needs_whole = match kind {
+        PolicyKind::Bc => false,
+        PolicyKind::Lwr => true,
+        PolicyKind::Fps | PolicyKind::Dwl => {
+            (kind == PolicyKind::Dwl && opts.dwl_selection_loocv)
+                || parts
+                    .iter()
+                    .any(|p| p.dataset.len() < SUB_POLICY_LOOCV_MIN_POINTS)
+        }
+    };
     let whole = || {
-        if kind == PolicyKind::Bc {
-            Ok(Vec::new())
-        } else {
+        if needs_whole {
             search_bandwidth(d, &scales, &support, train, groups.as_deref())
+        } else {
+            Ok(Vec::new())
         }
     };
     let parts_fit = || -> Result<_, Error> {
-        if !matches!(kind, PolicyKind::Fps | PolicyKind::Dwl) {
-            return Ok((Vec::new(), Vec::new()));
-        }
-        let parts = partition(set, kind, train)?;
         let mut fits = Vec::with_capacity(parts.len());
         for part in &parts {
             let sub_support = SupportReport::compute(&part.dataset, &scales)
@@ -407,7 +423,7 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
             };
             fits.push((sub_support, own, sub_loocv));
         }
-        Ok((parts, fits))
+        Ok(fits)
     };
     let (loocv, parted) = std::thread::scope(|scope| {
         let handle = scope.spawn(whole);
@@ -418,7 +434,7 @@ pub fn fit_set(set: &TrainingSet, train: &Path, opts: &FitOptions) -> Result<Fit
         (loocv, parted)
     });
     let loocv = loocv?;
-    let (parts, part_fits) = parted?;
+    let part_fits = parted?;
     let (bandwidth, at_edge) = if loocv.is_empty() {
         (0.0, false)
     } else {
@@ -508,6 +524,11 @@ impl std::fmt::Display for FitReport {
         )?;
         if self.policy == PolicyKind::Bc {
             writeln!(f, "  critique-scaled 1-NN: no bandwidth")?;
+        } else if self.loocv.is_empty() {
+            writeln!(
+                f,
+                "  whole-set bandwidth not searched: every sub-policy searched its own"
+            )?;
         } else {
             writeln!(
                 f,

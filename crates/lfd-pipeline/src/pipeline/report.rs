@@ -556,6 +556,9 @@ fn base_demonstrations(pipeline: &Pipeline, stage: &str) -> usize {
 
 /// `0.0123 (episode)`, with the grid bound it sits on, if any.
 fn bandwidth_cell(f: &crate::fit::FitReport) -> String {
+    if f.loocv.is_empty() && !f.sub_policies.is_empty() {
+        return "per sub-policy".to_owned();
+    }
     let edge = if f.bandwidth_at_upper_edge {
         ", upper bound"
     } else if f.bandwidth_at_lower_edge {

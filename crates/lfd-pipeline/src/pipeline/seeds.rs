@@ -496,14 +496,19 @@ fn render(
         lfd_log::GIT_HASH,
         results.len(),
     );
-    // Stages in the order of the first set's first table.
-    let stages: Vec<String> = results
-        .first()
-        .and_then(|r| evaluates.first().and_then(|e| r.finals.get(*e)))
-        .map(|v| v.iter().map(|e| e.stage.clone()).collect())
-        .unwrap_or_default();
+    // Each evaluate stage's policies, in the order of the first set's table
+    // (studies evaluate different policies in different stages: FPS's
+    // primitives each on their subset).
+    let stages_of = |ev: &str| -> Vec<String> {
+        results
+            .first()
+            .and_then(|r| r.finals.get(ev))
+            .map(|v| v.iter().map(|e| e.stage.clone()).collect())
+            .unwrap_or_default()
+    };
     let thesis = thesis_of(sets);
     for ev in evaluates {
+        let stages = stages_of(ev);
         let goals = results
             .first()
             .and_then(|r| r.finals.get(*ev))
@@ -581,6 +586,7 @@ fn render(
     findings(&mut md, sets, results);
     // Per seed set.
     if let Some(ev) = evaluates.last() {
+        let stages = stages_of(ev);
         // Trajectory following's success is reaching the path's end.
         let follows = pipeline_follows(sets);
         let what = if follows { "End reached" } else { "Success" };
