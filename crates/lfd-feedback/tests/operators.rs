@@ -101,6 +101,27 @@ fn every_shipped_set_compiles_for_the_action_spec_of_its_task() {
     assert!(err.contains("dtheta"), "{err}");
 }
 
+/// A set's offered operators as (number, label, parameters).
+fn numbered_labels(set: &OperatorSet) -> Vec<(Option<u32>, String, Vec<String>)> {
+    set.offered()
+        .into_iter()
+        .map(|o| (o.number, o.label, o.params))
+        .collect()
+}
+
+/// A thesis table as [`numbered_labels`] gives it.
+fn table(rows: &[(u32, &str, &[&str])]) -> Vec<(Option<u32>, String, Vec<String>)> {
+    rows.iter()
+        .map(|(n, label, params)| {
+            (
+                Some(*n),
+                (*label).to_owned(),
+                params.iter().map(|p| (*p).to_owned()).collect(),
+            )
+        })
+        .collect()
+}
+
 #[test]
 fn table_7_1_operators_as_the_thesis_lists_them() {
     let task = RacetrackRanges::new();
@@ -108,27 +129,14 @@ fn table_7_1_operators_as_the_thesis_lists_them() {
     assert_eq!(set.name(), "racetrack-table-7-1");
     // Line 1815: made by the principled approach.
     assert_eq!(set.constraint(), Constraint::Eta);
-    let listed: Vec<(Option<u32>, String, Vec<String>)> = set
-        .offered()
-        .into_iter()
-        .map(|o| (o.number, o.label, o.params))
-        .collect();
-    let s = |v: &[&str]| v.iter().map(|x| (*x).to_owned()).collect::<Vec<_>>();
+    let static_params: &[&str] = &["dec", "inc", "zero"];
     assert_eq!(
-        listed,
-        vec![
-            (
-                Some(0),
-                "Modify heading, static".to_owned(),
-                s(&["dec", "inc", "zero"])
-            ),
-            (
-                Some(1),
-                "Modify linear speed, static".to_owned(),
-                s(&["dec", "inc", "zero"])
-            ),
-            (Some(2), "Curve".to_owned(), s(&["dec", "inc"])),
-        ]
+        numbered_labels(&set),
+        table(&[
+            (0, "Modify heading, static", static_params),
+            (1, "Modify linear speed, static", static_params),
+            (2, "Curve", &["dec", "inc"]),
+        ])
     );
     // One teleop key a point: 0.1 m/s, 0.2 rad/s over a 30 Hz step.
     let exec = vec![vec![0.8, 0.03], vec![0.9, -0.02]];
@@ -170,54 +178,30 @@ fn table_6_1_operators_as_the_thesis_lists_them() {
     assert_eq!(set.name(), "racetrack-table-6-1");
     // Line 1432: made by the principled approach.
     assert_eq!(set.constraint(), Constraint::Eta);
-    let listed: Vec<(Option<u32>, String, Vec<String>)> = set
-        .offered()
-        .into_iter()
-        .map(|o| (o.number, o.label, o.params))
-        .collect();
-    let s = |v: &[&str]| v.iter().map(|x| (*x).to_owned()).collect::<Vec<_>>();
-    let turn = s(&["loosen", "tighten"]);
+    let dec_inc: &[&str] = &["dec", "inc"];
+    let fractional: &[&str] = &["dec", "inc", "zero"];
+    let turn: &[&str] = &["loosen", "tighten"];
     assert_eq!(
-        listed,
-        vec![
+        numbered_labels(&set),
+        table(&[
+            (0, "Modify speed, static (rotational)", &["cw", "ccw"]),
+            (1, "Modify speed, static (translational)", dec_inc),
+            (2, "Modify speed, fractional (rotational)", fractional),
+            (3, "Modify speed, fractional (translational)", fractional),
             (
-                Some(0),
-                "Modify speed, static (rotational)".into(),
-                s(&["cw", "ccw"])
+                4,
+                "Modify speed, incremental fractional (rotational)",
+                dec_inc
             ),
             (
-                Some(1),
-                "Modify speed, static (translational)".into(),
-                s(&["dec", "inc"])
+                5,
+                "Modify speed, incremental fractional (translational)",
+                dec_inc
             ),
-            (
-                Some(2),
-                "Modify speed, fractional (rotational)".into(),
-                s(&["dec", "inc", "zero"])
-            ),
-            (
-                Some(3),
-                "Modify speed, fractional (translational)".into(),
-                s(&["dec", "inc", "zero"])
-            ),
-            (
-                Some(4),
-                "Modify speed, incremental fractional (rotational)".into(),
-                s(&["dec", "inc"])
-            ),
-            (
-                Some(5),
-                "Modify speed, incremental fractional (translational)".into(),
-                s(&["dec", "inc"])
-            ),
-            (
-                Some(6),
-                "Adjust both, fractional".into(),
-                s(&["dec", "inc"])
-            ),
-            (Some(7), "Adjust turn, fractional".into(), turn.clone()),
-            (Some(8), "Adjust turn, incremental fractional".into(), turn),
-        ]
+            (6, "Adjust both, fractional", dec_inc),
+            (7, "Adjust turn, fractional", turn),
+            (8, "Adjust turn, incremental fractional", turn),
+        ])
     );
     // (v, omega) executed; static steps are standard_accel * dt = 5/30.
     let exec = vec![vec![1.2, 0.6], vec![0.9, -0.3]];

@@ -4,17 +4,10 @@
 //! Table 7.2 variants and an evaluation on generated tracks, through the
 //! same pipeline code as `pipelines/racetrack-dwl.toml`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use lfd_pipeline::pipeline::{NoProgress, Pipeline, run_pipeline};
-
-struct TempDir(PathBuf);
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use lfd_testkit::ScratchDir;
 
 fn text(track: &Path) -> String {
     format!(
@@ -87,13 +80,11 @@ inputs = ["test", "generated"]
 
 #[test]
 fn practice_updates_and_keeps_the_weights_and_the_variants_and_generated_tracks_are_evaluated() {
-    let dir = std::env::temp_dir().join(format!("lfd-racetrack-mini-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let tmp = TempDir(dir.clone());
+    let tmp = ScratchDir::new("racetrack-mini");
+    let dir = tmp.root().to_path_buf();
     let track =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tracks/simplified-racetrack.toml");
-    let file = tmp.0.join("mini.toml");
+    let file = tmp.path("mini.toml");
     std::fs::write(&file, text(&track)).expect("write");
     let p = Pipeline::read(&file).expect("valid pipeline");
     let s = run_pipeline(&p, None, &NoProgress).expect("runs");

@@ -7,17 +7,10 @@
 //! and 6.3 rows, through the same pipeline code as
 //! `pipelines/racetrack-fps.toml`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use lfd_pipeline::pipeline::{NoProgress, Pipeline, run_pipeline};
-
-struct TempDir(PathBuf);
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use lfd_testkit::ScratchDir;
 
 fn text(tracks: &Path) -> String {
     let t = |name: &str| tracks.join(name).display().to_string();
@@ -157,12 +150,10 @@ success_percent = {{ "fb-right" = 97.61, fps = 97.51 }}
 
 #[test]
 fn phase_1_refines_each_primitive_and_phase_2_scaffolds_them_on_the_full_track() {
-    let dir = std::env::temp_dir().join(format!("lfd-fps-mini-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let tmp = TempDir(dir.clone());
+    let tmp = ScratchDir::new("fps-mini");
+    let dir = tmp.root().to_path_buf();
     let tracks = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tracks");
-    let file = tmp.0.join("mini.toml");
+    let file = tmp.path("mini.toml");
     std::fs::write(&file, text(&tracks)).expect("write");
     let p = Pipeline::read(&file).expect("valid pipeline");
     let s = run_pipeline(&p, None, &NoProgress).expect("runs");

@@ -340,7 +340,8 @@ impl Track {
             return Err(Error::Invalid {
                 file: file.to_owned(),
                 reason: format!(
-                    "section {from_m} m to {to_m} m: a section lies within the track's                      {length:.3} m, from before to"
+                    "section {from_m} m to {to_m} m: a section runs forward along the track, \
+                     0 <= from < to <= its length, {length:.3} m"
                 ),
             });
         }

@@ -57,23 +57,48 @@ pub const TRACK_NOISE_FRAC: f64 = 0.05;
 /// The simulated robot of the racetrack world: the built-in profile
 /// [`TRACK_PROFILE_NAME`] (`crates/lfd-rmp/profiles/`).
 pub fn track_profile() -> Result<RobotProfile, Error> {
-    RobotProfile::builtin(TRACK_PROFILE_NAME).map_err(|_| Error::UnsupportedTask {
-        task: RacetrackRanges::NAME.to_owned(),
-        reason: "the built-in track-sim profile does not parse",
+    builtin_profile(
+        TRACK_PROFILE_NAME,
+        RacetrackRanges::NAME,
+        "the built-in track-sim profile does not parse",
+    )
+}
+
+/// The built-in profile `name` of a racetrack world, refused as `task`'s.
+fn builtin_profile(name: &str, task: &str, reason: &'static str) -> Result<RobotProfile, Error> {
+    RobotProfile::builtin(name).map_err(|_| Error::UnsupportedTask {
+        task: task.to_owned(),
+        reason,
     })
+}
+
+/// Per-wheel slip whose standard deviation over one 30 Hz step is
+/// `frac_per_step` of the wheel's travel (the plant draws slip per 10 ms
+/// cycle, independently, so the per-cycle deviation is that times the
+/// square root of the cycles in a step), and no other noise.
+fn step_slip_noise(frac_per_step: f64) -> NoiseConfig {
+    let cycles_per_step = CONTROL_PERIOD_S / (CYCLE_NS as f64 * 1e-9);
+    NoiseConfig {
+        wheel_slip_frac: frac_per_step * cycles_per_step.sqrt(),
+        ..NoiseConfig::OFF
+    }
+}
+
+/// A sensor's relative noise: `frac` when it is finite and positive, else
+/// none.
+fn noise_or_none(frac: f64) -> f64 {
+    if frac.is_finite() && frac > 0.0 {
+        frac
+    } else {
+        0.0
+    }
 }
 
 /// The plant noise of the racetrack world: per-wheel slip whose standard
 /// deviation over one 30 Hz step is [`TRACK_NOISE_FRAC`] of the wheel's
-/// travel (the plant draws slip per 10 ms cycle, independently, so the
-/// per-cycle deviation is that times the square root of the cycles in a
-/// step); no other noise (the thesis names none).
+/// travel ([`step_slip_noise`]); no other noise (the thesis names none).
 pub fn track_noise() -> NoiseConfig {
-    let cycles_per_step = CONTROL_PERIOD_S / (CYCLE_NS as f64 * 1e-9);
-    NoiseConfig {
-        wheel_slip_frac: TRACK_NOISE_FRAC * cycles_per_step.sqrt(),
-        ..NoiseConfig::OFF
-    }
+    step_slip_noise(TRACK_NOISE_FRAC)
 }
 
 impl WorldConfig {
@@ -95,21 +120,19 @@ pub const CAMERA_PROFILE_NAME: &str = "camera-sim";
 /// The simulated robot of the chapter 6 racetrack world: the built-in
 /// profile [`CAMERA_PROFILE_NAME`] (`crates/lfd-rmp/profiles/`).
 pub fn camera_profile() -> Result<RobotProfile, Error> {
-    RobotProfile::builtin(CAMERA_PROFILE_NAME).map_err(|_| Error::UnsupportedTask {
-        task: RacetrackCamera::NAME.to_owned(),
-        reason: "the built-in camera-sim profile does not parse",
-    })
+    builtin_profile(
+        CAMERA_PROFILE_NAME,
+        RacetrackCamera::NAME,
+        "the built-in camera-sim profile does not parse",
+    )
 }
 
 /// The plant noise of the chapter 6 racetrack world: per-wheel slip whose
 /// standard deviation over one 30 Hz step is [`CAMERA_NOISE_FRAC`] of the
-/// wheel's travel (thesis line 1424: 1 % on "robot position updates").
+/// wheel's travel (thesis line 1424: 1 % on "robot position updates";
+/// [`step_slip_noise`]).
 pub fn camera_noise() -> NoiseConfig {
-    let cycles_per_step = CONTROL_PERIOD_S / (CYCLE_NS as f64 * 1e-9);
-    NoiseConfig {
-        wheel_slip_frac: CAMERA_NOISE_FRAC * cycles_per_step.sqrt(),
-        ..NoiseConfig::OFF
-    }
+    step_slip_noise(CAMERA_NOISE_FRAC)
 }
 
 impl WorldConfig {
@@ -219,11 +242,7 @@ impl RangeSensor {
     pub fn new(track: Arc<Track>, seed: u64, noise_frac: f64) -> Self {
         Self {
             track,
-            noise_frac: if noise_frac.is_finite() && noise_frac > 0.0 {
-                noise_frac
-            } else {
-                0.0
-            },
+            noise_frac: noise_or_none(noise_frac),
             rng: SeededRng::new(derive_seed(seed, "range-finders", 0), 0),
             readings: 0,
             outcome: None,
@@ -362,11 +381,7 @@ impl CameraSensor {
             track,
             samples,
             rng: SeededRng::new(derive_seed(seed, "camera", 0), 0),
-            noise_frac: if noise_frac.is_finite() && noise_frac > 0.0 {
-                noise_frac
-            } else {
-                0.0
-            },
+            noise_frac: noise_or_none(noise_frac),
             next_image_ns: 0,
             images: std::collections::VecDeque::with_capacity(CAMERA_HISTORY_STEPS + 1),
             seen: Vec::new(),

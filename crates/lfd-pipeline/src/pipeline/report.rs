@@ -1650,20 +1650,23 @@ pub fn write_report(input: &ReportInput<'_>) -> Result<Vec<PathBuf>, Error> {
             .then(lfd_task::Trajectory::study_sinusoid);
         // The sub-policies of the evaluated bundle, in order (FPS
         // primitives, DWL sources), as the paths are coloured by them.
-        let sub_policies: Vec<String> = input
+        // A variant input (`STAGE:equal`) is not a stage of its own: its
+        // paths name no sub-policies. A bundle that does not read is an
+        // error naming it.
+        let sub_policies: Vec<String> = match input
             .stages
             .iter()
             .find(|(n, _)| *n == e.stage)
             .and_then(|(_, out)| out.snapshots.last())
-            .and_then(|snap| crate::export::read_bundle(&input.out_dir.join(&snap.bundle)).ok())
-            .map(|b| {
-                b.policy
-                    .sub_policies()
-                    .iter()
-                    .map(|s| s.name().to_owned())
-                    .collect()
-            })
-            .unwrap_or_default();
+        {
+            Some(snap) => crate::export::read_bundle(&input.out_dir.join(&snap.bundle))?
+                .policy
+                .sub_policies()
+                .iter()
+                .map(|s| s.name().to_owned())
+                .collect(),
+            None => Vec::new(),
+        };
         write_atomically(
             &path,
             paths_svg(

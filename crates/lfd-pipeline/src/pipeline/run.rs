@@ -119,6 +119,20 @@ struct Placement<'a> {
     primitive: Option<&'a str>,
 }
 
+impl Placement<'_> {
+    /// Adds the stage's own track (file and hash) and primitive to a step's
+    /// cache parameters, each only when the stage has it (so the stamps of
+    /// other studies stay the same).
+    fn stamp(&self, params: &mut serde_json::Value) {
+        if let Some((file, sha256)) = self.track {
+            params["track"] = serde_json::json!({ "file": file, "sha256": sha256 });
+        }
+        if let Some(p) = self.primitive {
+            params["primitive"] = serde_json::Value::String(p.to_owned());
+        }
+    }
+}
+
 /// A stage's own track: its world and its file's name and hash.
 struct StageTrack {
     world: lfd_world::PositioningWorld,
@@ -1219,9 +1233,8 @@ impl Runner<'_> {
     }
 
     /// A simulated episode's cache parameters: the world, the episode, its
-    /// seed and its start ([`Start::cache_param`]), and the stage's own
-    /// track (file and hash) and primitive when it has them (only then, so
-    /// the stamps of other studies stay the same).
+    /// seed and its start ([`Start::cache_param`]), and the stage's
+    /// placement ([`Placement::stamp`]).
     fn episode_params(
         &self,
         place: Placement<'_>,
@@ -1236,12 +1249,7 @@ impl Runner<'_> {
         });
         let (key, value) = start.cache_param();
         params[key] = value;
-        if let Some((file, sha256)) = place.track {
-            params["track"] = serde_json::json!({ "file": file, "sha256": sha256 });
-        }
-        if let Some(p) = place.primitive {
-            params["primitive"] = serde_json::Value::String(p.to_owned());
-        }
+        place.stamp(&mut params);
         params
     }
 
@@ -1530,9 +1538,7 @@ impl Runner<'_> {
                         if *generated_tracks > 0 {
                             p["generated_tracks"] = serde_json::json!(generated_tracks);
                         }
-                        if let Some((file, sha256)) = place.track {
-                            p["track"] = serde_json::json!({ "file": file, "sha256": sha256 });
-                        }
+                        place.stamp(&mut p);
                         p
                     },
                     inputs: std::slice::from_ref(&bundle),

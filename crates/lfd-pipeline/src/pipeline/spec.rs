@@ -336,6 +336,16 @@ impl StageSpec {
         }
     }
 
+    /// [`Self::track`], to resolve it against the file it was read from.
+    fn track_mut(&mut self) -> Option<&mut String> {
+        match self {
+            Self::Demonstrate { track, .. }
+            | Self::Practice { track, .. }
+            | Self::Evaluate { track, .. } => track.as_mut(),
+            _ => None,
+        }
+    }
+
     /// Names of the stages it reads (an evaluate stage's `STAGE:VARIANT`
     /// input reads `STAGE`).
     pub fn inputs(&self) -> Vec<&str> {
@@ -553,13 +563,8 @@ impl Pipeline {
             p.world.track = Some(p.resolve(&t).display().to_string());
         }
         let base_dir = p.base_dir.clone();
-        for stage in &mut p.stages {
-            if let StageSpec::Demonstrate { track: Some(t), .. }
-            | StageSpec::Practice { track: Some(t), .. }
-            | StageSpec::Evaluate { track: Some(t), .. } = stage
-            {
-                *t = normalize(&base_dir.join(&*t)).display().to_string();
-            }
+        for t in p.stages.iter_mut().filter_map(StageSpec::track_mut) {
+            *t = normalize(&base_dir.join(&*t)).display().to_string();
         }
         if raw.version != PIPELINE_VERSION {
             return Err(p.error_at(

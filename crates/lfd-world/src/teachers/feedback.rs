@@ -221,24 +221,37 @@ pub(crate) fn require_operators(
     operators: &OperatorSet,
     used: &[(&'static str, &'static [&'static str])],
 ) -> Result<(), Error> {
-    let offered = operators.offered();
     for &(name, params) in used {
-        let Some(info) = offered.iter().find(|o| o.name == name) else {
-            return Err(Error::MissingOperator {
-                set: operators.name().to_owned(),
-                operator: name,
-                param: None,
-            });
-        };
-        if let Some(p) = params.iter().find(|p| !info.params.iter().any(|q| q == *p)) {
-            return Err(Error::MissingOperator {
-                set: operators.name().to_owned(),
-                operator: name,
-                param: Some(p),
-            });
-        }
+        require_operator(operators, name, params.iter().copied())?;
     }
     Ok(())
+}
+
+/// Refuses `operators` unless it offers `name` with every one of `params`.
+pub(crate) fn require_operator(
+    operators: &OperatorSet,
+    name: &'static str,
+    params: impl IntoIterator<Item = &'static str>,
+) -> Result<(), Error> {
+    let offered = operators.offered();
+    let Some(info) = offered.iter().find(|o| o.name == name) else {
+        return Err(Error::MissingOperator {
+            set: operators.name().to_owned(),
+            operator: name,
+            param: None,
+        });
+    };
+    match params
+        .into_iter()
+        .find(|p| !info.params.iter().any(|q| q == p))
+    {
+        Some(p) => Err(Error::MissingOperator {
+            set: operators.name().to_owned(),
+            operator: name,
+            param: Some(p),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Refuses a teacher threshold that is not a positive finite number,

@@ -48,7 +48,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::teachers::feedback::{
-    Draft, annotation_of, credit_weak_support, op, place, require_operators, require_positive,
+    Draft, annotation_of, credit_weak_support, op, place, require_operator, require_positive,
     speeds, steps_in, turn_rates,
 };
 use crate::teachers::review::ReviewView;
@@ -60,33 +60,32 @@ const TURNING_RADPS: f64 = 0.1;
 /// table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TrackAnswers {
-    /// A tighter turn (the curve was too wide): operator and its one
-    /// parameter.
-    pub tighter: (&'static str, &'static [&'static str]),
+    /// A tighter turn (the curve was too wide): operator and parameter.
+    pub tighter: (&'static str, &'static str),
     /// Turn left by a static step.
-    pub left: (&'static str, &'static [&'static str]),
+    pub left: (&'static str, &'static str),
     /// Turn right by a static step.
-    pub right: (&'static str, &'static [&'static str]),
+    pub right: (&'static str, &'static str),
     /// Faster by a static step.
-    pub faster: (&'static str, &'static [&'static str]),
+    pub faster: (&'static str, &'static str),
 }
 
 impl TrackAnswers {
     /// Table 7.1 (`racetrack-table-7-1`): curve, heading static, linear
     /// speed static.
     pub const TABLE_7_1: Self = Self {
-        tighter: ("curve", &["inc"]),
-        left: ("heading_static", &["inc"]),
-        right: ("heading_static", &["dec"]),
-        faster: ("speed_static", &["inc"]),
+        tighter: ("curve", "inc"),
+        left: ("heading_static", "inc"),
+        right: ("heading_static", "dec"),
+        faster: ("speed_static", "inc"),
     };
     /// Table 6.1 (`racetrack-table-6-1`): adjust turn fractional,
     /// rotational and translational speed static.
     pub const TABLE_6_1: Self = Self {
-        tighter: ("adjust_turn", &["tighten"]),
-        left: ("rot_static", &["ccw"]),
-        right: ("rot_static", &["cw"]),
-        faster: ("tr_static", &["inc"]),
+        tighter: ("adjust_turn", "tighten"),
+        left: ("rot_static", "ccw"),
+        right: ("rot_static", "cw"),
+        faster: ("tr_static", "inc"),
     };
 
     /// The answers of the table `operators` holds: Table 6.1's when it
@@ -101,10 +100,10 @@ impl TrackAnswers {
     }
 
     fn check(&self, operators: &OperatorSet) -> Result<(), Error> {
-        require_operators(
-            operators,
-            &[self.tighter, self.left, self.right, self.faster],
-        )
+        for (name, param) in [self.tighter, self.left, self.right, self.faster] {
+            require_operator(operators, name, [param])?;
+        }
+        Ok(())
     }
 }
 
@@ -250,7 +249,7 @@ impl TrackAdvisor {
             } else {
                 a.left
             };
-            let feedback = op(name, param.first().copied());
+            let feedback = op(name, Some(param));
             Draft {
                 first,
                 last,
@@ -311,10 +310,7 @@ impl TrackAdvisor {
                 drafts.push(Draft {
                     first: start,
                     last: i - 1,
-                    feedback: op(
-                        self.answers.faster.0,
-                        self.answers.faster.1.first().copied(),
-                    ),
+                    feedback: op(self.answers.faster.0, Some(self.answers.faster.1)),
                     note: "too slow where the track was clear",
                 });
             }
@@ -405,21 +401,38 @@ mod tests {
         }
     }
 
-    fn advisor() -> TrackAdvisor {
-        let ops = shipped_operator_set(
-            "racetrack-table-7-1",
-            &lfd_task::RacetrackRanges::new().action_spec(),
-        )
-        .expect("ops");
+    /// The teacher of `task` with the shipped set `set`, without jitter.
+    fn advisor_on(set: &str, task: &dyn Task) -> TrackAdvisor {
+        let ops = shipped_operator_set(set, &task.action_spec()).expect("ops");
         TrackAdvisor::new(
             TrackAdvisorConfig {
                 selection_jitter_steps: 0,
-                ..TrackAdvisorConfig::default()
+                ..TrackAdvisorConfig::for_task(task.name())
             },
             &ops,
             7,
         )
         .expect("advisor")
+    }
+
+    /// The simplified racetrack's teacher (Table 7.1).
+    fn advisor() -> TrackAdvisor {
+        advisor_on("racetrack-table-7-1", &lfd_task::RacetrackRanges::new())
+    }
+
+    /// `n` points `step_m` apart along x: on the centreline for the first
+    /// `straight` of them, then drifting left by 0.01 m a point.
+    fn drift_left(n: u32, step_m: f64, straight: u32) -> Vec<(f64, f64)> {
+        (0..n)
+            .map(|i| {
+                let y = if i < straight {
+                    0.0
+                } else {
+                    0.01 * f64::from(i - straight)
+                };
+                (step_m * f64::from(i), y)
+            })
+            .collect()
     }
 
     fn items(a: &Option<Annotation>) -> Vec<(u64, u64, Feedback)> {
@@ -442,35 +455,12 @@ mod tests {
     /// operators: a right turn is `rot_static cw`; too slow below 2 m/s.
     #[test]
     fn on_table_6_1_the_answers_are_its_operators() {
-        let ops = shipped_operator_set(
-            "racetrack-table-6-1",
-            &lfd_task::RacetrackCamera::new().action_spec(),
-        )
-        .expect("ops");
+        let camera = lfd_task::RacetrackCamera::new();
+        let ops = shipped_operator_set("racetrack-table-6-1", &camera.action_spec()).expect("ops");
         assert_eq!(TrackAnswers::for_set(&ops), TrackAnswers::TABLE_6_1);
-        let a = TrackAdvisor::new(
-            TrackAdvisorConfig {
-                selection_jitter_steps: 0,
-                ..TrackAdvisorConfig::for_task(lfd_task::RacetrackCamera::NAME)
-            },
-            &ops,
-            7,
-        )
-        .expect("advisor");
+        let a = advisor_on("racetrack-table-6-1", &camera);
         // 1.2 m/s along the centre for 1 s, then drifting left off.
-        let pts: Vec<(f64, f64)> = (0..90)
-            .map(|i| {
-                let x = 0.04 * f64::from(i);
-                (
-                    x,
-                    if i < 30 {
-                        0.0
-                    } else {
-                        0.01 * f64::from(i - 30)
-                    },
-                )
-            })
-            .collect();
+        let pts = drift_left(90, 0.04, 30);
         let (verdict, ann) = a.review(&view(&pts, SupportClass::Black, false), &straight());
         assert_eq!(verdict, TrackVerdict::LeftTrack);
         let it = items(&ann);
@@ -499,19 +489,7 @@ mod tests {
     fn leaving_on_the_left_asks_for_a_right_turn_before_the_exit() {
         // 0.6 m/s along the centre, then drifting left across the inset
         // border (0.45 m from the centre) without turning back.
-        let pts: Vec<(f64, f64)> = (0..120)
-            .map(|i| {
-                let x = 0.02 * f64::from(i);
-                (
-                    x,
-                    if i < 60 {
-                        0.0
-                    } else {
-                        0.01 * f64::from(i - 60)
-                    },
-                )
-            })
-            .collect();
+        let pts = drift_left(120, 0.02, 60);
         let (verdict, a) = advisor().review(&view(&pts, SupportClass::Black, false), &straight());
         assert_eq!(verdict, TrackVerdict::LeftTrack);
         let it = items(&a);
